@@ -1,0 +1,167 @@
+"""Numerical options of a scan: one dataclass, with each option's documentation beside it.
+
+The worker and the HTTP schemas derive their option lists, defaults and bounds from the
+field metadata here (:meth:`ScanOptions.describe`), so an option is documented once.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, fields, replace
+from typing import Any, Literal
+
+__all__ = ["ScanOptions", "CheckMode"]
+
+CheckMode = Literal["none", "sample", "all"]
+
+
+def _opt(default, description: str, *, minimum=None, maximum=None, exclusive_minimum=False, choices=None):
+    return field(
+        default=default,
+        metadata={
+            "description": description,
+            "minimum": minimum,
+            "maximum": maximum,
+            "exclusive_minimum": exclusive_minimum,
+            "choices": choices,
+        },
+    )
+
+
+@dataclass(frozen=True)
+class ScanOptions:
+    """How trajectories are integrated, sampled and classified. Times in forcing periods T."""
+
+    transient_periods: int = _opt(
+        300, "forcing periods integrated and discarded before anything is recorded", minimum=0, maximum=10**6
+    )
+    periods: int = _opt(
+        300,
+        "forcing periods recorded after the transient: the averaging window of the Lyapunov "
+        "exponents and the stroboscopic series used for the regime",
+        minimum=1,
+        maximum=10**6,
+    )
+    samples: int = _opt(
+        100, "stroboscopic samples x(nT), v(nT) returned: the last ones of the window (at most `periods`)",
+        minimum=1, maximum=10**5,
+    )
+    max_step: float = _opt(
+        0.02,
+        "largest RK4 step h (time units); steps per period N = max(min_steps_per_period, ceil(T/max_step)), "
+        "so samples fall exactly on t = nT",
+        minimum=0.0, maximum=10.0, exclusive_minimum=True,
+    )
+    min_steps_per_period: int = _opt(64, "fewest RK4 steps per forcing period", minimum=4, maximum=10**6)
+    escape_radius: float = _opt(
+        1e5,
+        "a trajectory with |x| or |v| above this (or non-finite) is stopped and labelled escaped; at the "
+        "paper's Fig. 9 parameters orbits pass |v| = 1e4 and return, none seen above that returns",
+        minimum=1.0, maximum=1e200,
+    )
+    accuracy: float = _opt(
+        0.5,
+        "largest allowed h*rate, rate = max(|da/dv|, sqrt|da/dx|) bounded over the period; a period that "
+        "exceeds it is recomputed with the step halved until it holds (up to max_refinement)",
+        minimum=0.0, maximum=2.5, exclusive_minimum=True,
+    )
+    max_refinement: int = _opt(
+        4096, "largest factor by which one period's step may be refined", minimum=1, maximum=2**20
+    )
+    renorm_periods: int = _opt(
+        1, "tangent vectors are renormalised (Gram-Schmidt) every this many periods", minimum=1, maximum=10**4
+    )
+    warmup_periods: int = _opt(
+        20, "tangent vectors are integrated this many periods before the window, unrecorded, to align",
+        minimum=0, maximum=10**5,
+    )
+    lle_blocks: int = _opt(
+        10, "blocks of the window whose means give the standard error of the largest exponent",
+        minimum=2, maximum=10**4,
+    )
+    max_period: int = _opt(16, "largest period (in forcing periods) detected as periodic", minimum=1, maximum=10**4)
+    periodic_tol: float = _opt(
+        1e-4,
+        "samples repeat when |x(n+p) - x(n)| and |v(n+p) - v(n)| stay below periodic_tol*(1 + attractor size)",
+        minimum=0.0, maximum=1.0, exclusive_minimum=True,
+    )
+    chaos_threshold: float = _opt(
+        0.01, "a bounded, non-periodic orbit is chaotic when its largest exponent exceeds this (1/time)",
+        minimum=0.0, maximum=100.0,
+    )
+    check: str = _opt(
+        "sample", "resolution check at half the step: none, a sample of points, or all points",
+        choices=("none", "sample", "all"),
+    )
+    check_fraction: float = _opt(
+        0.1, "fraction of points checked when check = sample (chosen from each point's own inputs)",
+        minimum=0.0, maximum=1.0,
+    )
+    check_lle_tol: float = _opt(
+        0.01, "exponents agree when they differ by less than this (1/time)", minimum=0.0, maximum=100.0
+    )
+    check_sample_tol: float = _opt(
+        1e-3, "non-chaotic samples agree within this, relative to 1 + attractor size", minimum=0.0, maximum=1.0
+    )
+
+    def __post_init__(self):
+        for f in fields(self):
+            value = getattr(self, f.name)
+            _check_option(f.name, value, f.type, f.metadata)
+        if self.samples > self.periods:
+            raise ValueError(f"'samples': must be <= periods ({self.periods}), got {self.samples}")
+
+    @classmethod
+    def from_mapping(cls, values: dict[str, Any] | None) -> "ScanOptions":
+        """Build from a mapping; unknown names raise ``ValueError`` naming them."""
+        values = dict(values or {})
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ValueError(f"{unknown[0]!r}: unknown option; known are {', '.join(sorted(known))}")
+        return cls(**values)
+
+    def replace(self, **changes) -> "ScanOptions":
+        return replace(self, **changes)
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def describe(cls) -> dict[str, dict[str, Any]]:
+        """Every option: type name, default, description and bounds (for schemas and docs)."""
+        out = {}
+        for f in fields(cls):
+            meta = {k: v for k, v in f.metadata.items() if v is not None and v is not False}
+            out[f.name] = {"type": _type_name(f.type), "default": f.default, **meta}
+        return out
+
+
+def _type_name(tp) -> str:
+    return {"int": "integer", "float": "number", "str": "string"}[tp if isinstance(tp, str) else tp.__name__]
+
+
+def _check_option(name, value, tp, meta):
+    kind = _type_name(tp)
+    if kind == "integer":
+        if isinstance(value, bool) or not isinstance(value, int):
+            if isinstance(value, float) and value.is_integer():
+                raise ValueError(f"{name!r}: must be an integer, got {value!r}")
+            raise ValueError(f"{name!r}: must be an integer, got {value!r}")
+    elif kind == "number":
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(f"{name!r}: must be a number, got {value!r}")
+        if not math.isfinite(value):
+            raise ValueError(f"{name!r}: must be finite, got {value!r}")
+    elif kind == "string":
+        if not isinstance(value, str):
+            raise ValueError(f"{name!r}: must be a string, got {value!r}")
+        if meta.get("choices") and value not in meta["choices"]:
+            raise ValueError(f"{name!r}: must be one of {', '.join(meta['choices'])}, got {value!r}")
+        return
+    lo, hi = meta.get("minimum"), meta.get("maximum")
+    if lo is not None and (value < lo or (meta.get("exclusive_minimum") and value == lo)):
+        op = ">" if meta.get("exclusive_minimum") else ">="
+        raise ValueError(f"{name!r}: must be {op} {lo}, got {value!r}")
+    if hi is not None and value > hi:
+        raise ValueError(f"{name!r}: must be <= {hi}, got {value!r}")

@@ -1,0 +1,71 @@
+"""The right-hand side of the model and its Jacobian, as numba inline functions.
+
+The state is (x, v) with v = x'. The equation of :mod:`rayduff_kernels.model` is written as
+v' = a(x, v, t). Every kernel calls these functions; none spells the equation again.
+
+Coefficients travel as a small tuple-like set of scalars, ``em = eps*mu, eb = eps*beta,
+ek1 = eps*k1, ek2 = eps*k2, g = gamma, al = alpha, lam = lambda, F``, precomputed once per
+trajectory (:func:`coefficient_rows`), and ``c = cos(Omega*t)`` is passed in by the caller:
+the kernels read it from a per-period table so no transcendental function runs in the
+inner loop.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .model import FIELD_NAMES
+
+__all__ = ["acc", "dadx", "dadv", "stiffness", "coefficient_rows", "N_COEFFS", "ROW"]
+
+#: Row of each field in the table built by :func:`rayduff_kernels.model.resolve_fields`.
+ROW = {name: i for i, name in enumerate(FIELD_NAMES)}
+N_COEFFS = 8  # em, eb, ek1, ek2, g, al, lam, F
+
+
+@njit(inline="always")
+def acc(x, v, c, em, eb, ek1, ek2, g, al, lam, F):
+    """a(x, v, t) = x'' from the model, with c = cos(Omega*t)."""
+    v2 = v * v
+    return c * (F - al * x) - x * (g + lam * x * x + ek1 * v + ek2 * v2) - v * (em * (1.0 - v2) + eb * v)
+
+
+@njit(inline="always")
+def dadx(x, v, c, em, eb, ek1, ek2, g, al, lam):
+    """∂a/∂x."""
+    return -(ek1 * v + ek2 * v * v + g + al * c + 3.0 * lam * x * x)
+
+
+@njit(inline="always")
+def dadv(x, v, em, eb, ek1, ek2):
+    """∂a/∂v, which is also the divergence of the flow (x, v) -> (v, a)."""
+    return -(em * (1.0 - 3.0 * v * v) + 2.0 * eb * v + ek1 * x + 2.0 * ek2 * v * x)
+
+
+@njit(inline="always")
+def stiffness(ax, av, em, eb, ek1, ek2, g, al, lam):
+    """An upper bound of the local rate max(|∂a/∂v|, sqrt|∂a/∂x|) for |x| <= ax, |v| <= av.
+
+    h * stiffness(...) is the dimensionless step the RK4 accuracy control compares with its
+    threshold (RK4 loses accuracy as h*rate approaches 1 and stability near 2.8).
+    """
+    rv = abs(em) * (1.0 + 3.0 * av * av) + 2.0 * abs(eb) * av + abs(ek1) * ax + 2.0 * abs(ek2) * av * ax
+    rx = abs(ek1) * av + abs(ek2) * av * av + abs(g) + abs(al) + 3.0 * abs(lam) * ax * ax
+    rx = np.sqrt(rx)
+    return rv if rv > rx else rx
+
+
+def coefficient_rows(table: np.ndarray) -> np.ndarray:
+    """Per-trajectory coefficients ``(N_COEFFS, n)`` from a field table ``(len(FIELDS), n)``."""
+    eps = table[ROW["eps"]]
+    out = np.empty((N_COEFFS, table.shape[1]), dtype=np.float64)
+    out[0] = eps * table[ROW["mu"]]
+    out[1] = eps * table[ROW["beta"]]
+    out[2] = eps * table[ROW["k1"]]
+    out[3] = eps * table[ROW["k2"]]
+    out[4] = table[ROW["gamma"]]
+    out[5] = table[ROW["alpha"]]
+    out[6] = table[ROW["lambda"]]
+    out[7] = table[ROW["F"]]
+    return out
