@@ -1,0 +1,1 @@
+from .client import Client, Job, JobFailed, ProblemError, RayduffError  # noqa: F401  (the Python client)

@@ -1,0 +1,482 @@
+"""Python client of the rayduff HTTP API (OGC API – Processes shaped).
+
+    >>> from service import Client
+    >>> client = Client("http://127.0.0.1:8000")
+    >>> job = client.submit("bifurcation", params={"Omega": 1.0},
+    ...                     axes={"F": (0, 30, 600)}, periods=200)
+    >>> job.wait(progress=True)
+    >>> ds = job.dataset()          # xarray over HTTP (the job's zarr store)
+    >>> png = job.plot()            # the server's PNG
+
+Every non-2xx answer raises :class:`ProblemError`, which carries the server's RFC 7807
+problem detail (``type``, ``title``, ``status``, ``detail`` and any extension members).
+A job that ends failed or dismissed while being waited on raises :class:`JobFailed`.
+
+This module also holds the small parsing helpers the ``rayduff`` sub-commands share
+(``F=0:30:600`` axes, ``name=value`` parameters and options).
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import math
+import os
+import sys
+import time
+from typing import Any, Callable, Iterable, Mapping
+from urllib.parse import urljoin
+
+import httpx
+
+__all__ = [
+    "Client",
+    "Job",
+    "RayduffError",
+    "ProblemError",
+    "JobFailed",
+    "DEFAULT_URL",
+    "parse_axis",
+    "parse_value",
+    "parse_assignments",
+    "axis_spec",
+]
+
+#: The server a client talks to when none is named: ``$RAYDUFF_URL`` or the local default.
+DEFAULT_URL = "http://127.0.0.1:8000"
+
+TERMINAL = ("successful", "failed", "dismissed")
+
+
+def default_url() -> str:
+    return os.environ.get("RAYDUFF_URL", DEFAULT_URL)
+
+
+class RayduffError(Exception):
+    """Base class of every error this client raises."""
+
+
+class ProblemError(RayduffError):
+    """A non-2xx HTTP answer; carries the RFC 7807 problem detail of the server.
+
+    ``problem`` is the decoded body (a dict; for a non-JSON body, ``{"detail": text}``);
+    ``status``, ``title``, ``detail``, ``type`` are its members (``status`` falls back to the
+    HTTP status code).
+    """
+
+    def __init__(self, status: int, problem: Mapping[str, Any], *, method: str = "", url: str = ""):
+        self.problem = dict(problem)
+        self.status = int(self.problem.get("status") or status)
+        self.title = self.problem.get("title") or httpx.codes.get_reason_phrase(status) or "error"
+        self.detail = self.problem.get("detail")
+        self.type = self.problem.get("type")
+        self.method = method
+        self.url = url
+        super().__init__(self._message())
+
+    def _message(self) -> str:
+        msg = f"{self.status} {self.title}"
+        if self.detail:
+            detail = self.detail if isinstance(self.detail, str) else json.dumps(self.detail)
+            msg += f": {detail}"
+        extra = {k: v for k, v in self.problem.items() if k not in ("type", "title", "status", "detail", "instance")}
+        if extra:
+            msg += f" {json.dumps(extra, default=str)}"
+        if self.method and self.url:
+            msg += f" ({self.method} {self.url})"
+        return msg
+
+
+class JobFailed(RayduffError):
+    """The job ended ``failed`` or ``dismissed``; ``info`` is its last statusInfo."""
+
+    def __init__(self, info: Mapping[str, Any]):
+        self.info = dict(info)
+        self.status = self.info.get("status")
+        message = self.info.get("message") or ""
+        super().__init__(f"job {self.info.get('jobID')} {self.status}" + (f": {message}" if message else ""))
+
+
+# ----------------------------------------------------------------------------- parsing helpers
+
+
+def parse_value(text: str) -> Any:
+    """``"3"`` → 3, ``"0.5"`` → 0.5, ``"1/3"`` → 0.333…, ``"true"`` → True, JSON, else the string."""
+    s = text.strip()
+    low = s.lower()
+    if low in ("true", "false"):
+        return low == "true"
+    try:
+        return int(s)
+    except ValueError:
+        pass
+    try:
+        return float(s)
+    except ValueError:
+        pass
+    if "/" in s:
+        num, _, den = s.partition("/")
+        try:
+            return float(num) / float(den)
+        except (ValueError, ZeroDivisionError):
+            pass
+    if s[:1] in "[{\"":
+        try:
+            return json.loads(s)
+        except ValueError:
+            pass
+    return s
+
+
+def _number(text: str, what: str) -> float:
+    value = parse_value(text)
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f"{what}: {text!r} is not a number")
+    return value
+
+
+def parse_axis(text: str) -> tuple[str, dict]:
+    """``"F=0:30:600"`` → ``("F", {"start": 0, "stop": 30, "num": 600})``;
+    ``"F=5,10,15"`` → ``("F", {"values": [5, 10, 15]})``."""
+    name, sep, spec = text.partition("=")
+    name = name.strip()
+    if not sep or not name:
+        raise ValueError(f"axis {text!r}: expected NAME=START:STOP:NUM or NAME=V1,V2,...")
+    return name, axis_spec(spec.strip(), name)
+
+
+def axis_spec(spec: Any, name: str = "axis") -> dict:
+    """Normalise an axis given as ``"0:30:600"``, ``"5,10"``, ``(start, stop, num)``, a list of
+    values, or already a dict, to the API's ``{start, stop, num}`` / ``{values}`` form."""
+    if isinstance(spec, Mapping):
+        return dict(spec)
+    if isinstance(spec, str):
+        if ":" in spec:
+            parts = spec.split(":")
+            if len(parts) != 3:
+                raise ValueError(f"{name!r}: expected START:STOP:NUM, got {spec!r}")
+            start, stop = (_number(p, repr(name)) for p in parts[:2])
+            num = parse_value(parts[2])
+            if not isinstance(num, int) or isinstance(num, bool):
+                raise ValueError(f"{name!r}: NUM must be an integer, got {parts[2]!r}")
+            return {"start": start, "stop": stop, "num": num}
+        return {"values": [_number(p, repr(name)) for p in spec.split(",") if p.strip()]}
+    if isinstance(spec, tuple) and len(spec) == 3:
+        start, stop, num = spec
+        return {"start": start, "stop": stop, "num": int(num)}
+    if hasattr(spec, "tolist"):
+        spec = spec.tolist()
+    if isinstance(spec, Iterable):
+        return {"values": [float(v) for v in spec]}
+    raise ValueError(f"{name!r}: cannot read an axis from {spec!r}")
+
+
+def parse_assignments(items: Iterable[str], what: str = "parameter") -> dict[str, Any]:
+    """``["F=5", "Omega=1/3"]`` → ``{"F": 5, "Omega": 0.333…}``."""
+    out: dict[str, Any] = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or not name.strip():
+            raise ValueError(f"{what} {item!r}: expected NAME=VALUE")
+        out[name.strip()] = parse_value(value)
+    return out
+
+
+# ----------------------------------------------------------------------------- the client
+
+
+def _problem_of(response: httpx.Response) -> dict:
+    try:
+        body = response.json()
+    except ValueError:
+        body = None
+    if isinstance(body, dict):
+        # FastAPI's default {"detail": ...} shape is folded into the problem form as well
+        return body
+    text = response.text.strip()
+    return {"detail": text or None}
+
+
+class Client:
+    """A connection to one rayduff server. Usable as a context manager."""
+
+    def __init__(self, url: str | None = None, *, timeout: float = 30.0, transport: httpx.BaseTransport | None = None):
+        self.url = (url or default_url()).rstrip("/") + "/"
+        self._http = httpx.Client(base_url=self.url, timeout=timeout, transport=transport, follow_redirects=True)
+
+    # plumbing
+    def close(self) -> None:
+        self._http.close()
+
+    def __enter__(self) -> "Client":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        return f"Client({self.url.rstrip('/')!r})"
+
+    def absolute(self, href: str) -> str:
+        """``href`` (absolute, or relative to the server) as an absolute URL."""
+        return urljoin(self.url, href)
+
+    def request(self, method: str, path: str, **kw) -> httpx.Response:
+        try:
+            response = self._http.request(method, path.lstrip("/") if not path.startswith("http") else path, **kw)
+        except httpx.HTTPError as exc:
+            raise RayduffError(f"{method} {self.absolute(path)}: {exc}") from exc
+        if response.status_code >= 400:
+            raise ProblemError(response.status_code, _problem_of(response), method=method, url=str(response.url))
+        return response
+
+    def get_json(self, path: str, **kw) -> Any:
+        return self.request("GET", path, **kw).json()
+
+    # the API
+    def health(self) -> dict:
+        return self.get_json("health")
+
+    def processes(self) -> list[dict]:
+        """The scan kinds (summaries from ``GET /processes``)."""
+        body = self.get_json("processes")
+        return body.get("processes", body) if isinstance(body, dict) else body
+
+    def process(self, kind: str) -> dict:
+        """A kind's description: inputs with defaults, bounds, units and descriptions."""
+        return self.get_json(f"processes/{kind}")
+
+    def submit(
+        self,
+        kind: str,
+        params: Mapping[str, Any] | None = None,
+        axes: Mapping[str, Any] | None = None,
+        options: Mapping[str, Any] | None = None,
+        **more_options: Any,
+    ) -> "Job":
+        """Post a scan. ``axes`` values may be ``(start, stop, num)``, ``"0:30:600"``, a list of
+        values or the API's dict form; keyword arguments are further options."""
+        inputs: dict[str, Any] = {"params": dict(params or {})}
+        if axes:
+            inputs["axes"] = {name: axis_spec(spec, name) for name, spec in axes.items()}
+        opts = {**dict(options or {}), **more_options}
+        if opts:
+            inputs["options"] = opts
+        response = self.request("POST", f"processes/{kind}/execution", json={"inputs": inputs})
+        info = response.json() if response.content else {}
+        job_id = info.get("jobID")
+        if not job_id:
+            location = response.headers.get("location", "")
+            job_id = location.rstrip("/").rsplit("/", 1)[-1]
+        if not job_id:
+            raise RayduffError(f"the server accepted the job but named no jobID: {info!r}")
+        return Job(self, job_id, info=info)
+
+    def job(self, job_id: str) -> "Job":
+        return Job(self, job_id)
+
+    def jobs(self, status: str | None = None, kind: str | None = None, limit: int | None = None, **query) -> list[dict]:
+        """statusInfo of the jobs the server lists, newest first as it orders them."""
+        q = {"status": status, "processID": kind, "kind": kind, "limit": limit, **query}
+        body = self.get_json("jobs", params={k: v for k, v in q.items() if v is not None})
+        jobs = body.get("jobs", []) if isinstance(body, dict) else list(body)
+        # the same filters applied here too, whichever of them the server honours
+        if status is not None:
+            jobs = [j for j in jobs if j.get("status") == status]
+        if kind is not None:
+            jobs = [j for j in jobs if j.get("processID") == kind]
+        return jobs
+
+
+class Job:
+    """One job on a server: ``status``, ``wait``, ``results``, ``dataset``, ``plot``, ``cancel``."""
+
+    def __init__(self, client: Client, job_id: str, info: Mapping[str, Any] | None = None):
+        self.client = client
+        self.id = str(job_id)
+        self.info: dict = dict(info or {})
+
+    def __repr__(self) -> str:
+        return f"Job({self.id!r}, status={self.info.get('status')!r})"
+
+    @property
+    def url(self) -> str:
+        return self.client.absolute(f"jobs/{self.id}")
+
+    @property
+    def zarr_url(self) -> str:
+        return self.client.absolute(f"jobs/{self.id}/zarr")
+
+    @property
+    def plot_url(self) -> str:
+        return self.client.absolute(f"jobs/{self.id}/plot.png")
+
+    @property
+    def kind(self) -> str | None:
+        return (self.info or self.status()).get("processID")
+
+    def status(self) -> dict:
+        """The job's statusInfo (also kept in ``self.info``)."""
+        self.info = self.client.get_json(f"jobs/{self.id}")
+        return self.info
+
+    def wait(self, progress: bool = False, *, poll: float = 0.25, timeout: float | None = None, file=None) -> dict:
+        """Poll until the job ends; return its statusInfo, or raise :class:`JobFailed` if it failed
+        or was dismissed, ``TimeoutError`` after ``timeout`` seconds. ``progress`` shows a tqdm bar."""
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=100, desc=self.id[:12], unit="%", file=file or sys.stderr,
+                       bar_format="{desc} {percentage:3.0f}%|{bar}| {postfix}")
+        deadline = None if timeout is None else time.monotonic() + timeout
+        delay = min(poll, 0.05)
+        try:
+            while True:
+                info = self.status()
+                if bar is not None:
+                    pct = float(info.get("progress") or 0)
+                    if info.get("status") == "successful":
+                        pct = 100.0
+                    bar.n = max(0.0, min(100.0, pct))
+                    bar.set_postfix_str(str(info.get("status")), refresh=False)
+                    bar.refresh()
+                if info.get("status") in TERMINAL:
+                    break
+                if deadline is not None and time.monotonic() > deadline:
+                    raise TimeoutError(f"job {self.id} still {info.get('status')} after {timeout} s")
+                time.sleep(delay)
+                delay = min(poll, delay * 1.5)
+        finally:
+            if bar is not None:
+                bar.close()
+        if info.get("status") != "successful":
+            raise JobFailed(info)
+        return info
+
+    def results(self) -> dict:
+        """``GET /jobs/{id}/results``: links to the store, the NetCDF download and the plot."""
+        return self.client.get_json(f"jobs/{self.id}/results")
+
+    def links(self) -> list[dict]:
+        """Every link of the statusInfo and of the results document (absolute hrefs)."""
+        out = []
+        docs = [self.info or self.status()]
+        try:
+            docs.append(self.results())
+        except ProblemError:
+            pass
+        for doc in docs:
+            for link in _iter_links(doc):
+                out.append({**link, "href": self.client.absolute(link["href"])})
+        return out
+
+    def dataset(self, **open_kw) -> "xarray.Dataset":  # noqa: F821
+        """The job's result as an xarray Dataset, read lazily over HTTP from its zarr store."""
+        import xarray as xr
+
+        open_kw.setdefault("consolidated", True)
+        return xr.open_zarr(self.zarr_url, **open_kw)
+
+    def plot(self, path: str | os.PathLike | None = None) -> bytes:
+        """The server's PNG of the result; also written to ``path`` if given."""
+        data = self.client.request("GET", f"jobs/{self.id}/plot.png").content
+        if path is not None:
+            with open(path, "wb") as fh:
+                fh.write(data)
+        return data
+
+    def download(self, path: str | os.PathLike) -> str:
+        """Save the result as NetCDF: the server's download if it links one, else converted here."""
+        href = None
+        for link in _iter_links(self.results()):
+            t = (link.get("type") or "").lower()
+            if "netcdf" in t or link["href"].split("?")[0].endswith(".nc"):
+                href = link["href"]
+                break
+        if href is not None:
+            with self.client._http.stream("GET", self.client.absolute(href)) as response:
+                if response.status_code >= 400:
+                    response.read()
+                    raise ProblemError(response.status_code, _problem_of(response), method="GET", url=str(response.url))
+                with open(path, "wb") as fh:
+                    for chunk in response.iter_bytes():
+                        fh.write(chunk)
+        else:
+            ds = self.dataset()
+            ds.load().to_netcdf(path, engine="h5netcdf")
+        return os.fspath(path)
+
+    def cancel(self) -> dict:
+        """``DELETE /jobs/{id}``: dismiss the job (its store is removed)."""
+        response = self.client.request("DELETE", f"jobs/{self.id}")
+        try:
+            self.info = response.json()
+        except ValueError:
+            self.info = {"jobID": self.id, "status": "dismissed"}
+        return self.info
+
+
+def _iter_links(doc: Any):
+    """Links of an OGC document: its ``links`` list, or, for a results document, any
+    ``{"href": ...}`` value among its members."""
+    if not isinstance(doc, Mapping):
+        return
+    for link in doc.get("links") or []:
+        if isinstance(link, Mapping) and link.get("href"):
+            yield dict(link)
+    for key, value in doc.items():
+        if key == "links":
+            continue
+        if isinstance(value, Mapping) and value.get("href"):
+            yield {"rel": key, **value}
+
+
+# ----------------------------------------------------------------------------- CLI support
+
+
+def add_url_argument(parser) -> None:
+    """``--url`` of every sub-command that talks to a server."""
+    parser.add_argument(
+        "--url", dest="server_url", default=None,
+        help=f"the rayduff server (default: $RAYDUFF_URL or {DEFAULT_URL})",
+    )
+
+
+def client_from(args) -> Client:
+    return Client(getattr(args, "server_url", None) or getattr(args, "url", None) or default_url())
+
+
+def command(fn: Callable[[Any], int | None]) -> Callable[[Any], int]:
+    """Run a sub-command: errors go to stderr, with the server's problem detail, and a non-zero
+    exit status (1 for server and job errors, 2 for bad command-line input)."""
+
+    @functools.wraps(fn)
+    def run(args) -> int:
+        try:
+            return int(fn(args) or 0)
+        except ProblemError as exc:
+            print(f"rayduff: error: {exc}", file=sys.stderr)
+            return 1
+        except JobFailed as exc:
+            print(f"rayduff: {exc}", file=sys.stderr)
+            return 1
+        except (RayduffError, TimeoutError) as exc:
+            print(f"rayduff: error: {exc}", file=sys.stderr)
+            return 1
+        except ValueError as exc:
+            print(f"rayduff: error: {exc}", file=sys.stderr)
+            return 2
+        except KeyboardInterrupt:
+            print("rayduff: interrupted", file=sys.stderr)
+            return 130
+
+    return run
+
+
+def format_info(info: Mapping[str, Any]) -> str:
+    """One line for a statusInfo: id, kind, status, progress, message."""
+    pct = info.get("progress")
+    pct_s = f"{float(pct):5.1f}%" if isinstance(pct, (int, float)) and not math.isnan(float(pct)) else "     -"
+    msg = info.get("message") or ""
+    return f"{info.get('jobID', '?'):<36} {str(info.get('processID', '')):<12} {str(info.get('status', '')):<11} {pct_s}  {msg}".rstrip()
