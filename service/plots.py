@@ -312,6 +312,7 @@ def amplitude(ds: xr.Dataset) -> Figure:
     span = float(finite.max() - finite.min()) if finite.size else 1.0
     jump = max(0.08 * span, 1e-12)
     fam_handles = []
+    escaped_any: dict[str, int] = {}
     for j, fv in enumerate(fam_values):
         colour = f"C{j % 10}" if nf <= 10 else _cmap_colour(j, nf)
         sub = ds.isel({family: j}) if family else ds
@@ -329,6 +330,12 @@ def amplitude(ds: xr.Dataset) -> Figure:
             if var in sub:
                 y = np.asarray(sub[var].transpose(main).values, dtype=float)
                 ax.plot(xv, y, linestyle="none", marker=marker, markersize=3.5, mfc="none", mew=0.7, color=colour, alpha=0.8)
+        for var in ("sweep_up_escaped", "sweep_down_escaped"):
+            if var in sub:
+                esc = np.asarray(sub[var].transpose(main).values).astype(bool)
+                if esc.any():
+                    _mark_escaped(ax, xv, esc, label_it=False)
+                    escaped_any[var] = escaped_any.get(var, 0) + int(esc.sum())
         if "paper_A" in sub:
             pa = np.asarray(sub["paper_A"].transpose(main, "root").values, dtype=float)
             xx = np.broadcast_to(xv[:, None], pa.shape)
@@ -346,6 +353,9 @@ def amplitude(ds: xr.Dataset) -> Figure:
         style.append(Line2D([], [], color="k", ls="none", marker="v", mfc="none", label="simulated sweep down"))
     if "paper_A" in ds:
         style.append(Line2D([], [], color="k", ls="none", marker="x", label="paper's Eq. (8) roots"))
+    if escaped_any:
+        style.append(Line2D([], [], color=ESCAPED_COLOR, ls="none", marker="|", markersize=9,
+                            label="sweep escaped (" + ", ".join(f"{k.split('_')[1]} {v}" for k, v in escaped_any.items()) + ")"))
     leg = ax.legend(handles=style, loc="upper left", fontsize=7, framealpha=0.85)
     if fam_handles:
         ax.add_artist(leg)

@@ -130,6 +130,9 @@ def make_amplitude(n=50, family=(0.5, 1.0)):
             "sweep_up_xi": (dims, A[:, :, 0] * 0.0, {"long_name": "simulated shift, sweep up", "units": "1"}),
             "sweep_down_A": (dims, A[:, :, 0] * 1.02, {"long_name": "simulated amplitude, sweep down", "units": "1"}),
             "sweep_down_xi": (dims, A[:, :, 0] * 0.0, {"long_name": "simulated shift, sweep down", "units": "1"}),
+            "sweep_up_escaped": (dims, np.zeros((n, len(family)), bool), {"long_name": "upward sweep escaped"}),
+            "sweep_down_escaped": (dims, np.arange(n * len(family)).reshape(n, -1) > n * len(family) - 4,
+                                   {"long_name": "downward sweep escaped"}),
             "paper_A": (dims + ("root",), paper, {"long_name": "roots of the paper's Eq. 8", "units": "1"}),
         },
         coords={"F": F, "gamma": fam},
@@ -258,8 +261,12 @@ def check_amplitude_figure(fig, ds):
         assert "v" in markers
     if "paper_A" in ds and np.isfinite(ds["paper_A"].values).any():
         assert "x" in markers
-    legend_texts = [t.get_text() for t in ax.get_legend().get_texts()]
-    assert legend_texts  # the family legend (last one added) or the style legend
+    legends = [a for a in ax.get_children() if type(a).__name__ == "Legend"]
+    texts = [t.get_text() for leg in legends for t in leg.get_texts()]
+    assert "harmonic balance, stable" in texts
+    n_esc = sum(int(np.asarray(ds[v].values).sum()) for v in ("sweep_up_escaped", "sweep_down_escaped") if v in ds)
+    if n_esc:
+        assert any(t.startswith("sweep escaped") for t in texts), texts
 
 
 def check_trajectory_figure(fig, ds):
