@@ -1,0 +1,54 @@
+"""The web page at ``GET /``: jobs with live status, a form per kind, a job page with its plot.
+
+Plain HTML, CSS and a little JavaScript from :mod:`service.static`, no build step. Everything the
+page shows comes from the public API (``/processes``, ``/jobs``, ``/jobs/{id}``, ``/jobs/{id}/results``,
+``/jobs/{id}/plot.png``); ``/ui/model.json`` adds the parameter symbols and descriptions from
+:mod:`rayduff_kernels.model` (the one source of truth) for labels.
+
+The app includes it with ``app.include_router(service.web.router)``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from fastapi import APIRouter, HTTPException
+from fastapi.responses import FileResponse, HTMLResponse, JSONResponse
+
+__all__ = ["router", "STATIC"]
+
+STATIC = Path(__file__).resolve().parent / "static"
+_FILES = {
+    "app.js": "text/javascript; charset=utf-8",
+    "style.css": "text/css; charset=utf-8",
+}
+
+router = APIRouter(tags=["web page"])
+
+
+@router.get("/", response_class=HTMLResponse, include_in_schema=False)
+def index() -> HTMLResponse:
+    return HTMLResponse((STATIC / "index.html").read_text(encoding="utf-8"), headers={"Cache-Control": "no-cache"})
+
+
+@router.get("/ui/model.json", include_in_schema=False)
+def model() -> JSONResponse:
+    from rayduff_kernels.model import EQUATION, INITIAL_CONDITIONS, PARAMETERS
+
+    def row(p):
+        return {"name": p.name, "default": p.default, "description": p.description, "long_name": p.long_name,
+                "symbol": p.symbol, "unit": p.unit, "positive": p.positive}
+
+    return JSONResponse({
+        "equation": EQUATION,
+        "parameters": [row(p) for p in PARAMETERS],
+        "initial_conditions": [row(p) for p in INITIAL_CONDITIONS],
+    })
+
+
+@router.get("/ui/{name}", include_in_schema=False)
+def static_file(name: str) -> FileResponse:
+    media = _FILES.get(name)
+    if media is None:
+        raise HTTPException(status_code=404, detail=f"no such file: {name}")
+    return FileResponse(STATIC / name, media_type=media, headers={"Cache-Control": "no-cache"})

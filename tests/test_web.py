@@ -1,0 +1,36 @@
+"""The web page's router on its own (no server, no kernels run)."""
+
+from __future__ import annotations
+
+from fastapi import FastAPI
+from fastapi.testclient import TestClient
+
+from rayduff_kernels.model import FIELD_NAMES
+from service.web import router
+
+
+def _client():
+    app = FastAPI()
+    app.include_router(router)
+    return TestClient(app)
+
+
+def test_index_and_assets():
+    c = _client()
+    r = c.get("/")
+    assert r.status_code == 200 and r.headers["content-type"].startswith("text/html")
+    for needle in ('id="jobs"', 'id="kind-tabs"', 'id="job-plot"', 'id="job-snippet"', "/ui/app.js"):
+        assert needle in r.text
+    js = c.get("/ui/app.js")
+    assert js.status_code == 200 and "javascript" in js.headers["content-type"]
+    assert "/processes" in js.text and "plot.png" in js.text and "xr.open_zarr" in js.text
+    assert c.get("/ui/style.css").status_code == 200
+    assert c.get("/ui/index.html").status_code == 404
+    assert c.get("/ui/..%2Fweb.py").status_code == 404
+
+
+def test_model_json_is_the_model():
+    m = _client().get("/ui/model.json").json()
+    names = [p["name"] for p in m["parameters"] + m["initial_conditions"]]
+    assert tuple(names) == FIELD_NAMES
+    assert all(p["description"] for p in m["parameters"])
