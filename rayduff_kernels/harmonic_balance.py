@@ -274,7 +274,13 @@ def _roots_on_grid(k: _Coefficients, s_grid: np.ndarray):
     """Sorted real xi roots of R0*D at each s, and G1 at each of them."""
     R, G = k.polys(s_grid)
     roots = _real_roots_rows(R)
-    gvals = [npoly.polyval(r, G[i]) for i, r in enumerate(roots)]
+    counts = np.array([r.size for r in roots])
+    flat = np.concatenate(roots) if roots else np.empty(0)
+    rows = np.repeat(np.arange(len(roots)), counts)
+    vals = np.zeros_like(flat)
+    for j in range(G.shape[1] - 1, -1, -1):  # Horner, every root at once
+        vals = vals * flat + G[rows, j]
+    gvals = np.split(vals, np.cumsum(counts)[:-1])
     return roots, gvals
 
 
