@@ -328,7 +328,7 @@ class Job:
             from tqdm import tqdm
 
             bar = tqdm(total=100, desc=self.id[:12], unit="%", file=file or sys.stderr,
-                       bar_format="{desc} {percentage:3.0f}%|{bar}| {postfix}")
+                       bar_format="{desc} {percentage:3.0f}%|{bar}| {elapsed}")
         deadline = None if timeout is None else time.monotonic() + timeout
         delay = min(poll, 0.05)
         try:
@@ -339,7 +339,7 @@ class Job:
                     if info.get("status") == "successful":
                         pct = 100.0
                     bar.n = max(0.0, min(100.0, pct))
-                    bar.set_postfix_str(str(info.get("status")), refresh=False)
+                    bar.set_description_str(f"{self.id[:12]} {str(info.get('status')):<10}", refresh=False)
                     bar.refresh()
                 if info.get("status") in TERMINAL:
                     break

@@ -64,6 +64,12 @@ def label(obj: xr.DataArray, fallback: str | None = None) -> str:
     return f"{name} [{units}]" if units not in (None, "") else name
 
 
+def _wrap(text: str, width: int = 28) -> str:
+    import textwrap
+
+    return "\n".join(textwrap.wrap(text, width)) or text
+
+
 def _fmt(value) -> str:
     try:
         v = float(value)
@@ -181,7 +187,7 @@ def bifurcation(ds: xr.Dataset) -> Figure:
         xx = np.broadcast_to(xv[:, None], x.shape)
         ok = np.isfinite(x)
         top.plot(xx[ok], x[ok], linestyle="none", marker=".", markersize=1.0, color="k", alpha=0.6, rasterized=True)
-        top.set_ylabel(label(ds["x"], "x"))
+        top.set_ylabel(_wrap(label(ds["x"], "x")), fontsize=8)
         escaped = _escaped_mask(sub, (main,))
         if escaped is None:
             escaped = ~np.isfinite(x).any(axis=1)
@@ -193,9 +199,9 @@ def bifurcation(ds: xr.Dataset) -> Figure:
         top.tick_params(labelbottom=False)
         lle = np.asarray(sub["lle"].transpose(main).values, dtype=float)
         bottom.axhline(0.0, color="0.6", lw=0.8, ls="--")
-        bottom.plot(xv, lle, color="C0", lw=1.0, marker="." if xv.size < 80 else None, markersize=3)
+        bottom.plot(xv, lle, color="C0", lw=0.9, marker=".", markersize=3 if xv.size < 200 else 1.5)
         _mark_escaped(bottom, xv, escaped, label_it=False)
-        bottom.set_ylabel(label(ds["lle"], "lle"))
+        bottom.set_ylabel(_wrap(label(ds["lle"], "lle"), 20), fontsize=8)
         bottom.set_xlabel(label(xs, main))
         bottom.set_xlim(xv.min() if xv.size else 0, xv.max() if xv.size else 1)
     _title(fig, ds, "Bifurcation diagram and largest Lyapunov exponent", exclude=xdims)
@@ -394,6 +400,8 @@ def trajectory(ds: xr.Dataset) -> Figure:
         title = ", ".join(f"{_math_name(c)} = {_fmt(sub.coords[c].values)}" for c in case_coords)
         if not np.isfinite(x).all() or ("regime" in sub and int(sub["regime"].values) == 0):
             title += " (escaped)"
+            ax.text(0.5, 0.5, "escaped to infinity" + ("" if np.isfinite(x).any() else "\nduring the transient"),
+                    transform=ax.transAxes, ha="center", va="center", color=ESCAPED_COLOR, fontsize=10)
         ax.set_title(title, fontsize=9)
         ax.set_xlabel(label(ds["x"], "x"))
         ax.set_ylabel(label(ds["v"], "v"))

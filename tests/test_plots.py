@@ -194,8 +194,8 @@ def check_bifurcation_figure(fig, ds):
     assert top.get_shared_x_axes().joined(top, bottom), "LLE panel must share the parameter axis"
     main = ds["x"].dims[0]
     assert ds[main].attrs["long_name"] in bottom.get_xlabel()
-    assert ds["x"].attrs["long_name"] in top.get_ylabel()
-    assert ds["lle"].attrs["long_name"] in bottom.get_ylabel()
+    assert ds["x"].attrs["long_name"] in top.get_ylabel().replace("\n", " ")
+    assert ds["lle"].attrs["long_name"] in bottom.get_ylabel().replace("\n", " ")
     assert top.get_ylim()[0] < top.get_ylim()[1]
     n_esc = int((ds["regime"].values == 0).sum())
     if n_esc:

@@ -61,7 +61,7 @@ function inputsOf(desc, key) {
 function axisDefaults(kind, desc) {
   const ax = inputsOf(desc, "axes");
   let d = ax && (ax.default || (ax.schema && ax.schema.default));
-  if (!d && desc) d = desc.default_axes || (desc.inputs && desc.inputs.default_axes);
+  if (!d && desc) d = (desc.axes && desc.axes.default) || desc.default_axes;
   if (d && typeof d === "object" && Object.keys(d).length) {
     return Object.entries(d).map(([name, s]) => s.values ? [name, s.values.join(",")] : [name, s.start, s.stop, s.num]);
   }
@@ -90,8 +90,8 @@ function paramInfo(name) {
 
 // ------------------------------------------------------------------ forms
 
-function axisRow(kind, i, spec) {
-  const names = parameterNames();
+function axisRow(kind, i, spec, allowed) {
+  const names = allowed && allowed.length ? allowed : parameterNames();
   const sel = el("select", { name: `axis${i}.name`, id: `${kind}-axis${i}-name` },
     el("option", { value: "", text: "(none)" }),
     ...names.map(n => el("option", { value: n, text: n, selected: spec && spec[0] === n })));
@@ -127,7 +127,9 @@ function inputFor(prefix, kind, name, spec) {
 
 function buildForm(kind, desc) {
   const params = fieldsOf(inputsOf(desc, "params"));
-  const options = fieldsOf(inputsOf(desc, "options"));
+  // options: the kind's own list ({name: {type, default, description, bounds, choices}}), else the schema's
+  let options = desc && desc.options && !desc.options.schema ? fieldsOf(desc.options) : {};
+  if (!Object.keys(options).length) options = fieldsOf(inputsOf(desc, "options"));
   // parameters: the description's, else the model's (the one source of truth)
   let paramSpecs = params;
   if (!Object.keys(paramSpecs).length && state.model) {
@@ -136,11 +138,13 @@ function buildForm(kind, desc) {
       paramSpecs[p.name] = { default: p.default, description: p.description, type: "number" };
   }
   const axes = axisDefaults(kind, desc);
-  const [, maxAxes] = axisLimits(kind, desc);
+  let [, maxAxes] = axisLimits(kind, desc);
+  if (desc && desc.axes && typeof desc.axes.max === "number") maxAxes = desc.axes.max;
   const form = el("form", { class: "kind", id: `form-${kind}`, "data-kind": kind, hidden: true });
   form.append(el("p", { class: "muted", text: (desc && (desc.description || desc.title)) || kind }));
   const axFs = el("fieldset", {}, el("legend", { text: "axes (scanned parameters)" }));
-  for (let i = 0; i < Math.max(maxAxes, axes.length); i++) axFs.append(axisRow(kind, i, axes[i]));
+  const allowed = (desc && desc.axes && desc.axes.allowed) || null;
+  for (let i = 0; i < Math.max(maxAxes, axes.length); i++) axFs.append(axisRow(kind, i, axes[i], allowed));
   form.append(axFs);
   const pFs = el("fieldset", {}, el("legend", { text: "fixed parameters (a scanned one ignores its value here)" }),
     el("div", { class: "grid" }, ...Object.entries(paramSpecs).map(([n, s]) => inputFor("param", kind, n, s))));

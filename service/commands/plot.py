@@ -1,0 +1,33 @@
+"""``rayduff plot JOB [-o FILE.png]``: the job's plot as PNG (the server's, or ``--local``)."""
+
+from __future__ import annotations
+
+from service.client import add_url_argument, client_from, command
+
+HELP = "save a job's plot as PNG"
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("plot", help=HELP, description=HELP)
+    p.add_argument("job", help="job id")
+    p.add_argument("-o", "--output", help="file to write (default: JOB.png)")
+    p.add_argument("--local", action="store_true",
+                   help="render here from the dataset (over HTTP) instead of fetching the server's PNG")
+    add_url_argument(p)
+    p.set_defaults(func=run)
+
+
+@command
+def run(args) -> int:
+    out = args.output or f"{args.job}.png"
+    with client_from(args) as client:
+        job = client.job(args.job)
+        if args.local:
+            from service.plots import render
+
+            with open(out, "wb") as fh:
+                fh.write(render(job.dataset()))
+        else:
+            job.plot(out)
+    print(out)
+    return 0

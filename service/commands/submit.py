@@ -1,0 +1,55 @@
+"""``rayduff submit KIND [NAME=VALUE | AXIS=START:STOP:NUM | AXIS=V1,V2,...] ... [-o OPTION=VALUE]``."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+from service.client import add_url_argument, client_from, command, parse_assignments, parse_axis, parse_value
+
+HELP = "submit a scan; prints its job id (axes as F=0:30:600 or F=5,10,15, parameters as name=value)"
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("submit", help=HELP, description=HELP)
+    p.add_argument("kind", help="bifurcation, lyapunov, basin, amplitude or trajectory")
+    p.add_argument("assignments", nargs="*", metavar="NAME=VALUE",
+                   help="a fixed parameter (Omega=1/3) or an axis (F=0:30:600, F=5,10,15)")
+    p.add_argument("-o", "--option", action="append", default=[], metavar="OPTION=VALUE",
+                   help="a numerical option of the kind (repeatable), e.g. -o periods=200")
+    p.add_argument("--wait", action="store_true", help="wait for the job to finish (progress bar on stderr)")
+    p.add_argument("--plot", metavar="FILE", help="with --wait: save the plot PNG to FILE")
+    p.add_argument("--json", action="store_true", help="print the statusInfo as JSON instead of the id")
+    add_url_argument(p)
+    p.set_defaults(func=run)
+
+
+def split_assignments(items):
+    """Axes (values with ':' or ',') and fixed parameters from NAME=VALUE tokens."""
+    params, axes = {}, {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or not name.strip():
+            raise ValueError(f"{item!r}: expected NAME=VALUE or NAME=START:STOP:NUM")
+        if ":" in value or "," in value:
+            axis, spec = parse_axis(item)
+            axes[axis] = spec
+        else:
+            params[name.strip()] = parse_value(value)
+    return params, axes
+
+
+@command
+def run(args) -> int:
+    params, axes = split_assignments(args.assignments)
+    options = parse_assignments(args.option, "option")
+    with client_from(args) as client:
+        job = client.submit(args.kind, params=params, axes=axes, options=options)
+        info = job.info
+        if args.wait:
+            info = job.wait(progress=True)
+            if args.plot:
+                job.plot(args.plot)
+        print(json.dumps(info, indent=2) if args.json else job.id)
+        sys.stdout.flush()
+    return 0

@@ -1,0 +1,527 @@
+"""``rayduff paper --out DIR [--quick]``: every figure of the paper, through the service.
+
+Miwadinou, Monwanou, Aïnamon, Chabi Orou, *Regular and chaotic behaviors of modified
+Rayleigh–Duffing oscillator* (``shared/paper/rayleigh-duffing.tex``): Figs. 1–6 amplitude and
+frequency responses (harmonic balance, the simulated up/down sweep and the paper's printed
+polynomial), Figs. 7–9 bifurcation diagrams with the largest Lyapunov exponent, Figs. 10–12
+phase portraits, Figs. 13–15 basins of chaoticity.
+
+Each panel is one job submitted over HTTP (:class:`service.client.Client`); its PNG is the
+server's ``/jobs/{id}/plot.png`` and its findings are computed from the dataset read over HTTP.
+The index (``index.md``) lists figure → job → parameters → what the paper says → what we chose
+where the paper is silent → what we find, and says plainly where we disagree with the paper.
+
+``--quick`` shrinks every grid and integration window so the whole set runs in a test; the
+findings printed then are about the quick run and not to be quoted.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from .client import Client, JobFailed, ProblemError
+
+__all__ = ["PANELS", "panels", "run", "Panel"]
+
+# ----------------------------------------------------------------------------- parameter sets
+#: eps is never stated in the paper; we take eps = 1 everywhere (the damping coefficients then
+#: enter as printed).
+EPS = 1.0
+#: Fig. 1 caption (gamma is the varied parameter).
+FIG1 = {"eps": EPS, "alpha": 0.0, "beta": 0.5, "k1": 0.5, "k2": 0.5, "mu": 0.5, "lambda": 1.0, "Omega": 1.0}
+#: Fig. 4 caption; Figs. 5 and 6 say "the parameters of Fig. 6", which we read as Fig. 4's.
+FIG4 = {"eps": EPS, "alpha": 0.0, "beta": 0.5, "k1": 0.5, "k2": 0.5, "mu": 0.25, "lambda": 1.0, "gamma": 1.0, "F": 0.65}
+#: Figs. 7–9 captions.
+FIG7 = {"eps": EPS, "alpha": 0.3, "beta": 0.05, "k1": 0.05, "k2": 0.05, "mu": 1e-4, "lambda": 1.0, "gamma": 1.0, "Omega": 1.0}
+FIG8 = {**FIG7, "Omega": 1.0 / 3.0}
+FIG9 = {**FIG7, "beta": 0.5, "k1": 0.5, "k2": 0.5, "Omega": 3.0}
+X0V0 = {"x0": 1.0, "v0": 1.0}  # Section 4: (x0, v0) = (1, 1)
+
+
+@dataclass
+class Panel:
+    """One job: a figure panel of the paper."""
+
+    key: str            # file stem, e.g. "fig03b"
+    figure: int
+    title: str
+    kind: str
+    params: dict
+    axes: dict
+    options: dict
+    paper: str          # what the paper says (caption and text)
+    chosen: str = ""    # what the paper leaves unstated and we chose
+    full_options: dict = field(default_factory=dict)
+    quick_axes: dict | None = None
+    quick_options: dict = field(default_factory=dict)
+
+
+def _fmt(v) -> str:
+    if isinstance(v, float):
+        if abs(v - 1 / 3) < 1e-12:
+            return "1/3"
+        return f"{v:g}"
+    return str(v)
+
+
+def _rng(start, stop, num):
+    return {"start": start, "stop": stop, "num": num}
+
+
+def _vals(*v):
+    return {"values": [float(x) for x in v]}
+
+
+# integration windows (forcing periods) of the simulations
+_SIM_FULL = {"transient_periods": 300, "periods": 300}
+_SIM_QUICK = {"transient_periods": 30, "periods": 30, "check": "none"}
+_AMP_QUICK = {"sweep_transient_periods": 20, "sweep_average_periods": 5, "hb_steps_per_period": 64}
+
+
+def panels() -> list[Panel]:
+    """Every panel of the paper's figures, in order."""
+    out: list[Panel] = []
+    f_axis = _rng(0.0, 3.0, 151)
+    f_quick = _rng(0.0, 3.0, 13)
+    om_axis = _rng(0.1, 3.0, 146)
+    om_quick = _rng(0.1, 3.0, 13)
+    amp_chosen = ("eps = 1 (unstated). F from 0 to 3 (range unstated). The sweep integrates 200 periods per "
+                  "value before measuring over 50; stability of each harmonic-balance branch from Floquet "
+                  "multipliers of the shooting orbit.")
+    # Fig. 1: gamma
+    out.append(Panel(
+        "fig01", 1, "Effect of gamma on the amplitude-response curves", "amplitude",
+        {k: v for k, v in FIG1.items()}, {"F": f_axis, "gamma": _vals(-1, 1)}, {},
+        "Caption: alpha=0, beta=k1=k2=mu=0.5, lambda=1, Omega=1. Text: hysteresis and jump appear for "
+        "gamma=-1 and disappear for gamma=1.",
+        amp_chosen + " gamma in {-1, 1} (the two values the text names).",
+        quick_axes={"F": f_quick, "gamma": _vals(-1, 1)}, quick_options=_AMP_QUICK))
+    # Fig. 2: Omega, gamma=-1
+    out.append(Panel(
+        "fig02", 2, "Effect of Omega on the amplitude-response curves (gamma = -1)", "amplitude",
+        {**{k: v for k, v in FIG1.items() if k != "Omega"}, "gamma": -1.0},
+        {"F": f_axis, "Omega": _vals(0.5, 1.0, 1.5, 2.0)}, {},
+        "Caption: gamma=-1 and the parameters of Fig. 1. Text: the hysteresis disappears as Omega increases.",
+        amp_chosen + " Omega in {0.5, 1, 1.5, 2} (values unstated).",
+        quick_axes={"F": f_quick, "Omega": _vals(0.5, 2.0)}, quick_options=_AMP_QUICK))
+    # Fig. 3 (a)-(f): mu, k2, k1, beta, lambda, alpha at Omega=1, Fig. 1 parameters
+    fig3 = [
+        ("a", "mu", (0.1, 0.5, 1.0), "hysteresis and jump disappear as mu increases"),
+        ("b", "k2", (0.1, 0.5, 1.0), "hysteresis and jump disappear as k2 increases"),
+        ("c", "k1", (0.1, 0.5, 1.0), "the effect of k1 is not significant"),
+        ("d", "beta", (0.1, 0.5, 1.0),
+         "as beta increases hysteresis and jump become more severe but the amplitude decreases"),
+        ("e", "lambda", (0.5, 1.0, 2.0), "as lambda decreases the jump and hysteresis disappear"),
+        ("f", "alpha", (0.0, 0.3, 0.6), "the topology of the jump and hysteresis is strongly modified by alpha"),
+    ]
+    for panel, name, values, says in fig3:
+        out.append(Panel(
+            f"fig03{panel}", 3, f"({panel}) effect of {name} on the amplitude-response curves", "amplitude",
+            {**{k: v for k, v in FIG1.items() if k != name}, "gamma": -1.0}, {"F": f_axis, name: _vals(*values)}, {},
+            f"Caption: Omega=1 and the parameters of Fig. 1. Text: {says}. (The caption and the text disagree on "
+            "the panel letters; we follow the caption's order mu, k2, k1, beta, lambda, alpha.)",
+            amp_chosen + f" gamma = -1 (Fig. 1 leaves gamma as its varied parameter; we take the hysteretic "
+            f"value); {name} in {set(values)} (values unstated).",
+            quick_axes={"F": f_quick, name: _vals(values[0], values[-1])}, quick_options=_AMP_QUICK))
+    # Fig. 4: frequency response
+    fr_chosen = ("eps = 1 (unstated). Omega from 0.1 to 3 (range unstated). Same sweep windows as Figs. 1-3.")
+    out.append(Panel(
+        "fig04", 4, "Frequency-response curve", "amplitude", dict(FIG4), {"Omega": om_axis}, {},
+        "Caption: alpha=0, beta=k1=k2=0.5, mu=0.25, lambda=1, gamma=1, F=0.65. Text: analytical resonance "
+        "curve A(Omega).",
+        fr_chosen, quick_axes={"Omega": om_quick}, quick_options=_AMP_QUICK))
+    fig56 = [
+        (5, "a", "mu", (0.1, 0.25, 0.5), "as mu increases the resonance peak decreases and the resonance disappears"),
+        (5, "b", "k2", (0.1, 0.5, 1.0), "as k2 increases the peak amplitude increases and the resonance frequency decreases"),
+        (5, "c", "k1", (0.1, 0.5, 1.0), "as k1 increases the resonance peak decreases and the resonance disappears"),
+        (5, "d", "beta", (0.1, 0.5, 1.0), "as beta increases the resonance peak decreases and the resonance disappears"),
+        (6, "a", "lambda", (0.5, 1.0, 2.0), "lambda acts like mu and k1 (the peak decreases)"),
+        (6, "b", "alpha", (0.0, 0.3, 0.6), "as alpha increases the resonance frequency decreases"),
+        (6, "c", "F", (0.3, 0.65, 1.0), "as F increases the curve widens; the resonance frequency is unchanged"),
+    ]
+    for fig, panel, name, values, says in fig56:
+        out.append(Panel(
+            f"fig0{fig}{panel}", fig, f"({panel}) effect of {name} on the frequency-response curves", "amplitude",
+            {k: v for k, v in FIG4.items() if k != name}, {"Omega": om_axis, name: _vals(*values)}, {},
+            f"Caption: the parameters of Fig. 6 (we read: of Fig. 4). Text: {says}.",
+            fr_chosen + f" {name} in {set(values)} (values unstated).",
+            quick_axes={"Omega": om_quick, name: _vals(values[0], values[-1])}, quick_options=_AMP_QUICK))
+    # Figs. 7-9: bifurcation + LLE
+    bif_chosen = ("eps = 1 (unstated); (x0, v0) = (1, 1) (Section 4). F from 0 to 30 in 301 steps (range unstated). "
+                  "Each F integrated 300 forcing periods of transient, then 300 recorded; the last 100 stroboscopic "
+                  "samples plotted; RK4 with step control (max step 0.02).")
+    sets = [(7, FIG7, "Omega = 1 (primary resonance)"), (8, FIG8, "Omega = 1/3 (superharmonic)"),
+            (9, FIG9, "Omega = 3, beta = k1 = k2 = 0.5 (subharmonic)")]
+    for fig, params, what in sets:
+        out.append(Panel(
+            f"fig0{fig}", fig, f"Bifurcation diagram and largest Lyapunov exponent versus F, {what}", "bifurcation",
+            {**params, **X0V0}, {"F": _rng(0.0, 30.0, 301)}, dict(_SIM_FULL),
+            "Caption: bifurcation diagram (upper frame) and Lyapunov exponent (lower frame) versus F at "
+            + ", ".join(f"{k}={_fmt(v)}" for k, v in params.items() if k != "eps")
+            + ". Text: transitions between quasiperiodic, periodic, non-periodic and chaotic motion; chaos "
+            "most abundant in the superharmonic state; some intermittent domains where the exponent and the "
+            "diagram disagree.",
+            bif_chosen, quick_axes={"F": _rng(0.0, 30.0, 16)}, quick_options={**_SIM_QUICK, "samples": 20}))
+    # Figs. 10-12: phase portraits
+    for fig, params, values in ((10, FIG7, (2, 5, 10, 15)), (11, FIG8, (2, 5, 10, 15)), (12, FIG9, (5, 10, 15))):
+        out.append(Panel(
+            f"fig{fig}", fig, f"Phase portraits for several F with the parameters of Fig. {fig - 3}", "trajectory",
+            {**params, **X0V0}, {"F": _vals(*values)}, {"transient_periods": 300, "periods": 30, "points_per_period": 200},
+            f"Caption: various phase portraits for several values of F with the parameters of Fig. {fig - 3} "
+            f"({len(values)} panels). Text: phase portraits show quasiperiodic, non-periodic or chaotic motion "
+            "where the diagram forecasts period-1.",
+            f"F in {set(values)} (the paper does not give its F values); 300 transient periods, 30 plotted, "
+            "200 points per period; (x0, v0) = (1, 1).",
+            quick_options={"transient_periods": 20, "periods": 5, "points_per_period": 40}))
+    # Figs. 13-15: basins
+    basin_chosen = ("Grid x0, v0 in [-3, 3] x [-3, 3], 81 x 81 (window and resolution unstated); 300 transient "
+                    "and 300 averaging periods per point; regular = periodic or quasiperiodic, chaotic = largest "
+                    "exponent above 0.01, escaped = |x| or |v| above 1e5.")
+    grid = {"x0": _rng(-3.0, 3.0, 81), "v0": _rng(-3.0, 3.0, 81)}
+    qgrid = {"x0": _rng(-3.0, 3.0, 7), "v0": _rng(-3.0, 3.0, 7)}
+    for panel, F in (("a", 5.0), ("b", 10.0), ("c", 15.0)):
+        out.append(Panel(
+            f"fig13{panel}", 13, f"({panel}) Basin of chaoticity, primary resonance, F = {_fmt(F)}", "basin",
+            {**FIG7, "F": F}, grid, dict(_SIM_FULL),
+            f"Caption: basins of chaoticity in the primary resonant state, (a) F=5, (b) F=10, (c) F=15 (parameters "
+            "not stated; we use Fig. 7's). Text: chaos is more abundant in the superharmonic state than in the "
+            "primary and subharmonic ones.",
+            basin_chosen + " Parameters: Fig. 7's (Omega = 1).",
+            quick_axes=qgrid, quick_options=dict(_SIM_QUICK)))
+    for fig, params, name in ((14, FIG8, "superharmonic, Omega = 1/3 (Fig. 8 set)"),
+                              (15, FIG9, "subharmonic, Omega = 3 (Fig. 9 set)")):
+        out.append(Panel(
+            f"fig{fig}", fig, f"Basin of chaoticity, {name}, F = 10", "basin",
+            {**params, "F": 10.0}, grid, dict(_SIM_FULL),
+            f"Caption: basin of chaoticity in the {name.split(',')[0]} resonant state (no parameters given). Text: "
+            "chaos is more abundant in the superharmonic state than in the primary and subharmonic ones.",
+            basin_chosen + f" Parameters: the Fig. {fig - 6} set, F = 10 (F unstated; the middle value of Fig. 13).",
+            quick_axes=qgrid, quick_options=dict(_SIM_QUICK)))
+    return out
+
+
+PANELS = panels()
+
+
+# ----------------------------------------------------------------------------- findings
+
+
+def _runs(x: np.ndarray, mask: np.ndarray, max_runs: int = 4) -> str:
+    """Contiguous runs of ``mask`` along ``x`` as "[a, b], [c, d]" (single points as "a")."""
+    mask = np.asarray(mask, dtype=bool)
+    runs = []
+    i, n = 0, len(mask)
+    while i < n:
+        if mask[i]:
+            j = i
+            while j + 1 < n and mask[j + 1]:
+                j += 1
+            runs.append((x[i], x[j]))
+            i = j + 1
+        else:
+            i += 1
+    if not runs:
+        return "nowhere"
+    parts = [f"{a:.3g}" if a == b else f"[{a:.3g}, {b:.3g}]" for a, b in runs[:max_runs]]
+    more = len(runs) - max_runs
+    return ", ".join(parts) + (f" and {more} more intervals" if more > 0 else "")
+
+
+def find_bifurcation(ds) -> tuple[str, list[str]]:
+    dim = [d for d in ds["x"].dims if d != "sample"][0]
+    x = ds[dim].values
+    regime = ds["regime"].values
+    lle = ds["lle"].values
+    n = len(x)
+    names = {0: "escaped", 1: "periodic", 2: "quasiperiodic", 3: "chaotic"}
+    counts = {names[k]: int((regime == k).sum()) for k in names}
+    text = [f"Of {n} values of {dim}: " + ", ".join(f"{v} {k}" for k, v in counts.items()) + "."]
+    disagree = []
+    if counts["escaped"]:
+        first = x[regime == 0].min()
+        text.append(f"**The orbit from (1, 1) escapes to infinity** for {dim} in {_runs(x, regime == 0)} "
+                    f"(first at {dim} = {first:.3g}).")
+        disagree.append(f"escape to infinity for {dim} in {_runs(x, regime == 0)}, where the paper draws bounded motion")
+    if counts["chaotic"]:
+        k = np.nanargmax(np.where(regime == 3, lle, np.nan))
+        text.append(f"Chaotic (largest exponent > threshold) for {dim} in {_runs(x, regime == 3)}; largest "
+                    f"exponent {lle[k]:.3g} at {dim} = {x[k]:.3g}.")
+    else:
+        text.append("No chaotic value found.")
+    if counts["periodic"]:
+        per = ds["period"].values
+        ps = sorted({int(p) for p in per[regime == 1]})
+        text.append(f"Periodic for {dim} in {_runs(x, regime == 1)} (periods {', '.join(map(str, ps))}).")
+    return " ".join(text), disagree
+
+
+def find_basin(ds) -> tuple[str, list[str]]:
+    regime = ds["regime"].values
+    n = regime.size
+    frac = {k: 100.0 * float(np.sum(np.isin(regime, v))) / n for k, v in
+            (("regular", (1, 2)), ("chaotic", (3,)), ("escaped", (0,)))}
+    text = (f"Of {n} initial conditions: regular {frac['regular']:.1f} %, chaotic {frac['chaotic']:.1f} %, "
+            f"escaped {frac['escaped']:.1f} %.")
+    lle = ds["lle"].values
+    if np.isfinite(lle).any():
+        text += f" Largest exponent over the grid {np.nanmax(lle):.3g}."
+    disagree = []
+    if frac["escaped"] > 0:
+        disagree.append(f"{frac['escaped']:.1f} % of the initial conditions escape to infinity (the paper's basins "
+                        "show only chaotic and non-chaotic regions)")
+    if frac["chaotic"] == 0:
+        disagree.append("no chaotic initial condition at all, where the paper shows a basin of chaoticity")
+    return text, disagree
+
+
+def find_trajectory(ds) -> tuple[str, list[str]]:
+    case_coords = [c for c in ds.coords if ds.coords[c].dims == ("case",) and c != "case"]
+    parts, disagree = [], []
+    for i in range(ds.sizes["case"]):
+        sub = ds.isel(case=i)
+        label = ", ".join(f"{c} = {float(sub[c].values):.3g}" for c in case_coords) or f"case {i}"
+        x, xs, vs = sub["x"].values, sub["x_strobe"].values, sub["v_strobe"].values
+        if not np.isfinite(x).all():
+            parts.append(f"{label}: **escapes to infinity**")
+            disagree.append(f"the orbit at {label} escapes to infinity instead of oscillating")
+            continue
+        size = max(float(np.nanmax(np.abs(x))), 1e-9)
+        pts = np.round(np.stack([xs, vs], axis=1) / (1e-3 * (1 + size)))
+        distinct = len({tuple(p) for p in pts})
+        kind = f"period-{distinct} orbit" if distinct <= 8 else f"{distinct} distinct stroboscopic points (not periodic)"
+        parts.append(f"{label}: {kind}, max |x| = {size:.3g}")
+    return "; ".join(parts) + ".", disagree
+
+
+def find_amplitude(ds) -> tuple[str, list[str]]:
+    dims = [d for d in ds["A"].dims if d != "branch"]
+    main = dims[0]
+    fam = dims[1] if len(dims) > 1 else None
+    x = ds[main].values
+    parts, disagree = [], []
+    for j in range(ds.sizes[fam] if fam else 1):
+        sub = ds.isel({fam: j}) if fam else ds
+        label = f"{fam} = {float(ds[fam].values[j]):.3g}: " if fam else ""
+        A = sub["A"].transpose(main, "branch").values
+        st = sub["stable"].transpose(main, "branch").values.astype(bool) & np.isfinite(A)
+        n_stable = st.sum(axis=1)
+        bits = []
+        multi = n_stable >= 2
+        if multi.any():
+            bits.append(f"two or more stable harmonic-balance branches coexist (hysteresis, jumps) for {main} in {_runs(x, multi)}")
+        else:
+            bits.append("a single stable harmonic-balance branch at most (no hysteresis predicted)")
+        if np.isfinite(A).any():
+            k = np.unravel_index(np.nanargmax(A), A.shape)
+            bits.append(f"largest harmonic-balance A = {A[k]:.3g} at {main} = {x[k[0]]:.3g}")
+        up, down = sub["sweep_up_A"].values, sub["sweep_down_A"].values
+        if np.isfinite(up).any() and np.isfinite(down).any():
+            scale = max(np.nanmax(np.abs(np.concatenate([up, down]))), 1e-9)
+            differs = np.abs(up - down) > 0.05 * scale
+            if differs.any():
+                bits.append(f"the simulated up and down sweeps differ (hysteresis seen) for {main} in {_runs(x, differs)}")
+            else:
+                bits.append("the simulated up and down sweeps agree (no hysteresis seen)")
+        for var, way in (("sweep_up_escaped", "upward"), ("sweep_down_escaped", "downward")):
+            if var in sub and sub[var].values.astype(bool).any():
+                where = _runs(x, sub[var].values.astype(bool))
+                bits.append(f"**the {way} sweep escapes to infinity** for {main} in {where}")
+                disagree.append(f"{label}the {way} simulated sweep escapes to infinity for {main} in {where}")
+        if "paper_A" in sub:
+            pa = sub["paper_A"].transpose(main, "root").values
+            n_paper = np.isfinite(pa).sum(axis=1)
+            n_hb = np.isfinite(A).sum(axis=1)
+            diff = n_paper != n_hb
+            if diff.any():
+                bits.append(f"the paper's Eq. (8) has a different number of positive roots than the harmonic-balance "
+                            f"equations (Eq. 2-3) for {main} in {_runs(x, diff)}")
+            pmax = np.array([np.nanmax(r) if np.isfinite(r).any() else np.nan for r in pa])
+            hmax = np.array([np.nanmax(r) if np.isfinite(r).any() else np.nan for r in A])
+            ok = np.isfinite(pmax) & np.isfinite(hmax)
+            if ok.any():
+                rel = np.abs(pmax[ok] - hmax[ok]) / np.maximum(hmax[ok], 1e-9)
+                bits.append(f"its largest root differs from the largest harmonic-balance amplitude by "
+                            f"{100 * np.median(rel):.0f} % (median)")
+                if np.median(rel) > 0.1:
+                    disagree.append(f"{label}the paper's printed polynomial (Eq. 8-9) does not reproduce the harmonic-"
+                                    f"balance amplitude of its own Eq. 2-3 (median difference {100 * np.median(rel):.0f} %)")
+        parts.append(label + "; ".join(bits))
+    return ". ".join(parts) + ".", disagree
+
+
+FINDERS: dict[str, Callable] = {
+    "bifurcation": find_bifurcation,
+    "basin": find_basin,
+    "lyapunov": find_basin,
+    "trajectory": find_trajectory,
+    "amplitude": find_amplitude,
+}
+
+
+# ----------------------------------------------------------------------------- running
+
+
+@dataclass
+class Outcome:
+    panel: Panel
+    job_id: str | None = None
+    status: str = "not submitted"
+    png: str | None = None
+    finding: str = ""
+    disagree: list = field(default_factory=list)
+    seconds: float = 0.0
+    error: str = ""
+
+
+def _request_of(panel: Panel, quick: bool) -> tuple[dict, dict, dict]:
+    axes = panel.quick_axes if (quick and panel.quick_axes) else panel.axes
+    options = {**panel.options, **(panel.quick_options if quick else panel.full_options)}
+    return dict(panel.params), dict(axes), options
+
+
+def run(client: Client, out: str | os.PathLike, *, quick: bool = False, only: list[str] | None = None,
+        max_in_flight: int = 4, log=print, progress: bool = False) -> list[Outcome]:
+    """Submit every panel (at most ``max_in_flight`` at a time), collect PNGs and findings,
+    write ``index.md`` and ``jobs.json`` into ``out``."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    todo = [p for p in PANELS if not only or p.key in only or str(p.figure) in only or f"fig{p.figure:02d}" in only]
+    outcomes = {p.key: Outcome(p) for p in todo}
+    pending = list(todo)
+    running: dict[str, tuple[Panel, Any, float]] = {}
+    t0 = time.monotonic()
+    while pending or running:
+        while pending and len(running) < max_in_flight:
+            panel = pending[0]
+            params, axes, options = _request_of(panel, quick)
+            try:
+                job = client.submit(panel.kind, params=params, axes=axes, options=options)
+            except ProblemError as exc:
+                if exc.status in (429, 503) and running:
+                    break  # the server's queue is full: wait for a job to finish
+                pending.pop(0)
+                outcomes[panel.key].status = "rejected"
+                outcomes[panel.key].error = str(exc)
+                log(f"{panel.key}: rejected: {exc}")
+                continue
+            pending.pop(0)
+            running[panel.key] = (panel, job, time.monotonic())
+            outcomes[panel.key].job_id = job.id
+            log(f"{panel.key}: submitted {panel.kind} job {job.id}")
+        time.sleep(0.3)
+        for key in list(running):
+            panel, job, started = running[key]
+            info = job.status()
+            if info.get("status") not in ("successful", "failed", "dismissed"):
+                continue
+            del running[key]
+            o = outcomes[key]
+            o.status = info["status"]
+            o.seconds = time.monotonic() - started
+            if o.status != "successful":
+                o.error = info.get("message") or o.status
+                log(f"{key}: {o.status}: {o.error}")
+                continue
+            try:
+                _collect(o, job, out)
+            except Exception as exc:  # keep going: one broken panel must not lose the others
+                o.error = f"{type(exc).__name__}: {exc}"
+                log(f"{key}: could not collect results: {o.error}")
+            log(f"{key}: done in {o.seconds:.1f} s")
+    total = time.monotonic() - t0
+    results = [outcomes[p.key] for p in todo]
+    _write_index(out, results, quick=quick, total=total, server=client.url)
+    return results
+
+
+def _collect(o: Outcome, job, out: Path) -> None:
+    png = out / f"{o.panel.key}.png"
+    try:
+        job.plot(png)
+    except ProblemError:
+        from .plots import render  # the server could not draw it: draw it here from the data
+
+        png.write_bytes(render(job.dataset()))
+    o.png = png.name
+    ds = job.dataset().load()
+    o.finding, o.disagree = FINDERS[o.panel.kind](ds)
+
+
+def _axes_text(axes: dict) -> str:
+    parts = []
+    for name, spec in axes.items():
+        if "values" in spec:
+            parts.append(f"{name} ∈ {{{', '.join(_fmt(v) for v in spec['values'])}}}")
+        else:
+            parts.append(f"{name} = {_fmt(spec['start'])} … {_fmt(spec['stop'])} ({spec['num']} values)")
+    return "; ".join(parts)
+
+
+def _write_index(out: Path, results: list[Outcome], *, quick: bool, total: float, server: str) -> None:
+    lines = [
+        "# The paper's figures, recomputed with rayduff",
+        "",
+        "Miwadinou, Monwanou, Aïnamon, Chabi Orou, *Regular and chaotic behaviors of modified Rayleigh–Duffing "
+        "oscillator* (`shared/paper/rayleigh-duffing.tex`). Every panel below is one rayduff job; the picture is "
+        "the service's `/jobs/{id}/plot.png`, the findings are computed from the job's dataset.",
+        "",
+        f"Generated by `rayduff paper{' --quick' if quick else ''}` against {server.rstrip('/')} in "
+        f"{total / 60:.1f} min ({'QUICK resolution: tiny grids and short windows; the findings below describe the quick run only' if quick else 'full resolution'}).",
+        "",
+        "Conventions everywhere: eps = 1 (the paper never states it); amplitude figures show every "
+        "first-order harmonic-balance solution of the paper's Eq. 2-3 (stable solid, unstable dashed), the "
+        "brute-force simulated sweep up (▲) and down (▼) and the real positive roots of the paper's printed "
+        "polynomial Eq. 8-9 (×); escaped values are marked in red along the axis.",
+        "",
+    ]
+    disagreements = [(o, d) for o in results for d in o.disagree]
+    failed = [o for o in results if o.status != "successful" or o.error]
+    lines += ["## Where we disagree with the paper", ""]
+    if disagreements:
+        for o, d in disagreements:
+            lines.append(f"- Fig. {o.panel.figure} ({o.panel.key}): {d}.")
+    else:
+        lines.append("- Nothing flagged automatically.")
+    if failed:
+        lines += ["", "## Panels that did not complete", ""]
+        for o in failed:
+            lines.append(f"- {o.panel.key}: {o.status} {o.error}")
+    lines += ["", "## Figures", ""]
+    current = None
+    for o in results:
+        p = o.panel
+        if p.figure != current:
+            current = p.figure
+            lines += [f"### Figure {p.figure}", ""]
+        params, axes, options = _request_of(p, quick)
+        lines += [
+            f"#### {p.key}: {p.title}",
+            "",
+            f"![{p.key}]({o.png})" if o.png else "*(no picture)*",
+            "",
+            "| | |",
+            "|---|---|",
+            f"| job | `{o.job_id}` ({p.kind}, {o.status}, {o.seconds:.0f} s) |",
+            f"| parameters | {', '.join(f'{k} = {_fmt(v)}' for k, v in params.items())} |",
+            f"| axes | {_axes_text(axes)} |",
+            f"| options | {', '.join(f'{k} = {v}' for k, v in options.items()) or 'defaults'} |",
+            f"| the paper says | {p.paper} |",
+            f"| we chose | {p.chosen} |",
+            f"| we find | {o.finding or o.error or '—'} |",
+            "",
+        ]
+    (out / "index.md").write_text("\n".join(lines), encoding="utf-8")
+    (out / "jobs.json").write_text(json.dumps(
+        [{"key": o.panel.key, "figure": o.panel.figure, "job": o.job_id, "status": o.status, "kind": o.panel.kind,
+          "seconds": round(o.seconds, 1), "png": o.png, "disagree": o.disagree,
+          "request": dict(zip(("params", "axes", "options"), _request_of(o.panel, quick)))} for o in results],
+        indent=2), encoding="utf-8")
