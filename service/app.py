@@ -1,0 +1,75 @@
+"""``create_app(settings)``: the FastAPI application of the scan service.
+
+The app's lifespan starts the :class:`~service.executor.Executor` (dask cluster or
+client, resuming unfinished jobs) before the first request is served and stops it at
+shutdown. Route groups live in :mod:`service.routes`; the web page (``service.web``) is
+included when it is there.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+from contextlib import asynccontextmanager
+
+from fastapi import FastAPI
+
+from service import problems
+from service.config import Settings
+from service.executor import Executor
+from service.ledger import Ledger
+from service.limits import BodyLimit
+from service.routes import ROUTERS
+from service.routes.common import State
+from service.routes.processes import VERSION
+
+__all__ = ["create_app"]
+
+log = logging.getLogger("rayduff.service")
+
+DESCRIPTION = (
+    "Distributed parameter scans of the modified Rayleigh-Duffing oscillator, shaped after "
+    "OGC API - Processes Part 1: Core. Submit a scan with POST /processes/{kind}/execution, "
+    "follow it at /jobs/{jobID}, read the result as a zarr store at /jobs/{jobID}/zarr."
+)
+
+
+def create_app(settings: Settings | None = None, *, executor: Executor | None = None) -> FastAPI:
+    """The application; nothing starts until its lifespan runs (uvicorn does that)."""
+    settings = settings or Settings.from_env()
+    ledger = Ledger(settings.ledger_path)
+    executor = executor or Executor(settings, ledger)
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI):
+        await asyncio.to_thread(executor.start)
+        log.info("rayduff %s: ledger %s, stores %s, workers %s", VERSION, settings.ledger_path, settings.stores,
+                 ", ".join(executor.workers()) or "none yet")
+        try:
+            yield
+        finally:
+            await asyncio.to_thread(executor.stop)
+
+    app = FastAPI(title="rayduff", version=VERSION, description=DESCRIPTION, lifespan=lifespan)
+    app.state.rayduff = State(settings=settings, ledger=ledger, executor=executor)
+    problems.install(app)
+    app.add_middleware(BodyLimit, max_bytes=settings.max_request_bytes)
+    for router in ROUTERS:
+        app.include_router(router)
+
+    @app.get("/conformance", tags=["processes"], summary="OGC conformance classes")
+    def conformance() -> dict:
+        return {"conformsTo": [
+            "http://www.opengis.net/spec/ogcapi-processes-1/1.0/conf/core",
+            "http://www.opengis.net/spec/ogcapi-processes-1/1.0/conf/json",
+            "http://www.opengis.net/spec/ogcapi-processes-1/1.0/conf/job-list",
+            "http://www.opengis.net/spec/ogcapi-processes-1/1.0/conf/dismiss",
+        ]}
+
+    try:  # the web page (another module's); the API works without it
+        from service.web import router as web_router
+    except ImportError:
+        log.info("service.web not available; no web page")
+    else:
+        app.include_router(web_router)
+    return app

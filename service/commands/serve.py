@@ -1,0 +1,41 @@
+"""``rayduff serve``: the API with an embedded 2-process dask cluster, or pointed at one.
+
+Every setting is a flag here and a ``RAYDUFF_*`` environment variable (flag wins); see
+:class:`service.config.Settings`.
+"""
+
+from __future__ import annotations
+
+import logging
+
+HELP = "run the scan service (HTTP API + dask workers)"
+
+
+def register(subparsers) -> None:
+    from service.config import Settings
+
+    p = subparsers.add_parser("serve", help=HELP, description=HELP)
+    for name, info in Settings.describe().items():
+        flag = "--" + name.replace("_", "-")
+        default = info["default"]
+        p.add_argument(flag, dest=name, type=info["type"], default=None,
+                       help=f"{info['help']} (env {info['env']}; default {default})")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    import uvicorn
+
+    from service.app import create_app
+    from service.config import Settings
+
+    overrides = {name: getattr(args, name) for name in Settings.describe()}
+    settings = Settings.from_env(**overrides)
+    logging.basicConfig(level=settings.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    if settings.host not in ("127.0.0.1", "localhost", "::1"):
+        logging.getLogger("rayduff.service").warning(
+            "binding %s: the API is reachable from other machines and has no authentication", settings.host)
+    app = create_app(settings)
+    uvicorn.run(app, host=settings.host, port=settings.port, log_level=settings.log_level.lower(),
+                timeout_graceful_shutdown=10)
+    return 0

@@ -1,0 +1,275 @@
+"""The job ledger: SQLite in WAL mode, one row per job and one per finished chunk.
+
+Job states and every allowed transition are defined here and only here
+(:data:`TRANSITIONS`); :meth:`Ledger.transition` refuses anything else. Progress is the
+share of chunks recorded done. Each recorded chunk keeps how many times it was reported
+computed (``computations``), so a test can prove no chunk was computed twice.
+
+One :class:`Ledger` may be used from several threads: every call opens its own short
+transaction on a per-thread connection.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import sqlite3
+import threading
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterable, Literal, get_args
+
+__all__ = ["Status", "STATUSES", "TRANSITIONS", "TERMINAL", "ACTIVE", "Job", "Ledger", "InvalidTransition", "now"]
+
+Status = Literal["accepted", "running", "successful", "failed", "dismissed"]
+STATUSES: tuple[str, ...] = get_args(Status)
+
+#: status → the statuses it may move to. Nothing else changes a job's status.
+TRANSITIONS: dict[str, frozenset[str]] = {
+    "accepted": frozenset({"running", "failed", "dismissed"}),
+    "running": frozenset({"successful", "failed", "dismissed"}),
+    "successful": frozenset({"dismissed"}),
+    "failed": frozenset({"dismissed"}),
+    "dismissed": frozenset(),
+}
+TERMINAL = frozenset({"successful", "failed", "dismissed"})
+ACTIVE = frozenset({"accepted", "running"})
+
+
+class InvalidTransition(ValueError):
+    pass
+
+
+def now() -> str:
+    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="milliseconds").replace("+00:00", "Z")
+
+
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS jobs (
+    seq        INTEGER PRIMARY KEY AUTOINCREMENT,
+    id         TEXT NOT NULL UNIQUE,
+    kind       TEXT NOT NULL,
+    status     TEXT NOT NULL,
+    spec       TEXT NOT NULL,
+    n_chunks   INTEGER NOT NULL,
+    planned    INTEGER NOT NULL DEFAULT 0,
+    message    TEXT,
+    created    TEXT NOT NULL,
+    started    TEXT,
+    finished   TEXT,
+    updated    TEXT NOT NULL
+);
+CREATE INDEX IF NOT EXISTS jobs_status ON jobs(status);
+CREATE TABLE IF NOT EXISTS chunks (
+    job_id       TEXT NOT NULL REFERENCES jobs(id) ON DELETE CASCADE,
+    chunk        INTEGER NOT NULL,
+    finished     TEXT NOT NULL,
+    computations INTEGER NOT NULL DEFAULT 1,
+    record       TEXT,
+    PRIMARY KEY (job_id, chunk)
+);
+"""
+
+
+@dataclass(frozen=True)
+class Job:
+    id: str
+    kind: str
+    status: str
+    spec: dict[str, Any]
+    n_chunks: int
+    chunks_done: int
+    planned: bool
+    message: str | None
+    created: str
+    started: str | None
+    finished: str | None
+    updated: str
+
+    @property
+    def progress(self) -> int:
+        if self.status == "successful":
+            return 100
+        if self.n_chunks <= 0:
+            return 0
+        return min(100, int(100 * self.chunks_done / self.n_chunks))
+
+
+class Ledger:
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._local = threading.local()
+        self._lock = threading.RLock()  # serialises writers inside this process
+        raw = self._raw()
+        raw.execute("PRAGMA journal_mode=WAL")
+        raw.executescript(_SCHEMA)
+
+    def _raw(self) -> sqlite3.Connection:
+        conn = getattr(self._local, "conn", None)
+        if conn is None:
+            conn = sqlite3.connect(self.path, timeout=30, isolation_level=None, check_same_thread=True)
+            conn.row_factory = sqlite3.Row
+            conn.execute("PRAGMA foreign_keys=ON")
+            conn.execute("PRAGMA synchronous=NORMAL")
+            conn.execute("PRAGMA busy_timeout=30000")
+            self._local.conn = conn
+        return conn
+
+    def _conn(self) -> "_Tx":
+        return _Tx(self._raw())
+
+    def close(self) -> None:
+        conn = getattr(self._local, "conn", None)
+        if conn is not None:
+            conn.close()
+            self._local.conn = None
+
+    # ------------------------------------------------------------------ jobs
+    def create(self, job_id: str, kind: str, spec: dict[str, Any], n_chunks: int) -> Job:
+        t = now()
+        with self._lock, self._conn() as c:
+            c.execute(
+                "INSERT INTO jobs (id, kind, status, spec, n_chunks, created, updated) VALUES (?, ?, 'accepted', ?, ?, ?, ?)",
+                (job_id, kind, json.dumps(spec, sort_keys=True), int(n_chunks), t, t),
+            )
+        return self.get(job_id)  # type: ignore[return-value]
+
+    def get(self, job_id: str) -> Job | None:
+        with self._conn() as c:
+            row = c.execute(_SELECT + " WHERE j.id = ?", (job_id,)).fetchone()
+        return _job(row) if row else None
+
+    def list(
+        self, *, statuses: Iterable[str] | None = None, kinds: Iterable[str] | None = None, limit: int = 100, offset: int = 0
+    ) -> tuple[list[Job], int]:
+        """Jobs newest first, filtered; returns (page, number matched)."""
+        where, args = [], []
+        statuses, kinds = list(statuses or []), list(kinds or [])
+        if statuses:
+            where.append(f"j.status IN ({','.join('?' * len(statuses))})")
+            args += statuses
+        if kinds:
+            where.append(f"j.kind IN ({','.join('?' * len(kinds))})")
+            args += kinds
+        cond = (" WHERE " + " AND ".join(where)) if where else ""
+        with self._conn() as c:
+            total = c.execute(f"SELECT COUNT(*) FROM jobs j{cond}", args).fetchone()[0]
+            rows = c.execute(_SELECT + cond + " ORDER BY j.seq DESC LIMIT ? OFFSET ?", args + [int(limit), int(offset)]).fetchall()
+        return [_job(r) for r in rows], int(total)
+
+    def count_active(self) -> int:
+        with self._conn() as c:
+            return int(c.execute("SELECT COUNT(*) FROM jobs WHERE status IN ('accepted', 'running')").fetchone()[0])
+
+    def active(self) -> list[Job]:
+        """Jobs accepted or running, oldest first (the order they resume in)."""
+        with self._conn() as c:
+            rows = c.execute(_SELECT + " WHERE j.status IN ('accepted', 'running') ORDER BY j.seq").fetchall()
+        return [_job(r) for r in rows]
+
+    def transition(self, job_id: str, new: str, message: str | None = None) -> Job:
+        """Move a job to ``new``; :class:`InvalidTransition` if the state machine forbids it."""
+        if new not in STATUSES:
+            raise InvalidTransition(f"status: unknown status {new!r}")
+        t = now()
+        with self._lock, self._conn() as c:
+            row = c.execute("SELECT status FROM jobs WHERE id = ?", (job_id,)).fetchone()
+            if row is None:
+                raise KeyError(job_id)
+            old = row["status"]
+            if new not in TRANSITIONS[old]:
+                raise InvalidTransition(f"status: job {job_id} cannot go from {old} to {new}")
+            sets = ["status = ?", "updated = ?"]
+            args: list[Any] = [new, t]
+            if new == "running":
+                sets.append("started = COALESCE(started, ?)")
+                args.append(t)
+            if new in TERMINAL:
+                sets.append("finished = ?")
+                args.append(t)
+            if message is not None:
+                sets.append("message = ?")
+                args.append(message)
+            c.execute(f"UPDATE jobs SET {', '.join(sets)} WHERE id = ?", args + [job_id])
+        return self.get(job_id)  # type: ignore[return-value]
+
+    def set_message(self, job_id: str, message: str) -> None:
+        with self._lock, self._conn() as c:
+            c.execute("UPDATE jobs SET message = ?, updated = ? WHERE id = ?", (message, now(), job_id))
+
+    def set_planned(self, job_id: str) -> None:
+        with self._lock, self._conn() as c:
+            c.execute("UPDATE jobs SET planned = 1, updated = ? WHERE id = ?", (now(), job_id))
+
+    # ------------------------------------------------------------------ chunks
+    def record_chunk(self, job_id: str, chunk: int, record: dict[str, Any] | None = None, *, computed: bool = True) -> bool:
+        """Record chunk ``chunk`` of ``job_id`` done; returns True if it was not recorded before.
+
+        ``computed``: this report is one computation of the chunk (counted in
+        ``computations``); False when only reconciling a record found in the store.
+        """
+        t = now()
+        with self._lock, self._conn() as c:
+            cur = c.execute(
+                "INSERT INTO chunks (job_id, chunk, finished, computations, record) VALUES (?, ?, ?, ?, ?) "
+                "ON CONFLICT (job_id, chunk) DO NOTHING",
+                (job_id, int(chunk), t, 1, json.dumps(record or {}, sort_keys=True)),
+            )
+            new = cur.rowcount == 1
+            if not new and computed:
+                c.execute(
+                    "UPDATE chunks SET computations = computations + 1 WHERE job_id = ? AND chunk = ?",
+                    (job_id, int(chunk)),
+                )
+            c.execute("UPDATE jobs SET updated = ? WHERE id = ?", (t, job_id))
+        return new
+
+    def chunks_done(self, job_id: str) -> set[int]:
+        with self._conn() as c:
+            return {int(r[0]) for r in c.execute("SELECT chunk FROM chunks WHERE job_id = ?", (job_id,))}
+
+    def chunk_rows(self, job_id: str) -> list[dict[str, Any]]:
+        with self._conn() as c:
+            rows = c.execute(
+                "SELECT chunk, finished, computations, record FROM chunks WHERE job_id = ? ORDER BY chunk", (job_id,)
+            ).fetchall()
+        return [{"chunk": r["chunk"], "finished": r["finished"], "computations": r["computations"],
+                 "record": json.loads(r["record"] or "{}")} for r in rows]
+
+    def forget_chunks(self, job_id: str) -> None:
+        with self._lock, self._conn() as c:
+            c.execute("DELETE FROM chunks WHERE job_id = ?", (job_id,))
+
+    def ping(self) -> bool:
+        with self._conn() as c:
+            return c.execute("SELECT 1").fetchone()[0] == 1
+
+
+_SELECT = (
+    "SELECT j.*, (SELECT COUNT(*) FROM chunks k WHERE k.job_id = j.id) AS chunks_done FROM jobs j"
+)
+
+
+def _job(row: sqlite3.Row) -> Job:
+    return Job(
+        id=row["id"], kind=row["kind"], status=row["status"], spec=json.loads(row["spec"]),
+        n_chunks=row["n_chunks"], chunks_done=row["chunks_done"], planned=bool(row["planned"]),
+        message=row["message"], created=row["created"], started=row["started"], finished=row["finished"],
+        updated=row["updated"],
+    )
+
+
+class _Tx:
+    """``with ledger._conn() as c``: one IMMEDIATE transaction, committed or rolled back."""
+
+    def __init__(self, conn: sqlite3.Connection):
+        self.conn = conn
+
+    def __enter__(self) -> sqlite3.Connection:
+        self.conn.execute("BEGIN")
+        return self.conn
+
+    def __exit__(self, exc_type, exc, tb):
+        self.conn.execute("COMMIT" if exc_type is None else "ROLLBACK")
+        return False

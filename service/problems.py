@@ -1,0 +1,175 @@
+"""RFC 7807 problem details (``application/problem+json``) for every error the API returns.
+
+* :class:`Problem` — raise it anywhere in a route; it becomes a problem response.
+* FastAPI's own validation errors become 422 problems naming the field
+  (``inputs.axes.F.num``); malformed JSON becomes 400.
+* Starlette's HTTP errors (unknown route, wrong method) become problems with their status.
+* Anything else is a bug of ours: a 500 problem without internals.
+
+Every problem has ``type``, ``title``, ``status``, ``detail``; input problems add ``field``
+(the dotted path of the first offending field) and ``errors`` (every one, ``field`` and
+``message`` each).
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import Any
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+__all__ = [
+    "MEDIA_TYPE",
+    "Problem",
+    "problem_response",
+    "install",
+    "invalid_input",
+    "from_value_error",
+    "OGC",
+    "TYPES",
+]
+
+log = logging.getLogger("rayduff.service")
+
+MEDIA_TYPE = "application/problem+json"
+OGC = "http://www.opengis.net/def/exceptions/ogcapi-processes-1/1.0/"
+TYPES = {
+    "no-such-process": OGC + "no-such-process",
+    "no-such-job": OGC + "no-such-job",
+    "result-not-ready": OGC + "result-not-ready",
+    "invalid-input": "urn:rayduff:problem:invalid-input",
+    "malformed-json": "urn:rayduff:problem:malformed-json",
+    "too-large": "urn:rayduff:problem:too-large",
+    "too-many-jobs": "urn:rayduff:problem:too-many-jobs",
+    "not-implemented": "urn:rayduff:problem:not-implemented",
+    "not-found": "urn:rayduff:problem:not-found",
+    "method-not-allowed": "urn:rayduff:problem:method-not-allowed",
+    "unavailable": "urn:rayduff:problem:unavailable",
+    "server-error": "urn:rayduff:problem:server-error",
+}
+_TITLES = {400: "Bad request", 404: "Not found", 405: "Method not allowed", 413: "Too large", 415: "Unsupported media type",
+           422: "Invalid input", 429: "Too many jobs", 500: "Internal server error", 501: "Not implemented",
+           503: "Service unavailable"}
+
+
+class Problem(Exception):
+    def __init__(self, status: int, detail: str, *, type: str | None = None, title: str | None = None,
+                 headers: dict[str, str] | None = None, **extra: Any):
+        super().__init__(detail)
+        self.status = int(status)
+        self.detail = detail
+        self.type = TYPES.get(type, type) if type else "about:blank"
+        self.title = title or _TITLES.get(self.status, "Error")
+        self.headers = headers or {}
+        self.extra = extra
+
+    def body(self, instance: str | None = None) -> dict[str, Any]:
+        out = {"type": self.type, "title": self.title, "status": self.status, "detail": self.detail}
+        if instance:
+            out["instance"] = instance
+        out.update(self.extra)
+        return out
+
+    def response(self, instance: str | None = None) -> JSONResponse:
+        return JSONResponse(self.body(instance), status_code=self.status, media_type=MEDIA_TYPE, headers=self.headers)
+
+
+def problem_response(status: int, detail: str, **kw: Any) -> JSONResponse:
+    return Problem(status, detail, **kw).response()
+
+
+def split_field(message: str) -> tuple[str | None, str]:
+    """``"axes.F.num: must be >= 1"`` → ``("axes.F.num", "must be >= 1")``; kernels' ``"'F': ..."`` too."""
+    head, sep, rest = message.partition(": ")
+    if sep and head and " " not in head:
+        return head.strip("'\""), rest
+    return None, message
+
+
+def invalid_input(errors: list[tuple[str | None, str]], *, status: int = 422, type: str = "invalid-input") -> Problem:
+    """A problem listing ``(field, message)`` pairs; the first names the ``detail``."""
+    first_field, first_msg = errors[0]
+    detail = f"{first_field}: {first_msg}" if first_field else first_msg
+    return Problem(
+        status, detail, type=type, field=first_field,
+        errors=[{"field": f, "message": m} for f, m in errors],
+    )
+
+
+def from_value_error(exc: ValueError, *, prefix: str = "", status: int = 422, type: str = "invalid-input") -> Problem:
+    """A ``ValueError`` whose message starts with the field path → a problem naming it."""
+    field, message = split_field(str(exc))
+    if field and prefix:
+        field = f"{prefix}.{field}"
+    return invalid_input([(field, message)], status=status, type=type)
+
+
+def _loc_to_field(loc) -> str:
+    parts = [str(p) for p in loc]
+    if parts and parts[0] in ("body", "query", "path", "header"):
+        parts = parts[1:]
+    out = []
+    for p in parts:
+        if p.isdigit() and out:
+            out[-1] = f"{out[-1]}[{p}]"
+        else:
+            out.append(p)
+    return ".".join(out) or "body"
+
+
+def _message(err: dict[str, Any]) -> str:
+    kind = err.get("type", "")
+    msg = err.get("msg", "invalid")
+    if kind == "extra_forbidden":
+        return "unknown field"
+    if kind in ("finite_number",):
+        return "must be finite (got NaN or infinity)"
+    if msg.startswith("Value error, "):
+        msg = msg[len("Value error, "):]
+    return msg[0].lower() + msg[1:] if msg else "invalid"
+
+
+async def _validation_handler(request: Request, exc: RequestValidationError) -> JSONResponse:
+    errs = list(exc.errors())
+    if any(e.get("type") == "json_invalid" for e in errs):
+        e = next(e for e in errs if e.get("type") == "json_invalid")
+        pos = (e.get("ctx") or {}).get("error", "")
+        return invalid_input([("body", f"malformed JSON{': ' + str(pos) if pos else ''}")], status=400,
+                             type="malformed-json").response(str(request.url.path))
+    pairs = []
+    for e in errs:
+        loc = tuple(e.get("loc", ()))
+        message = _message(e)
+        if loc and loc[-1] == "[key]":  # a dict key refused (an axis name): name the key itself
+            loc = loc[:-1]
+            message = f"not allowed here ({message})"
+        pairs.append((_loc_to_field(loc), message))
+    return invalid_input(pairs or [("body", "invalid request")]).response(str(request.url.path))
+
+
+async def _problem_handler(request: Request, exc: Problem) -> JSONResponse:
+    return exc.response(str(request.url.path))
+
+
+async def _http_handler(request: Request, exc: StarletteHTTPException) -> JSONResponse:
+    status = exc.status_code
+    kind = {404: "not-found", 405: "method-not-allowed"}.get(status)
+    detail = exc.detail if isinstance(exc.detail, str) else _TITLES.get(status, "error")
+    if status == 404 and detail == "Not Found":
+        detail = f"no such resource: {request.url.path}"
+    return Problem(status, detail, type=kind, headers=dict(exc.headers or {})).response(str(request.url.path))
+
+
+async def _server_error(request: Request, exc: Exception) -> JSONResponse:
+    log.exception("unhandled error on %s %s", request.method, request.url.path)
+    return Problem(500, "internal error; the server log has the details", type="server-error").response(str(request.url.path))
+
+
+def install(app: FastAPI) -> None:
+    app.add_exception_handler(Problem, _problem_handler)
+    app.add_exception_handler(RequestValidationError, _validation_handler)
+    app.add_exception_handler(StarletteHTTPException, _http_handler)
+    app.add_exception_handler(Exception, _server_error)

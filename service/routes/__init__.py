@@ -1,0 +1,9 @@
+"""The API's route groups, one module each; :data:`ROUTERS` is what the app includes, in order."""
+
+from __future__ import annotations
+
+from . import health, jobs, processes, results
+
+ROUTERS = (processes.router, jobs.router, results.router, health.router)
+
+__all__ = ["ROUTERS"]

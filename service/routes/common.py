@@ -1,0 +1,67 @@
+"""What the route modules share: the app's state, job lookup, statusInfo, links."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from fastapi import Request
+
+from service.config import Settings
+from service.executor import Executor
+from service.ledger import Job, Ledger
+from service.problems import Problem
+from service.schemas import Link, StatusInfo
+
+__all__ = ["State", "state", "get_job", "status_info", "href", "JOB_ID_PATTERN"]
+
+#: Job ids are 32 lowercase hex digits (``secrets.token_hex(16)``).
+JOB_ID_PATTERN = r"^[0-9a-f]{32}$"
+
+
+@dataclass
+class State:
+    settings: Settings
+    ledger: Ledger
+    executor: Executor
+
+
+def state(request: Request) -> State:
+    return request.app.state.rayduff
+
+
+def href(request: Request, path: str) -> str:
+    """An absolute URL of ``path`` on this server."""
+    return str(request.base_url).rstrip("/") + "/" + path.lstrip("/")
+
+
+def get_job(request: Request, job_id: str) -> Job:
+    job = state(request).ledger.get(job_id) if _plausible(job_id) else None
+    if job is None:
+        raise Problem(404, f"no job with id {job_id!r}", type="no-such-job", field="jobID")
+    return job
+
+
+def _plausible(job_id: str) -> bool:
+    return len(job_id) == 32 and all(c in "0123456789abcdef" for c in job_id)
+
+
+def status_info(request: Request, job: Job) -> StatusInfo:
+    links = [
+        Link(href=href(request, f"jobs/{job.id}"), rel="self", type="application/json", title="status"),
+        Link(href=href(request, f"processes/{job.kind}"), rel="process", type="application/json", title=job.kind),
+    ]
+    if job.status == "successful":
+        links += [
+            Link(href=href(request, f"jobs/{job.id}/results"), rel="http://www.opengis.net/def/rel/ogc/1.0/results",
+                 type="application/json", title="results"),
+            Link(href=href(request, f"jobs/{job.id}/zarr"), rel="alternate", type="application/vnd+zarr",
+                 title="zarr store"),
+            Link(href=href(request, f"jobs/{job.id}/result.nc"), rel="alternate", type="application/x-netcdf",
+                 title="NetCDF download"),
+            Link(href=href(request, f"jobs/{job.id}/plot.png"), rel="preview", type="image/png", title="plot"),
+        ]
+    return StatusInfo(
+        jobID=job.id, processID=job.kind, status=job.status, message=job.message, progress=job.progress,
+        created=job.created, started=job.started, finished=job.finished, updated=job.updated,
+        chunks=job.n_chunks, chunksDone=min(job.chunks_done, job.n_chunks), links=links,
+    )

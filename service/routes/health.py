@@ -1,0 +1,42 @@
+"""``GET /health``: the service, its ledger and the dask workers it sees."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, Request
+from fastapi.responses import JSONResponse
+
+from service.schemas import Health
+
+from .common import state
+from .processes import VERSION
+
+__all__ = ["router"]
+
+router = APIRouter(tags=["health"])
+
+
+@router.get("/health", response_model=Health, summary="service, ledger and workers",
+            responses={503: {"model": Health, "description": "degraded"}})
+def health(request: Request):
+    st = state(request)
+    detail = []
+    try:
+        ledger_ok = st.ledger.ping()
+        active = st.ledger.count_active()
+    except Exception as exc:  # noqa: BLE001
+        ledger_ok, active = False, 0
+        detail.append(f"ledger: {exc}")
+    try:
+        workers = st.executor.workers()
+    except Exception as exc:  # noqa: BLE001
+        workers = {}
+        detail.append(f"dask: {exc}")
+    ok = ledger_ok and bool(workers) and st.executor.ready.is_set()
+    if not workers:
+        detail.append("no dask workers")
+    body = Health(
+        status="ok" if ok else "degraded", version=VERSION, ledger="ok" if ledger_ok else "error",
+        scheduler=st.executor.scheduler_address(), workers=len(workers), worker_addresses=sorted(workers),
+        jobs_active=active, detail="; ".join(detail) or None,
+    )
+    return JSONResponse(body.model_dump(), status_code=200 if ok else 503)

@@ -1,0 +1,72 @@
+"""``GET /jobs`` (filtered, paged), ``GET /jobs/{jobID}``, ``DELETE /jobs/{jobID}``."""
+
+from __future__ import annotations
+
+import logging
+from typing import Annotated, Optional
+
+from fastapi import APIRouter, Query, Request
+from urllib.parse import urlencode
+
+from service.ledger import STATUSES, TERMINAL
+from service.problems import Problem
+from service.schemas import JOB_STATUS, JobList, Link, StatusInfo
+from worker.kinds import KINDS
+
+from .common import get_job, href, state, status_info
+
+__all__ = ["router"]
+
+log = logging.getLogger("rayduff.service")
+router = APIRouter(tags=["jobs"])
+
+
+@router.get("/jobs", response_model=JobList, response_model_exclude_none=True, summary="jobs, newest first, filtered by status and kind, paged")
+def list_jobs(
+    request: Request,
+    status: Annotated[Optional[list[JOB_STATUS]], Query(description="only jobs in these states")] = None,
+    kind: Annotated[Optional[list[str]], Query(description="only jobs of these kinds")] = None,
+    processID: Annotated[Optional[list[str]], Query(description="the same as kind (OGC name)")] = None,
+    limit: Annotated[int, Query(ge=1, le=1000, description="jobs per page")] = 100,
+    offset: Annotated[int, Query(ge=0, le=10**9, description="jobs skipped")] = 0,
+) -> JobList:
+    kinds = sorted(set((kind or []) + (processID or [])))
+    for k in kinds:
+        if k not in KINDS:
+            raise Problem(422, f"kind: unknown kind {k!r}; known are {', '.join(KINDS)}", type="invalid-input",
+                          field="kind", errors=[{"field": "kind", "message": f"unknown kind {k!r}"}])
+    jobs, total = state(request).ledger.list(statuses=status, kinds=kinds, limit=limit, offset=offset)
+    infos = [status_info(request, j) for j in jobs]
+
+    def page(off: int) -> str:
+        q = [("limit", limit), ("offset", off)] + [("status", s) for s in status or []] + [("kind", k) for k in kinds]
+        return href(request, "jobs") + "?" + urlencode(q)
+
+    links = [Link(href=page(offset), rel="self", type="application/json")]
+    if offset + len(jobs) < total:
+        links.append(Link(href=page(offset + limit), rel="next", type="application/json"))
+    if offset > 0:
+        links.append(Link(href=page(max(0, offset - limit)), rel="prev", type="application/json"))
+    return JobList(jobs=infos, numberMatched=total, numberReturned=len(infos), links=links)
+
+
+@router.get("/jobs/{jobID}", response_model=StatusInfo, response_model_exclude_none=True, summary="a job's statusInfo")
+def get_status(request: Request, jobID: str) -> StatusInfo:
+    return status_info(request, get_job(request, jobID))
+
+
+@router.delete("/jobs/{jobID}", response_model=StatusInfo, response_model_exclude_none=True, summary="dismiss a job: cancel its tasks, remove its store")
+def dismiss(request: Request, jobID: str) -> StatusInfo:
+    st = state(request)
+    job = get_job(request, jobID)
+    if job.status != "dismissed":
+        job = st.ledger.transition(jobID, "dismissed", "dismissed by request")
+    st.executor.cancel(jobID)
+    try:
+        st.executor.store(jobID).dismiss()
+    except Exception:  # noqa: BLE001  (the job is dismissed; leftover files are only space)
+        log.exception("job %s: removing the store failed", jobID)
+    return status_info(request, job)
+
+
+assert set(STATUSES) >= TERMINAL

@@ -1,0 +1,128 @@
+"""A job's results: ``GET /jobs/{jobID}/results`` (links), the zarr store read-only over HTTP,
+the NetCDF download and the PNG plot.
+
+The zarr route serves keys of the job's store and nothing else: a key is plain path
+segments (no ``..``, no absolute path, no backslash), looked up through the store object
+itself, so nothing outside the store is reachable. The root ``zarr.json`` carries the
+consolidated metadata, so ``xr.open_zarr("http://HOST/jobs/ID/zarr")`` needs no listing.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import tempfile
+
+from fastapi import APIRouter, Request
+from fastapi.responses import FileResponse, Response
+from starlette.background import BackgroundTask
+
+from service.problems import Problem
+from service.schemas import Link, Results
+from worker.store import valid_store_key
+
+from .common import get_job, href, state
+
+__all__ = ["router", "open_dataset"]
+
+log = logging.getLogger("rayduff.service")
+router = APIRouter(tags=["results"])
+
+
+def _ready(request: Request, job_id: str):
+    job = get_job(request, job_id)
+    if job.status == "successful":
+        return job
+    if job.status == "dismissed":
+        raise Problem(404, f"job {job_id} was dismissed; its results are gone", type="no-such-job", field="jobID")
+    detail = f"job {job_id} is {job.status}" + (f": {job.message}" if job.status == "failed" and job.message else
+                                                 f" ({job.progress}% done); its results are not ready")
+    raise Problem(404, detail, type="result-not-ready", status_of_job=job.status)
+
+
+@router.get("/jobs/{jobID}/results", response_model=Results, response_model_exclude_none=True, summary="links to the result: zarr store, NetCDF, plot",
+            responses={404: {"description": "unknown job, or results not ready (OGC result-not-ready)"}})
+def results(request: Request, jobID: str) -> Results:
+    _ready(request, jobID)
+    zarr = Link(href=href(request, f"jobs/{jobID}/zarr"), rel="http://www.opengis.net/def/rel/ogc/1.0/results",
+                type="application/vnd+zarr", title="zarr v3 store; xarray.open_zarr(href)")
+    nc = Link(href=href(request, f"jobs/{jobID}/result.nc"), rel="enclosure", type="application/x-netcdf",
+              title="NetCDF-4 download")
+    plot = Link(href=href(request, f"jobs/{jobID}/plot.png"), rel="preview", type="image/png", title="plot")
+    return Results(zarr=zarr, netcdf=nc, plot=plot, links=[zarr, nc, plot])
+
+
+def open_dataset(request: Request, job_id: str):
+    """The job's result as a lazy xarray Dataset read straight from its store."""
+    import xarray as xr
+
+    store = state(request).executor.store(job_id).zarr_store(read_only=True)
+    return xr.open_zarr(store, consolidated=True, zarr_format=3)
+
+
+# ---------------------------------------------------------------------- zarr over HTTP
+def _media_type(key: str) -> str:
+    return "application/json" if key.rsplit("/", 1)[-1] == "zarr.json" else "application/octet-stream"
+
+
+async def _serve_key(request: Request, job_id: str, key: str) -> Response:
+    from zarr.core.buffer import default_buffer_prototype
+
+    job = get_job(request, job_id)
+    if job.status == "dismissed":
+        raise Problem(404, f"job {job_id} was dismissed; its store is gone", type="no-such-job", field="jobID")
+    if not valid_store_key(key):
+        raise Problem(404, f"{key!r} is not a key of this store", type="not-found", field="key")
+    try:
+        store = state(request).executor.store(job_id).zarr_store(read_only=True)
+        buf = await store.get(key, prototype=default_buffer_prototype())
+    except (OSError, ValueError, KeyError) as exc:  # a folder, or a store not written yet
+        log.debug("zarr key %s/%s: %s", job_id, key, exc)
+        buf = None
+    if buf is None:
+        raise Problem(404, f"no key {key!r} in the store of job {job_id}", type="not-found", field="key")
+    data = buf.to_bytes()
+    headers = {"Cache-Control": "no-cache" if key.endswith("zarr.json") else "max-age=60"}
+    if request.method == "HEAD":
+        headers["Content-Length"] = str(len(data))
+        return Response(status_code=200, media_type=_media_type(key), headers=headers)
+    return Response(data, media_type=_media_type(key), headers=headers)
+
+
+@router.api_route("/jobs/{jobID}/zarr", methods=["GET", "HEAD"], summary="the store's root metadata (zarr.json)")
+async def zarr_root(request: Request, jobID: str) -> Response:
+    return await _serve_key(request, jobID, "zarr.json")
+
+
+@router.api_route("/jobs/{jobID}/zarr/{key:path}", methods=["GET", "HEAD"], summary="one key of the job's zarr v3 store")
+async def zarr_key(request: Request, jobID: str, key: str) -> Response:
+    return await _serve_key(request, jobID, key or "zarr.json")
+
+
+# ---------------------------------------------------------------------- NetCDF, plot
+@router.get("/jobs/{jobID}/result.nc", summary="the result as NetCDF-4 (h5netcdf)",
+            response_class=FileResponse, responses={200: {"content": {"application/x-netcdf": {}}}})
+def netcdf(request: Request, jobID: str) -> FileResponse:
+    _ready(request, jobID)
+    ds = open_dataset(request, jobID)
+    fd, path = tempfile.mkstemp(suffix=".nc", prefix=f"rayduff-{jobID}-")
+    os.close(fd)
+    try:
+        ds.to_netcdf(path, engine="h5netcdf")
+    except Exception:
+        os.unlink(path)
+        raise
+    return FileResponse(path, media_type="application/x-netcdf", filename=f"rayduff-{ds.attrs.get('kind', 'scan')}-{jobID}.nc",
+                        background=BackgroundTask(os.unlink, path))
+
+
+@router.get("/jobs/{jobID}/plot.png", summary="a plot of the result (service.plots.render)",
+            response_class=Response, responses={200: {"content": {"image/png": {}}}, 501: {"description": "no plots"}})
+def plot(request: Request, jobID: str) -> Response:
+    _ready(request, jobID)
+    try:
+        from service.plots import render
+    except (ImportError, AttributeError) as exc:
+        raise Problem(501, f"plots are not available on this server: {exc}", type="not-implemented") from None
+    png = render(open_dataset(request, jobID))
+    return Response(png, media_type="image/png", headers={"Cache-Control": "max-age=300"})

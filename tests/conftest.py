@@ -1,0 +1,207 @@
+"""Shared test fixtures: a real rayduff server on loopback, and helpers to drive it.
+
+Fixtures (usable by every test module):
+
+* ``live_server`` (session): base URL (``"http://127.0.0.1:PORT"``) of a ``rayduff serve``
+  subprocess with a 2-worker LocalCluster and a temporary data folder, started once.
+* ``live_server_process`` (session): the :class:`ServerProcess` behind ``live_server``
+  (``.data_dir``, ``.log_text()``).
+* ``server_factory``: ``server_factory(data_dir=None, **settings) -> ServerProcess`` starts
+  more servers (each stopped at the end of the test); ``.kill()`` is SIGKILL.
+* ``api``: an ``httpx.Client`` with ``base_url=live_server``.
+
+Helpers (plain functions, ``from conftest import ...``): :func:`free_port`,
+:func:`submit`, :func:`wait_job`, :func:`run_job`.
+
+Everything binds 127.0.0.1 only.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import httpx
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+TERMINAL = ("successful", "failed", "dismissed")
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait_http(url: str, timeout: float = 120.0, proc: subprocess.Popen | None = None, ok=(200,)) -> None:
+    """Poll ``url`` until it answers one of ``ok`` (or fail, also if ``proc`` exits)."""
+    deadline = time.monotonic() + timeout
+    last = None
+    while time.monotonic() < deadline:
+        if proc is not None and proc.poll() is not None:
+            raise RuntimeError(f"process exited with {proc.returncode} before {url} answered")
+        try:
+            r = httpx.get(url, timeout=5)
+            if r.status_code in ok:
+                return
+            last = f"HTTP {r.status_code}: {r.text[:200]}"
+        except httpx.HTTPError as exc:
+            last = repr(exc)
+        time.sleep(0.2)
+    raise TimeoutError(f"{url} did not answer within {timeout}s (last: {last})")
+
+
+class ServerProcess:
+    """``rayduff serve`` in its own process group (so cleanup reaches its worker processes)."""
+
+    def __init__(self, data_dir: Path | str, *, port: int | None = None, workers: int = 2,
+                 args: list[str] | None = None, env: dict[str, str] | None = None):
+        self.data_dir = Path(data_dir)
+        self.port = port or free_port()
+        self.workers = workers
+        self.args = list(args or [])
+        self.env = {**os.environ, **(env or {})}
+        self.proc: subprocess.Popen | None = None
+        self.log_path = self.data_dir.parent / f"{self.data_dir.name}-server-{self.port}.log"
+
+    @property
+    def url(self) -> str:
+        return f"http://127.0.0.1:{self.port}"
+
+    def command(self) -> list[str]:
+        return [sys.executable, "-m", "service.cli", "serve", "--host", "127.0.0.1", "--port", str(self.port),
+                "--data-dir", str(self.data_dir), "--workers", str(self.workers), "--log-level", "info", *self.args]
+
+    def start(self, timeout: float = 180.0) -> "ServerProcess":
+        self.data_dir.mkdir(parents=True, exist_ok=True)
+        log = open(self.log_path, "ab")
+        self.proc = subprocess.Popen(self.command(), cwd=REPO, env=self.env, stdout=log, stderr=subprocess.STDOUT,
+                                     stdin=subprocess.DEVNULL, start_new_session=True)
+        log.close()
+        try:
+            wait_http(self.url + "/health", timeout=timeout, proc=self.proc)
+        except Exception:
+            self.stop()
+            raise RuntimeError(f"server did not start; its log:\n{self.log_text()[-4000:]}") from None
+        return self
+
+    def log_text(self) -> str:
+        try:
+            return self.log_path.read_text(errors="replace")
+        except OSError:
+            return ""
+
+    def kill(self) -> None:
+        """SIGKILL the service process only (its worker processes die with it)."""
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGKILL)
+            self.proc.wait(timeout=30)
+        self._wait_group_gone(30)
+
+    def stop(self, timeout: float = 30.0) -> None:
+        """SIGTERM (graceful), then SIGKILL the whole process group if anything is left."""
+        if self.proc is None:
+            return
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+            try:
+                self.proc.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(timeout=10)
+        if not self._wait_group_gone(10):
+            try:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+
+    def _wait_group_gone(self, timeout: float) -> bool:
+        if self.proc is None:
+            return True
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            try:
+                os.killpg(self.proc.pid, 0)
+            except ProcessLookupError:
+                return True
+            except PermissionError:
+                return True
+            time.sleep(0.1)
+        return False
+
+
+# ---------------------------------------------------------------------- helpers
+def submit(url: str, kind: str, inputs: dict[str, Any] | None = None) -> str:
+    """POST an execution request; return the job id (asserts 201 and the Location header)."""
+    r = httpx.post(f"{url}/processes/{kind}/execution", json={"inputs": inputs or {}}, timeout=30)
+    assert r.status_code == 201, r.text
+    job_id = r.json()["jobID"]
+    assert r.headers["location"] == f"/jobs/{job_id}"
+    return job_id
+
+
+def wait_job(url: str, job_id: str, timeout: float = 180.0, until=TERMINAL, poll: float = 0.2) -> dict:
+    """Poll ``GET /jobs/{id}`` until its status is in ``until``; return the statusInfo."""
+    deadline = time.monotonic() + timeout
+    info: dict = {}
+    while time.monotonic() < deadline:
+        r = httpx.get(f"{url}/jobs/{job_id}", timeout=30)
+        assert r.status_code == 200, r.text
+        info = r.json()
+        if info["status"] in until:
+            return info
+        time.sleep(poll)
+    raise TimeoutError(f"job {job_id} still {info.get('status')} after {timeout}s: {info}")
+
+
+def run_job(url: str, kind: str, inputs: dict[str, Any] | None = None, timeout: float = 180.0) -> str:
+    """Submit and wait until successful; return the job id."""
+    job_id = submit(url, kind, inputs)
+    info = wait_job(url, job_id, timeout)
+    assert info["status"] == "successful", f"job {job_id} ended {info['status']}: {info.get('message')}"
+    return job_id
+
+
+# ---------------------------------------------------------------------- fixtures
+@pytest.fixture(scope="session")
+def live_server_process(tmp_path_factory):
+    server = ServerProcess(tmp_path_factory.mktemp("rayduff") / "data").start()
+    try:
+        yield server
+    finally:
+        server.stop()
+
+
+@pytest.fixture(scope="session")
+def live_server(live_server_process) -> str:
+    """Base URL of a running rayduff server (2-worker LocalCluster, temporary data folder)."""
+    return live_server_process.url
+
+
+@pytest.fixture
+def api(live_server):
+    with httpx.Client(base_url=live_server, timeout=60) as client:
+        yield client
+
+
+@pytest.fixture
+def server_factory(tmp_path):
+    started: list[ServerProcess] = []
+
+    def start(data_dir: Path | str | None = None, **kw) -> ServerProcess:
+        server = ServerProcess(data_dir or tmp_path / f"data{len(started)}", **kw)
+        started.append(server)
+        return server.start()
+
+    try:
+        yield start
+    finally:
+        for server in started:
+            server.stop()

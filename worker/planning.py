@@ -1,0 +1,79 @@
+"""Chunk planning: the job's grid cut into blocks that are exactly the zarr chunks.
+
+Every variable of a job is chunked the same way along the grid dimensions and not at all
+along its trailing dimensions (sample, branch, time…), so one planned chunk is one zarr
+chunk of every variable: a task writes whole zarr chunks and no two tasks touch the same
+one. Chunks are numbered in C order over the chunk grid.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Iterator, Mapping
+
+__all__ = ["Plan", "plan", "choose_chunks"]
+
+
+def choose_chunks(shape: tuple[int, ...], points: int, unsplit: tuple[bool, ...] | None = None) -> tuple[int, ...]:
+    """Chunk lengths with about ``points`` grid points per chunk (at least one point each).
+
+    Dimensions are filled from the last: the last dimension takes up to ``points`` values (cut
+    into equal pieces), the one before it takes what the budget still allows, and so on. Dimensions marked in
+    ``unsplit`` are always whole (they count against the budget first).
+    """
+    unsplit = unsplit or (False,) * len(shape)
+    chunks = [n if keep else 0 for n, keep in zip(shape, unsplit)]
+    budget = max(1, points // max(1, math.prod(n for n, keep in zip(shape, unsplit) if keep)))
+    for i in reversed(range(len(shape))):
+        if unsplit[i]:
+            continue
+        pieces = max(1, -(-shape[i] // max(1, budget)))  # how many chunks this dimension needs
+        c = max(1, -(-shape[i] // pieces))  # … of equal length, so the last one is not a sliver
+        chunks[i] = c
+        budget = max(1, budget // c)
+    return tuple(max(1, c) for c in chunks)
+
+
+@dataclass(frozen=True)
+class Plan:
+    dims: tuple[str, ...]
+    shape: tuple[int, ...]
+    chunks: tuple[int, ...]
+
+    @property
+    def grid(self) -> tuple[int, ...]:
+        """Number of chunks along each dimension."""
+        return tuple(-(-n // c) for n, c in zip(self.shape, self.chunks))
+
+    @property
+    def n_chunks(self) -> int:
+        return math.prod(self.grid)
+
+    def block(self, index: int) -> dict[str, slice]:
+        """Grid dimension → slice of chunk ``index`` (C order over :attr:`grid`)."""
+        if not 0 <= index < self.n_chunks:
+            raise IndexError(f"chunk {index} outside 0..{self.n_chunks - 1}")
+        out = {}
+        for dim, n, c, g in zip(reversed(self.dims), reversed(self.shape), reversed(self.chunks), reversed(self.grid)):
+            index, j = divmod(index, g)
+            out[dim] = slice(j * c, min(n, (j + 1) * c))
+        return {d: out[d] for d in self.dims}
+
+    def __iter__(self) -> Iterator[tuple[int, dict[str, slice]]]:
+        for i in range(self.n_chunks):
+            yield i, self.block(i)
+
+    def chunk_sizes(self) -> dict[str, int]:
+        return dict(zip(self.dims, self.chunks))
+
+
+def plan(spec, chunk_points: int | None = None) -> Plan:
+    """The plan of ``spec``: its kind's grid dimensions chunked by ``options.chunk_points``."""
+    kind = spec.kind_obj
+    grid: Mapping[str, int] = kind.grid_dims(spec)
+    dims = tuple(grid)
+    shape = tuple(grid.values())
+    unsplit = tuple(d in kind.unsplit_dims(spec) for d in dims)
+    points = chunk_points if chunk_points is not None else spec.options["chunk_points"]
+    return Plan(dims, shape, choose_chunks(shape, points, unsplit))

@@ -1,0 +1,172 @@
+"""ScanSpec: one validated scan request (kind, fixed parameters, axes, options).
+
+:meth:`ScanSpec.parse` takes the ``inputs`` object of an execution request (plain JSON)
+and either returns a spec or raises ``ValueError`` whose message starts with the dotted
+field path (``"axes.F.num: must be >= 1"``, ``"params.Omega: must be > 0"``). A spec goes
+to the ledger and to every task as :meth:`to_json` and comes back with :meth:`from_json`;
+the axis arrays are rebuilt from their specification, so they are the same everywhere.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+import numpy as np
+
+from rayduff_kernels.model import DEFAULTS, FIELD_NAMES, get_field, resolve_fields
+from rayduff_kernels.options import ScanOptions
+
+from .axes import axis_length, axis_values, normalize_axis
+from .kinds import KINDS, get_kind
+from .kinds.base import Kind
+
+__all__ = ["ScanSpec", "LimitExceeded"]
+
+_INPUT_KEYS = ("params", "axes", "options")
+
+
+class LimitExceeded(ValueError):
+    """The request is valid but larger than the service allows (HTTP 413)."""
+
+
+def _check_param(name: str, value: Any) -> float:
+    path = f"params.{name}"
+    try:
+        f = get_field(name)
+    except ValueError:
+        raise ValueError(f"{path}: unknown parameter {name!r}; known are {', '.join(FIELD_NAMES)}") from None
+    if f.name != name:
+        raise ValueError(f"{path}: spell it {f.name!r}")
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f"{path}: must be a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ValueError(f"{path}: must be finite (got NaN or infinity)")
+    if f.positive and value <= 0:
+        raise ValueError(f"{path}: must be > 0, got {value!r}")
+    return value
+
+
+@dataclass(frozen=True, eq=False)
+class ScanSpec:
+    kind: str
+    #: Fixed parameters the request gave (public names); the rest take the model defaults.
+    params: dict[str, float]
+    #: Scanned axes in request order: name → float64 values.
+    axes: dict[str, np.ndarray]
+    #: The axes as given (normalized JSON), from which :attr:`axes` is rebuilt.
+    axes_request: dict[str, dict[str, Any]]
+    #: Every option of the kind, defaults filled in.
+    options: dict[str, Any]
+    #: Options exactly as the request gave them.
+    options_request: dict[str, Any] = field(default_factory=dict)
+
+    # ------------------------------------------------------------------ parse
+    @classmethod
+    def parse(
+        cls,
+        kind: str,
+        inputs: Mapping[str, Any] | None,
+        *,
+        max_points: int | None = None,
+    ) -> "ScanSpec":
+        k = get_kind(kind)
+        if inputs is None:
+            inputs = {}
+        if not isinstance(inputs, Mapping):
+            raise ValueError("inputs: must be an object with params, axes and options")
+        for key in inputs:
+            if key not in _INPUT_KEYS:
+                raise ValueError(f"inputs.{key}: unknown input; known are {', '.join(_INPUT_KEYS)}")
+        params_in = inputs.get("params") or {}
+        axes_in = inputs.get("axes")
+        options_in = inputs.get("options") or {}
+        for key, value in (("params", params_in), ("options", options_in)):
+            if not isinstance(value, Mapping):
+                raise ValueError(f"{key}: must be an object")
+        if axes_in is None or (isinstance(axes_in, Mapping) and not axes_in and k.default_axes):
+            axes_in = dict(k.default_axes or {})
+        if not isinstance(axes_in, Mapping):
+            raise ValueError("axes: must be an object mapping parameter names to axes")
+
+        params = {name: _check_param(name, value) for name, value in params_in.items()}
+        k.check_axes(axes_in)
+        for name in axes_in:
+            if name in params:
+                raise ValueError(f"axes.{name}: also given in params; a parameter is either fixed or scanned")
+        # the size limit is checked from the lengths alone, before any array is built
+        lengths = {name: axis_length(name, spec) for name, spec in axes_in.items()}
+        points = math.prod(lengths.values())
+        if max_points is not None and points > max_points:
+            biggest = max(lengths, key=lengths.get) if lengths else None
+            where = f"axes.{biggest}.num" if biggest and "num" in axes_in[biggest] else f"axes.{biggest}.values"
+            raise LimitExceeded(
+                f"{where}: the scan has {points} points, more than this service's limit of {max_points} per job"
+            )
+        axes = {name: axis_values(name, spec) for name, spec in axes_in.items()}
+        options = k.resolve_options(options_in)
+        return cls(
+            kind=k.name,
+            params=params,
+            axes=axes,
+            axes_request={name: normalize_axis(name, spec) for name, spec in axes_in.items()},
+            options=options,
+            options_request=dict(options_in),
+        )
+
+    # ------------------------------------------------------------------ derived
+    @property
+    def kind_obj(self) -> Kind:
+        return get_kind(self.kind)
+
+    @property
+    def scan_options(self) -> ScanOptions:
+        return self.kind_obj.scan_options_for(self.options)
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        return tuple(len(v) for v in self.axes.values())
+
+    @property
+    def n_points(self) -> int:
+        return math.prod(self.shape)
+
+    @property
+    def fixed(self) -> dict[str, float]:
+        """Every model input not scanned: the given values, else the defaults (public names)."""
+        return {name: float(self.params.get(name, DEFAULTS[name])) for name in FIELD_NAMES if name not in self.axes}
+
+    # ------------------------------------------------------------------ JSON
+    def to_json(self) -> dict[str, Any]:
+        """The spec as plain JSON: ``{"kind", "inputs": {params, axes, options}, "axis_order"}``.
+
+        Options are as the request gave them; ``axis_order`` keeps the order of the axes (it
+        fixes the dimension order) even where the JSON is stored with sorted keys.
+        """
+        return {
+            "kind": self.kind,
+            "inputs": {"params": dict(self.params), "axes": dict(self.axes_request), "options": dict(self.options_request)},
+            "axis_order": list(self.axes),
+        }
+
+    def dumps(self) -> str:
+        return json.dumps(self.to_json())
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any] | str) -> "ScanSpec":
+        if isinstance(data, str):
+            data = json.loads(data)
+        inputs = dict(data["inputs"])
+        order = data.get("axis_order")
+        if order is not None and inputs.get("axes") is not None:
+            axes = inputs["axes"]
+            if sorted(order) != sorted(axes):
+                raise ValueError("axis_order: does not name the axes")
+            inputs["axes"] = {name: axes[name] for name in order}
+        return cls.parse(data["kind"], inputs)
+
+
+assert set(KINDS)  # the registry is populated on import

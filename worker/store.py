@@ -1,0 +1,165 @@
+"""Where a job's files live, and the only code that reads or writes them.
+
+A data root is a local path or any fsspec URL (``s3://bucket/prefix``, ``memory://x``);
+under it every job has one folder::
+
+    {root}/{job_id}/result.zarr/          the zarr v3 store (consolidated metadata)
+    {root}/{job_id}/chunks/{i}/{run}.json one record per completed computation of chunk i
+    {root}/{job_id}/dismissed             present once the job was dismissed
+
+The template (:meth:`JobStore.write_template`) writes metadata and coordinates only; every
+task writes its own region with explicit slices from numpy arrays
+(:meth:`JobStore.write_region`) and then its chunk record (:meth:`JobStore.mark_done`).
+The chunk records let a restarted service know what finished while it was down, and prove
+that no chunk was computed twice (one record per computation).
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from typing import Any, Mapping
+
+import fsspec
+import numpy as np
+import zarr
+from zarr.storage import FsspecStore, LocalStore
+
+__all__ = ["JobStore", "valid_store_key", "RESULT", "CHUNKS", "DISMISSED"]
+
+RESULT = "result.zarr"
+CHUNKS = "chunks"
+DISMISSED = "dismissed"
+
+_SEGMENT = re.compile(r"^[A-Za-z0-9_.\-]+$")
+
+
+def valid_store_key(key: str) -> bool:
+    """True for a relative key inside a store: plain segments, no ``.``/``..``, no empty part."""
+    if not key or len(key) > 512 or key.startswith("/") or "\\" in key:
+        return False
+    return all(_SEGMENT.match(p) and p not in (".", "..") for p in key.split("/"))
+
+
+def _is_local(protocol) -> bool:
+    protocols = (protocol,) if isinstance(protocol, str) else tuple(protocol)
+    return any(p in ("file", "local") for p in protocols)
+
+
+class JobStore:
+    """The files of one job under a data root (local path or fsspec URL)."""
+
+    def __init__(self, root: str, job_id: str, storage_options: Mapping[str, Any] | None = None):
+        if not valid_store_key(job_id) or "/" in job_id:
+            raise ValueError(f"job_id: not a valid job id: {job_id!r}")
+        self.root = str(root)
+        self.job_id = job_id
+        self.storage_options = dict(storage_options or {})
+        self.fs, root_path = fsspec.core.url_to_fs(self.root, **self.storage_options)
+        self.local = _is_local(self.fs.protocol)
+        self.path = f"{root_path.rstrip('/')}/{job_id}"
+        self.result_path = f"{self.path}/{RESULT}"
+
+    # ------------------------------------------------------------------ zarr
+    def zarr_store(self, *, read_only: bool = False):
+        """A zarr store object rooted at this job's ``result.zarr``."""
+        if self.local:
+            return LocalStore(self.result_path, read_only=read_only)
+        url = self.fs.unstrip_protocol(self.result_path)
+        return FsspecStore.from_url(url, storage_options=self.storage_options, read_only=read_only)
+
+    def write_template(self, dataset) -> None:
+        """Write ``dataset`` (dask-backed data variables) as metadata and coordinates only.
+
+        Replaces anything already stored for the job (a template is only rewritten before any
+        chunk of it counts as done), and forgets old chunk records.
+        """
+        self.remove_chunk_records()
+        if self.local:
+            self.fs.makedirs(self.result_path, exist_ok=True)
+        encoding = {name: {"chunks": tuple(var.data.chunksize)} for name, var in dataset.data_vars.items()}
+        dataset.to_zarr(
+            self.zarr_store(), mode="w", compute=False, consolidated=True, zarr_format=3, encoding=encoding
+        )
+
+    def has_template(self) -> bool:
+        return self.fs.exists(f"{self.result_path}/zarr.json")
+
+    def open_group(self, mode: str = "r+"):
+        return zarr.open_group(self.zarr_store(read_only=mode == "r"), mode=mode, zarr_format=3)
+
+    def write_region(self, arrays: Mapping[str, np.ndarray], regions: Mapping[str, tuple[slice, ...]]) -> None:
+        """Write each array into its variable at the explicit ``regions[name]`` slices."""
+        group = self.open_group("r+")
+        for name, data in arrays.items():
+            target = group[name]
+            data = np.asarray(data)
+            sel = regions[name]
+            expected = tuple(s.stop - s.start for s in sel)
+            if data.shape != expected:
+                raise ValueError(f"{name}: block has shape {data.shape}, region {expected}")
+            target[sel] = data.astype(target.dtype, copy=False)
+
+    # ------------------------------------------------------------------ chunk records
+    def _chunk_dir(self, chunk: int) -> str:
+        return f"{self.path}/{CHUNKS}/{int(chunk)}"
+
+    def mark_done(self, chunk: int, record: Mapping[str, Any]) -> None:
+        """Record one completed computation of ``chunk`` (``record`` must hold a unique ``run``)."""
+        run = str(record["run"])
+        if not valid_store_key(run) or "/" in run:
+            raise ValueError(f"run: invalid run id {run!r}")
+        d = self._chunk_dir(chunk)
+        if self.local:
+            self.fs.makedirs(d, exist_ok=True)
+        self.fs.pipe_file(f"{d}/{run}.json", json.dumps(dict(record), sort_keys=True).encode())
+
+    def chunk_records(self) -> dict[int, list[dict[str, Any]]]:
+        """Every chunk record: chunk index → the records of its computations (usually one)."""
+        base = f"{self.path}/{CHUNKS}"
+        try:
+            files = self.fs.find(base)
+        except FileNotFoundError:
+            return {}
+        out: dict[int, list[dict[str, Any]]] = {}
+        for f in sorted(files):
+            rel = f[len(base):].strip("/").split("/")
+            if len(rel) != 2 or not rel[0].isdigit() or not rel[1].endswith(".json"):
+                continue
+            try:
+                rec = json.loads(self.fs.cat_file(f))
+            except (OSError, ValueError):
+                continue  # a record being written right now, or torn by a crash: not done
+            out.setdefault(int(rel[0]), []).append(rec)
+        return out
+
+    def is_done(self, chunk: int) -> bool:
+        try:
+            return bool(self.fs.find(self._chunk_dir(chunk)))
+        except FileNotFoundError:
+            return False
+
+    def remove_chunk_records(self) -> None:
+        base = f"{self.path}/{CHUNKS}"
+        if self.fs.exists(base):
+            self.fs.rm(base, recursive=True)
+
+    # ------------------------------------------------------------------ dismissal
+    def dismiss(self) -> None:
+        """Mark the job dismissed (tasks stop at their next block) and remove its store."""
+        if self.local:
+            self.fs.makedirs(self.path, exist_ok=True)
+        self.fs.pipe_file(f"{self.path}/{DISMISSED}", b"dismissed\n")
+        self.remove_result()
+
+    def is_dismissed(self) -> bool:
+        return self.fs.exists(f"{self.path}/{DISMISSED}")
+
+    def remove_result(self) -> None:
+        for p in (self.result_path, f"{self.path}/{CHUNKS}"):
+            if self.fs.exists(p):
+                self.fs.rm(p, recursive=True)
+
+    def remove_all(self) -> None:
+        if self.fs.exists(self.path):
+            self.fs.rm(self.path, recursive=True)

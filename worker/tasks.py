@@ -1,0 +1,133 @@
+"""What a dask worker runs: one chunk of one job.
+
+:func:`run_chunk` checks whether the chunk is already done (then it only reports so) or the
+job dismissed, computes the chunk's block with the kernels (stopping at a block boundary if
+the job is dismissed meanwhile), writes its region of the store and then the chunk record.
+It returns a small JSON-able record that the service puts in its ledger.
+
+The kernels are imported once per worker process (module import; numba's on-disk cache
+means they are not recompiled either); :class:`KernelWarmup` does it when a worker starts.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import socket
+import time
+import uuid
+from typing import Any, Mapping
+
+import rayduff_kernels  # noqa: F401  (imported once per worker process)
+
+from .planning import plan
+from .spec import ScanSpec
+from .store import JobStore
+from .template import regions
+
+__all__ = ["run_chunk", "ChunkTask", "KernelWarmup", "warm_kernels", "STOP_CHECK_SECONDS"]
+
+#: Dismissal is checked at every block boundary, but the store at most this often.
+STOP_CHECK_SECONDS = 0.5
+
+ChunkTask = Mapping[str, Any]  # {"root", "storage_options", "job_id", "spec" (JSON str), "chunk"}
+
+
+@functools.lru_cache(maxsize=64)
+def _spec(spec_json: str) -> ScanSpec:
+    return ScanSpec.from_json(spec_json)
+
+
+def _worker_name() -> str:
+    try:
+        from distributed import get_worker
+
+        return str(get_worker().address)
+    except (ImportError, ValueError):
+        return f"local:{os.getpid()}"
+
+
+def _stopper(store: JobStore):
+    last = [0.0, False]
+
+    def should_stop() -> bool:
+        now = time.monotonic()
+        if not last[1] and now - last[0] >= STOP_CHECK_SECONDS:
+            last[0] = now
+            last[1] = store.is_dismissed() or not store.has_template()
+        return last[1]
+
+    return should_stop
+
+
+def run_chunk(task: ChunkTask) -> dict[str, Any]:
+    """Compute and store chunk ``task["chunk"]`` of job ``task["job_id"]``; return its record.
+
+    ``status`` of the returned dict: ``"done"`` (computed now), ``"skipped"`` (a record
+    already existed: nothing computed) or ``"dismissed"`` (the job was dismissed; nothing
+    written).
+    """
+    job_id, chunk = task["job_id"], int(task["chunk"])
+    store = JobStore(task["root"], job_id, task.get("storage_options"))
+    base = {"job_id": job_id, "chunk": chunk}
+    if store.is_done(chunk):
+        return {**base, "status": "skipped"}
+    should_stop = _stopper(store)
+    if should_stop():
+        return {**base, "status": "dismissed"}
+    spec = _spec(task["spec"])
+    the_plan = plan(spec)
+    block = the_plan.block(chunk)
+    started = time.time()
+    data = spec.kind_obj.compute_block(spec, block, should_stop)
+    if data is None or store.is_dismissed() or not store.has_template():
+        return {**base, "status": "dismissed"}
+    store.write_region(data, regions(spec, block))
+    record = {
+        **base,
+        "run": uuid.uuid4().hex,
+        "worker": _worker_name(),
+        "host": socket.gethostname(),
+        "pid": os.getpid(),
+        "started": started,
+        "finished": time.time(),
+        "points": int(the_plan_points(block)),
+    }
+    store.mark_done(chunk, record)
+    if store.is_dismissed():  # dismissed while writing: leave nothing behind
+        store.remove_result()
+        return {**base, "status": "dismissed"}
+    return {**record, "status": "done"}
+
+
+def the_plan_points(block: Mapping[str, slice]) -> int:
+    n = 1
+    for s in block.values():
+        n *= s.stop - s.start
+    return n
+
+
+def warm_kernels() -> None:
+    """Load the compiled kernels (from numba's cache) with one tiny simulation."""
+    from rayduff_kernels import simulate
+    from rayduff_kernels.options import ScanOptions
+
+    simulate({}, ScanOptions(transient_periods=0, periods=2, samples=1, check="none"), tangents=2)
+
+
+try:  # a WorkerPlugin when distributed is there (always, in the service)
+    from distributed.diagnostics.plugin import WorkerPlugin
+
+    class KernelWarmup(WorkerPlugin):
+        """Imports and warms the kernels once, when each worker starts."""
+
+        name = "rayduff-kernel-warmup"
+
+        def setup(self, worker):  # noqa: D401
+            try:
+                warm_kernels()
+            except Exception:  # never keep a worker from starting; the first task will tell
+                pass
+
+except ImportError:  # pragma: no cover
+    KernelWarmup = None  # type: ignore[assignment]
