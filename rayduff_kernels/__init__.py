@@ -1,0 +1,29 @@
+"""rayduff_kernels — verified, vectorised numerics for the modified Rayleigh–Duffing oscillator.
+
+The public API is assembled here from each module's ``__all__`` (no I/O, no dask):
+the model (:mod:`.model`), scan options (:mod:`.options`), regime codes (:mod:`.types`),
+grid scans (:func:`simulate`), phase portraits (:func:`trajectory`) and harmonic balance.
+"""
+
+from . import _numba_setup  # noqa: F401  (code-generation settings before any compile)
+from .harmonic_balance import *  # noqa: F401,F403
+from .harmonic_balance import __all__ as _hb_all
+from .model import *  # noqa: F401,F403
+from .model import __all__ as _model_all
+from .options import *  # noqa: F401,F403
+from .options import __all__ as _options_all
+from .paper_polynomial import *  # noqa: F401,F403
+from .paper_polynomial import __all__ as _paper_all
+from .scan import *  # noqa: F401,F403
+from .scan import __all__ as _scan_all
+from .sweep import *  # noqa: F401,F403
+from .sweep import __all__ as _sweep_all
+from .trajectory import *  # noqa: F401,F403
+from .trajectory import __all__ as _trajectory_all
+from .types import *  # noqa: F401,F403
+from .types import __all__ as _types_all
+
+__version__ = "0.1.0"
+
+__all__ = [*_model_all, *_options_all, *_types_all, *_scan_all, *_trajectory_all, *_hb_all, *_paper_all,
+           *_sweep_all]

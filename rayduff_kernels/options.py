@@ -60,7 +60,7 @@ class ScanOptions:
         minimum=1.0, maximum=1e200,
     )
     accuracy: float = _opt(
-        0.5,
+        0.1,
         "largest allowed h*rate, rate = max(|da/dv|, sqrt|da/dx|) bounded over the period; a period that "
         "exceeds it is recomputed with the step halved until it holds (up to max_refinement)",
         minimum=0.0, maximum=2.5, exclusive_minimum=True,
@@ -99,6 +99,9 @@ class ScanOptions:
     )
     check_lle_tol: float = _opt(
         0.01, "exponents agree when they differ by less than this (1/time)", minimum=0.0, maximum=100.0
+    )
+    check_escape_tol: float = _opt(
+        0.01, "escape times agree within this fraction of the escape time", minimum=0.0, maximum=1.0
     )
     check_sample_tol: float = _opt(
         1e-3, "non-chaotic samples agree within this, relative to 1 + attractor size", minimum=0.0, maximum=1.0

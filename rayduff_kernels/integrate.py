@@ -1,0 +1,619 @@
+"""Lockstep RK4 integration of many trajectories: the hot loop of every scan.
+
+Trajectories advance in blocks of :data:`LANES` lanes, structure of arrays, each lane with its
+own coefficients, step and initial state. The step loop over lanes has no branch and no
+transcendental function, so LLVM vectorises it across lanes:
+
+* the step is h = T/N with an integer N per forcing period T = 2*pi/Omega, so the forcing
+  phases at the RK4 stage times, cos(pi*j/N) for j = 0..2N, repeat every period and are
+  the same for every Omega: one table serves every lane of a block;
+* escape, accuracy and non-finite checks run once per period, per lane, outside the loop.
+
+Accuracy control. During each period every lane records max|x| and max|v|; from them an
+upper bound of the local rate max(|da/dv|, sqrt|da/dx|) (:func:`rhs.stiffness`). A lane whose
+h*rate exceeded ``accuracy`` in a period, left the escape radius, or became non-finite, has
+that period recomputed alone from the saved start state with the step refined by powers of
+two until the bound holds at every sub-step (:func:`_refine_period`); the stroboscopic grid is
+unchanged. That is how an orbit that passes |v| = 1e4 and comes back (the paper's Fig. 9
+parameters) is followed instead of being turned into a spurious escape or a spurious
+"chaotic" bounded orbit.
+
+Lane independence. Every lane runs the same vector code (the block length is a compile-time
+constant divisible by the vector width, so there is no scalar remainder); a short block is
+padded with copies of its last trajectory. A trajectory's result therefore does not depend on
+its batch or its neighbours, bit for bit.
+
+DESIGN CHOICE: ``fastmath={"contract"}`` lets LLVM fuse multiply-adds (as gcc -O3 does for the
+C reference) but allows no reassociation, so results stay deterministic.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from . import _numba_setup  # noqa: F401  (vector width; must run before the first compile)
+from .rhs import acc, dadv, dadx, stiffness
+
+__all__ = ["LANES", "integrate_groups"]
+
+#: Trajectories per lockstep block.
+LANES = 64
+FASTMATH = {"contract"}
+
+# Status codes of the per-lane refinement.
+_OK = 0
+_ESCAPED = 1
+
+
+@njit(inline="always", fastmath=FASTMATH)
+def _steps_plain(N, ctab, x, v, mx, mv, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v):
+    for k in range(N):
+        c0 = ctab[2 * k]
+        c1 = ctab[2 * k + 1]
+        c2 = ctab[2 * k + 2]
+        for l in range(LANES):
+            xa = x[l]
+            va = v[l]
+            h = hv[l]
+            hh = hhv[l]
+            h6 = h6v[l]
+            a1 = acc(xa, va, c0, em[l], eb[l], ek1[l], ek2[l], g[l], al[l], lam[l], F[l])
+            x2 = xa + hh * va
+            v2 = va + hh * a1
+            a2 = acc(x2, v2, c1, em[l], eb[l], ek1[l], ek2[l], g[l], al[l], lam[l], F[l])
+            x3 = xa + hh * v2
+            v3 = va + hh * a2
+            a3 = acc(x3, v3, c1, em[l], eb[l], ek1[l], ek2[l], g[l], al[l], lam[l], F[l])
+            x4 = xa + h * v3
+            v4 = va + h * a3
+            a4 = acc(x4, v4, c2, em[l], eb[l], ek1[l], ek2[l], g[l], al[l], lam[l], F[l])
+            xn = xa + h6 * (va + 2.0 * v2 + 2.0 * v3 + v4)
+            vn = va + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+            x[l] = xn
+            v[l] = vn
+            ax = abs(xn)
+            av = abs(vn)
+            mx[l] = ax if ax > mx[l] else mx[l]
+            mv[l] = av if av > mv[l] else mv[l]
+
+
+@njit(inline="always", fastmath=FASTMATH)
+def _steps_t1(N, ctab, x, v, u, w, mx, mv, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v):
+    for k in range(N):
+        c0 = ctab[2 * k]
+        c1 = ctab[2 * k + 1]
+        c2 = ctab[2 * k + 2]
+        for l in range(LANES):
+            xa = x[l]
+            va = v[l]
+            ua = u[l]
+            wa = w[l]
+            h = hv[l]
+            hh = hhv[l]
+            h6 = h6v[l]
+            e_m = em[l]
+            e_b = eb[l]
+            e_1 = ek1[l]
+            e_2 = ek2[l]
+            gl = g[l]
+            all_ = al[l]
+            lm = lam[l]
+            a1 = acc(xa, va, c0, e_m, e_b, e_1, e_2, gl, all_, lm, F[l])
+            b1 = dadx(xa, va, c0, e_m, e_b, e_1, e_2, gl, all_, lm) * ua + dadv(xa, va, e_m, e_b, e_1, e_2) * wa
+            x2 = xa + hh * va
+            v2 = va + hh * a1
+            u2 = ua + hh * wa
+            w2 = wa + hh * b1
+            a2 = acc(x2, v2, c1, e_m, e_b, e_1, e_2, gl, all_, lm, F[l])
+            b2 = dadx(x2, v2, c1, e_m, e_b, e_1, e_2, gl, all_, lm) * u2 + dadv(x2, v2, e_m, e_b, e_1, e_2) * w2
+            x3 = xa + hh * v2
+            v3 = va + hh * a2
+            u3 = ua + hh * w2
+            w3 = wa + hh * b2
+            a3 = acc(x3, v3, c1, e_m, e_b, e_1, e_2, gl, all_, lm, F[l])
+            b3 = dadx(x3, v3, c1, e_m, e_b, e_1, e_2, gl, all_, lm) * u3 + dadv(x3, v3, e_m, e_b, e_1, e_2) * w3
+            x4 = xa + h * v3
+            v4 = va + h * a3
+            u4 = ua + h * w3
+            w4 = wa + h * b3
+            a4 = acc(x4, v4, c2, e_m, e_b, e_1, e_2, gl, all_, lm, F[l])
+            b4 = dadx(x4, v4, c2, e_m, e_b, e_1, e_2, gl, all_, lm) * u4 + dadv(x4, v4, e_m, e_b, e_1, e_2) * w4
+            xn = xa + h6 * (va + 2.0 * v2 + 2.0 * v3 + v4)
+            vn = va + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+            x[l] = xn
+            v[l] = vn
+            u[l] = ua + h6 * (wa + 2.0 * w2 + 2.0 * w3 + w4)
+            w[l] = wa + h6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+            ax = abs(xn)
+            av = abs(vn)
+            mx[l] = ax if ax > mx[l] else mx[l]
+            mv[l] = av if av > mv[l] else mv[l]
+
+
+@njit(inline="always", fastmath=FASTMATH)
+def _steps_t2(N, ctab, x, v, u1, w1, u2, w2, dsum, mx, mv, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v):
+    for k in range(N):
+        c0 = ctab[2 * k]
+        c1 = ctab[2 * k + 1]
+        c2 = ctab[2 * k + 2]
+        for l in range(LANES):
+            xa = x[l]
+            va = v[l]
+            pa = u1[l]
+            qa = w1[l]
+            ra = u2[l]
+            sa = w2[l]
+            h = hv[l]
+            hh = hhv[l]
+            h6 = h6v[l]
+            e_m = em[l]
+            e_b = eb[l]
+            e_1 = ek1[l]
+            e_2 = ek2[l]
+            gl = g[l]
+            all_ = al[l]
+            lm = lam[l]
+            a1 = acc(xa, va, c0, e_m, e_b, e_1, e_2, gl, all_, lm, F[l])
+            jx = dadx(xa, va, c0, e_m, e_b, e_1, e_2, gl, all_, lm)
+            d1 = dadv(xa, va, e_m, e_b, e_1, e_2)
+            q1 = jx * pa + d1 * qa
+            s1 = jx * ra + d1 * sa
+            x2 = xa + hh * va
+            v2 = va + hh * a1
+            p2 = pa + hh * qa
+            q2_ = qa + hh * q1
+            r2 = ra + hh * sa
+            s2_ = sa + hh * s1
+            a2 = acc(x2, v2, c1, e_m, e_b, e_1, e_2, gl, all_, lm, F[l])
+            jx = dadx(x2, v2, c1, e_m, e_b, e_1, e_2, gl, all_, lm)
+            d2 = dadv(x2, v2, e_m, e_b, e_1, e_2)
+            q2 = jx * p2 + d2 * q2_
+            s2 = jx * r2 + d2 * s2_
+            x3 = xa + hh * v2
+            v3 = va + hh * a2
+            p3 = pa + hh * q2_
+            q3_ = qa + hh * q2
+            r3 = ra + hh * s2_
+            s3_ = sa + hh * s2
+            a3 = acc(x3, v3, c1, e_m, e_b, e_1, e_2, gl, all_, lm, F[l])
+            jx = dadx(x3, v3, c1, e_m, e_b, e_1, e_2, gl, all_, lm)
+            d3 = dadv(x3, v3, e_m, e_b, e_1, e_2)
+            q3 = jx * p3 + d3 * q3_
+            s3 = jx * r3 + d3 * s3_
+            x4 = xa + h * v3
+            v4 = va + h * a3
+            p4 = pa + h * q3_
+            q4_ = qa + h * q3
+            r4 = ra + h * s3_
+            s4_ = sa + h * s3
+            a4 = acc(x4, v4, c2, e_m, e_b, e_1, e_2, gl, all_, lm, F[l])
+            jx = dadx(x4, v4, c2, e_m, e_b, e_1, e_2, gl, all_, lm)
+            d4 = dadv(x4, v4, e_m, e_b, e_1, e_2)
+            q4 = jx * p4 + d4 * q4_
+            s4 = jx * r4 + d4 * s4_
+            xn = xa + h6 * (va + 2.0 * v2 + 2.0 * v3 + v4)
+            vn = va + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+            x[l] = xn
+            v[l] = vn
+            u1[l] = pa + h6 * (qa + 2.0 * q2_ + 2.0 * q3_ + q4_)
+            w1[l] = qa + h6 * (q1 + 2.0 * q2 + 2.0 * q3 + q4)
+            u2[l] = ra + h6 * (sa + 2.0 * s2_ + 2.0 * s3_ + s4_)
+            w2[l] = sa + h6 * (s1 + 2.0 * s2 + 2.0 * s3 + s4)
+            dsum[l] += h6 * (d1 + 2.0 * d2 + 2.0 * d3 + d4)
+            ax = abs(xn)
+            av = abs(vn)
+            mx[l] = ax if ax > mx[l] else mx[l]
+            mv[l] = av if av > mv[l] else mv[l]
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _refine_period(s, co, h, N, ntan, accuracy, max_refine, radius, dense, dense_on, drow, dstart, dstride):
+    """Recompute one period of one lane, each coarse step split as finely as the bound needs.
+
+    ``s`` holds the lane's state at the period start: x, v, u1, w1, u2, w2, dsum (updated in
+    place). ``co`` its 8 coefficients; ``h`` the coarse step; ``N`` coarse steps per period;
+    ``ntan`` tangent vectors (0, 1, 2). Coarse step j is split into m = 1, 2, 4, ... sub-steps,
+    m doubling (and the step restarting) until h/m * rate <= accuracy at every sub-step, so the
+    work follows the excursion: a finite-time blow-up from |v| ~ 1e2 to the escape radius costs
+    a few dozen sub-steps, not a refined period. Dense output (if ``dense_on``) is written to
+    ``dense[drow, dstart + j // dstride, :]`` after every ``dstride`` coarse steps.
+
+    Returns (status, largest refinement used, time into the period at escape, limited):
+    ``limited`` is True when the bound could not be met even at ``max_refine`` and the lane
+    did not escape in this period.
+    """
+    em, eb, ek1, ek2, g, al, lam, F = co[0], co[1], co[2], co[3], co[4], co[5], co[6], co[7]
+    x, v, p, q, r, sv, ds = s[0], s[1], s[2], s[3], s[4], s[5], s[6]
+    m = 1
+    m_used = 1
+    limited = False
+    j = 0
+    while j < N:
+        xs, vs, ps, qs, rs, svs, dss = x, v, p, q, r, sv, ds
+        hs = h / m
+        hh = 0.5 * hs
+        h6 = hs / 6.0
+        nsub = N * m
+        retry = False
+        for i in range(m):
+            sig = hs * stiffness(abs(x), abs(v), em, eb, ek1, ek2, g, al, lam)
+            if not (sig <= accuracy):
+                if m < max_refine:
+                    retry = True
+                    break
+                limited = True
+            qq = 2 * (j * m + i)
+            c0 = math.cos(math.pi * qq / nsub)
+            c1 = math.cos(math.pi * (qq + 1) / nsub)
+            c2 = math.cos(math.pi * (qq + 2) / nsub)
+            a1 = acc(x, v, c0, em, eb, ek1, ek2, g, al, lam, F)
+            x2 = x + hh * v
+            v2 = v + hh * a1
+            a2 = acc(x2, v2, c1, em, eb, ek1, ek2, g, al, lam, F)
+            x3 = x + hh * v2
+            v3 = v + hh * a2
+            a3 = acc(x3, v3, c1, em, eb, ek1, ek2, g, al, lam, F)
+            x4 = x + hs * v3
+            v4 = v + hs * a3
+            a4 = acc(x4, v4, c2, em, eb, ek1, ek2, g, al, lam, F)
+            if ntan > 0:
+                jx1 = dadx(x, v, c0, em, eb, ek1, ek2, g, al, lam)
+                d1 = dadv(x, v, em, eb, ek1, ek2)
+                jx2 = dadx(x2, v2, c1, em, eb, ek1, ek2, g, al, lam)
+                d2 = dadv(x2, v2, em, eb, ek1, ek2)
+                jx3 = dadx(x3, v3, c1, em, eb, ek1, ek2, g, al, lam)
+                d3 = dadv(x3, v3, em, eb, ek1, ek2)
+                jx4 = dadx(x4, v4, c2, em, eb, ek1, ek2, g, al, lam)
+                d4 = dadv(x4, v4, em, eb, ek1, ek2)
+                # first tangent vector (p, q)
+                k1u = q
+                k1w = jx1 * p + d1 * q
+                k2u = q + hh * k1w
+                k2w = jx2 * (p + hh * k1u) + d2 * k2u
+                k3u = q + hh * k2w
+                k3w = jx3 * (p + hh * k2u) + d3 * k3u
+                k4u = q + hs * k3w
+                k4w = jx4 * (p + hs * k3u) + d4 * k4u
+                p = p + h6 * (k1u + 2.0 * k2u + 2.0 * k3u + k4u)
+                q = q + h6 * (k1w + 2.0 * k2w + 2.0 * k3w + k4w)
+                if ntan > 1:
+                    k1u = sv
+                    k1w = jx1 * r + d1 * sv
+                    k2u = sv + hh * k1w
+                    k2w = jx2 * (r + hh * k1u) + d2 * k2u
+                    k3u = sv + hh * k2w
+                    k3w = jx3 * (r + hh * k2u) + d3 * k3u
+                    k4u = sv + hs * k3w
+                    k4w = jx4 * (r + hs * k3u) + d4 * k4u
+                    r = r + h6 * (k1u + 2.0 * k2u + 2.0 * k3u + k4u)
+                    sv = sv + h6 * (k1w + 2.0 * k2w + 2.0 * k3w + k4w)
+                    ds += h6 * (d1 + 2.0 * d2 + 2.0 * d3 + d4)
+            x = x + h6 * (v + 2.0 * v2 + 2.0 * v3 + v4)
+            v = v + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+            if not (abs(x) <= radius and abs(v) <= radius):
+                # DESIGN CHOICE: no step resolves a finite-time blow-up all the way to the escape
+                # radius, and none needs to: `limited` reports only excursions that came back.
+                s[0], s[1], s[2], s[3], s[4], s[5], s[6] = x, v, p, q, r, sv, ds
+                return _ESCAPED, max(m, m_used), (j + (i + 1) / m) * h, False
+        if retry:
+            x, v, p, q, r, sv, ds = xs, vs, ps, qs, rs, svs, dss
+            m *= 2
+            continue
+        if m > m_used:
+            m_used = m
+        if dense_on and (j + 1) % dstride == 0:
+            idx = dstart + (j + 1) // dstride - 1
+            dense[drow, idx, 0] = x
+            dense[drow, idx, 1] = v
+        j += 1
+        if m > 1:
+            m //= 2  # try a coarser split on the next step: excursions are brief
+    s[0], s[1], s[2], s[3], s[4], s[5], s[6] = x, v, p, q, r, sv, ds
+    return _OK, m_used, np.nan, limited
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _run_block(
+    table_idx, co_all, T_all, x0_all, v0_all, N, ntan, n_transient, n_warm, n_periods, n_samples,
+    renorm, n_blocks, accuracy, max_refine, radius, dense_stride,
+    out_x, out_v, out_l1, out_l2, out_div, out_blk, out_tesc, out_refine, out_limited, out_dense,
+):
+    """Integrate one block of up to LANES trajectories (indices ``table_idx``) through all phases."""
+    count = table_idx.shape[0]
+    # local lane arrays (fresh allocations: LLVM can prove they do not alias)
+    x = np.empty(LANES)
+    v = np.empty(LANES)
+    u1 = np.empty(LANES)
+    w1 = np.empty(LANES)
+    u2 = np.empty(LANES)
+    w2 = np.empty(LANES)
+    dsum = np.zeros(LANES)
+    mx = np.empty(LANES)
+    mv = np.empty(LANES)
+    em = np.empty(LANES)
+    eb = np.empty(LANES)
+    ek1 = np.empty(LANES)
+    ek2 = np.empty(LANES)
+    g = np.empty(LANES)
+    al = np.empty(LANES)
+    lam = np.empty(LANES)
+    F = np.empty(LANES)
+    hv = np.empty(LANES)
+    hhv = np.empty(LANES)
+    h6v = np.empty(LANES)
+    Tv = np.empty(LANES)
+    esc = np.zeros(LANES, dtype=np.bool_)
+    log1 = np.zeros(LANES)
+    log2 = np.zeros(LANES)
+    saved = np.empty(7)
+    sx = np.empty(LANES)
+    sv = np.empty(LANES)
+    su1 = np.empty(LANES)
+    sw1 = np.empty(LANES)
+    su2 = np.empty(LANES)
+    sw2 = np.empty(LANES)
+    sds = np.empty(LANES)
+    co = np.empty(8)
+    for l in range(LANES):
+        i = table_idx[l if l < count else count - 1]
+        em[l] = co_all[0, i]
+        eb[l] = co_all[1, i]
+        ek1[l] = co_all[2, i]
+        ek2[l] = co_all[3, i]
+        g[l] = co_all[4, i]
+        al[l] = co_all[5, i]
+        lam[l] = co_all[6, i]
+        F[l] = co_all[7, i]
+        Tv[l] = T_all[i]
+        hv[l] = T_all[i] / N
+        hhv[l] = 0.5 * hv[l]
+        h6v[l] = hv[l] / 6.0
+        x[l] = x0_all[i]
+        v[l] = v0_all[i]
+        u1[l] = 1.0
+        w1[l] = 0.0
+        u2[l] = 0.0
+        w2[l] = 1.0
+    ctab = np.empty(2 * N + 1)
+    for j in range(2 * N + 1):
+        ctab[j] = math.cos(math.pi * j / N)
+
+    n_total = n_transient + n_periods
+    p_tan = n_transient - n_warm if n_transient > n_warm else 0
+    first_sample = n_periods - n_samples
+    dense_on = out_dense.shape[0] > 0
+    dpp = N // dense_stride if dense_on else 0  # dense points per period
+
+    for p in range(n_total):
+        tan_on = ntan > 0 and p >= p_tan
+        in_window = p >= n_transient
+        if p == n_transient:
+            for l in range(LANES):
+                dsum[l] = 0.0
+        for l in range(LANES):
+            mx[l] = abs(x[l])
+            mv[l] = abs(v[l])
+        # keep the period's start state for lanes that need a refined recomputation
+        for l in range(LANES):
+            sx[l] = x[l]
+            sv[l] = v[l]
+            su1[l] = u1[l]
+            sw1[l] = w1[l]
+            su2[l] = u2[l]
+            sw2[l] = w2[l]
+            sds[l] = dsum[l]
+        # a period runs in `pieces` runs of `stride` steps: one run, or one per dense output point
+        pieces = dpp if (dense_on and in_window) else 1
+        stride = dense_stride if (dense_on and in_window) else N
+        for piece in range(pieces):
+            sub = ctab[2 * piece * stride: 2 * (piece + 1) * stride + 1]
+            if not tan_on:
+                _steps_plain(stride, sub, x, v, mx, mv, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
+            elif ntan == 1:
+                _steps_t1(stride, sub, x, v, u1, w1, mx, mv, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
+            else:
+                _steps_t2(stride, sub, x, v, u1, w1, u2, w2, dsum, mx, mv, em, eb, ek1, ek2, g, al, lam,
+                          F, hv, hhv, h6v)
+            if pieces > 1:
+                row = (p - n_transient) * dpp + piece
+                for l in range(count):
+                    out_dense[table_idx[l], row, 0] = np.nan if esc[l] else x[l]
+                    out_dense[table_idx[l], row, 1] = np.nan if esc[l] else v[l]
+
+        for l in range(count):
+            if esc[l]:
+                continue
+            co[0] = em[l]
+            co[1] = eb[l]
+            co[2] = ek1[l]
+            co[3] = ek2[l]
+            co[4] = g[l]
+            co[5] = al[l]
+            co[6] = lam[l]
+            sig = hv[l] * stiffness(mx[l], mv[l], em[l], eb[l], ek1[l], ek2[l], g[l], al[l], lam[l])
+            ok = sig <= accuracy and mx[l] <= radius and mv[l] <= radius
+            ok = ok and math.isfinite(x[l]) and math.isfinite(v[l])
+            if ok:
+                continue
+            co[7] = F[l]
+            saved[0] = sx[l]
+            saved[1] = sv[l]
+            saved[2] = su1[l]
+            saved[3] = sw1[l]
+            saved[4] = su2[l]
+            saved[5] = sw2[l]
+            saved[6] = sds[l]
+            lane_tan = ntan if tan_on else 0
+            drow = table_idx[l]
+            dstart = (p - n_transient) * dpp
+            status, m, t_in, limited = _refine_period(
+                saved, co, hv[l], N, lane_tan, accuracy, max_refine, radius,
+                out_dense, dense_on and in_window, drow, dstart, dense_stride,
+            )
+            i = table_idx[l]
+            if m > out_refine[i]:
+                out_refine[i] = m
+            if limited:
+                out_limited[i] = True
+            if status == _ESCAPED:
+                esc[l] = True
+                out_tesc[i] = p * Tv[l] + t_in
+                # park the lane at rest with no forcing: it stays exactly 0, finite and cheap
+                em[l] = 0.0
+                eb[l] = 0.0
+                ek1[l] = 0.0
+                ek2[l] = 0.0
+                g[l] = 0.0
+                al[l] = 0.0
+                lam[l] = 0.0
+                F[l] = 0.0
+                x[l] = 0.0
+                v[l] = 0.0
+                u1[l] = 1.0
+                w1[l] = 0.0
+                u2[l] = 0.0
+                w2[l] = 1.0
+            else:
+                x[l] = saved[0]
+                v[l] = saved[1]
+                u1[l] = saved[2]
+                w1[l] = saved[3]
+                u2[l] = saved[4]
+                w2[l] = saved[5]
+                dsum[l] = saved[6]
+
+        # tangent renormalisation (Gram-Schmidt) at the end of the warm-up and every `renorm` periods
+        if tan_on:
+            q_end = p + 1 - n_transient  # periods of the window completed
+            if q_end <= 0:  # warm-up: renormalise too, or the two vectors collapse onto one direction
+                do_norm = (p + 1 - p_tan) % renorm == 0 or q_end == 0
+            else:
+                do_norm = q_end % renorm == 0 or p + 1 == n_total
+            if do_norm:
+                b = 0
+                if q_end > 0:
+                    b = ((q_end - 1) * n_blocks) // n_periods
+                for l in range(count):
+                    if esc[l]:
+                        continue
+                    n1 = math.sqrt(u1[l] * u1[l] + w1[l] * w1[l])
+                    u1[l] /= n1
+                    w1[l] /= n1
+                    if q_end > 0:
+                        log1[l] += math.log(n1)
+                        out_blk[table_idx[l], b] += math.log(n1)
+                    if ntan > 1:
+                        for _ in range(2):  # Gram-Schmidt twice: exact orthogonality ("twice is enough")
+                            dot = u2[l] * u1[l] + w2[l] * w1[l]
+                            u2[l] -= dot * u1[l]
+                            w2[l] -= dot * w1[l]
+                        n2 = math.sqrt(u2[l] * u2[l] + w2[l] * w2[l])
+                        u2[l] /= n2
+                        w2[l] /= n2
+                        if q_end > 0:
+                            log2[l] += math.log(n2)
+
+        if in_window:
+            q = p - n_transient
+            if q >= first_sample:
+                for l in range(count):
+                    i = table_idx[l]
+                    if esc[l]:
+                        out_x[i, q - first_sample] = np.nan
+                        out_v[i, q - first_sample] = np.nan
+                    else:
+                        out_x[i, q - first_sample] = x[l]
+                        out_v[i, q - first_sample] = v[l]
+
+    for l in range(count):
+        i = table_idx[l]
+        if esc[l] or ntan == 0:
+            out_l1[i] = np.nan
+            out_l2[i] = np.nan
+            out_div[i] = np.nan
+            continue
+        window = n_periods * Tv[l]
+        out_l1[i] = log1[l] / window
+        if ntan > 1:
+            out_l2[i] = log2[l] / window
+            out_div[i] = dsum[l] / window
+        else:
+            out_l2[i] = np.nan
+            out_div[i] = np.nan
+
+
+@njit(cache=True)
+def _run_group(
+    idx, co_all, T_all, x0_all, v0_all, N, ntan, n_transient, n_warm, n_periods, n_samples,
+    renorm, n_blocks, accuracy, max_refine, radius, dense_stride,
+    out_x, out_v, out_l1, out_l2, out_div, out_blk, out_tesc, out_refine, out_limited, out_dense,
+):
+    for start in range(0, idx.shape[0], LANES):
+        stop = min(start + LANES, idx.shape[0])
+        _run_block(
+            idx[start:stop], co_all, T_all, x0_all, v0_all, N, ntan, n_transient, n_warm, n_periods,
+            n_samples, renorm, n_blocks, accuracy, max_refine, radius, dense_stride,
+            out_x, out_v, out_l1, out_l2, out_div, out_blk, out_tesc, out_refine, out_limited, out_dense,
+        )
+
+
+def integrate_groups(
+    coefficients: np.ndarray,
+    T: np.ndarray,
+    x0: np.ndarray,
+    v0: np.ndarray,
+    steps: np.ndarray,
+    *,
+    tangents: int,
+    transient_periods: int,
+    warmup_periods: int,
+    periods: int,
+    samples: int,
+    renorm_periods: int,
+    lle_blocks: int,
+    accuracy: float,
+    max_refinement: int,
+    escape_radius: float,
+    dense_points_per_period: int = 0,
+) -> dict[str, np.ndarray]:
+    """Integrate ``n`` trajectories; trajectories sharing a step count N run in lockstep blocks.
+
+    ``coefficients`` (8, n) from :func:`rhs.coefficient_rows`; ``T`` (n,) forcing periods;
+    ``x0``, ``v0`` (n,) initial state; ``steps`` (n,) RK4 steps per period (int). Returns raw
+    per-trajectory arrays: ``x``, ``v`` (n, samples); ``lle``, ``lle2``, ``div_mean`` (n,)
+    in 1/time; ``blocks`` (n, lle_blocks) summed log growth per block; ``escape_time`` (n,)
+    (NaN when bounded); ``refinement`` (n,) largest step refinement used (1: none);
+    ``limited`` (n,) accuracy bound not met even at ``max_refinement``; and, when
+    ``dense_points_per_period`` > 0, ``dense`` (n, periods*dense_points_per_period, 2).
+    """
+    n = T.shape[0]
+    out = {
+        "x": np.full((n, samples), np.nan),
+        "v": np.full((n, samples), np.nan),
+        "lle": np.full(n, np.nan),
+        "lle2": np.full(n, np.nan),
+        "div_mean": np.full(n, np.nan),
+        "blocks": np.zeros((n, lle_blocks)),
+        "escape_time": np.full(n, np.nan),
+        "refinement": np.ones(n, dtype=np.int32),
+        "limited": np.zeros(n, dtype=np.bool_),
+    }
+    dpp = int(dense_points_per_period)
+    dense = np.full((n if dpp else 0, periods * dpp, 2), np.nan)
+    co = np.ascontiguousarray(coefficients, dtype=np.float64)
+    for N in np.unique(steps):
+        idx = np.flatnonzero(steps == N).astype(np.int64)
+        stride = int(N) // dpp if dpp else 0
+        _run_group(
+            idx, co, T, x0, v0, int(N), int(tangents), int(transient_periods), int(warmup_periods),
+            int(periods), int(samples), int(renorm_periods), int(lle_blocks), float(accuracy),
+            int(max_refinement), float(escape_radius), stride,
+            out["x"], out["v"], out["lle"], out["lle2"], out["div_mean"], out["blocks"],
+            out["escape_time"], out["refinement"], out["limited"], dense,
+        )
+    if dpp:
+        out["dense"] = dense
+    return out

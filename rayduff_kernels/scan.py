@@ -1,0 +1,154 @@
+"""`simulate`: exponents, stroboscopic samples, regimes and the resolution check for any grid.
+
+Shapes: ``params`` broadcast to ``shape``; every output has leading dims ``shape``.
+Units: times in the model's dimensionless time, exponents per unit time.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Mapping
+
+import numpy as np
+
+from .classify import classify, compare_runs
+from .integrate import integrate_groups
+from .model import resolve_fields
+from .options import ScanOptions
+from .rhs import ROW, coefficient_rows
+
+__all__ = ["simulate", "steps_per_period", "as_options"]
+
+
+def as_options(options: ScanOptions | Mapping | None) -> ScanOptions:
+    """A :class:`ScanOptions` from an instance, a mapping of option names, or ``None`` (defaults)."""
+    if options is None:
+        return ScanOptions()
+    if isinstance(options, ScanOptions):
+        return options
+    if isinstance(options, Mapping):
+        return ScanOptions.from_mapping(dict(options))
+    raise ValueError(f"'options': must be a ScanOptions or a mapping, got {type(options).__name__}")
+
+
+def steps_per_period(Omega: np.ndarray, options: ScanOptions, multiple: int = 1) -> np.ndarray:
+    """RK4 steps per forcing period: max(min_steps_per_period, ceil(T/max_step)), rounded up to
+    a multiple of ``multiple``. A function of each point's own Omega only, so a trajectory's
+    step never depends on the other points of its batch."""
+    T = 2.0 * np.pi / np.asarray(Omega, dtype=np.float64)
+    N = np.maximum(options.min_steps_per_period, np.ceil(T / options.max_step - 1e-9)).astype(np.int64)
+    if multiple > 1:
+        N = -(-N // multiple) * multiple
+    return N
+
+
+def _run(table: np.ndarray, opts: ScanOptions, tangents: int, factor: int) -> dict[str, np.ndarray]:
+    Omega = table[ROW["Omega"]]
+    T = 2.0 * np.pi / Omega
+    N = steps_per_period(Omega, opts) * factor
+    raw = integrate_groups(
+        coefficient_rows(table), T, table[ROW["x0"]].copy(), table[ROW["v0"]].copy(), N,
+        tangents=tangents,
+        transient_periods=opts.transient_periods,
+        warmup_periods=opts.warmup_periods if tangents else 0,
+        periods=opts.periods,
+        samples=opts.samples,
+        renorm_periods=opts.renorm_periods,
+        lle_blocks=opts.lle_blocks,
+        accuracy=opts.accuracy,
+        max_refinement=opts.max_refinement,
+        escape_radius=opts.escape_radius,
+    )
+    escaped = np.isfinite(raw["escape_time"])
+    regime, period = classify(
+        raw["x"], raw["v"], raw["lle"], escaped,
+        max_period=opts.max_period, periodic_tol=opts.periodic_tol, chaos_threshold=opts.chaos_threshold,
+    )
+    raw["regime"], raw["period"], raw["steps_per_period"] = regime, period, N.astype(np.int32)
+    raw["lle_stderr"] = _block_stderr(raw["blocks"], T, opts) if tangents else np.full(T.shape, np.nan)
+    raw["lle_stderr"][escaped] = np.nan
+    raw["T"] = T
+    return raw
+
+
+def _block_stderr(blocks: np.ndarray, T: np.ndarray, opts: ScanOptions) -> np.ndarray:
+    """Standard error of the largest exponent from the means over ``lle_blocks`` blocks."""
+    nb = opts.lle_blocks
+    counts = np.bincount((np.arange(opts.periods) * nb) // opts.periods, minlength=nb)
+    used = counts > 0
+    if used.sum() < 2:
+        return np.full(T.shape, np.nan)
+    rates = blocks[:, used] / (counts[used][None, :] * T[:, None])
+    return rates.std(axis=1, ddof=1) / math.sqrt(used.sum())
+
+
+def _check_selection(table: np.ndarray, opts: ScanOptions) -> np.ndarray:
+    """Points that the half-step check recomputes: all, none, or a pseudo-random sample drawn
+    from each point's own inputs (a hash of its field values), so the sample does not depend on
+    how the grid was chunked."""
+    n = table.shape[1]
+    if opts.check == "none" or n == 0:
+        return np.zeros(n, dtype=bool)
+    if opts.check == "all":
+        return np.ones(n, dtype=bool)
+    bits = np.ascontiguousarray(table.T).view(np.uint64)
+    h = np.full(n, 0x9E3779B97F4A7C15, dtype=np.uint64)
+    with np.errstate(over="ignore"):
+        for col in bits.T:
+            h ^= col
+            h *= np.uint64(0xBF58476D1CE4E5B9)
+            h ^= h >> np.uint64(31)
+        h *= np.uint64(0x94D049BB133111EB)
+        h ^= h >> np.uint64(29)
+    u = (h >> np.uint64(11)).astype(np.float64) / float(1 << 53)
+    return u < opts.check_fraction
+
+
+_PUBLIC = ("x", "v", "lle", "lle2", "lle_stderr", "div_mean", "regime", "period", "escape_time",
+           "resolved", "steps_per_period", "refinement")
+
+
+def simulate(params: Mapping[str, object] | None = None, options: ScanOptions | Mapping | None = None, *,
+             tangents: int = 2) -> dict[str, np.ndarray]:
+    """Integrate every point of a parameter grid and characterise its long-time behaviour.
+
+    ``params`` maps public names (``eps, mu, beta, k1, k2, gamma, alpha, lambda, F, Omega, x0,
+    v0``) to scalars or arrays that broadcast to ``shape``; ``options`` a :class:`ScanOptions`
+    or mapping; ``tangents`` the number of tangent vectors (0: none, 1: largest exponent,
+    2: both exponents and the divergence check).
+
+    Returns arrays with leading dims ``shape``:
+
+    * ``x``, ``v`` — (shape + (samples,)) stroboscopic samples x(nT), v(nT), the last
+      ``samples`` of the ``periods`` after the transient (NaN once escaped);
+    * ``lle``, ``lle2`` — largest and second Lyapunov exponents (1/time; NaN if escaped or
+      not computed); ``lle_stderr`` — standard error of ``lle`` from block means;
+      ``div_mean`` — time average of the divergence da/dv (equals lle + lle2);
+    * ``regime`` (int8, :class:`Regime`), ``period`` (int16, forcing periods; 0 unless
+      periodic), ``escape_time`` (time of leaving the escape radius; NaN if bounded);
+    * ``resolved`` (int8): 1 the outcome agrees at half the step, 0 it does not (or the
+      accuracy bound could not be met within ``max_refinement``), -1 not checked;
+    * ``steps_per_period`` (int32), ``refinement`` (int32: largest step refinement used).
+    """
+    if tangents not in (0, 1, 2):
+        raise ValueError(f"'tangents': must be 0, 1 or 2, got {tangents!r}")
+    opts = as_options(options)
+    shape, table = resolve_fields(params)
+    raw = _run(table, opts, tangents, factor=1)
+    resolved = np.full(table.shape[1], -1, dtype=np.int8)
+    sel = _check_selection(table, opts)
+    if sel.any():
+        fine = _run(np.ascontiguousarray(table[:, sel]), opts, tangents, factor=2)
+        coarse = {k: raw[k][sel] for k in ("regime", "period", "escape_time", "lle", "x", "v")}
+        h = raw["T"][sel] / raw["steps_per_period"][sel]
+        ok = compare_runs(coarse, fine, h, lle_tol=opts.check_lle_tol, sample_tol=opts.check_sample_tol,
+                          escape_tol=opts.check_escape_tol)
+        resolved[sel] = ok.astype(np.int8)
+    resolved[raw["limited"]] = 0
+    raw["resolved"] = resolved
+    out = {}
+    for key in _PUBLIC:
+        arr = raw[key]
+        out[key] = arr.reshape(shape + arr.shape[1:])
+    return out
+

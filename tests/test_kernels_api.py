@@ -1,0 +1,78 @@
+"""The public Python API of rayduff_kernels: validation, shapes, the on-disk compile cache."""
+
+import json
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+import rayduff_kernels as rk
+
+
+def test_public_names_defaults_and_units_come_from_the_model():
+    names = [p.name for p in rk.PARAMETERS]
+    assert names == ["eps", "mu", "beta", "k1", "k2", "gamma", "alpha", "lambda", "F", "Omega"]
+    assert [p.name for p in rk.INITIAL_CONDITIONS] == ["x0", "v0"]
+    assert all(p.unit == "1" and p.description for p in rk.FIELDS)
+    assert rk.get_field("lam").name == "lambda"
+
+
+@pytest.mark.parametrize(
+    "params, field",
+    [
+        ({"nope": 1.0}, "nope"),
+        ({"F": float("nan")}, "F"),
+        ({"mu": float("inf")}, "mu"),
+        ({"Omega": 0.0}, "Omega"),
+        ({"Omega": -1.0}, "Omega"),
+        ({"F": "abc"}, "F"),
+        ({"F": np.zeros(3), "mu": np.zeros(4)}, "parameters"),
+    ],
+)
+def test_bad_parameters_raise_value_error_naming_the_field(params, field):
+    with pytest.raises(ValueError) as err:
+        rk.simulate(params, {"transient_periods": 0, "periods": 2, "samples": 1})
+    assert str(err.value).startswith(repr(field) if field != "parameters" else "parameters")
+
+
+@pytest.mark.parametrize(
+    "options, field",
+    [({"periods": 0}, "periods"), ({"max_step": -1.0}, "max_step"), ({"check": "maybe"}, "check"),
+     ({"bogus": 1}, "bogus"), ({"samples": 10, "periods": 5}, "samples"), ({"accuracy": float("nan")}, "accuracy"),
+     ({"transient_periods": 1.5}, "transient_periods")],
+)
+def test_bad_options_raise_value_error_naming_the_option(options, field):
+    with pytest.raises(ValueError) as err:
+        rk.simulate({}, options)
+    assert str(err.value).startswith(repr(field))
+
+
+def test_shapes_broadcast_and_lambda_is_the_public_name():
+    r = rk.simulate({"F": np.linspace(0, 1, 3)[:, None], "lambda": np.array([0.5, 1.0]), "x0": 0.1, "v0": 0.0},
+                    {"transient_periods": 2, "periods": 4, "samples": 3, "check": "all"})
+    assert r["x"].shape == (3, 2, 3) and r["lle"].shape == (3, 2) and r["regime"].dtype == np.int8
+    assert set(np.unique(r["resolved"])) <= {0, 1}
+
+
+def test_trajectory_points_include_the_stroboscopic_samples():
+    opts = {"transient_periods": 3, "periods": 5, "samples": 5, "check": "none"}
+    tr = rk.trajectory({"F": [0.2, 0.4]}, opts, periods=5, points_per_period=16)
+    sim = rk.simulate({"F": [0.2, 0.4]}, dict(opts, min_steps_per_period=int(tr["t"].shape[-1] and 320)), tangents=0)
+    assert tr["x"].shape == (2, 80) and tr["x_strobe"].shape == (2, 5)
+    np.testing.assert_array_equal(tr["x"][:, 15::16], tr["x_strobe"])
+    T = 2 * np.pi
+    np.testing.assert_allclose(tr["t"][0, 15::16], T * (3 + np.arange(1, 6)))
+    np.testing.assert_allclose(tr["x_strobe"], sim["x"], atol=1e-6)
+
+
+def test_a_new_process_finds_the_compiled_kernels_on_disk():
+    code = (
+        "import time, json; import rayduff_kernels as rk; t = time.perf_counter(); "
+        "rk.simulate({'F': [0.1, 0.2]}, {'transient_periods': 1, 'periods': 4, 'samples': 2, 'check': 'all'}); "
+        "print(json.dumps(time.perf_counter() - t))"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, capture_output=True)  # fills the cache if empty
+    out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True)
+    assert json.loads(out.stdout.strip().splitlines()[-1]) < 2.0
