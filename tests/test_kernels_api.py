@@ -59,7 +59,8 @@ def test_shapes_broadcast_and_lambda_is_the_public_name():
 def test_trajectory_points_include_the_stroboscopic_samples():
     opts = {"transient_periods": 3, "periods": 5, "samples": 5, "check": "none"}
     tr = rk.trajectory({"F": [0.2, 0.4]}, opts, periods=5, points_per_period=16)
-    sim = rk.simulate({"F": [0.2, 0.4]}, dict(opts, min_steps_per_period=int(tr["t"].shape[-1] and 320)), tangents=0)
+    # trajectory rounds the 315 steps per period (T/max_step) up to 320, a multiple of 16
+    sim = rk.simulate({"F": [0.2, 0.4]}, dict(opts, min_steps_per_period=320), tangents=0)
     assert tr["x"].shape == (2, 80) and tr["x_strobe"].shape == (2, 5)
     np.testing.assert_array_equal(tr["x"][:, 15::16], tr["x_strobe"])
     T = 2 * np.pi
