@@ -42,6 +42,8 @@ __all__ = ["LANES", "integrate_groups"]
 #: Trajectories per lockstep block.
 LANES = 64
 FASTMATH = {"contract"}
+#: Finest step split whose forcing phases come from a table (see `_refine_period`).
+FINE = 8
 
 # Status codes of the per-lane refinement.
 _OK = 0
@@ -210,12 +212,13 @@ def _steps_t2(N, ctab, x, v, u1, w1, u2, w2, dsum, mx, mv, em, eb, ek1, ek2, g, 
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _refine_period(s, co, h, N, ntan, accuracy, max_refine, radius, dense, dense_on, drow, dstart, dstride):
+def _refine_period(s, co, h, N, ntan, accuracy, max_refine, radius, fine_tab, dense, dense_on, drow, dstart, dstride):
     """Recompute one period of one lane, each coarse step split as finely as the bound needs.
 
     ``s`` holds the lane's state at the period start: x, v, u1, w1, u2, w2, dsum (updated in
     place). ``co`` its 8 coefficients; ``h`` the coarse step; ``N`` coarse steps per period;
-    ``ntan`` tangent vectors (0, 1, 2). Coarse step j is split into m = 1, 2, 4, ... sub-steps,
+    ``ntan`` tangent vectors (0, 1, 2); ``fine_tab[q] = cos(pi*q/(FINE*N))`` serves the forcing
+    phases of splits up to m = FINE without a transcendental call. Coarse step j is split into m = 1, 2, 4, ... sub-steps,
     m doubling (and the step restarting) until h/m * rate <= accuracy at every sub-step, so the
     work follows the excursion: a finite-time blow-up from |v| ~ 1e2 to the escape radius costs
     a few dozen sub-steps, not a refined period. Dense output (if ``dense_on``) is written to
@@ -246,9 +249,15 @@ def _refine_period(s, co, h, N, ntan, accuracy, max_refine, radius, dense, dense
                     break
                 limited = True
             qq = 2 * (j * m + i)
-            c0 = math.cos(math.pi * qq / nsub)
-            c1 = math.cos(math.pi * (qq + 1) / nsub)
-            c2 = math.cos(math.pi * (qq + 2) / nsub)
+            if m <= FINE:
+                stride = FINE // m
+                c0 = fine_tab[qq * stride]
+                c1 = fine_tab[(qq + 1) * stride]
+                c2 = fine_tab[(qq + 2) * stride]
+            else:
+                c0 = math.cos(math.pi * qq / nsub)
+                c1 = math.cos(math.pi * (qq + 1) / nsub)
+                c2 = math.cos(math.pi * (qq + 2) / nsub)
             a1 = acc(x, v, c0, em, eb, ek1, ek2, g, al, lam, F)
             x2 = x + hh * v
             v2 = v + hh * a1
@@ -380,6 +389,9 @@ def _run_block(
     ctab = np.empty(2 * N + 1)
     for j in range(2 * N + 1):
         ctab[j] = math.cos(math.pi * j / N)
+    fine_tab = np.empty(2 * FINE * N + 1)
+    for j in range(2 * FINE * N + 1):
+        fine_tab[j] = math.cos(math.pi * j / (FINE * N))
 
     n_total = n_transient + n_periods
     p_tan = n_transient - n_warm if n_transient > n_warm else 0
@@ -450,7 +462,7 @@ def _run_block(
             drow = table_idx[l]
             dstart = (p - n_transient) * dpp
             status, m, t_in, limited = _refine_period(
-                saved, co, hv[l], N, lane_tan, accuracy, max_refine, radius,
+                saved, co, hv[l], N, lane_tan, accuracy, max_refine, radius, fine_tab,
                 out_dense, dense_on and in_window, drow, dstart, dense_stride,
             )
             i = table_idx[l]
