@@ -438,7 +438,7 @@ def _iter_links(doc: Any):
 def add_url_argument(parser) -> None:
     """``--url`` of every sub-command that talks to a server."""
     parser.add_argument(
-        "--url", dest="server_url", default=None,
+        "--url", dest="server_url", default=None, metavar="URL",
         help=f"the rayduff server (default: $RAYDUFF_URL or {DEFAULT_URL})",
     )
 

@@ -156,7 +156,7 @@ def panels() -> list[Panel]:
             fr_chosen + f" {name} in {set(values)} (values unstated).",
             quick_axes={"Omega": om_quick, name: _vals(values[0], values[-1])}, quick_options=_AMP_QUICK))
     # Figs. 7-9: bifurcation + LLE
-    bif_chosen = ("eps = 1 (unstated); (x0, v0) = (1, 1) (Section 4). F from 0 to 30 in 301 steps (range unstated). "
+    bif_chosen = ("eps = 1 (unstated); (x0, v0) = (1, 1) (Section 4). F from 0 to 30 in steps of 0.05, 601 values (range unstated). "
                   "Each F integrated 300 forcing periods of transient, then 300 recorded; the last 100 stroboscopic "
                   "samples plotted; RK4 with step control (max step 0.02).")
     sets = [(7, FIG7, "Omega = 1 (primary resonance)"), (8, FIG8, "Omega = 1/3 (superharmonic)"),
@@ -164,7 +164,7 @@ def panels() -> list[Panel]:
     for fig, params, what in sets:
         out.append(Panel(
             f"fig0{fig}", fig, f"Bifurcation diagram and largest Lyapunov exponent versus F, {what}", "bifurcation",
-            {**params, **X0V0}, {"F": _rng(0.0, 30.0, 301)}, dict(_SIM_FULL),
+            {**params, **X0V0}, {"F": _rng(0.0, 30.0, 601)}, dict(_SIM_FULL),
             "Caption: bifurcation diagram (upper frame) and Lyapunov exponent (lower frame) versus F at "
             + ", ".join(f"{k}={_fmt(v)}" for k, v in params.items() if k != "eps")
             + ". Text: transitions between quasiperiodic, periodic, non-periodic and chaotic motion; chaos "
@@ -236,6 +236,24 @@ def _runs(x: np.ndarray, mask: np.ndarray, max_runs: int = 4) -> str:
     return ", ".join(parts) + (f" and {more} more intervals" if more > 0 else "")
 
 
+def _escape_times(ds) -> str:
+    """", after 12 to 3400 forcing periods (median 250)"" for the escaped points, else ""."""
+    if "escape_time" not in ds:
+        return ""
+    t = np.asarray(ds["escape_time"].values, dtype=float)
+    t = t[np.isfinite(t)]
+    if not t.size:
+        return ""
+    omega = float(ds.attrs.get("Omega", ds["Omega"].values.mean() if "Omega" in ds.coords else 1.0))
+    n = t * omega / (2 * np.pi)
+    try:
+        transient = json.loads(ds.attrs.get("options", "{}")).get("transient_periods")
+    except (TypeError, ValueError):
+        transient = None
+    tail = f"; the transient is {transient} periods" if transient is not None else ""
+    return f", after {np.min(n):.3g} to {np.max(n):.3g} forcing periods (median {np.median(n):.3g}{tail})"
+
+
 def find_bifurcation(ds) -> tuple[str, list[str]]:
     dim = [d for d in ds["x"].dims if d != "sample"][0]
     x = ds[dim].values
@@ -249,7 +267,7 @@ def find_bifurcation(ds) -> tuple[str, list[str]]:
     if counts["escaped"]:
         first = x[regime == 0].min()
         text.append(f"**The orbit from (1, 1) escapes to infinity** for {dim} in {_runs(x, regime == 0)} "
-                    f"(first at {dim} = {first:.3g}).")
+                    f"(first at {dim} = {first:.3g}){_escape_times(ds)}.")
         disagree.append(f"escape to infinity for {dim} in {_runs(x, regime == 0)}, where the paper draws bounded motion")
     if counts["chaotic"]:
         k = np.nanargmax(np.where(regime == 3, lle, np.nan))
@@ -276,6 +294,9 @@ def find_basin(ds) -> tuple[str, list[str]]:
         text += f" Largest exponent over the grid {np.nanmax(lle):.3g}."
     disagree = []
     if frac["escaped"] > 0:
+        when = _escape_times(ds)
+        if when:
+            text += " The escapes happen" + when[1:] + "."
         disagree.append(f"{frac['escaped']:.1f} % of the initial conditions escape to infinity (the paper's basins "
                         "show only chaotic and non-chaotic regions)")
     if frac["chaotic"] == 0:
@@ -297,7 +318,10 @@ def find_trajectory(ds) -> tuple[str, list[str]]:
         size = max(float(np.nanmax(np.abs(x))), 1e-9)
         pts = np.round(np.stack([xs, vs], axis=1) / (1e-3 * (1 + size)))
         distinct = len({tuple(p) for p in pts})
-        kind = f"period-{distinct} orbit" if distinct <= 8 else f"{distinct} distinct stroboscopic points (not periodic)"
+        if distinct <= len(pts) // 3:
+            kind = f"period-{distinct} orbit (stroboscopic points repeat)"
+        else:
+            kind = f"not periodic within {len(pts)} stroboscopic points ({distinct} distinct)"
         parts.append(f"{label}: {kind}, max |x| = {size:.3g}")
     return "; ".join(parts) + ".", disagree
 
@@ -515,7 +539,7 @@ def _write_index(out: Path, results: list[Outcome], *, quick: bool, total: float
             f"| axes | {_axes_text(axes)} |",
             f"| options | {', '.join(f'{k} = {v}' for k, v in options.items()) or 'defaults'} |",
             f"| the paper says | {p.paper} |",
-            f"| we chose | {p.chosen} |",
+            f"| we chose | {('(for the full run; this quick run uses the axes and options above) ' if quick else '') + p.chosen} |",
             f"| we find | {o.finding or o.error or '—'} |",
             "",
         ]

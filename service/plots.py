@@ -194,6 +194,9 @@ def bifurcation(ds: xr.Dataset) -> Figure:
         _mark_escaped(top, xv, escaped)
         if escaped.any():
             top.legend(loc="upper left", fontsize=7, framealpha=0.8)
+        if escaped.all():
+            top.text(0.5, 0.5, "every orbit escaped to infinity", transform=top.transAxes, ha="center",
+                     va="center", color=ESCAPED_COLOR, fontsize=11)
         if sel_text:
             top.set_title(sel_text, fontsize=9)
         top.tick_params(labelbottom=False)
@@ -266,14 +269,41 @@ def basin_classes(ds: xr.Dataset, dims) -> np.ndarray:
     return out
 
 
+def _escape_panel(fig: Figure, ax, ds: xr.Dataset, ydim: str, xdim: str) -> None:
+    """When orbits escape: how soon, in forcing periods (log colour scale; bounded cells blank)."""
+    from matplotlib.colors import LogNorm
+
+    t = np.asarray(ds["escape_time"].transpose(ydim, xdim).values, dtype=float)
+    omega = ds["Omega"] if "Omega" in ds.coords else float(ds.attrs.get("Omega", 2 * np.pi))
+    if isinstance(omega, xr.DataArray):
+        omega = np.asarray(omega.broadcast_like(ds["escape_time"]).transpose(ydim, xdim).values, dtype=float)
+    periods = t * np.asarray(omega) / (2 * np.pi)
+    finite = periods[np.isfinite(periods) & (periods > 0)]
+    lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (1.0, 10.0)
+    if hi <= lo:
+        hi = lo * 1.01 + 1e-9
+    xs, ys = _coord(ds, xdim), _coord(ds, ydim)
+    mesh = ax.pcolormesh(np.asarray(xs.values), np.asarray(ys.values),
+                         np.ma.masked_invalid(np.where(periods > 0, periods, np.nan)),
+                         cmap="magma_r", norm=LogNorm(vmin=max(lo, 1e-3), vmax=hi), shading="nearest")
+    ax.set_xlabel(label(xs, xdim))
+    ax.set_ylabel(label(ys, ydim))
+    ax.set_title("escaped orbits: how soon (blank: bounded)", fontsize=9)
+    cb = fig.colorbar(mesh, ax=ax)
+    cb.set_label(str(ds['escape_time'].attrs.get('long_name', 'escape time')).split(' (')[0] + ' [forcing periods]')
+
+
 def basin(ds: xr.Dataset) -> Figure:
     """Regime classes over the initial conditions beside the largest exponent."""
     dims = list(ds["lle"].dims)
     if len(dims) != 2:
         return lyapunov(ds)
     ydim, xdim = (dims[1], dims[0]) if dims == ["x0", "v0"] else (dims[0], dims[1])
-    fig = Figure(figsize=(12, 5), layout="constrained")
-    left, right = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)
+    escaped = _escaped_mask(ds, (ydim, xdim))
+    show_escape = "escape_time" in ds and escaped is not None and bool(escaped.any())
+    ncol = 3 if show_escape else 2
+    fig = Figure(figsize=(6 * ncol, 5), layout="constrained")
+    left, right = fig.add_subplot(1, ncol, 1), fig.add_subplot(1, ncol, 2)
     xs, ys = _coord(ds, xdim), _coord(ds, ydim)
     classes = basin_classes(ds, (ydim, xdim))
     colours = [c for _, c in BASIN_CLASSES]
@@ -290,6 +320,8 @@ def basin(ds: xr.Dataset) -> Figure:
     left.set_title("regime", fontsize=9)
     _heatmap(fig, right, ds, "lle", ydim, xdim)
     right.set_title(ds["lle"].attrs.get("long_name", "lle"), fontsize=9)
+    if show_escape:
+        _escape_panel(fig, fig.add_subplot(1, ncol, 3), ds, ydim, xdim)
     _title(fig, ds, "Basin of chaoticity", exclude=dims)
     return fig
 

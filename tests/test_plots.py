@@ -227,8 +227,9 @@ def check_lyapunov_figure(fig, ds):
 
 def check_basin_figure(fig, ds):
     axes = data_axes(fig)
-    assert len(axes) == 2, "classes beside the exponent"
-    left, right = axes
+    escaped = bool((ds["regime"].values == 0).any())
+    assert len(axes) == (3 if escaped else 2), "classes beside the exponent (and the escape time if any escaped)"
+    left, right = axes[:2]
     mesh = left.collections[0]
     assert isinstance(mesh.cmap, ListedColormap) and mesh.cmap.N == 3
     names = [t.get_text() for t in left.get_legend().get_texts()]
@@ -238,6 +239,8 @@ def check_basin_figure(fig, ds):
     assert ds["x0"].attrs["long_name"] in left.get_xlabel() + left.get_ylabel()
     assert ds["v0"].attrs["long_name"] in left.get_xlabel() + left.get_ylabel()
     assert ds["lle"].attrs["long_name"] in colorbars(fig)[0].get_ylabel()
+    if escaped:
+        assert "forcing periods" in colorbars(fig)[1].get_ylabel()
 
 
 def check_amplitude_figure(fig, ds):
