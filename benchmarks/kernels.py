@@ -9,7 +9,7 @@ for each, since this machine is shared and noisy. Ratio = rayduff steps/s / C st
 
 rayduff is measured twice: with its accuracy control relaxed to RK4's stability limit
 (``accuracy=2.5``: exactly the C kernel's work, plus exact escape detection) and with the
-default accuracy control (periods whose h*rate exceeds 0.1 are recomputed at a finer step, so
+default accuracy control (periods whose h*rate exceeds the threshold are recomputed at a finer step, so
 it does more work per nominal step; steps/s counts nominal steps only).
 
     python benchmarks/kernels.py [--repeat 5] [--ref ../shared/bench/rk4_ref.c]

@@ -60,7 +60,7 @@ class ScanOptions:
         minimum=1.0, maximum=1e200,
     )
     accuracy: float = _opt(
-        0.1,
+        0.3,
         "largest allowed h*rate, rate = max(|da/dv|, sqrt|da/dx|) bounded over the period; a period that "
         "exceeds it is recomputed with the step halved until it holds (up to max_refinement)",
         minimum=0.0, maximum=2.5, exclusive_minimum=True,
