@@ -114,7 +114,7 @@ def create_job(request: Request, kind: str, inputs: dict[str, Any]) -> tuple[str
         raise from_value_error(exc, prefix="inputs") from None
     size = estimate_bytes(spec)
     if size > s.max_result_bytes:
-        raise Problem(413, f"the result would take {size} bytes, more than this service's limit of "
+        raise Problem(413, f"inputs.axes: the result would take {size} bytes, more than this service's limit of "
                            f"{s.max_result_bytes} per job", type="too-large", field="inputs.axes")
     active = st.ledger.count_active()
     if active >= s.max_queued_jobs:
