@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import re
+import warnings
 from typing import Any, Mapping
 
 import fsspec
@@ -78,9 +79,12 @@ class JobStore:
         if self.local:
             self.fs.makedirs(self.result_path, exist_ok=True)
         encoding = {name: {"chunks": tuple(var.data.chunksize)} for name, var in dataset.data_vars.items()}
-        dataset.to_zarr(
-            self.zarr_store(), mode="w", compute=False, consolidated=True, zarr_format=3, encoding=encoding
-        )
+        with warnings.catch_warnings():
+            # consolidated metadata is a zarr-python extension of v3: wanted here (no listing over HTTP)
+            warnings.filterwarnings("ignore", message="Consolidated metadata is currently not part")
+            dataset.to_zarr(
+                self.zarr_store(), mode="w", compute=False, consolidated=True, zarr_format=3, encoding=encoding
+            )
 
     def has_template(self) -> bool:
         return self.fs.exists(f"{self.result_path}/zarr.json")

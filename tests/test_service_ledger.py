@@ -1,0 +1,47 @@
+"""The ledger: state machine in one place, per-chunk records and counts, WAL."""
+
+from __future__ import annotations
+
+import sqlite3
+
+import pytest
+
+from service.ledger import TRANSITIONS, InvalidTransition, Ledger
+
+
+def test_transitions_and_progress(tmp_path):
+    ledger = Ledger(tmp_path / "l.sqlite")
+    job = ledger.create("a" * 32, "lyapunov", {"kind": "lyapunov"}, 4)
+    assert job.status == "accepted" and job.progress == 0 and job.started is None
+    with pytest.raises(InvalidTransition):
+        ledger.transition(job.id, "successful")
+    job = ledger.transition(job.id, "running")
+    assert job.started
+    assert ledger.record_chunk(job.id, 0, {"run": "x"}) is True
+    assert ledger.record_chunk(job.id, 0, {"run": "y"}) is False  # a second computation is counted
+    assert ledger.record_chunk(job.id, 1, computed=False) is True
+    assert ledger.get(job.id).progress == 50
+    rows = ledger.chunk_rows(job.id)
+    assert [r["computations"] for r in rows] == [2, 1] and rows[0]["record"] == {"run": "x"}
+    job = ledger.transition(job.id, "successful", "done")
+    assert job.finished and job.progress == 100
+    with pytest.raises(InvalidTransition):
+        ledger.transition(job.id, "running")
+    assert ledger.transition(job.id, "dismissed").status == "dismissed"
+    assert TRANSITIONS["dismissed"] == frozenset()
+    mode = sqlite3.connect(tmp_path / "l.sqlite").execute("PRAGMA journal_mode").fetchone()[0]
+    assert mode == "wal"
+
+
+def test_list_filters_and_pages(tmp_path):
+    ledger = Ledger(tmp_path / "l.sqlite")
+    for i in range(5):
+        ledger.create(f"{i:032x}", "basin" if i % 2 else "lyapunov", {}, 1)
+    ledger.transition(f"{0:032x}", "running")
+    jobs, total = ledger.list(limit=2)
+    assert total == 5 and [j.id for j in jobs] == [f"{4:032x}", f"{3:032x}"]
+    jobs, total = ledger.list(kinds=["basin"])
+    assert total == 2
+    jobs, total = ledger.list(statuses=["running"])
+    assert [j.id for j in jobs] == [f"{0:032x}"]
+    assert ledger.count_active() == 5 and [j.id for j in ledger.active()][0] == f"{0:032x}"
