@@ -6,6 +6,7 @@ grid scans (:func:`simulate`), phase portraits (:func:`trajectory`) and harmonic
 """
 
 from . import _numba_setup  # noqa: F401  (code-generation settings before any compile)
+from .integrate import LANES
 from .harmonic_balance import *  # noqa: F401,F403
 from .harmonic_balance import __all__ as _hb_all
 from .model import *  # noqa: F401,F403
@@ -25,5 +26,5 @@ from .types import __all__ as _types_all
 
 __version__ = "0.1.0"
 
-__all__ = [*_model_all, *_options_all, *_types_all, *_scan_all, *_trajectory_all, *_hb_all, *_paper_all,
+__all__ = ["LANES", *_model_all, *_options_all, *_types_all, *_scan_all, *_trajectory_all, *_hb_all, *_paper_all,
            *_sweep_all]

@@ -12,13 +12,16 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from rayduff_kernels import LANES
 from rayduff_kernels.types import REGIME_FLAGS, RESOLVED_FLAGS
 
 from .base import ShouldStop, Variable
 
 __all__ = ["SUBBLOCK_POINTS", "grid_points", "simulate_block", "per_point_variables"]
 
-SUBBLOCK_POINTS = 32
+#: Points per kernel call: whole lockstep blocks (a partial block pads its lanes, wasting work),
+#: and small enough that a dismissal is honoured within a fraction of a second.
+SUBBLOCK_POINTS = 4 * LANES
 
 #: What each per-point output of ``simulate`` is stored as.
 _PER_POINT = {
