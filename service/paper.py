@@ -45,6 +45,10 @@ FIG7 = {"eps": EPS, "alpha": 0.3, "beta": 0.05, "k1": 0.05, "k2": 0.05, "mu": 1e
 FIG8 = {**FIG7, "Omega": 1.0 / 3.0}
 FIG9 = {**FIG7, "beta": 0.5, "k1": 0.5, "k2": 0.5, "Omega": 3.0}
 X0V0 = {"x0": 1.0, "v0": 1.0}  # Section 4: (x0, v0) = (1, 1)
+#: Where the simulated amplitude sweeps start (Section 3 is analytic and states none): at rest.
+#: From (1, 1) most sweeps escape at once at the Fig. 1 and Fig. 4 parameters: with mu > 0 the
+#: Rayleigh term eps*mu*(1 - x'^2)*x' pumps energy in wherever |x'| > 1.
+REST = {"x0": 0.0, "v0": 0.0}
 
 
 @dataclass
@@ -94,13 +98,16 @@ def panels() -> list[Panel]:
     f_quick = _rng(0.0, 3.0, 13)
     om_axis = _rng(0.1, 3.0, 146)
     om_quick = _rng(0.1, 3.0, 13)
-    amp_chosen = ("eps = 1 (unstated). F from 0 to 3 (range unstated). The sweep integrates 200 periods per "
-                  "value before measuring over 50; stability of each harmonic-balance branch from Floquet "
-                  "multipliers of the shooting orbit.")
+    sweep_text = ("The simulated sweep starts from rest, (x0, v0) = (0, 0) (the paper simulates no sweep; from its "
+                  "Section 4 initial state (1, 1) most sweeps escape at once, because with mu > 0 the Rayleigh term "
+                  "pumps energy in wherever |x'| > 1), and integrates 200 periods per value before measuring over 50, "
+                  "each value starting from the previous one's final state. Stability of each harmonic-balance "
+                  "branch from the Floquet multipliers of the shooting orbit.")
+    amp_chosen = "eps = 1 (unstated). F from 0 to 3 (range unstated). " + sweep_text
     # Fig. 1: gamma
     out.append(Panel(
         "fig01", 1, "Effect of gamma on the amplitude-response curves", "amplitude",
-        {k: v for k, v in FIG1.items()}, {"F": f_axis, "gamma": _vals(-1, 1)}, {},
+        {**FIG1, **REST}, {"F": f_axis, "gamma": _vals(-1, 1)}, {},
         "Caption: alpha=0, beta=k1=k2=mu=0.5, lambda=1, Omega=1. Text: hysteresis and jump appear for "
         "gamma=-1 and disappear for gamma=1.",
         amp_chosen + " gamma in {-1, 1} (the two values the text names).",
@@ -108,7 +115,7 @@ def panels() -> list[Panel]:
     # Fig. 2: Omega, gamma=-1
     out.append(Panel(
         "fig02", 2, "Effect of Omega on the amplitude-response curves (gamma = -1)", "amplitude",
-        {**{k: v for k, v in FIG1.items() if k != "Omega"}, "gamma": -1.0},
+        {**{k: v for k, v in FIG1.items() if k != "Omega"}, "gamma": -1.0, **REST},
         {"F": f_axis, "Omega": _vals(0.5, 1.0, 1.5, 2.0)}, {},
         "Caption: gamma=-1 and the parameters of Fig. 1. Text: the hysteresis disappears as Omega increases.",
         amp_chosen + " Omega in {0.5, 1, 1.5, 2} (values unstated).",
@@ -126,16 +133,16 @@ def panels() -> list[Panel]:
     for panel, name, values, says in fig3:
         out.append(Panel(
             f"fig03{panel}", 3, f"({panel}) effect of {name} on the amplitude-response curves", "amplitude",
-            {**{k: v for k, v in FIG1.items() if k != name}, "gamma": -1.0}, {"F": f_axis, name: _vals(*values)}, {},
+            {**{k: v for k, v in FIG1.items() if k != name}, "gamma": -1.0, **REST}, {"F": f_axis, name: _vals(*values)}, {},
             f"Caption: Omega=1 and the parameters of Fig. 1. Text: {says}. (The caption and the text disagree on "
             "the panel letters; we follow the caption's order mu, k2, k1, beta, lambda, alpha.)",
             amp_chosen + f" gamma = -1 (Fig. 1 leaves gamma as its varied parameter; we take the hysteretic "
             f"value); {name} in {set(values)} (values unstated).",
             quick_axes={"F": f_quick, name: _vals(values[0], values[-1])}, quick_options=_AMP_QUICK))
     # Fig. 4: frequency response
-    fr_chosen = ("eps = 1 (unstated). Omega from 0.1 to 3 (range unstated). Same sweep windows as Figs. 1-3.")
+    fr_chosen = "eps = 1 (unstated). Omega from 0.1 to 3 (range unstated). " + sweep_text
     out.append(Panel(
-        "fig04", 4, "Frequency-response curve", "amplitude", dict(FIG4), {"Omega": om_axis}, {},
+        "fig04", 4, "Frequency-response curve", "amplitude", {**FIG4, **REST}, {"Omega": om_axis}, {},
         "Caption: alpha=0, beta=k1=k2=0.5, mu=0.25, lambda=1, gamma=1, F=0.65. Text: analytical resonance "
         "curve A(Omega).",
         fr_chosen, quick_axes={"Omega": om_quick}, quick_options=_AMP_QUICK))
@@ -151,7 +158,7 @@ def panels() -> list[Panel]:
     for fig, panel, name, values, says in fig56:
         out.append(Panel(
             f"fig0{fig}{panel}", fig, f"({panel}) effect of {name} on the frequency-response curves", "amplitude",
-            {k: v for k, v in FIG4.items() if k != name}, {"Omega": om_axis, name: _vals(*values)}, {},
+            {**{k: v for k, v in FIG4.items() if k != name}, **REST}, {"Omega": om_axis, name: _vals(*values)}, {},
             f"Caption: the parameters of Fig. 6 (we read: of Fig. 4). Text: {says}.",
             fr_chosen + f" {name} in {set(values)} (values unstated).",
             quick_axes={"Omega": om_quick, name: _vals(values[0], values[-1])}, quick_options=_AMP_QUICK))
