@@ -27,6 +27,9 @@ def test_even_pieces_and_unsplit_dims():
     assert choose_chunks((600,), 256) == (200,)
     assert choose_chunks((7,), 6) == (4,)
     assert choose_chunks((50, 7), 100, (True, False)) == (50, 2)
+    assert choose_chunks((600,), 256, align=64) == (256,)
+    assert choose_chunks((100,), 256, align=64) == (100,)
+    assert choose_chunks((600,), 30, align=64) == (30,)
 
 
 def test_amplitude_never_splits_the_sweep_axis():

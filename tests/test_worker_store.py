@@ -58,12 +58,14 @@ def test_dismissed_job_writes_nothing(tmp_path):
 
 
 def test_stops_at_block_boundary(tmp_path, monkeypatch):
-    spec = ScanSpec.parse("lyapunov", {"axes": {"F": {"start": 0, "stop": 1, "num": 100}},
-                                       "options": {"chunk_points": 100, "transient_periods": 1, "periods": 2,
+    from worker.kinds import simulation
+
+    n = 4 * simulation.SUBBLOCK_POINTS
+    spec = ScanSpec.parse("lyapunov", {"axes": {"F": {"start": 0, "stop": 1, "num": n}},
+                                       "options": {"chunk_points": n, "transient_periods": 1, "periods": 2,
                                                    "warmup_periods": 0}})
     calls = []
     monkeypatch.setattr(tasks, "STOP_CHECK_SECONDS", 0.0)
-    from worker.kinds import simulation
     real = rk.simulate
 
     def counting(*a, **k):
@@ -76,8 +78,8 @@ def test_stops_at_block_boundary(tmp_path, monkeypatch):
     store = JobStore(str(tmp_path), JOB)
     store.write_template(build_template(spec, JOB))
     rec = tasks.run_chunk({"root": str(tmp_path), "job_id": JOB, "spec": spec.dumps(), "chunk": 0})
-    assert rec["status"] == "dismissed"
-    assert len(calls) == 2 < 100 // simulation.SUBBLOCK_POINTS + 1
+    assert rec["status"] == "dismissed", (rec, len(calls))
+    assert len(calls) == 2  # of 4 sub-blocks: stopped at the boundary after the dismissal
     assert not store.chunk_records()
 
 

@@ -15,12 +15,16 @@ from typing import Iterator, Mapping
 __all__ = ["Plan", "plan", "choose_chunks"]
 
 
-def choose_chunks(shape: tuple[int, ...], points: int, unsplit: tuple[bool, ...] | None = None) -> tuple[int, ...]:
+def choose_chunks(
+    shape: tuple[int, ...], points: int, unsplit: tuple[bool, ...] | None = None, align: int = 1
+) -> tuple[int, ...]:
     """Chunk lengths with about ``points`` grid points per chunk (at least one point each).
 
     Dimensions are filled from the last: the last dimension takes up to ``points`` values (cut
-    into equal pieces), the one before it takes what the budget still allows, and so on. Dimensions marked in
-    ``unsplit`` are always whole (they count against the budget first).
+    into equal pieces), the one before it takes what the budget still allows, and so on.
+    Dimensions marked in ``unsplit`` are always whole (they count against the budget first).
+    With ``align`` > 1 (the kernels' lockstep width), a dimension that must be cut is cut into
+    multiples of ``align`` where the budget allows, so no kernel call pads lanes but the last.
     """
     unsplit = unsplit or (False,) * len(shape)
     chunks = [n if keep else 0 for n, keep in zip(shape, unsplit)]
@@ -29,7 +33,10 @@ def choose_chunks(shape: tuple[int, ...], points: int, unsplit: tuple[bool, ...]
         if unsplit[i]:
             continue
         pieces = max(1, -(-shape[i] // max(1, budget)))  # how many chunks this dimension needs
-        c = max(1, -(-shape[i] // pieces))  # … of equal length, so the last one is not a sliver
+        if pieces > 1 and align > 1 and budget >= align:
+            c = (budget // align) * align  # whole lockstep blocks
+        else:
+            c = max(1, -(-shape[i] // pieces))  # … of equal length, so the last one is not a sliver
         chunks[i] = c
         budget = max(1, budget // c)
     return tuple(max(1, c) for c in chunks)
@@ -76,4 +83,4 @@ def plan(spec, chunk_points: int | None = None) -> Plan:
     shape = tuple(grid.values())
     unsplit = tuple(d in kind.unsplit_dims(spec) for d in dims)
     points = chunk_points if chunk_points is not None else spec.options["chunk_points"]
-    return Plan(dims, shape, choose_chunks(shape, points, unsplit))
+    return Plan(dims, shape, choose_chunks(shape, points, unsplit, getattr(kind, "align", 1)))

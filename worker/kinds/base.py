@@ -152,7 +152,8 @@ class Kind:
     fixed_scan_options: Mapping[str, Any] = {}
     #: Options of the kind itself (not ScanOptions fields).
     extra_options: tuple[Option, ...] = ()
-    #: Trailing (never chunked) dimension sizes depend on the options; see :meth:`trailing_dims`.
+    #: Where a grid dimension is cut into chunks, chunk lengths are multiples of this if possible.
+    align: int = 1
 
     # ---------------------------------------------------------------- options
     def options(self) -> dict[str, Option]:

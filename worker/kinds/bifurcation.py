@@ -5,7 +5,7 @@ from __future__ import annotations
 from rayduff_kernels.options import ScanOptions
 
 from .base import Kind
-from .simulation import per_point_variables, sample_variables, simulate_block
+from .simulation import SUBBLOCK_ALIGN, per_point_variables, sample_variables, simulate_block
 
 _PER_POINT = ("lle", "regime", "period", "escape_time", "resolved")
 
@@ -19,6 +19,8 @@ class Bifurcation(Kind):
     )
     min_axes, max_axes = 1, 2
     scan_options = {name: None for name in ScanOptions.describe()}
+    #: chunks are cut in whole lockstep blocks of the kernels
+    align = SUBBLOCK_ALIGN
     tangents = 1
 
     def adjust_defaults(self, resolved, given):

@@ -5,7 +5,7 @@ from __future__ import annotations
 from rayduff_kernels.options import ScanOptions
 
 from .base import Kind
-from .simulation import per_point_variables, simulate_block
+from .simulation import SUBBLOCK_ALIGN, per_point_variables, simulate_block
 
 #: The per-point variables of the lyapunov and basin kinds.
 EXPONENT_VARIABLES = ("lle", "lle2", "lle_stderr", "div_mean", "regime", "period", "escape_time", "resolved")
@@ -24,6 +24,8 @@ class Lyapunov(Kind):
     min_axes, max_axes = 1, 2
     scan_options = EXPONENT_OPTIONS
     fixed_scan_options = {"samples": 1}
+    #: chunks are cut in whole lockstep blocks of the kernels
+    align = SUBBLOCK_ALIGN
     tangents = 2
 
     def variables(self, spec):

@@ -17,11 +17,14 @@ from rayduff_kernels.types import REGIME_FLAGS, RESOLVED_FLAGS
 
 from .base import ShouldStop, Variable
 
-__all__ = ["SUBBLOCK_POINTS", "grid_points", "simulate_block", "per_point_variables"]
+__all__ = ["SUBBLOCK_POINTS", "SUBBLOCK_ALIGN", "grid_points", "simulate_block", "per_point_variables"]
 
 #: Points per kernel call: whole lockstep blocks (a partial block pads its lanes, wasting work),
 #: and small enough that a dismissal is honoured within a fraction of a second.
 SUBBLOCK_POINTS = 4 * LANES
+
+#: Chunk lengths of the simulate-based kinds are multiples of this where a dimension is cut.
+SUBBLOCK_ALIGN = LANES
 
 #: What each per-point output of ``simulate`` is stored as.
 _PER_POINT = {
