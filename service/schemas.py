@@ -36,6 +36,8 @@ __all__ = [
     "Results",
     "Health",
     "JOB_STATUS",
+    "ProblemDetail",
+    "problem_responses",
 ]
 
 STRICT = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False, populate_by_name=False)
@@ -43,10 +45,24 @@ STRICT = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False, populate_b
 JOB_STATUS = Literal["accepted", "running", "successful", "failed", "dismissed"]
 
 
+def _axis_schema(schema: dict[str, Any]) -> None:
+    """The axis JSON schema says what the validator enforces: one of the two forms, no nulls."""
+    for prop in schema.get("properties", {}).values():
+        if "anyOf" in prop:
+            kept = [s for s in prop.pop("anyOf") if s.get("type") != "null"]
+            prop.update(kept[0])
+        prop.pop("default", None)
+    ranged = ("start", "stop", "num")
+    schema["oneOf"] = [
+        {"required": ["values"], "not": {"anyOf": [{"required": [k]} for k in ranged]}},
+        {"required": list(ranged), "not": {"required": ["values"]}},
+    ]
+
+
 class Axis(BaseModel):
     """One scanned axis: ``{start, stop, num}`` (both ends included) or ``{values: [...]}``."""
 
-    model_config = STRICT
+    model_config = ConfigDict(**STRICT, json_schema_extra=_axis_schema)
     start: Optional[float] = Field(None, description="first value")
     stop: Optional[float] = Field(None, description="last value (included)")
     num: Optional[int] = Field(None, ge=1, description="number of values, >= 1")
@@ -215,3 +231,40 @@ class Health(BaseModel):
     worker_addresses: list[str] = []
     jobs_active: int
     detail: Optional[str] = None
+
+
+class FieldError(BaseModel):
+    field: Optional[str] = None
+    message: str
+
+
+class ProblemDetail(BaseModel):
+    """RFC 7807 problem details (``application/problem+json``), as every error is answered."""
+
+    model_config = ConfigDict(extra="allow")
+    type: str
+    title: str
+    status: int
+    detail: str
+    instance: Optional[str] = None
+    field: Optional[str] = Field(None, description="dotted path of the first offending field")
+    errors: Optional[list[FieldError]] = None
+
+
+_PROBLEM_TEXT = {
+    400: "malformed request (e.g. malformed JSON)",
+    404: "unknown process, job or key; or results not ready (OGC result-not-ready)",
+    413: "over a limit: request size, points per job or result size",
+    422: "invalid input; `field` names it",
+    429: "too many jobs queued or running; retry later",
+    501: "not available on this server",
+}
+
+
+def problem_responses(*codes: int) -> dict[int, dict[str, Any]]:
+    """OpenAPI ``responses`` entries for these problem status codes (``application/problem+json``)."""
+    return {
+        code: {"model": ProblemDetail, "description": _PROBLEM_TEXT.get(code, "problem"),
+               "content": {"application/problem+json": {"schema": {"$ref": "#/components/schemas/ProblemDetail"}}}}
+        for code in codes
+    }

@@ -149,7 +149,7 @@ def test_not_found_problems(api):
 def test_job_list_filters_validated(api):
     assert problem(api.get("/jobs", params={"status": "sleeping"}), 422)["field"].startswith("status")
     problem(api.get("/jobs", params={"limit": 0}), 422, "limit")
-    problem(api.get("/jobs", params={"kind": "nope"}), 422, "kind")
+    assert problem(api.get("/jobs", params={"kind": "nope"}), 422)["field"].startswith("kind")
     assert api.get("/jobs", params={"status": ["successful", "running"], "kind": "lyapunov", "limit": 5}).status_code == 200
 
 

@@ -27,7 +27,6 @@ def test_axis_forms():
     ("F", {"values": [1, float("nan")]}, "axes.F.values[1]: must be finite"),
     ("F", {"start": float("inf"), "stop": 1, "num": 2}, "axes.F.start: must be finite"),
     ("F", {"values": []}, "axes.F.values: must hold at least 1"),
-    ("F", {"start": 0, "stop": 1, "num": 1}, "axes.F.num: is 1 but start != stop"),
     ("Omega", {"start": 0, "stop": 1, "num": 3}, "axes.Omega.start: Omega must be > 0"),
     ("Omega", {"start": 1, "stop": -1, "num": 3}, "axes.Omega.stop: Omega must be > 0"),
     ("lam", {"values": [1]}, "axes.lam: spell it 'lambda'"),

@@ -93,8 +93,6 @@ def axis_values(name: str, spec: Any) -> np.ndarray:
     else:
         start = _number(f"{path}.start", spec["start"])
         stop = _number(f"{path}.stop", spec["stop"])
-        if n == 1 and start != stop:
-            raise ValueError(f"{path}.num: is 1 but start != stop; give num >= 2 or equal ends")
         values = np.linspace(start, stop, n, dtype=np.float64)
         if not np.all(np.isfinite(values)):
             raise ValueError(f"{path}: values overflow to infinity")

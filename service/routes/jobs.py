@@ -3,14 +3,14 @@
 from __future__ import annotations
 
 import logging
-from typing import Annotated, Optional
+from typing import Annotated, Literal, Optional
 
 from fastapi import APIRouter, Query, Request
 from urllib.parse import urlencode
 
 from service.ledger import STATUSES, TERMINAL
 from service.problems import Problem
-from service.schemas import JOB_STATUS, JobList, Link, StatusInfo
+from service.schemas import problem_responses, JOB_STATUS, JobList, Link, StatusInfo
 from worker.kinds import KINDS
 
 from .common import get_job, href, state, status_info
@@ -18,15 +18,16 @@ from .common import get_job, href, state, status_info
 __all__ = ["router"]
 
 log = logging.getLogger("rayduff.service")
-router = APIRouter(tags=["jobs"])
+router = APIRouter(tags=["jobs"], responses=problem_responses(422))
+KIND = Literal[tuple(KINDS)]  # type: ignore[valid-type]
 
 
-@router.get("/jobs", response_model=JobList, response_model_exclude_none=True, summary="jobs, newest first, filtered by status and kind, paged")
+@router.get("/jobs", response_model=JobList, responses=problem_responses(422), response_model_exclude_none=True, summary="jobs, newest first, filtered by status and kind, paged")
 def list_jobs(
     request: Request,
     status: Annotated[Optional[list[JOB_STATUS]], Query(description="only jobs in these states")] = None,
-    kind: Annotated[Optional[list[str]], Query(description="only jobs of these kinds")] = None,
-    processID: Annotated[Optional[list[str]], Query(description="the same as kind (OGC name)")] = None,
+    kind: Annotated[Optional[list[KIND]], Query(description="only jobs of these kinds")] = None,
+    processID: Annotated[Optional[list[KIND]], Query(description="the same as kind (OGC name)")] = None,
     limit: Annotated[int, Query(ge=1, le=1000, description="jobs per page")] = 100,
     offset: Annotated[int, Query(ge=0, le=10**9, description="jobs skipped")] = 0,
 ) -> JobList:
@@ -50,12 +51,12 @@ def list_jobs(
     return JobList(jobs=infos, numberMatched=total, numberReturned=len(infos), links=links)
 
 
-@router.get("/jobs/{jobID}", response_model=StatusInfo, response_model_exclude_none=True, summary="a job's statusInfo")
+@router.get("/jobs/{jobID}", response_model=StatusInfo, responses=problem_responses(404), response_model_exclude_none=True, summary="a job's statusInfo")
 def get_status(request: Request, jobID: str) -> StatusInfo:
     return status_info(request, get_job(request, jobID))
 
 
-@router.delete("/jobs/{jobID}", response_model=StatusInfo, response_model_exclude_none=True, summary="dismiss a job: cancel its tasks, remove its store")
+@router.delete("/jobs/{jobID}", response_model=StatusInfo, responses=problem_responses(404), response_model_exclude_none=True, summary="dismiss a job: cancel its tasks, remove its store")
 def dismiss(request: Request, jobID: str) -> StatusInfo:
     st = state(request)
     job = get_job(request, jobID)

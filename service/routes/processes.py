@@ -14,7 +14,7 @@ from fastapi.responses import JSONResponse
 
 from rayduff_kernels.model import FIELDS
 from service.problems import Problem, from_value_error
-from service.schemas import Axis, ProcessList, ProcessSummary, StatusInfo, execute_model, options_model, params_model, request_inputs
+from service.schemas import problem_responses, Axis, ProcessList, ProcessSummary, StatusInfo, execute_model, options_model, params_model, request_inputs
 from worker.kinds import KINDS
 from worker.planning import plan
 from worker.spec import LimitExceeded, ScanSpec
@@ -24,7 +24,7 @@ from .common import href, state, status_info
 
 __all__ = ["router", "describe_process", "create_job"]
 
-router = APIRouter(tags=["processes"])
+router = APIRouter(tags=["processes"], responses=problem_responses(422))
 
 VERSION = "0.1.0"
 JOB_CONTROL = ["async-execute", "dismiss"]
@@ -95,7 +95,7 @@ def describe_process(request: Request, name: str) -> dict[str, Any]:
     return out
 
 
-@router.get("/processes/{kind}", summary="a scan kind's inputs with defaults, bounds, units and descriptions")
+@router.get("/processes/{kind}", responses=problem_responses(404), summary="a scan kind's inputs with defaults, bounds, units and descriptions")
 def get_process(request: Request, kind: str) -> JSONResponse:
     if kind not in KINDS:
         raise Problem(404, f"no process {kind!r}; known are {', '.join(KINDS)}", type="no-such-process", field="processID")
@@ -140,7 +140,8 @@ def _execution_route(name: str):
     router.add_api_route(
         f"/processes/{name}/execution", execute, methods=["POST"], status_code=201, response_model=StatusInfo,
         response_model_exclude_none=True,
-        summary=f"submit a {name} scan", responses={201: {"description": "job accepted; Location: /jobs/{jobID}"}},
+        summary=f"submit a {name} scan",
+        responses={201: {"description": "job accepted; Location: /jobs/{jobID}"}, **problem_responses(400, 413, 422, 429)},
     )
 
 

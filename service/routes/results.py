@@ -18,7 +18,7 @@ from fastapi.responses import FileResponse, Response
 from starlette.background import BackgroundTask
 
 from service.problems import Problem
-from service.schemas import Link, Results
+from service.schemas import Link, Results, problem_responses
 from worker.store import valid_store_key
 
 from .common import get_job, href, state
@@ -26,7 +26,7 @@ from .common import get_job, href, state
 __all__ = ["router", "open_dataset"]
 
 log = logging.getLogger("rayduff.service")
-router = APIRouter(tags=["results"])
+router = APIRouter(tags=["results"], responses=problem_responses(422))
 
 
 def _ready(request: Request, job_id: str):
@@ -41,7 +41,7 @@ def _ready(request: Request, job_id: str):
 
 
 @router.get("/jobs/{jobID}/results", response_model=Results, response_model_exclude_none=True, summary="links to the result: zarr store, NetCDF, plot",
-            responses={404: {"description": "unknown job, or results not ready (OGC result-not-ready)"}})
+            responses=problem_responses(404))
 def results(request: Request, jobID: str) -> Results:
     _ready(request, jobID)
     zarr = Link(href=href(request, f"jobs/{jobID}/zarr"), rel="http://www.opengis.net/def/rel/ogc/1.0/results",
@@ -89,19 +89,29 @@ async def _serve_key(request: Request, job_id: str, key: str) -> Response:
     return Response(data, media_type=_media_type(key), headers=headers)
 
 
-@router.api_route("/jobs/{jobID}/zarr", methods=["GET", "HEAD"], summary="the store's root metadata (zarr.json)")
+@router.get("/jobs/{jobID}/zarr", responses=problem_responses(404), summary="the store's root metadata (zarr.json)")
 async def zarr_root(request: Request, jobID: str) -> Response:
     return await _serve_key(request, jobID, "zarr.json")
 
 
-@router.api_route("/jobs/{jobID}/zarr/{key:path}", methods=["GET", "HEAD"], summary="one key of the job's zarr v3 store")
+@router.head("/jobs/{jobID}/zarr", responses=problem_responses(404), summary="the store's root metadata, headers only")
+async def zarr_root_head(request: Request, jobID: str) -> Response:
+    return await _serve_key(request, jobID, "zarr.json")
+
+
+@router.get("/jobs/{jobID}/zarr/{key:path}", responses=problem_responses(404), summary="one key of the job's zarr v3 store")
 async def zarr_key(request: Request, jobID: str, key: str) -> Response:
+    return await _serve_key(request, jobID, key or "zarr.json")
+
+
+@router.head("/jobs/{jobID}/zarr/{key:path}", responses=problem_responses(404), summary="one key of the store, headers only")
+async def zarr_key_head(request: Request, jobID: str, key: str) -> Response:
     return await _serve_key(request, jobID, key or "zarr.json")
 
 
 # ---------------------------------------------------------------------- NetCDF, plot
 @router.get("/jobs/{jobID}/result.nc", summary="the result as NetCDF-4 (h5netcdf)",
-            response_class=FileResponse, responses={200: {"content": {"application/x-netcdf": {}}}})
+            response_class=FileResponse, responses={200: {"content": {"application/x-netcdf": {}}}, **problem_responses(404)})
 def netcdf(request: Request, jobID: str) -> FileResponse:
     _ready(request, jobID)
     ds = open_dataset(request, jobID)
@@ -117,7 +127,7 @@ def netcdf(request: Request, jobID: str) -> FileResponse:
 
 
 @router.get("/jobs/{jobID}/plot.png", summary="a plot of the result (service.plots.render)",
-            response_class=Response, responses={200: {"content": {"image/png": {}}}, 501: {"description": "no plots"}})
+            response_class=Response, responses={200: {"content": {"image/png": {}}}, **problem_responses(404, 501)})
 def plot(request: Request, jobID: str) -> Response:
     _ready(request, jobID)
     try:
