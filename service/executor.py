@@ -202,9 +202,9 @@ class Executor:
         if job is None or job.status not in ACTIVE:
             return
         status = fut.status
-        if status == "cancelled":
-            # not cancelled by us (the job is still active): the scheduler lost it; submit again
-            log.warning("job %s: task of chunk %d was lost; resubmitting", job_id, chunk)
+        if status not in ("finished", "error"):
+            # cancelled or lost, not by us (the job is still active): the scheduler lost it; submit again
+            log.warning("job %s: task of chunk %d ended %s; resubmitting", job_id, chunk, status)
             self.enqueue(job_id)
             return
         if status == "error":

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import http.client
 import json
+import time
 
 import httpx
 import pytest
@@ -189,6 +190,8 @@ def test_running_job_results_not_ready_then_dismissed(api, live_server, live_ser
     assert api.get(f"/jobs/{job_id}").json()["status"] == "dismissed"
     store = live_server_process.data_dir / "jobs" / job_id
     assert not (store / "result.zarr").exists()
+    time.sleep(2.0)  # tasks that were running stop at their next block and write nothing
+    assert not (store / "result.zarr").exists() and not (store / "chunks").exists()
     problem(api.get(f"/jobs/{job_id}/zarr/zarr.json"), 404)
     problem(api.get(f"/jobs/{job_id}/results"), 404)
     # dismissing again is harmless
