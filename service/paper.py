@@ -305,22 +305,24 @@ def find_basin(ds) -> tuple[str, list[str]]:
         if when:
             text += " The escapes happen" + when[1:] + "."
         disagree.append(f"{frac['escaped']:.1f} % of the initial conditions escape to infinity (the paper's basins "
-                        "show only chaotic and non-chaotic regions)")
-    if frac["chaotic"] == 0:
-        disagree.append("no chaotic initial condition at all, where the paper shows a basin of chaoticity")
+                        "show only chaotic and non-chaotic regions)"
+                        + ("; not one chaotic initial condition, where the paper shows a basin of chaoticity"
+                           if frac["chaotic"] == 0 else ""))
+    elif frac["chaotic"] == 0:
+        disagree.append("not one chaotic initial condition, where the paper shows a basin of chaoticity")
     return text, disagree
 
 
 def find_trajectory(ds) -> tuple[str, list[str]]:
     case_coords = [c for c in ds.coords if ds.coords[c].dims == ("case",) and c != "case"]
-    parts, disagree = [], []
+    parts, disagree, escaped = [], [], []
     for i in range(ds.sizes["case"]):
         sub = ds.isel(case=i)
         label = ", ".join(f"{c} = {float(sub[c].values):.3g}" for c in case_coords) or f"case {i}"
         x, xs, vs = sub["x"].values, sub["x_strobe"].values, sub["v_strobe"].values
         if not np.isfinite(x).all():
             parts.append(f"{label}: **escapes to infinity**")
-            disagree.append(f"the orbit at {label} escapes to infinity instead of oscillating")
+            escaped.append(label)
             continue
         size = max(float(np.nanmax(np.abs(x))), 1e-9)
         pts = np.round(np.stack([xs, vs], axis=1) / (1e-3 * (1 + size)))
@@ -330,6 +332,9 @@ def find_trajectory(ds) -> tuple[str, list[str]]:
         else:
             kind = f"not periodic within {len(pts)} stroboscopic points ({distinct} distinct)"
         parts.append(f"{label}: {kind}, max |x| = {size:.3g}")
+    if escaped:
+        disagree.append(f"the orbit from (1, 1) escapes to infinity at {', '.join(escaped)}, where the paper shows "
+                        "a bounded phase portrait")
     return "; ".join(parts) + ".", disagree
 
 
@@ -338,7 +343,7 @@ def find_amplitude(ds) -> tuple[str, list[str]]:
     main = dims[0]
     fam = dims[1] if len(dims) > 1 else None
     x = ds[main].values
-    parts, disagree = [], []
+    parts, disagree, esc_parts, poly_parts = [], [], [], []
     for j in range(ds.sizes[fam] if fam else 1):
         sub = ds.isel({fam: j}) if fam else ds
         label = f"{fam} = {float(ds[fam].values[j]):.3g}: " if fam else ""
@@ -362,11 +367,14 @@ def find_amplitude(ds) -> tuple[str, list[str]]:
                 bits.append(f"the simulated up and down sweeps differ (hysteresis seen) for {main} in {_runs(x, differs)}")
             else:
                 bits.append("the simulated up and down sweeps agree (no hysteresis seen)")
+        esc_any = np.zeros(len(x), bool)
         for var, way in (("sweep_up_escaped", "upward"), ("sweep_down_escaped", "downward")):
             if var in sub and sub[var].values.astype(bool).any():
-                where = _runs(x, sub[var].values.astype(bool))
-                bits.append(f"**the {way} sweep escapes to infinity** for {main} in {where}")
-                disagree.append(f"{label}the {way} simulated sweep escapes to infinity for {main} in {where}")
+                esc = sub[var].values.astype(bool)
+                esc_any |= esc
+                bits.append(f"**the {way} sweep escapes to infinity** for {main} in {_runs(x, esc)}")
+        if esc_any.any():
+            esc_parts.append(f"{label.rstrip(': ') or 'the curve'}: {main} in {_runs(x, esc_any)}")
         if "paper_A" in sub:
             pa = sub["paper_A"].transpose(main, "root").values
             n_paper = np.isfinite(pa).sum(axis=1)
@@ -383,9 +391,14 @@ def find_amplitude(ds) -> tuple[str, list[str]]:
                 bits.append(f"its largest root differs from the largest harmonic-balance amplitude by "
                             f"{100 * np.median(rel):.0f} % (median)")
                 if np.median(rel) > 0.1:
-                    disagree.append(f"{label}the paper's printed polynomial (Eq. 8-9) does not reproduce the harmonic-"
-                                    f"balance amplitude of its own Eq. 2-3 (median difference {100 * np.median(rel):.0f} %)")
+                    poly_parts.append(f"{100 * np.median(rel):.0f} %" + (f" at {label.rstrip(': ')}" if label else ""))
         parts.append(label + "; ".join(bits))
+    if esc_parts:
+        disagree.append("the simulated sweeps (started from rest) escape to infinity, where the paper draws a bounded "
+                        "response: " + "; ".join(esc_parts))
+    if poly_parts:
+        disagree.append("the paper's printed polynomial (Eq. 8-9) does not reproduce the harmonic-balance amplitude of "
+                        "its own Eq. 2-3 (median difference of the largest root " + ", ".join(poly_parts) + ")")
     return ". ".join(parts) + ".", disagree
 
 
@@ -518,8 +531,10 @@ def _write_index(out: Path, results: list[Outcome], *, quick: bool, total: float
     failed = [o for o in results if o.status != "successful" or o.error]
     lines += ["## Where we disagree with the paper", ""]
     if disagreements:
-        for o, d in disagreements:
-            lines.append(f"- Fig. {o.panel.figure} ({o.panel.key}): {d}.")
+        lines += ["Computed from the results below, not written by hand; one line per panel.", ""]
+        for o in results:
+            if o.disagree:
+                lines.append(f"- **Fig. {o.panel.figure}** ({o.panel.key}): " + "; ".join(o.disagree) + ".")
     else:
         lines.append("- Nothing flagged automatically.")
     if failed:
