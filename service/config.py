@@ -7,6 +7,7 @@ reads the environment; :meth:`Settings.with_overrides` applies flags (``None`` =
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -36,11 +37,24 @@ class Settings:
     max_request_bytes: int = field(default=1_000_000, metadata=_meta("MAX_REQUEST_BYTES", "largest request body, in bytes"))
     chunk_retries: int = field(default=2, metadata=_meta("CHUNK_RETRIES", "times a failing chunk task is retried before its job fails"))
     log_level: str = field(default="info", metadata=_meta("LOG_LEVEL", "log level (debug, info, warning, error)"))
+    storage_options: str | None = field(default=None, repr=False, metadata=_meta(
+        "STORAGE_OPTIONS", "fsspec storage options of STORE_ROOT, as a JSON object (for s3://: "
+        '{"endpoint_url": "http://127.0.0.1:9000"}, "key", "secret", ...); credentials may instead come '
+        "from the standard AWS_* environment variables (AWS_ACCESS_KEY_ID, AWS_SECRET_ACCESS_KEY, "
+        "AWS_ENDPOINT_URL), read by s3fs in the service and in every worker"))
+    token: str | None = field(default=None, repr=False, metadata=_meta(
+        "TOKEN", "bearer token: when set, every request but GET /health needs 'Authorization: Bearer TOKEN' "
+        "(401 otherwise); when not set, keep --host on loopback"))
 
     # ------------------------------------------------------------------ derived
     @property
     def ledger_path(self) -> Path:
         return Path(self.data_dir) / "ledger.sqlite"
+
+    @property
+    def storage_options_dict(self) -> dict[str, Any]:
+        """:attr:`storage_options` parsed (``{}`` when not set)."""
+        return dict(json.loads(self.storage_options)) if self.storage_options else {}
 
     @property
     def stores(self) -> str:
@@ -78,6 +92,15 @@ class Settings:
             raise ValueError("chunk_retries: must be >= 0")
         if not 0 <= self.port <= 65535:
             raise ValueError("port: must be in 0..65535")
+        if self.storage_options:
+            try:
+                opts = json.loads(self.storage_options)
+            except ValueError as exc:
+                raise ValueError(f"storage_options: not JSON: {exc}") from None
+            if not isinstance(opts, dict):
+                raise ValueError("storage_options: must be a JSON object")
+        if self.token is not None and (len(self.token) < 8 or any(c.isspace() for c in self.token)):
+            raise ValueError("token: must be at least 8 characters, without spaces")
 
     @classmethod
     def describe(cls) -> dict[str, dict[str, Any]]:

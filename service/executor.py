@@ -120,7 +120,7 @@ class Executor:
             return None
 
     def store(self, job_id: str) -> JobStore:
-        return JobStore(self.settings.stores, job_id)
+        return JobStore(self.settings.stores, job_id, self.settings.storage_options_dict)
 
     # ------------------------------------------------------------------ control thread
     def _loop(self) -> None:
@@ -173,7 +173,8 @@ class Executor:
         if not missing and not live:
             self._maybe_finish(job_id)
             return
-        base = {"root": self.settings.stores, "storage_options": {}, "job_id": job_id, "spec": spec.dumps()}
+        base = {"root": self.settings.stores, "storage_options": self.settings.storage_options_dict,
+                "job_id": job_id, "spec": spec.dumps()}
         futures = {}
         for i in missing:
             key = task_key(job_id, i)
