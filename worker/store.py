@@ -56,6 +56,10 @@ class JobStore:
         self.root = str(root)
         self.job_id = job_id
         self.storage_options = dict(storage_options or {})
+        if "://" in self.root and not self.root.startswith("file://"):
+            # object stores: no listings cache, so a dismissal or a chunk record written by another
+            # process is seen at once (a cached listing of the job folder would hide it)
+            self.storage_options.setdefault("use_listings_cache", False)
         self.fs, root_path = fsspec.core.url_to_fs(self.root, **self.storage_options)
         self.local = _is_local(self.fs.protocol)
         self.path = f"{root_path.rstrip('/')}/{job_id}"
