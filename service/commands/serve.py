@@ -32,9 +32,16 @@ def run(args) -> int:
     overrides = {name: getattr(args, name) for name in Settings.describe()}
     settings = Settings.from_env(**overrides)
     logging.basicConfig(level=settings.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s")
-    if settings.host not in ("127.0.0.1", "localhost", "::1"):
-        logging.getLogger("rayduff.service").warning(
-            "binding %s: the API is reachable from other machines and has no authentication", settings.host)
+    log = logging.getLogger("rayduff.service")
+    loopback = settings.host in ("127.0.0.1", "localhost", "::1")
+    if settings.token:
+        log.info("bearer-token authentication on: every request but /health needs 'Authorization: Bearer <token>'")
+    elif loopback:
+        log.info("no token set: binding loopback (%s) only; set --token or RAYDUFF_TOKEN before binding "
+                 "another interface", settings.host)
+    else:
+        log.warning("binding %s without a token: the API is reachable from other machines and has no "
+                    "authentication (set --token or RAYDUFF_TOKEN)", settings.host)
     app = create_app(settings)
     uvicorn.run(app, host=settings.host, port=settings.port, log_level=settings.log_level.lower(),
                 timeout_graceful_shutdown=10)
