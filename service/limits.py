@@ -33,18 +33,27 @@ class BodyLimit:
                     return await self._refuse(scope, send, length)
         seen = 0
         started = False
+        over = False
 
         async def counting_receive():
-            nonlocal seen
+            nonlocal seen, over
             message = await receive()
             if message["type"] == "http.request":
                 seen += len(message.get("body", b""))
                 if seen > self.max_bytes:
+                    over = True
                     raise _TooLarge()
             return message
 
         async def tracking_send(message):
             nonlocal started
+            if over:
+                # the app caught _TooLarge while reading the body (FastAPI answers it as a 400
+                # parse error): answer 413 instead, once, and drop the app's own response
+                if not started:
+                    started = True
+                    await self._refuse(scope, send, seen)
+                return
             if message["type"] == "http.response.start":
                 started = True
             await send(message)
