@@ -200,9 +200,14 @@ def _problem_of(response: httpx.Response) -> dict:
 class Client:
     """A connection to one rayduff server. Usable as a context manager."""
 
-    def __init__(self, url: str | None = None, *, timeout: float = 30.0, transport: httpx.BaseTransport | None = None):
+    def __init__(self, url: str | None = None, *, token: str | None = None, timeout: float = 30.0,
+                 transport: httpx.BaseTransport | None = None):
         self.url = (url or default_url()).rstrip("/") + "/"
-        self._http = httpx.Client(base_url=self.url, timeout=timeout, transport=transport, follow_redirects=True)
+        token = token if token is not None else os.environ.get("RAYDUFF_TOKEN") or None
+        #: headers every request carries (the bearer token of a server started with --token)
+        self.headers = {"Authorization": f"Bearer {token}"} if token else {}
+        self._http = httpx.Client(base_url=self.url, timeout=timeout, transport=transport, follow_redirects=True,
+                                  headers=self.headers)
 
     # plumbing
     def close(self) -> None:
@@ -376,6 +381,8 @@ class Job:
         import xarray as xr
 
         open_kw.setdefault("consolidated", True)
+        if self.client.headers:
+            open_kw.setdefault("storage_options", {"client_kwargs": {"headers": dict(self.client.headers)}})
         return xr.open_zarr(self.zarr_url, **open_kw)
 
     def plot(self, path: str | os.PathLike | None = None) -> bytes:
@@ -441,10 +448,14 @@ def add_url_argument(parser) -> None:
         "--url", dest="server_url", default=None, metavar="URL",
         help=f"the rayduff server (default: $RAYDUFF_URL or {DEFAULT_URL})",
     )
+    parser.add_argument(
+        "--token", dest="server_token", default=None, metavar="TOKEN",
+        help="bearer token of a server started with --token (default: $RAYDUFF_TOKEN)",
+    )
 
 
 def client_from(args) -> Client:
-    return Client(getattr(args, "server_url", None) or getattr(args, "url", None) or default_url())
+    return Client(getattr(args, "server_url", None) or default_url(), token=getattr(args, "server_token", None))
 
 
 def command(fn: Callable[[Any], int | None]) -> Callable[[Any], int]:

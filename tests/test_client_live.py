@@ -66,3 +66,17 @@ def test_bad_request_carries_the_problem_detail(client):
     with pytest.raises(ProblemError) as info:
         client.job("no-such-job").status()
     assert info.value.status == 404
+
+
+def test_bearer_token(server_factory, tmp_path):
+    """A server started with --token: the client without it gets the 401 problem, with it everything works."""
+    secret = "rayduff-test-token"
+    server = server_factory(args=["--token", secret])
+    with Client(server.url, token="") as anonymous, pytest.raises(ProblemError) as info:
+        anonymous.processes()
+    assert info.value.status == 401
+    with Client(server.url, token=secret) as c:
+        job = c.submit("lyapunov", axes={"F": (0, 1, 3)}, **QUICK)
+        job.wait(timeout=120)
+        assert job.dataset()["lle"].shape == (3,)
+        assert job.plot()[:4] == b"\x89PNG"

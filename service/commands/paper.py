@@ -79,7 +79,7 @@ def run(args) -> int:
     t0 = time.monotonic()
 
     def go(url):
-        with Client(url, timeout=120) as client:
+        with Client(url, token=None if args.serve else args.server_token, timeout=120) as client:
             client.health()  # fail early, with the reason, if no server answers
             return run_paper(client, args.out, quick=args.quick, only=args.only, max_in_flight=args.max_in_flight,
                              log=lambda m: print(m, file=sys.stderr, flush=True))

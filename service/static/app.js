@@ -25,10 +25,18 @@ function el(tag, attrs, ...children) {
   return e;
 }
 
-async function api(method, path, body) {
-  const opts = { method, headers: { Accept: "application/json" } };
+// A server started with --token wants "Authorization: Bearer TOKEN": asked once, kept in localStorage.
+function token() { try { return localStorage.getItem("rayduff-token") || ""; } catch (e) { return ""; } }
+function authHeaders() { const t = token(); return t ? { Authorization: `Bearer ${t}` } : {}; }
+
+async function api(method, path, body, retried) {
+  const opts = { method, headers: { Accept: "application/json", ...authHeaders() } };
   if (body !== undefined) { opts.body = JSON.stringify(body); opts.headers["Content-Type"] = "application/json"; }
   const r = await fetch(path, opts);
+  if (r.status === 401 && !retried) {
+    const t = window.prompt("This rayduff server needs its bearer token:");
+    if (t) { try { localStorage.setItem("rayduff-token", t.trim()); } catch (e) { /* private mode */ } return api(method, path, body, true); }
+  }
   let data = null;
   const text = await r.text();
   try { data = text ? JSON.parse(text) : null; } catch (e) { data = { detail: text }; }
@@ -295,7 +303,12 @@ async function refreshJob(id) {
   if (info.status === "successful") {
     try { results = (await api("GET", `/jobs/${id}/results`)).data; } catch (e) { results = null; }
     const img = $("#job-plot");
-    if (!img.getAttribute("src")) { img.src = `/jobs/${id}/plot.png`; }
+    if (!img.getAttribute("src")) {
+      if (token()) {  // an <img> cannot send the header: fetch the PNG and show it as a blob
+        img.src = "data:,";
+        fetch(`/jobs/${id}/plot.png`, { headers: authHeaders() }).then(r => r.blob()).then(b => { img.src = URL.createObjectURL(b); });
+      } else img.src = `/jobs/${id}/plot.png`;
+    }
     $("#job-plot-box").hidden = false;
   }
   renderLinks(info, results);
