@@ -1,0 +1,83 @@
+"""Shared machinery of the service benchmarks: a `rayduff serve` on loopback, submit, wait.
+
+Everything binds 127.0.0.1; request loops are bounded in count and time by their callers.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import httpx
+
+REPO = Path(__file__).resolve().parent.parent
+TERMINAL = ("successful", "failed", "dismissed")
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Server:
+    """`rayduff serve --workers N` in its own process group, with a temporary data folder."""
+
+    def __init__(self, workers: int, extra: list[str] | None = None):
+        self.port = free_port()
+        self.data = Path(tempfile.mkdtemp(prefix="rayduff-bench-"))
+        cmd = [sys.executable, "-m", "service.cli", "serve", "--host", "127.0.0.1", "--port", str(self.port),
+               "--data-dir", str(self.data), "--workers", str(workers), "--log-level", "warning", *(extra or [])]
+        self.log = open(self.data / "server.log", "wb")
+        self.proc = subprocess.Popen(cmd, cwd=REPO, stdout=self.log, stderr=subprocess.STDOUT,
+                                     stdin=subprocess.DEVNULL, start_new_session=True)
+        self.url = f"http://127.0.0.1:{self.port}"
+        deadline = time.monotonic() + 180
+        while time.monotonic() < deadline:
+            if self.proc.poll() is not None:
+                raise RuntimeError((self.data / "server.log").read_text())
+            try:
+                if httpx.get(self.url + "/health", timeout=2).status_code == 200:
+                    return
+            except httpx.HTTPError:
+                pass
+            time.sleep(0.2)
+        self.stop()
+        raise TimeoutError("server did not start")
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            os.killpg(self.proc.pid, signal.SIGTERM)
+            try:
+                self.proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+        self.log.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.stop()
+
+
+def submit(client: httpx.Client, kind: str, inputs: dict) -> str:
+    r = client.post(f"/processes/{kind}/execution", json={"inputs": inputs})
+    r.raise_for_status()
+    return r.json()["jobID"]
+
+
+def wait(client: httpx.Client, job: str, timeout: float = 3600, poll: float = 0.1) -> dict:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        info = client.get(f"/jobs/{job}").json()
+        if info["status"] in TERMINAL:
+            return info
+        time.sleep(poll)
+    raise TimeoutError(job)
