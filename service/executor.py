@@ -111,7 +111,9 @@ class Executor:
         """Worker address → threads, as the scheduler sees them."""
         if self.client is None:
             return {}
-        return dict(self.client.nthreads())
+        if self.client.status != "running":  # reconnecting to a restarted scheduler: answer now, not then
+            raise ConnectionError(f"not connected to the dask scheduler (client {self.client.status})")
+        return dict(self.client.nthreads(callback_timeout=5))
 
     def scheduler_address(self) -> str | None:
         try:
@@ -215,7 +217,12 @@ class Executor:
             self._fail(job_id, f"chunk {chunk} failed after {self.settings.chunk_retries} retries: "
                                f"{type(exc).__name__}: {exc}")
             return
-        record = fut.result()
+        try:
+            record = fut.result()
+        except Exception:  # noqa: BLE001  (finished, but the scheduler went away before we fetched it)
+            log.warning("job %s: the record of chunk %d could not be fetched; reconciling from the store", job_id, chunk)
+            self.enqueue(job_id)  # the chunk's record is in the store (or the chunk is submitted again)
+            return
         fut.release()
         kind = record.get("status")
         if kind == "done":
