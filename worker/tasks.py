@@ -76,6 +76,7 @@ def run_chunk(task: ChunkTask) -> dict[str, Any]:
     if should_stop():
         return {**base, "status": "dismissed"}
     spec = _spec(task["spec"])
+    _injected_fault(spec, chunk)
     the_plan = plan(spec)
     block = the_plan.block(chunk)
     started = time.time()
@@ -98,6 +99,38 @@ def run_chunk(task: ChunkTask) -> dict[str, Any]:
         store.remove_result()
         return {**base, "status": "dismissed"}
     return {**record, "status": "done"}
+
+
+#: Test-only fault injection (tests/test_faults_chunks.py): a JSON object (or a list of them)
+#: ``{"param": NAME, "value": V, "chunk": K, "fail_first": N, "log": PATH}`` makes chunk ``K`` of
+#: every job whose fixed parameter ``NAME`` equals ``V`` raise ``RuntimeError`` (only its first
+#: ``N`` attempts when ``fail_first`` is given; attempts are counted as lines appended to
+#: ``log``, which every worker process shares). Unset in production: nothing is checked.
+FAULT_ENV = "RAYDUFF_FAULT_INJECT"
+
+
+def _injected_fault(spec: ScanSpec, chunk: int) -> None:
+    raw = os.environ.get(FAULT_ENV)
+    if not raw:
+        return
+    import json
+
+    faults = json.loads(raw)
+    for fault in faults if isinstance(faults, list) else [faults]:
+        if int(fault["chunk"]) == chunk and spec.params.get(fault["param"]) == float(fault["value"]):
+            break
+    else:
+        return
+    log = fault.get("log")
+    attempt = 1
+    if log:
+        with open(log, "a+") as f:
+            f.seek(0)
+            attempt = len(f.readlines()) + 1
+            f.write(f"{chunk} {os.getpid()}\n")
+    limit = fault.get("fail_first")
+    if limit is None or attempt <= int(limit):
+        raise RuntimeError(f"injected fault in chunk {chunk} (attempt {attempt})")
 
 
 def the_plan_points(block: Mapping[str, slice]) -> int:
