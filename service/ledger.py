@@ -208,9 +208,14 @@ class Ledger:
 
         ``computed``: this report is one computation of the chunk (counted in
         ``computations``); False when only reconciling a record found in the store.
+        Nothing is recorded for a job no longer accepted or running (checked in the same
+        transaction as the insert, so no chunk is recorded after a dismissal).
         """
         t = now()
         with self._lock, self._conn() as c:
+            row = c.execute("SELECT status FROM jobs WHERE id = ?", (job_id,)).fetchone()
+            if row is None or row["status"] not in ACTIVE:
+                return False  # dismissed (or failed) meanwhile: nothing is recorded after that
             cur = c.execute(
                 "INSERT INTO chunks (job_id, chunk, finished, computations, record) VALUES (?, ?, ?, ?, ?) "
                 "ON CONFLICT (job_id, chunk) DO NOTHING",
