@@ -160,7 +160,31 @@ async def _http_handler(request: Request, exc: StarletteHTTPException) -> JSONRe
     detail = exc.detail if isinstance(exc.detail, str) else _TITLES.get(status, "error")
     if status == 404 and detail == "Not Found":
         detail = f"no such resource: {request.url.path}"
-    return Problem(status, detail, type=kind, headers=dict(exc.headers or {})).response(str(request.url.path))
+    headers = dict(exc.headers or {})
+    if status == 405:  # Allow names the methods of every route on this path, not only the first one's
+        headers["Allow"] = ", ".join(_allowed_methods(request)) or headers.get("Allow", "")
+    return Problem(status, detail, type=kind, headers=headers).response(str(request.url.path))
+
+
+def _allowed_methods(request: Request) -> list[str]:
+    from starlette.routing import Match
+
+    def routes(items):
+        for route in items:
+            inner = getattr(route, "original_router", None)  # FastAPI's included routers (no prefixes here)
+            if inner is not None:
+                yield from routes(inner.routes)
+            else:
+                yield route
+
+    methods: set[str] = set()
+    for route in routes(request.app.router.routes):
+        if not getattr(route, "methods", None):
+            continue
+        match, _ = route.matches(request.scope)
+        if match != Match.NONE:
+            methods |= set(route.methods)
+    return sorted(methods)
 
 
 async def _server_error(request: Request, exc: Exception) -> JSONResponse:
