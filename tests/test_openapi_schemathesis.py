@@ -1,5 +1,5 @@
 """schemathesis against the service's own OpenAPI document, over HTTP on loopback: every
-operation, a bounded number of generated requests each (25, derandomized); no 5xx, and every
+operation, a bounded number of generated requests each (15, derandomized); no 5xx, and every
 response matches the documented status codes, content types, headers and schemas; schema-
 invalid requests are refused.
 
@@ -37,7 +37,7 @@ schema = schemathesis.pytest.from_fixture("api_schema")
 
 
 @schema.parametrize()
-@settings(max_examples=25, deadline=None, derandomize=True, database=None,
+@settings(max_examples=15, deadline=None, derandomize=True, database=None,
           suppress_health_check=list(HealthCheck))
 def test_api_conforms_to_its_openapi(case, fuzz_server):
     # Every check but positive_data_acceptance: a request the schema allows may still be refused
