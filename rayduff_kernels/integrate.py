@@ -241,6 +241,7 @@ def _refine_period(s, co, h, N, ntan, accuracy, max_refine, radius, fine_tab, de
         h6 = hs / 6.0
         nsub = N * m
         retry = False
+        c2 = 1.0
         for i in range(m):
             sig = hs * stiffness(abs(x), abs(v), em, eb, ek1, ek2, g, al, lam)
             if not (sig <= accuracy):
@@ -255,7 +256,8 @@ def _refine_period(s, co, h, N, ntan, accuracy, max_refine, radius, fine_tab, de
                 c1 = fine_tab[(qq + 1) * stride]
                 c2 = fine_tab[(qq + 2) * stride]
             else:
-                c0 = math.cos(math.pi * qq / nsub)
+                # a sub-step's last stage phase is the next one's first (same argument, same bits)
+                c0 = math.cos(math.pi * qq / nsub) if i == 0 else c2
                 c1 = math.cos(math.pi * (qq + 1) / nsub)
                 c2 = math.cos(math.pi * (qq + 2) / nsub)
             a1 = acc(x, v, c0, em, eb, ek1, ek2, g, al, lam, F)
@@ -329,8 +331,14 @@ def _run_block(
     table_idx, co_all, T_all, x0_all, v0_all, N, ntan, n_transient, n_warm, n_periods, n_samples,
     renorm, n_blocks, accuracy, max_refine, radius, dense_stride,
     out_x, out_v, out_l1, out_l2, out_div, out_blk, out_tesc, out_refine, out_limited, out_dense,
+    ctab, fine_tab, fine_ready,
 ):
-    """Integrate one block of up to LANES trajectories (indices ``table_idx``) through all phases."""
+    """Integrate one block of up to LANES trajectories (indices ``table_idx``) through all phases.
+
+    ``ctab[j] = cos(pi*j/N)``, j = 0..2N, is the group's phase table; ``fine_tab`` (2*FINE*N + 1
+    entries, for `_refine_period`) is filled on first use, when ``fine_ready[0]`` is False:
+    most blocks never refine, and its cosines cost several percent of a short run.
+    """
     count = table_idx.shape[0]
     # local lane arrays (fresh allocations: LLVM can prove they do not alias)
     x = np.empty(LANES)
@@ -386,12 +394,6 @@ def _run_block(
         w1[l] = 0.0
         u2[l] = 0.0
         w2[l] = 1.0
-    ctab = np.empty(2 * N + 1)
-    for j in range(2 * N + 1):
-        ctab[j] = math.cos(math.pi * j / N)
-    fine_tab = np.empty(2 * FINE * N + 1)
-    for j in range(2 * FINE * N + 1):
-        fine_tab[j] = math.cos(math.pi * j / (FINE * N))
 
     n_total = n_transient + n_periods
     p_tan = n_transient - n_warm if n_transient > n_warm else 0
@@ -458,6 +460,10 @@ def _run_block(
             saved[4] = su2[l]
             saved[5] = sw2[l]
             saved[6] = sds[l]
+            if not fine_ready[0]:  # the refinement table, filled when the group first needs it
+                for j in range(2 * FINE * N + 1):
+                    fine_tab[j] = math.cos(math.pi * j / (FINE * N))
+                fine_ready[0] = True
             lane_tan = ntan if tan_on else 0
             drow = table_idx[l]
             dstart = (p - n_transient) * dpp
@@ -563,12 +569,19 @@ def _run_group(
     renorm, n_blocks, accuracy, max_refine, radius, dense_stride,
     out_x, out_v, out_l1, out_l2, out_div, out_blk, out_tesc, out_refine, out_limited, out_dense,
 ):
+    # forcing phase tables, shared by the group's blocks (one N)
+    ctab = np.empty(2 * N + 1)
+    for j in range(2 * N + 1):
+        ctab[j] = math.cos(math.pi * j / N)
+    fine_tab = np.empty(2 * FINE * N + 1)
+    fine_ready = np.zeros(1, dtype=np.bool_)
     for start in range(0, idx.shape[0], LANES):
         stop = min(start + LANES, idx.shape[0])
         _run_block(
             idx[start:stop], co_all, T_all, x0_all, v0_all, N, ntan, n_transient, n_warm, n_periods,
             n_samples, renorm, n_blocks, accuracy, max_refine, radius, dense_stride,
             out_x, out_v, out_l1, out_l2, out_div, out_blk, out_tesc, out_refine, out_limited, out_dense,
+            ctab, fine_tab, fine_ready,
         )
 
 
