@@ -20,12 +20,15 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 import subprocess
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # this checkout, not an installed copy
 
 import rayduff_kernels as rk
 

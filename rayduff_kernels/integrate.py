@@ -232,6 +232,9 @@ def _refine_period(s, co, h, N, ntan, accuracy, max_refine, radius, fine_tab, de
     x, v, p, q, r, sv, ds = s[0], s[1], s[2], s[3], s[4], s[5], s[6]
     m = 1
     m_used = 1
+    cap = 1  # splits stay powers of two (the phase tables rely on it), at most max_refine
+    while cap * 2 <= max_refine:
+        cap *= 2
     limited = False
     j = 0
     while j < N:
@@ -241,12 +244,18 @@ def _refine_period(s, co, h, N, ntan, accuracy, max_refine, radius, fine_tab, de
         h6 = hs / 6.0
         nsub = N * m
         retry = False
+        m_next = m
         c2 = 1.0
         for i in range(m):
             sig = hs * stiffness(abs(x), abs(v), em, eb, ek1, ek2, g, al, lam)
             if not (sig <= accuracy):
-                if m < max_refine:
+                if m < cap:
                     retry = True
+                    # the split this rate needs, with headroom for its growth: skip doublings
+                    need = 2.0 * m * sig / accuracy if sig == sig else 2.0 * m
+                    m_next = 2 * m
+                    while m_next < need and m_next < cap:
+                        m_next *= 2
                     break
                 limited = True
             qq = 2 * (j * m + i)
@@ -311,7 +320,7 @@ def _refine_period(s, co, h, N, ntan, accuracy, max_refine, radius, fine_tab, de
                 return _ESCAPED, max(m, m_used), (j + (i + 1) / m) * h, False
         if retry:
             x, v, p, q, r, sv, ds = xs, vs, ps, qs, rs, svs, dss
-            m *= 2
+            m = m_next
             continue
         if m > m_used:
             m_used = m

@@ -62,7 +62,7 @@ class ScanOptions:
     accuracy: float = _opt(
         0.3,
         "largest allowed h*rate, rate = max(|da/dv|, sqrt|da/dx|) bounded over the period; a period that "
-        "exceeds it is recomputed with the step halved until it holds (up to max_refinement)",
+        "exceeds it is recomputed with each step split (powers of two) until it holds (up to max_refinement)",
         minimum=0.0, maximum=2.5, exclusive_minimum=True,
     )
     max_refinement: int = _opt(
