@@ -63,23 +63,30 @@ def simulate_block(
     spec, block: Mapping[str, slice], should_stop: ShouldStop, *, tangents: int, keys: tuple[str, ...]
 ) -> dict[str, np.ndarray] | None:
     """``simulate`` over the block's points; returns ``keys`` reshaped to the block (+ trailing dims)."""
-    from rayduff_kernels import simulate
+    from rayduff_kernels import get_field, simulate, steps_per_period
 
     options = spec.scan_options
     shape, points = grid_points(spec, block)
     n = int(np.prod(shape)) if shape else 1
+    # DESIGN CHOICE: points run in lockstep only with points of the same steps per period (a
+    # function of Omega), and a short group pads its lanes; so sub-blocks are cut from the
+    # points ordered by their step count, or a scan over Omega would run mostly padding.
+    Omega = np.broadcast_to(points.get("Omega", spec.params.get("Omega", get_field("Omega").default)), (n,))
+    order = np.argsort(steps_per_period(Omega, options), kind="stable")
     parts: dict[str, list[np.ndarray]] = {k: [] for k in keys}
     for lo in range(0, n, SUBBLOCK_POINTS):
         if should_stop():
             return None
-        hi = min(n, lo + SUBBLOCK_POINTS)
+        idx = order[lo:lo + SUBBLOCK_POINTS]
         params: dict[str, Any] = dict(spec.params)
-        params.update({name: values[lo:hi] for name, values in points.items()})
+        params.update({name: values[idx] for name, values in points.items()})
         out = simulate(params, options, tangents=tangents)
         for k in keys:
             parts[k].append(np.asarray(out[k]))
     result = {}
     for k in keys:
-        arr = np.concatenate(parts[k], axis=0)
+        ordered = np.concatenate(parts[k], axis=0)
+        arr = np.empty_like(ordered)
+        arr[order] = ordered
         result[k] = arr.reshape(shape + arr.shape[1:])
     return result
