@@ -57,8 +57,10 @@ def run_rayduff(mode: str, accuracy: float) -> float:
                "min_steps_per_period": STEPS, "check": "none", "accuracy": accuracy}
     tangents = 0 if mode == "plain" else 1
     t0 = time.perf_counter()
-    rk.simulate(params, options, tangents=tangents)
-    return N_TRAJ * PERIODS * STEPS / (time.perf_counter() - t0)
+    out = rk.simulate(params, options, tangents=tangents)
+    wall = time.perf_counter() - t0
+    # rayduff rounds the step count up its ladder (200 -> 224): count the steps it really took
+    return N_TRAJ * PERIODS * int(out["steps_per_period"].max()) / wall
 
 
 def main() -> None:

@@ -32,11 +32,18 @@ def as_options(options: ScanOptions | Mapping | None) -> ScanOptions:
 
 
 def steps_per_period(Omega: np.ndarray, options: ScanOptions, multiple: int = 1) -> np.ndarray:
-    """RK4 steps per forcing period: max(min_steps_per_period, ceil(T/max_step)), rounded up to
-    a multiple of ``multiple``. A function of each point's own Omega only, so a trajectory's
-    step never depends on the other points of its batch."""
+    """RK4 steps per forcing period: n = max(min_steps_per_period, ceil(T/max_step)) rounded up
+    to the ladder 4, 5, 6, 7 times a power of two (at most 25 % more steps, about 10 % on
+    average), then to a multiple of ``multiple``. A function of each point's own Omega only, so
+    a trajectory's step never depends on the other points of its batch.
+
+    DESIGN CHOICE: trajectories run in lockstep only with trajectories of the same step count;
+    without the ladder every Omega of a frequency scan would have its own count, and its lane
+    blocks would be mostly padding."""
     T = 2.0 * np.pi / np.asarray(Omega, dtype=np.float64)
-    N = np.maximum(options.min_steps_per_period, np.ceil(T / options.max_step - 1e-9)).astype(np.int64)
+    n = np.maximum(options.min_steps_per_period, np.ceil(T / options.max_step - 1e-9)).astype(np.int64)
+    e = np.maximum(np.floor(np.log2(n)).astype(np.int64) - 2, 0)
+    N = -(-n // (1 << e)) * (1 << e)
     if multiple > 1:
         N = -(-N // multiple) * multiple
     return N
