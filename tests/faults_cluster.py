@@ -16,7 +16,13 @@ import numpy as np
 
 from conftest import REPO, free_port
 
-__all__ = ["LocalProcesses", "direct_lyapunov", "wait_for"]
+__all__ = ["LocalProcesses", "direct_lyapunov", "wait_for", "N", "INPUTS", "COMPARED", "start_job_on_cluster",
+           "assert_equals_direct", "assert_each_chunk_once"]
+
+#: The job the cluster fault tests run: a 256-point Lyapunov curve in 16 chunks (~0.6 s each).
+N = 256
+INPUTS = {"axes": {"F": {"start": 0.0, "stop": 2.0, "num": N}}, "options": {"chunk_points": 16}}
+COMPARED = ("lle", "lle2", "lle_stderr", "div_mean", "regime", "period", "escape_time", "resolved")
 
 
 def wait_for(predicate, timeout: float, what: str, poll: float = 0.05):
@@ -107,3 +113,54 @@ def direct_lyapunov(F: np.ndarray, **options) -> dict[str, np.ndarray]:
     import rayduff_kernels as rk
 
     return rk.simulate({"F": F}, rk.ScanOptions(samples=1, **options))
+
+
+def start_job_on_cluster(server_factory, tmp_path: Path):
+    """A scheduler, workers w1 and w2, a service pointed at them, and :data:`INPUTS` submitted.
+
+    Returns ``(cluster, server, data_dir, job_id, store)``; the caller closes ``cluster``.
+    """
+    from conftest import submit
+    from worker.store import JobStore
+
+    cluster = LocalProcesses(tmp_path / "cluster")
+    try:
+        cluster.start_scheduler()
+        for name in ("w1", "w2"):
+            cluster.start_worker(name)
+        cluster.wait_workers(2)
+        data = tmp_path / "data"
+        server = server_factory(data, args=["--scheduler", cluster.address])
+        job_id = submit(server.url, "lyapunov", INPUTS)
+    except BaseException:
+        cluster.close()
+        raise
+    return cluster, server, data, job_id, JobStore(str(data.resolve() / "jobs"), job_id)
+
+
+def assert_equals_direct(url: str, job_id: str) -> None:
+    """Nothing lost or altered: the job's store over HTTP equals the kernels on the whole axis."""
+    import warnings
+
+    import xarray as xr
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ds = xr.open_zarr(f"{url}/jobs/{job_id}/zarr").load()
+    direct = direct_lyapunov(np.linspace(0.0, 2.0, N))
+    for name in COMPARED:
+        np.testing.assert_array_equal(ds[name].values, direct[name], err_msg=name)
+
+
+def assert_each_chunk_once(store, data: Path, job_id: str) -> dict:
+    """Every chunk recorded exactly once, in the store and in the ledger; returns the records."""
+    from service.ledger import Ledger
+
+    records = store.chunk_records()
+    assert sorted(records) == list(range(16))
+    assert all(len(r) == 1 for r in records.values()), {c: len(r) for c, r in records.items()}
+    ledger = Ledger(data / "ledger.sqlite")
+    rows = ledger.chunk_rows(job_id)
+    ledger.close()
+    assert len(rows) == 16 and all(row["computations"] == 1 for row in rows)
+    return records

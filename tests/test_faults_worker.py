@@ -5,38 +5,19 @@ equals the kernels called directly; every chunk is recorded exactly once."""
 
 from __future__ import annotations
 
-import warnings
-
 import httpx
-import numpy as np
 import pytest
-import xarray as xr
 
-from conftest import submit, wait_job
-from faults_cluster import LocalProcesses, direct_lyapunov, wait_for
-from service.ledger import Ledger
-from worker.store import JobStore
+from conftest import wait_job
+from faults_cluster import assert_each_chunk_once, assert_equals_direct, start_job_on_cluster, wait_for
 
 pytestmark = pytest.mark.timeout(300)
 
-N = 256
-INPUTS = {"axes": {"F": {"start": 0.0, "stop": 2.0, "num": N}}, "options": {"chunk_points": 16}}  # 16 chunks, ~0.6 s each
-COMPARED = ("lle", "lle2", "lle_stderr", "div_mean", "regime", "period", "escape_time", "resolved")
-
 
 def test_worker_killed_mid_job(server_factory, tmp_path):
-    cluster = LocalProcesses(tmp_path / "cluster")
+    cluster, server, data, job_id, store = start_job_on_cluster(server_factory, tmp_path)
+    url = server.url
     try:
-        cluster.start_scheduler()
-        for name in ("w1", "w2"):
-            cluster.start_worker(name)
-        cluster.wait_workers(2)
-        data = tmp_path / "data"
-        server = server_factory(data, args=["--scheduler", cluster.address])
-        url = server.url
-        job_id = submit(url, "lyapunov", INPUTS)
-        store = JobStore(str(data.resolve() / "jobs"), job_id)
-
         # wait until both workers have finished a chunk, then kill w1 while it computes its next one
         def both_busy():
             records = store.chunk_records()
@@ -52,23 +33,10 @@ def test_worker_killed_mid_job(server_factory, tmp_path):
         assert info["status"] == "successful", info
         assert httpx.get(f"{url}/health").json()["workers"] == 1
 
-        # nothing lost or altered: equal to the kernels called directly on the whole axis
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            ds = xr.open_zarr(f"{url}/jobs/{job_id}/zarr").load()
-        direct = direct_lyapunov(np.linspace(0.0, 2.0, N))
-        for name in COMPARED:
-            np.testing.assert_array_equal(ds[name].values, direct[name], err_msg=name)
-
-        # every chunk recorded exactly once, in the store and in the ledger; the survivor did the rest
-        records = store.chunk_records()
-        assert sorted(records) == list(range(16))
-        assert all(len(r) == 1 for r in records.values()), {c: len(r) for c, r in records.items()}
+        # nothing lost or altered, every chunk recorded exactly once; the survivor did the rest
+        assert_equals_direct(url, job_id)
+        records = assert_each_chunk_once(store, data, job_id)
         workers = [r[0]["worker"] for r in records.values()]
         assert len(set(workers)) == 2 and done_at_kill < 16
-        ledger = Ledger(data / "ledger.sqlite")
-        rows = ledger.chunk_rows(job_id)
-        assert len(rows) == 16 and all(row["computations"] == 1 for row in rows)
-        ledger.close()
     finally:
         cluster.close()

@@ -15,9 +15,9 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from rayduff_kernels.model import get_field
+from rayduff_kernels.model import FIELD_NAMES, get_field
 
-__all__ = ["axis_length", "axis_values", "normalize_axis"]
+__all__ = ["axis_length", "axis_values", "normalize_axis", "public_field"]
 
 _RANGE_KEYS = frozenset({"start", "stop", "num"})
 _VALUES_KEYS = frozenset({"values"})
@@ -73,6 +73,18 @@ def axis_length(name: str, spec: Any) -> int:
     return num
 
 
+def public_field(path: str, name: str, *, list_known: bool = False):
+    """The model field called ``name`` in its public spelling; ``ValueError`` naming ``path``."""
+    try:
+        field = get_field(name)
+    except ValueError:
+        known = f"; known are {', '.join(FIELD_NAMES)}" if list_known else ""
+        raise ValueError(f"{path}: unknown parameter {name!r}{known}") from None
+    if field.name != name:
+        raise ValueError(f"{path}: spell it {field.name!r}")
+    return field
+
+
 def axis_values(name: str, spec: Any) -> np.ndarray:
     """Validate one axis and return its values as a float64 array.
 
@@ -80,12 +92,7 @@ def axis_values(name: str, spec: Any) -> np.ndarray:
     positive (Omega) must be positive everywhere on the axis.
     """
     path = f"axes.{name}"
-    try:
-        field = get_field(name)
-    except ValueError:
-        raise ValueError(f"{path}: unknown parameter {name!r}") from None
-    if field.name != name:
-        raise ValueError(f"{path}: spell it {field.name!r}")
+    field = public_field(path, name)
     n = axis_length(name, spec)
     if "values" in spec:
         values = np.array([_number(f"{path}.values[{i}]", v) for i, v in enumerate(spec["values"])], dtype=np.float64)

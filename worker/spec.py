@@ -16,10 +16,10 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from rayduff_kernels.model import DEFAULTS, FIELD_NAMES, get_field, resolve_fields
+from rayduff_kernels.model import DEFAULTS, FIELD_NAMES
 from rayduff_kernels.options import ScanOptions
 
-from .axes import axis_length, axis_values, normalize_axis
+from .axes import axis_length, axis_values, normalize_axis, public_field
 from .kinds import KINDS, get_kind
 from .kinds.base import Kind
 
@@ -34,12 +34,7 @@ class LimitExceeded(ValueError):
 
 def _check_param(name: str, value: Any) -> float:
     path = f"params.{name}"
-    try:
-        f = get_field(name)
-    except ValueError:
-        raise ValueError(f"{path}: unknown parameter {name!r}; known are {', '.join(FIELD_NAMES)}") from None
-    if f.name != name:
-        raise ValueError(f"{path}: spell it {f.name!r}")
+    f = public_field(path, name, list_known=True)
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ValueError(f"{path}: must be a number, got {value!r}")
     value = float(value)
