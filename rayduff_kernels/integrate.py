@@ -49,6 +49,9 @@ FINE = 8
 _OK = 0
 _ESCAPED = 1
 
+#: Rows of `_run_block`'s per-lane buffer.
+_N_LANE_ROWS = 30
+
 
 @njit(inline="always", fastmath=FASTMATH)
 def _steps_plain(N, ctab, x, v, mx, mv, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v):
@@ -349,39 +352,46 @@ def _run_block(
     most blocks never refine, and its cosines cost several percent of a short run.
     """
     count = table_idx.shape[0]
-    # local lane arrays (fresh allocations: LLVM can prove they do not alias)
-    x = np.empty(LANES)
-    v = np.empty(LANES)
-    u1 = np.empty(LANES)
-    w1 = np.empty(LANES)
-    u2 = np.empty(LANES)
-    w2 = np.empty(LANES)
-    dsum = np.zeros(LANES)
-    mx = np.empty(LANES)
-    mv = np.empty(LANES)
-    em = np.empty(LANES)
-    eb = np.empty(LANES)
-    ek1 = np.empty(LANES)
-    ek2 = np.empty(LANES)
-    g = np.empty(LANES)
-    al = np.empty(LANES)
-    lam = np.empty(LANES)
-    F = np.empty(LANES)
-    hv = np.empty(LANES)
-    hhv = np.empty(LANES)
-    h6v = np.empty(LANES)
-    Tv = np.empty(LANES)
+    # DESIGN CHOICE: every per-lane array is a row of one local buffer. LLVM then sees one
+    # allocation with rows at constant offsets and proves the step loops free of aliasing; as
+    # 21 separate allocations it needed runtime overlap checks, gave up on the 2-tangent loop
+    # (left scalar: 5-7x slower) and paid the checks on every step of the others.
+    lane = np.empty((_N_LANE_ROWS, LANES))
+    x = lane[0]
+    v = lane[1]
+    u1 = lane[2]
+    w1 = lane[3]
+    u2 = lane[4]
+    w2 = lane[5]
+    dsum = lane[6]
+    mx = lane[7]
+    mv = lane[8]
+    em = lane[9]
+    eb = lane[10]
+    ek1 = lane[11]
+    ek2 = lane[12]
+    g = lane[13]
+    al = lane[14]
+    lam = lane[15]
+    F = lane[16]
+    hv = lane[17]
+    hhv = lane[18]
+    h6v = lane[19]
+    Tv = lane[20]
+    log1 = lane[21]
+    log2 = lane[22]
+    sx = lane[23]
+    sv = lane[24]
+    su1 = lane[25]
+    sw1 = lane[26]
+    su2 = lane[27]
+    sw2 = lane[28]
+    sds = lane[29]
+    dsum[:] = 0.0
+    log1[:] = 0.0
+    log2[:] = 0.0
     esc = np.zeros(LANES, dtype=np.bool_)
-    log1 = np.zeros(LANES)
-    log2 = np.zeros(LANES)
     saved = np.empty(7)
-    sx = np.empty(LANES)
-    sv = np.empty(LANES)
-    su1 = np.empty(LANES)
-    sw1 = np.empty(LANES)
-    su2 = np.empty(LANES)
-    sw2 = np.empty(LANES)
-    sds = np.empty(LANES)
     co = np.empty(8)
     for l in range(LANES):
         i = table_idx[l if l < count else count - 1]
