@@ -17,7 +17,8 @@ from .model import resolve_fields
 from .options import ScanOptions
 from .rhs import ROW, coefficient_rows
 
-__all__ = ["simulate", "steps_per_period", "as_options"]
+__all__ = ["simulate", "steps_per_period", "as_options", "check_selection", "half_step", "resolution_agreement",
+           "CHECK_KEYS"]
 
 
 def as_options(options: ScanOptions | Mapping | None) -> ScanOptions:
@@ -111,6 +112,68 @@ def _check_selection(table: np.ndarray, opts: ScanOptions) -> np.ndarray:
     return u < opts.check_fraction
 
 
+#: The outputs of :func:`simulate` the half-step comparison reads (and :func:`half_step` returns).
+CHECK_KEYS = ("regime", "period", "escape_time", "lle", "x", "v")
+
+
+def _half_step_table(table: np.ndarray, opts: ScanOptions, tangents: int) -> dict[str, np.ndarray]:
+    fine = _run(table, opts, tangents, factor=2)
+    out = {k: fine[k] for k in CHECK_KEYS}
+    out["step"] = fine["T"] / fine["steps_per_period"]
+    return out
+
+
+def _agreement(coarse: Mapping[str, np.ndarray], fine: Mapping[str, np.ndarray], opts: ScanOptions) -> np.ndarray:
+    ok = compare_runs(coarse, fine, 2.0 * fine["step"], lle_tol=opts.check_lle_tol, sample_tol=opts.check_sample_tol,
+                      escape_tol=opts.check_escape_tol)
+    return ok.astype(np.int8)
+
+
+def check_selection(params: Mapping[str, object] | None = None, options: ScanOptions | Mapping | None = None) -> np.ndarray:
+    """Which points of the grid ``params`` the half-step check recomputes under ``options``
+    (bool, shape of the broadcast grid): all, none, or a sample drawn from each point's own
+    inputs, so a point is chosen whichever grid or batch it comes in."""
+    opts = as_options(options)
+    shape, table = resolve_fields(params)
+    return _check_selection(table, opts).reshape(shape)
+
+
+def half_step(params: Mapping[str, object] | None = None, options: ScanOptions | Mapping | None = None, *,
+              tangents: int = 2) -> dict[str, np.ndarray]:
+    """The points of ``params`` integrated at half the step :func:`simulate` takes: the
+    :data:`CHECK_KEYS` outputs and
+    ``step`` (the half step, time units), each with leading dims the grid's shape.
+
+    With :func:`resolution_agreement` this is :func:`simulate`'s resolution check in two
+    parts, so a scan cut into blocks can run the recomputations of all its blocks together
+    (whole lockstep blocks) instead of a few padded ones per block."""
+    if tangents not in (0, 1, 2):
+        raise ValueError(f"'tangents': must be 0, 1 or 2, got {tangents!r}")
+    opts = as_options(options)
+    shape, table = resolve_fields(params)
+    fine = _half_step_table(table, opts, tangents)
+    return {k: a.reshape(shape + a.shape[1:]) for k, a in fine.items()}
+
+
+def resolution_agreement(coarse: Mapping[str, np.ndarray], fine: Mapping[str, np.ndarray],
+                         options: ScanOptions | Mapping | None = None) -> np.ndarray:
+    """Per point (int8, the points' shape): 1 if :func:`simulate`'s outcome ``coarse`` (its
+    :data:`CHECK_KEYS`) agrees with :func:`half_step`'s ``fine`` within the options' check
+    tolerances, else 0. ``simulate`` stores this as ``resolved`` for the points it checks
+    (and 0 wherever the accuracy bound could not be met)."""
+    opts = as_options(options)
+    shape = np.shape(fine["step"])
+    n = int(np.prod(shape, dtype=np.int64))
+
+    def flat(d, k):
+        a = np.asarray(d[k])
+        return a.reshape((n,) + a.shape[len(shape):])
+
+    c = {k: flat(coarse, k) for k in CHECK_KEYS}
+    f = {k: flat(fine, k) for k in (*CHECK_KEYS, "step")}
+    return _agreement(c, f, opts).reshape(shape)
+
+
 _PUBLIC = ("x", "v", "lle", "lle2", "lle_stderr", "div_mean", "regime", "period", "escape_time",
            "resolved", "steps_per_period", "refinement")
 
@@ -145,12 +208,9 @@ def simulate(params: Mapping[str, object] | None = None, options: ScanOptions | 
     resolved = np.full(table.shape[1], -1, dtype=np.int8)
     sel = _check_selection(table, opts)
     if sel.any():
-        fine = _run(np.ascontiguousarray(table[:, sel]), opts, tangents, factor=2)
-        coarse = {k: raw[k][sel] for k in ("regime", "period", "escape_time", "lle", "x", "v")}
-        h = raw["T"][sel] / raw["steps_per_period"][sel]
-        ok = compare_runs(coarse, fine, h, lle_tol=opts.check_lle_tol, sample_tol=opts.check_sample_tol,
-                          escape_tol=opts.check_escape_tol)
-        resolved[sel] = ok.astype(np.int8)
+        fine = _half_step_table(np.ascontiguousarray(table[:, sel]), opts, tangents)
+        coarse = {k: raw[k][sel] for k in CHECK_KEYS}
+        resolved[sel] = _agreement(coarse, fine, opts)
     resolved[raw["limited"]] = 0
     raw["resolved"] = resolved
     out = {}

@@ -6,7 +6,8 @@ thread does everything that changes a job's execution, in order, from a queue of
 
 * ``start``: write the job's template (metadata only) unless it is there, reconcile chunk
   records found in the store (chunks that finished while the service was down), and submit
-  one task per chunk not yet recorded done, with key ``f"{job_id}-{chunk}"``;
+  one task per chunk or check part (:mod:`worker.checks`) not yet recorded done, with key
+  ``f"{job_id}-{task}"``; a chunk's task depends on the check tasks of its points;
 * ``done``: a task finished; record its chunk in the ledger, fail the job if it raised
   (after ``settings.chunk_retries`` retries), mark it successful when every chunk is done.
 
@@ -148,8 +149,8 @@ class Executor:
         except ValueError as exc:  # a spec accepted earlier no longer parses (a newer version)
             self._fail(job_id, f"the job's request is no longer valid: {exc}")
             return
-        if the_plan.n_chunks != job.n_chunks:
-            self._fail(job_id, f"the job was planned as {job.n_chunks} chunks but now plans as {the_plan.n_chunks}")
+        if the_plan.n_tasks != job.n_chunks:
+            self._fail(job_id, f"the job was planned as {job.n_chunks} tasks but now plans as {the_plan.n_tasks}")
             return
         store = self.store(job_id)
         try:
@@ -170,8 +171,11 @@ class Executor:
             self.ledger.transition(job_id, "running")
         done = self.ledger.chunks_done(job_id)
         with self._lock:
-            live = set(self._futures.get(job_id, {}))
-        missing = [i for i in range(the_plan.n_chunks) if i not in done and i not in live]
+            live_futures = dict(self._futures.get(job_id, {}))
+        live = set(live_futures)
+        # check tasks first: chunk tasks depend on them
+        missing = [i for i in range(the_plan.n_chunks, the_plan.n_tasks) if i not in done and i not in live]
+        missing += [i for i in range(the_plan.n_chunks) if i not in done and i not in live]
         if not missing and not live:
             self._maybe_finish(job_id)
             return
@@ -180,7 +184,13 @@ class Executor:
         futures = {}
         for i in missing:
             key = task_key(job_id, i)
-            fut = self.client.submit(run_chunk, {**base, "chunk": i}, key=key, pure=False,
+            after = []
+            if not the_plan.is_check(i):
+                for k in the_plan.checks_of(i):
+                    dep = futures.get(k) or live_futures.get(k)
+                    if dep is not None:  # else recorded done: its record is in the store
+                        after.append(dep)
+            fut = self.client.submit(run_chunk, {**base, "chunk": i}, *after, key=key, pure=False,
                                      retries=self.settings.chunk_retries)
             futures[i] = fut
             with self._lock:

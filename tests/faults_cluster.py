@@ -16,12 +16,20 @@ import numpy as np
 
 from conftest import REPO, free_port
 
-__all__ = ["LocalProcesses", "direct_lyapunov", "wait_for", "N", "INPUTS", "COMPARED", "start_job_on_cluster",
+__all__ = ["LocalProcesses", "direct_lyapunov", "wait_for", "N", "INPUTS", "COMPARED", "CHUNKS", "TASKS", "start_job_on_cluster",
            "assert_equals_direct", "assert_each_chunk_once"]
 
-#: The job the cluster fault tests run: a 256-point Lyapunov curve in 16 chunks (~0.6 s each).
+#: The job the cluster fault tests run: a 256-point Lyapunov curve in 16 chunks (~0.5 s each)
+#: and one check task (the ~10 % of points the half-step check recomputes: one step count,
+#: fewer than 64, so one lockstep block).
 N = 256
-INPUTS = {"axes": {"F": {"start": 0.0, "stop": 2.0, "num": N}}, "options": {"chunk_points": 16}}
+F_STOP = 0.3
+PARAMS = {"x0": 0.5, "v0": 0.0}
+OPTIONS = {"transient_periods": 1000, "periods": 1500}
+INPUTS = {"params": PARAMS, "axes": {"F": {"start": 0.0, "stop": F_STOP, "num": N}},
+          "options": {"chunk_points": 16, **OPTIONS}}
+CHUNKS = 16
+TASKS = CHUNKS + 1
 COMPARED = ("lle", "lle2", "lle_stderr", "div_mean", "regime", "period", "escape_time", "resolved")
 
 
@@ -112,7 +120,14 @@ def direct_lyapunov(F: np.ndarray, **options) -> dict[str, np.ndarray]:
     """The kernels called directly on the whole axis (what every service result must equal)."""
     import rayduff_kernels as rk
 
-    return rk.simulate({"F": F}, rk.ScanOptions(samples=1, **options))
+    return rk.simulate({**PARAMS, "F": F}, rk.ScanOptions(samples=1, **{**OPTIONS, **options}))
+
+
+def rk_checked(F: np.ndarray) -> int:
+    """How many points of the axis the half-step check recomputes."""
+    import rayduff_kernels as rk
+
+    return int(rk.check_selection({**PARAMS, "F": F}, rk.ScanOptions(samples=1, **OPTIONS)).sum())
 
 
 def start_job_on_cluster(server_factory, tmp_path: Path):
@@ -147,7 +162,7 @@ def assert_equals_direct(url: str, job_id: str) -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         ds = xr.open_zarr(f"{url}/jobs/{job_id}/zarr").load()
-    direct = direct_lyapunov(np.linspace(0.0, 2.0, N))
+    direct = direct_lyapunov(np.linspace(0.0, F_STOP, N))
     for name in COMPARED:
         np.testing.assert_array_equal(ds[name].values, direct[name], err_msg=name)
 
@@ -157,10 +172,12 @@ def assert_each_chunk_once(store, data: Path, job_id: str) -> dict:
     from service.ledger import Ledger
 
     records = store.chunk_records()
-    assert sorted(records) == list(range(16))
+    F = np.linspace(0.0, F_STOP, N)
+    assert 0 < rk_checked(F) < 64
+    assert sorted(records) == list(range(TASKS))
     assert all(len(r) == 1 for r in records.values()), {c: len(r) for c, r in records.items()}
     ledger = Ledger(data / "ledger.sqlite")
     rows = ledger.chunk_rows(job_id)
     ledger.close()
-    assert len(rows) == 16 and all(row["computations"] == 1 for row in rows)
+    assert len(rows) == TASKS and all(row["computations"] == 1 for row in rows)
     return records

@@ -77,3 +77,23 @@ def test_a_new_process_finds_the_compiled_kernels_on_disk():
     subprocess.run([sys.executable, "-c", code], check=True, capture_output=True)  # fills the cache if empty
     out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True)
     assert json.loads(out.stdout.strip().splitlines()[-1]) < 2.0
+
+
+def test_check_in_two_parts_equals_simulate():
+    """half_step + resolution_agreement on the selected points reproduce simulate's `resolved`."""
+    p = {"F": np.linspace(0, 3, 300), "Omega": 1.0, "x0": 1.0, "v0": 1.0}
+    o = {"periods": 50, "samples": 20, "transient_periods": 50, "check": "sample", "check_fraction": 0.3}
+    full = rk.simulate(p, o)
+    sel = rk.check_selection(p, o)
+    assert 0.2 < sel.mean() < 0.4
+    coarse = rk.simulate(p, dict(o, check="none"))
+    assert set(np.unique(coarse["resolved"])) <= {-1, 0}
+    fine = rk.half_step({**p, "F": p["F"][sel]}, o)
+    assert fine["step"].shape == (sel.sum(),)
+    np.testing.assert_allclose(fine["step"], 2 * np.pi / (2 * coarse["steps_per_period"][sel]))
+    ok = rk.resolution_agreement({k: coarse[k][sel] for k in rk.CHECK_KEYS}, fine, o)
+    resolved = coarse["resolved"].copy()
+    resolved[sel] = np.where(resolved[sel] == 0, 0, ok)
+    np.testing.assert_array_equal(resolved, full["resolved"])
+    # the selection is a property of each point: a sub-grid selects the same points
+    np.testing.assert_array_equal(rk.check_selection({**p, "F": p["F"][::3]}, o), sel[::3])

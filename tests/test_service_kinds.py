@@ -187,9 +187,19 @@ def test_results_links_netcdf_plot(live_server, tmp_path):
 
 def test_same_result_one_chunk_or_many(live_server):
     base = {"params": {"Omega": 0.9}, "axes": {"F": {"start": 0.0, "stop": 2.5, "num": 9}, "alpha": {"values": [0.0, 0.4]}}}
-    a = run_job(live_server, "lyapunov", {**base, "options": {**SIM, "chunk_points": 1000}})
-    b = run_job(live_server, "lyapunov", {**base, "options": {**SIM, "chunk_points": 1}})
+    opts = {**SIM, "check_fraction": 0.5}
+    a = run_job(live_server, "lyapunov", {**base, "options": {**opts, "chunk_points": 1000}})
+    b = run_job(live_server, "lyapunov", {**base, "options": {**opts, "chunk_points": 1}})
     ia, ib = (httpx.get(f"{live_server}/jobs/{j}").json() for j in (a, b))
-    assert ia["chunks"] == 1 and ib["chunks"] == 18
+    # one task per chunk, plus one check task: the checked points (one step count, < 64) pooled
+    F, alpha = np.meshgrid(np.linspace(0.0, 2.5, 9), [0.0, 0.4], indexing="ij")
+    grid = {"Omega": 0.9, "F": F, "alpha": alpha}
+    kernel_opts = ScanOptions.from_mapping({**opts, "samples": 1})  # what the lyapunov kind gives the kernels
+    checked = rk.check_selection(grid, kernel_opts)
+    assert 0 < checked.sum() < 18
+    assert ia["chunks"] == 1 + 1 and ib["chunks"] == 18 + 1
     da, db = open_http(live_server, a), open_http(live_server, b)
     xr.testing.assert_identical(da.drop_attrs(deep=False), db.drop_attrs(deep=False))
+    direct = rk.simulate(grid, kernel_opts)
+    np.testing.assert_array_equal(db["resolved"].values, direct["resolved"])
+    assert (db["resolved"].values[checked] >= 0).all() and (db["resolved"].values[~checked] == -1).all()

@@ -9,9 +9,11 @@ import time
 import warnings
 
 import httpx
+import numpy as np
 import pytest
 import xarray as xr
 
+import rayduff_kernels as rk
 from conftest import submit, wait_job
 from service.ledger import Ledger
 from worker.store import JobStore
@@ -37,7 +39,9 @@ def test_killed_service_resumes_without_recomputing(server_factory, tmp_path):
     first = server_factory(data)
     job_id = submit(first.url, "lyapunov", INPUTS)
     n_chunks = httpx.get(f"{first.url}/jobs/{job_id}").json()["chunks"]
-    assert n_chunks == 30
+    # 30 chunks, and one check task pooling the checked points (one step count, fewer than 64)
+    assert 0 < rk.check_selection({"Omega": 1.0, "F": np.linspace(0.0, 2.0, 120)}, {"samples": 1}).sum() < 64
+    assert n_chunks == 30 + 1
 
     # let a good part of the job finish, then kill the service (and so its workers) hard
     deadline = time.monotonic() + 120

@@ -43,3 +43,31 @@ def test_trajectory_plans_over_cases():
     s = ScanSpec.parse("trajectory", {"axes": {"F": {"values": [1, 2, 3]}}, "options": {"chunk_points": 2}})
     p = plan(s)
     assert p.dims == ("case",) and p.n_chunks == 2
+
+
+def test_check_parts_pool_the_checked_points_by_step_count():
+    """Check tasks hold exactly the points the kernels would check, grouped by steps per period
+    and cut into whole lockstep blocks; each chunk knows the check tasks of its points."""
+    import numpy as np
+
+    import rayduff_kernels as rk
+
+    axes = {"F": {"start": 0, "stop": 3, "num": 40}, "Omega": {"start": 0.8, "stop": 1.4, "num": 30}}
+    s = ScanSpec.parse("lyapunov", {"axes": axes, "options": {"chunk_points": 128, "check_fraction": 0.3}})
+    p = plan(s)
+    F, Om = np.meshgrid(np.linspace(0, 3, 40), np.linspace(0.8, 1.4, 30), indexing="ij")
+    sel = rk.check_selection({"F": F, "Omega": Om}, s.scan_options)
+    flat = np.concatenate(p.checks)
+    assert sorted(flat.tolist()) == np.flatnonzero(sel.reshape(-1)).tolist()
+    steps = rk.steps_per_period(Om.reshape(-1), s.scan_options)
+    for part in p.checks:
+        assert len(np.unique(steps[part])) == 1 and 0 < part.size <= 128
+    assert p.n_tasks == p.n_chunks + len(p.checks)
+    # chunk -> its check tasks, against a direct walk over the points
+    chunk_of = (np.arange(40)[:, None] // p.chunks[0]) * p.grid[1] + (np.arange(30)[None, :] // p.chunks[1])
+    for c in range(p.n_chunks):
+        want = {p.n_chunks + k for k, part in enumerate(p.checks) if (chunk_of.reshape(-1)[part] == c).any()}
+        assert set(p.checks_of(c)) == want
+    # a kind without the kernels' check, or check = none, plans no check tasks
+    assert not plan(ScanSpec.parse("lyapunov", {"axes": axes, "options": {"check": "none"}})).checks
+    assert not plan(ScanSpec.parse("trajectory", {"axes": {"F": {"values": [1, 2, 3]}}})).checks

@@ -26,19 +26,26 @@ def open_store(store):
         return xr.open_zarr(store.zarr_store(read_only=True)).load()
 
 
-def test_template_then_chunks_equal_direct(tmp_path):
-    spec = ScanSpec.parse("bifurcation", INPUTS)
+@pytest.mark.parametrize("fraction", [0.1, 0.5])
+def test_template_then_chunks_equal_direct(tmp_path, fraction):
+    inputs = {**INPUTS, "options": {**INPUTS["options"], "check_fraction": fraction}}
+    spec = ScanSpec.parse("bifurcation", inputs)
     store = JobStore(str(tmp_path), JOB)
     store.write_template(build_template(spec, JOB))
     assert store.has_template() and not store.chunk_records()
     the_plan = plan(spec)
-    for i in range(the_plan.n_chunks):
+    checked = int(rk.check_selection({"F": np.linspace(0, 2, 5)[:, None], "alpha": np.array([0.1, 0.3])},
+                                     spec.scan_options).sum())
+    assert sum(len(c) for c in the_plan.checks) == checked
+    # check tasks first (the service's dask dependencies order them so), then the chunks
+    order = [*range(the_plan.n_chunks, the_plan.n_tasks), *range(the_plan.n_chunks)]
+    for i in order:
         rec = tasks.run_chunk({"root": str(tmp_path), "job_id": JOB, "spec": spec.dumps(), "chunk": i})
         assert rec["status"] == "done" and rec["chunk"] == i
     # a second run of a done chunk computes nothing
     again = tasks.run_chunk({"root": str(tmp_path), "job_id": JOB, "spec": spec.dumps(), "chunk": 0})
     assert again["status"] == "skipped"
-    assert {c: len(r) for c, r in store.chunk_records().items()} == {i: 1 for i in range(the_plan.n_chunks)}
+    assert {c: len(r) for c, r in store.chunk_records().items()} == {i: 1 for i in range(the_plan.n_tasks)}
     ds = open_store(store)
     F, alpha = np.meshgrid(np.linspace(0, 2, 5), [0.1, 0.3], indexing="ij")
     direct = rk.simulate({"F": F, "alpha": alpha}, spec.scan_options, tangents=1)

@@ -4,13 +4,20 @@ Every variable of a job is chunked the same way along the grid dimensions and no
 along its trailing dimensions (sample, branch, time…), so one planned chunk is one zarr
 chunk of every variable: a task writes whole zarr chunks and no two tasks touch the same
 one. Chunks are numbered in C order over the chunk grid.
+
+A job's tasks are its chunks (task ``i < n_chunks`` computes chunk ``i``) followed by its
+check tasks (task ``n_chunks + k`` runs check part ``k``, :mod:`worker.checks`); a chunk task
+runs after the check tasks of its points (:meth:`Plan.checks_of`).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections import OrderedDict
+from dataclasses import dataclass, field
 from typing import Iterator, Mapping
+
+import numpy as np
 
 __all__ = ["Plan", "plan", "choose_chunks"]
 
@@ -44,9 +51,44 @@ def choose_chunks(
 
 @dataclass(frozen=True)
 class Plan:
+    """How a job is cut: grid ``dims`` of lengths ``shape`` in zarr chunks of lengths ``chunks``,
+    and ``checks``, the flat point indices (C order over ``shape``) of each check part."""
+
     dims: tuple[str, ...]
     shape: tuple[int, ...]
     chunks: tuple[int, ...]
+    checks: tuple[np.ndarray, ...] = field(default=(), compare=False, repr=False)
+
+    @property
+    def n_tasks(self) -> int:
+        """Chunk tasks, then check tasks."""
+        return self.n_chunks + len(self.checks)
+
+    def is_check(self, task: int) -> bool:
+        return self.n_chunks <= task < self.n_tasks
+
+    def check_part(self, task: int) -> np.ndarray:
+        """The flat point indices of check task ``task``."""
+        if not self.is_check(task):
+            raise IndexError(f"task {task} is not a check task of this plan")
+        return self.checks[task - self.n_chunks]
+
+    def checks_of(self, chunk: int) -> tuple[int, ...]:
+        """The check tasks (task numbers) holding points of chunk ``chunk``."""
+        return self._chunk_checks().get(chunk, ())
+
+    def _chunk_checks(self) -> dict[int, tuple[int, ...]]:
+        cached = self.__dict__.get("_chunk_checks_cache")
+        if cached is None:
+            found: dict[int, set[int]] = {}
+            for k, idx in enumerate(self.checks):
+                multi = np.unravel_index(idx, self.shape)
+                chunk_multi = [m // c for m, c in zip(multi, self.chunks)]
+                for ch in np.unique(np.ravel_multi_index(chunk_multi, self.grid)):
+                    found.setdefault(int(ch), set()).add(self.n_chunks + k)
+            cached = {ch: tuple(sorted(ks)) for ch, ks in found.items()}
+            object.__setattr__(self, "_chunk_checks_cache", cached)
+        return cached
 
     @property
     def grid(self) -> tuple[int, ...]:
@@ -75,12 +117,31 @@ class Plan:
         return dict(zip(self.dims, self.chunks))
 
 
+_PLANS: "OrderedDict[tuple[str, int | None], Plan]" = OrderedDict()
+
+
 def plan(spec, chunk_points: int | None = None) -> Plan:
-    """The plan of ``spec``: its kind's grid dimensions chunked by ``options.chunk_points``."""
+    """The plan of ``spec``: its kind's grid dimensions chunked by ``options.chunk_points``, and
+    its check parts (check tasks of about ``chunk_points`` points each).
+
+    Plans are cached per request: finding the check points hashes every point of the grid."""
+    key = (spec.dumps(), chunk_points)
+    cached = _PLANS.get(key)
+    if cached is not None:
+        _PLANS.move_to_end(key)
+        return cached
+    from .checks import check_parts, pooled
+
     kind = spec.kind_obj
     grid: Mapping[str, int] = kind.grid_dims(spec)
     dims = tuple(grid)
     shape = tuple(grid.values())
     unsplit = tuple(d in kind.unsplit_dims(spec) for d in dims)
     points = chunk_points if chunk_points is not None else spec.options["chunk_points"]
-    return Plan(dims, shape, choose_chunks(shape, points, unsplit, getattr(kind, "align", 1)))
+    cut = Plan(dims, shape, choose_chunks(shape, points, unsplit, getattr(kind, "align", 1)))
+    if pooled(spec):
+        cut = Plan(dims, shape, cut.chunks, check_parts(spec, shape, iter(cut), points))
+    _PLANS[key] = cut
+    while len(_PLANS) > 32:
+        _PLANS.popitem(last=False)
+    return cut

@@ -4,7 +4,8 @@ A data root is a local path or any fsspec URL (``s3://bucket/prefix``, ``memory:
 under it every job has one folder::
 
     {root}/{job_id}/result.zarr/          the zarr v3 store (consolidated metadata)
-    {root}/{job_id}/chunks/{i}/{run}.json one record per completed computation of chunk i
+    {root}/{job_id}/chunks/{i}/{run}.json one record per completed computation of task i
+    {root}/{job_id}/checks/{k}.npz        the half-step outcomes of check part k (worker.checks)
     {root}/{job_id}/dismissed             present once the job was dismissed
 
 The template (:meth:`JobStore.write_template`) writes metadata and coordinates only; every
@@ -26,10 +27,11 @@ import numpy as np
 import zarr
 from zarr.storage import FsspecStore, LocalStore
 
-__all__ = ["JobStore", "valid_store_key", "RESULT", "CHUNKS", "DISMISSED"]
+__all__ = ["JobStore", "valid_store_key", "RESULT", "CHUNKS", "CHECKS", "DISMISSED"]
 
 RESULT = "result.zarr"
 CHUNKS = "chunks"
+CHECKS = "checks"
 DISMISSED = "dismissed"
 
 _SEGMENT = re.compile(r"^[A-Za-z0-9_.\-]+$")
@@ -108,6 +110,27 @@ class JobStore:
                 raise ValueError(f"{name}: block has shape {data.shape}, region {expected}")
             target[sel] = data.astype(target.dtype, copy=False)
 
+    # ------------------------------------------------------------------ check records
+    def _check_path(self, part: int) -> str:
+        return f"{self.path}/{CHECKS}/{int(part)}.npz"
+
+    def write_check(self, part: int, arrays: Mapping[str, np.ndarray]) -> None:
+        """Store the half-step outcomes of check part ``part`` (one file, written whole)."""
+        import io
+
+        buf = io.BytesIO()
+        np.savez(buf, **{k: np.asarray(v) for k, v in arrays.items()})
+        if self.local:
+            self.fs.makedirs(f"{self.path}/{CHECKS}", exist_ok=True)
+        self.fs.pipe_file(self._check_path(part), buf.getvalue())
+
+    def read_check(self, part: int) -> dict[str, np.ndarray]:
+        """The arrays :meth:`write_check` stored; ``FileNotFoundError`` if there are none."""
+        import io
+
+        with np.load(io.BytesIO(self.fs.cat_file(self._check_path(part))), allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+
     # ------------------------------------------------------------------ chunk records
     def _chunk_dir(self, chunk: int) -> str:
         return f"{self.path}/{CHUNKS}/{int(chunk)}"
@@ -148,9 +171,9 @@ class JobStore:
             return False
 
     def remove_chunk_records(self) -> None:
-        base = f"{self.path}/{CHUNKS}"
-        if self.fs.exists(base):
-            self.fs.rm(base, recursive=True)
+        for base in (f"{self.path}/{CHUNKS}", f"{self.path}/{CHECKS}"):
+            if self.fs.exists(base):
+                self.fs.rm(base, recursive=True)
 
     # ------------------------------------------------------------------ dismissal
     def dismiss(self) -> None:
@@ -164,7 +187,7 @@ class JobStore:
         return self.fs.exists(f"{self.path}/{DISMISSED}")
 
     def remove_result(self) -> None:
-        for p in (self.result_path, f"{self.path}/{CHUNKS}"):
+        for p in (self.result_path, f"{self.path}/{CHUNKS}", f"{self.path}/{CHECKS}"):
             if self.fs.exists(p):
                 self.fs.rm(p, recursive=True)
 

@@ -1,8 +1,9 @@
-"""What a dask worker runs: one chunk of one job.
+"""What a dask worker runs: one task of one job (a chunk, or a check part).
 
-:func:`run_chunk` checks whether the chunk is already done (then it only reports so) or the
+:func:`run_chunk` checks whether the task is already done (then it only reports so) or the
 job dismissed, computes the chunk's block with the kernels (stopping at a block boundary if
-the job is dismissed meanwhile), writes its region of the store and then the chunk record.
+the job is dismissed meanwhile), writes its region of the store and then the task record.
+A check task (:mod:`worker.checks`) writes its check record instead of a region.
 It returns a small JSON-able record that the service puts in its ledger.
 
 The kernels are imported once per worker process (module import; numba's on-disk cache
@@ -20,6 +21,7 @@ from typing import Any, Mapping
 
 import rayduff_kernels  # noqa: F401  (imported once per worker process)
 
+from . import checks
 from .planning import plan
 from .spec import ScanSpec
 from .store import JobStore
@@ -60,9 +62,11 @@ def _stopper(store: JobStore):
     return should_stop
 
 
-def run_chunk(task: ChunkTask) -> dict[str, Any]:
-    """Compute and store chunk ``task["chunk"]`` of job ``task["job_id"]``; return its record.
+def run_chunk(task: ChunkTask, *after: Any) -> dict[str, Any]:
+    """Compute and store task ``task["chunk"]`` of job ``task["job_id"]``; return its record.
 
+    ``after``: the results of the tasks this one runs after (the check tasks of its points);
+    only their order matters, what they computed is read from the store.
     ``status`` of the returned dict: ``"done"`` (computed now), ``"skipped"`` (a record
     already existed: nothing computed) or ``"dismissed"`` (the job was dismissed; nothing
     written).
@@ -78,12 +82,24 @@ def run_chunk(task: ChunkTask) -> dict[str, Any]:
     spec = _spec(task["spec"])
     _injected_fault(spec, chunk)
     the_plan = plan(spec)
-    block = the_plan.block(chunk)
     started = time.time()
-    data = spec.kind_obj.compute_block(spec, block, should_stop)
-    if data is None or store.is_dismissed() or not store.has_template():
-        return {**base, "status": "dismissed"}
-    store.write_region(data, regions(spec, block))
+    if the_plan.is_check(chunk):
+        indices = the_plan.check_part(chunk)
+        data = checks.compute_check(spec, indices, the_plan.shape, should_stop)
+        if data is None or store.is_dismissed() or not store.has_template():
+            return {**base, "status": "dismissed"}
+        store.write_check(chunk - the_plan.n_chunks, data)
+        points = int(indices.size)
+    else:
+        block = the_plan.block(chunk)
+        extra = {}
+        if checks.pooled(spec):
+            extra["fine"] = _fine_lookup(store, the_plan, chunk)
+        data = spec.kind_obj.compute_block(spec, block, should_stop, **extra)
+        if data is None or store.is_dismissed() or not store.has_template():
+            return {**base, "status": "dismissed"}
+        store.write_region(data, regions(spec, block))
+        points = int(the_plan_points(block))
     record = {
         **base,
         "run": uuid.uuid4().hex,
@@ -92,13 +108,31 @@ def run_chunk(task: ChunkTask) -> dict[str, Any]:
         "pid": os.getpid(),
         "started": started,
         "finished": time.time(),
-        "points": int(the_plan_points(block)),
+        "points": points,
     }
     store.mark_done(chunk, record)
     if store.is_dismissed():  # dismissed while writing: leave nothing behind
         store.remove_result()
         return {**base, "status": "dismissed"}
     return {**record, "status": "done"}
+
+
+def _fine_lookup(store: JobStore, the_plan, chunk: int):
+    """The half-step outcomes of chunk ``chunk``'s checked points, from its check tasks' records."""
+
+    def lookup(indices):
+        records = {}
+        for task in the_plan.checks_of(chunk):
+            try:
+                records[task] = store.read_check(task - the_plan.n_chunks)
+            except FileNotFoundError:
+                raise RuntimeError(
+                    f"chunk {chunk} ran before its check task {task} was stored (tasks must run after "
+                    f"their check tasks)"
+                ) from None
+        return checks.fine_for(indices, records)
+
+    return lookup
 
 
 #: Test-only fault injection (tests/test_faults_chunks.py): a JSON object (or a list of them)

@@ -121,7 +121,7 @@ def create_job(request: Request, kind: str, inputs: dict[str, Any]) -> tuple[str
         raise Problem(429, f"{active} jobs are queued or running, the most this service takes; retry later",
                       type="too-many-jobs", headers={"Retry-After": "10"})
     job_id = secrets.token_hex(16)
-    job = st.ledger.create(job_id, spec.kind, spec.to_json(), plan(spec).n_chunks)
+    job = st.ledger.create(job_id, spec.kind, spec.to_json(), plan(spec).n_tasks)
     st.executor.enqueue(job_id)
     return job_id, status_info(request, job)
 

@@ -154,6 +154,9 @@ class Kind:
     extra_options: tuple[Option, ...] = ()
     #: Where a grid dimension is cut into chunks, chunk lengths are multiples of this if possible.
     align: int = 1
+    #: Whether the kernels' half-step resolution check applies (then it runs as the job's check
+    #: tasks, :mod:`worker.checks`, and ``compute_block`` gets their outcomes as ``fine``).
+    resolution_check: bool = False
 
     # ---------------------------------------------------------------- options
     def options(self) -> dict[str, Option]:
@@ -228,8 +231,10 @@ class Kind:
         """Coordinates: every axis as a dimension coordinate named after it."""
         return {name: ((name,), values, axis_attrs(name)) for name, values in spec.axes.items()}
 
-    def compute_block(self, spec: "ScanSpec", block: Mapping[str, slice], should_stop: ShouldStop):
-        """Compute the variables over ``block`` (grid dim → slice); None if stopped (dismissed)."""
+    def compute_block(self, spec: "ScanSpec", block: Mapping[str, slice], should_stop: ShouldStop, **kw):
+        """Compute the variables over ``block`` (grid dim → slice); None if stopped (dismissed).
+
+        Kinds with :attr:`resolution_check` take ``fine``: the lookup of the check tasks' outcomes."""
         raise NotImplementedError
 
 

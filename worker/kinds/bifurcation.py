@@ -21,6 +21,7 @@ class Bifurcation(Kind):
     scan_options = {name: None for name in ScanOptions.describe()}
     #: chunks are cut in whole lockstep blocks of the kernels
     align = SUBBLOCK_ALIGN
+    resolution_check = True
     tangents = 1
 
     def adjust_defaults(self, resolved, given):
@@ -35,5 +36,5 @@ class Bifurcation(Kind):
         grid = tuple(spec.axes)
         return sample_variables(grid) + per_point_variables(_PER_POINT, grid)
 
-    def compute_block(self, spec, block, should_stop):
-        return simulate_block(spec, block, should_stop, tangents=self.tangents, keys=("x", "v") + _PER_POINT)
+    def compute_block(self, spec, block, should_stop, fine=None):
+        return simulate_block(spec, block, should_stop, tangents=self.tangents, keys=("x", "v") + _PER_POINT, fine=fine)

@@ -26,10 +26,11 @@ class Lyapunov(Kind):
     fixed_scan_options = {"samples": 1}
     #: chunks are cut in whole lockstep blocks of the kernels
     align = SUBBLOCK_ALIGN
+    resolution_check = True
     tangents = 2
 
     def variables(self, spec):
         return per_point_variables(EXPONENT_VARIABLES, tuple(spec.axes))
 
-    def compute_block(self, spec, block, should_stop):
-        return simulate_block(spec, block, should_stop, tangents=self.tangents, keys=EXPONENT_VARIABLES)
+    def compute_block(self, spec, block, should_stop, fine=None):
+        return simulate_block(spec, block, should_stop, tangents=self.tangents, keys=EXPONENT_VARIABLES, fine=fine)

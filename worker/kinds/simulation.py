@@ -8,7 +8,8 @@ does not depend on how the grid is cut.
 
 from __future__ import annotations
 
-from typing import Any, Mapping
+from dataclasses import replace
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
@@ -17,7 +18,8 @@ from rayduff_kernels.types import REGIME_FLAGS, RESOLVED_FLAGS
 
 from .base import ShouldStop, Variable
 
-__all__ = ["SUBBLOCK_POINTS", "SUBBLOCK_ALIGN", "grid_points", "simulate_block", "per_point_variables"]
+__all__ = ["SUBBLOCK_POINTS", "SUBBLOCK_ALIGN", "grid_points", "point_params", "simulate_block", "per_point_variables",
+           "FineLookup"]
 
 #: Points per kernel call: whole lockstep blocks (a partial block pads its lanes, wasting work),
 #: and small enough that a dismissal is honoured within a fraction of a second.
@@ -59,13 +61,36 @@ def grid_points(spec, block: Mapping[str, slice]) -> tuple[tuple[int, ...], dict
     return shape, {name: m.reshape(-1) for name, m in zip(spec.axes, mesh)}
 
 
+def point_params(spec, block: Mapping[str, slice], grid_shape: tuple[int, ...]) -> tuple[np.ndarray, dict[str, Any]]:
+    """The block's points: their flat indices (C order over ``grid_shape``) and the kernels'
+    parameters (the spec's fixed ones, and each point's axis coordinates)."""
+    ranges = [np.arange(block[name].start, block[name].stop) for name in spec.axes]
+    mesh = np.meshgrid(*ranges, indexing="ij") if ranges else []
+    idx = np.ravel_multi_index([m.reshape(-1) for m in mesh], grid_shape) if ranges else np.zeros(1, dtype=np.int64)
+    _, points = grid_points(spec, block)
+    params: dict[str, Any] = dict(spec.params)
+    params.update(points)
+    return np.asarray(idx, dtype=np.int64), params
+
+
+#: Looks up the half-step outcomes of a block's checked points (see :mod:`worker.checks`):
+#: flat point indices → (checked mask, half-step outcomes of the checked ones).
+FineLookup = Callable[[np.ndarray], tuple[np.ndarray, dict]]
+
+
 def simulate_block(
-    spec, block: Mapping[str, slice], should_stop: ShouldStop, *, tangents: int, keys: tuple[str, ...]
+    spec, block: Mapping[str, slice], should_stop: ShouldStop, *, tangents: int, keys: tuple[str, ...],
+    fine: FineLookup | None = None,
 ) -> dict[str, np.ndarray] | None:
-    """``simulate`` over the block's points; returns ``keys`` reshaped to the block (+ trailing dims)."""
-    from rayduff_kernels import get_field, simulate, steps_per_period
+    """``simulate`` over the block's points; returns ``keys`` reshaped to the block (+ trailing dims).
+
+    With ``fine`` (a job whose check runs as check tasks, :mod:`worker.checks`) the kernels run
+    without their own check and ``resolved`` comes from comparing with the check tasks' outcomes."""
+    from rayduff_kernels import CHECK_KEYS, get_field, resolution_agreement, simulate, steps_per_period
 
     options = spec.scan_options
+    run_options = replace(options, check="none") if fine is not None else options
+    wanted = tuple(dict.fromkeys(keys + (CHECK_KEYS if fine is not None else ())))
     shape, points = grid_points(spec, block)
     n = int(np.prod(shape)) if shape else 1
     # DESIGN CHOICE: points run in lockstep only with points of the same steps per period (a
@@ -73,20 +98,27 @@ def simulate_block(
     # points ordered by their step count, or a scan over Omega would run mostly padding.
     Omega = np.broadcast_to(points.get("Omega", spec.params.get("Omega", get_field("Omega").default)), (n,))
     order = np.argsort(steps_per_period(Omega, options), kind="stable")
-    parts: dict[str, list[np.ndarray]] = {k: [] for k in keys}
+    parts: dict[str, list[np.ndarray]] = {k: [] for k in wanted}
     for lo in range(0, n, SUBBLOCK_POINTS):
         if should_stop():
             return None
         idx = order[lo:lo + SUBBLOCK_POINTS]
         params: dict[str, Any] = dict(spec.params)
         params.update({name: values[idx] for name, values in points.items()})
-        out = simulate(params, options, tangents=tangents)
-        for k in keys:
+        out = simulate(params, run_options, tangents=tangents)
+        for k in wanted:
             parts[k].append(np.asarray(out[k]))
-    result = {}
-    for k in keys:
+    flat = {}
+    for k in wanted:
         ordered = np.concatenate(parts[k], axis=0)
         arr = np.empty_like(ordered)
         arr[order] = ordered
-        result[k] = arr.reshape(shape + arr.shape[1:])
-    return result
+        flat[k] = arr
+    if fine is not None:
+        index, _ = point_params(spec, block, tuple(len(a) for a in spec.axes.values()))
+        hit, outcome = fine(index)
+        if hit.any():
+            ok = resolution_agreement({k: flat[k][hit] for k in CHECK_KEYS}, outcome, options)
+            res = flat["resolved"]
+            res[hit] = np.where(res[hit] == 0, 0, ok)  # 0 where the accuracy bound was not met stays 0
+    return {k: flat[k].reshape(shape + flat[k].shape[1:]) for k in keys}

@@ -1,0 +1,119 @@
+"""The half-step resolution check of a job, run once for the whole job instead of per chunk.
+
+The kernels' check recomputes a sample of points at half the step (``options.check``,
+``options.check_fraction``; :func:`rayduff_kernels.check_selection` chooses them from each
+point's own inputs, so the sample is the same however the grid is cut).
+
+DESIGN CHOICE: a chunk that checked its own points ran each step-count group of its ~10 %
+sample as a padded lockstep block (64 lanes) at twice the steps: with 256-point chunks the
+check cost about as much as the chunk itself, twice the kernels' own cost over the whole grid
+(benchmarks/scaling.py). So the job's check points are collected over the whole grid, grouped
+by steps per period and cut into *check tasks* of whole lockstep blocks. A check task writes
+the half-step outcome of its points as a record in the job's store
+(:meth:`worker.store.JobStore.write_check`); the chunk task that owns a point compares its own
+outcome against it (:func:`rayduff_kernels.resolution_agreement`) and stores ``resolved`` with
+the rest of its chunk. A chunk task therefore runs after the check tasks of its points (dask
+dependencies, :meth:`worker.planning.Plan.checks_of`). The result is bit-identical to the
+kernels called on the whole grid at once.
+
+Point indices here are flat, C order over the plan's grid shape.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import Mapping
+
+import numpy as np
+
+from rayduff_kernels import LANES, CHECK_KEYS, check_selection, get_field, half_step, steps_per_period
+
+from .kinds.base import ShouldStop
+from .kinds.simulation import SUBBLOCK_POINTS, point_params
+
+__all__ = ["check_parts", "compute_check", "fine_for", "main_options", "pooled"]
+
+
+def pooled(spec) -> bool:
+    """Whether ``spec``'s resolution check runs as check tasks (a simulate-based kind with a check)."""
+    return bool(getattr(spec.kind_obj, "resolution_check", False)) and spec.scan_options.check != "none"
+
+
+def main_options(spec):
+    """The kernels' options for the chunk tasks of a pooled job: the same, without the check."""
+    return replace(spec.scan_options, check="none")
+
+
+def check_parts(spec, shape: tuple[int, ...], blocks, part_points: int) -> tuple[np.ndarray, ...]:
+    """The job's check points (flat indices), grouped by steps per period and cut into parts of at
+    most ``part_points`` (rounded down to whole lockstep blocks, at least one).
+
+    ``blocks`` iterates the plan's ``(index, block)`` pairs: the grid is walked block by block,
+    so a 10^7-point job never holds its whole parameter table at once."""
+    options = spec.scan_options
+    size = max(LANES, (part_points // LANES) * LANES)
+    found_idx, found_steps = [], []
+    for _, block in blocks:
+        idx, params = point_params(spec, block, shape)
+        if idx.size == 0:
+            continue
+        sel = check_selection(params, options)
+        sel = np.broadcast_to(sel, idx.shape)
+        if sel.any():
+            Omega = np.broadcast_to(params.get("Omega", get_field("Omega").default), idx.shape)[sel]
+            found_idx.append(idx[sel])
+            found_steps.append(steps_per_period(Omega, options))
+    if not found_idx:
+        return ()
+    idx = np.concatenate(found_idx)
+    steps = np.concatenate(found_steps)
+    order = np.lexsort((idx, steps))
+    idx, steps = idx[order], steps[order]
+    parts = []
+    cuts = np.flatnonzero(np.diff(steps)) + 1
+    for group in np.split(idx, cuts):
+        for lo in range(0, group.size, size):
+            parts.append(group[lo:lo + size])
+    return tuple(parts)
+
+
+def compute_check(spec, indices: np.ndarray, shape: tuple[int, ...], should_stop: ShouldStop) -> dict[str, np.ndarray] | None:
+    """The half-step outcome (``CHECK_KEYS`` and ``step``) of the points ``indices``, with
+    ``index``; None if stopped (the job was dismissed)."""
+    tangents = spec.kind_obj.tangents
+    parts: dict[str, list[np.ndarray]] = {}
+    for lo in range(0, indices.size, SUBBLOCK_POINTS):
+        if should_stop():
+            return None
+        sub = indices[lo:lo + SUBBLOCK_POINTS]
+        params = dict(spec.params)
+        params.update(_coordinates(spec, sub, shape))
+        out = half_step(params, spec.scan_options, tangents=tangents)
+        for k, a in out.items():
+            parts.setdefault(k, []).append(np.asarray(a))
+    result = {k: np.concatenate(v, axis=0) for k, v in parts.items()}
+    result["index"] = np.asarray(indices, dtype=np.int64)
+    return result
+
+
+def fine_for(indices: np.ndarray, records: Mapping[int, Mapping[str, np.ndarray]]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Which of ``indices`` were checked, and their half-step outcomes from the check ``records``
+    (part → arrays as written by :func:`compute_check`), in the order of ``indices``."""
+    if not records:
+        return np.zeros(indices.shape, dtype=bool), {}
+    all_idx = np.concatenate([r["index"] for r in records.values()])
+    order = np.argsort(all_idx, kind="stable")
+    sorted_idx = all_idx[order]
+    pos = np.searchsorted(sorted_idx, indices)
+    pos_c = np.minimum(pos, sorted_idx.size - 1)
+    hit = sorted_idx[pos_c] == indices
+    take = order[pos_c[hit]]
+    fine = {}
+    for k in (*CHECK_KEYS, "step"):
+        fine[k] = np.concatenate([np.asarray(r[k]) for r in records.values()], axis=0)[take]
+    return hit, fine
+
+
+def _coordinates(spec, indices: np.ndarray, shape: tuple[int, ...]) -> dict[str, np.ndarray]:
+    multi = np.unravel_index(indices, shape) if shape else ()
+    return {name: spec.axes[name][m] for name, m in zip(spec.axes, multi)}
