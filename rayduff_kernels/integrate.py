@@ -221,10 +221,13 @@ def _refine_period(s, co, h, N, ntan, accuracy, max_refine, radius, fine_tab, de
     ``s`` holds the lane's state at the period start: x, v, u1, w1, u2, w2, dsum (updated in
     place). ``co`` its 8 coefficients; ``h`` the coarse step; ``N`` coarse steps per period;
     ``ntan`` tangent vectors (0, 1, 2); ``fine_tab[q] = cos(pi*q/(FINE*N))`` serves the forcing
-    phases of splits up to m = FINE without a transcendental call. Coarse step j is split into m = 1, 2, 4, ... sub-steps,
-    m doubling (and the step restarting) until h/m * rate <= accuracy at every sub-step, so the
-    work follows the excursion: a finite-time blow-up from |v| ~ 1e2 to the escape radius costs
-    a few dozen sub-steps, not a refined period. Dense output (if ``dense_on``) is written to
+    phases of splits up to m = FINE without a transcendental call. Coarse step j is split into
+    m = 1, 2, 4, ... sub-steps; before each sub-step, if h/m * rate exceeds ``accuracy``, m grows
+    to the power of two the rate asks for (the sub-steps already taken stand: each met the
+    bound), and after each coarse step m halves. So the work follows the excursion: a
+    finite-time blow-up from |v| ~ 1e2 to the escape radius costs a few dozen sub-steps, not a
+    coarse step at the finest split (restarting the step at the split its last sub-step needed
+    cost ~4000 sub-steps per escape: a tenth of a scan where a few percent of orbits escape). Dense output (if ``dense_on``) is written to
     ``dense[drow, dstart + j // dstride, :]`` after every ``dstride`` coarse steps.
 
     Returns (status, largest refinement used, time into the period at escape, limited):
@@ -241,26 +244,31 @@ def _refine_period(s, co, h, N, ntan, accuracy, max_refine, radius, fine_tab, de
     limited = False
     j = 0
     while j < N:
-        xs, vs, ps, qs, rs, svs, dss = x, v, p, q, r, sv, ds
-        hs = h / m
-        hh = 0.5 * hs
-        h6 = hs / 6.0
-        nsub = N * m
-        retry = False
-        m_next = m
+        # sub-steps of h/m; `pos` counts the coarse step's progress in units of h/cap, so the
+        # split can grow in the middle of the step (a sub-step boundary at split m is one at 2m)
+        pos = 0
         c2 = 1.0
-        for i in range(m):
+        have_c2 = False
+        while pos < cap:
+            hs = h / m
             sig = hs * stiffness(abs(x), abs(v), em, eb, ek1, ek2, g, al, lam)
             if not (sig <= accuracy):
                 if m < cap:
-                    retry = True
                     # the split this rate needs, with headroom for its growth: skip doublings
                     need = 2.0 * m * sig / accuracy if sig == sig else 2.0 * m
                     m_next = 2 * m
                     while m_next < need and m_next < cap:
                         m_next *= 2
-                    break
+                    m = m_next
+                    have_c2 = False
+                    continue
                 limited = True
+            if m > m_used:
+                m_used = m
+            hh = 0.5 * hs
+            h6 = hs / 6.0
+            u = cap // m
+            i = pos // u  # this sub-step's index at split m
             qq = 2 * (j * m + i)
             if m <= FINE:
                 stride = FINE // m
@@ -268,10 +276,12 @@ def _refine_period(s, co, h, N, ntan, accuracy, max_refine, radius, fine_tab, de
                 c1 = fine_tab[(qq + 1) * stride]
                 c2 = fine_tab[(qq + 2) * stride]
             else:
+                nsub = N * m
                 # a sub-step's last stage phase is the next one's first (same argument, same bits)
-                c0 = math.cos(math.pi * qq / nsub) if i == 0 else c2
+                c0 = c2 if have_c2 else math.cos(math.pi * qq / nsub)
                 c1 = math.cos(math.pi * (qq + 1) / nsub)
                 c2 = math.cos(math.pi * (qq + 2) / nsub)
+            have_c2 = m > FINE
             a1 = acc(x, v, c0, em, eb, ek1, ek2, g, al, lam, F)
             x2 = x + hh * v
             v2 = v + hh * a1
@@ -320,13 +330,8 @@ def _refine_period(s, co, h, N, ntan, accuracy, max_refine, radius, fine_tab, de
                 # DESIGN CHOICE: no step resolves a finite-time blow-up all the way to the escape
                 # radius, and none needs to: `limited` reports only excursions that came back.
                 s[0], s[1], s[2], s[3], s[4], s[5], s[6] = x, v, p, q, r, sv, ds
-                return _ESCAPED, max(m, m_used), (j + (i + 1) / m) * h, False
-        if retry:
-            x, v, p, q, r, sv, ds = xs, vs, ps, qs, rs, svs, dss
-            m = m_next
-            continue
-        if m > m_used:
-            m_used = m
+                return _ESCAPED, max(m, m_used), (j + (pos + u) / cap) * h, False
+            pos += u
         if dense_on and (j + 1) % dstride == 0:
             idx = dstart + (j + 1) // dstride - 1
             dense[drow, idx, 0] = x

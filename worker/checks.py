@@ -46,12 +46,15 @@ def main_options(spec):
 
 def check_parts(spec, shape: tuple[int, ...], blocks, part_points: int) -> tuple[np.ndarray, ...]:
     """The job's check points (flat indices), grouped by steps per period and cut into parts of at
-    most ``part_points`` (rounded down to whole lockstep blocks, at least one).
+    most a quarter of ``part_points`` (the chunk size; rounded down to whole lockstep blocks, at
+    least one).
 
     ``blocks`` iterates the plan's ``(index, block)`` pairs: the grid is walked block by block,
     so a 10^7-point job never holds its whole parameter table at once."""
     options = spec.scan_options
-    size = max(LANES, (part_points // LANES) * LANES)
+    # DESIGN CHOICE: a check point costs twice a chunk point (half the step), and every chunk
+    # waits for the check tasks of its points: parts of a quarter chunk keep that wait short
+    size = max(LANES, (part_points // 4 // LANES) * LANES)
     found_idx, found_steps = [], []
     for _, block in blocks:
         idx, params = point_params(spec, block, shape)
