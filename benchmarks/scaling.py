@@ -1,12 +1,20 @@
 """The same Lyapunov map through the service with 1 and with 2 workers, and the kernels called
 directly in one process on the same grid.
 
-Reports the wall time of each (service: from the POST until the job reports successful),
-the speed-up from 1 to 2 workers (target >= 1.8) and the service's overhead against the
-direct kernel call (target <= 10 %). Loopback only; the workers' kernels are loaded from the
-numba disk cache before timing (a warm-up job), so compile time is not counted.
+The map: exponents over F x Omega at the paper's Fig. 7 parameters from (x0, v0) = (0.5, 0),
+with the service's default options (300 transient + 300 recorded periods, max_step 0.02, the
+half-step check on a 10 % sample): 128 x 48 = 6144 trajectories, ~2e5 RK4 steps each where
+they stay bounded. Options are the same for all three runs, so the results must be equal bit
+for bit (checked and reported).
 
-    python benchmarks/scaling.py [--nf 48 --nomega 24 --periods 200]
+Reports the wall time of each (service: from the POST until the job reports successful,
+polling every 20 ms), the speed-up from 1 to 2 workers (target >= 1.8) and the service's
+overhead against the direct kernel call (target <= 10 %). Loopback only; the workers' kernels
+are loaded from the numba disk cache before timing (a warm-up job), so compile time is not
+counted. With ``--repeat`` each run is repeated and the best time kept (this machine is
+shared and noisy; the runs alternate so noise hits all three alike).
+
+    python benchmarks/scaling.py [--nf 128 --nomega 48 --periods 300 --repeat 1]
 """
 
 from __future__ import annotations
@@ -15,6 +23,7 @@ import argparse
 import json
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import httpx
@@ -30,43 +39,68 @@ FIG7 = {"eps": 1.0, "mu": 1e-4, "beta": 0.05, "k1": 0.05, "k2": 0.05, "gamma": 1
         "x0": 0.5, "v0": 0.0}
 
 
+def run_direct(F, Omega, options) -> tuple[float, np.ndarray]:
+    t0 = time.perf_counter()
+    out = rk.simulate(dict(FIG7, F=F, Omega=Omega), dict(options, samples=1))
+    return time.perf_counter() - t0, out
+
+
+def run_service(srv: Server, inputs: dict) -> tuple[float, dict, "object"]:
+    import xarray as xr
+
+    with httpx.Client(base_url=srv.url, timeout=30) as c:
+        t0 = time.perf_counter()
+        job = submit(c, "lyapunov", inputs)
+        info = wait(c, job, poll=0.02)
+        elapsed = time.perf_counter() - t0
+        assert info["status"] == "successful", info
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ds = xr.open_zarr(f"{srv.url}/jobs/{job}/zarr").load()
+    return elapsed, info, ds
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--nf", type=int, default=48)
-    ap.add_argument("--nomega", type=int, default=24)
-    ap.add_argument("--periods", type=int, default=200)
+    ap.add_argument("--nf", type=int, default=128)
+    ap.add_argument("--nomega", type=int, default=48)
+    ap.add_argument("--periods", type=int, default=300, help="transient periods, and recorded periods")
+    ap.add_argument("--repeat", type=int, default=1)
     args = ap.parse_args()
     axes = {"F": {"start": 0.0, "stop": 3.0, "num": args.nf}, "Omega": {"start": 0.8, "stop": 1.4, "num": args.nomega}}
     options = {"transient_periods": args.periods, "periods": args.periods}
     inputs = {"params": FIG7, "axes": axes, "options": options}
-
     F = np.linspace(0.0, 3.0, args.nf)[:, None]
     Omega = np.linspace(0.8, 1.4, args.nomega)[None, :]
-    rk.simulate(dict(FIG7, F=F[:2], Omega=Omega[:, :2]), dict(options, periods=2, transient_periods=1, samples=1))  # warm
-    t0 = time.perf_counter()
-    direct = rk.simulate(dict(FIG7, F=F, Omega=Omega), dict(options, samples=1))
-    t_direct = time.perf_counter() - t0
+    rk.simulate(dict(FIG7, F=F[:2], Omega=Omega[:, :2]), dict(options, periods=2, transient_periods=1, samples=1))
 
-    times = {}
-    for workers in (1, 2):
-        with Server(workers) as srv, httpx.Client(base_url=srv.url, timeout=30) as c:
-            warm = submit(c, "lyapunov", {"params": FIG7, "axes": {"F": {"start": 0, "stop": 1, "num": 4}},
-                                          "options": {"transient_periods": 1, "periods": 2}})
-            wait(c, warm)
-            t0 = time.perf_counter()
-            job = submit(c, "lyapunov", inputs)
-            info = wait(c, job)
-            times[workers] = time.perf_counter() - t0
-            assert info["status"] == "successful", info
-            import xarray as xr
-            ds = xr.open_zarr(f"{srv.url}/jobs/{job}/zarr")
-            same = np.array_equal(ds["lle"].values, direct["lle"], equal_nan=True)
+    best = {"direct": np.inf, 1: np.inf, 2: np.inf}
+    same = True
+    info = {}
+    servers = {w: Server(w) for w in (1, 2)}
+    try:
+        for srv in servers.values():  # warm each cluster's kernels (numba disk cache) outside the timing
+            with httpx.Client(base_url=srv.url, timeout=30) as c:
+                wait(c, submit(c, "lyapunov", {"params": FIG7, "axes": {"F": {"start": 0, "stop": 1, "num": 4}},
+                                               "options": {"transient_periods": 1, "periods": 2}}))
+        for _ in range(args.repeat):
+            t, direct = run_direct(F, Omega, options)
+            best["direct"] = min(best["direct"], t)
+            for workers, srv in servers.items():
+                t, info[workers], ds = run_service(srv, inputs)
+                best[workers] = min(best[workers], t)
+                for name in ("lle", "lle2", "regime", "period", "escape_time", "resolved"):
+                    same &= np.array_equal(ds[name].values, direct[name], equal_nan=True)
+    finally:
+        for srv in servers.values():
+            srv.stop()
     print(json.dumps({
         "grid": [args.nf, args.nomega], "points": args.nf * args.nomega, "periods": 2 * args.periods,
-        "direct_s": round(t_direct, 2), "service_1_worker_s": round(times[1], 2),
-        "service_2_workers_s": round(times[2], 2),
-        "speedup_2_over_1": round(times[1] / times[2], 3),
-        "overhead_1_worker_vs_direct": round(times[1] / t_direct - 1, 3),
+        "tasks": info[1]["chunks"], "repeat": args.repeat,
+        "direct_s": round(best["direct"], 2), "service_1_worker_s": round(best[1], 2),
+        "service_2_workers_s": round(best[2], 2),
+        "speedup_2_over_1": round(best[1] / best[2], 3),
+        "overhead_1_worker_vs_direct": round(best[1] / best["direct"] - 1, 3),
         "result_equals_direct": bool(same),
     }))
 

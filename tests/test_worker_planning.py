@@ -71,3 +71,24 @@ def test_check_parts_pool_the_checked_points_by_step_count():
     # a kind without the kernels' check, or check = none, plans no check tasks
     assert not plan(ScanSpec.parse("lyapunov", {"axes": axes, "options": {"check": "none"}})).checks
     assert not plan(ScanSpec.parse("trajectory", {"axes": {"F": {"values": [1, 2, 3]}}})).checks
+
+
+def test_frequency_maps_chunk_into_whole_lockstep_blocks_per_step_count():
+    """With Omega an axis, each chunk's points of one step count fill whole 64-lane blocks
+    (counted here from the kernels' steps_per_period, independently of the planner)."""
+    import numpy as np
+
+    import rayduff_kernels as rk
+
+    for axes in ({"F": {"start": 0, "stop": 3, "num": 128}, "Omega": {"start": 0.8, "stop": 1.4, "num": 48}},
+                 {"Omega": {"start": 0.8, "stop": 1.4, "num": 48}, "F": {"start": 0, "stop": 3, "num": 128}}):
+        s = ScanSpec.parse("lyapunov", {"axes": axes})
+        p = plan(s)
+        omega = np.linspace(0.8, 1.4, 48)
+        steps = rk.steps_per_period(omega, s.scan_options)
+        assert len(np.unique(steps)) >= 3  # the grid spans several step counts
+        for _, block in p:
+            n_f = block["F"].stop - block["F"].start
+            _, counts = np.unique(steps[block["Omega"]], return_counts=True)
+            assert all((n_f * c) % rk.LANES == 0 for c in counts), (block, counts)
+            assert n_f * (block["Omega"].stop - block["Omega"].start) <= s.options["chunk_points"]

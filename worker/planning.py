@@ -23,7 +23,8 @@ __all__ = ["Plan", "plan", "choose_chunks"]
 
 
 def choose_chunks(
-    shape: tuple[int, ...], points: int, unsplit: tuple[bool, ...] | None = None, align: int = 1
+    shape: tuple[int, ...], points: int, unsplit: tuple[bool, ...] | None = None, align: int = 1,
+    last: int | None = None,
 ) -> tuple[int, ...]:
     """Chunk lengths with about ``points`` grid points per chunk (at least one point each).
 
@@ -32,15 +33,27 @@ def choose_chunks(
     Dimensions marked in ``unsplit`` are always whole (they count against the budget first).
     With ``align`` > 1 (the kernels' lockstep width), a dimension that must be cut is cut into
     multiples of ``align`` where the budget allows, so no kernel call pads lanes but the last.
+
+    ``last``: a dimension filled after all the others (the one whose values change the kernels'
+    steps per period, Omega). The others are then cut in multiples of ``align`` wherever they are
+    longer than it, so the points of a chunk that share a step count are whole lockstep blocks.
+    DESIGN CHOICE: cut the other way, an F x Omega chunk held 5 F values x 48 Omega values, whose
+    four step counts made groups of 65-100 points, each padded to two 64-lane blocks: the
+    chunk tasks ran 1.9x the lanes the kernels need on the whole grid (benchmarks/scaling.py).
     """
     unsplit = unsplit or (False,) * len(shape)
     chunks = [n if keep else 0 for n, keep in zip(shape, unsplit)]
     budget = max(1, points // max(1, math.prod(n for n, keep in zip(shape, unsplit) if keep)))
-    for i in reversed(range(len(shape))):
+    order = [i for i in reversed(range(len(shape))) if i != last]
+    if last is not None:
+        order.append(last)
+    for i in order:
         if unsplit[i]:
             continue
         pieces = max(1, -(-shape[i] // max(1, budget)))  # how many chunks this dimension needs
-        if pieces > 1 and align > 1 and budget >= align:
+        if last is not None and i != last and not unsplit[last] and align > 1 and shape[i] > align:
+            c = max(align, (min(shape[i], budget) // align) * align)  # whole lockstep blocks per step count
+        elif pieces > 1 and align > 1 and budget >= align:
             c = (budget // align) * align  # whole lockstep blocks
         else:
             c = max(1, -(-shape[i] // pieces))  # … of equal length, so the last one is not a sliver
@@ -138,7 +151,9 @@ def plan(spec, chunk_points: int | None = None) -> Plan:
     shape = tuple(grid.values())
     unsplit = tuple(d in kind.unsplit_dims(spec) for d in dims)
     points = chunk_points if chunk_points is not None else spec.options["chunk_points"]
-    cut = Plan(dims, shape, choose_chunks(shape, points, unsplit, getattr(kind, "align", 1)))
+    step_dim = getattr(kind, "step_dim", lambda spec: None)(spec)
+    last = dims.index(step_dim) if step_dim in dims and len(dims) > 1 else None
+    cut = Plan(dims, shape, choose_chunks(shape, points, unsplit, getattr(kind, "align", 1), last))
     if pooled(spec):
         cut = Plan(dims, shape, cut.chunks, check_parts(spec, shape, iter(cut), points))
     _PLANS[key] = cut

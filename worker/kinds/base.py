@@ -220,6 +220,11 @@ class Kind:
         """Grid dimensions that must not be split across chunks (e.g. a sequential sweep)."""
         return ()
 
+    def step_dim(self, spec: "ScanSpec") -> str | None:
+        """The grid dimension whose values change the kernels' steps per period, if any
+        (chunks are cut so that its points of one step count are whole lockstep blocks)."""
+        return None
+
     def trailing_dims(self, spec: "ScanSpec") -> dict[str, int]:
         """Dimensions after the grid ones (sample, branch, time…), never chunked."""
         return {}

@@ -5,7 +5,7 @@ from __future__ import annotations
 from rayduff_kernels.options import ScanOptions
 
 from .base import Kind
-from .simulation import SUBBLOCK_ALIGN, per_point_variables, sample_variables, simulate_block
+from .simulation import SUBBLOCK_ALIGN, omega_dim, per_point_variables, sample_variables, simulate_block
 
 _PER_POINT = ("lle", "regime", "period", "escape_time", "resolved")
 
@@ -23,6 +23,9 @@ class Bifurcation(Kind):
     align = SUBBLOCK_ALIGN
     resolution_check = True
     tangents = 1
+
+    def step_dim(self, spec):
+        return omega_dim(spec)
 
     def adjust_defaults(self, resolved, given):
         # samples defaults to at most the recorded window, so changing `periods` alone is enough

@@ -5,7 +5,7 @@ from __future__ import annotations
 from rayduff_kernels.options import ScanOptions
 
 from .base import Kind
-from .simulation import SUBBLOCK_ALIGN, per_point_variables, simulate_block
+from .simulation import SUBBLOCK_ALIGN, omega_dim, per_point_variables, simulate_block
 
 #: The per-point variables of the lyapunov and basin kinds.
 EXPONENT_VARIABLES = ("lle", "lle2", "lle_stderr", "div_mean", "regime", "period", "escape_time", "resolved")
@@ -28,6 +28,9 @@ class Lyapunov(Kind):
     align = SUBBLOCK_ALIGN
     resolution_check = True
     tangents = 2
+
+    def step_dim(self, spec):
+        return omega_dim(spec)
 
     def variables(self, spec):
         return per_point_variables(EXPONENT_VARIABLES, tuple(spec.axes))

@@ -19,7 +19,7 @@ from rayduff_kernels.types import REGIME_FLAGS, RESOLVED_FLAGS
 from .base import ShouldStop, Variable
 
 __all__ = ["SUBBLOCK_POINTS", "SUBBLOCK_ALIGN", "grid_points", "point_params", "simulate_block", "per_point_variables",
-           "FineLookup"]
+           "FineLookup", "omega_dim"]
 
 #: Points per kernel call: whole lockstep blocks (a partial block pads its lanes, wasting work),
 #: and small enough that a dismissal is honoured within a fraction of a second.
@@ -71,6 +71,11 @@ def point_params(spec, block: Mapping[str, slice], grid_shape: tuple[int, ...]) 
     params: dict[str, Any] = dict(spec.params)
     params.update(points)
     return np.asarray(idx, dtype=np.int64), params
+
+
+def omega_dim(spec) -> str | None:
+    """Omega if it is an axis of ``spec`` (the steps per period depend on it alone)."""
+    return "Omega" if "Omega" in spec.axes else None
 
 
 #: Looks up the half-step outcomes of a block's checked points (see :mod:`worker.checks`):
