@@ -87,6 +87,29 @@ def test_token_protects_everything_but_health(server_factory):
     assert token not in log  # never logged
 
 
+def test_browser_signs_in_once_with_the_token_as_a_cookie(server_factory):
+    """The web page (which cannot send a header) loads after GET /?token=... set the cookie."""
+    token = secrets.token_urlsafe(24)
+    server = server_factory(args=["--token", token], workers=1)
+    url = server.url
+    assert httpx.get(f"{url}/").status_code == 401
+    wrong = httpx.get(f"{url}/", params={"token": "not-the-token"})
+    assert wrong.status_code == 401 and "not valid" in wrong.json()["detail"]
+    assert "set-cookie" not in wrong.headers
+    signin = httpx.get(f"{url}/", params={"token": token}, follow_redirects=False)
+    assert signin.status_code == 303 and signin.headers["location"] == "/"
+    cookie = signin.headers["set-cookie"]
+    assert "HttpOnly" in cookie and "SameSite=Strict" in cookie
+    with httpx.Client(base_url=url, cookies=signin.cookies) as browser:
+        page = browser.get("/")
+        assert page.status_code == 200 and "<html" in page.text.lower()
+        assert browser.get("/ui/app.js").status_code == 200
+        assert browser.get("/jobs").status_code == 200
+    # a forged cookie is no token; the query only signs in on the page, not on the API
+    assert httpx.get(f"{url}/jobs", cookies={"rayduff_token": token[:-1] + "x"}).status_code == 401
+    assert httpx.get(f"{url}/jobs", params={"token": token}).status_code == 401
+
+
 def test_token_from_environment(server_factory):
     token = secrets.token_hex(16)
     server = server_factory(env={"RAYDUFF_TOKEN": token}, workers=1)
