@@ -50,7 +50,7 @@ _OK = 0
 _ESCAPED = 1
 
 #: Rows of `_run_block`'s per-lane buffer.
-_N_LANE_ROWS = 30
+_N_LANE_ROWS = 31
 
 
 @njit(inline="always", fastmath=FASTMATH)
@@ -392,6 +392,7 @@ def _run_block(
     su2 = lane[27]
     sw2 = lane[28]
     sds = lane[29]
+    flag = lane[30]
     dsum[:] = 0.0
     log1[:] = 0.0
     log2[:] = 0.0
@@ -431,11 +432,10 @@ def _run_block(
         if p == n_transient:
             for l in range(LANES):
                 dsum[l] = 0.0
+        # keep the period's start state for lanes that need a refined recomputation
         for l in range(LANES):
             mx[l] = abs(x[l])
             mv[l] = abs(v[l])
-        # keep the period's start state for lanes that need a refined recomputation
-        for l in range(LANES):
             sx[l] = x[l]
             sv[l] = v[l]
             su1[l] = u1[l]
@@ -461,8 +461,15 @@ def _run_block(
                     out_dense[table_idx[l], row, 0] = np.nan if esc[l] else x[l]
                     out_dense[table_idx[l], row, 1] = np.nan if esc[l] else v[l]
 
+        # which lanes need the period recomputed: a branch-free pass over all lanes (vectorised;
+        # parked and padding lanes pass), then the few flagged ones one by one
+        for l in range(LANES):
+            sig = hv[l] * stiffness(mx[l], mv[l], em[l], eb[l], ek1[l], ek2[l], g[l], al[l], lam[l])
+            # NaN fails every comparison; x - x is NaN for an infinite x too
+            ok = (sig <= accuracy) & (mx[l] <= radius) & (mv[l] <= radius) & (x[l] - x[l] == 0.0) & (v[l] - v[l] == 0.0)
+            flag[l] = 0.0 if ok else 1.0
         for l in range(count):
-            if esc[l]:
+            if flag[l] == 0.0 or esc[l]:
                 continue
             co[0] = em[l]
             co[1] = eb[l]
@@ -471,11 +478,6 @@ def _run_block(
             co[4] = g[l]
             co[5] = al[l]
             co[6] = lam[l]
-            sig = hv[l] * stiffness(mx[l], mv[l], em[l], eb[l], ek1[l], ek2[l], g[l], al[l], lam[l])
-            ok = sig <= accuracy and mx[l] <= radius and mv[l] <= radius
-            ok = ok and math.isfinite(x[l]) and math.isfinite(v[l])
-            if ok:
-                continue
             co[7] = F[l]
             saved[0] = sx[l]
             saved[1] = sv[l]
