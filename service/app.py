@@ -15,7 +15,7 @@ from contextlib import asynccontextmanager
 from fastapi import FastAPI
 
 from service import problems
-from service.auth import BearerAuth
+from service.auth import BearerAuth, document_bearer
 from service.config import Settings
 from service.executor import Executor
 from service.ledger import Ledger
@@ -57,6 +57,7 @@ def create_app(settings: Settings | None = None, *, executor: Executor | None = 
     app.add_middleware(BodyLimit, max_bytes=settings.max_request_bytes)
     if settings.token:  # outermost: nothing is read or routed for a request without the token
         app.add_middleware(BearerAuth, token=settings.token)
+        document_bearer(app)
     for router in ROUTERS:
         app.include_router(router)
 

@@ -21,7 +21,7 @@ from urllib.parse import parse_qs
 
 from service.problems import Problem
 
-__all__ = ["BearerAuth", "OPEN_PATHS", "COOKIE"]
+__all__ = ["BearerAuth", "OPEN_PATHS", "COOKIE", "document_bearer"]
 
 #: Paths answered without a token (for health checks of orchestrators).
 OPEN_PATHS = frozenset({"/health"})
@@ -76,3 +76,26 @@ class BearerAuth:
             (b"location", b"/"), (b"set-cookie", cookie), (b"cache-control", b"no-store"), (b"content-length", b"0"),
         ]})
         await send({"type": "http.response.body", "body": b""})
+
+
+def document_bearer(app) -> None:
+    """Declare the bearer scheme in ``app``'s OpenAPI document: required everywhere but
+    :data:`OPEN_PATHS`, so generated clients and API explorers send the token."""
+    build = app.openapi
+
+    def openapi():
+        if app.openapi_schema:
+            return app.openapi_schema
+        schema = build()
+        schema.setdefault("components", {}).setdefault("securitySchemes", {})["bearer"] = {
+            "type": "http", "scheme": "bearer",
+            "description": "the token the server was started with (--token, RAYDUFF_TOKEN)",
+        }
+        schema["security"] = [{"bearer": []}]
+        for path in OPEN_PATHS:
+            for operation in schema.get("paths", {}).get(path, {}).values():
+                operation["security"] = []
+        app.openapi_schema = schema
+        return schema
+
+    app.openapi = openapi

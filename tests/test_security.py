@@ -74,7 +74,13 @@ def test_token_protects_everything_but_health(server_factory):
     assert httpx.get(f"{url}/jobs", headers=good).json()["numberMatched"] == 1  # nothing was created without it
 
     # with the token everything works, the zarr store included
-    assert httpx.get(f"{url}/openapi.json", headers=good).status_code == 200
+    doc = httpx.get(f"{url}/openapi.json", headers=good)
+    assert doc.status_code == 200
+    # the document says so: bearer everywhere, none on /health
+    doc = doc.json()
+    assert doc["components"]["securitySchemes"]["bearer"] == {**doc["components"]["securitySchemes"]["bearer"],
+                                                              "type": "http", "scheme": "bearer"}
+    assert doc["security"] == [{"bearer": []}] and doc["paths"]["/health"]["get"]["security"] == []
     assert httpx.get(f"{url}/jobs/{job_id}/zarr/zarr.json", headers=good).status_code == 200
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
