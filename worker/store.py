@@ -25,6 +25,7 @@ from typing import Any, Mapping
 import fsspec
 import numpy as np
 import zarr
+import zarr.api.asynchronous
 from zarr.storage import FsspecStore, LocalStore
 
 __all__ = ["JobStore", "valid_store_key", "RESULT", "CHUNKS", "CHECKS", "DISMISSED"]
@@ -99,16 +100,33 @@ class JobStore:
         return zarr.open_group(self.zarr_store(read_only=mode == "r"), mode=mode, zarr_format=3)
 
     def write_region(self, arrays: Mapping[str, np.ndarray], regions: Mapping[str, tuple[slice, ...]]) -> None:
-        """Write each array into its variable at the explicit ``regions[name]`` slices."""
-        group = self.open_group("r+")
+        """Write each array into its variable at the explicit ``regions[name]`` slices.
+
+        DESIGN CHOICE: all variables are written concurrently in one call into zarr's event loop
+        (its async API): written one by one, each paid its own round trip, ~1.5 ms a variable on
+        a local disk and far more on an object store, against a chunk computed in ~0.3 s."""
+        from zarr.core.sync import sync
+
+        checked = {}
         for name, data in arrays.items():
-            target = group[name]
             data = np.asarray(data)
-            sel = regions[name]
+            sel = tuple(regions[name])
             expected = tuple(s.stop - s.start for s in sel)
             if data.shape != expected:
                 raise ValueError(f"{name}: block has shape {data.shape}, region {expected}")
-            target[sel] = data.astype(target.dtype, copy=False)
+            checked[name] = (sel, data)
+
+        async def write_all():
+            import asyncio
+
+            group = await zarr.api.asynchronous.open_group(self.zarr_store(), mode="r+", zarr_format=3)
+            targets = {name: await group.getitem(name) for name in checked}
+            await asyncio.gather(*(
+                targets[name].setitem(sel, data.astype(targets[name].dtype, copy=False))
+                for name, (sel, data) in checked.items()
+            ))
+
+        sync(write_all())
 
     # ------------------------------------------------------------------ check records
     def _check_path(self, part: int) -> str:

@@ -13,6 +13,7 @@ means they are not recompiled either); :class:`KernelWarmup` does it when a work
 from __future__ import annotations
 
 import functools
+from collections import OrderedDict
 import os
 import socket
 import time
@@ -117,6 +118,21 @@ def run_chunk(task: ChunkTask, *after: Any) -> dict[str, Any]:
     return {**record, "status": "done"}
 
 
+#: Check records read by this worker process, (job folder, part) → arrays: the chunk tasks of
+#: one region of the grid share check parts, and a record never changes once written.
+_CHECK_CACHE: "OrderedDict[tuple[str, int], dict]" = OrderedDict()
+
+
+def _read_check(store: JobStore, part: int) -> dict:
+    key = (f"{store.fs.protocol}:{store.path}", part)
+    hit = _CHECK_CACHE.get(key)
+    if hit is None:
+        hit = _CHECK_CACHE[key] = store.read_check(part)
+        while len(_CHECK_CACHE) > 128:
+            _CHECK_CACHE.popitem(last=False)
+    return hit
+
+
 def _fine_lookup(store: JobStore, the_plan, chunk: int):
     """The half-step outcomes of chunk ``chunk``'s checked points, from its check tasks' records."""
 
@@ -124,7 +140,7 @@ def _fine_lookup(store: JobStore, the_plan, chunk: int):
         records = {}
         for task in the_plan.checks_of(chunk):
             try:
-                records[task] = store.read_check(task - the_plan.n_chunks)
+                records[task] = _read_check(store, task - the_plan.n_chunks)
             except FileNotFoundError:
                 raise RuntimeError(
                     f"chunk {chunk} ran before its check task {task} was stored (tasks must run after "
