@@ -44,19 +44,33 @@ def main_options(spec):
     return replace(spec.scan_options, check="none")
 
 
-def check_parts(spec, shape: tuple[int, ...], blocks, part_points: int) -> tuple[np.ndarray, ...]:
+def _slabs(spec, shape: tuple[int, ...], points: int = 1 << 17):
+    """The grid as blocks of about ``points`` points: slabs along the first axis."""
+    names = list(spec.axes)
+    if not names:
+        yield 0, {}
+        return
+    rest = int(np.prod(shape[1:], dtype=np.int64)) if len(shape) > 1 else 1
+    rows = max(1, points // max(1, rest))
+    for k, lo in enumerate(range(0, shape[0], rows)):
+        block = {name: slice(0, n) for name, n in zip(names, shape)}
+        block[names[0]] = slice(lo, min(shape[0], lo + rows))
+        yield k, block
+
+
+def check_parts(spec, shape: tuple[int, ...], part_points: int, blocks=None) -> tuple[np.ndarray, ...]:
     """The job's check points (flat indices), grouped by steps per period and cut into parts of at
     most a quarter of ``part_points`` (the chunk size; rounded down to whole lockstep blocks, at
     least one).
 
-    ``blocks`` iterates the plan's ``(index, block)`` pairs: the grid is walked block by block,
-    so a 10^7-point job never holds its whole parameter table at once."""
+    The grid is walked in slabs of ~10^5 points (or the given ``(index, block)`` pairs), so a
+    10^7-point job never holds its whole parameter table at once (~1 s a 10^6-point grid)."""
     options = spec.scan_options
     # DESIGN CHOICE: a check point costs twice a chunk point (half the step), and every chunk
     # waits for the check tasks of its points: parts of a quarter chunk keep that wait short
     size = max(LANES, (part_points // 4 // LANES) * LANES)
     found_idx, found_steps = [], []
-    for _, block in blocks:
+    for _, block in (blocks if blocks is not None else _slabs(spec, shape)):
         idx, params = point_params(spec, block, shape)
         if idx.size == 0:
             continue

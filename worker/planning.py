@@ -155,7 +155,7 @@ def plan(spec, chunk_points: int | None = None) -> Plan:
     last = dims.index(step_dim) if step_dim in dims and len(dims) > 1 else None
     cut = Plan(dims, shape, choose_chunks(shape, points, unsplit, getattr(kind, "align", 1), last))
     if pooled(spec):
-        cut = Plan(dims, shape, cut.chunks, check_parts(spec, shape, iter(cut), points))
+        cut = Plan(dims, shape, cut.chunks, check_parts(spec, shape, points))
     _PLANS[key] = cut
     while len(_PLANS) > 32:
         _PLANS.popitem(last=False)
