@@ -50,7 +50,7 @@ _OK = 0
 _ESCAPED = 1
 
 #: Rows of `_run_block`'s per-lane buffer.
-_N_LANE_ROWS = 31
+_N_LANE_ROWS = 33
 
 
 @njit(inline="always", fastmath=FASTMATH)
@@ -393,6 +393,8 @@ def _run_block(
     sw2 = lane[28]
     sds = lane[29]
     flag = lane[30]
+    g1 = lane[31]
+    g2 = lane[32]
     dsum[:] = 0.0
     log1[:] = 0.0
     log2[:] = 0.0
@@ -540,15 +542,13 @@ def _run_block(
                 b = 0
                 if q_end > 0:
                     b = ((q_end - 1) * n_blocks) // n_periods
-                for l in range(count):
-                    if esc[l]:
-                        continue
+                # branch-free over all lanes (vectorised); a parked lane holds (1, 0), (0, 1):
+                # its norms are exactly 1 and add log(1) = 0
+                for l in range(LANES):
                     n1 = math.sqrt(u1[l] * u1[l] + w1[l] * w1[l])
                     u1[l] /= n1
                     w1[l] /= n1
-                    if q_end > 0:
-                        log1[l] += math.log(n1)
-                        out_blk[table_idx[l], b] += math.log(n1)
+                    g1[l] = n1
                     if ntan > 1:
                         for _ in range(2):  # Gram-Schmidt twice: exact orthogonality ("twice is enough")
                             dot = u2[l] * u1[l] + w2[l] * w1[l]
@@ -557,8 +557,14 @@ def _run_block(
                         n2 = math.sqrt(u2[l] * u2[l] + w2[l] * w2[l])
                         u2[l] /= n2
                         w2[l] /= n2
-                        if q_end > 0:
-                            log2[l] += math.log(n2)
+                        g2[l] = n2
+                if q_end > 0:
+                    for l in range(count):
+                        lg = math.log(g1[l])
+                        log1[l] += lg
+                        out_blk[table_idx[l], b] += lg
+                        if ntan > 1:
+                            log2[l] += math.log(g2[l])
 
         if in_window:
             q = p - n_transient
