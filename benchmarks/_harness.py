@@ -6,6 +6,7 @@ Everything binds 127.0.0.1; request loops are bounded in count and time by their
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -27,9 +28,14 @@ def free_port() -> int:
 
 
 class Server:
-    """`rayduff serve --workers N` in its own process group, with a temporary data folder."""
+    """`rayduff serve --workers N` in its own process group, with a temporary data folder.
 
-    def __init__(self, workers: int, extra: list[str] | None = None):
+    The folder (ledger, stores, ``server.log``) is removed at :meth:`stop` unless ``keep`` is
+    true or the environment sets ``RAYDUFF_BENCH_KEEP=1`` (then its path is printed to stderr).
+    """
+
+    def __init__(self, workers: int, extra: list[str] | None = None, *, keep: bool = False):
+        self.keep = keep or os.environ.get("RAYDUFF_BENCH_KEEP") == "1"
         self.port = free_port()
         self.data = Path(tempfile.mkdtemp(prefix="rayduff-bench-"))
         cmd = [sys.executable, "-m", "service.cli", "serve", "--host", "127.0.0.1", "--port", str(self.port),
@@ -41,7 +47,10 @@ class Server:
         deadline = time.monotonic() + 180
         while time.monotonic() < deadline:
             if self.proc.poll() is not None:
-                raise RuntimeError((self.data / "server.log").read_text())
+                self.log.close()
+                text = (self.data / "server.log").read_text()
+                self._remove()
+                raise RuntimeError(text)
             try:
                 if httpx.get(self.url + "/health", timeout=2).status_code == 200:
                     return
@@ -58,7 +67,15 @@ class Server:
                 self.proc.wait(timeout=30)
             except subprocess.TimeoutExpired:
                 os.killpg(self.proc.pid, signal.SIGKILL)
+                self.proc.wait(timeout=30)
         self.log.close()
+        self._remove()
+
+    def _remove(self) -> None:
+        if self.keep:
+            print(f"server data kept in {self.data}", file=sys.stderr)
+        else:
+            shutil.rmtree(self.data, ignore_errors=True)
 
     def __enter__(self):
         return self
