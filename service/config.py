@@ -31,6 +31,10 @@ class Settings:
     scheduler: str | None = field(default=None, metadata=_meta("SCHEDULER", "address of an existing dask scheduler (tcp://HOST:8786); default: an embedded LocalCluster"))
     workers: int = field(default=2, metadata=_meta("WORKERS", "worker processes of the embedded LocalCluster"))
     threads_per_worker: int = field(default=1, metadata=_meta("THREADS_PER_WORKER", "threads per embedded worker process"))
+    worker_nice: int = field(default=10, metadata=_meta(
+        "WORKER_NICE", "CPU niceness (0..19) the dask worker processes are lowered to, so that on a machine they "
+        "share with the API a status request gets a core at once; 0 leaves them as they are (applied by a "
+        "worker plugin to every worker of the cluster, embedded or at --scheduler)"))
     max_points: int = field(default=1_000_000, metadata=_meta("MAX_POINTS", "most grid points (trajectories) per job"))
     max_result_bytes: int = field(default=4 * 2**30, metadata=_meta("MAX_RESULT_BYTES", "largest result dataset of one job, in bytes"))
     max_queued_jobs: int = field(default=100, metadata=_meta("MAX_QUEUED_JOBS", "most jobs accepted or running at once"))
@@ -88,6 +92,8 @@ class Settings:
         for name in ("workers", "threads_per_worker", "max_points", "max_result_bytes", "max_queued_jobs", "max_request_bytes"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name}: must be >= 1")
+        if not 0 <= self.worker_nice <= 19:
+            raise ValueError("worker_nice: must be in 0..19")
         if self.chunk_retries < 0:
             raise ValueError("chunk_retries: must be >= 0")
         if not 0 <= self.port <= 65535:

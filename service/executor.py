@@ -18,10 +18,17 @@ computing only its missing chunks. Requests never compute: they only queue event
 from __future__ import annotations
 
 import logging
+import multiprocessing
+import os
 import queue
 import threading
+import time
 import traceback
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from typing import Any
+
+from distributed.diagnostics.plugin import WorkerPlugin
 
 from service.config import Settings
 from service.ledger import ACTIVE, Ledger
@@ -31,13 +38,155 @@ from worker.store import JobStore
 from worker.tasks import KernelWarmup, run_chunk
 from worker.template import build_template
 
-__all__ = ["Executor", "task_key"]
+__all__ = ["Executor", "task_key", "task_priority", "LowerPriority", "lower_priority", "TemplateWriter", "write_template"]
 
 log = logging.getLogger("rayduff.executor")
 
 
+#: Most "done" events handled together (their records fetched in one gather).
+DONE_BATCH = 256
+
+
 def task_key(job_id: str, chunk: int) -> str:
     return f"{job_id}-{chunk}"
+
+
+def task_priority(rank: int) -> int:
+    """The dask priority of the ``rank``-th task a job submits at once (higher runs first)."""
+    # DESIGN CHOICE: jobs share the cluster round-robin: the k-th task of every job runs before
+    # the (k+1)-th of any job, submission order deciding among equals. By default dask runs
+    # separate submissions first come, first served, so one large job held every worker until
+    # its last chunk and a one-chunk job submitted after it waited all that time
+    # (benchmarks/load.py: small jobs' turnaround p99 52 s behind a 72-chunk job). The price: a
+    # large job yields one round to every job submitted while it runs, so under a steady stream
+    # of new jobs it finishes later than first come, first served would have it.
+    return -int(rank)
+
+
+def lower_priority(nice: int) -> int:
+    """Raise the niceness of every thread of this process to at least ``nice``; return it.
+
+    On Linux a niceness belongs to each thread (new threads inherit their creator's), so all
+    threads listed in ``/proc/self/task`` are set, not only the calling one. Niceness is only
+    ever raised: an unprivileged process could not lower it back.
+    """
+    try:
+        tids = [int(t) for t in os.listdir("/proc/self/task")]
+    except OSError:  # not Linux: the process as a whole
+        tids = [0]
+    for tid in tids:
+        try:
+            if os.getpriority(os.PRIO_PROCESS, tid) < nice:
+                os.setpriority(os.PRIO_PROCESS, tid, nice)
+        except OSError:  # the thread ended meanwhile, or not permitted: the others still count
+            pass
+    return os.getpriority(os.PRIO_PROCESS, 0)
+
+
+class LowerPriority(WorkerPlugin):
+    """Runs each dask worker process (and the threads it starts) at niceness ``nice``.
+
+    DESIGN CHOICE: the workers are CPU-bound and, on a small machine (2 cores, 2 workers), they
+    share the cores with the API process; at equal priority a status request that arrives while
+    both workers compute waits for the kernel to hand the API a core, and its latency grows
+    with the load. At a higher niceness the workers still get every cycle the API does not use,
+    but the API is scheduled first (benchmarks/load.py, 2 cores, two runs each: status p99
+    133/104 ms at niceness 0, 96/87 at 10, 90/93 at 19; p50 27/20, 9/12, 9/10 ms). 10, not 19,
+    by default: as good here, and it leaves room below for work that matters even less.
+    A plugin (not a LocalCluster option) so it reaches the workers of an external scheduler
+    too (the compose topology), and workers that join or restart later.
+    """
+
+    name = "rayduff-lower-priority"
+
+    def __init__(self, nice: int):
+        self.nice = int(nice)
+
+    def setup(self, worker):  # noqa: D401
+        lower_priority(self.nice)
+
+
+def write_template(root: str, storage_options: dict[str, Any], job_id: str, spec: dict[str, Any] | str,
+                   created: str | None, the_plan=None) -> None:
+    """Build and write job ``job_id``'s template (what :class:`TemplateWriter`'s helper runs)."""
+    scan = ScanSpec.from_json(spec)
+    JobStore(root, job_id, storage_options).write_template(
+        build_template(scan, job_id, created=created, the_plan=the_plan or plan(scan)))
+
+
+def _helper_started(parent: int) -> None:
+    """In the helper process: leave as soon as the service is gone (even if it was killed)."""
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os._exit(0)
+
+    threading.Thread(target=watch, name="rayduff-parent-watch", daemon=True).start()
+
+
+class TemplateWriter:
+    """Writes job templates in one helper process, spawned when the executor starts.
+
+    DESIGN CHOICE: a template is metadata only, but building it (xarray over dask zeros) and
+    writing it (zarr, through its own I/O thread) is ~85 ms of pure Python per job. In the API
+    process that work holds the GIL in 5 ms slices against the event loop, so every socket read
+    or write of every status request waited for it (the convoy effect: p99 grew with the
+    submission rate), and the control thread, serialised behind it, started each job seconds
+    late (benchmarks/load.py at niceness 19: status p99 165-172 ms in-process, 97-104 ms with
+    the helper). In a process of its own it runs on its own interpreter; the control thread only
+    waits for the answer (without the GIL). Errors come back as they were raised (an unwritable
+    or full store root fails the job naming the OS error); a helper that died is replaced once
+    per write; where no helper process can be started it writes in-process as before.
+    """
+
+    def __init__(self) -> None:
+        self._pool: ProcessPoolExecutor | None = None
+        self._lock = threading.Lock()
+        self._in_process = False
+
+    def _get(self) -> ProcessPoolExecutor | None:
+        with self._lock:
+            if self._pool is None and not self._in_process:
+                try:
+                    self._pool = ProcessPoolExecutor(
+                        max_workers=1, mp_context=multiprocessing.get_context("spawn"),
+                        initializer=_helper_started, initargs=(os.getpid(),))
+                except (OSError, NotImplementedError, ImportError):  # no process pools here (no semaphores)
+                    log.warning("no helper process for templates; writing them in the API process", exc_info=True)
+                    self._in_process = True
+            return self._pool
+
+    def start(self) -> None:
+        """Spawn the helper now (its imports take seconds), not at the first job."""
+        pool = self._get()
+        if pool is not None:
+            pool.submit(int)
+
+    def write(self, *args: Any) -> None:
+        """:func:`write_template` ``(*args)`` in the helper; raises what it raised."""
+        for attempt in (1, 2):
+            pool = self._get()
+            if pool is None:
+                return write_template(*args)
+            try:
+                return pool.submit(write_template, *args).result()
+            except BrokenProcessPool:  # the helper died (killed, out of memory): a new one, once
+                with self._lock:
+                    if self._pool is pool:
+                        self._pool = None
+                    if attempt == 2:  # it cannot live (an import fails there?): write here from now on
+                        self._in_process = True
+                pool.shutdown(wait=False, cancel_futures=True)
+                log.warning("the template helper process died; %s", "starting another" if attempt == 1 else
+                            "writing templates in the API process from now on", exc_info=attempt == 2)
+        return write_template(*args)
+
+    def stop(self) -> None:
+        with self._lock:
+            pool, self._pool = self._pool, None
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
 
 
 class Executor:
@@ -51,6 +200,7 @@ class Executor:
         self._keys: dict[str, tuple[str, int]] = {}
         self._lock = threading.RLock()
         self._thread: threading.Thread | None = None
+        self._templates = TemplateWriter()
         self.ready = threading.Event()
 
     # ------------------------------------------------------------------ lifecycle
@@ -69,10 +219,16 @@ class Executor:
                 host="127.0.0.1", dashboard_address=None, silence_logs=logging.WARNING,
             )
             self.client = Client(self.cluster, set_as_default=False)
+        if s.worker_nice > 0:  # first, so the warm-up already runs at the lower priority
+            try:
+                self.client.register_plugin(LowerPriority(s.worker_nice))
+            except Exception:  # noqa: BLE001  (priority is an optimisation only)
+                log.warning("worker priority plugin not registered", exc_info=True)
         try:
             self.client.register_plugin(KernelWarmup())
         except Exception:  # noqa: BLE001  (warm-up is an optimisation only)
             log.warning("kernel warm-up plugin not registered", exc_info=True)
+        self._templates.start()
         self._thread = threading.Thread(target=self._loop, name="rayduff-executor", daemon=True)
         self._thread.start()
         for job in self.ledger.active():
@@ -85,6 +241,7 @@ class Executor:
         if self._thread is not None:
             self._thread.join(timeout=10)
         self.ready.clear()
+        self._templates.stop()
         for what, obj in (("client", self.client), ("cluster", self.cluster)):
             if obj is None:
                 continue
@@ -127,17 +284,53 @@ class Executor:
 
     # ------------------------------------------------------------------ control thread
     def _loop(self) -> None:
+        held = None  # the event that ended a batch of "done" events, handled next
         while True:
-            event, arg = self._events.get()
+            event, arg = held if held is not None else self._events.get()
+            held = None
             if event == "stop":
                 return
             try:
                 if event == "start":
                     self._start_job(arg)
                 elif event == "done":
-                    self._task_done(arg)
+                    batch = [arg]
+                    while len(batch) < DONE_BATCH:
+                        try:
+                            nxt = self._events.get_nowait()
+                        except queue.Empty:
+                            break
+                        if nxt[0] != "done":
+                            held = nxt
+                            break
+                        batch.append(nxt[1])
+                    self._tasks_done(batch)
             except Exception:  # noqa: BLE001  (one bad event never stops the loop)
                 log.exception("executor event %s failed", event)
+
+    def _tasks_done(self, futures: list) -> None:
+        """Handle the "done" events waiting in a row, in order, their records fetched together.
+
+        DESIGN CHOICE: fetching a finished task's record is a round trip through the dask IO
+        loop to the scheduler and the worker holding it (busy computing, and at a lower CPU
+        priority); one at a time that was three quarters of the control thread's time with a
+        large job running (py-spy), and every "start" of a new job queued behind it (small
+        jobs waited seconds to be started). One gather for every record waiting costs about
+        one round trip (benchmarks/load.py: small jobs' wait to start, p50 5.4 -> 1.9 s; their
+        turnaround 10-12 -> 4.2 s); a record it could not fetch is fetched alone, as before.
+        """
+        finished = [f for f in futures if f.status == "finished"]
+        records: dict = {}
+        if len(finished) > 1:
+            try:
+                records = self.client.gather({f.key: f for f in finished}, errors="skip")
+            except Exception:  # noqa: BLE001  (each is fetched alone below, with its own handling)
+                log.debug("gathering %d records at once failed", len(finished), exc_info=True)
+        for fut in futures:
+            try:
+                self._task_done(fut, records.get(fut.key))
+            except Exception:  # noqa: BLE001  (one bad event never stops the others)
+                log.exception("executor event done failed")
 
     def _start_job(self, job_id: str) -> None:
         job = self.ledger.get(job_id)
@@ -156,7 +349,8 @@ class Executor:
         try:
             if not job.planned or not store.has_template():
                 self.ledger.forget_chunks(job_id)
-                store.write_template(build_template(spec, job_id, created=job.created, the_plan=the_plan))
+                self._templates.write(self.settings.stores, self.settings.storage_options_dict, job_id, job.spec,
+                                      job.created, the_plan)
                 self.ledger.set_planned(job_id)
             else:
                 for chunk, records in store.chunk_records().items():
@@ -182,7 +376,7 @@ class Executor:
         base = {"root": self.settings.stores, "storage_options": self.settings.storage_options_dict,
                 "job_id": job_id, "spec": spec.dumps()}
         futures = {}
-        for i in missing:
+        for rank, i in enumerate(missing):
             key = task_key(job_id, i)
             after = []
             if not the_plan.is_check(i):
@@ -191,7 +385,7 @@ class Executor:
                     if dep is not None:  # else recorded done: its record is in the store
                         after.append(dep)
             fut = self.client.submit(run_chunk, {**base, "chunk": i}, *after, key=key, pure=False,
-                                     retries=self.settings.chunk_retries)
+                                     retries=self.settings.chunk_retries, priority=task_priority(rank))
             futures[i] = fut
             with self._lock:
                 self._keys[key] = (job_id, i)
@@ -205,7 +399,7 @@ class Executor:
     def _on_done(self, fut) -> None:  # runs in a client thread: only queue it
         self._events.put(("done", fut))
 
-    def _task_done(self, fut) -> None:
+    def _task_done(self, fut, record: dict | None = None) -> None:
         with self._lock:
             job_id, chunk = self._keys.pop(fut.key, (None, None))
             if job_id is None:
@@ -228,7 +422,8 @@ class Executor:
                                f"{type(exc).__name__}: {exc}")
             return
         try:
-            record = fut.result()
+            if record is None:  # not fetched with others
+                record = fut.result()
         except Exception:  # noqa: BLE001  (finished, but the scheduler went away before we fetched it)
             log.warning("job %s: the record of chunk %d could not be fetched; reconciling from the store", job_id, chunk)
             self.enqueue(job_id)  # the chunk's record is in the store (or the chunk is submitted again)

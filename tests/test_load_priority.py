@@ -1,0 +1,191 @@
+"""What keeps the API answering while the cluster is saturated (benchmarks/load.py times it):
+
+* the dask workers run at the niceness ``--worker-nice`` says (every thread of each worker
+  process; the API process itself untouched), and ``0`` leaves them alone;
+* jobs share the cluster round-robin: a one-chunk job submitted after a many-chunk job
+  finishes while that one still runs (dask alone ran them first come, first served);
+* templates are written by a helper process: the same files as in-process, errors come
+  back as raised, a killed helper is replaced, and the helper leaves with the service.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from conftest import REPO, submit, wait_job
+from service.config import Settings
+from service.executor import TemplateWriter, task_priority, write_template
+from worker.spec import ScanSpec
+
+pytestmark = pytest.mark.timeout(240)
+
+SMALL = {"axes": {"F": {"values": [0.5, 1.0]}}, "options": {"transient_periods": 20, "periods": 30}}
+# 64 chunks of 16 points x 1600 periods: far longer on one worker than a one-chunk job takes
+MANY = {"axes": {"F": {"start": 0.0, "stop": 2.0, "num": 256}, "alpha": {"start": 0.1, "stop": 0.4, "num": 4}},
+        "options": {"chunk_points": 16, "transient_periods": 800, "periods": 800}}
+
+
+def thread_nices(pid: int) -> dict[int, int]:
+    """Thread id → niceness, from /proc (field 19 of each task's stat)."""
+    out = {}
+    for tid in os.listdir(f"/proc/{pid}/task"):
+        try:
+            stat = Path(f"/proc/{pid}/task/{tid}/stat").read_text()
+        except OSError:
+            continue
+        out[int(tid)] = int(stat.rsplit(")", 1)[1].split()[16])
+    return out
+
+
+def worker_pids(server) -> list[int]:
+    """The dask worker processes of a `rayduff serve`: its descendants listening on the ports
+    /health names (the template helper and multiprocessing's resource tracker listen on none)."""
+    import httpx
+    import psutil
+
+    ports = {int(a.rsplit(":", 1)[1]) for a in httpx.get(f"{server.url}/health").json()["worker_addresses"]}
+    out = []
+    for child in psutil.Process(server.proc.pid).children(recursive=True):
+        try:
+            listening = {c.laddr.port for c in child.net_connections(kind="tcp") if c.status == psutil.CONN_LISTEN}
+        except psutil.Error:
+            continue
+        if listening & ports:
+            out.append(child.pid)
+    return out
+
+
+def test_worker_nice_setting():
+    assert Settings.from_env({}).worker_nice == 10
+    assert Settings.from_env({"RAYDUFF_WORKER_NICE": "0"}).worker_nice == 0
+    assert Settings.from_env({"RAYDUFF_WORKER_NICE": "3"}, worker_nice=19).worker_nice == 19
+    for bad in (-1, 20):
+        with pytest.raises(ValueError, match="worker_nice"):
+            Settings.from_env({}, worker_nice=bad)
+
+
+def test_lower_priority_reaches_every_thread():
+    code = (
+        "import os, threading, json, time\n"
+        "from service.executor import lower_priority\n"
+        "ev = threading.Event()\n"
+        "t = threading.Thread(target=ev.wait); t.start()\n"  # a thread that exists before
+        "before = os.getpriority(os.PRIO_PROCESS, 0)\n"
+        "now = lower_priority(before + 5)\n"
+        "again = lower_priority(before + 2)\n"  # never lowered back
+        "later = []\n"
+        "u = threading.Thread(target=lambda: later.append(os.getpriority(os.PRIO_PROCESS, 0))); u.start(); u.join()\n"
+        "print(json.dumps({'pid': os.getpid(), 'before': before, 'now': now, 'again': again, 'later': later[0]}), flush=True)\n"
+        "time.sleep(2); ev.set()\n"
+    )
+    proc = subprocess.Popen([sys.executable, "-c", code], cwd=REPO, stdout=subprocess.PIPE, text=True)
+    try:
+        info = json.loads(proc.stdout.readline())
+        nices = thread_nices(info["pid"])
+    finally:
+        proc.wait(timeout=30)
+    want = min(19, info["before"] + 5)
+    assert info["now"] == info["again"] == info["later"] == want, info
+    assert len(nices) >= 2 and set(nices.values()) == {want}, nices
+
+
+def test_task_priority_orders_ranks():
+    assert task_priority(0) > task_priority(1) > task_priority(50)
+
+
+def test_workers_niced_and_jobs_share_the_cluster(server_factory):
+    server = server_factory(workers=1, args=["--worker-nice", "7"])
+    api_nice = os.getpriority(os.PRIO_PROCESS, server.proc.pid)
+    assert api_nice == os.getpriority(os.PRIO_PROCESS, 0)  # the API process is left as it was
+    workers = worker_pids(server)
+    assert len(workers) == 1, workers
+    deadline = time.monotonic() + 30
+    while set(thread_nices(workers[0]).values()) != {max(7, api_nice)} and time.monotonic() < deadline:
+        time.sleep(0.2)  # the plugin runs once the worker has registered
+    assert set(thread_nices(workers[0]).values()) == {max(7, api_nice)}, thread_nices(workers[0])
+
+    many = submit(server.url, "lyapunov", MANY)
+    wait_job(server.url, many, until=("running",), timeout=60)
+    small = submit(server.url, "lyapunov", SMALL)
+    info = wait_job(server.url, small, timeout=120)
+    assert info["status"] == "successful", info
+    big = wait_job(server.url, many, until=("running", "successful"), timeout=10)
+    # it waited for a chunk or two of the large job, not for most of it (on 2 cores: ~6 of 66
+    # chunks were done; first come, first served: ~45)
+    assert big["status"] == "running" and big["chunksDone"] <= big["chunks"] // 3, big
+    import httpx
+
+    assert httpx.delete(f"{server.url}/jobs/{many}").json()["status"] == "dismissed"
+
+
+def test_worker_nice_zero_leaves_workers_alone(server_factory):
+    server = server_factory(workers=1, args=["--worker-nice", "0"])
+    api_nice = os.getpriority(os.PRIO_PROCESS, server.proc.pid)
+    (worker,) = worker_pids(server)
+    time.sleep(1.0)
+    assert set(thread_nices(worker).values()) == {api_nice}
+
+
+def _template_args(root, job_id="0" * 32):
+    spec = ScanSpec.parse("lyapunov", SMALL)
+    return (str(root), {}, job_id, spec.to_json(), "2026-01-01T00:00:00Z")
+
+
+def _files(root: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+def test_template_writer_same_files_errors_and_a_new_helper(tmp_path):
+    writer = TemplateWriter()
+    writer.start()
+    try:
+        writer.write(*_template_args(tmp_path / "helper"))
+        write_template(*_template_args(tmp_path / "here"))
+        helper, here = _files(tmp_path / "helper"), _files(tmp_path / "here")
+        assert helper and helper == here
+
+        blocker = tmp_path / "file"
+        blocker.write_text("not a folder\n")
+        with pytest.raises(OSError) as err:  # raised in the helper, as it was raised there
+            writer.write(*_template_args(blocker / "jobs"))
+        assert type(err.value).__name__.endswith("Error")
+
+        pids = list(writer._pool._processes)  # noqa: SLF001  (the helper, to kill it)
+        assert len(pids) == 1 and pids[0] != os.getpid()
+        os.kill(pids[0], signal.SIGKILL)
+        time.sleep(0.5)
+        writer.write(*_template_args(tmp_path / "after", "1" * 32))  # a new helper took over
+        assert (tmp_path / "after" / ("1" * 32) / "result.zarr" / "zarr.json").is_file()
+        assert list(writer._pool._processes) != pids  # noqa: SLF001
+    finally:
+        writer.stop()
+
+
+def test_template_helper_leaves_with_the_service(tmp_path):
+    code = (
+        "import os, sys, time\n"
+        "from service.executor import TemplateWriter\n"
+        "w = TemplateWriter(); w.start()\n"
+        "w._pool.submit(int).result(timeout=60)\n"
+        "print(list(w._pool._processes)[0], flush=True)\n"
+        "os._exit(0)\n"  # killed, as it were: no shutdown of the pool
+    )
+    out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=120)
+    helper = int(out.stdout.split()[0])
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline:
+        try:
+            os.kill(helper, 0)
+        except ProcessLookupError:
+            return
+        time.sleep(0.2)
+    os.kill(helper, signal.SIGKILL)
+    pytest.fail("the template helper outlived the service")
