@@ -5,8 +5,10 @@ Job states and every allowed transition are defined here and only here
 share of chunks recorded done. Each recorded chunk keeps how many times it was reported
 computed (``computations``), so a test can prove no chunk was computed twice.
 
-One :class:`Ledger` may be used from several threads: every call opens its own short
-transaction on a per-thread connection.
+One :class:`Ledger` may be used from several threads, each on a connection of its own. A
+write is one ``BEGIN IMMEDIATE`` transaction, serialised with the other writers of this
+process; a read of one statement runs without an explicit transaction (SQLite gives every
+statement a consistent snapshot), and never waits for a writer (WAL).
 """
 
 from __future__ import annotations
@@ -116,8 +118,21 @@ class Ledger:
             self._local.conn = conn
         return conn
 
-    def _conn(self) -> "_Tx":
-        return _Tx(self._raw())
+    def _conn(self, *, write: bool = True) -> "_Tx":
+        """A write transaction (``with self._lock, self._conn() as c``), or a read of several statements."""
+        return _Tx(self._raw(), immediate=write)
+
+    def _read(self, sql: str, args: Iterable[Any] = ()) -> list[sqlite3.Row]:
+        """One read-only statement, in its own implicit transaction.
+
+        DESIGN CHOICE: GET /jobs/{id} is the hottest path of the service (every client polls it).
+        An explicit BEGIN … COMMIT around a single SELECT added two more calls into SQLite, each
+        releasing and re-taking the GIL, for no gain in consistency: one statement, its
+        correlated subquery included, already reads one snapshot. Alone that is only 17 -> 16 us
+        a read; under load every GIL hand-off may wait for another thread of the API process.
+        In WAL mode a read does not wait for writers.
+        """
+        return self._raw().execute(sql, tuple(args)).fetchall()
 
     def close(self) -> None:
         conn = getattr(self._local, "conn", None)
@@ -136,9 +151,8 @@ class Ledger:
         return self.get(job_id)  # type: ignore[return-value]
 
     def get(self, job_id: str) -> Job | None:
-        with self._conn() as c:
-            row = c.execute(_SELECT + " WHERE j.id = ?", (job_id,)).fetchone()
-        return _job(row) if row else None
+        rows = self._read(_SELECT + " WHERE j.id = ?", (job_id,))
+        return _job(rows[0]) if rows else None
 
     def list(
         self, *, statuses: Iterable[str] | None = None, kinds: Iterable[str] | None = None, limit: int = 100, offset: int = 0
@@ -153,20 +167,17 @@ class Ledger:
             where.append(f"j.kind IN ({','.join('?' * len(kinds))})")
             args += kinds
         cond = (" WHERE " + " AND ".join(where)) if where else ""
-        with self._conn() as c:
+        with self._conn(write=False) as c:  # two statements, one snapshot
             total = c.execute(f"SELECT COUNT(*) FROM jobs j{cond}", args).fetchone()[0]
             rows = c.execute(_SELECT + cond + " ORDER BY j.seq DESC LIMIT ? OFFSET ?", args + [int(limit), int(offset)]).fetchall()
         return [_job(r) for r in rows], int(total)
 
     def count_active(self) -> int:
-        with self._conn() as c:
-            return int(c.execute("SELECT COUNT(*) FROM jobs WHERE status IN ('accepted', 'running')").fetchone()[0])
+        return int(self._read("SELECT COUNT(*) FROM jobs WHERE status IN ('accepted', 'running')")[0][0])
 
     def active(self) -> list[Job]:
         """Jobs accepted or running, oldest first (the order they resume in)."""
-        with self._conn() as c:
-            rows = c.execute(_SELECT + " WHERE j.status IN ('accepted', 'running') ORDER BY j.seq").fetchall()
-        return [_job(r) for r in rows]
+        return [_job(r) for r in self._read(_SELECT + " WHERE j.status IN ('accepted', 'running') ORDER BY j.seq")]
 
     def transition(self, job_id: str, new: str, message: str | None = None) -> Job:
         """Move a job to ``new``; :class:`InvalidTransition` if the state machine forbids it."""
@@ -231,14 +242,11 @@ class Ledger:
         return new
 
     def chunks_done(self, job_id: str) -> set[int]:
-        with self._conn() as c:
-            return {int(r[0]) for r in c.execute("SELECT chunk FROM chunks WHERE job_id = ?", (job_id,))}
+        return {int(r[0]) for r in self._read("SELECT chunk FROM chunks WHERE job_id = ?", (job_id,))}
 
     def chunk_rows(self, job_id: str) -> list[dict[str, Any]]:
-        with self._conn() as c:
-            rows = c.execute(
-                "SELECT chunk, finished, computations, record FROM chunks WHERE job_id = ? ORDER BY chunk", (job_id,)
-            ).fetchall()
+        rows = self._read(
+            "SELECT chunk, finished, computations, record FROM chunks WHERE job_id = ? ORDER BY chunk", (job_id,))
         return [{"chunk": r["chunk"], "finished": r["finished"], "computations": r["computations"],
                  "record": json.loads(r["record"] or "{}")} for r in rows]
 
@@ -247,8 +255,7 @@ class Ledger:
             c.execute("DELETE FROM chunks WHERE job_id = ?", (job_id,))
 
     def ping(self) -> bool:
-        with self._conn() as c:
-            return c.execute("SELECT 1").fetchone()[0] == 1
+        return self._read("SELECT 1")[0][0] == 1
 
 
 _SELECT = (
@@ -266,13 +273,18 @@ def _job(row: sqlite3.Row) -> Job:
 
 
 class _Tx:
-    """``with ledger._conn() as c``: one IMMEDIATE transaction, committed or rolled back."""
+    """``with ledger._conn() as c``: one transaction (IMMEDIATE to write), committed or rolled back.
 
-    def __init__(self, conn: sqlite3.Connection):
+    A write takes SQLite's write lock at BEGIN (waiting up to the busy timeout for another
+    process's writer), so it never fails half-way upgrading a read snapshot that went stale.
+    """
+
+    def __init__(self, conn: sqlite3.Connection, *, immediate: bool = True):
         self.conn = conn
+        self.begin = "BEGIN IMMEDIATE" if immediate else "BEGIN"
 
     def __enter__(self) -> sqlite3.Connection:
-        self.conn.execute("BEGIN")
+        self.conn.execute(self.begin)
         return self.conn
 
     def __exit__(self, exc_type, exc, tb):

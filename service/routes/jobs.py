@@ -53,6 +53,11 @@ def list_jobs(
 
 @router.get("/jobs/{jobID}", response_model=StatusInfo, responses=problem_responses(404), response_model_exclude_none=True, summary="a job's statusInfo")
 def get_status(request: Request, jobID: str) -> StatusInfo:
+    # DESIGN CHOICE: every client polls this, so it is one indexed SQLite read (the job's row and
+    # its chunk count, one statement) and nothing else: no store read, nothing asked of the dask
+    # client (progress is what the ledger recorded, not what the scheduler thinks). A plain
+    # `def`, so FastAPI runs it in its threadpool and the sync read never holds up the event
+    # loop; the reader never waits for the executor's writes (WAL, a connection per thread).
     return status_info(request, get_job(request, jobID))
 
 
