@@ -43,6 +43,10 @@ def run(args) -> int:
         log.warning("binding %s without a token: the API is reachable from other machines and has no "
                     "authentication (set --token or RAYDUFF_TOKEN)", settings.host)
     app = create_app(settings)
+    # DESIGN CHOICE: uvicorn's defaults (http="auto", loop="auto") serve with httptools and uvloop,
+    # dependencies of this package for that reason: parsing and writing HTTP in C halves the
+    # event loop's share of a status request (benchmarks/load.py, 2 cores: status p50 12-14 ms ->
+    # 5-9 ms, p99 83-110 -> 67-96 ms with the cluster saturated). Without them it falls back to h11.
     uvicorn.run(app, host=settings.host, port=settings.port, log_level=settings.log_level.lower(),
                 timeout_graceful_shutdown=10)
     return 0
