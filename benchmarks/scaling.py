@@ -8,7 +8,7 @@ they stay bounded. Options are the same for all three runs, so the results must 
 for bit (checked and reported).
 
 Reports the wall time of each (service: from the POST until the job reports successful,
-polling every 20 ms), the speed-up from 1 to 2 workers (target >= 1.8) and the service's
+polling every 50 ms), the speed-up from 1 to 2 workers (target >= 1.8) and the service's
 overhead against the direct kernel call (target <= 10 %). Loopback only; the workers' kernels
 are loaded from the numba disk cache before timing (a warm-up job), so compile time is not
 counted. With ``--repeat`` each run is repeated and the best time kept (this machine is
@@ -51,7 +51,7 @@ def run_service(srv: Server, inputs: dict) -> tuple[float, dict, "object"]:
     with httpx.Client(base_url=srv.url, timeout=30) as c:
         t0 = time.perf_counter()
         job = submit(c, "lyapunov", inputs)
-        info = wait(c, job, poll=0.02)
+        info = wait(c, job, poll=0.05)
         elapsed = time.perf_counter() - t0
         assert info["status"] == "successful", info
     with warnings.catch_warnings():
