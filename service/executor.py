@@ -7,9 +7,15 @@ thread does everything that changes a job's execution, in order, from a queue of
 * ``start``: write the job's template (metadata only) unless it is there, reconcile chunk
   records found in the store (chunks that finished while the service was down), and submit
   one task per chunk or check part (:mod:`worker.checks`) not yet recorded done, with key
-  ``f"{job_id}-{task}"``; a chunk's task depends on the check tasks of its points;
-* ``done``: a task finished; record its chunk in the ledger, fail the job if it raised
-  (after ``settings.chunk_retries`` retries), mark it successful when every chunk is done.
+  ``f"{job_id}-{task}"``; a chunk's task depends on the check tasks of its points; at most
+  a window of a job's tasks is submitted at once (:data:`SUBMIT_WINDOW`), and jobs share the
+  cluster round-robin (:func:`task_priority`);
+* ``done``: a task finished (those waiting in a row are handled together); record its chunk
+  in the ledger, fail the job if it raised (after ``settings.chunk_retries`` retries), mark
+  it successful when every chunk is done, submit the job's next tasks.
+
+Templates are written by a helper process (:class:`TemplateWriter`), and the workers run at a
+lower CPU priority (:class:`LowerPriority`), so the API process stays free to answer.
 
 At start every job left accepted or running is queued again, so an interrupted job resumes
 computing only its missing chunks. Requests never compute: they only queue events.
@@ -45,6 +51,10 @@ log = logging.getLogger("rayduff.executor")
 
 #: Most "done" events handled together (their records fetched in one gather).
 DONE_BATCH = 256
+
+#: Fewest tasks of one job with the scheduler at once (4 per worker thread when the cluster is
+#: larger); the rest are submitted as those finish.
+SUBMIT_WINDOW = 128
 
 
 def task_key(job_id: str, chunk: int) -> str:
@@ -201,6 +211,8 @@ class Executor:
         self._lock = threading.RLock()
         self._thread: threading.Thread | None = None
         self._templates = TemplateWriter()
+        self._unsubmitted: dict[str, tuple[Any, Any]] = {}  # job → (spec, plan) while tasks wait to be submitted
+        self._threads = (0, 0.0)  # worker threads the scheduler had, and when it was asked
         self.ready = threading.Event()
 
     # ------------------------------------------------------------------ lifecycle
@@ -259,6 +271,7 @@ class Executor:
         """Cancel the pending tasks of ``job_id`` (running ones stop at their next block)."""
         with self._lock:
             futures = list(self._futures.pop(job_id, {}).values())
+            self._unsubmitted.pop(job_id, None)
         if futures and self.client is not None:
             try:
                 self.client.cancel(futures)
@@ -326,11 +339,26 @@ class Executor:
                 records = self.client.gather({f.key: f for f in finished}, errors="skip")
             except Exception:  # noqa: BLE001  (each is fetched alone below, with its own handling)
                 log.debug("gathering %d records at once failed", len(finished), exc_info=True)
+        jobs = {}
         for fut in futures:
+            with self._lock:
+                job_id = self._keys.get(fut.key, (None, None))[0]
+            if job_id is not None:
+                jobs[job_id] = None
             try:
                 self._task_done(fut, records.get(fut.key))
             except Exception:  # noqa: BLE001  (one bad event never stops the others)
                 log.exception("executor event done failed")
+        for job_id in jobs:  # their finished tasks made room for more
+            with self._lock:
+                held = self._unsubmitted.get(job_id)
+            if held is not None:
+                try:
+                    job = self.ledger.get(job_id)
+                    if job is not None and job.status in ACTIVE:
+                        self._submit(job_id, *held)
+                except Exception:  # noqa: BLE001
+                    log.exception("job %s: submitting more tasks failed", job_id)
 
     def _start_job(self, job_id: str) -> None:
         job = self.ledger.get(job_id)
@@ -363,6 +391,29 @@ class Executor:
             return
         if job.status == "accepted":
             self.ledger.transition(job_id, "running")
+        self._submit(job_id, spec, the_plan)
+
+    def _window(self) -> int:
+        """How many tasks of one job may be with the scheduler at once."""
+        threads, asked = self._threads
+        if time.monotonic() - asked > 30.0:
+            try:
+                threads = sum(self.workers().values())
+            except Exception:  # noqa: BLE001  (reconnecting: the last answer stands)
+                pass
+            self._threads = (threads, time.monotonic())
+        return max(SUBMIT_WINDOW, 4 * threads)
+
+    def _submit(self, job_id: str, spec, the_plan) -> None:
+        """Submit the job's tasks not yet done nor submitted, up to :meth:`_window` outstanding.
+
+        DESIGN CHOICE: a large job's tasks go to the scheduler a window at a time, and one more
+        each time one finishes. Submitting all 1437 tasks of benchmarks/load.py's large job at
+        once kept the control thread and the dask IO loop (both in the API process) busy for
+        seconds, and status requests meanwhile took 270-410 ms (p99 over the first 10 s, against
+        84-112 ms after). A window of 4 tasks per worker thread keeps every worker fed; the
+        ranks (priorities) count from the job's outstanding tasks, so the round-robin holds.
+        """
         done = self.ledger.chunks_done(job_id)
         with self._lock:
             live_futures = dict(self._futures.get(job_id, {}))
@@ -371,12 +422,23 @@ class Executor:
         missing = [i for i in range(the_plan.n_chunks, the_plan.n_tasks) if i not in done and i not in live]
         missing += [i for i in range(the_plan.n_chunks) if i not in done and i not in live]
         if not missing and not live:
+            with self._lock:
+                self._unsubmitted.pop(job_id, None)
             self._maybe_finish(job_id)
+            return
+        room = max(0, self._window() - len(live))
+        with self._lock:
+            if len(missing) > room:
+                self._unsubmitted[job_id] = (spec, the_plan)
+            else:
+                self._unsubmitted.pop(job_id, None)
+        missing = missing[:room]
+        if not missing:
             return
         base = {"root": self.settings.stores, "storage_options": self.settings.storage_options_dict,
                 "job_id": job_id, "spec": spec.dumps()}
         futures = {}
-        for rank, i in enumerate(missing):
+        for rank, i in enumerate(missing, start=len(live)):
             key = task_key(job_id, i)
             after = []
             if not the_plan.is_check(i):

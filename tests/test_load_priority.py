@@ -189,3 +189,81 @@ def test_template_helper_leaves_with_the_service(tmp_path):
         time.sleep(0.2)
     os.kill(helper, signal.SIGKILL)
     pytest.fail("the template helper outlived the service")
+
+
+class _FakeFuture:
+    def __init__(self, key, priority):
+        self.key, self.priority, self.status = key, priority, "pending"
+        self.callbacks = []
+
+    def add_done_callback(self, fn):
+        self.callbacks.append(fn)
+
+    def result(self):
+        job_id, chunk = self.key.rsplit("-", 1)
+        return {"job_id": job_id, "chunk": int(chunk), "status": "done", "run": self.key}
+
+    def release(self):
+        pass
+
+
+class _FakeClient:
+    """Records submissions; gathers what it is asked for (the fakes' records)."""
+
+    status = "running"
+
+    def __init__(self):
+        self.submitted: list[_FakeFuture] = []
+
+    def submit(self, fn, task, *after, key, pure, retries, priority):
+        fut = _FakeFuture(key, priority)
+        self.submitted.append(fut)
+        return fut
+
+    def gather(self, futures, errors):
+        return {k: f.result() for k, f in futures.items()}
+
+    def nthreads(self, callback_timeout=None):
+        return {"tcp://127.0.0.1:1": 1, "tcp://127.0.0.1:2": 1}
+
+    def cancel(self, futures):
+        pass
+
+
+def test_a_large_job_is_submitted_a_window_at_a_time(tmp_path):
+    from service.executor import SUBMIT_WINDOW, Executor
+    from service.ledger import Ledger
+    from worker.planning import plan
+
+    settings = Settings.from_env({}, data_dir=str(tmp_path))
+    ledger = Ledger(settings.ledger_path)
+    ex = Executor(settings, ledger)
+    ex.client = _FakeClient()
+    spec = ScanSpec.parse("lyapunov", {"axes": {"F": {"start": 0.0, "stop": 1.0, "num": 300}},
+                                       "options": {"chunk_points": 1, "check": "none"}})
+    the_plan = plan(spec)
+    assert the_plan.n_tasks == 300 > SUBMIT_WINDOW
+    job_id = "a" * 32
+    ledger.create(job_id, "lyapunov", spec.to_json(), the_plan.n_tasks)
+    ledger.transition(job_id, "running")
+
+    ex._submit(job_id, spec, the_plan)  # noqa: SLF001
+    first = list(ex.client.submitted)
+    assert len(first) == SUBMIT_WINDOW  # not all 300 at once
+    assert [f.priority for f in first] == [task_priority(r) for r in range(SUBMIT_WINDOW)]
+
+    for f in first[:10]:  # ten finish: ten more go out, ranked after the ones still out
+        f.status = "finished"
+    ex._tasks_done(first[:10])  # noqa: SLF001
+    more = ex.client.submitted[SUBMIT_WINDOW:]
+    assert len(more) == 10 and [f.priority for f in more] == [task_priority(r) for r in range(118, 128)]
+    assert len(ledger.chunks_done(job_id)) == 10
+
+    while ledger.get(job_id).status == "running":  # the rest, as they finish
+        out = [f for f in ex.client.submitted if f.status == "pending"]
+        assert 0 < len(out) <= SUBMIT_WINDOW
+        for f in out:
+            f.status = "finished"
+        ex._tasks_done(out)  # noqa: SLF001
+    assert ledger.get(job_id).status == "successful"
+    assert sorted(f.key for f in ex.client.submitted) == sorted(f"{job_id}-{i}" for i in range(300))
