@@ -124,8 +124,10 @@ def write_template(root: str, storage_options: dict[str, Any], job_id: str, spec
         build_template(scan, job_id, created=created, the_plan=the_plan or plan(scan)))
 
 
-def _helper_started(parent: int) -> None:
-    """In the helper process: leave as soon as the service is gone (even if it was killed)."""
+def _helper_started(parent: int, nice: int = 0) -> None:
+    """In the helper process: run at niceness ``nice``; leave as soon as the service is gone."""
+    if nice > 0:
+        lower_priority(nice)
 
     def watch() -> None:
         while os.getppid() == parent:
@@ -145,12 +147,17 @@ class TemplateWriter:
     submission rate), and the control thread, serialised behind it, started each job seconds
     late (benchmarks/load.py at niceness 19: status p99 165-172 ms in-process, 97-104 ms with
     the helper). In a process of its own it runs on its own interpreter; the control thread only
-    waits for the answer (without the GIL). Errors come back as they were raised (an unwritable
+    waits for the answer (without the GIL). The helper runs at the workers' niceness
+    (``worker_nice``): at niceness 0 it took half a core from the API with 200 jobs in 30 s
+    (top); niced, status p50 7.8/9.5 -> 5.7/5.2 ms (p99 61/86 -> 74/56 ms, noise) for small
+    jobs' turnaround p50 3.0 -> 3.9-4.6 s: a job starts a little later, a status request
+    never waits for a template. Errors come back as they were raised (an unwritable
     or full store root fails the job naming the OS error); a helper that died is replaced once
     per write; where no helper process can be started it writes in-process as before.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, nice: int = 0) -> None:
+        self.nice = int(nice)
         self._pool: ProcessPoolExecutor | None = None
         self._lock = threading.Lock()
         self._in_process = False
@@ -161,7 +168,7 @@ class TemplateWriter:
                 try:
                     self._pool = ProcessPoolExecutor(
                         max_workers=1, mp_context=multiprocessing.get_context("spawn"),
-                        initializer=_helper_started, initargs=(os.getpid(),))
+                        initializer=_helper_started, initargs=(os.getpid(), self.nice))
                 except (OSError, NotImplementedError, ImportError):  # no process pools here (no semaphores)
                     log.warning("no helper process for templates; writing them in the API process", exc_info=True)
                     self._in_process = True
@@ -210,7 +217,7 @@ class Executor:
         self._keys: dict[str, tuple[str, int]] = {}
         self._lock = threading.RLock()
         self._thread: threading.Thread | None = None
-        self._templates = TemplateWriter()
+        self._templates = TemplateWriter(settings.worker_nice)
         self._unsubmitted: dict[str, tuple[Any, Any]] = {}  # job → (spec, plan) while tasks wait to be submitted
         self._threads = (0, 0.0)  # worker threads the scheduler had, and when it was asked
         self.ready = threading.Event()

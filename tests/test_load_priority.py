@@ -4,8 +4,10 @@
   process; the API process itself untouched), and ``0`` leaves them alone;
 * jobs share the cluster round-robin: a one-chunk job submitted after a many-chunk job
   finishes while that one still runs (dask alone ran them first come, first served);
-* templates are written by a helper process: the same files as in-process, errors come
-  back as raised, a killed helper is replaced, and the helper leaves with the service.
+* templates are written by a helper process (at the workers' niceness): the same files as
+  in-process, errors come back as raised, a killed helper is replaced, and the helper
+  leaves with the service;
+* a large job's tasks are submitted a window at a time.
 """
 
 from __future__ import annotations
@@ -144,7 +146,8 @@ def _files(root: Path) -> dict[str, bytes]:
 
 
 def test_template_writer_same_files_errors_and_a_new_helper(tmp_path):
-    writer = TemplateWriter()
+    nice = min(19, os.getpriority(os.PRIO_PROCESS, 0) + 3)
+    writer = TemplateWriter(nice)
     writer.start()
     try:
         writer.write(*_template_args(tmp_path / "helper"))
@@ -160,6 +163,7 @@ def test_template_writer_same_files_errors_and_a_new_helper(tmp_path):
 
         pids = list(writer._pool._processes)  # noqa: SLF001  (the helper, to kill it)
         assert len(pids) == 1 and pids[0] != os.getpid()
+        assert set(thread_nices(pids[0]).values()) == {nice}  # below the API, with the workers
         os.kill(pids[0], signal.SIGKILL)
         time.sleep(0.5)
         writer.write(*_template_args(tmp_path / "after", "1" * 32))  # a new helper took over
