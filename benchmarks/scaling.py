@@ -12,7 +12,7 @@ polling every 50 ms), the speed-up from 1 to 2 workers (target >= 1.8) and the s
 overhead against the direct kernel call (target <= 10 %). Loopback only; the workers' kernels
 are loaded from the numba disk cache before timing (a warm-up job), so compile time is not
 counted. With ``--repeat`` each run is repeated and the best time kept (this machine is
-shared and noisy; the runs alternate so noise hits all three alike).
+shared and noisy; the runs alternate so noise hits all three alike). Each service runs alone.
 
     python benchmarks/scaling.py [--nf 128 --nomega 48 --periods 300 --repeat 1]
 """
@@ -77,23 +77,20 @@ def main() -> None:
     best = {"direct": np.inf, 1: np.inf, 2: np.inf}
     same = True
     info = {}
-    servers = {w: Server(w) for w in (1, 2)}
-    try:
-        for srv in servers.values():  # warm each cluster's kernels (numba disk cache) outside the timing
-            with httpx.Client(base_url=srv.url, timeout=30) as c:
-                wait(c, submit(c, "lyapunov", {"params": FIG7, "axes": {"F": {"start": 0, "stop": 1, "num": 4}},
-                                               "options": {"transient_periods": 1, "periods": 2}}))
-        for _ in range(args.repeat):
-            t, direct = run_direct(F, Omega, options)
-            best["direct"] = min(best["direct"], t)
-            for workers, srv in servers.items():
+    # DESIGN CHOICE: one server at a time: an idle cluster's heartbeats and memory monitors
+    # take CPU from the one being measured (2 cores here)
+    for _ in range(args.repeat):
+        t, direct = run_direct(F, Omega, options)
+        best["direct"] = min(best["direct"], t)
+        for workers in (1, 2):
+            with Server(workers) as srv:
+                with httpx.Client(base_url=srv.url, timeout=30) as c:  # warm the kernels (numba disk cache)
+                    wait(c, submit(c, "lyapunov", {"params": FIG7, "axes": {"F": {"start": 0, "stop": 1, "num": 4}},
+                                                   "options": {"transient_periods": 1, "periods": 2}}))
                 t, info[workers], ds = run_service(srv, inputs)
-                best[workers] = min(best[workers], t)
-                for name in ("lle", "lle2", "regime", "period", "escape_time", "resolved"):
-                    same &= np.array_equal(ds[name].values, direct[name], equal_nan=True)
-    finally:
-        for srv in servers.values():
-            srv.stop()
+            best[workers] = min(best[workers], t)
+            for name in ("lle", "lle2", "regime", "period", "escape_time", "resolved"):
+                same &= np.array_equal(ds[name].values, direct[name], equal_nan=True)
     print(json.dumps({
         "grid": [args.nf, args.nomega], "points": args.nf * args.nomega, "periods": 2 * args.periods,
         "tasks": info[1]["chunks"], "repeat": args.repeat,
