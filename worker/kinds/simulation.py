@@ -18,7 +18,7 @@ from rayduff_kernels.types import REGIME_FLAGS, RESOLVED_FLAGS
 
 from .base import ShouldStop, Variable
 
-__all__ = ["SUBBLOCK_POINTS", "SUBBLOCK_ALIGN", "grid_points", "point_params", "simulate_block", "per_point_variables",
+__all__ = ["SUBBLOCK_POINTS", "SUBBLOCK_ALIGN", "grid_points", "flat_indices", "point_params", "simulate_block", "per_point_variables",
            "FineLookup", "omega_dim"]
 
 #: Points per kernel call: whole lockstep blocks (a partial block pads its lanes, wasting work),
@@ -61,16 +61,22 @@ def grid_points(spec, block: Mapping[str, slice]) -> tuple[tuple[int, ...], dict
     return shape, {name: m.reshape(-1) for name, m in zip(spec.axes, mesh)}
 
 
-def point_params(spec, block: Mapping[str, slice], grid_shape: tuple[int, ...]) -> tuple[np.ndarray, dict[str, Any]]:
-    """The block's points: their flat indices (C order over ``grid_shape``) and the kernels'
-    parameters (the spec's fixed ones, and each point's axis coordinates)."""
+def flat_indices(spec, block: Mapping[str, slice], grid_shape: tuple[int, ...]) -> np.ndarray:
+    """The flat indices (C order over ``grid_shape``) of the block's points, in block C order."""
     ranges = [np.arange(block[name].start, block[name].stop) for name in spec.axes]
-    mesh = np.meshgrid(*ranges, indexing="ij") if ranges else []
-    idx = np.ravel_multi_index([m.reshape(-1) for m in mesh], grid_shape) if ranges else np.zeros(1, dtype=np.int64)
+    if not ranges:
+        return np.zeros(1, dtype=np.int64)
+    mesh = np.meshgrid(*ranges, indexing="ij")
+    return np.asarray(np.ravel_multi_index([m.reshape(-1) for m in mesh], grid_shape), dtype=np.int64)
+
+
+def point_params(spec, block: Mapping[str, slice], grid_shape: tuple[int, ...]) -> tuple[np.ndarray, dict[str, Any]]:
+    """The block's points: their flat indices (:func:`flat_indices`) and the kernels'
+    parameters (the spec's fixed ones, and each point's axis coordinates)."""
     _, points = grid_points(spec, block)
     params: dict[str, Any] = dict(spec.params)
     params.update(points)
-    return np.asarray(idx, dtype=np.int64), params
+    return flat_indices(spec, block, grid_shape), params
 
 
 def omega_dim(spec) -> str | None:
@@ -120,8 +126,7 @@ def simulate_block(
         arr[order] = ordered
         flat[k] = arr
     if fine is not None:
-        index, _ = point_params(spec, block, tuple(len(a) for a in spec.axes.values()))
-        hit, outcome = fine(index)
+        hit, outcome = fine(flat_indices(spec, block, tuple(len(a) for a in spec.axes.values())))
         if hit.any():
             ok = resolution_agreement({k: flat[k][hit] for k in CHECK_KEYS}, outcome, options)
             res = flat["resolved"]
