@@ -58,19 +58,19 @@ def _slabs(spec, shape: tuple[int, ...], points: int = 1 << 17):
         yield k, block
 
 
-def check_parts(spec, shape: tuple[int, ...], part_points: int, blocks=None) -> tuple[np.ndarray, ...]:
+def check_parts(spec, shape: tuple[int, ...], part_points: int) -> tuple[np.ndarray, ...]:
     """The job's check points (flat indices), grouped by steps per period and cut into parts of at
     most a quarter of ``part_points`` (the chunk size; rounded down to whole lockstep blocks, at
     least one).
 
-    The grid is walked in slabs of ~10^5 points (or the given ``(index, block)`` pairs), so a
-    10^7-point job never holds its whole parameter table at once (~1 s a 10^6-point grid)."""
+    The grid is walked in slabs of ~10^5 points, so a 10^7-point job never holds its whole
+    parameter table at once (a 10^6-point grid takes ~0.2 s)."""
     options = spec.scan_options
     # DESIGN CHOICE: a check point costs twice a chunk point (half the step), and every chunk
     # waits for the check tasks of its points: parts of a quarter chunk keep that wait short
     size = max(LANES, (part_points // 4 // LANES) * LANES)
     found_idx, found_steps = [], []
-    for _, block in (blocks if blocks is not None else _slabs(spec, shape)):
+    for _, block in _slabs(spec, shape):
         idx, params = point_params(spec, block, shape)
         if idx.size == 0:
             continue
