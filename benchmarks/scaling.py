@@ -9,7 +9,9 @@ for bit (checked and reported).
 
 Reports the wall time of each (service: from the POST until the job reports successful,
 polling every 50 ms), the speed-up from 1 to 2 workers (target >= 1.8) and the service's
-overhead against the direct kernel call (target <= 10 %). Loopback only; the workers' kernels
+overhead against the direct kernel call (target <= 10 %). For scale it also times the grid's two
+halves run directly in two processes at once: the speed-up two cores give the kernels alone on
+this machine, the ceiling of the service's. Loopback only; the workers' kernels
 are loaded from the numba disk cache before timing (a warm-up job), so compile time is not
 counted. With ``--repeat`` each run is repeated and the best time kept (this machine is
 shared and noisy; the runs alternate so noise hits all three alike). Each service runs alone.
@@ -43,6 +45,25 @@ def run_direct(F, Omega, options) -> tuple[float, np.ndarray]:
     t0 = time.perf_counter()
     out = rk.simulate(dict(FIG7, F=F, Omega=Omega), dict(options, samples=1))
     return time.perf_counter() - t0, out
+
+
+def _half(args) -> float:
+    F, Omega, options = args
+    rk.simulate(dict(FIG7, F=F[:2], Omega=Omega[:, :2]), dict(options, periods=2, transient_periods=1, samples=1))
+    t0 = time.perf_counter()
+    rk.simulate(dict(FIG7, F=F, Omega=Omega), dict(options, samples=1))
+    return time.perf_counter() - t0
+
+
+def run_direct_pair(F, Omega, options) -> float:
+    """The grid's two halves in two processes at once: what two cores give the kernels
+    here, the ceiling of the service's speed-up (the time of the slower half)."""
+    import multiprocessing
+
+    ctx = multiprocessing.get_context("spawn")
+    with ctx.Pool(2) as pool:  # alternate F values: two halves of about equal work
+        times = pool.map(_half, [(F[0::2], Omega, options), (F[1::2], Omega, options)])
+    return max(times)
 
 
 def run_service(srv: Server, inputs: dict) -> tuple[float, dict, "object"]:
@@ -82,6 +103,7 @@ def main() -> None:
     for _ in range(args.repeat):
         t, direct = run_direct(F, Omega, options)
         best["direct"] = min(best["direct"], t)
+        best["pair"] = min(best.get("pair", np.inf), run_direct_pair(F, Omega, options))
         for workers in (1, 2):
             with Server(workers) as srv:
                 with httpx.Client(base_url=srv.url, timeout=30) as c:  # warm the kernels (numba disk cache)
@@ -97,6 +119,8 @@ def main() -> None:
         "direct_s": round(best["direct"], 2), "service_1_worker_s": round(best[1], 2),
         "service_2_workers_s": round(best[2], 2),
         "speedup_2_over_1": round(best[1] / best[2], 3),
+        "direct_two_processes_s": round(best["pair"], 2),
+        "machine_ceiling_2_over_1": round(best["direct"] / best["pair"], 3),
         "overhead_1_worker_vs_direct": round(best[1] / best["direct"] - 1, 3),
         "result_equals_direct": bool(same),
     }))

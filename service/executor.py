@@ -7,7 +7,8 @@ thread does everything that changes a job's execution, in order, from a queue of
 * ``start``: write the job's template (metadata only) unless it is there, reconcile chunk
   records found in the store (chunks that finished while the service was down), and submit
   one task per chunk or check part (:mod:`worker.checks`) not yet recorded done, with key
-  ``f"{job_id}-{task}"``; a chunk's task depends on the check tasks of its points; at most
+  ``f"{job_id}-{task}"``, longest first; a chunk's task is submitted once the check tasks of
+  its points are done; at most
   a window of a job's tasks is submitted at once (:data:`SUBMIT_WINDOW`), and jobs share the
   cluster round-robin (:func:`task_priority`);
 * ``done``: a task finished (those waiting in a row are handled together); record its chunk
@@ -37,6 +38,7 @@ from typing import Any
 from distributed.diagnostics.plugin import WorkerPlugin
 
 from service.config import Settings
+from service.dask_settings import apply_embedded_defaults
 from service.ledger import ACTIVE, Ledger
 from worker.planning import plan
 from worker.spec import ScanSpec
@@ -233,6 +235,7 @@ class Executor:
             self.client = Client(s.scheduler, timeout="60s", set_as_default=False)
         else:
             log.info("starting a LocalCluster of %d worker processes", s.workers)
+            apply_embedded_defaults()
             self.cluster = LocalCluster(
                 n_workers=s.workers, threads_per_worker=s.threads_per_worker, processes=True,
                 host="127.0.0.1", dashboard_address=None, silence_logs=logging.WARNING,
@@ -420,40 +423,46 @@ class Executor:
         seconds, and status requests meanwhile took 270-410 ms (p99 over the first 10 s, against
         84-112 ms after). A window of 4 tasks per worker thread keeps every worker fed; the
         ranks (priorities) count from the job's outstanding tasks, so the round-robin holds.
+
+        DESIGN CHOICE: tasks go out in :attr:`worker.planning.Plan.order` (longest first), and
+        a chunk task only once the check tasks of its points are done, instead of as a dask
+        task depending on them. With dependencies the scheduler placed each chunk task on a
+        worker when its checks finished, by its estimate of the workers' occupancy, and did not
+        move it after: at the end of benchmarks/scaling.py's map one of two workers sat idle
+        for 0.6 s of 5.6 s with a task queued on the other. Tasks without dependencies are
+        queued by the scheduler and handed to whichever worker is free
+        (``distributed.scheduler.worker-saturation``). The price: a chunk starts one round
+        trip through this thread after its last check task, while the workers run the check
+        tasks and chunks that are ready.
         """
         done = self.ledger.chunks_done(job_id)
         with self._lock:
             live_futures = dict(self._futures.get(job_id, {}))
         live = set(live_futures)
-        # check tasks first: chunk tasks depend on them
-        missing = [i for i in range(the_plan.n_chunks, the_plan.n_tasks) if i not in done and i not in live]
-        missing += [i for i in range(the_plan.n_chunks) if i not in done and i not in live]
-        if not missing and not live:
+        pending = [i for i in the_plan.order if i not in done and i not in live]
+        if not pending and not live:
             with self._lock:
                 self._unsubmitted.pop(job_id, None)
             self._maybe_finish(job_id)
             return
         room = max(0, self._window() - len(live))
+        # a chunk task goes out once its check tasks are done (recorded in the ledger)
+        missing = [i for i in pending if the_plan.is_check(i) or all(k in done for k in the_plan.checks_of(i))][:room]
         with self._lock:
-            if len(missing) > room:
+            if len(pending) > len(missing):
                 self._unsubmitted[job_id] = (spec, the_plan)
             else:
                 self._unsubmitted.pop(job_id, None)
-        missing = missing[:room]
         if not missing:
             return
         base = {"root": self.settings.stores, "storage_options": self.settings.storage_options_dict,
                 "job_id": job_id, "spec": spec.dumps()}
         futures = {}
-        for rank, i in enumerate(missing, start=len(live)):
+        position = {i: n for n, i in enumerate(i for i in the_plan.order if i not in done)}
+        for i in missing:
+            rank = position[i]
             key = task_key(job_id, i)
-            after = []
-            if not the_plan.is_check(i):
-                for k in the_plan.checks_of(i):
-                    dep = futures.get(k) or live_futures.get(k)
-                    if dep is not None:  # else recorded done: its record is in the store
-                        after.append(dep)
-            fut = self.client.submit(run_chunk, {**base, "chunk": i}, *after, key=key, pure=False,
+            fut = self.client.submit(run_chunk, {**base, "chunk": i}, key=key, pure=False,
                                      retries=self.settings.chunk_retries, priority=task_priority(rank))
             futures[i] = fut
             with self._lock:

@@ -271,3 +271,42 @@ def test_a_large_job_is_submitted_a_window_at_a_time(tmp_path):
         ex._tasks_done(out)  # noqa: SLF001
     assert ledger.get(job_id).status == "successful"
     assert sorted(f.key for f in ex.client.submitted) == sorted(f"{job_id}-{i}" for i in range(300))
+
+
+def test_a_chunk_task_is_submitted_only_after_its_check_tasks_are_done(tmp_path):
+    """No dask dependencies: a chunk task goes to the scheduler once the ledger records every
+    check task of its points done, so the scheduler can hand it to whichever worker is free."""
+    from service.executor import Executor
+    from service.ledger import Ledger
+    from worker.planning import plan
+
+    settings = Settings.from_env({}, data_dir=str(tmp_path))
+    ledger = Ledger(settings.ledger_path)
+    ex = Executor(settings, ledger)
+    ex.client = _FakeClient()
+    spec = ScanSpec.parse("lyapunov", {"axes": {"F": {"start": 0, "stop": 3, "num": 64},
+                                                "Omega": {"start": 0.8, "stop": 1.4, "num": 24}},
+                                       "options": {"check_fraction": 0.2}})
+    the_plan = plan(spec)
+    assert the_plan.checks and all(the_plan.checks_of(c) for c in range(the_plan.n_chunks))
+    job_id = "b" * 32
+    ledger.create(job_id, "lyapunov", spec.to_json(), the_plan.n_tasks)
+    ledger.transition(job_id, "running")
+
+    ex._submit(job_id, spec, the_plan)  # noqa: SLF001
+    finished: set[int] = set()
+    seen = 0
+    while ledger.get(job_id).status == "running":
+        new = ex.client.submitted[seen:]
+        seen = len(ex.client.submitted)
+        for f in new:  # each submission: a check task, or a chunk whose checks all finished
+            task = int(f.key.rsplit("-", 1)[1])
+            assert the_plan.is_check(task) or set(the_plan.checks_of(task)) <= finished, task
+        out = [f for f in ex.client.submitted if f.status == "pending"]
+        assert out, "nothing running and the job not done"
+        f = out[0]  # one at a time, in submission order
+        f.status = "finished"
+        finished.add(int(f.key.rsplit("-", 1)[1]))
+        ex._tasks_done([f])  # noqa: SLF001
+    assert ledger.get(job_id).status == "successful"
+    assert sorted(int(f.key.rsplit("-", 1)[1]) for f in ex.client.submitted) == list(range(the_plan.n_tasks))

@@ -92,3 +92,29 @@ def test_frequency_maps_chunk_into_whole_lockstep_blocks_per_step_count():
             _, counts = np.unique(steps[block["Omega"]], return_counts=True)
             assert all((n_f * c) % rk.LANES == 0 for c in counts), (block, counts)
             assert n_f * (block["Omega"].stop - block["Omega"].start) <= s.options["chunk_points"]
+
+
+def test_tasks_run_longest_first_each_chunk_after_its_checks():
+    """Plan.order: every task once; chunk tasks by their RK4 steps (points x steps per period,
+    counted here from the kernels' steps_per_period), most first; every check task of a chunk
+    before the chunk."""
+    import numpy as np
+
+    import rayduff_kernels as rk
+
+    axes = {"F": {"start": 0, "stop": 3, "num": 128}, "Omega": {"start": 0.8, "stop": 1.4, "num": 48}}
+    s = ScanSpec.parse("lyapunov", {"axes": axes})
+    p = plan(s)
+    order = p.order
+    assert sorted(order) == list(range(p.n_tasks)) and p.checks
+    steps = rk.steps_per_period(np.linspace(0.8, 1.4, 48), s.scan_options)
+    work = {c: (b["F"].stop - b["F"].start) * int(steps[b["Omega"]].sum()) for c, b in p}
+    chunks = [t for t in order if t < p.n_chunks]
+    assert [work[c] for c in chunks] == sorted(work.values(), reverse=True)
+    assert work[chunks[0]] > work[chunks[-1]]  # the grid's chunks differ in work (low Omega: more steps)
+    at = {t: n for n, t in enumerate(order)}
+    for c in range(p.n_chunks):
+        assert all(at[k] < at[c] for k in p.checks_of(c))
+    # without Omega as an axis every chunk of equal size is equal work: task order
+    flat = plan(ScanSpec.parse("lyapunov", {"axes": {"F": {"start": 0, "stop": 3, "num": 1024}}, "options": {"check": "none"}}))
+    assert flat.order == tuple(range(flat.n_tasks))

@@ -12,8 +12,8 @@ by steps per period and cut into *check tasks* of whole lockstep blocks. A check
 the half-step outcome of its points as a record in the job's store
 (:meth:`worker.store.JobStore.write_check`); the chunk task that owns a point compares its own
 outcome against it (:func:`rayduff_kernels.resolution_agreement`) and stores ``resolved`` with
-the rest of its chunk. A chunk task therefore runs after the check tasks of its points (dask
-dependencies, :meth:`worker.planning.Plan.checks_of`). The result is bit-identical to the
+the rest of its chunk. A chunk task therefore runs after the check tasks of its points (the
+service submits it once they are done, :meth:`worker.planning.Plan.checks_of`). The result is bit-identical to the
 kernels called on the whole grid at once.
 
 Point indices here are flat, C order over the plan's grid shape.

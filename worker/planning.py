@@ -7,7 +7,8 @@ one. Chunks are numbered in C order over the chunk grid.
 
 A job's tasks are its chunks (task ``i < n_chunks`` computes chunk ``i``) followed by its
 check tasks (task ``n_chunks + k`` runs check part ``k``, :mod:`worker.checks`); a chunk task
-runs after the check tasks of its points (:meth:`Plan.checks_of`).
+runs after the check tasks of its points (:meth:`Plan.checks_of`). :attr:`Plan.order` is the
+order to run them in: longest first.
 """
 
 from __future__ import annotations
@@ -65,12 +66,17 @@ def choose_chunks(
 @dataclass(frozen=True)
 class Plan:
     """How a job is cut: grid ``dims`` of lengths ``shape`` in zarr chunks of lengths ``chunks``,
-    and ``checks``, the flat point indices (C order over ``shape``) of each check part."""
+    and ``checks``, the flat point indices (C order over ``shape``) of each check part.
+
+    ``weights``: for a dimension whose values change the work per point (Omega: the steps per
+    period), the relative cost of each of its values; a point's cost is the product over its
+    dimensions (1 where none is given). It decides :attr:`order` only, never a result."""
 
     dims: tuple[str, ...]
     shape: tuple[int, ...]
     chunks: tuple[int, ...]
     checks: tuple[np.ndarray, ...] = field(default=(), compare=False, repr=False)
+    weights: Mapping[str, np.ndarray] = field(default_factory=dict, compare=False, repr=False)
 
     @property
     def n_tasks(self) -> int:
@@ -101,6 +107,46 @@ class Plan:
                     found.setdefault(int(ch), set()).add(self.n_chunks + k)
             cached = {ch: tuple(sorted(ks)) for ch, ks in found.items()}
             object.__setattr__(self, "_chunk_checks_cache", cached)
+        return cached
+
+    def cost(self, task: int) -> float:
+        """The relative work of task ``task`` (points times their weights; a check point counts
+        twice: it runs at half the step)."""
+        if self.is_check(task):
+            idx = self.check_part(task)
+            multi = np.unravel_index(idx, self.shape)
+            total = np.ones(idx.shape)
+            for dim, m in zip(self.dims, multi):
+                if dim in self.weights:
+                    total = total * np.asarray(self.weights[dim])[m]
+            return 2.0 * float(total.sum())
+        total = 1.0
+        for dim, s in self.block(task).items():
+            w = self.weights.get(dim)
+            total *= float(np.sum(np.asarray(w)[s])) if w is not None else float(s.stop - s.start)
+        return total
+
+    @property
+    def order(self) -> tuple[int, ...]:
+        """Every task number, in the order to run them: chunk tasks longest first (ties in task
+        order), each chunk's check tasks before it: check tasks first, in the order of the first
+        chunk each is needed by (then longest first).
+
+        DESIGN CHOICE: longest first, so the last tasks of a job, when some workers may already
+        be idle, are its shortest (longest-processing-time-first scheduling; at the Fig. 7 map
+        of benchmarks/scaling.py a chunk at Omega = 0.8 takes 1.4 times one at 1.4, and run in
+        task order one of two workers sat idle for the last 0.6 s of 5.6 s)."""
+        cached = self.__dict__.get("_order_cache")
+        if cached is None:
+            chunks = sorted(range(self.n_chunks), key=lambda t: (-self.cost(t), t))
+            first = {}
+            for pos, c in enumerate(chunks):
+                for k in self.checks_of(c):
+                    first.setdefault(k, pos)
+            checks = sorted(range(self.n_chunks, self.n_tasks),
+                            key=lambda t: (first.get(t, len(chunks)), -self.cost(t), t))
+            cached = (*checks, *chunks)
+            object.__setattr__(self, "_order_cache", cached)
         return cached
 
     @property
@@ -153,9 +199,14 @@ def plan(spec, chunk_points: int | None = None) -> Plan:
     points = chunk_points if chunk_points is not None else spec.options["chunk_points"]
     step_dim = getattr(kind, "step_dim", lambda spec: None)(spec)
     last = dims.index(step_dim) if step_dim in dims and len(dims) > 1 else None
-    cut = Plan(dims, shape, choose_chunks(shape, points, unsplit, getattr(kind, "align", 1), last))
+    weights = {}
+    if step_dim in dims:
+        from rayduff_kernels import steps_per_period
+
+        weights[step_dim] = steps_per_period(np.asarray(spec.axes[step_dim], dtype=float), spec.scan_options)
+    cut = Plan(dims, shape, choose_chunks(shape, points, unsplit, getattr(kind, "align", 1), last), weights=weights)
     if pooled(spec):
-        cut = Plan(dims, shape, cut.chunks, check_parts(spec, shape, points))
+        cut = Plan(dims, shape, cut.chunks, check_parts(spec, shape, points), weights)
     _PLANS[key] = cut
     while len(_PLANS) > 32:
         _PLANS.popitem(last=False)

@@ -77,7 +77,8 @@ class JobStore:
         return FsspecStore.from_url(url, storage_options=self.storage_options, read_only=read_only)
 
     def write_template(self, dataset) -> None:
-        """Write ``dataset`` (dask-backed data variables) as metadata and coordinates only.
+        """Write ``dataset`` (dask-backed data variables) as metadata and coordinates only, each
+        variable in the zarr chunks of its ``encoding["chunks"]`` (else its dask chunks).
 
         Replaces anything already stored for the job (a template is only rewritten before any
         chunk of it counts as done), and forgets old chunk records.
@@ -85,7 +86,8 @@ class JobStore:
         self.remove_chunk_records()
         if self.local:
             self.fs.makedirs(self.result_path, exist_ok=True)
-        encoding = {name: {"chunks": tuple(var.data.chunksize)} for name, var in dataset.data_vars.items()}
+        encoding = {name: {"chunks": tuple(var.encoding.get("chunks") or var.data.chunksize)}
+                    for name, var in dataset.data_vars.items()}
         with warnings.catch_warnings():
             # consolidated metadata is a zarr-python extension of v3: wanted here (no listing over HTTP)
             warnings.filterwarnings("ignore", message="Consolidated metadata is currently not part")

@@ -63,11 +63,11 @@ def _stopper(store: JobStore):
     return should_stop
 
 
-def run_chunk(task: ChunkTask, *after: Any) -> dict[str, Any]:
+def run_chunk(task: ChunkTask) -> dict[str, Any]:
     """Compute and store task ``task["chunk"]`` of job ``task["job_id"]``; return its record.
 
-    ``after``: the results of the tasks this one runs after (the check tasks of its points);
-    only their order matters, what they computed is read from the store.
+    A chunk task must run after the check tasks of its points (the service submits it once
+    they are done); what they computed is read from the store.
     ``status`` of the returned dict: ``"done"`` (computed now), ``"skipped"`` (a record
     already existed: nothing computed) or ``"dismissed"`` (the job was dismissed; nothing
     written).
