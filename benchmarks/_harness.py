@@ -90,11 +90,12 @@ def submit(client: httpx.Client, kind: str, inputs: dict) -> str:
     return r.json()["jobID"]
 
 
-def wait(client: httpx.Client, job: str, timeout: float = 3600, poll: float = 0.1) -> dict:
+def wait(client: httpx.Client, job: str, timeout: float = 3600) -> dict:
+    """The job's statusInfo once it has ended: each request held by the server until then
+    (``?wait=``, 20 s at a time; ``client``'s timeout must be longer)."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
-        info = client.get(f"/jobs/{job}").json()
+        info = client.get(f"/jobs/{job}", params={"wait": 20}).json()
         if info["status"] in TERMINAL:
             return info
-        time.sleep(poll)
     raise TimeoutError(job)

@@ -7,8 +7,8 @@ half-step check on a 10 % sample): 128 x 48 = 6144 trajectories, ~2e5 RK4 steps 
 they stay bounded. Options are the same for all three runs, so the results must be equal bit
 for bit (checked and reported).
 
-Reports the wall time of each (service: from the POST until the job reports successful,
-polling every 50 ms), the speed-up from 1 to 2 workers (target >= 1.8) and the service's
+Reports the wall time of each (service: from the POST until the job reports successful, to a
+status request the server holds until the job ends, ``GET /jobs/{id}?wait=``), the speed-up from 1 to 2 workers (target >= 1.8) and the service's
 overhead against the direct kernel call (target <= 10 %). For scale it also times the grid's two
 halves run directly in two processes at once: the speed-up two cores give the kernels alone on
 this machine, the ceiling of the service's. Loopback only; the workers' kernels
@@ -72,7 +72,7 @@ def run_service(srv: Server, inputs: dict) -> tuple[float, dict, "object"]:
     with httpx.Client(base_url=srv.url, timeout=30) as c:
         t0 = time.perf_counter()
         job = submit(c, "lyapunov", inputs)
-        info = wait(c, job, poll=0.05)
+        info = wait(c, job)
         elapsed = time.perf_counter() - t0
         assert info["status"] == "successful", info
     with warnings.catch_warnings():

@@ -49,10 +49,12 @@ def create_app(settings: Settings | None = None, *, executor: Executor | None = 
         try:
             yield
         finally:
+            app.state.rayduff.events.close()
             await asyncio.to_thread(executor.stop)
 
     app = FastAPI(title="rayduff", version=VERSION, description=DESCRIPTION, lifespan=lifespan)
     app.state.rayduff = State(settings=settings, ledger=ledger, executor=executor)
+    ledger.add_listener(app.state.rayduff.events.notify)
     problems.install(app)
     app.add_middleware(BodyLimit, max_bytes=settings.max_request_bytes)
     if settings.token:  # outermost: nothing is read or routed for a request without the token

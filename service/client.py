@@ -320,14 +320,23 @@ class Job:
     def kind(self) -> str | None:
         return (self.info or self.status()).get("processID")
 
-    def status(self) -> dict:
-        """The job's statusInfo (also kept in ``self.info``)."""
-        self.info = self.client.get_json(f"jobs/{self.id}")
+    def status(self, wait: float = 0.0) -> dict:
+        """The job's statusInfo (also kept in ``self.info``). With ``wait`` > 0 (seconds, at most
+        60) the server holds the answer until the job has ended or ``wait`` has passed."""
+        kw: dict[str, Any] = {}
+        if wait > 0:
+            wait = min(float(wait), 60.0)
+            kw = {"params": {"wait": f"{wait:.3f}"}, "timeout": httpx.Timeout(wait + 30.0)}
+        self.info = self.client.get_json(f"jobs/{self.id}", **kw)
         return self.info
 
     def wait(self, progress: bool = False, *, poll: float = 0.25, timeout: float | None = None, file=None) -> dict:
-        """Poll until the job ends; return its statusInfo, or raise :class:`JobFailed` if it failed
-        or was dismissed, ``TimeoutError`` after ``timeout`` seconds. ``progress`` shows a tqdm bar."""
+        """Wait until the job ends; return its statusInfo, or raise :class:`JobFailed` if it failed
+        or was dismissed, ``TimeoutError`` after ``timeout`` seconds. ``progress`` shows a tqdm bar.
+
+        Each status request asks the server to hold it until the job ends (``?wait=``: 20 s at a
+        time, 1 s with a progress bar), so the end is seen at once and nothing polls meanwhile;
+        ``poll`` (seconds) is the longest pause between requests a server answers at once."""
         bar = None
         if progress:
             from tqdm import tqdm
@@ -338,7 +347,11 @@ class Job:
         delay = min(poll, 0.05)
         try:
             while True:
-                info = self.status()
+                hold = 1.0 if bar is not None else 20.0
+                if deadline is not None:
+                    hold = max(0.0, min(hold, deadline - time.monotonic()))
+                asked = time.monotonic()
+                info = self.status(wait=hold)
                 if bar is not None:
                     pct = float(info.get("progress") or 0)
                     if info.get("status") == "successful":
@@ -350,8 +363,9 @@ class Job:
                     break
                 if deadline is not None and time.monotonic() > deadline:
                     raise TimeoutError(f"job {self.id} still {info.get('status')} after {timeout} s")
-                time.sleep(delay)
-                delay = min(poll, delay * 1.5)
+                if time.monotonic() - asked < hold / 2:  # answered at once: a server that does not hold
+                    time.sleep(delay)
+                    delay = min(poll, delay * 1.5)
         finally:
             if bar is not None:
                 bar.close()

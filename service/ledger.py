@@ -19,7 +19,7 @@ import sqlite3
 import threading
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable, Literal, get_args
+from typing import Any, Callable, Iterable, Literal, get_args
 
 __all__ = ["Status", "STATUSES", "TRANSITIONS", "TERMINAL", "ACTIVE", "Job", "Ledger", "InvalidTransition", "now"]
 
@@ -103,6 +103,7 @@ class Ledger:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._local = threading.local()
         self._lock = threading.RLock()  # serialises writers inside this process
+        self._listeners: list[Callable[[str], None]] = []
         raw = self._raw()
         raw.execute("PRAGMA journal_mode=WAL")
         raw.executescript(_SCHEMA)
@@ -203,7 +204,14 @@ class Ledger:
                 sets.append("message = ?")
                 args.append(message)
             c.execute(f"UPDATE jobs SET {', '.join(sets)} WHERE id = ?", args + [job_id])
+        for listener in list(self._listeners):
+            listener(job_id)
         return self.get(job_id)  # type: ignore[return-value]
+
+    def add_listener(self, listener: Callable[[str], None]) -> None:
+        """Call ``listener(job_id)`` after every committed status transition (in the thread that
+        made it; it must not block)."""
+        self._listeners.append(listener)
 
     def set_message(self, job_id: str, message: str) -> None:
         with self._lock, self._conn() as c:

@@ -47,6 +47,16 @@ def run(args) -> int:
     # dependencies of this package for that reason: parsing and writing HTTP in C halves the
     # event loop's share of a status request (benchmarks/load.py, 2 cores: status p50 12-14 ms ->
     # 5-9 ms, p99 83-110 -> 67-96 ms with the cluster saturated). Without them it falls back to h11.
-    uvicorn.run(app, host=settings.host, port=settings.port, log_level=settings.log_level.lower(),
-                timeout_graceful_shutdown=10)
+    server = uvicorn.Server(uvicorn.Config(app, host=settings.host, port=settings.port,
+                                           log_level=settings.log_level.lower(), timeout_graceful_shutdown=10))
+    stop = server.handle_exit
+
+    def handle_exit(sig, frame) -> None:
+        # requests waiting on a job (GET /jobs/{id}?wait=) answer now: uvicorn waits for open
+        # requests before it stops, and would otherwise hold a stop up to the grace period
+        app.state.rayduff.events.close()
+        stop(sig, frame)
+
+    server.handle_exit = handle_exit  # uvicorn installs this as its SIGINT/SIGTERM handler
+    server.run()
     return 0

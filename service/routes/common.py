@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from fastapi import Request
 
 from service.config import Settings
 from service.executor import Executor
+from service.job_events import JobEvents
 from service.ledger import Job, Ledger
 from service.problems import Problem
 from service.schemas import Link, StatusInfo
@@ -23,6 +24,7 @@ class State:
     settings: Settings
     ledger: Ledger
     executor: Executor
+    events: JobEvents = field(default_factory=JobEvents)
 
 
 def state(request: Request) -> State:

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import logging
+import time
 from typing import Annotated, Literal, Optional
 
 from fastapi import APIRouter, Query, Request
+from starlette.concurrency import run_in_threadpool
 from urllib.parse import urlencode
 
 from service.ledger import STATUSES, TERMINAL
@@ -51,14 +53,37 @@ def list_jobs(
     return JobList(jobs=infos, numberMatched=total, numberReturned=len(infos), links=links)
 
 
-@router.get("/jobs/{jobID}", response_model=StatusInfo, responses=problem_responses(404), response_model_exclude_none=True, summary="a job's statusInfo")
-def get_status(request: Request, jobID: str) -> StatusInfo:
+#: The longest a status request may wait for its job to end (seconds).
+MAX_WAIT = 60.0
+
+
+@router.get("/jobs/{jobID}", response_model=StatusInfo, responses=problem_responses(404), response_model_exclude_none=True, summary="a job's statusInfo; with wait, once the job has ended or wait seconds have passed")
+async def get_status(
+    request: Request, jobID: str,
+    wait: Annotated[float, Query(ge=0, le=MAX_WAIT, description=(
+        "seconds to hold the answer until the job has ended (successful, failed or dismissed); "
+        "0 answers at once. The answer is the job's status when it ended or the time was up"))] = 0.0,
+) -> StatusInfo:
     # DESIGN CHOICE: every client polls this, so it is one indexed SQLite read (the job's row and
     # its chunk count, one statement) and nothing else: no store read, nothing asked of the dask
-    # client (progress is what the ledger recorded, not what the scheduler thinks). A plain
-    # `def`, so FastAPI runs it in its threadpool and the sync read never holds up the event
-    # loop; the reader never waits for the executor's writes (WAL, a connection per thread).
-    return status_info(request, get_job(request, jobID))
+    # client (progress is what the ledger recorded, not what the scheduler thinks). The sync
+    # read runs in the threadpool, so it never holds up the event loop; the reader never waits
+    # for the executor's writes (WAL, a connection per thread). A waiting request sleeps in the
+    # event loop between reads (service/job_events.py), holding no thread.
+    job = await run_in_threadpool(get_job, request, jobID)
+    if wait > 0 and job.status not in TERMINAL:
+        events = state(request).events
+        deadline = time.monotonic() + wait
+        while job.status not in TERMINAL:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                break
+            # re-read at least every 5 s: a change made by another process is not notified here
+            await events.wait(jobID, min(left, 5.0))
+            job = await run_in_threadpool(get_job, request, jobID)
+            if events.closed:
+                break
+    return status_info(request, job)
 
 
 @router.delete("/jobs/{jobID}", response_model=StatusInfo, responses=problem_responses(404), response_model_exclude_none=True, summary="dismiss a job: cancel its tasks, remove its store")
