@@ -387,6 +387,11 @@ class Executor:
         try:
             if not job.planned or not store.has_template():
                 self.ledger.forget_chunks(job_id)
+                store.remove_chunk_records()
+                # DESIGN CHOICE: the check tasks need no template, so they start while it is
+                # written (0.12-0.17 s of metadata, 2-3 % of benchmarks/scaling.py's map on
+                # two workers, during which the workers sat idle); chunk tasks wait for it
+                self._submit(job_id, spec, the_plan, checks_only=True)
                 self._templates.write(self.settings.stores, self.settings.storage_options_dict, job_id, job.spec,
                                       job.created, the_plan)
                 self.ledger.set_planned(job_id)
@@ -414,8 +419,9 @@ class Executor:
             self._threads = (threads, time.monotonic())
         return max(SUBMIT_WINDOW, 4 * threads)
 
-    def _submit(self, job_id: str, spec, the_plan) -> None:
-        """Submit the job's tasks not yet done nor submitted, up to :meth:`_window` outstanding.
+    def _submit(self, job_id: str, spec, the_plan, *, checks_only: bool = False) -> None:
+        """Submit the job's tasks not yet done nor submitted, up to :meth:`_window` outstanding
+        (``checks_only``: only its check tasks, before the job's template is written).
 
         DESIGN CHOICE: a large job's tasks go to the scheduler a window at a time, and one more
         each time one finishes. Submitting all 1437 tasks of benchmarks/load.py's large job at
@@ -440,14 +446,15 @@ class Executor:
             live_futures = dict(self._futures.get(job_id, {}))
         live = set(live_futures)
         pending = [i for i in the_plan.order if i not in done and i not in live]
-        if not pending and not live:
+        if not pending and not live and not checks_only:
             with self._lock:
                 self._unsubmitted.pop(job_id, None)
             self._maybe_finish(job_id)
             return
         room = max(0, self._window() - len(live))
         # a chunk task goes out once its check tasks are done (recorded in the ledger)
-        missing = [i for i in pending if the_plan.is_check(i) or all(k in done for k in the_plan.checks_of(i))][:room]
+        missing = [i for i in pending if the_plan.is_check(i)
+                   or (not checks_only and all(k in done for k in the_plan.checks_of(i)))][:room]
         with self._lock:
             if len(pending) > len(missing):
                 self._unsubmitted[job_id] = (spec, the_plan)

@@ -310,3 +310,34 @@ def test_a_chunk_task_is_submitted_only_after_its_check_tasks_are_done(tmp_path)
         ex._tasks_done([f])  # noqa: SLF001
     assert ledger.get(job_id).status == "successful"
     assert sorted(int(f.key.rsplit("-", 1)[1]) for f in ex.client.submitted) == list(range(the_plan.n_tasks))
+
+
+def test_check_tasks_start_while_the_template_is_written(tmp_path):
+    """A fresh job's check tasks (which need no template) are submitted before its template is
+    written; no chunk task is submitted until the template is there."""
+    from service.executor import Executor
+    from service.ledger import Ledger
+    from worker.planning import plan
+
+    settings = Settings.from_env({}, data_dir=str(tmp_path))
+    ledger = Ledger(settings.ledger_path)
+    ex = Executor(settings, ledger)
+    ex.client = _FakeClient()
+    seen_at_write = []
+
+    class _Templates:
+        def write(self, *args):
+            seen_at_write.append([int(f.key.rsplit("-", 1)[1]) for f in ex.client.submitted])
+            write_template(*args)
+
+    ex._templates = _Templates()  # noqa: SLF001
+    spec = ScanSpec.parse("lyapunov", {"axes": {"F": {"start": 0, "stop": 3, "num": 64},
+                                                "Omega": {"start": 0.8, "stop": 1.4, "num": 24}},
+                                       "options": {"check_fraction": 0.2}})
+    the_plan = plan(spec)
+    job_id = "c" * 32
+    ledger.create(job_id, "lyapunov", spec.to_json(), the_plan.n_tasks)
+    ex._start_job(job_id)  # noqa: SLF001
+    assert len(seen_at_write) == 1
+    assert sorted(seen_at_write[0]) == list(range(the_plan.n_chunks, the_plan.n_tasks))  # every check task, no chunk
+    assert ex.store(job_id).has_template() and ledger.get(job_id).status == "running"

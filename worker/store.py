@@ -80,10 +80,11 @@ class JobStore:
         """Write ``dataset`` (dask-backed data variables) as metadata and coordinates only, each
         variable in the zarr chunks of its ``encoding["chunks"]`` (else its dask chunks).
 
-        Replaces anything already stored for the job (a template is only rewritten before any
-        chunk of it counts as done), and forgets old chunk records.
+        Replaces the result stored for the job (a template is only rewritten before any chunk
+        of it counts as done). Chunk and check records are left as they are: whoever rewrites a
+        template removes the old ones first (:meth:`remove_chunk_records`), before any task of
+        the new start can write one (check tasks need no template and may already be running).
         """
-        self.remove_chunk_records()
         if self.local:
             self.fs.makedirs(self.result_path, exist_ok=True)
         encoding = {name: {"chunks": tuple(var.encoding.get("chunks") or var.data.chunksize)}

@@ -50,14 +50,19 @@ def _worker_name() -> str:
         return f"local:{os.getpid()}"
 
 
-def _stopper(store: JobStore):
+def _gone(store: JobStore, needs_template: bool) -> bool:
+    """Whether the job was dismissed (or, for a chunk task, its result store removed)."""
+    return store.is_dismissed() or (needs_template and not store.has_template())
+
+
+def _stopper(store: JobStore, needs_template: bool = True):
     last = [0.0, False]
 
     def should_stop() -> bool:
         now = time.monotonic()
         if not last[1] and now - last[0] >= STOP_CHECK_SECONDS:
             last[0] = now
-            last[1] = store.is_dismissed() or not store.has_template()
+            last[1] = _gone(store, needs_template)
         return last[1]
 
     return should_stop
@@ -77,17 +82,18 @@ def run_chunk(task: ChunkTask) -> dict[str, Any]:
     base = {"job_id": job_id, "chunk": chunk}
     if store.is_done(chunk):
         return {**base, "status": "skipped"}
-    should_stop = _stopper(store)
+    spec = _spec(task["spec"])
+    the_plan = plan(spec)
+    is_check = the_plan.is_check(chunk)  # check tasks run while the template is written: none needed
+    should_stop = _stopper(store, needs_template=not is_check)
     if should_stop():
         return {**base, "status": "dismissed"}
-    spec = _spec(task["spec"])
     _injected_fault(spec, chunk)
-    the_plan = plan(spec)
     started = time.time()
-    if the_plan.is_check(chunk):
+    if is_check:
         indices = the_plan.check_part(chunk)
         data = checks.compute_check(spec, indices, the_plan.shape, should_stop)
-        if data is None or store.is_dismissed() or not store.has_template():
+        if data is None or _gone(store, False):
             return {**base, "status": "dismissed"}
         store.write_check(chunk - the_plan.n_chunks, data)
         points = int(indices.size)
@@ -97,7 +103,7 @@ def run_chunk(task: ChunkTask) -> dict[str, Any]:
         if checks.pooled(spec):
             extra["fine"] = _fine_lookup(store, the_plan, chunk)
         data = spec.kind_obj.compute_block(spec, block, should_stop, **extra)
-        if data is None or store.is_dismissed() or not store.has_template():
+        if data is None or _gone(store, True):
             return {**base, "status": "dismissed"}
         store.write_region(data, regions(spec, block))
         points = int(the_plan_points(block))
