@@ -14,7 +14,8 @@ halves run directly in two processes at once: the speed-up two cores give the ke
 this machine, the ceiling of the service's. Loopback only; the workers' kernels
 are loaded from the numba disk cache before timing (a warm-up job), so compile time is not
 counted. With ``--repeat`` each run is repeated and the best time kept (this machine is
-shared and noisy; the runs alternate so noise hits all three alike). Each service runs alone.
+shared and noisy; the runs alternate so noise hits all three alike); the median over rounds of
+each round's own ratios is reported too, with every time. Each service runs alone.
 
     python benchmarks/scaling.py [--nf 128 --nomega 48 --periods 300 --repeat 1]
 """
@@ -95,24 +96,29 @@ def main() -> None:
     Omega = np.linspace(0.8, 1.4, args.nomega)[None, :]
     rk.simulate(dict(FIG7, F=F[:2], Omega=Omega[:, :2]), dict(options, periods=2, transient_periods=1, samples=1))
 
-    best = {"direct": np.inf, 1: np.inf, 2: np.inf}
+    times: dict = {"direct": [], "pair": [], 1: [], 2: []}
     same = True
     info = {}
     # DESIGN CHOICE: one server at a time: an idle cluster's heartbeats and memory monitors
     # take CPU from the one being measured (2 cores here)
     for _ in range(args.repeat):
         t, direct = run_direct(F, Omega, options)
-        best["direct"] = min(best["direct"], t)
-        best["pair"] = min(best.get("pair", np.inf), run_direct_pair(F, Omega, options))
+        times["direct"].append(t)
+        times["pair"].append(run_direct_pair(F, Omega, options))
         for workers in (1, 2):
             with Server(workers) as srv:
                 with httpx.Client(base_url=srv.url, timeout=30) as c:  # warm the kernels (numba disk cache)
                     wait(c, submit(c, "lyapunov", {"params": FIG7, "axes": {"F": {"start": 0, "stop": 1, "num": 4}},
                                                    "options": {"transient_periods": 1, "periods": 2}}))
                 t, info[workers], ds = run_service(srv, inputs)
-            best[workers] = min(best[workers], t)
+            times[workers].append(t)
             for name in ("lle", "lle2", "regime", "period", "escape_time", "resolved"):
                 same &= np.array_equal(ds[name].values, direct[name], equal_nan=True)
+    best = {k: min(v) for k, v in times.items()}
+    # each round's own ratios (its four runs a minute apart), then their median: a slow spell of
+    # this shared machine moves a round's times together more than it moves their ratios
+    rounds = [{"speedup": times[1][i] / times[2][i], "ceiling": times["direct"][i] / times["pair"][i],
+               "overhead": times[1][i] / times["direct"][i] - 1} for i in range(args.repeat)]
     print(json.dumps({
         "grid": [args.nf, args.nomega], "points": args.nf * args.nomega, "periods": 2 * args.periods,
         "tasks": info[1]["chunks"], "repeat": args.repeat,
@@ -122,9 +128,10 @@ def main() -> None:
         "direct_two_processes_s": round(best["pair"], 2),
         "machine_ceiling_2_over_1": round(best["direct"] / best["pair"], 3),
         "overhead_1_worker_vs_direct": round(best[1] / best["direct"] - 1, 3),
+        "median_of_rounds": {k: round(float(np.median([r[k] for r in rounds])), 3) for k in rounds[0]},
+        "times_s": {str(k): [round(x, 2) for x in v] for k, v in times.items()},
         "result_equals_direct": bool(same),
     }))
-
 
 if __name__ == "__main__":
     main()
