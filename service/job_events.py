@@ -37,11 +37,7 @@ class JobEvents:
         """The job's status changed (any thread)."""
         with self._lock:
             waiters = list(self._waiting.get(job_id, ()))
-        for loop, event in waiters:
-            try:
-                loop.call_soon_threadsafe(event.set)
-            except RuntimeError:  # that loop is closed: nobody is waiting there any more
-                pass
+        _wake(waiters)
 
     @property
     def closed(self) -> bool:
@@ -52,11 +48,7 @@ class JobEvents:
         with self._lock:
             self._closed = True
             waiters = [w for ws in self._waiting.values() for w in ws]
-        for loop, event in waiters:
-            try:
-                loop.call_soon_threadsafe(event.set)
-            except RuntimeError:
-                pass
+        _wake(waiters)
 
     async def wait(self, job_id: str, timeout: float) -> bool:
         """Sleep until ``job_id`` changes or ``timeout`` seconds pass; True if it changed (or
@@ -79,3 +71,12 @@ class JobEvents:
                     ws.discard(entry)
                     if not ws:
                         del self._waiting[job_id]
+
+
+def _wake(waiters) -> None:
+    """Set each waiter's event in its own loop (callable from any thread)."""
+    for loop, event in waiters:
+        try:
+            loop.call_soon_threadsafe(event.set)
+        except RuntimeError:  # that loop is closed: nobody is waiting there any more
+            pass
