@@ -33,7 +33,8 @@ from _harness import TERMINAL, Server, submit
 SMALL = {"params": {"x0": 0.5, "v0": 0.0}, "axes": {"F": {"start": 0.1, "stop": 0.5, "num": 4}},
          "options": {"transient_periods": 5, "periods": 10}}
 
-#: The large job is 64 x LARGE_OMEGA points of 600 periods, in chunks of 256 points. Sized to
+#: The large job is 64 x LARGE_OMEGA points of 600 periods, in chunks of 256 points (given, so
+#: the load is the same as when that was the default: ~0.35 s tasks). Sized to
 #: outlast the small jobs with a wide margin: at 1024 Omega points (256 chunks) it was 40-65 %
 #: done when the last small job finished (kernels of Dec 2026, 2 cores), and the kernels are
 #: getting faster; more chunks only cost their submission (the rest is dismissed at the end).
@@ -43,7 +44,7 @@ LARGE_OMEGA = 4096
 def large(omega_points: int) -> dict:
     return {"params": {"x0": 0.5, "v0": 0.0},
             "axes": {"F": {"start": 0, "stop": 3, "num": 64}, "Omega": {"start": 0.8, "stop": 1.4, "num": omega_points}},
-            "options": {"transient_periods": 300, "periods": 300}}
+            "options": {"transient_periods": 300, "periods": 300, "chunk_points": 256}}
 
 
 def pct(values: list[float], q: float, scale: float = 1e3) -> float | None:

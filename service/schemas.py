@@ -101,6 +101,10 @@ def params_model() -> type[BaseModel]:
 _TYPES = {"integer": int, "number": float, "boolean": bool, "string": str}
 
 
+def _drop_default(schema: dict[str, Any]) -> None:
+    schema.pop("default", None)
+
+
 @lru_cache(maxsize=None)
 def options_model(kind_name: str) -> type[BaseModel]:
     kind = KINDS[kind_name]
@@ -112,6 +116,8 @@ def options_model(kind_name: str) -> type[BaseModel]:
             kw["gt" if opt.exclusive_minimum else "ge"] = opt.minimum
         if opt.maximum is not None:
             kw["le"] = opt.maximum
+        if opt.default is None:  # a default that depends on the request: documented in prose, not as null
+            kw["json_schema_extra"] = _drop_default
         fields[name] = (tp, Field(opt.default, **kw))
     return create_model(f"{kind_name.capitalize()}Options", __config__=STRICT,
                         __doc__=f"Options of a {kind_name} scan; every one has a default.", **fields)

@@ -221,7 +221,10 @@ def test_openapi_and_descriptions(api):
         assert props["lambda"]["default"] == 1.0 and props["Omega"]["exclusiveMinimum"] == 0
         assert props["F"]["x-unit"] == "1" and props["F"]["description"]
         opts = desc["inputs"]["options"]["schema"]["properties"]
-        assert all("default" in o and o.get("description") for o in opts.values())
+        # every option has a default; chunk_points' depends on the grid, so its description says how
+        assert all(("default" in o or "Default: 1/8 of the grid's points" in o["description"]) and o.get("description")
+                   for o in opts.values())
+        assert "default" not in opts["chunk_points"] and opts["chunk_points"]["type"] == "integer"
     procs = api.get("/processes").json()["processes"]
     assert [p["id"] for p in procs] == ["bifurcation", "lyapunov", "basin", "amplitude", "trajectory"]
     health = api.get("/health").json()

@@ -118,3 +118,30 @@ def test_tasks_run_longest_first_each_chunk_after_its_checks():
     # without Omega as an axis every chunk of equal size is equal work: task order
     flat = plan(ScanSpec.parse("lyapunov", {"axes": {"F": {"start": 0, "stop": 3, "num": 1024}}, "options": {"check": "none"}}))
     assert flat.order == tuple(range(flat.n_tasks))
+
+
+@pytest.mark.parametrize("axes, want", [
+    ({"F": {"start": 0, "stop": 3, "num": 128}, "Omega": {"start": 0.8, "stop": 1.4, "num": 48}}, 768),  # 6144 / 8
+    ({"F": {"start": 0, "stop": 3, "num": 40}}, 256),  # small: the floor
+    ({"x0": {"start": -2, "stop": 2, "num": 300}, "v0": {"start": -2, "stop": 2, "num": 300}}, 1024),  # large: the cap
+    ({"F": {"start": 0, "stop": 3, "num": 4000}}, 500),  # 4000 / 8
+])
+def test_default_chunk_size_follows_the_grid(axes, want):
+    """Without options.chunk_points a job's chunks hold an eighth of its grid, within [256, 1024];
+    a given value is kept; the result never depends on it."""
+    kind = "basin" if "x0" in axes else "lyapunov"
+    s = ScanSpec.parse(kind, {"axes": axes})
+    assert s.options["chunk_points"] == want
+    assert "chunk_points" not in s.options_request  # stored as given: recomputed the same on every parse
+    assert ScanSpec.from_json(s.dumps()).options["chunk_points"] == want
+    assert ScanSpec.parse(kind, {"axes": axes, "options": {"chunk_points": 7}}).options["chunk_points"] == 7
+    p = plan(s)
+    assert max(math.prod(s.stop - s.start for s in b.values()) for _, b in p) <= want
+
+
+def test_the_benchmark_map_plans_as_eight_chunks_by_default():
+    """benchmarks/scaling.py's map: 128 F x 48 Omega in 768-point chunks of whole 64-lane blocks
+    (all 128 F values x 6 Omega values), 8 chunks."""
+    axes = {"F": {"start": 0, "stop": 3, "num": 128}, "Omega": {"start": 0.8, "stop": 1.4, "num": 48}}
+    p = plan(ScanSpec.parse("lyapunov", {"axes": axes}))
+    assert p.chunks == (128, 6) and p.n_chunks == 8

@@ -20,7 +20,34 @@ from typing import Iterator, Mapping
 
 import numpy as np
 
-__all__ = ["Plan", "plan", "choose_chunks"]
+__all__ = ["Plan", "plan", "choose_chunks", "default_chunk_points",
+           "DEFAULT_CHUNK_SHARE", "DEFAULT_CHUNK_MIN", "DEFAULT_CHUNK_MAX"]
+
+#: A job's default chunk size (``options.chunk_points`` not given): 1/DEFAULT_CHUNK_SHARE of its
+#: grid points, within [DEFAULT_CHUNK_MIN, DEFAULT_CHUNK_MAX] (:func:`default_chunk_points`).
+DEFAULT_CHUNK_SHARE = 8
+DEFAULT_CHUNK_MIN = 256
+DEFAULT_CHUNK_MAX = 1024
+
+
+def default_chunk_points(points: int) -> int:
+    """The chunk size of a job of ``points`` grid points that did not choose one.
+
+    DESIGN CHOICE: every task costs about the same beyond its kernels, however many points it
+    holds: dask's messages for it (submission, completion, its record fetched and released) and
+    the zarr write of one chunk of every variable, ~20-30 ms of CPU in all on this project's
+    2-core machine, against ~0.35 s of kernels for 256 points at the default 600 periods. At a
+    fixed 256 points that was 6-8 % of benchmarks/scaling.py's map on two workers. Chunks of an
+    eighth of the grid (768 points there: 13 tasks, not 35) ran it in 0.91 of the time on two
+    workers and 0.97 on one (medians over rounds alternating both sizes on one server). An
+    eighth, so that a job still has 8 chunks (and its check tasks) to share between workers and
+    the last tasks to run are short; at most 1024 points, so no task of a large map runs much
+    over a second (a dismissal waits for a block, other jobs' tasks for a free worker); at
+    least 256, below which the per-task cost dominates. It depends on the request alone (not on
+    the cluster), so a job is planned the same on every restart.
+    """
+    share = -(-int(points) // DEFAULT_CHUNK_SHARE)
+    return max(DEFAULT_CHUNK_MIN, min(DEFAULT_CHUNK_MAX, share))
 
 
 def choose_chunks(

@@ -22,6 +22,7 @@ from rayduff_kernels.options import ScanOptions
 from .axes import axis_length, axis_values, normalize_axis, public_field
 from .kinds import KINDS, get_kind
 from .kinds.base import Kind
+from .planning import default_chunk_points
 
 __all__ = ["ScanSpec", "LimitExceeded"]
 
@@ -103,6 +104,8 @@ class ScanSpec:
             )
         axes = {name: axis_values(name, spec) for name, spec in axes_in.items()}
         options = k.resolve_options(options_in)
+        if options.get("chunk_points") is None:  # its default depends on the grid
+            options["chunk_points"] = default_chunk_points(points)
         return cls(
             kind=k.name,
             params=params,

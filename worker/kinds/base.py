@@ -23,16 +23,15 @@ import numpy as np
 from rayduff_kernels.model import FIELD_NAMES, get_field
 from rayduff_kernels.options import ScanOptions
 
+from ..planning import DEFAULT_CHUNK_MAX, DEFAULT_CHUNK_MIN, DEFAULT_CHUNK_SHARE
+
 if TYPE_CHECKING:  # pragma: no cover
     from worker.spec import ScanSpec
 
-__all__ = ["Option", "Variable", "Kind", "ShouldStop", "CHUNK_POINTS", "reprefix_option_error"]
+__all__ = ["Option", "Variable", "Kind", "ShouldStop", "reprefix_option_error"]
 
 #: Called between blocks of a task; True means the job was dismissed and the task stops.
 ShouldStop = Callable[[], bool]
-
-#: Default number of grid points (trajectories) per chunk, i.e. per dask task.
-CHUNK_POINTS = 256
 
 
 @dataclass(frozen=True)
@@ -50,7 +49,9 @@ class Option:
     scan: bool = False
 
     def describe(self) -> dict[str, Any]:
-        out: dict[str, Any] = {"type": self.type, "default": self.default, "description": self.description}
+        out: dict[str, Any] = {"type": self.type, "description": self.description}
+        if self.default is not None:  # None: a default that depends on the request (the description says how)
+            out["default"] = self.default
         if self.minimum is not None:
             out["minimum"] = self.minimum
             if self.exclusive_minimum:
@@ -117,9 +118,10 @@ def reprefix_option_error(exc: ValueError) -> ValueError:
 
 
 CHUNK_OPTION = Option(
-    "chunk_points", "integer", CHUNK_POINTS,
+    "chunk_points", "integer", None,
     "grid points (trajectories) per chunk, i.e. per dask task and zarr chunk; changes how the work is "
-    "split, never the result",
+    f"split, never the result. Default: 1/{DEFAULT_CHUNK_SHARE} of the grid's points, at least "
+    f"{DEFAULT_CHUNK_MIN} and at most {DEFAULT_CHUNK_MAX}",
     minimum=1, maximum=10**7,
 )
 
