@@ -8,14 +8,17 @@ they stay bounded. Options are the same for all three runs, so the results must 
 for bit (checked and reported).
 
 Reports the wall time of each (service: from the POST until the job reports successful, to a
-status request the server holds until the job ends, ``GET /jobs/{id}?wait=``), the speed-up from 1 to 2 workers (target >= 1.8) and the service's
-overhead against the direct kernel call (target <= 10 %). For scale it also times the grid's two
-halves run directly in two processes at once: the speed-up two cores give the kernels alone on
-this machine, the ceiling of the service's. Loopback only; the workers' kernels
-are loaded from the numba disk cache before timing (a warm-up job), so compile time is not
-counted. With ``--repeat`` each run is repeated and the best time kept (this machine is
-shared and noisy; the runs alternate so noise hits all three alike); the median over rounds of
-each round's own ratios is reported too, with every time. Each service runs alone.
+status request the server holds until the job ends, ``GET /jobs/{id}?wait=``), the speed-up
+from 1 to 2 workers (target >= 1.8) and the service's overhead against the direct kernel call
+(target <= 10 %), with the service's default chunking. For scale it also times the grid's two
+halves run directly in two (warm) processes at once: the speed-up two cores give the kernels
+alone on this machine, the ceiling of the service's. Loopback only; the kernels are loaded
+from the numba disk cache before timing (a warm-up job on each server, a warm-up call in each
+process), so compile time is not counted. Both servers are up for the whole run and the runs of
+a round follow each other at once (order reversed every other round); the idle server's CPU
+during each service run is reported (``idle_server_cores``: the most, in cores). With
+``--repeat`` each run is repeated and the best time kept; since this shared machine's speed
+drifts, the median over rounds of each round's own ratios is reported too, with every time.
 
     python benchmarks/scaling.py [--nf 128 --nomega 48 --periods 300 --repeat 1]
 """
@@ -50,21 +53,35 @@ def run_direct(F, Omega, options) -> tuple[float, np.ndarray]:
 
 def _half(args) -> float:
     F, Omega, options = args
-    rk.simulate(dict(FIG7, F=F[:2], Omega=Omega[:, :2]), dict(options, periods=2, transient_periods=1, samples=1))
     t0 = time.perf_counter()
     rk.simulate(dict(FIG7, F=F, Omega=Omega), dict(options, samples=1))
     return time.perf_counter() - t0
 
 
-def run_direct_pair(F, Omega, options) -> float:
+def _warm(_) -> None:
+    rk.simulate(dict(FIG7, F=np.zeros((2, 1)), Omega=np.ones((1, 2))), {"periods": 2, "transient_periods": 1, "samples": 1})
+
+
+def run_direct_pair(pool, F, Omega, options) -> float:
     """The grid's two halves in two processes at once: what two cores give the kernels
     here, the ceiling of the service's speed-up (the time of the slower half)."""
-    import multiprocessing
+    # alternate F values: two halves of about equal work
+    return max(pool.map(_half, [(F[0::2], Omega, options), (F[1::2], Omega, options)]))
 
-    ctx = multiprocessing.get_context("spawn")
-    with ctx.Pool(2) as pool:  # alternate F values: two halves of about equal work
-        times = pool.map(_half, [(F[0::2], Omega, options), (F[1::2], Omega, options)])
-    return max(times)
+
+def cpu_seconds(srv: Server) -> float:
+    """CPU time used so far by ``srv``'s processes (API, scheduler, workers), in seconds."""
+    import psutil
+
+    total = 0.0
+    root = psutil.Process(srv.proc.pid)
+    for proc in [root, *root.children(recursive=True)]:
+        try:
+            t = proc.cpu_times()
+            total += t.user + t.system + t.children_user + t.children_system
+        except psutil.NoSuchProcess:
+            pass
+    return total
 
 
 def run_service(srv: Server, inputs: dict) -> tuple[float, dict, "object"]:
@@ -89,33 +106,50 @@ def main() -> None:
     ap.add_argument("--periods", type=int, default=300, help="transient periods, and recorded periods")
     ap.add_argument("--repeat", type=int, default=1)
     args = ap.parse_args()
+    import multiprocessing
+
     axes = {"F": {"start": 0.0, "stop": 3.0, "num": args.nf}, "Omega": {"start": 0.8, "stop": 1.4, "num": args.nomega}}
     options = {"transient_periods": args.periods, "periods": args.periods}
     inputs = {"params": FIG7, "axes": axes, "options": options}
     F = np.linspace(0.0, 3.0, args.nf)[:, None]
     Omega = np.linspace(0.8, 1.4, args.nomega)[None, :]
-    rk.simulate(dict(FIG7, F=F[:2], Omega=Omega[:, :2]), dict(options, periods=2, transient_periods=1, samples=1))
+    _warm(None)
 
     times: dict = {"direct": [], "pair": [], 1: [], 2: []}
+    idle_cpu: dict = {1: [], 2: []}  # CPU the other (idle) server used during each service run
     same = True
     info = {}
-    # DESIGN CHOICE: one server at a time: an idle cluster's heartbeats and memory monitors
-    # take CPU from the one being measured (2 cores here)
-    for _ in range(args.repeat):
-        t, direct = run_direct(F, Omega, options)
-        times["direct"].append(t)
-        times["pair"].append(run_direct_pair(F, Omega, options))
-        for workers in (1, 2):
-            with Server(workers) as srv:
-                with httpx.Client(base_url=srv.url, timeout=30) as c:  # warm the kernels (numba disk cache)
-                    wait(c, submit(c, "lyapunov", {"params": FIG7, "axes": {"F": {"start": 0, "stop": 1, "num": 4}},
-                                                   "options": {"transient_periods": 1, "periods": 2}}))
-                t, info[workers], ds = run_service(srv, inputs)
-            times[workers].append(t)
-            for name in ("lle", "lle2", "regime", "period", "escape_time", "resolved"):
-                same &= np.array_equal(ds[name].values, direct[name], equal_nan=True)
+    # DESIGN CHOICE: both servers run through the whole benchmark and the runs of a round follow
+    # each other without a pause, in an order reversed every other round. This machine's speed
+    # moves by 20-30 % within tens of seconds, so the ratios of one round compare runs seconds
+    # apart, not the 10-20 s a server's start put between them. The idle server's CPU meanwhile
+    # is measured and reported (heartbeats: ~0.02 of a core)
+    ctx = multiprocessing.get_context("spawn")
+    with ctx.Pool(2) as pool, Server(1) as one, Server(2) as two:
+        pool.map(_warm, [0, 1])
+        servers = {1: one, 2: two}
+        for srv in servers.values():
+            with httpx.Client(base_url=srv.url, timeout=30) as c:  # warm the kernels (numba disk cache)
+                wait(c, submit(c, "lyapunov", {"params": FIG7, "axes": {"F": {"start": 0, "stop": 1, "num": 4}},
+                                               "options": {"transient_periods": 1, "periods": 2}}))
+        for rnd in range(args.repeat):
+            results = {}
+            order = ["direct", "pair", 1, 2]
+            for what in order if rnd % 2 == 0 else order[::-1]:
+                if what == "direct":
+                    t, direct = run_direct(F, Omega, options)
+                elif what == "pair":
+                    t = run_direct_pair(pool, F, Omega, options)
+                else:
+                    other = servers[3 - what]
+                    c0 = cpu_seconds(other)
+                    t, info[what], results[what] = run_service(servers[what], inputs)
+                    idle_cpu[what].append((cpu_seconds(other) - c0) / t)
+                times[what].append(t)
+            same &= all(np.array_equal(results[w][name].values, direct[name], equal_nan=True)
+                        for w in (1, 2) for name in ("lle", "lle2", "regime", "period", "escape_time", "resolved"))
     best = {k: min(v) for k, v in times.items()}
-    # each round's own ratios (its four runs a minute apart), then their median: a slow spell of
+    # each round's own ratios (its four runs seconds apart), then their median: a slow spell of
     # this shared machine moves a round's times together more than it moves their ratios
     rounds = [{"speedup": times[1][i] / times[2][i], "ceiling": times["direct"][i] / times["pair"][i],
                "overhead": times[1][i] / times["direct"][i] - 1} for i in range(args.repeat)]
@@ -130,6 +164,7 @@ def main() -> None:
         "overhead_1_worker_vs_direct": round(best[1] / best["direct"] - 1, 3),
         "median_of_rounds": {k: round(float(np.median([r[k] for r in rounds])), 3) for k in rounds[0]},
         "times_s": {str(k): [round(x, 2) for x in v] for k, v in times.items()},
+        "idle_server_cores": {str(k): round(max(v), 3) for k, v in idle_cpu.items()},
         "result_equals_direct": bool(same),
     }))
 
