@@ -38,13 +38,15 @@ def default_chunk_points(points: int) -> int:
     the zarr write of one chunk of every variable, ~20-30 ms of CPU in all on this project's
     2-core machine, against ~0.35 s of kernels for 256 points at the default 600 periods. At a
     fixed 256 points that was 6-8 % of benchmarks/scaling.py's map on two workers. Chunks of an
-    eighth of the grid (768 points there: 13 tasks, not 35) ran it in 0.91 of the time on two
-    workers and 0.97 on one (medians over rounds alternating both sizes on one server). An
-    eighth, so that a job still has 8 chunks (and its check tasks) to share between workers and
-    the last tasks to run are short; at most 1024 points, so no task of a large map runs much
-    over a second (a dismissal waits for a block, other jobs' tasks for a free worker); at
-    least 256, below which the per-task cost dominates. It depends on the request alone (not on
-    the cluster), so a job is planned the same on every restart.
+    eighth of the grid (768 points there: 13 tasks, not 35) ran it in 0.85-0.97 of the time on
+    two workers (medians of 4-8 rounds in four runs, alternating the sizes on one server) and
+    0.97 on one. An eighth, so that a job still has 8 chunks (and its check tasks) to share
+    between workers. The price: the last task may leave a worker idle for up to one task's
+    length (once 1.0 s of a 6.9 s run on two workers; most runs 0.0-0.2 s). At most 1024
+    points, so no task of a large map runs much over a second (a dismissal waits for a block,
+    other jobs' tasks for a free worker); at least 256, below which the per-task cost
+    dominates. It depends on the request alone (not on the cluster), so a job is planned the
+    same on every restart.
     """
     share = -(-int(points) // DEFAULT_CHUNK_SHARE)
     return max(DEFAULT_CHUNK_MIN, min(DEFAULT_CHUNK_MAX, share))
