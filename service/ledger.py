@@ -226,7 +226,9 @@ class Ledger:
         """Record chunk ``chunk`` of ``job_id`` done; returns True if it was not recorded before.
 
         ``computed``: this report is one computation of the chunk (counted in
-        ``computations``); False when only reconciling a record found in the store.
+        ``computations``); False when only reconciling a record found in the store. A
+        computation is counted once, by its ``run``: the report of a run already recorded
+        (reconciled from the store while its task was still reporting) adds nothing.
         Nothing is recorded for a job no longer accepted or running (checked in the same
         transaction as the insert, so no chunk is recorded after a dismissal).
         """
@@ -241,13 +243,28 @@ class Ledger:
                 (job_id, int(chunk), t, 1, json.dumps(record or {}, sort_keys=True)),
             )
             new = cur.rowcount == 1
-            if not new and computed:
+            if not new and computed and not self._same_run(c, job_id, chunk, record):
                 c.execute(
                     "UPDATE chunks SET computations = computations + 1 WHERE job_id = ? AND chunk = ?",
                     (job_id, int(chunk)),
                 )
             c.execute("UPDATE jobs SET updated = ? WHERE id = ?", (t, job_id))
         return new
+
+    @staticmethod
+    def _same_run(c, job_id: str, chunk: int, record: dict[str, Any] | None) -> bool:
+        """Whether ``record`` is the run the chunk's row already holds.
+
+        DESIGN CHOICE: a worker killed mid-job makes the executor reconcile the job from the
+        store (:meth:`service.executor.Executor._start_job`); a task finishing at that moment has
+        its record found there (recorded, ``computed=False``) and then reports it itself. Counted
+        by report, that one computation counted twice (tests/test_faults_worker.py, once in ~20
+        runs: the chunk finished 4 ms before the reconciliation)."""
+        run = (record or {}).get("run")
+        if run is None:
+            return False
+        row = c.execute("SELECT record FROM chunks WHERE job_id = ? AND chunk = ?", (job_id, int(chunk))).fetchone()
+        return row is not None and json.loads(row["record"] or "{}").get("run") == run
 
     def chunks_done(self, job_id: str) -> set[int]:
         return {int(r[0]) for r in self._read("SELECT chunk FROM chunks WHERE job_id = ?", (job_id,))}

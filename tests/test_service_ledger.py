@@ -45,3 +45,16 @@ def test_list_filters_and_pages(tmp_path):
     jobs, total = ledger.list(statuses=["running"])
     assert [j.id for j in jobs] == [f"{0:032x}"]
     assert ledger.count_active() == 5 and [j.id for j in ledger.active()][0] == f"{0:032x}"
+
+
+def test_a_run_reconciled_from_the_store_and_then_reported_counts_once(tmp_path):
+    """A chunk whose record the executor found in the store (a reconciliation after a worker
+    died) and whose task then reported that same run was computed once, not twice; a report of
+    another run of the chunk is a second computation."""
+    ledger = Ledger(tmp_path / "l.sqlite")
+    job = ledger.transition(ledger.create("b" * 32, "lyapunov", {"kind": "lyapunov"}, 2).id, "running")
+    assert ledger.record_chunk(job.id, 7, {"run": "r1", "chunk": 7}, computed=False) is True
+    assert ledger.record_chunk(job.id, 7, {"run": "r1", "chunk": 7}, computed=True) is False
+    assert [r["computations"] for r in ledger.chunk_rows(job.id)] == [1]
+    assert ledger.record_chunk(job.id, 7, {"run": "r2", "chunk": 7}, computed=True) is False
+    assert [r["computations"] for r in ledger.chunk_rows(job.id)] == [2]
