@@ -25,6 +25,15 @@ its batch or its neighbours, bit for bit.
 
 DESIGN CHOICE: ``fastmath={"contract"}`` lets LLVM fuse multiply-adds (as gcc -O3 does for the
 C reference) but allows no reassociation, so results stay deterministic.
+
+DESIGN CHOICE: the entry point (`_run_group`) releases the GIL (``nogil=True``; it touches no
+Python object). Compiled code never hands the GIL over on its own, so a dask worker whose
+compute thread held it for a whole step group (up to a second) could not answer its scheduler
+or a client meanwhile: the service's fetch of a finished task's record waited 0.1-0.5 s for
+the worker's *next* kernel call to return, and a chunk whose check tasks were done started
+that much later while a worker sat idle (benchmarks/scaling.py timelines; record fetch
+0.16-0.52 s before, 5-16 ms after). It also lets callers run kernels in threads in parallel.
+See https://numba.readthedocs.io/en/stable/user/jit.html#nogil
 """
 
 from __future__ import annotations
@@ -595,7 +604,7 @@ def _run_block(
             out_div[i] = np.nan
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _run_group(
     idx, co_all, T_all, x0_all, v0_all, N, ntan, n_transient, n_warm, n_periods, n_samples,
     renorm, n_blocks, accuracy, max_refine, radius, dense_stride,

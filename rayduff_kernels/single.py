@@ -19,6 +19,9 @@ stops the integration and is reported as escaped.
 DESIGN CHOICE: the tangent (variational) equations are integrated with the same RK4 stages
 as the state, so the returned monodromy matrix is the exact Jacobian of the discrete
 period map; Newton on the period map (shooting) then converges quadratically.
+
+The compiled entry points release the GIL (``nogil=True``), as the batch kernel's does
+(:mod:`rayduff_kernels.integrate` says why).
 """
 
 from __future__ import annotations
@@ -33,7 +36,7 @@ from .rhs import acc, dadv, dadx
 __all__ = ["forcing_table", "advance", "advance_extrema", "period_map", "period_samples"]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def forcing_table(n_steps):
     """cos(Omega*t) at the RK4 stage times t = k*h/2, k = 0..2*n_steps (shape (2*n_steps+1,))."""
     tab = np.empty(2 * n_steps + 1)
@@ -65,7 +68,7 @@ def _rk4(x, v, h, c0, ch, c1, em, eb, ek1, ek2, g, al, lam, F):
     return x_new, v_new
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def advance(x, v, coeffs, Omega, n_steps, periods, radius):
     """Integrate ``periods`` forcing periods from (x, v) at t = 0 (mod T).
 
@@ -87,7 +90,7 @@ def advance(x, v, coeffs, Omega, n_steps, periods, radius):
     return x, v, False
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def advance_extrema(x, v, coeffs, Omega, n_steps, transient, periods, radius):
     """Integrate ``transient`` periods unrecorded, then ``periods`` periods recording the
     smallest and largest x over every step (the starting point included).
@@ -116,7 +119,7 @@ def advance_extrema(x, v, coeffs, Omega, n_steps, transient, periods, radius):
     return x, v, xmin, xmax, False
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def period_map(x, v, coeffs, Omega, n_steps, radius):
     """One forcing period from (x, v) at t = 0 (mod T), with the variational equations.
 
@@ -191,7 +194,7 @@ def period_map(x, v, coeffs, Omega, n_steps, radius):
     return x, v, M, False
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def period_samples(x, v, coeffs, Omega, n_steps, radius):
     """x at t = k*h, k = 0..n_steps-1, over one forcing period from (x, v) at t = 0 (mod T).
 

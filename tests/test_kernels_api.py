@@ -97,3 +97,37 @@ def test_check_in_two_parts_equals_simulate():
     np.testing.assert_array_equal(resolved, full["resolved"])
     # the selection is a property of each point: a sub-grid selects the same points
     np.testing.assert_array_equal(rk.check_selection({**p, "F": p["F"][::3]}, o), sel[::3])
+
+
+def test_a_running_kernel_lets_other_python_threads_run():
+    """The compiled loop releases the GIL: a dask worker's event loop (or any other thread) keeps
+    running while its compute thread integrates. Held, a second thread stalls for the whole call."""
+    import threading
+
+    params = {"eps": 1.0, "mu": 1e-4, "beta": 0.05, "k1": 0.05, "k2": 0.05, "gamma": 1.0, "alpha": 0.3,
+              "lambda": 1.0, "x0": 0.5, "v0": 0.0, "Omega": 1.0, "F": np.linspace(0.0, 3.0, 512)}
+    options = {"transient_periods": 300, "periods": 300, "samples": 1, "check": "none"}
+    rk.simulate(dict(params, F=np.zeros(2)), {"transient_periods": 1, "periods": 2, "samples": 1})  # compiled
+    stop = threading.Event()
+    worst = []
+
+    def ticker():
+        last = time.perf_counter()
+        longest = 0.0
+        while not stop.is_set():
+            now = time.perf_counter()
+            longest = max(longest, now - last)
+            last = now
+        worst.append(longest)
+
+    thread = threading.Thread(target=ticker)
+    thread.start()
+    try:
+        t0 = time.perf_counter()
+        rk.simulate(params, options)  # one step count: a single compiled call
+        took = time.perf_counter() - t0
+    finally:
+        stop.set()
+        thread.join()
+    assert took > 0.3, "the call is too short for the test to tell"
+    assert worst[0] < took / 2, (worst[0], took)
