@@ -10,6 +10,16 @@ most. Measured on 2 cores (an idle 2-worker cluster, CPU over 10 s): API process
 from them (benchmarks/scaling.py). A cluster behind ``--scheduler`` is configured by whoever
 runs it (the compose file keeps the dashboards and their diagnostics).
 
+DESIGN CHOICE: the scheduler hands a worker its next task only when it has a free thread
+(``worker-saturation`` 1.0; distributed's default 1.1 rounds up to two tasks per one-thread
+worker). With a second task already queued on each worker, the order chosen by the service
+(longest first, :attr:`worker.planning.Plan.order`) no longer decided what ran last: a
+short chunk queued early ran before the long ones submitted after it, and at the end of
+benchmarks/scaling.py's map (2 workers) one worker finished 0.2-0.45 s before the other in
+four timelines against 0.1-0.15 s at 1.0. The price is one scheduler round trip (a few ms
+on loopback) between a worker's tasks. See
+https://distributed.dask.org/en/stable/scheduling-policies.html#queuing
+
 These are defaults: a value the user set (``DASK_…`` environment variables, dask's YAML
 files) wins, even where it equals distributed's own default. The nanny hands its configuration to the worker processes it starts, so setting
 it in the API process before the cluster starts reaches them. See
@@ -26,6 +36,7 @@ EMBEDDED_DEFAULTS = {
     "distributed.worker.memory.monitor-interval": "1s",
     "distributed.admin.tick.interval": "1s",
     "distributed.admin.system-monitor.interval": "5s",
+    "distributed.scheduler.worker-saturation": 1.0,
 }
 
 

@@ -1,5 +1,6 @@
 """The embedded cluster's dask settings (service/dask_settings.py): its workers run without the
-dashboard-only diagnostics, and a value the user set through dask's own configuration wins."""
+dashboard-only diagnostics, its scheduler gives a worker a task only for a free thread, and a
+value the user set through dask's own configuration wins."""
 
 from __future__ import annotations
 
@@ -29,7 +30,8 @@ try:
         return [dask.config.get(k) for k in ("distributed.worker.profile.enabled", "distributed.admin.tick.interval",
                                               "distributed.admin.system-monitor.interval",
                                               "distributed.worker.memory.monitor-interval")]
-    print(json.dumps(list(ex.client.run(read).values())[0]))
+    saturation = ex.client.run_on_scheduler(lambda dask_scheduler: dask_scheduler.WORKER_SATURATION)
+    print(json.dumps(list(ex.client.run(read).values())[0] + [saturation]))
 finally:
     ex.stop()
 """
@@ -45,7 +47,9 @@ def _worker_config(tmp_path, env_extra):
 
 
 def test_embedded_workers_run_without_dashboard_diagnostics_unless_the_user_says(tmp_path):
-    # distributed's own defaults are True, 20ms, 500ms, 100ms (distributed.yaml)
-    assert _worker_config(tmp_path / "a", {}) == [False, "1s", "5s", "1s"]
-    user = {"DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED": "True", "DASK_DISTRIBUTED__ADMIN__TICK__INTERVAL": "50ms"}
-    assert _worker_config(tmp_path / "b", user) == [True, "50ms", "5s", "1s"]
+    # distributed's own defaults are True, 20ms, 500ms, 100ms (distributed.yaml), and the
+    # scheduler's worker-saturation 1.1
+    assert _worker_config(tmp_path / "a", {}) == [False, "1s", "5s", "1s", 1.0]
+    user = {"DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED": "True", "DASK_DISTRIBUTED__ADMIN__TICK__INTERVAL": "50ms",
+            "DASK_DISTRIBUTED__SCHEDULER__WORKER_SATURATION": "1.1"}
+    assert _worker_config(tmp_path / "b", user) == [True, "50ms", "5s", "1s", 1.1]
