@@ -11,8 +11,8 @@ Reports the wall time of each (service: from the POST until the job reports succ
 status request the server holds until the job ends, ``GET /jobs/{id}?wait=``), the speed-up
 from 1 to 2 workers (target >= 1.8) and the service's overhead against the direct kernel call
 (target <= 10 %), with the service's default chunking. For scale it also times the grid's two
-halves run directly in two (warm) processes at once: the speed-up two cores give the kernels
-alone on this machine, the ceiling of the service's. Loopback only; the kernels are loaded
+halves run directly in two (warm) processes at once: the speed-up two cores give the bare
+kernels on this machine at that time, for scale. Loopback only; the kernels are loaded
 from the numba disk cache before timing (a warm-up job on each server, a warm-up call in each
 process), so compile time is not counted. Both servers are up for the whole run and the runs of
 a round follow each other at once (order reversed every other round); the idle server's CPU
@@ -63,8 +63,8 @@ def _warm(_) -> None:
 
 
 def run_direct_pair(pool, F, Omega, options) -> float:
-    """The grid's two halves in two processes at once: what two cores give the kernels
-    here, the ceiling of the service's speed-up (the time of the slower half)."""
+    """The grid's two halves in two processes at once: what two cores give the bare kernels
+    here, for scale (the time of the slower half)."""
     # alternate F values: two halves of about equal work
     return max(pool.map(_half, [(F[0::2], Omega, options), (F[1::2], Omega, options)]))
 
@@ -122,8 +122,9 @@ def main() -> None:
     # DESIGN CHOICE: both servers run through the whole benchmark and the runs of a round follow
     # each other without a pause, in an order reversed every other round. This machine's speed
     # moves by 20-30 % within tens of seconds, so the ratios of one round compare runs seconds
-    # apart, not the 10-20 s a server's start put between them. The idle server's CPU meanwhile
-    # is measured and reported (heartbeats: ~0.02 of a core)
+    # apart, not the 10-20 s a server's start put between them. The two ratios with targets
+    # compare neighbours (direct | 1 worker | 2 workers); the pair, for scale only, comes last.
+    # The idle server's CPU meanwhile is measured and reported (heartbeats: ~0.02 of a core)
     ctx = multiprocessing.get_context("spawn")
     with ctx.Pool(2) as pool, Server(1) as one, Server(2) as two:
         pool.map(_warm, [0, 1])
@@ -134,7 +135,7 @@ def main() -> None:
                                                "options": {"transient_periods": 1, "periods": 2}}))
         for rnd in range(args.repeat):
             results = {}
-            order = ["direct", "pair", 1, 2]
+            order = ["direct", 1, 2, "pair"]
             for what in order if rnd % 2 == 0 else order[::-1]:
                 if what == "direct":
                     t, direct = run_direct(F, Omega, options)
