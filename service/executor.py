@@ -51,6 +51,9 @@ __all__ = ["Executor", "task_key", "task_priority", "LowerPriority", "lower_prio
 log = logging.getLogger("rayduff.executor")
 
 
+#: Longest a dismissal waits for the job's running tasks to end (seconds; :meth:`Executor.dismiss`).
+DISMISS_WAIT_S = 30.0
+
 #: Most "done" events handled together (their records fetched in one gather).
 DONE_BATCH = 256
 
@@ -282,11 +285,60 @@ class Executor:
         with self._lock:
             futures = list(self._futures.pop(job_id, {}).values())
             self._unsubmitted.pop(job_id, None)
+        self._cancel(job_id, futures)
+
+    def _cancel(self, job_id: str, futures: list) -> None:
         if futures and self.client is not None:
             try:
                 self.client.cancel(futures)
             except Exception:  # noqa: BLE001
                 log.warning("cancelling the tasks of %s failed", job_id, exc_info=True)
+
+    def dismiss(self, job_id: str, timeout: float = DISMISS_WAIT_S) -> int:
+        """Cancel the pending tasks of ``job_id`` and wait, at most ``timeout`` seconds, until
+        its running ones have ended; return how many were still running after that.
+
+        Call it once the job's ``dismissed`` marker is in its store. A running task sees the
+        marker at its next block and ends without writing; one that had already passed its
+        last check writes its region and record, finds the marker, and removes them.
+
+        DESIGN CHOICE: dask cannot stop a task that runs (a cancelled task's thread goes on
+        to its end), so cancelling alone left a window: a task that had checked for the
+        marker just before it was written still wrote afterwards, after DELETE had answered
+        and the store was removed (tests/test_faults_dismiss.py holds a task between its
+        region and its record: its ``chunks`` folder reappeared until the task removed it).
+        Waiting for the tasks the scheduler reports running
+        (``Client.processing``) closes it: the caller removes the store once more after this
+        returns, and then no task of the job writes. A task that started after the marker
+        was written sees it at its first check, so the pending ones are only cancelled. The
+        wait is ~0.5-1 s (one block and the tasks' throttled store check); a worker that does
+        not answer within ``timeout`` is logged and not waited for.
+        """
+        with self._lock:
+            futures = list(self._futures.pop(job_id, {}).values())
+            self._unsubmitted.pop(job_id, None)
+        if not futures or self.client is None:
+            return 0
+        try:
+            if self.client.status != "running":
+                raise ConnectionError(f"not connected to the dask scheduler (client {self.client.status})")
+            processing = {str(k) for keys in self.client.processing().values() for k in keys}
+        except Exception:  # noqa: BLE001  (no scheduler to ask: cancel, as before)
+            log.warning("job %s: could not ask the scheduler which tasks run; cancelling all", job_id, exc_info=True)
+            processing = set()
+        running = [f for f in futures if str(f.key) in processing]
+        self._cancel(job_id, [f for f in futures if str(f.key) not in processing])
+        deadline = time.monotonic() + timeout
+        for fut in running:  # (this client is not dask's default, so no distributed.wait)
+            try:
+                fut.exception(timeout=max(0.01, deadline - time.monotonic()))
+            except Exception:  # noqa: BLE001  (still running at the deadline, or the scheduler went away)
+                pass
+        left = sum(1 for f in running if not f.done())
+        if left:
+            log.warning("job %s dismissed: %d of its tasks still running after %.0f s", job_id, left, timeout)
+        self._cancel(job_id, running)
+        return left
 
     def workers(self) -> dict[str, int]:
         """Worker address → threads, as the scheduler sees them."""

@@ -5,10 +5,14 @@ a second; timings belong to benchmarks/load.py, this only guards against the API
 the cluster). Dismissed mid-run, the job writes nothing more: from the moment DELETE
 answers, its folder holds only the ``dismissed`` marker (watched for 3 s while the cut-off
 tasks stop at their next block), the ledger records no further chunk, and the workers are
-free for the next job at once."""
+free for the next job at once. That holds for a task caught past its last check, too: held
+by the test hook between writing its region and recording it, DELETE answers only once it has
+ended, and nothing of it is left."""
 
 from __future__ import annotations
 
+import json
+import os
 import time
 
 import httpx
@@ -83,3 +87,34 @@ def test_saturated_cluster_then_dismissal(live_server, live_server_process):
     t0 = time.monotonic()
     run_job(live_server, "lyapunov", SMALL, timeout=60)
     assert time.monotonic() - t0 < 20
+
+
+def test_a_task_past_its_last_check_leaves_nothing_once_delete_answers(server_factory, tmp_path):
+    log = tmp_path / "pause.log"
+    # chunk 0 of the job with x0 = 0.125 sleeps 3 s after writing its region, before its record
+    fault = {"param": "x0", "value": 0.125, "chunk": 0, "pause_after_write": 3.0, "log": str(log)}
+    server = server_factory(workers=1, env={"RAYDUFF_FAULT_INJECT": json.dumps(fault)})
+    job_id = submit(server.url, "lyapunov", {"params": {"x0": 0.125}, "axes": {"F": {"values": [0.1, 0.2]}},
+                                             "options": {"transient_periods": 20, "periods": 30}})
+    deadline = time.monotonic() + 120
+    while not (log.exists() and "paused" in log.read_text()) and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert "paused" in log.read_text()
+    folder = server.data_dir / "jobs" / job_id
+    assert "result.zarr" in os.listdir(folder)  # the region is written; its record is not
+
+    t0 = time.monotonic()
+    r = httpx.delete(f"{server.url}/jobs/{job_id}", timeout=60)
+    waited = time.monotonic() - t0
+    assert r.status_code == 200 and r.json()["status"] == "dismissed", r.text
+    assert waited > 1.0  # it waited for the paused task (3 s from its pause), not only cancelled
+    # from the answer on, at every look (a tight loop: the task's record and its removal were
+    # ~1 ms apart): only the marker
+    seen = set()
+    until = time.monotonic() + 4.0
+    while time.monotonic() < until:
+        seen.add(tuple(sorted(os.listdir(folder))))
+    assert seen == {("dismissed",)}, seen
+    ledger = Ledger(server.data_dir / "ledger.sqlite")
+    assert ledger.get(job_id).status == "dismissed" and ledger.chunk_rows(job_id) == []
+    ledger.close()

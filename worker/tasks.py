@@ -106,6 +106,7 @@ def run_chunk(task: ChunkTask) -> dict[str, Any]:
         if data is None or _gone(store, True):
             return {**base, "status": "dismissed"}
         store.write_region(data, regions(spec, block))
+        _injected_pause(spec, chunk)
         points = int(the_plan_points(block))
     record = {
         **base,
@@ -157,25 +158,45 @@ def _fine_lookup(store: JobStore, the_plan, chunk: int):
     return lookup
 
 
-#: Test-only fault injection (tests/test_faults_chunks.py): a JSON object (or a list of them)
-#: ``{"param": NAME, "value": V, "chunk": K, "fail_first": N, "log": PATH}`` makes chunk ``K`` of
-#: every job whose fixed parameter ``NAME`` equals ``V`` raise ``RuntimeError`` (only its first
-#: ``N`` attempts when ``fail_first`` is given; attempts are counted as lines appended to
-#: ``log``, which every worker process shares). Unset in production: nothing is checked.
+#: Test-only fault injection (tests/test_faults_chunks.py, tests/test_faults_dismiss.py): a JSON
+#: object (or a list of them) ``{"param": NAME, "value": V, "chunk": K, "fail_first": N, "log":
+#: PATH}`` makes chunk ``K`` of every job whose fixed parameter ``NAME`` equals ``V`` raise
+#: ``RuntimeError`` (only its first ``N`` attempts when ``fail_first`` is given; attempts are
+#: counted as lines appended to ``log``, which every worker process shares). With
+#: ``"pause_after_write": S`` instead, nothing is raised: the task appends a line to ``log``
+#: and sleeps ``S`` seconds between writing its region and recording it (a dismissal then
+#: finds it past its last check, with its record still to write).
+#: Unset in production: nothing is checked.
 FAULT_ENV = "RAYDUFF_FAULT_INJECT"
 
 
-def _injected_fault(spec: ScanSpec, chunk: int) -> None:
+def _matching_fault(spec: ScanSpec, chunk: int, pause: bool) -> dict | None:
     raw = os.environ.get(FAULT_ENV)
     if not raw:
-        return
+        return None
     import json
 
     faults = json.loads(raw)
     for fault in faults if isinstance(faults, list) else [faults]:
-        if int(fault["chunk"]) == chunk and spec.params.get(fault["param"]) == float(fault["value"]):
-            break
-    else:
+        if (int(fault["chunk"]) == chunk and spec.params.get(fault["param"]) == float(fault["value"])
+                and ("pause_after_write" in fault) == pause):
+            return fault
+    return None
+
+
+def _injected_pause(spec: ScanSpec, chunk: int) -> None:
+    fault = _matching_fault(spec, chunk, pause=True)
+    if fault is None:
+        return
+    if fault.get("log"):
+        with open(fault["log"], "a") as f:
+            f.write(f"{chunk} {os.getpid()} paused\n")
+    time.sleep(float(fault["pause_after_write"]))
+
+
+def _injected_fault(spec: ScanSpec, chunk: int) -> None:
+    fault = _matching_fault(spec, chunk, pause=False)
+    if fault is None:
         return
     log = fault.get("log")
     attempt = 1

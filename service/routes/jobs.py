@@ -92,10 +92,17 @@ def dismiss(request: Request, jobID: str) -> StatusInfo:
     job = get_job(request, jobID)
     if job.status != "dismissed":
         job = st.ledger.transition(jobID, "dismissed", "dismissed by request")
-    st.executor.cancel(jobID)
+    store = st.executor.store(jobID)
     try:
-        st.executor.store(jobID).dismiss()
+        store.dismiss()  # the marker first: running tasks stop at their next block
     except Exception:  # noqa: BLE001  (the job is dismissed; leftover files are only space)
+        log.exception("job %s: removing the store failed", jobID)
+    # then, once its running tasks have ended, whatever one of them wrote meanwhile
+    # (Executor.dismiss says why): once this answers, nothing of the job is written
+    st.executor.dismiss(jobID)
+    try:
+        store.remove_result()
+    except Exception:  # noqa: BLE001
         log.exception("job %s: removing the store failed", jobID)
     return status_info(request, job)
 
