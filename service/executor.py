@@ -282,10 +282,13 @@ class Executor:
 
     def cancel(self, job_id: str) -> None:
         """Cancel the pending tasks of ``job_id`` (running ones stop at their next block)."""
+        self._cancel(job_id, self._take(job_id))
+
+    def _take(self, job_id: str) -> list:
+        """Forget ``job_id``'s futures and its tasks not yet submitted; return the futures."""
         with self._lock:
-            futures = list(self._futures.pop(job_id, {}).values())
             self._unsubmitted.pop(job_id, None)
-        self._cancel(job_id, futures)
+            return list(self._futures.pop(job_id, {}).values())
 
     def _cancel(self, job_id: str, futures: list) -> None:
         if futures and self.client is not None:
@@ -307,16 +310,14 @@ class Executor:
         marker just before it was written still wrote afterwards, after DELETE had answered
         and the store was removed (tests/test_faults_dismiss.py holds a task between its
         region and its record: its ``chunks`` folder reappeared until the task removed it).
-        Waiting for the tasks the scheduler reports running
-        (``Client.processing``) closes it: the caller removes the store once more after this
-        returns, and then no task of the job writes. A task that started after the marker
+        Waiting for the tasks the scheduler reports running (``Client.processing``) closes
+        it: the caller removes the store once more after this returns, and then no task of
+        the job writes. A task that started after the marker
         was written sees it at its first check, so the pending ones are only cancelled. The
         wait is ~0.5-1 s (one block and the tasks' throttled store check); a worker that does
         not answer within ``timeout`` is logged and not waited for.
         """
-        with self._lock:
-            futures = list(self._futures.pop(job_id, {}).values())
-            self._unsubmitted.pop(job_id, None)
+        futures = self._take(job_id)
         if not futures or self.client is None:
             return 0
         try:
