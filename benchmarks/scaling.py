@@ -19,6 +19,10 @@ a round follow each other at once (order reversed every other round); the idle s
 during each service run is reported (``idle_server_cores``: the most, in cores). With
 ``--repeat`` each run is repeated and the best time kept; since this shared machine's speed
 drifts, the median over rounds of each round's own ratios is reported too, with every time.
+On Linux it also reports the hypervisor's steal share during each kind of run (``steal`` in
+``/proc/stat``: time the host gave other guests while this machine's CPUs wanted to run). On a
+shared virtual machine that is what two busy cores lose and one does not (the 2-vCPU machine
+these figures came from: about 1 % of CPU time with one core busy, 6-8 % with both).
 
     python benchmarks/scaling.py [--nf 128 --nomega 48 --periods 300 --repeat 1]
 """
@@ -69,6 +73,24 @@ def run_direct_pair(pool, F, Omega, options) -> float:
     return max(pool.map(_half, [(F[0::2], Omega, options), (F[1::2], Omega, options)]))
 
 
+def _cpu_jiffies() -> list[int] | None:
+    """The machine's CPU time counters (``/proc/stat``, all CPUs), or None where there are none."""
+    try:
+        with open("/proc/stat") as f:
+            return [int(x) for x in f.readline().split()[1:]]
+    except (OSError, ValueError):
+        return None
+
+
+def steal_fraction(before: list[int] | None, after: list[int] | None) -> float | None:
+    """The share of all CPU time between two :func:`_cpu_jiffies` readings that the hypervisor
+    gave to other guests while this machine's CPUs wanted to run (``steal``, the 8th counter)."""
+    if not before or not after or len(before) < 8:
+        return None
+    d = [b - a for a, b in zip(before, after)]
+    return d[7] / sum(d) if sum(d) > 0 else None
+
+
 def cpu_seconds(srv: Server) -> float:
     """CPU time used so far by ``srv``'s processes (API, scheduler, workers), in seconds."""
     import psutil
@@ -117,6 +139,7 @@ def main() -> None:
 
     times: dict = {"direct": [], "pair": [], 1: [], 2: []}
     idle_cpu: dict = {1: [], 2: []}  # CPU the other (idle) server used during each service run
+    steal: dict = {k: [] for k in times}  # the hypervisor's steal share during each run
     same = True
     info = {}
     # DESIGN CHOICE: both servers run through the whole benchmark and the runs of a round follow
@@ -137,6 +160,7 @@ def main() -> None:
             results = {}
             order = ["direct", 1, 2, "pair"]
             for what in order if rnd % 2 == 0 else order[::-1]:
+                j0 = _cpu_jiffies()
                 if what == "direct":
                     t, direct = run_direct(F, Omega, options)
                 elif what == "pair":
@@ -147,6 +171,7 @@ def main() -> None:
                     t, info[what], results[what] = run_service(servers[what], inputs)
                     idle_cpu[what].append((cpu_seconds(other) - c0) / t)
                 times[what].append(t)
+                steal[what].append(steal_fraction(j0, _cpu_jiffies()))
             same &= all(np.array_equal(results[w][name].values, direct[name], equal_nan=True)
                         for w in (1, 2) for name in ("lle", "lle2", "regime", "period", "escape_time", "resolved"))
     best = {k: min(v) for k, v in times.items()}
@@ -166,6 +191,8 @@ def main() -> None:
         "median_of_rounds": {k: round(float(np.median([r[k] for r in rounds])), 3) for k in rounds[0]},
         "times_s": {str(k): [round(x, 2) for x in v] for k, v in times.items()},
         "idle_server_cores": {str(k): round(max(v), 3) for k, v in idle_cpu.items()},
+        "steal_fraction_median": {str(k): (round(float(np.median(v)), 3) if None not in v else None)
+                                  for k, v in steal.items()},
         "result_equals_direct": bool(same),
     }))
 
