@@ -20,9 +20,12 @@ during each service run is reported (``idle_server_cores``: the most, in cores).
 ``--repeat`` each run is repeated and the best time kept; since this shared machine's speed
 drifts, the median over rounds of each round's own ratios is reported too, with every time.
 On Linux it also reports the hypervisor's steal share during each kind of run (``steal`` in
-``/proc/stat``: time the host gave other guests while this machine's CPUs wanted to run). On a
-shared virtual machine that is what two busy cores lose and one does not (the 2-vCPU machine
-these figures came from: about 1 % of CPU time with one core busy, 6-8 % with both).
+``/proc/stat``: time the host gave other guests while this machine's CPUs wanted to run): on a
+shared virtual machine, part of what two busy cores can lose and one does not. It is only part:
+on the 2-vCPU machine these figures came from, steal was 6-8 % of CPU time with both cores busy
+(about 1 % with one) in one series of rounds, and 0.1-0.2 % in another whose two processes
+still gave only 1.59x (a core's speed there also drops when its neighbour is busy, which no
+counter in the guest shows).
 
     python benchmarks/scaling.py [--nf 128 --nomega 48 --periods 300 --repeat 1]
 """
