@@ -19,8 +19,8 @@ a round follow each other at once (order reversed every other round); the idle s
 during each service run is reported (``idle_server_cores``: the most, in cores). With
 ``--repeat`` each run is repeated and the best time kept; since this shared machine's speed
 drifts, the median over rounds of each round's own ratios is reported too, with every time.
-On Linux it also reports the hypervisor's steal share during each kind of run (``steal`` in
-``/proc/stat``: time the host gave other guests while this machine's CPUs wanted to run): on a
+On Linux it also reports the hypervisor's steal share during each kind of run (``steal`` of
+``psutil.cpu_times``: time the host gave other guests while this machine's CPUs wanted to run): on a
 shared virtual machine, part of what two busy cores can lose and one does not. It is only part:
 on the 2-vCPU machine these figures came from, steal was 6-8 % of CPU time with both cores busy
 (about 1 % with one) in one series of rounds, and 0.1-0.2 % in another whose two processes
@@ -76,22 +76,23 @@ def run_direct_pair(pool, F, Omega, options) -> float:
     return max(pool.map(_half, [(F[0::2], Omega, options), (F[1::2], Omega, options)]))
 
 
-def _cpu_jiffies() -> list[int] | None:
-    """The machine's CPU time counters (``/proc/stat``, all CPUs), or None where there are none."""
-    try:
-        with open("/proc/stat") as f:
-            return [int(x) for x in f.readline().split()[1:]]
-    except (OSError, ValueError):
-        return None
+def _cpu_times():
+    """The machine's CPU time counters, all CPUs together (``psutil.cpu_times``)."""
+    import psutil
+
+    return psutil.cpu_times()
 
 
-def steal_fraction(before: list[int] | None, after: list[int] | None) -> float | None:
-    """The share of all CPU time between two :func:`_cpu_jiffies` readings that the hypervisor
-    gave to other guests while this machine's CPUs wanted to run (``steal``, the 8th counter)."""
-    if not before or not after or len(before) < 8:
+def steal_fraction(before, after) -> float | None:
+    """The share of all CPU time between two :func:`_cpu_times` readings that the hypervisor
+    gave to other guests while this machine's CPUs wanted to run (``steal``; None where the
+    system does not count it)."""
+    if not hasattr(before, "steal"):
         return None
-    d = [b - a for a, b in zip(before, after)]
-    return d[7] / sum(d) if sum(d) > 0 else None
+    # guest time is counted in user time too (proc(5)): leave it out of the total
+    fields = [f for f in before._fields if not f.startswith("guest")]
+    total = sum(getattr(after, f) - getattr(before, f) for f in fields)
+    return (after.steal - before.steal) / total if total > 0 else None
 
 
 def cpu_seconds(srv: Server) -> float:
@@ -163,7 +164,7 @@ def main() -> None:
             results = {}
             order = ["direct", 1, 2, "pair"]
             for what in order if rnd % 2 == 0 else order[::-1]:
-                j0 = _cpu_jiffies()
+                j0 = _cpu_times()
                 if what == "direct":
                     t, direct = run_direct(F, Omega, options)
                 elif what == "pair":
@@ -174,7 +175,7 @@ def main() -> None:
                     t, info[what], results[what] = run_service(servers[what], inputs)
                     idle_cpu[what].append((cpu_seconds(other) - c0) / t)
                 times[what].append(t)
-                steal[what].append(steal_fraction(j0, _cpu_jiffies()))
+                steal[what].append(steal_fraction(j0, _cpu_times()))
             same &= all(np.array_equal(results[w][name].values, direct[name], equal_nan=True)
                         for w in (1, 2) for name in ("lle", "lle2", "regime", "period", "escape_time", "resolved"))
     best = {k: min(v) for k, v in times.items()}
