@@ -197,11 +197,15 @@ class JobStore:
                 self.fs.rm(base, recursive=True)
 
     # ------------------------------------------------------------------ dismissal
-    def dismiss(self) -> None:
-        """Mark the job dismissed (tasks stop at their next block) and remove its store."""
+    def mark_dismissed(self) -> None:
+        """Write the job's ``dismissed`` marker: its tasks stop at their next block."""
         if self.local:
             self.fs.makedirs(self.path, exist_ok=True)
         self.fs.pipe_file(f"{self.path}/{DISMISSED}", b"dismissed\n")
+
+    def dismiss(self) -> None:
+        """Mark the job dismissed (tasks stop at their next block) and remove its store."""
+        self.mark_dismissed()
         self.remove_result()
 
     def is_dismissed(self) -> bool:

@@ -94,15 +94,16 @@ def dismiss(request: Request, jobID: str) -> StatusInfo:
         job = st.ledger.transition(jobID, "dismissed", "dismissed by request")
     store = st.executor.store(jobID)
     try:
-        store.dismiss()  # the marker first: running tasks stop at their next block
-    except Exception:  # noqa: BLE001  (the job is dismissed; leftover files are only space)
-        log.exception("job %s: removing the store failed", jobID)
-    # then, once its running tasks have ended, whatever one of them wrote meanwhile
-    # (Executor.dismiss says why): once this answers, nothing of the job is written
+        store.mark_dismissed()  # the marker first: running tasks stop at their next block
+    except Exception:  # noqa: BLE001  (the job is dismissed; its tasks are still cancelled)
+        log.exception("job %s: writing the dismissed marker failed", jobID)
+    # then, once its running tasks have ended (Executor.dismiss says why), the store with
+    # whatever they wrote meanwhile: once this answers, nothing of the job is written. Its
+    # results are refused from the ledger's "dismissed" on, so the store waits for this
     st.executor.dismiss(jobID)
     try:
         store.remove_result()
-    except Exception:  # noqa: BLE001
+    except Exception:  # noqa: BLE001  (the job is dismissed; leftover files are only space)
         log.exception("job %s: removing the store failed", jobID)
     return status_info(request, job)
 
