@@ -23,8 +23,10 @@ from .trajectory import *  # noqa: F401,F403
 from .trajectory import __all__ as _trajectory_all
 from .types import *  # noqa: F401,F403
 from .types import __all__ as _types_all
+from .validation import *  # noqa: F401,F403
+from .validation import __all__ as _validation_all
 
 __version__ = "0.1.0"
 
-__all__ = ["LANES", *_model_all, *_options_all, *_types_all, *_scan_all, *_trajectory_all, *_hb_all, *_paper_all,
+__all__ = ["LANES", *_validation_all, *_model_all, *_options_all, *_types_all, *_scan_all, *_trajectory_all, *_hb_all, *_paper_all,
            *_sweep_all]

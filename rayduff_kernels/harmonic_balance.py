@@ -51,8 +51,19 @@ from .model import get_field, resolve_fields
 from .options import ScanOptions
 from .rhs import ROW, coefficient_rows
 from .single import period_map, period_samples
+from .validation import InputError, Option, check_options
 
-__all__ = ["harmonic_balance"]
+__all__ = ["harmonic_balance", "HB_OPTIONS"]
+
+#: The keyword options of :func:`harmonic_balance` (the amplitude kind offers them too).
+HB_OPTIONS = (
+    Option("max_branches", "integer", 8, "most harmonic-balance solutions kept per value (smallest A first)",
+           minimum=1, maximum=64),
+    Option("steps_per_period", "integer", 400,
+           "RK4 steps per forcing period of the shooting that decides each branch's stability",
+           minimum=4, maximum=100_000),
+)
+_HB_DEFAULTS = {o.name: o.default for o in HB_OPTIONS}
 
 _GRID = 1500          # amplitude grid points in [0, A_max]
 _IMAG_TOL = 1e-7      # |Im root| <= _IMAG_TOL*(1 + |root|) counts as real
@@ -69,21 +80,21 @@ def validate_axis(params: Mapping, axis: str, values, *, what: str) -> tuple[np.
     params = dict(params or {})
     field = get_field(axis)
     if field.name in ("x0", "v0"):
-        raise ValueError(f"{field.name!r}: {what} does not take an initial condition as its axis")
+        raise InputError((field.name,), f"{what} does not take an initial condition as its axis", quote=True)
     fixed = {get_field(k).name: v for k, v in params.items()}
     if len(fixed) != len(params):
-        raise ValueError("'lambda': given twice (as 'lambda' and 'lam')")
+        raise InputError(("lambda",), "given twice (as 'lambda' and 'lam')", quote=True)
     if field.name in fixed:
-        raise ValueError(f"{field.name!r}: given both as the axis and as a fixed parameter")
+        raise InputError((field.name,), "given both as the axis and as a fixed parameter", quote=True)
     for name, value in fixed.items():
         if np.ndim(value) != 0:
-            raise ValueError(f"{name!r}: fixed parameters must be scalars (only the axis varies)")
+            raise InputError((name,), "fixed parameters must be scalars (only the axis varies)", quote=True)
     try:
         arr = np.asarray(values, dtype=np.float64)
     except (TypeError, ValueError):
-        raise ValueError(f"{field.name!r}: values must be numbers") from None
+        raise InputError((field.name,), "values must be numbers", quote=True) from None
     if arr.ndim != 1:
-        raise ValueError(f"{field.name!r}: values must be one-dimensional, got shape {arr.shape}")
+        raise InputError((field.name,), f"values must be one-dimensional, got shape {arr.shape}", quote=True)
     _, table = resolve_fields({**fixed, field.name: arr})
     return arr, table
 
@@ -94,8 +105,8 @@ def harmonic_balance(
     values,
     *,
     amplitude_max: float | None = None,
-    max_branches: int = 8,
-    steps_per_period: int = 400,
+    max_branches: int = _HB_DEFAULTS["max_branches"],
+    steps_per_period: int = _HB_DEFAULTS["steps_per_period"],
 ) -> dict[str, np.ndarray]:
     """All real first-order harmonic-balance solutions along one parameter axis.
 
@@ -118,12 +129,10 @@ def harmonic_balance(
     More than ``max_branches`` solutions at one value: the ones of smallest A are kept and a
     warning is issued. Raises ``ValueError`` naming the field for bad input.
     """
-    if int(max_branches) < 1:
-        raise ValueError(f"'max_branches': must be >= 1, got {max_branches!r}")
-    if int(steps_per_period) < 4:
-        raise ValueError(f"'steps_per_period': must be >= 4, got {steps_per_period!r}")
+    checked = check_options(HB_OPTIONS, {"max_branches": max_branches, "steps_per_period": steps_per_period})
+    max_branches, steps_per_period = checked["max_branches"], checked["steps_per_period"]
     if amplitude_max is not None and not (np.isfinite(amplitude_max) and amplitude_max > 0):
-        raise ValueError(f"'amplitude_max': must be a positive number, got {amplitude_max!r}")
+        raise InputError(("amplitude_max",), f"must be a positive number, got {amplitude_max!r}", quote=True)
     vals, table = validate_axis(params, axis, values, what="harmonic balance")
     n, m = vals.size, int(max_branches)
     coeffs = coefficient_rows(table)

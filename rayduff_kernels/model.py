@@ -25,6 +25,8 @@ from typing import Mapping
 
 import numpy as np
 
+from .validation import InputError, Option, check_array
+
 __all__ = [
     "EQUATION",
     "Parameter",
@@ -67,6 +69,12 @@ class Parameter:
     @property
     def long_name(self) -> str:
         return self.description.split(";")[0]
+
+    @property
+    def option(self) -> Option:
+        """The parameter as an input specification: a finite number, > 0 where ``positive``."""
+        return Option(self.name, "number", self.default, self.description,
+                      minimum=0 if self.positive else None, exclusive_minimum=self.positive)
 
 
 PARAMETERS: tuple[Parameter, ...] = (
@@ -113,9 +121,7 @@ def get_field(name: str) -> Parameter:
     try:
         return _BY_NAME[public_name(name)]
     except KeyError:
-        raise ValueError(
-            f"{name!r}: unknown parameter; known are {', '.join(FIELD_NAMES)}"
-        ) from None
+        raise InputError((name,), f"unknown parameter; known are {', '.join(FIELD_NAMES)}", quote=True) from None
 
 
 def resolve_fields(values: Mapping[str, object] | None = None) -> tuple[tuple[int, ...], np.ndarray]:
@@ -134,21 +140,13 @@ def resolve_fields(values: Mapping[str, object] | None = None) -> tuple[tuple[in
     for key, value in values.items():
         field = get_field(key)
         if field.name in arrays:
-            raise ValueError(f"{field.name!r}: given twice (as 'lambda' and 'lam')")
-        try:
-            arr = np.asarray(value, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise ValueError(f"{field.name!r}: must be a number or an array of numbers") from None
-        if not np.all(np.isfinite(arr)):
-            raise ValueError(f"{field.name!r}: must be finite (got NaN or infinity)")
-        if field.positive and np.any(arr <= 0):
-            raise ValueError(f"{field.name!r}: must be > 0")
-        arrays[field.name] = arr
+            raise InputError((field.name,), "given twice (as 'lambda' and 'lam')", quote=True)
+        arrays[field.name] = check_array(field.option, value)
     try:
         shape = np.broadcast_shapes(*(a.shape for a in arrays.values())) if arrays else ()
     except ValueError:
         shapes = ", ".join(f"{k}{a.shape}" for k, a in arrays.items())
-        raise ValueError(f"parameters: shapes do not broadcast together: {shapes}") from None
+        raise InputError(("parameters",), f"shapes do not broadcast together: {shapes}") from None
     n = math.prod(shape)
     table = np.empty((len(FIELDS), n), dtype=np.float64)
     for i, field in enumerate(FIELDS):

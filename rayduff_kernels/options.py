@@ -1,7 +1,8 @@
-"""Numerical options of a scan: one dataclass, with each option's documentation beside it.
+"""Numerical options of a scan: one dataclass, with each option's specification beside it.
 
-The worker and the HTTP schemas derive their option lists, defaults and bounds from the
-field metadata here (:meth:`ScanOptions.describe`), so an option is documented once.
+Each field's metadata holds its :class:`~rayduff_kernels.validation.Option` (type, default,
+bounds, description); the worker's kinds and the HTTP schemas derive their option lists from
+:meth:`ScanOptions.option`, and every layer checks values with that same object.
 """
 
 from __future__ import annotations
@@ -10,22 +11,20 @@ import math
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any, Literal
 
+from .validation import InputError, Option
+
 __all__ = ["ScanOptions", "CheckMode"]
 
 CheckMode = Literal["none", "sample", "all"]
 
+_JSON_TYPES = {int: "integer", float: "number", str: "string", bool: "boolean"}
+
 
 def _opt(default, description: str, *, minimum=None, maximum=None, exclusive_minimum=False, choices=None):
-    return field(
-        default=default,
-        metadata={
-            "description": description,
-            "minimum": minimum,
-            "maximum": maximum,
-            "exclusive_minimum": exclusive_minimum,
-            "choices": choices,
-        },
-    )
+    # the field's name is filled in by ScanOptions.option (a dataclass field does not know it yet)
+    spec = Option("", _JSON_TYPES[type(default)], default, description, minimum=minimum, maximum=maximum,
+                  exclusive_minimum=exclusive_minimum, choices=tuple(choices) if choices else None)
+    return field(default=default, metadata={"option": spec})
 
 
 @dataclass(frozen=True)
@@ -109,19 +108,22 @@ class ScanOptions:
 
     def __post_init__(self):
         for f in fields(self):
-            value = getattr(self, f.name)
-            _check_option(f.name, value, f.type, f.metadata)
+            object.__setattr__(self, f.name, self.option(f.name).check(getattr(self, f.name)))
         if self.samples > self.periods:
-            raise ValueError(f"'samples': must be <= periods ({self.periods}), got {self.samples}")
+            raise InputError(("samples",), f"must be <= periods ({self.periods}), got {self.samples}", quote=True)
+
+    @classmethod
+    def option(cls, name: str) -> Option:
+        """The specification of option ``name`` (``KeyError`` if there is none)."""
+        return _OPTIONS[name]
 
     @classmethod
     def from_mapping(cls, values: dict[str, Any] | None) -> "ScanOptions":
-        """Build from a mapping; unknown names raise ``ValueError`` naming them."""
+        """Build from a mapping; unknown names raise :class:`InputError` naming them."""
         values = dict(values or {})
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(values) - known)
+        unknown = sorted(set(values) - set(_OPTIONS))
         if unknown:
-            raise ValueError(f"{unknown[0]!r}: unknown option; known are {', '.join(sorted(known))}")
+            raise InputError((unknown[0],), f"unknown option; known are {', '.join(sorted(_OPTIONS))}", quote=True)
         return cls(**values)
 
     def replace(self, **changes) -> "ScanOptions":
@@ -133,38 +135,8 @@ class ScanOptions:
     @classmethod
     def describe(cls) -> dict[str, dict[str, Any]]:
         """Every option: type name, default, description and bounds (for schemas and docs)."""
-        out = {}
-        for f in fields(cls):
-            meta = {k: v for k, v in f.metadata.items() if v is not None and v is not False}
-            out[f.name] = {"type": _type_name(f.type), "default": f.default, **meta}
-        return out
+        return {name: opt.describe() for name, opt in _OPTIONS.items()}
 
 
-def _type_name(tp) -> str:
-    return {"int": "integer", "float": "number", "str": "string"}[tp if isinstance(tp, str) else tp.__name__]
-
-
-def _check_option(name, value, tp, meta):
-    kind = _type_name(tp)
-    if kind == "integer":
-        if isinstance(value, bool) or not isinstance(value, int):
-            if isinstance(value, float) and value.is_integer():
-                raise ValueError(f"{name!r}: must be an integer, got {value!r}")
-            raise ValueError(f"{name!r}: must be an integer, got {value!r}")
-    elif kind == "number":
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ValueError(f"{name!r}: must be a number, got {value!r}")
-        if not math.isfinite(value):
-            raise ValueError(f"{name!r}: must be finite, got {value!r}")
-    elif kind == "string":
-        if not isinstance(value, str):
-            raise ValueError(f"{name!r}: must be a string, got {value!r}")
-        if meta.get("choices") and value not in meta["choices"]:
-            raise ValueError(f"{name!r}: must be one of {', '.join(meta['choices'])}, got {value!r}")
-        return
-    lo, hi = meta.get("minimum"), meta.get("maximum")
-    if lo is not None and (value < lo or (meta.get("exclusive_minimum") and value == lo)):
-        op = ">" if meta.get("exclusive_minimum") else ">="
-        raise ValueError(f"{name!r}: must be {op} {lo}, got {value!r}")
-    if hi is not None and value > hi:
-        raise ValueError(f"{name!r}: must be <= {hi}, got {value!r}")
+#: Option name → its specification, in field order.
+_OPTIONS: dict[str, Option] = {f.name: f.metadata["option"].renamed(f.name) for f in fields(ScanOptions)}

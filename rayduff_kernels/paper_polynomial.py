@@ -20,8 +20,13 @@ import numpy as np
 from .harmonic_balance import validate_axis
 from .model import resolve_fields
 from .rhs import ROW
+from .validation import InputError, Option
 
-__all__ = ["paper_coefficients", "paper_polynomial"]
+__all__ = ["paper_coefficients", "paper_polynomial", "MAX_ROOTS"]
+
+#: The keyword option of :func:`paper_polynomial` (the amplitude kind offers it too).
+MAX_ROOTS = Option("max_roots", "integer", 10, "most real positive roots of the paper's polynomial kept per value",
+                   minimum=1, maximum=64)
 
 _IMAG_TOL = 1e-7  # |Im root| <= _IMAG_TOL*(1 + |root|) counts as real
 
@@ -66,11 +71,11 @@ def paper_coefficients(params: Mapping | None = None) -> np.ndarray:
     """
     shape, table = resolve_fields(params)
     if shape != ():
-        raise ValueError("parameters: paper_coefficients takes scalars; use paper_polynomial for an axis")
+        raise InputError(("parameters",), "paper_coefficients takes scalars; use paper_polynomial for an axis")
     return _coefficients_from_row(table[:, 0])
 
 
-def paper_polynomial(params: Mapping, axis: str, values, *, max_roots: int = 10) -> dict[str, np.ndarray]:
+def paper_polynomial(params: Mapping, axis: str, values, *, max_roots: int = MAX_ROOTS.default) -> dict[str, np.ndarray]:
     """Real positive roots A of the paper's printed Eq. (8)-(9) along one parameter axis.
 
     The paper's equation, labelled as such (see the module notes: it does not follow from
@@ -78,8 +83,7 @@ def paper_polynomial(params: Mapping, axis: str, values, *, max_roots: int = 10)
     ``values``: 1-D, length n. Returns ``{"A": (n, max_roots)}``, roots ascending, NaN
     padded, dimensionless. Raises ``ValueError`` naming the field for bad input.
     """
-    if int(max_roots) < 1:
-        raise ValueError(f"'max_roots': must be >= 1, got {max_roots!r}")
+    max_roots = MAX_ROOTS.check(max_roots)
     vals, table = validate_axis(params, axis, values, what="the paper's polynomial")
     out = np.full((vals.size, int(max_roots)), np.nan)
     for n in range(vals.size):

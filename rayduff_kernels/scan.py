@@ -16,9 +16,14 @@ from .integrate import integrate_groups
 from .model import resolve_fields
 from .options import ScanOptions
 from .rhs import ROW, coefficient_rows
+from .validation import InputError, Option
 
 __all__ = ["simulate", "steps_per_period", "as_options", "check_selection", "half_step", "resolution_agreement",
            "CHECK_KEYS"]
+
+
+#: The tangent vectors :func:`simulate` integrates: 0 none, 1 the largest exponent, 2 both.
+TANGENTS = Option("tangents", "integer", 2, "tangent vectors integrated (0, 1 or 2)", minimum=0, maximum=2)
 
 
 def as_options(options: ScanOptions | Mapping | None) -> ScanOptions:
@@ -29,7 +34,7 @@ def as_options(options: ScanOptions | Mapping | None) -> ScanOptions:
         return options
     if isinstance(options, Mapping):
         return ScanOptions.from_mapping(dict(options))
-    raise ValueError(f"'options': must be a ScanOptions or a mapping, got {type(options).__name__}")
+    raise InputError(("options",), f"must be a ScanOptions or a mapping, got {type(options).__name__}", quote=True)
 
 
 def steps_per_period(Omega: np.ndarray, options: ScanOptions, multiple: int = 1) -> np.ndarray:
@@ -147,8 +152,7 @@ def half_step(params: Mapping[str, object] | None = None, options: ScanOptions |
     With :func:`resolution_agreement` this is :func:`simulate`'s resolution check in two
     parts, so a scan cut into blocks can run the recomputations of all its blocks together
     (whole lockstep blocks) instead of a few padded ones per block."""
-    if tangents not in (0, 1, 2):
-        raise ValueError(f"'tangents': must be 0, 1 or 2, got {tangents!r}")
+    tangents = TANGENTS.check(tangents)
     opts = as_options(options)
     shape, table = resolve_fields(params)
     fine = _half_step_table(table, opts, tangents)
@@ -200,8 +204,7 @@ def simulate(params: Mapping[str, object] | None = None, options: ScanOptions | 
       accuracy bound could not be met within ``max_refinement``), -1 not checked;
     * ``steps_per_period`` (int32), ``refinement`` (int32: largest step refinement used).
     """
-    if tangents not in (0, 1, 2):
-        raise ValueError(f"'tangents': must be 0, 1 or 2, got {tangents!r}")
+    tangents = TANGENTS.check(tangents)
     opts = as_options(options)
     shape, table = resolve_fields(params)
     raw = _run(table, opts, tangents, factor=1)

@@ -24,8 +24,20 @@ from .harmonic_balance import validate_axis
 from .options import ScanOptions
 from .rhs import ROW, coefficient_rows
 from .single import advance_extrema
+from .validation import InputError, Option, check_options
 
-__all__ = ["amplitude_sweep"]
+__all__ = ["amplitude_sweep", "SWEEP_OPTIONS"]
+
+#: The keyword options of :func:`amplitude_sweep` (the amplitude kind offers them too).
+SWEEP_OPTIONS = (
+    Option("transient_periods", "integer", 200,
+           "forcing periods discarded at each value of the sweep before its amplitude is measured",
+           minimum=0, maximum=10**6),
+    Option("average_periods", "integer", 50,
+           "forcing periods over which the sweep measures amplitude and offset at each value",
+           minimum=1, maximum=10**6),
+)
+_DEFAULTS = {o.name: o.default for o in SWEEP_OPTIONS}
 
 
 def amplitude_sweep(
@@ -34,8 +46,8 @@ def amplitude_sweep(
     values,
     options: ScanOptions | None = None,
     *,
-    transient_periods: int = 200,
-    average_periods: int = 50,
+    transient_periods: int = _DEFAULTS["transient_periods"],
+    average_periods: int = _DEFAULTS["average_periods"],
 ) -> dict[str, np.ndarray]:
     """Steady amplitude and offset by simulation, sweeping ``axis`` up through ``values``
     (in the order given, normally ascending) and then back down.
@@ -54,10 +66,9 @@ def amplitude_sweep(
     """
     options = options if options is not None else ScanOptions()
     if not isinstance(options, ScanOptions):
-        raise ValueError("'options': must be a ScanOptions or None")
-    for name, value in (("transient_periods", transient_periods), ("average_periods", average_periods)):
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < (1 if name == "average_periods" else 0):
-            raise ValueError(f"{name!r}: must be an integer >= {1 if name == 'average_periods' else 0}, got {value!r}")
+        raise InputError(("options",), "must be a ScanOptions or None", quote=True)
+    checked = check_options(SWEEP_OPTIONS, {"transient_periods": transient_periods, "average_periods": average_periods})
+    transient_periods, average_periods = checked["transient_periods"], checked["average_periods"]
     vals, table = validate_axis(params, axis, values, what="the sweep")
     n = vals.size
     coeffs = coefficient_rows(table)

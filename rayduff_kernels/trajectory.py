@@ -11,12 +11,23 @@ from .model import resolve_fields
 from .options import ScanOptions
 from .rhs import ROW, coefficient_rows
 from .scan import as_options, steps_per_period
+from .validation import Option, check_options
 
-__all__ = ["trajectory"]
+__all__ = ["trajectory", "TRAJECTORY_OPTIONS"]
+
+#: The keyword options of :func:`trajectory` (the trajectory kind offers them too).
+TRAJECTORY_OPTIONS = (
+    Option("periods", "integer", 20, "forcing periods recorded after the transient", minimum=1, maximum=100_000),
+    Option("points_per_period", "integer", 64,
+           "points of x(t), v(t) stored per forcing period (the step is rounded so they lie on it)",
+           minimum=1, maximum=10_000),
+)
+_DEFAULTS = {o.name: o.default for o in TRAJECTORY_OPTIONS}
 
 
 def trajectory(params: Mapping[str, object] | None = None, options: ScanOptions | Mapping | None = None, *,
-               periods: int = 20, points_per_period: int = 64) -> dict[str, np.ndarray]:
+               periods: int = _DEFAULTS["periods"],
+               points_per_period: int = _DEFAULTS["points_per_period"]) -> dict[str, np.ndarray]:
     """Integrate each point through ``options.transient_periods`` and record ``periods`` more.
 
     The RK4 step is the one :func:`rayduff_kernels.simulate` uses, rounded so that
@@ -28,10 +39,8 @@ def trajectory(params: Mapping[str, object] | None = None, options: ScanOptions 
     the states at t = (transient_periods + n) * T, n = 1..periods, which are also points of the
     dense series; ``escape_time`` (shape). Values after an escape are NaN.
     """
-    if not isinstance(periods, int) or isinstance(periods, bool) or not 1 <= periods <= 100_000:
-        raise ValueError(f"'periods': must be an integer in [1, 100000], got {periods!r}")
-    if not isinstance(points_per_period, int) or isinstance(points_per_period, bool) or not 1 <= points_per_period <= 10_000:
-        raise ValueError(f"'points_per_period': must be an integer in [1, 10000], got {points_per_period!r}")
+    checked = check_options(TRAJECTORY_OPTIONS, {"periods": periods, "points_per_period": points_per_period})
+    periods, points_per_period = checked["periods"], checked["points_per_period"]
     opts = as_options(options)
     shape, table = resolve_fields(params)
     Omega = table[ROW["Omega"]]

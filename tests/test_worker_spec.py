@@ -86,7 +86,7 @@ def test_kind_options_derive_from_scan_options():
     described = ScanOptions.describe()
     for kind in KINDS.values():
         for name, opt in kind.options().items():
-            if opt.scan:
+            if name in kind.scan_options:
                 d = described[name]
                 assert opt.description == d["description"] and opt.minimum == d.get("minimum")
     assert get_kind("bifurcation").resolve_options({"periods": 50})["samples"] == 50

@@ -21,41 +21,22 @@ Point indices here are flat, C order over the plan's grid shape.
 
 from __future__ import annotations
 
-from dataclasses import replace
 from typing import Mapping
 
 import numpy as np
 
-from rayduff_kernels import LANES, CHECK_KEYS, check_selection, get_field, half_step, steps_per_period
+from rayduff_kernels import LANES, CHECK_KEYS, check_selection, half_step, steps_per_period
 
-from .kinds.base import ShouldStop
-from .kinds.simulation import SUBBLOCK_POINTS, point_params
+from .grid import coordinates, omegas, point_params, slabs
+from .kinds.simulation import SUBBLOCK_POINTS
+from .types import ShouldStop
 
-__all__ = ["check_parts", "compute_check", "fine_for", "main_options", "pooled"]
+__all__ = ["check_parts", "compute_check", "fine_for", "pooled"]
 
 
 def pooled(spec) -> bool:
     """Whether ``spec``'s resolution check runs as check tasks (a simulate-based kind with a check)."""
-    return bool(getattr(spec.kind_obj, "resolution_check", False)) and spec.scan_options.check != "none"
-
-
-def main_options(spec):
-    """The kernels' options for the chunk tasks of a pooled job: the same, without the check."""
-    return replace(spec.scan_options, check="none")
-
-
-def _slabs(spec, shape: tuple[int, ...], points: int = 1 << 17):
-    """The grid as blocks of about ``points`` points: slabs along the first axis."""
-    names = list(spec.axes)
-    if not names:
-        yield 0, {}
-        return
-    rest = int(np.prod(shape[1:], dtype=np.int64)) if len(shape) > 1 else 1
-    rows = max(1, points // max(1, rest))
-    for k, lo in enumerate(range(0, shape[0], rows)):
-        block = {name: slice(0, n) for name, n in zip(names, shape)}
-        block[names[0]] = slice(lo, min(shape[0], lo + rows))
-        yield k, block
+    return spec.kind_obj.resolution_check and spec.scan_options.check != "none"
 
 
 def check_parts(spec, shape: tuple[int, ...], part_points: int) -> tuple[np.ndarray, ...]:
@@ -70,14 +51,14 @@ def check_parts(spec, shape: tuple[int, ...], part_points: int) -> tuple[np.ndar
     # waits for the check tasks of its points: parts of a quarter chunk keep that wait short
     size = max(LANES, (part_points // 4 // LANES) * LANES)
     found_idx, found_steps = [], []
-    for _, block in _slabs(spec, shape):
+    for _, block in slabs(spec, shape):
         idx, params = point_params(spec, block, shape)
         if idx.size == 0:
             continue
         sel = check_selection(params, options)
         sel = np.broadcast_to(sel, idx.shape)
         if sel.any():
-            Omega = np.broadcast_to(params.get("Omega", get_field("Omega").default), idx.shape)[sel]
+            Omega = omegas(spec, params, idx.size)[sel]
             found_idx.append(idx[sel])
             found_steps.append(steps_per_period(Omega, options))
     if not found_idx:
@@ -104,7 +85,7 @@ def compute_check(spec, indices: np.ndarray, shape: tuple[int, ...], should_stop
             return None
         sub = indices[lo:lo + SUBBLOCK_POINTS]
         params = dict(spec.params)
-        params.update(_coordinates(spec, sub, shape))
+        params.update(coordinates(spec, sub, shape))
         out = half_step(params, spec.scan_options, tangents=tangents)
         for k, a in out.items():
             parts.setdefault(k, []).append(np.asarray(a))
@@ -129,8 +110,3 @@ def fine_for(indices: np.ndarray, records: Mapping[int, Mapping[str, np.ndarray]
     for k in (*CHECK_KEYS, "step"):
         fine[k] = np.concatenate([np.asarray(r[k]) for r in records.values()], axis=0)[take]
     return hit, fine
-
-
-def _coordinates(spec, indices: np.ndarray, shape: tuple[int, ...]) -> dict[str, np.ndarray]:
-    multi = np.unravel_index(indices, shape) if shape else ()
-    return {name: spec.axes[name][m] for name, m in zip(spec.axes, multi)}

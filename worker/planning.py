@@ -20,76 +20,12 @@ from typing import Iterator, Mapping
 
 import numpy as np
 
-__all__ = ["Plan", "plan", "choose_chunks", "default_chunk_points",
-           "DEFAULT_CHUNK_SHARE", "DEFAULT_CHUNK_MIN", "DEFAULT_CHUNK_MAX"]
+from rayduff_kernels import steps_per_period
 
-#: A job's default chunk size (``options.chunk_points`` not given): 1/DEFAULT_CHUNK_SHARE of its
-#: grid points, within [DEFAULT_CHUNK_MIN, DEFAULT_CHUNK_MAX] (:func:`default_chunk_points`).
-DEFAULT_CHUNK_SHARE = 8
-DEFAULT_CHUNK_MIN = 256
-DEFAULT_CHUNK_MAX = 1024
+from .checks import check_parts, pooled
+from .chunking import choose_chunks
 
-
-def default_chunk_points(points: int) -> int:
-    """The chunk size of a job of ``points`` grid points that did not choose one.
-
-    DESIGN CHOICE: every task costs about the same beyond its kernels, however many points it
-    holds: dask's messages for it (submission, completion, its record fetched and released) and
-    the zarr write of one chunk of every variable, ~20-30 ms of CPU in all on this project's
-    2-core machine, against ~0.35 s of kernels for 256 points at the default 600 periods. At a
-    fixed 256 points that was 6-8 % of benchmarks/scaling.py's map on two workers. Chunks of an
-    eighth of the grid (768 points there: 13 tasks, not 35) ran it in 0.85-0.97 of the time on
-    two workers (medians of 4-8 rounds in four runs, alternating the sizes on one server) and
-    0.97 on one. An eighth, so that a job still has 8 chunks (and its check tasks) to share
-    between workers. The price: the last task may leave a worker idle for up to one task's
-    length (once 1.0 s of a 6.9 s run on two workers; most runs 0.0-0.2 s). At most 1024
-    points, so no task of a large map runs much over a second (a dismissal waits for a block,
-    other jobs' tasks for a free worker); at least 256, below which the per-task cost
-    dominates. It depends on the request alone (not on the cluster), so a job is planned the
-    same on every restart.
-    """
-    share = -(-int(points) // DEFAULT_CHUNK_SHARE)
-    return max(DEFAULT_CHUNK_MIN, min(DEFAULT_CHUNK_MAX, share))
-
-
-def choose_chunks(
-    shape: tuple[int, ...], points: int, unsplit: tuple[bool, ...] | None = None, align: int = 1,
-    last: int | None = None,
-) -> tuple[int, ...]:
-    """Chunk lengths with about ``points`` grid points per chunk (at least one point each).
-
-    Dimensions are filled from the last: the last dimension takes up to ``points`` values (cut
-    into equal pieces), the one before it takes what the budget still allows, and so on.
-    Dimensions marked in ``unsplit`` are always whole (they count against the budget first).
-    With ``align`` > 1 (the kernels' lockstep width), a dimension that must be cut is cut into
-    multiples of ``align`` where the budget allows, so no kernel call pads lanes but the last.
-
-    ``last``: a dimension filled after all the others (the one whose values change the kernels'
-    steps per period, Omega). The others are then cut in multiples of ``align`` wherever they are
-    longer than it, so the points of a chunk that share a step count are whole lockstep blocks.
-    DESIGN CHOICE: cut the other way, an F x Omega chunk held 5 F values x 48 Omega values, whose
-    four step counts made groups of 65-100 points, each padded to two 64-lane blocks: the
-    chunk tasks ran 1.9x the lanes the kernels need on the whole grid (benchmarks/scaling.py).
-    """
-    unsplit = unsplit or (False,) * len(shape)
-    chunks = [n if keep else 0 for n, keep in zip(shape, unsplit)]
-    budget = max(1, points // max(1, math.prod(n for n, keep in zip(shape, unsplit) if keep)))
-    order = [i for i in reversed(range(len(shape))) if i != last]
-    if last is not None:
-        order.append(last)
-    for i in order:
-        if unsplit[i]:
-            continue
-        pieces = max(1, -(-shape[i] // max(1, budget)))  # how many chunks this dimension needs
-        if last is not None and i != last and not unsplit[last] and align > 1 and shape[i] > align:
-            c = max(align, (min(shape[i], budget) // align) * align)  # whole lockstep blocks per step count
-        elif pieces > 1 and align > 1 and budget >= align:
-            c = (budget // align) * align  # whole lockstep blocks
-        else:
-            c = max(1, -(-shape[i] // pieces))  # … of equal length, so the last one is not a sliver
-        chunks[i] = c
-        budget = max(1, budget // c)
-    return tuple(max(1, c) for c in chunks)
+__all__ = ["Plan", "plan"]
 
 
 @dataclass(frozen=True)
@@ -218,22 +154,18 @@ def plan(spec, chunk_points: int | None = None) -> Plan:
     if cached is not None:
         _PLANS.move_to_end(key)
         return cached
-    from .checks import check_parts, pooled
-
     kind = spec.kind_obj
     grid: Mapping[str, int] = kind.grid_dims(spec)
     dims = tuple(grid)
     shape = tuple(grid.values())
     unsplit = tuple(d in kind.unsplit_dims(spec) for d in dims)
     points = chunk_points if chunk_points is not None else spec.options["chunk_points"]
-    step_dim = getattr(kind, "step_dim", lambda spec: None)(spec)
+    step_dim = kind.step_dim(spec)
     last = dims.index(step_dim) if step_dim in dims and len(dims) > 1 else None
     weights = {}
     if step_dim in dims:
-        from rayduff_kernels import steps_per_period
-
         weights[step_dim] = steps_per_period(np.asarray(spec.axes[step_dim], dtype=float), spec.scan_options)
-    cut = Plan(dims, shape, choose_chunks(shape, points, unsplit, getattr(kind, "align", 1), last), weights=weights)
+    cut = Plan(dims, shape, choose_chunks(shape, points, unsplit, kind.align, last), weights=weights)
     if pooled(spec):
         cut = Plan(dims, shape, cut.chunks, check_parts(spec, shape, points), weights)
     _PLANS[key] = cut

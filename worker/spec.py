@@ -1,8 +1,10 @@
 """ScanSpec: one validated scan request (kind, fixed parameters, axes, options).
 
 :meth:`ScanSpec.parse` takes the ``inputs`` object of an execution request (plain JSON)
-and either returns a spec or raises ``ValueError`` whose message starts with the dotted
-field path (``"axes.F.num: must be >= 1"``, ``"params.Omega: must be > 0"``). A spec goes
+and either returns a spec or raises :class:`~rayduff_kernels.validation.InputError` located
+at the offending member, relative to ``inputs`` (``("axes", "F", "num")``, rendered
+``"axes.F.num: must be >= 1"``); an unknown member of ``inputs`` itself is located at
+``("inputs", NAME)``. A spec goes
 to the ledger and to every task as :meth:`to_json` and comes back with :meth:`from_json`;
 the axis arrays are rebuilt from their specification, so they are the same everywhere.
 """
@@ -18,32 +20,26 @@ import numpy as np
 
 from rayduff_kernels.model import DEFAULTS, FIELD_NAMES
 from rayduff_kernels.options import ScanOptions
+from rayduff_kernels.validation import InputError
 
 from .axes import axis_length, axis_values, normalize_axis, public_field
-from .kinds import KINDS, get_kind
+from .chunking import default_chunk_points
+from .kinds import get_kind
 from .kinds.base import Kind
-from .planning import default_chunk_points
 
-__all__ = ["ScanSpec", "LimitExceeded"]
+__all__ = ["ScanSpec", "LimitExceeded", "INPUT_KEYS"]
 
-_INPUT_KEYS = ("params", "axes", "options")
+#: The members of an execution request's ``inputs``.
+INPUT_KEYS = ("params", "axes", "options")
 
 
-class LimitExceeded(ValueError):
+class LimitExceeded(InputError):
     """The request is valid but larger than the service allows (HTTP 413)."""
 
 
 def _check_param(name: str, value: Any) -> float:
-    path = f"params.{name}"
-    f = public_field(path, name, list_known=True)
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ValueError(f"{path}: must be a number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ValueError(f"{path}: must be finite (got NaN or infinity)")
-    if f.positive and value <= 0:
-        raise ValueError(f"{path}: must be > 0, got {value!r}")
-    return value
+    loc = ("params", name)
+    return public_field(loc, name, list_known=True).option.check(value, loc)
 
 
 @dataclass(frozen=True, eq=False)
@@ -73,35 +69,34 @@ class ScanSpec:
         if inputs is None:
             inputs = {}
         if not isinstance(inputs, Mapping):
-            raise ValueError("inputs: must be an object with params, axes and options")
+            raise InputError(("inputs",), "must be an object with params, axes and options")
         for key in inputs:
-            if key not in _INPUT_KEYS:
-                raise ValueError(f"inputs.{key}: unknown input; known are {', '.join(_INPUT_KEYS)}")
+            if key not in INPUT_KEYS:
+                raise InputError(("inputs", key), f"unknown input; known are {', '.join(INPUT_KEYS)}")
         params_in = inputs.get("params") or {}
         axes_in = inputs.get("axes")
         options_in = inputs.get("options") or {}
         for key, value in (("params", params_in), ("options", options_in)):
             if not isinstance(value, Mapping):
-                raise ValueError(f"{key}: must be an object")
+                raise InputError((key,), "must be an object")
         if axes_in is None or (isinstance(axes_in, Mapping) and not axes_in and k.default_axes):
             axes_in = dict(k.default_axes or {})
         if not isinstance(axes_in, Mapping):
-            raise ValueError("axes: must be an object mapping parameter names to axes")
+            raise InputError(("axes",), "must be an object mapping parameter names to axes")
 
         params = {name: _check_param(name, value) for name, value in params_in.items()}
         k.check_axes(axes_in)
         for name in axes_in:
             if name in params:
-                raise ValueError(f"axes.{name}: also given in params; a parameter is either fixed or scanned")
+                raise InputError(("axes", name), "also given in params; a parameter is either fixed or scanned")
         # the size limit is checked from the lengths alone, before any array is built
         lengths = {name: axis_length(name, spec) for name, spec in axes_in.items()}
         points = math.prod(lengths.values())
         if max_points is not None and points > max_points:
             biggest = max(lengths, key=lengths.get) if lengths else None
-            where = f"axes.{biggest}.num" if biggest and "num" in axes_in[biggest] else f"axes.{biggest}.values"
-            raise LimitExceeded(
-                f"{where}: the scan has {points} points, more than this service's limit of {max_points} per job"
-            )
+            where = ("axes", biggest, "num" if biggest and "num" in axes_in[biggest] else "values")
+            raise LimitExceeded(where, f"the scan has {points} points, more than this service's limit of "
+                                       f"{max_points} per job")
         axes = {name: axis_values(name, spec) for name, spec in axes_in.items()}
         options = k.resolve_options(options_in)
         if options.get("chunk_points") is None:  # its default depends on the grid
@@ -162,9 +157,7 @@ class ScanSpec:
         if order is not None and inputs.get("axes") is not None:
             axes = inputs["axes"]
             if sorted(order) != sorted(axes):
-                raise ValueError("axis_order: does not name the axes")
+                raise InputError(("axis_order",), "does not name the axes")
             inputs["axes"] = {name: axes[name] for name in order}
         return cls.parse(data["kind"], inputs)
 
-
-assert set(KINDS)  # the registry is populated on import

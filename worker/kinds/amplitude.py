@@ -9,9 +9,15 @@ from __future__ import annotations
 
 import numpy as np
 
+from rayduff_kernels.harmonic_balance import HB_OPTIONS
 from rayduff_kernels.model import PARAMETERS
+from rayduff_kernels.paper_polynomial import MAX_ROOTS
+from rayduff_kernels.sweep import SWEEP_OPTIONS
 
 from .base import Kind, Option, Variable
+
+_HB = {o.name: o for o in HB_OPTIONS}
+_SWEEP = {o.name: o for o in SWEEP_OPTIONS}
 
 _U = {"units": "1"}
 
@@ -48,21 +54,15 @@ class Amplitude(Kind):
     axis_names = tuple(p.name for p in PARAMETERS)
     #: The sweep's integration options (amplitude_sweep reads only these from ScanOptions).
     scan_options = {"max_step": None, "min_steps_per_period": None, "escape_radius": None}
+    #: The kernels' keyword options, offered under the names of this kind (their bounds and
+    #: defaults are the kernels' own: rayduff_kernels.harmonic_balance, .sweep, .paper_polynomial).
     extra_options = (
-        Option("max_branches", "integer", 8, "most harmonic-balance solutions kept per value (smallest A first)",
-               minimum=1, maximum=64),
-        Option("hb_steps_per_period", "integer", 400,
-               "RK4 steps per forcing period of the shooting that decides each branch's stability",
-               minimum=4, maximum=100_000),
-        Option("max_roots", "integer", 10, "most real positive roots of the paper's polynomial kept per value",
-               minimum=1, maximum=64),
+        _HB["max_branches"],
+        _HB["steps_per_period"].renamed("hb_steps_per_period"),
+        MAX_ROOTS,
         Option("sweep", "boolean", True, "run the time-domain up/down sweep (false: its variables are NaN)"),
-        Option("sweep_transient_periods", "integer", 200,
-               "forcing periods discarded at each value of the sweep before its amplitude is measured",
-               minimum=0, maximum=10**6),
-        Option("sweep_average_periods", "integer", 50,
-               "forcing periods over which the sweep measures amplitude and offset at each value",
-               minimum=1, maximum=10**6),
+        _SWEEP["transient_periods"].renamed("sweep_transient_periods"),
+        _SWEEP["average_periods"].renamed("sweep_average_periods"),
     )
 
     def unsplit_dims(self, spec):

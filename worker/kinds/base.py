@@ -4,117 +4,39 @@ A kind is a small object (one module each under :mod:`worker.kinds`) that answer
 
 * which axes it takes (how many, which names, the defaults),
 * which options apply (a subset of :class:`rayduff_kernels.ScanOptions`, with kind-specific
-  defaults, plus a few options of its own),
+  defaults, plus options of its own, usually a kernel function's keywords renamed),
 * the dataset it produces (grid dimensions, trailing dimensions, variables, coordinates),
 * how one block of the grid is computed with the kernels (:meth:`Kind.compute_block`).
 
-Option descriptions, bounds and defaults come from ``ScanOptions.describe()``; nothing here
-repeats them.
+Options are :class:`rayduff_kernels.validation.Option` objects taken from the kernels
+(``ScanOptions.option``, ``HB_OPTIONS``, ...): their bounds, defaults and descriptions are
+stated there once, and :meth:`Option.check` is the one check every layer runs.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Callable, Mapping
+from typing import TYPE_CHECKING, Any, Mapping
 
 import numpy as np
 
 from rayduff_kernels.model import FIELD_NAMES, get_field
 from rayduff_kernels.options import ScanOptions
+from rayduff_kernels.validation import InputError, Option
 
-from ..planning import DEFAULT_CHUNK_MAX, DEFAULT_CHUNK_MIN, DEFAULT_CHUNK_SHARE
+from ..chunking import DEFAULT_CHUNK_MAX, DEFAULT_CHUNK_MIN, DEFAULT_CHUNK_SHARE
+from ..types import Block, ShouldStop
 
 if TYPE_CHECKING:  # pragma: no cover
     from worker.spec import ScanSpec
 
-__all__ = ["Option", "Variable", "Kind", "ShouldStop", "reprefix_option_error"]
-
-#: Called between blocks of a task; True means the job was dismissed and the task stops.
-ShouldStop = Callable[[], bool]
-
-
-@dataclass(frozen=True)
-class Option:
-    """One option of a kind: a ScanOptions field (``scan=True``) or one of the kind's own."""
-
-    name: str
-    type: str  # "integer" | "number" | "string" | "boolean"
-    default: Any
-    description: str
-    minimum: float | None = None
-    maximum: float | None = None
-    exclusive_minimum: bool = False
-    choices: tuple[str, ...] | None = None
-    scan: bool = False
-
-    def describe(self) -> dict[str, Any]:
-        out: dict[str, Any] = {"type": self.type, "description": self.description}
-        if self.default is not None:  # None: a default that depends on the request (the description says how)
-            out["default"] = self.default
-        if self.minimum is not None:
-            out["minimum"] = self.minimum
-            if self.exclusive_minimum:
-                out["exclusive_minimum"] = True
-        if self.maximum is not None:
-            out["maximum"] = self.maximum
-        if self.choices:
-            out["choices"] = list(self.choices)
-        return out
-
-    def check(self, value: Any) -> Any:
-        """Validate a JSON value; ``ValueError("options.NAME: ...")`` if it does not fit."""
-        path = f"options.{self.name}"
-        if self.type == "boolean":
-            if not isinstance(value, bool):
-                raise ValueError(f"{path}: must be true or false, got {value!r}")
-            return value
-        if self.type == "string":
-            if not isinstance(value, str):
-                raise ValueError(f"{path}: must be a string, got {value!r}")
-            if self.choices and value not in self.choices:
-                raise ValueError(f"{path}: must be one of {', '.join(self.choices)}, got {value!r}")
-            return value
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ValueError(f"{path}: must be a number, got {value!r}")
-        if self.type == "integer":
-            if not isinstance(value, int):
-                raise ValueError(f"{path}: must be an integer, got {value!r}")
-        elif not math.isfinite(value):
-            raise ValueError(f"{path}: must be finite (got NaN or infinity)")
-        else:
-            value = float(value)
-        lo, hi = self.minimum, self.maximum
-        if lo is not None and (value < lo or (self.exclusive_minimum and value == lo)):
-            raise ValueError(f"{path}: must be {'>' if self.exclusive_minimum else '>='} {lo}, got {value!r}")
-        if hi is not None and value > hi:
-            raise ValueError(f"{path}: must be <= {hi}, got {value!r}")
-        return value
+__all__ = ["Option", "Variable", "Kind", "ShouldStop", "scan_option", "axis_attrs", "CHUNK_OPTION"]
 
 
 def scan_option(name: str, default: Any = None) -> Option:
     """The ScanOptions field ``name`` as an :class:`Option` (optionally with another default)."""
-    d = ScanOptions.describe()[name]
-    return Option(
-        name=name,
-        type=d["type"],
-        default=d["default"] if default is None else default,
-        description=d["description"],
-        minimum=d.get("minimum"),
-        maximum=d.get("maximum"),
-        exclusive_minimum=bool(d.get("exclusive_minimum", False)),
-        choices=tuple(d["choices"]) if d.get("choices") else None,
-        scan=True,
-    )
-
-
-def reprefix_option_error(exc: ValueError) -> ValueError:
-    """``"'samples': must be ..."`` (a ScanOptions message) → ``"options.samples: must be ..."``."""
-    msg = str(exc)
-    if msg.startswith("'") and "': " in msg:
-        name, rest = msg[1:].split("': ", 1)
-        return ValueError(f"options.{name}: {rest}")
-    return ValueError(f"options: {msg}")
+    opt = ScanOptions.option(name)
+    return opt if default is None else opt.renamed(name, default=default)
 
 
 CHUNK_OPTION = Option(
@@ -159,9 +81,12 @@ class Kind:
     #: Whether the kernels' half-step resolution check applies (then it runs as the job's check
     #: tasks, :mod:`worker.checks`, and ``compute_block`` gets their outcomes as ``fine``).
     resolution_check: bool = False
+    #: Tangent vectors the kernels integrate for this kind (0, 1 or 2; simulate-based kinds).
+    tangents: int = 0
 
     # ---------------------------------------------------------------- options
     def options(self) -> dict[str, Option]:
+        """Every option a request may give, by name: the ScanOptions fields, then the kind's own."""
         cached = self.__dict__.get("_options")
         if cached is None:
             cached = {name: scan_option(name, default) for name, default in self.scan_options.items()}
@@ -180,8 +105,9 @@ class Kind:
         for name in given:
             if name not in offered:
                 known = ", ".join(sorted(offered))
-                raise ValueError(f"options.{name}: unknown option for kind {self.name}; known are {known}")
-        out = {name: opt.check(given[name]) if name in given else opt.default for name, opt in offered.items()}
+                raise InputError(("options", name), f"unknown option for kind {self.name}; known are {known}")
+        out = {name: opt.check(given[name], ("options", name)) if name in given else opt.default
+               for name, opt in offered.items()}
         self.adjust_defaults(out, given)
         self.scan_options_for(out)  # cross-field checks of ScanOptions (e.g. samples <= periods)
         return out
@@ -191,12 +117,12 @@ class Kind:
 
     def scan_options_for(self, options: Mapping[str, Any]) -> ScanOptions:
         """The :class:`ScanOptions` the kernels get for these (resolved) options."""
-        values = {name: options[name] for name, opt in self.options().items() if opt.scan}
+        values = {name: options[name] for name in self.scan_options}
         values.update(self.fixed_scan_options)
         try:
             return ScanOptions.from_mapping(values)
-        except ValueError as exc:
-            raise reprefix_option_error(exc) from None
+        except InputError as exc:
+            raise exc.within("options") from None
 
     # ---------------------------------------------------------------- axes
     def check_axes(self, axes: Mapping[str, Any]) -> None:
@@ -204,14 +130,14 @@ class Kind:
         n = len(axes)
         if not (self.min_axes <= n <= self.max_axes):
             want = str(self.min_axes) if self.min_axes == self.max_axes else f"{self.min_axes} to {self.max_axes}"
-            raise ValueError(f"axes: kind {self.name} takes {want} axes, got {n}")
+            raise InputError(("axes",), f"kind {self.name} takes {want} axes, got {n}")
         for name in axes:
             try:
                 get_field(name)
-            except ValueError:
-                raise ValueError(f"axes.{name}: unknown parameter {name!r}; known are {', '.join(FIELD_NAMES)}") from None
+            except InputError:
+                raise InputError(("axes", name), f"unknown parameter {name!r}; known are {', '.join(FIELD_NAMES)}") from None
             if name not in self.axis_names:
-                raise ValueError(f"axes.{name}: not an axis of kind {self.name}; allowed are {', '.join(self.axis_names)}")
+                raise InputError(("axes", name), f"not an axis of kind {self.name}; allowed are {', '.join(self.axis_names)}")
 
     # ---------------------------------------------------------------- dataset layout
     def grid_dims(self, spec: "ScanSpec") -> dict[str, int]:
@@ -238,7 +164,7 @@ class Kind:
         """Coordinates: every axis as a dimension coordinate named after it."""
         return {name: ((name,), values, axis_attrs(name)) for name, values in spec.axes.items()}
 
-    def compute_block(self, spec: "ScanSpec", block: Mapping[str, slice], should_stop: ShouldStop, **kw):
+    def compute_block(self, spec: "ScanSpec", block: Block, should_stop: ShouldStop, **kw):
         """Compute the variables over ``block`` (grid dim → slice); None if stopped (dismissed).
 
         Kinds with :attr:`resolution_check` take ``fine``: the lookup of the check tasks' outcomes."""

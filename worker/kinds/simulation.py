@@ -9,17 +9,20 @@ does not depend on how the grid is cut.
 from __future__ import annotations
 
 from dataclasses import replace
-from typing import Any, Callable, Mapping
+from typing import Any
 
 import numpy as np
 
-from rayduff_kernels import LANES
+import rayduff_kernels as rk
+from rayduff_kernels import CHECK_KEYS, LANES, resolution_agreement, steps_per_period
 from rayduff_kernels.types import REGIME_FLAGS, RESOLVED_FLAGS
 
-from .base import ShouldStop, Variable
+from ..grid import flat_indices, grid_points, omegas
+from ..types import Block, FineLookup, ShouldStop
+from .base import Variable
 
-__all__ = ["SUBBLOCK_POINTS", "SUBBLOCK_ALIGN", "grid_points", "flat_indices", "point_params", "simulate_block", "per_point_variables",
-           "FineLookup", "omega_dim"]
+__all__ = ["SUBBLOCK_POINTS", "SUBBLOCK_ALIGN", "simulate_block", "per_point_variables", "sample_variables",
+           "omega_dim"]
 
 #: Points per kernel call: whole lockstep blocks (a partial block pads its lanes, wasting work),
 #: and small enough that a dismissal is honoured within a fraction of a second.
@@ -53,52 +56,19 @@ def sample_variables(grid: tuple[str, ...]) -> list[Variable]:
     ]
 
 
-def grid_points(spec, block: Mapping[str, slice]) -> tuple[tuple[int, ...], dict[str, np.ndarray]]:
-    """The block's shape and, per axis, the flattened (C order) coordinate of every point."""
-    pieces = [spec.axes[name][block[name]] for name in spec.axes]
-    shape = tuple(len(p) for p in pieces)
-    mesh = np.meshgrid(*pieces, indexing="ij") if pieces else []
-    return shape, {name: m.reshape(-1) for name, m in zip(spec.axes, mesh)}
-
-
-def flat_indices(spec, block: Mapping[str, slice], grid_shape: tuple[int, ...]) -> np.ndarray:
-    """The flat indices (C order over ``grid_shape``) of the block's points, in block C order."""
-    ranges = [np.arange(block[name].start, block[name].stop) for name in spec.axes]
-    if not ranges:
-        return np.zeros(1, dtype=np.int64)
-    mesh = np.meshgrid(*ranges, indexing="ij")
-    return np.asarray(np.ravel_multi_index([m.reshape(-1) for m in mesh], grid_shape), dtype=np.int64)
-
-
-def point_params(spec, block: Mapping[str, slice], grid_shape: tuple[int, ...]) -> tuple[np.ndarray, dict[str, Any]]:
-    """The block's points: their flat indices (:func:`flat_indices`) and the kernels'
-    parameters (the spec's fixed ones, and each point's axis coordinates)."""
-    _, points = grid_points(spec, block)
-    params: dict[str, Any] = dict(spec.params)
-    params.update(points)
-    return flat_indices(spec, block, grid_shape), params
-
-
 def omega_dim(spec) -> str | None:
     """Omega if it is an axis of ``spec`` (the steps per period depend on it alone)."""
     return "Omega" if "Omega" in spec.axes else None
 
 
-#: Looks up the half-step outcomes of a block's checked points (see :mod:`worker.checks`):
-#: flat point indices → (checked mask, half-step outcomes of the checked ones).
-FineLookup = Callable[[np.ndarray], tuple[np.ndarray, dict]]
-
-
 def simulate_block(
-    spec, block: Mapping[str, slice], should_stop: ShouldStop, *, tangents: int, keys: tuple[str, ...],
+    spec, block: Block, should_stop: ShouldStop, *, tangents: int, keys: tuple[str, ...],
     fine: FineLookup | None = None,
 ) -> dict[str, np.ndarray] | None:
     """``simulate`` over the block's points; returns ``keys`` reshaped to the block (+ trailing dims).
 
     With ``fine`` (a job whose check runs as check tasks, :mod:`worker.checks`) the kernels run
     without their own check and ``resolved`` comes from comparing with the check tasks' outcomes."""
-    from rayduff_kernels import CHECK_KEYS, get_field, resolution_agreement, simulate, steps_per_period
-
     options = spec.scan_options
     run_options = replace(options, check="none") if fine is not None else options
     wanted = tuple(dict.fromkeys(keys + (CHECK_KEYS if fine is not None else ())))
@@ -107,7 +77,7 @@ def simulate_block(
     # DESIGN CHOICE: points run in lockstep only with points of the same steps per period (a
     # function of Omega), and a short group pads its lanes; so sub-blocks are cut from the
     # points ordered by their step count, or a scan over Omega would run mostly padding.
-    Omega = np.broadcast_to(points.get("Omega", spec.params.get("Omega", get_field("Omega").default)), (n,))
+    Omega = omegas(spec, points, n)
     order = np.argsort(steps_per_period(Omega, options), kind="stable")
     parts: dict[str, list[np.ndarray]] = {k: [] for k in wanted}
     for lo in range(0, n, SUBBLOCK_POINTS):
@@ -116,7 +86,7 @@ def simulate_block(
         idx = order[lo:lo + SUBBLOCK_POINTS]
         params: dict[str, Any] = dict(spec.params)
         params.update({name: values[idx] for name, values in points.items()})
-        out = simulate(params, run_options, tangents=tangents)
+        out = rk.simulate(params, run_options, tangents=tangents)  # looked up per call: tests count the calls
         for k in wanted:
             parts[k].append(np.asarray(out[k]))
     flat = {}

@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import Kind, Option, Variable, axis_attrs
+from rayduff_kernels.trajectory import TRAJECTORY_OPTIONS
+
+from .base import Kind, Variable, axis_attrs
 
 _U = {"units": "1"}
 
@@ -31,12 +33,8 @@ class Trajectory(Kind):
         "max_refinement": None,
     }
     fixed_scan_options = {"samples": 1}
-    extra_options = (
-        Option("periods", "integer", 20, "forcing periods recorded after the transient", minimum=1, maximum=100_000),
-        Option("points_per_period", "integer", 64,
-               "points of x(t), v(t) stored per forcing period (the step is rounded so they lie on it)",
-               minimum=1, maximum=10_000),
-    )
+    #: the kernel's own keywords (rayduff_kernels.trajectory): bounds and defaults stated there
+    extra_options = TRAJECTORY_OPTIONS
 
     # the case dimension replaces the axis: grid_dims/coords differ from the base
     def grid_dims(self, spec):

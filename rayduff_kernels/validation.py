@@ -1,0 +1,227 @@
+"""The one validator of every input: option specifications and the structured error all layers raise.
+
+Every bound and type of an input is stated once, as an :class:`Option` (an option of the
+kernels, of a scan kind, or a keyword of a kernel function) or as a model
+:class:`~rayduff_kernels.model.Parameter`, and checked by :meth:`Option.check` (scalars) or
+:func:`check_array` (arrays). The same objects give the JSON schema the HTTP layer documents
+(:meth:`Option.json_schema`), so the schema and the checks cannot drift apart.
+
+A failed check raises :class:`InputError`, a ``ValueError`` that keeps the *location* of the
+offending input as a tuple (``("options", "samples")``, ``("axes", "F", "values", 1)``). A
+caller that nests the input under its own name prefixes the location
+(:meth:`InputError.within`); nothing ever parses a location back out of a message.
+
+DESIGN CHOICE: the error renders as ``"<location>: <message>"``, with a location of one name
+quoted (``'F': must be finite ...``) where the caller is the kernels' Python API, whose inputs
+are keyword-like names, and dotted (``options.samples: ...``, ``axes.F.values[1]: ...``) where
+it is a request document. Both spellings predate this module; tests and users match them.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from dataclasses import dataclass, replace
+from typing import Any, Iterable, Literal, Mapping, Sequence
+
+import numpy as np
+
+__all__ = ["InputError", "Loc", "Option", "OptionType", "check_array", "check_options", "render_loc"]
+
+#: A location inside an input document: member names and list indices, outermost first.
+Loc = tuple["str | int", ...]
+
+OptionType = Literal["integer", "number", "string", "boolean"]
+
+
+def render_loc(loc: Loc, *, quote: bool = False) -> str:
+    """``("axes", "F", "values", 1)`` → ``"axes.F.values[1]"``; with ``quote`` a single name is
+    quoted (``("F",)`` → ``"'F'"``)."""
+    if quote and len(loc) == 1 and isinstance(loc[0], str):
+        return repr(loc[0])
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        else:
+            out += ("." if out else "") + str(part)
+    return out
+
+
+class InputError(ValueError):
+    """An input that does not fit: where it is (``loc``) and why (``message``).
+
+    ``missing``: the last element of ``loc`` names a member that is absent; the error then
+    concerns the object that lacks it (:attr:`field_loc`), which is what an HTTP problem
+    names as its ``field`` (a missing member is not a part of the request).
+    ``quote``: render a one-name location quoted (the kernels' Python API)."""
+
+    def __init__(self, loc: Sequence[str | int], message: str, *, missing: bool = False, quote: bool = False):
+        self.loc: Loc = tuple(loc)
+        self.message = message
+        self.missing = missing
+        self.quote = quote
+        super().__init__(str(self))
+
+    def __str__(self) -> str:
+        where = render_loc(self.loc, quote=self.quote)
+        return f"{where}: {self.message}" if where else self.message
+
+    @property
+    def field_loc(self) -> Loc:
+        """The part of the input the error is about: ``loc``, or for a missing member the object."""
+        return self.loc[:-1] if self.missing else self.loc
+
+    def within(self, *prefix: str | int) -> "InputError":
+        """The same error located inside ``prefix`` (rendered dotted)."""
+        return InputError(tuple(prefix) + self.loc, self.message, missing=self.missing)
+
+    def __reduce__(self):  # picklable across processes (dask)
+        return (_rebuild, (self.loc, self.message, self.missing, self.quote))
+
+
+def _rebuild(loc, message, missing, quote):
+    return InputError(loc, message, missing=missing, quote=quote)
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_))
+
+
+def _is_real(value: Any) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+
+
+@dataclass(frozen=True)
+class Option:
+    """One named input with a default: its type, bounds, choices and documentation.
+
+    ``type`` is the JSON type (``integer``, ``number``, ``string``, ``boolean``); ``minimum``
+    (exclusive when ``exclusive_minimum``) and ``maximum`` bound numbers; ``choices`` lists
+    the strings allowed. ``default`` None means a default that depends on the request, which
+    ``description`` then explains. Units are stated in ``description``.
+    """
+
+    name: str
+    type: OptionType
+    default: Any
+    description: str
+    minimum: float | None = None
+    maximum: float | None = None
+    exclusive_minimum: bool = False
+    choices: tuple[str, ...] | None = None
+
+    def renamed(self, name: str, **changes: Any) -> "Option":
+        """This option under another name (and other fields changed): a kind offering a kernel's
+        keyword under a name of its own keeps the kernel's bounds and default."""
+        return replace(self, name=name, **changes)
+
+    # ------------------------------------------------------------------ checking
+    def check(self, value: Any, loc: Sequence[str | int] | None = None, *, quote: bool | None = None) -> Any:
+        """``value`` normalised (``int``, ``float``, ``str`` or ``bool``), or :class:`InputError`
+        at ``loc`` (default: the option's own name, quoted)."""
+        if loc is None:
+            loc, quote = (self.name,), True if quote is None else quote
+        loc = tuple(loc)
+
+        def fail(message: str):
+            raise InputError(loc, message, quote=bool(quote))
+
+        if self.type == "boolean":
+            if not isinstance(value, (bool, np.bool_)):
+                fail(f"must be true or false, got {value!r}")
+            return bool(value)
+        if self.type == "string":
+            if not isinstance(value, str):
+                fail(f"must be a string, got {value!r}")
+            if self.choices and value not in self.choices:
+                fail(f"must be one of {', '.join(self.choices)}, got {value!r}")
+            return value
+        if self.type == "integer":
+            if not _is_int(value):
+                fail(f"must be an integer, got {value!r}")
+            value = int(value)
+        else:
+            if not _is_real(value):
+                fail(f"must be a number, got {value!r}")
+            value = float(value)
+            if not math.isfinite(value):
+                fail("must be finite (got NaN or infinity)")
+        bound = self._bound_message(value)
+        if bound:
+            fail(f"{bound}, got {value!r}")
+        return value
+
+    def _bound_message(self, value: float) -> str | None:
+        lo, hi = self.minimum, self.maximum
+        if lo is not None and (value < lo or (self.exclusive_minimum and value == lo)):
+            return f"must be {'>' if self.exclusive_minimum else '>='} {lo}"
+        if hi is not None and value > hi:
+            return f"must be <= {hi}"
+        return None
+
+    # ------------------------------------------------------------------ documentation
+    def describe(self) -> dict[str, Any]:
+        """Type, default, description and bounds, for documentation (absent items left out)."""
+        out: dict[str, Any] = {"type": self.type, "description": self.description}
+        if self.default is not None:
+            out["default"] = self.default
+        if self.minimum is not None:
+            out["minimum"] = self.minimum
+            if self.exclusive_minimum:
+                out["exclusive_minimum"] = True
+        if self.maximum is not None:
+            out["maximum"] = self.maximum
+        if self.choices:
+            out["choices"] = list(self.choices)
+        return out
+
+    def json_schema(self) -> dict[str, Any]:
+        """The JSON schema of the values :meth:`check` accepts."""
+        schema: dict[str, Any] = {"type": self.type, "description": self.description}
+        if self.default is not None:
+            schema["default"] = self.default
+        if self.choices:
+            schema["enum"] = list(self.choices)
+        if self.minimum is not None:
+            schema["exclusiveMinimum" if self.exclusive_minimum else "minimum"] = self.minimum
+        if self.maximum is not None:
+            schema["maximum"] = self.maximum
+        return schema
+
+
+def check_array(option: Option, value: Any, loc: Sequence[str | int] | None = None, *,
+                quote: bool | None = None) -> np.ndarray:
+    """``value`` (a number or array-like) as a float64 array, every element checked against
+    ``option``'s bounds (a ``number`` option); :class:`InputError` at ``loc`` otherwise."""
+    if loc is None:
+        loc, quote = (option.name,), True if quote is None else quote
+    loc = tuple(loc)
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InputError(loc, "must be a number or an array of numbers", quote=bool(quote)) from None
+    if not np.all(np.isfinite(arr)):
+        raise InputError(loc, "must be finite (got NaN or infinity)", quote=bool(quote))
+    bad = _violations(option, arr)
+    if bad is not None:
+        raise InputError(loc, bad, quote=bool(quote))
+    return arr
+
+
+def _violations(option: Option, arr: np.ndarray) -> str | None:
+    lo, hi = option.minimum, option.maximum
+    if lo is not None and np.any((arr < lo) | ((arr == lo) if option.exclusive_minimum else False)):
+        return f"must be {'>' if option.exclusive_minimum else '>='} {lo:g}"
+    if hi is not None and np.any(arr > hi):
+        return f"must be <= {hi:g}"
+    return None
+
+
+def check_options(options: Iterable[Option], values: Mapping[str, Any]) -> dict[str, Any]:
+    """Check keyword arguments ``values`` (name → value; a missing one takes its default) against
+    ``options``; returns them normalised. For the kernels' functions: errors name the keyword."""
+    out = {}
+    for opt in options:
+        out[opt.name] = opt.check(values[opt.name]) if opt.name in values else opt.default
+    return out
