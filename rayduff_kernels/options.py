@@ -10,6 +10,8 @@ import math
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any, Literal
 
+from .types import MAX_PERIOD
+
 __all__ = ["ScanOptions", "CheckMode"]
 
 CheckMode = Literal["none", "sample", "all"]
@@ -79,7 +81,8 @@ class ScanOptions:
         10, "blocks of the window whose means give the standard error of the largest exponent",
         minimum=2, maximum=10**4,
     )
-    max_period: int = _opt(16, "largest period (in forcing periods) detected as periodic", minimum=1, maximum=10**4)
+    max_period: int = _opt(16, "largest period (in forcing periods) detected as periodic", minimum=1,
+                           maximum=MAX_PERIOD)
     periodic_tol: float = _opt(
         1e-4,
         "samples repeat when |x(n+p) - x(n)| and |v(n+p) - v(n)| stay below periodic_tol*(1 + attractor size)",

@@ -580,6 +580,9 @@ class Executor:
     def _maybe_finish(self, job_id: str) -> None:
         job = self.ledger.get(job_id)
         if job is not None and job.status == "running" and job.chunks_done >= job.n_chunks:
+            if not self._mark_store(job_id, "successful"):
+                self._fail(job_id, "every chunk was computed, but the result store could not be marked finished")
+                return
             self.ledger.transition(job_id, "successful", f"done: {job.n_chunks} chunks")
             with self._lock:
                 self._futures.pop(job_id, None)
@@ -587,5 +590,22 @@ class Executor:
     def _fail(self, job_id: str, message: str) -> None:
         job = self.ledger.get(job_id)
         if job is not None and job.status in ACTIVE:
+            self._mark_store(job_id, "failed", message)
             self.ledger.transition(job_id, "failed", message)
         self.cancel(job_id)
+
+    def _mark_store(self, job_id: str, status: str, message: str | None = None) -> bool:
+        """Write the job's end into its store's attributes (``job_status``); False if it could not.
+
+        DESIGN CHOICE: before the ledger's transition, so whoever sees the job successful (and
+        opens its store) finds the store saying so too; a store that cannot say it (unwritable,
+        or never written: a template that failed) is logged, and a job that cannot be marked
+        successful fails rather than serve a store that still reads "running"."""
+        store = self.store(job_id)
+        try:
+            if store.has_template():
+                store.mark_finished(status, message)
+                return True
+        except Exception:  # noqa: BLE001  (an unwritable store: the caller decides)
+            log.exception("job %s: could not mark its store %s", job_id, status)
+        return False

@@ -1,4 +1,4 @@
-"""``rayduff paper --out DIR [--quick]``: every figure of the paper, through the service.
+"""``rayduff paper -o DIR [--quick]``: every figure of the paper, through the service.
 
 Miwadinou, Monwanou, Aïnamon, Chabi Orou, *Regular and chaotic behaviors of modified
 Rayleigh–Duffing oscillator* (``shared/paper/rayleigh-duffing.tex``): Figs. 1–6 amplitude and
@@ -348,7 +348,8 @@ def find_amplitude(ds) -> tuple[str, list[str]]:
         sub = ds.isel({fam: j}) if fam else ds
         label = f"{fam} = {float(ds[fam].values[j]):.3g}: " if fam else ""
         A = sub["A"].transpose(main, "branch").values
-        st = sub["stable"].transpose(main, "branch").values.astype(bool) & np.isfinite(A)
+        # 0/1 flags: int8 in the store, float (NaN where missing) once decoded; NaN is not 1
+        st = (np.asarray(sub["stable"].transpose(main, "branch").values, dtype=float) == 1) & np.isfinite(A)
         n_stable = st.sum(axis=1)
         bits = []
         multi = n_stable >= 2
@@ -369,8 +370,8 @@ def find_amplitude(ds) -> tuple[str, list[str]]:
                 bits.append("the simulated up and down sweeps agree (no hysteresis seen)")
         esc_any = np.zeros(len(x), bool)
         for var, way in (("sweep_up_escaped", "upward"), ("sweep_down_escaped", "downward")):
-            if var in sub and sub[var].values.astype(bool).any():
-                esc = sub[var].values.astype(bool)
+            if var in sub and (np.asarray(sub[var].values, dtype=float) == 1).any():
+                esc = np.asarray(sub[var].values, dtype=float) == 1
                 esc_any |= esc
                 bits.append(f"**the {way} sweep escapes to infinity** for {main} in {_runs(x, esc)}")
         if esc_any.any():

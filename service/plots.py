@@ -355,8 +355,9 @@ def amplitude(ds: xr.Dataset) -> Figure:
         colour = f"C{j % 10}" if nf <= 10 else _cmap_colour(j, nf)
         sub = ds.isel({family: j}) if family else ds
         A = np.asarray(sub["A"].transpose(main, "branch").values, dtype=float)
-        stable = np.asarray(sub["stable"].transpose(main, "branch").values) if "stable" in sub else np.ones(A.shape, bool)
-        stable = np.where(np.isfinite(stable.astype(float)), stable.astype(float), 0.0) > 0
+        # 0/1 flags (int8 in the store, float with NaN where missing once decoded; bool in old stores)
+        stable = (np.asarray(sub["stable"].transpose(main, "branch").values, dtype=float) == 1 if "stable" in sub
+                  else np.ones(A.shape, bool))
         for b in range(A.shape[1]):
             a = A[:, b]
             for mask, ls in ((stable[:, b], "-"), (~stable[:, b], "--")):
@@ -370,7 +371,7 @@ def amplitude(ds: xr.Dataset) -> Figure:
                 ax.plot(xv, y, linestyle="none", marker=marker, markersize=3.5, mfc="none", mew=0.7, color=colour, alpha=0.8)
         for var in ("sweep_up_escaped", "sweep_down_escaped"):
             if var in sub:
-                esc = np.asarray(sub[var].transpose(main).values).astype(bool)
+                esc = np.asarray(sub[var].transpose(main).values, dtype=float) == 1  # NaN (missing) is not 1
                 if esc.any():
                     _mark_escaped(ax, xv, esc, label_it=False)
                     escaped_any[var] = escaped_any.get(var, 0) + int(esc.sum())

@@ -56,6 +56,10 @@ def test_failing_chunk_is_retried_then_fails_its_job_only(server_factory, tmp_pa
     assert "chunk 1 failed after 2 retries" in info["message"], info
     assert "RuntimeError: injected fault in chunk 1" in info["message"], info
     assert len(always_log.read_text().splitlines()) == 3  # the first attempt and 2 retries, no more
+    # its store says so, and the chunk that never ran reads missing, not as a regime
+    ds = read(url, failing)
+    assert ds.attrs["job_status"] == "failed" and "injected fault in chunk 1" in ds.attrs["job_message"]
+    assert np.isnan(ds["regime"].values[3:6]).all() and np.isnan(ds["period"].values[3:6]).all()
 
     for job_id, x0 in ((flaky, TWICE), (clean, 0.5)):
         info = wait_job(url, job_id, timeout=120)

@@ -251,8 +251,9 @@ def check_amplitude_figure(fig, ds):
     assert ds[main].attrs["long_name"] in ax.get_xlabel()
     assert ds["A"].attrs["long_name"] in ax.get_ylabel()
     styles = {ln.get_linestyle() for ln in ax.get_lines() if len(ln.get_xdata()) > 1 and ln.get_marker() in ("None", "", None)}
-    stable = np.asarray(ds["stable"].values).astype(bool) & np.isfinite(ds["A"].values)
-    unstable = ~np.asarray(ds["stable"].values).astype(bool) & np.isfinite(ds["A"].values)
+    flag = np.asarray(ds["stable"].values, dtype=float)  # bool, int8 0/1 or (decoded) float with NaN
+    stable = (flag == 1) & np.isfinite(ds["A"].values)
+    unstable = (flag == 0) & np.isfinite(ds["A"].values)
     if stable.any():
         assert "-" in styles
     if unstable.any():
@@ -267,7 +268,8 @@ def check_amplitude_figure(fig, ds):
     legends = [a for a in ax.get_children() if type(a).__name__ == "Legend"]
     texts = [t.get_text() for leg in legends for t in leg.get_texts()]
     assert "harmonic balance, stable" in texts
-    n_esc = sum(int(np.asarray(ds[v].values).sum()) for v in ("sweep_up_escaped", "sweep_down_escaped") if v in ds)
+    n_esc = sum(int((np.asarray(ds[v].values, dtype=float) == 1).sum())
+                for v in ("sweep_up_escaped", "sweep_down_escaped") if v in ds)
     if n_esc:
         assert any(t.startswith("sweep escaped") for t in texts), texts
 
@@ -325,6 +327,25 @@ def test_bifurcation_escaped_marked_not_missing():
     assert esc, "escaped values must appear on the plot"
     np.testing.assert_allclose(esc[0].get_xdata(), ds["F"].values[ds["regime"].values == 0])
     assert "escaped (5)" in [t.get_text() for t in top.get_legend().get_texts()]
+
+
+def test_amplitude_flags_as_a_running_store_reads_them():
+    """The 0/1 flags as xarray decodes a store (int8 with a fill value -> float, NaN where a
+    chunk is not written yet): a missing flag is neither stable nor escaped."""
+    ds = make_amplitude()
+    for name in ("stable", "sweep_up_escaped", "sweep_down_escaped"):
+        ds[name] = ds[name].astype(np.float32)
+    missing = {"gamma": 1}  # the second curve's chunk: not computed yet
+    for name in ds.data_vars:
+        ds[name][missing] = np.nan
+    fig = plots.figure(ds)
+    check_amplitude_figure(fig, ds)
+    texts = [t.get_text() for a in data_axes(fig) for leg in [a.get_legend()] if leg for t in leg.get_texts()]
+    texts += [t.get_text() for a in data_axes(fig) for c in a.get_children() if type(c).__name__ == "Legend"
+              for t in c.get_texts()]
+    n_down = int(np.sum(ds["sweep_down_escaped"].isel(gamma=0).values == 1))
+    assert n_down > 0 and f"sweep escaped (down {n_down})" in texts, texts
+    check_png(plots.render(ds))
 
 
 def test_all_escaped_and_all_nan_do_not_crash():

@@ -15,7 +15,7 @@ import xarray as xr
 import rayduff_kernels as rk
 from rayduff_kernels import ScanOptions
 from rayduff_kernels.model import DEFAULTS, FIELD_NAMES, get_field
-from rayduff_kernels.types import REGIME_FLAGS, RESOLVED_FLAGS
+from rayduff_kernels.types import REGIME_FLAGS, RESOLVED_FLAGS, fill_value
 
 from conftest import run_job
 
@@ -34,6 +34,7 @@ def check_common(ds: xr.Dataset, job_id: str, kind: str, inputs: dict, axes: lis
     attrs = ds.attrs
     assert attrs["job_id"] == job_id and attrs["kind"] == kind
     assert attrs["Conventions"] == "CF-1.10"
+    assert attrs["job_status"] == "successful" and attrs["job_finished"]
     for key in ("created", "history", "software_versions", "request"):
         assert attrs[key]
     assert json.loads(attrs["request"])["inputs"]["axes"] == inputs.get("axes", json.loads(attrs["request"])["inputs"]["axes"])
@@ -52,7 +53,9 @@ def check_common(ds: xr.Dataset, job_id: str, kind: str, inputs: dict, axes: lis
 def check_flags(ds):
     assert list(ds.regime.attrs["flag_values"]) == REGIME_FLAGS["flag_values"]
     assert ds.regime.attrs["flag_meanings"] == REGIME_FLAGS["flag_meanings"]
-    assert ds.regime.dtype == np.int8
+    # stored int8 with the reserved fill value (decoded: float, NaN where not computed; none here)
+    assert ds.regime.encoding["dtype"] == np.int8 and ds.regime.encoding["_FillValue"] == fill_value("int8")
+    assert not np.isnan(ds.regime.values).any()
     if "resolved" in ds:
         assert list(ds.resolved.attrs["flag_values"]) == RESOLVED_FLAGS["flag_values"]
         assert ds.resolved.attrs["flag_meanings"] == RESOLVED_FLAGS["flag_meanings"]
@@ -141,7 +144,9 @@ def test_amplitude_family(live_server):
         for key in ("up_A", "up_xi", "down_A", "down_xi", "up_escaped", "down_escaped"):
             np.testing.assert_array_equal(ds[f"sweep_{key}"].isel(alpha=j).values, sw[key], err_msg=key)
     assert ds.A.dims == ("Omega", "alpha", "branch")
-    assert ds.stable.dtype == bool
+    for flag in ("stable", "shooting_converged", "sweep_up_escaped", "sweep_down_escaped"):  # 0/1, can be missing
+        assert ds[flag].encoding["dtype"] == np.int8 and list(ds[flag].attrs["flag_values"]) == [0, 1], flag
+        assert set(np.unique(ds[flag].values)) <= {0, 1}, flag
 
 
 def test_trajectory_cases(live_server):

@@ -20,10 +20,10 @@ INPUTS = {"axes": {"F": {"start": 0, "stop": 2, "num": 5}, "alpha": {"values": [
           "options": {"transient_periods": 5, "periods": 10, "samples": 3, "chunk_points": 3, "warmup_periods": 0}}
 
 
-def open_store(store):
+def open_store(store, **kw):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return xr.open_zarr(store.zarr_store(read_only=True)).load()
+        return xr.open_zarr(store.zarr_store(read_only=True), **kw).load()
 
 
 @pytest.mark.parametrize("fraction", [0.1, 0.5])
@@ -51,7 +51,8 @@ def test_template_then_chunks_equal_direct(tmp_path, fraction):
     direct = rk.simulate({"F": F, "alpha": alpha}, spec.scan_options, tangents=1)
     for name in ("x", "v", "lle", "regime", "period", "escape_time", "resolved"):
         np.testing.assert_array_equal(ds[name].values, direct[name], err_msg=name)
-    assert estimate_bytes(spec) == sum(v.nbytes for v in ds.data_vars.values())
+    raw = open_store(store, mask_and_scale=False)  # as stored: int8 regime, not decoded to float
+    assert estimate_bytes(spec) == sum(v.nbytes for v in raw.data_vars.values())
 
 
 def test_dismissed_job_writes_nothing(tmp_path):
@@ -94,3 +95,140 @@ def test_stops_at_block_boundary(tmp_path, monkeypatch):
                                      ("/etc/passwd", False), ("", False), ("a\\b", False), ("a//b", False), (".", False)])
 def test_valid_store_key(key, ok):
     assert valid_store_key(key) is ok
+
+
+# ------------------------------------------------------------------ a store still being computed
+def test_reserved_fill_values_are_never_a_code():
+    """Every integer dtype the kinds store has a fill value no regime, flag or period takes."""
+    from rayduff_kernels.types import FILL_VALUES, MAX_PERIOD, REGIME_FLAGS, RESOLVED_FLAGS, Regime, fill_value
+    from worker.kinds import KINDS
+
+    assert np.isnan(fill_value("float64"))
+    assert fill_value("int8") not in {int(r) for r in Regime} | set(RESOLVED_FLAGS["flag_values"]) | {0, 1}
+    assert fill_value("int8") not in REGIME_FLAGS["flag_values"]
+    # periods are 0..max_period, and max_period's bound is MAX_PERIOD, inside int16 above its fill
+    assert rk.ScanOptions.describe()["max_period"]["maximum"] == MAX_PERIOD
+    assert fill_value("int16") < 0 < MAX_PERIOD < np.iinfo(np.int16).max
+    with pytest.raises(ValueError, match="dtype: bool"):
+        fill_value("bool")
+    for kind in KINDS.values():
+        spec = ScanSpec.parse(kind.name, {} if kind.name == "basin" else {"axes": {"F": {"values": [0.5]}}})
+        names = {v.name for v in kind.variables(spec)}
+        assert kind.marker in names, kind.name
+        for var in kind.variables(spec):
+            assert np.dtype(var.dtype).name in FILL_VALUES, (kind.name, var.name, var.dtype)  # no bools
+            flags = var.attrs.get("flag_values")
+            if flags is not None:
+                assert fill_value(var.dtype) not in flags, (kind.name, var.name)
+
+
+def _direct_amplitude(spec, alpha):
+    import warnings as _w
+
+    omega = spec.axes["Omega"]
+    params = {**spec.params, "alpha": alpha}
+    o = spec.options
+    with _w.catch_warnings():
+        _w.simplefilter("ignore")
+        hb = rk.harmonic_balance(params, "Omega", omega, max_branches=o["max_branches"],
+                                 steps_per_period=o["hb_steps_per_period"])
+    sw = rk.amplitude_sweep(params, "Omega", omega, spec.scan_options,
+                            transient_periods=o["sweep_transient_periods"], average_periods=o["sweep_average_periods"])
+    return hb, sw
+
+
+@pytest.mark.parametrize("kind", ["lyapunov", "amplitude"])
+def test_running_store_reads_missing_until_finished(tmp_path, kind):
+    """A store with some chunks written: each point of a chunk not written reads missing (NaN)
+    in every variable, none as a regime or flag; the written ones equal the kernels; the
+    attributes say running until mark_finished, then successful (consolidated metadata too)."""
+    from rayduff_kernels.types import fill_value
+
+    if kind == "lyapunov":
+        inputs = {"axes": {"F": {"start": 0, "stop": 2, "num": 5}, "alpha": {"values": [0.1, 0.3]}},
+                  "options": {"transient_periods": 5, "periods": 10, "chunk_points": 4, "warmup_periods": 0,
+                              "check": "none"}}
+    else:
+        inputs = {"params": {"F": 0.5}, "axes": {"Omega": {"start": 0.6, "stop": 1.6, "num": 5},
+                                                 "alpha": {"values": [0.1, 0.3]}},
+                  "options": {"hb_steps_per_period": 64, "sweep_transient_periods": 20, "sweep_average_periods": 10,
+                              "chunk_points": 5}}
+    spec = ScanSpec.parse(kind, inputs)
+    store = JobStore(str(tmp_path), JOB)
+    store.write_template(build_template(spec, JOB))
+    the_plan = plan(spec)
+    assert the_plan.n_chunks >= 2 and the_plan.n_tasks == the_plan.n_chunks
+    done = [0]  # chunk 0 only
+    for i in done:
+        assert tasks.run_chunk({"root": str(tmp_path), "job_id": JOB, "spec": spec.dumps(), "chunk": i})["status"] == "done"
+    ds = open_store(store)
+    raw = open_store(store, mask_and_scale=False)
+    assert ds.attrs["job_status"] == "running"
+    written = np.zeros(tuple(ds.sizes[d] for d in the_plan.dims), bool)
+    for i in done:
+        written[tuple(the_plan.block(i)[d] for d in the_plan.dims)] = True
+    assert written.any() and not written.all()
+    group = store.open_group("r")
+    for name, var in ds.data_vars.items():
+        stored = np.dtype(raw[name].dtype)
+        assert stored.kind in "fi", (name, stored)  # no bools: they could not be missing
+        fill = fill_value(stored)
+        zfill = group[name].fill_value
+        assert (np.isnan(zfill) and np.isnan(fill)) if stored.kind == "f" else int(zfill) == fill, name
+        grid = np.broadcast_to(written.reshape(written.shape + (1,) * (var.ndim - written.ndim)), var.shape)
+        assert np.isnan(var.values[~grid]).all(), name  # missing, never a code
+        if stored.kind == "i":
+            assert (raw[name].values[~grid] == fill).all(), name
+            assert not np.isin(raw[name].values[grid], [fill]).any(), name
+    # what was computed equals the kernels, whatever the fill around it
+    if kind == "lyapunov":
+        F, alpha = np.meshgrid(np.linspace(0, 2, 5), [0.1, 0.3], indexing="ij")
+        direct = rk.simulate({"F": F, "alpha": alpha}, spec.scan_options, tangents=2)
+        for name in ("lle", "lle2", "regime", "period", "escape_time", "resolved"):
+            np.testing.assert_array_equal(ds[name].values[written], direct[name][written], err_msg=name)
+    else:
+        hb, sw = _direct_amplitude(spec, 0.1)
+        for name in ("A", "stable", "shooting_converged"):
+            np.testing.assert_array_equal(ds[name].isel(alpha=0).values, hb[name], err_msg=name)
+        for key in ("up_escaped", "down_escaped", "up_A"):
+            np.testing.assert_array_equal(ds[f"sweep_{key}"].isel(alpha=0).values, sw[key], err_msg=key)
+        assert list(ds.stable.attrs["flag_values"]) == [0, 1] and ds.stable.attrs["flag_meanings"] == "unstable stable"
+    for i in range(the_plan.n_chunks):
+        tasks.run_chunk({"root": str(tmp_path), "job_id": JOB, "spec": spec.dumps(), "chunk": i})
+    assert open_store(store).attrs["job_status"] == "running"  # chunks never change the attributes
+    store.mark_finished("successful")
+    for consolidated in (True, False):
+        again = open_store(store, consolidated=consolidated)
+        assert again.attrs["job_status"] == "successful" and again.attrs["job_finished"], consolidated
+        assert "job ended successful" in again.attrs["history"].splitlines()[-1]
+        assert set(again.data_vars) == set(ds.data_vars)
+        marker = again[spec.kind_obj.marker].values
+        assert not np.isnan(marker).any()
+
+
+def test_marker_is_written_after_every_other_variable(tmp_path, monkeypatch):
+    """The kind's marker variable's chunk is put only once every other variable's chunk is."""
+    from zarr.storage import LocalStore
+
+    puts: list[str] = []
+
+    class Recording(LocalStore):
+        async def set(self, key, value, *a, **k):
+            await super().set(key, value, *a, **k)
+            puts.append(key)
+
+    spec = ScanSpec.parse("lyapunov", {"axes": {"F": {"start": 0, "stop": 1, "num": 4}},
+                                       "options": {"transient_periods": 2, "periods": 4, "check": "none",
+                                                   "warmup_periods": 0}})
+    store = JobStore(str(tmp_path), JOB)
+    store.write_template(build_template(spec, JOB))
+    monkeypatch.setattr(JobStore, "zarr_store", lambda self, read_only=False: Recording(self.result_path,
+                                                                                        read_only=read_only))
+    tasks.run_chunk({"root": str(tmp_path), "job_id": JOB, "spec": spec.dumps(), "chunk": 0})
+    chunks = [k for k in puts if "/c/" in k]
+    names = [k.split("/c/")[0] for k in chunks]
+    # escape_time is NaN everywhere (every orbit bounded): equal to its fill value, a chunk zarr
+    # does not write (write_empty_chunks=False), and reads the same
+    assert np.isnan(open_store(store)["escape_time"].values).all()
+    assert sorted(names) == sorted(v.name for v in spec.kind_obj.variables(spec) if v.name != "escape_time"), puts
+    assert names[-1] == spec.kind_obj.marker == "regime"

@@ -10,9 +10,12 @@ under it every job has one folder::
 
 The template (:meth:`JobStore.write_template`) writes metadata and coordinates only; every
 task writes its own region with explicit slices from numpy arrays
-(:meth:`JobStore.write_region`) and then its chunk record (:meth:`JobStore.mark_done`).
-The chunk records let a restarted service know what finished while it was down, and prove
-that no chunk was computed twice (one record per computation).
+(:meth:`JobStore.write_region`, the kind's marker variable last) and then its chunk record
+(:meth:`JobStore.mark_done`). The chunk records let a restarted service know what finished
+while it was down, and prove that no chunk was computed twice (one record per computation).
+Readers of ``result.zarr`` alone (xarray over HTTP) need no records: a point not computed
+yet reads as its variables' fill value (missing), and the global attribute ``job_status``
+says ``"running"`` until the job ends (:meth:`JobStore.mark_finished`).
 """
 
 from __future__ import annotations
@@ -28,12 +31,17 @@ import zarr
 import zarr.api.asynchronous
 from zarr.storage import FsspecStore, LocalStore
 
-__all__ = ["JobStore", "valid_store_key", "RESULT", "CHUNKS", "CHECKS", "DISMISSED"]
+__all__ = ["JobStore", "valid_store_key", "RESULT", "CHUNKS", "CHECKS", "DISMISSED", "JOB_STATUS", "RUNNING"]
 
 RESULT = "result.zarr"
 CHUNKS = "chunks"
 CHECKS = "checks"
 DISMISSED = "dismissed"
+
+#: The store's global attribute that says whether it is a finished result: :data:`RUNNING` from
+#: the template on, ``"successful"`` or ``"failed"`` once its job ended (:meth:`JobStore.mark_finished`).
+JOB_STATUS = "job_status"
+RUNNING = "running"
 
 _SEGMENT = re.compile(r"^[A-Za-z0-9_.\-]+$")
 
@@ -87,8 +95,12 @@ class JobStore:
         """
         if self.local:
             self.fs.makedirs(self.result_path, exist_ok=True)
-        encoding = {name: {"chunks": tuple(var.encoding.get("chunks") or var.data.chunksize)}
-                    for name, var in dataset.data_vars.items()}
+        encoding = {}
+        for name, var in dataset.data_vars.items():
+            encoding[name] = {"chunks": tuple(var.encoding.get("chunks") or var.data.chunksize)}
+            for key in ("fill_value", "_FillValue"):  # the template's reserved "not computed" value
+                if key in var.encoding:
+                    encoding[name][key] = var.encoding[key]
         with warnings.catch_warnings():
             # consolidated metadata is a zarr-python extension of v3: wanted here (no listing over HTTP)
             warnings.filterwarnings("ignore", message="Consolidated metadata is currently not part")
@@ -96,18 +108,43 @@ class JobStore:
                 self.zarr_store(), mode="w", compute=False, consolidated=True, zarr_format=3, encoding=encoding
             )
 
+    def mark_finished(self, status: str, message: str | None = None, when: str | None = None) -> None:
+        """Rewrite the store's global attributes once its job ended: ``job_status`` (``status``:
+        ``"successful"`` or ``"failed"``; ``"running"`` since the template), ``job_finished``
+        (ISO time), ``job_message`` (the reason of a failure) and a line of ``history``.
+
+        The only change to the store's metadata after its template: the root ``zarr.json``,
+        which holds the attributes and the consolidated metadata of the arrays, is rewritten
+        whole, so both stay consistent (a zarr v3 group's attributes live in its own
+        ``zarr.json``; consolidated metadata lists only its members)."""
+        import datetime as _dt
+
+        when = when or _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+        group = self.open_group("r+")
+        attrs = {JOB_STATUS: status, "job_finished": when}
+        if message:
+            attrs["job_message"] = str(message)
+        history = str(group.attrs.get("history", ""))
+        attrs["history"] = (history + "\n" if history else "") + f"{when} job ended {status}"
+        group.attrs.update(attrs)
+
     def has_template(self) -> bool:
         return self.fs.exists(f"{self.result_path}/zarr.json")
 
     def open_group(self, mode: str = "r+"):
         return zarr.open_group(self.zarr_store(read_only=mode == "r"), mode=mode, zarr_format=3)
 
-    def write_region(self, arrays: Mapping[str, np.ndarray], regions: Mapping[str, tuple[slice, ...]]) -> None:
-        """Write each array into its variable at the explicit ``regions[name]`` slices.
+    def write_region(self, arrays: Mapping[str, np.ndarray], regions: Mapping[str, tuple[slice, ...]],
+                     last: str | None = None) -> None:
+        """Write each array into its variable at the explicit ``regions[name]`` slices; the
+        variable ``last`` (the kind's marker) only once every other one is written.
 
         DESIGN CHOICE: all variables are written concurrently in one call into zarr's event loop
         (its async API): written one by one, each paid its own round trip, ~1.5 ms a variable on
-        a local disk and far more on an object store, against a chunk computed in ~0.3 s."""
+        a local disk and far more on an object store, against a chunk computed in ~0.3 s. The
+        marker goes last (one more round trip), so a reader of a running job that finds a
+        point's marker present finds all of that point's variables written: a chunk is never
+        seen half-written as a result (each zarr chunk is one object, put whole)."""
         from zarr.core.sync import sync
 
         checked = {}
@@ -124,10 +161,14 @@ class JobStore:
 
             group = await zarr.api.asynchronous.open_group(self.zarr_store(), mode="r+", zarr_format=3)
             targets = {name: await group.getitem(name) for name in checked}
-            await asyncio.gather(*(
-                targets[name].setitem(sel, data.astype(targets[name].dtype, copy=False))
-                for name, (sel, data) in checked.items()
-            ))
+
+            def put(name):
+                sel, data = checked[name]
+                return targets[name].setitem(sel, data.astype(targets[name].dtype, copy=False))
+
+            await asyncio.gather(*(put(name) for name in checked if name != last))
+            if last in checked:
+                await put(last)
 
         sync(write_all())
 

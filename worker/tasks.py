@@ -105,7 +105,7 @@ def run_chunk(task: ChunkTask) -> dict[str, Any]:
         data = spec.kind_obj.compute_block(spec, block, should_stop, **extra)
         if data is None or _gone(store, True):
             return {**base, "status": "dismissed"}
-        store.write_region(data, regions(spec, block))
+        store.write_region(data, regions(spec, block), last=spec.kind_obj.marker)
         _injected_pause(spec, chunk)
         points = int(the_plan_points(block))
     record = {

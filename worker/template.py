@@ -1,9 +1,13 @@
-"""The dataset template of a job: coordinates, attributes, lazily-zero data variables.
+"""The dataset template of a job: coordinates, attributes, data variables not yet computed.
 
 Written once by the service (:meth:`worker.store.JobStore.write_template`, metadata and
 coordinates only); the tasks fill the data variables chunk by chunk. Data variables are
 chunked in zarr as the :class:`~worker.planning.Plan` says along the grid dimensions and whole
-along the trailing ones.
+along the trailing ones. Every data variable has its dtype's reserved fill value
+(:func:`rayduff_kernels.types.fill_value`) as zarr ``fill_value`` and CF ``_FillValue``, so a
+chunk not yet written reads as missing (NaN once xarray decodes it), never as a value; the
+global attribute ``job_status`` is ``"running"`` until the service rewrites it when the job
+ends (:meth:`worker.store.JobStore.mark_finished`).
 """
 
 from __future__ import annotations
@@ -18,7 +22,10 @@ import dask.array as da
 import numpy as np
 import xarray as xr
 
+from rayduff_kernels.types import fill_value
+
 from .planning import Plan, plan as make_plan
+from .store import JOB_STATUS, RUNNING
 
 __all__ = ["build_template", "software_versions", "regions", "estimate_bytes"]
 
@@ -42,7 +49,8 @@ def _dims(spec, the_plan: Plan) -> dict[str, int]:
 
 def build_template(spec, job_id: str, *, created: str | None = None, the_plan: Plan | None = None) -> xr.Dataset:
     """The job's dataset with dask zeros as data (nothing is computed or stored in memory); each
-    data variable's zarr chunks (the plan's) are its ``encoding["chunks"]``."""
+    data variable's zarr chunks (the plan's) are its ``encoding["chunks"]``, its reserved fill
+    value its ``encoding["fill_value"]`` (zarr's) and ``encoding["_FillValue"]`` (CF's)."""
     kind = spec.kind_obj
     the_plan = the_plan or make_plan(spec)
     sizes = _dims(spec, the_plan)
@@ -56,7 +64,13 @@ def build_template(spec, job_id: str, *, created: str | None = None, the_plan: P
         # and with a dask chunk per zarr chunk its cost grew with the chunk count: a Lyapunov
         # map of 2400 chunks took 2.1 s to write as a template, now 0.12 s (as 24 chunks do)
         data = da.zeros(shape, chunks=shape or (), dtype=np.dtype(var.dtype))
-        data_vars[var.name] = xr.Variable(var.dims, data, dict(var.attrs), encoding={"chunks": chunks})
+        fill = fill_value(var.dtype)
+        attrs = dict(var.attrs)
+        if var.name == kind.marker:
+            attrs.setdefault("comment", "written last in each chunk: where this is missing, the point is not "
+                                        "computed yet")
+        data_vars[var.name] = xr.Variable(var.dims, data, attrs,
+                                          encoding={"chunks": chunks, "fill_value": fill, "_FillValue": fill})
     coords = {name: (dims, np.asarray(values), dict(attrs)) for name, (dims, values, attrs) in kind.coords(spec).items()}
     created = created or _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
     versions = software_versions()
@@ -72,6 +86,7 @@ def build_template(spec, job_id: str, *, created: str | None = None, the_plan: P
         "Conventions": "CF-1.10",
         "history": f"{created} rayduff {versions.get('rayduff', '?')}: {kind.name} job {job_id}",
         "source": "rayduff_kernels (modified Rayleigh-Duffing oscillator)",
+        JOB_STATUS: RUNNING,
     }
     from rayduff_kernels.model import EQUATION
 

@@ -10,19 +10,26 @@ from __future__ import annotations
 import numpy as np
 
 from rayduff_kernels.model import PARAMETERS
+from rayduff_kernels.types import fill_value, flag_attrs
 
 from .base import Kind, Option, Variable
 
 _U = {"units": "1"}
+
+#: Yes/no outputs of the kernels (bool) are stored as int8 0/1 flags: a bool cannot be missing,
+#: an int8 takes the reserved fill value where a chunk is not computed yet.
+FLAG = "int8"
 
 #: Harmonic-balance outputs stored per branch (the kernel's own names).
 HB_VARIABLES = {
     "A": ("float64", {"long_name": "harmonic-balance amplitude A", **_U}),
     "xi": ("float64", {"long_name": "harmonic-balance offset xi", **_U}),
     "phase": ("float64", {"long_name": "harmonic-balance phase phi", "units": "rad"}),
-    "stable": ("bool", {"long_name": "all Floquet multipliers inside the unit circle"}),
+    "stable": (FLAG, {"long_name": "all Floquet multipliers inside the unit circle",
+                      **flag_attrs("unstable", "stable")}),
     "floquet": ("float64", {"long_name": "largest Floquet multiplier modulus", **_U}),
-    "shooting_converged": ("bool", {"long_name": "multipliers are those of a true periodic orbit found by shooting"}),
+    "shooting_converged": (FLAG, {"long_name": "multipliers are those of a true periodic orbit found by shooting",
+                                  **flag_attrs("not_converged", "converged")}),
 }
 
 #: amplitude_sweep output → stored variable.
@@ -31,8 +38,10 @@ SWEEP_VARIABLES = {
     "up_xi": ("sweep_up_xi", "float64", {"long_name": "offset of the simulated upward sweep", **_U}),
     "down_A": ("sweep_down_A", "float64", {"long_name": "amplitude of the simulated downward sweep", **_U}),
     "down_xi": ("sweep_down_xi", "float64", {"long_name": "offset of the simulated downward sweep", **_U}),
-    "up_escaped": ("sweep_up_escaped", "bool", {"long_name": "the upward sweep escaped here"}),
-    "down_escaped": ("sweep_down_escaped", "bool", {"long_name": "the downward sweep escaped here"}),
+    "up_escaped": ("sweep_up_escaped", FLAG, {"long_name": "the upward sweep escaped here",
+                                              **flag_attrs("bounded", "escaped")}),
+    "down_escaped": ("sweep_down_escaped", FLAG, {"long_name": "the downward sweep escaped here",
+                                                  **flag_attrs("bounded", "escaped")}),
 }
 
 
@@ -46,6 +55,7 @@ class Amplitude(Kind):
     )
     min_axes, max_axes = 1, 2
     axis_names = tuple(p.name for p in PARAMETERS)
+    marker = "stable"
     #: The sweep's integration options (amplitude_sweep reads only these from ScanOptions).
     scan_options = {"max_step": None, "min_steps_per_period": None, "escape_radius": None}
     extra_options = (
@@ -56,7 +66,7 @@ class Amplitude(Kind):
                minimum=4, maximum=100_000),
         Option("max_roots", "integer", 10, "most real positive roots of the paper's polynomial kept per value",
                minimum=1, maximum=64),
-        Option("sweep", "boolean", True, "run the time-domain up/down sweep (false: its variables are NaN)"),
+        Option("sweep", "boolean", True, "run the time-domain up/down sweep (false: its variables are stored missing, NaN once read)"),
         Option("sweep_transient_periods", "integer", 200,
                "forcing periods discarded at each value of the sweep before its amplitude is measured",
                minimum=0, maximum=10**6),
@@ -103,8 +113,8 @@ class Amplitude(Kind):
             for key, (var, _, _) in SWEEP_VARIABLES.items():
                 out[var] = np.asarray(sw[key])
         else:
-            for key, (var, dt, _) in SWEEP_VARIABLES.items():
-                out[var] = np.zeros(n, dtype=bool) if dt == "bool" else np.full(n, np.nan)
+            for key, (var, dt, _) in SWEEP_VARIABLES.items():  # not run: missing (flags too), not "bounded"
+                out[var] = np.full(n, fill_value(dt), dtype=dt)
         return out
 
     def compute_block(self, spec, block, should_stop):

@@ -156,6 +156,10 @@ class Kind:
     extra_options: tuple[Option, ...] = ()
     #: Where a grid dimension is cut into chunks, chunk lengths are multiples of this if possible.
     align: int = 1
+    #: The variable each chunk task writes after all the others (:meth:`worker.store.JobStore.write_region`):
+    #: where it reads missing the point is not computed yet, where it reads present every other
+    #: variable of the point was written too. One that is never NaN once computed.
+    marker: str = ""
     #: Whether the kernels' half-step resolution check applies (then it runs as the job's check
     #: tasks, :mod:`worker.checks`, and ``compute_block`` gets their outcomes as ``fine``).
     resolution_check: bool = False

@@ -18,6 +18,7 @@ class Bifurcation(Kind):
         "the regime, over one (or two) scanned parameters."
     )
     min_axes, max_axes = 1, 2
+    marker = "regime"
     scan_options = {name: None for name in ScanOptions.describe()}
     #: chunks are cut in whole lockstep blocks of the kernels
     align = SUBBLOCK_ALIGN

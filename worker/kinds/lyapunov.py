@@ -22,6 +22,7 @@ class Lyapunov(Kind):
         "period and escape time, as a curve over one parameter or a map over two."
     )
     min_axes, max_axes = 1, 2
+    marker = "regime"
     scan_options = EXPONENT_OPTIONS
     fixed_scan_options = {"samples": 1}
     #: chunks are cut in whole lockstep blocks of the kernels

@@ -21,6 +21,7 @@ class Trajectory(Kind):
         "x(nT), v(nT); one case, or one case per value of a single axis."
     )
     min_axes, max_axes = 0, 1
+    marker = "t"
     #: The integration options ``trajectory`` reads from ScanOptions.
     scan_options = {
         "transient_periods": None,
