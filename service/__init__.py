@@ -1,1 +1,2 @@
-from .client import Client, Job, JobFailed, ProblemError, RayduffError  # noqa: F401  (the Python client)
+from .client import (  # noqa: F401  (the Python client)
+    Client, Job, JobFailed, JobNotFinished, ProblemError, RayduffError, ServerBusy)

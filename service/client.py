@@ -10,7 +10,12 @@
 
 Every non-2xx answer raises :class:`ProblemError`, which carries the server's RFC 7807
 problem detail (``type``, ``title``, ``status``, ``detail`` and any extension members).
-A job that ends failed or dismissed while being waited on raises :class:`JobFailed`.
+A 429 (the service's queue is full) or 503 (unavailable) answer is retried after its
+``Retry-After``, a bounded number of times (``Client(retries=, retry_wait=)``), then raises
+:class:`ServerBusy`, a :class:`ProblemError` that says what to do.
+A job that ends failed or dismissed while being waited on raises :class:`JobFailed`;
+``Job.dataset()`` of a job not finished raises :class:`JobNotFinished` (``partial=True``
+gives what is computed so far, the rest missing).
 
 This module also holds the small parsing helpers the ``rayduff`` sub-commands share
 (``F=0:30:600`` axes, ``name=value`` parameters and options).
@@ -18,14 +23,16 @@ This module also holds the small parsing helpers the ``rayduff`` sub-commands sh
 
 from __future__ import annotations
 
+import email.utils
 import functools
 import json
+import logging
 import math
 import os
 import sys
 import time
 from typing import Any, Callable, Iterable, Mapping
-from urllib.parse import urljoin
+from urllib.parse import urljoin, urlsplit
 
 import httpx
 
@@ -35,7 +42,10 @@ __all__ = [
     "RayduffError",
     "ProblemError",
     "JobFailed",
+    "JobNotFinished",
+    "ServerBusy",
     "DEFAULT_URL",
+    "RETRY_STATUSES",
     "parse_axis",
     "parse_value",
     "parse_assignments",
@@ -46,6 +56,18 @@ __all__ = [
 DEFAULT_URL = "http://127.0.0.1:8000"
 
 TERMINAL = ("successful", "failed", "dismissed")
+
+#: Answers that say "not now" (the request was not carried out): retried after ``Retry-After``.
+RETRY_STATUSES = (429, 503)
+
+#: Retries of one request after 429/503 answers, and the most seconds spent waiting for them.
+#: DESIGN CHOICE: the service answers 429 with ``Retry-After: 10`` past its queue limit
+#: (service/routes/processes.py); 5 retries within 2 minutes rides out a full queue of short
+#: jobs and still gives a script a clear error, not a hang, when the server stays full.
+DEFAULT_RETRIES = 5
+DEFAULT_RETRY_WAIT = 120.0
+
+log = logging.getLogger("rayduff.client")
 
 
 def default_url() -> str:
@@ -87,14 +109,67 @@ class ProblemError(RayduffError):
         return msg
 
 
+class ServerBusy(ProblemError):
+    """A 429 or 503 answer still given after the client's retries (:data:`RETRY_STATUSES`);
+    ``tries`` requests were made, ``waited`` seconds spent between them."""
+
+    def __init__(self, status: int, problem: Mapping[str, Any], *, method: str = "", url: str = "",
+                 tries: int = 1, waited: float = 0.0, retry_after: float | None = None):
+        self.tries, self.waited, self.retry_after = int(tries), float(waited), retry_after
+        super().__init__(status, problem, method=method, url=url)
+
+    def _message(self) -> str:
+        after = f"; the server asks to retry after {self.retry_after:g} s" if self.retry_after is not None else ""
+        if self.status == 429:
+            todo = ("the service is at its limit of queued jobs: wait for jobs to finish (`rayduff list --status "
+                    "running`), dismiss ones you no longer need, or ask its operator to raise --max-queued-jobs")
+        else:
+            todo = ("the service is unavailable (starting, stopping, or without its dask cluster): try again later, "
+                    "and check GET /health")
+        return (f"{super()._message()}; still refused after {self.tries} tries over {self.waited:.0f} s{after}. "
+                f"What to do: {todo}; or let the client wait longer: Client(retries=..., retry_wait=SECONDS)")
+
+
 class JobFailed(RayduffError):
     """The job ended ``failed`` or ``dismissed``; ``info`` is its last statusInfo."""
+
+    def __init__(self, info: Mapping[str, Any], hint: str = ""):
+        self.info = dict(info)
+        self.status = self.info.get("status")
+        message = self.info.get("message") or ""
+        super().__init__(f"job {self.info.get('jobID')} {self.status}" + (f": {message}" if message else "")
+                         + (f"; {hint}" if hint else ""))
+
+
+class JobNotFinished(RayduffError):
+    """The job's result was asked for before the job finished; ``info`` is its statusInfo
+    (``status`` accepted or running) or says what its store says."""
 
     def __init__(self, info: Mapping[str, Any]):
         self.info = dict(info)
         self.status = self.info.get("status")
-        message = self.info.get("message") or ""
-        super().__init__(f"job {self.info.get('jobID')} {self.status}" + (f": {message}" if message else ""))
+        pct = self.info.get("progress")
+        done = f" ({float(pct):.0f} % done)" if isinstance(pct, (int, float)) else ""
+        super().__init__(
+            f"job {self.info.get('jobID')} is {self.status}{done}: its store holds only the chunks computed so far. "
+            f"Wait for it (job.wait(), `rayduff wait`), or ask for what is there: job.dataset(partial=True) "
+            f"(points not computed yet read as missing, NaN)")
+
+
+def retry_after(value: str | None, attempt: int, now: float | None = None) -> float:
+    """Seconds to wait before retry number ``attempt`` (0-based): the ``Retry-After`` header
+    ``value`` (delay-seconds or an HTTP-date, RFC 9110 10.2.3), else 1, 2, 4 ... 30 s."""
+    if value:
+        text = value.strip()
+        if text.isdigit():
+            return float(text)
+        try:
+            when = email.utils.parsedate_to_datetime(text)
+        except (TypeError, ValueError, IndexError):
+            when = None
+        if when is not None and when.tzinfo is not None:
+            return max(0.0, when.timestamp() - (time.time() if now is None else now))
+    return float(min(30, 2 ** attempt))
 
 
 # ----------------------------------------------------------------------------- parsing helpers
@@ -201,7 +276,15 @@ class Client:
     """A connection to one rayduff server. Usable as a context manager."""
 
     def __init__(self, url: str | None = None, *, token: str | None = None, timeout: float = 30.0,
-                 transport: httpx.BaseTransport | None = None):
+                 transport: httpx.BaseTransport | None = None, retries: int = DEFAULT_RETRIES,
+                 retry_wait: float = DEFAULT_RETRY_WAIT):
+        """``retries``: how often one request answered 429 or 503 is tried again (0: never);
+        ``retry_wait``: the most seconds spent waiting between its tries, in all (a
+        ``Retry-After`` that would go past it gives up at once)."""
+        if int(retries) < 0 or not float(retry_wait) >= 0:
+            raise ValueError(f"retries, retry_wait: must be >= 0, got {retries!r}, {retry_wait!r}")
+        self.retries = int(retries)
+        self.retry_wait = float(retry_wait)
         self.url = (url or default_url()).rstrip("/") + "/"
         token = token if token is not None else os.environ.get("RAYDUFF_TOKEN") or None
         #: headers every request carries (the bearer token of a server started with --token)
@@ -227,10 +310,30 @@ class Client:
         return urljoin(self.url, href)
 
     def request(self, method: str, path: str, **kw) -> httpx.Response:
-        try:
-            response = self._http.request(method, path.lstrip("/") if not path.startswith("http") else path, **kw)
-        except httpx.HTTPError as exc:
-            raise RayduffError(f"{method} {self.absolute(path)}: {exc}") from exc
+        """Send one request; raise :class:`ProblemError` for a non-2xx answer. A 429 or 503
+        answer is tried again after its ``Retry-After`` (at most ``retries`` times, waiting at
+        most ``retry_wait`` seconds in all), then raises :class:`ServerBusy`.
+
+        Retrying is safe for every method: both answers say the request was not carried out
+        (a job refused with 429 was never created)."""
+        target = path.lstrip("/") if not path.startswith("http") else path
+        waited = 0.0
+        for attempt in range(self.retries + 1):
+            try:
+                response = self._http.request(method, target, **kw)
+            except httpx.HTTPError as exc:
+                raise RayduffError(f"{method} {self.absolute(path)}: {exc}") from exc
+            if response.status_code not in RETRY_STATUSES:
+                break
+            delay = retry_after(response.headers.get("retry-after"), attempt)
+            if attempt >= self.retries or waited + delay > self.retry_wait:
+                header = response.headers.get("retry-after")
+                raise ServerBusy(response.status_code, _problem_of(response), method=method, url=str(response.url),
+                                 tries=attempt + 1, waited=waited, retry_after=delay if header else None)
+            log.info("%s %s: %d; retrying in %.1f s (retry %d of %d)", method, response.url, response.status_code,
+                     delay, attempt + 1, self.retries)
+            time.sleep(delay)
+            waited += delay
         if response.status_code >= 400:
             raise ProblemError(response.status_code, _problem_of(response), method=method, url=str(response.url))
         return response
@@ -280,17 +383,49 @@ class Client:
     def job(self, job_id: str) -> "Job":
         return Job(self, job_id)
 
-    def jobs(self, status: str | None = None, kind: str | None = None, limit: int | None = None, **query) -> list[dict]:
-        """statusInfo of the jobs the server lists, newest first as it orders them."""
-        q = {"status": status, "processID": kind, "kind": kind, "limit": limit, **query}
-        body = self.get_json("jobs", params={k: v for k, v in q.items() if v is not None})
-        jobs = body.get("jobs", []) if isinstance(body, dict) else list(body)
+    def jobs(self, status: str | None = None, kind: str | None = None, limit: int | None = None, *,
+             page_size: int | None = None, **query) -> list[dict]:
+        """statusInfo of the jobs the server lists (every page: its ``next`` links are
+        followed), newest first as it orders them; at most ``limit`` of them.
+
+        ``page_size``: jobs asked for per page (default: the server's, or ``limit``).
+        A job listed on two pages (jobs submitted meanwhile shift the pages) is kept once."""
+        if limit is not None and int(limit) < 1:
+            raise ValueError(f"limit: must be >= 1, got {limit!r}")
+        per_page = page_size if page_size is not None else (min(int(limit), 1000) if limit is not None else None)
+        q = {"status": status, "processID": kind, "kind": kind, "limit": per_page, **query}
+        target, params = "jobs", {k: v for k, v in q.items() if v is not None}
+        jobs: list[dict] = []
+        seen_jobs: set = set()
+        seen_pages: set[str] = set()
+        while True:
+            body = self.get_json(target, params=params)
+            page = body.get("jobs", []) if isinstance(body, dict) else list(body)
+            for info in page:
+                key = info.get("jobID")
+                if key is None or key not in seen_jobs:
+                    seen_jobs.add(key)
+                    jobs.append(info)
+            if limit is not None and len(jobs) >= limit:
+                break
+            links = (body.get("links") if isinstance(body, dict) else None) or []
+            nxt = next((link["href"] for link in links
+                        if isinstance(link, Mapping) and link.get("rel") == "next" and link.get("href")), None)
+            if not page or not nxt:
+                break
+            nxt = self.absolute(nxt)
+            if nxt in seen_pages:  # a server that links a page to itself: stop, not loop
+                break
+            if urlsplit(nxt)[:2] != urlsplit(self.url)[:2]:  # never send the token elsewhere
+                raise RayduffError(f"GET {self.url}jobs: its next page {nxt} is on another server; not followed")
+            seen_pages.add(nxt)
+            target, params = nxt, None
         # the same filters applied here too, whichever of them the server honours
         if status is not None:
             jobs = [j for j in jobs if j.get("status") == status]
         if kind is not None:
             jobs = [j for j in jobs if j.get("processID") == kind]
-        return jobs
+        return jobs[:limit] if limit is not None else jobs
 
 
 class Job:
@@ -390,14 +525,37 @@ class Job:
                 out.append({**link, "href": self.client.absolute(link["href"])})
         return out
 
-    def dataset(self, **open_kw) -> "xarray.Dataset":  # noqa: F821
-        """The job's result as an xarray Dataset, read lazily over HTTP from its zarr store."""
+    def dataset(self, partial: bool = False, **open_kw) -> "xarray.Dataset":  # noqa: F821
+        """The job's result as an xarray Dataset, read lazily over HTTP from its zarr store.
+
+        A job not finished raises :class:`JobNotFinished` (accepted or running) or
+        :class:`JobFailed` (failed, dismissed), unless ``partial``: then the store as it is
+        now, every point not computed yet missing (NaN; with ``mask_and_scale=False`` its
+        variable's ``_FillValue`` instead), and ``attrs["job_status"]`` saying it is not a
+        finished result (``"running"``, or ``"failed"``). ``open_kw`` go to ``xr.open_zarr``."""
         import xarray as xr
 
+        info = self.status()
+        status = info.get("status")
+        if status == "dismissed":
+            raise JobFailed(info, "its store was removed")
+        if status != "successful" and not partial:
+            if status == "failed":
+                raise JobFailed(info, "job.dataset(partial=True) gives the points it computed")
+            raise JobNotFinished(info)
         open_kw.setdefault("consolidated", True)
         if self.client.headers:
             open_kw.setdefault("storage_options", {"client_kwargs": {"headers": dict(self.client.headers)}})
-        return xr.open_zarr(self.zarr_url, **open_kw)
+        try:
+            ds = xr.open_zarr(self.zarr_url, **open_kw)
+        except (FileNotFoundError, KeyError) as exc:  # accepted: its template is not written yet
+            if status == "successful":
+                raise
+            raise JobNotFinished({**info, "status": f"{status}, with no store yet"}) from exc
+        stored = ds.attrs.get("job_status")
+        if not partial and stored is not None and stored != "successful":  # the store has the last word
+            raise JobNotFinished({**info, "status": f"{status}, but its store says {stored}"})
+        return ds
 
     def plot(self, path: str | os.PathLike | None = None) -> bytes:
         """The server's PNG of the result; also written to ``path`` if given."""

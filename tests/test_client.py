@@ -80,3 +80,145 @@ def test_non_json_error_body():
     with _server(lambda r: httpx.Response(500, text="Internal Server Error")) as c, pytest.raises(ProblemError) as info:
         c.health()
     assert info.value.status == 500 and "Internal Server Error" in str(info.value)
+
+
+# ----------------------------------------------------------------------------- retries (429, 503)
+def _recording_sleep(monkeypatch):
+    import service.client as client_module
+
+    slept: list[float] = []
+    monkeypatch.setattr(client_module.time, "sleep", lambda s: slept.append(s))
+    return slept
+
+
+def test_429_is_retried_after_its_retry_after(monkeypatch):
+    slept = _recording_sleep(monkeypatch)
+    answers = iter([(429, "3"), (429, "1"), (201, None)])
+    seen = []
+
+    def handler(request):
+        status, after = next(answers)
+        seen.append(request.method)
+        if status == 201:
+            return httpx.Response(201, json={"jobID": "j9", "status": "accepted"}, headers={"Location": "/jobs/j9"})
+        return httpx.Response(status, json={"title": "Too many jobs", "status": status, "detail": "queue full"},
+                              headers={"Retry-After": after})
+
+    with _server(handler) as c:
+        job = c.submit("lyapunov", axes={"F": (0, 1, 2)})
+    assert job.id == "j9" and seen == ["POST"] * 3
+    assert slept == [3.0, 1.0]  # what each answer asked, not a guess
+
+
+def test_503_gives_up_after_its_retries_with_a_clear_error(monkeypatch):
+    from service import ServerBusy
+
+    slept = _recording_sleep(monkeypatch)
+    calls = []
+
+    def handler(request):
+        calls.append(1)
+        return httpx.Response(503, json={"title": "Service unavailable", "status": 503, "detail": "no workers"},
+                              headers={"Retry-After": "2"})
+
+    with Client("http://rayduff.test", transport=httpx.MockTransport(handler), retries=2) as c, \
+            pytest.raises(ServerBusy) as info:
+        c.health()
+    exc = info.value
+    assert len(calls) == 3 and slept == [2.0, 2.0] and exc.tries == 3 and exc.waited == 4.0
+    assert isinstance(exc, ProblemError) and exc.status == 503
+    text = str(exc)
+    assert "503" in text and "3 tries" in text and "What to do" in text and "retry_wait" in text
+
+
+def test_a_retry_after_past_the_budget_gives_up_at_once(monkeypatch):
+    from service import ServerBusy
+
+    slept = _recording_sleep(monkeypatch)
+
+    def handler(request):
+        return httpx.Response(429, json={"title": "Too many jobs", "status": 429}, headers={"Retry-After": "600"})
+
+    with Client("http://rayduff.test", transport=httpx.MockTransport(handler), retry_wait=60) as c, \
+            pytest.raises(ServerBusy) as info:
+        c.submit("basin")
+    assert slept == [] and info.value.tries == 1
+    assert "429" in str(info.value) and "--max-queued-jobs" in str(info.value) and "600 s" in str(info.value)
+
+
+def test_no_retries_when_asked_and_other_errors_are_not_retried(monkeypatch):
+    slept = _recording_sleep(monkeypatch)
+    calls = []
+
+    def handler(request):
+        calls.append(request.url.path)
+        if request.url.path == "/health":
+            return httpx.Response(429, headers={"Retry-After": "1"})
+        return httpx.Response(500, text="boom")
+
+    with Client("http://rayduff.test", transport=httpx.MockTransport(handler), retries=0) as c:
+        with pytest.raises(ProblemError) as info:
+            c.health()
+        assert info.value.status == 429
+        with pytest.raises(ProblemError) as info:
+            c.processes()
+        assert info.value.status == 500
+    assert calls == ["/health", "/processes"] and slept == []
+    with pytest.raises(ValueError, match="retries"):
+        Client("http://rayduff.test", retries=-1)
+
+
+def test_retry_after_forms():
+    import email.utils
+
+    from service.client import retry_after
+
+    assert retry_after("7", 0) == 7.0
+    now = 1_700_000_000.0
+    date = email.utils.formatdate(now + 30, usegmt=True)
+    assert retry_after(date, 0, now=now) == pytest.approx(30.0)
+    assert retry_after(email.utils.formatdate(now - 30, usegmt=True), 0, now=now) == 0.0  # already past
+    assert [retry_after(None, k) for k in range(7)] == [1, 2, 4, 8, 16, 30, 30]  # no header: backing off
+    assert retry_after("soon", 1) == 2.0
+
+
+# ----------------------------------------------------------------------------- jobs(): every page
+def _paged(all_ids, per_page, base="http://rayduff.test"):
+    """A server listing ``all_ids`` ``per_page`` at a time, with OGC next links; returns (handler, pages)."""
+    pages = []
+
+    def handler(request):
+        assert request.url.path == "/jobs"
+        offset = int(request.url.params.get("offset", 0))
+        limit = int(request.url.params.get("limit", per_page))
+        pages.append((offset, limit))
+        chunk = all_ids[offset:offset + limit]
+        links = [{"rel": "self", "href": f"/jobs?limit={limit}&offset={offset}"}]
+        if offset + limit < len(all_ids):
+            links.append({"rel": "next", "href": f"{base}/jobs?limit={limit}&offset={offset + limit}"})
+        return httpx.Response(200, json={"jobs": [{"jobID": j, "status": "successful", "processID": "basin"}
+                                                  for j in chunk], "links": links})
+
+    return handler, pages
+
+
+def test_jobs_follows_every_next_link():
+    ids = [f"j{i}" for i in range(7)]
+    handler, pages = _paged(ids, 3)
+    with _server(handler) as c:
+        assert [j["jobID"] for j in c.jobs()] == ids
+        assert pages == [(0, 3), (3, 3), (6, 3)]
+        pages.clear()
+        assert [j["jobID"] for j in c.jobs(limit=4, page_size=2)] == ids[:4]  # stops once it has enough
+        assert pages == [(0, 2), (2, 2)]
+
+
+def test_jobs_stops_on_a_self_link_and_refuses_another_host():
+    def looping(request):
+        return httpx.Response(200, json={"jobs": [{"jobID": "a"}], "links": [{"rel": "next", "href": "/jobs?page=2"}]})
+
+    with _server(looping) as c:
+        assert [j["jobID"] for j in c.jobs()] == ["a"]  # page 2 repeats page 2's link: visited once, kept once
+    handler, _ = _paged(["a", "b", "c"], 2, base="http://elsewhere.test")
+    with _server(handler) as c, pytest.raises(Exception, match="another server"):
+        c.jobs()

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import time
+
+import httpx
 import numpy as np
 import pytest
 
@@ -80,3 +83,72 @@ def test_bearer_token(server_factory, tmp_path):
         job.wait(timeout=120)
         assert job.dataset()["lle"].shape == (3,)
         assert job.plot()[:4] == b"\x89PNG"
+
+
+class Recording(httpx.HTTPTransport):
+    """The real transport, recording (method, path, status, Retry-After) of every answer."""
+
+    def __init__(self):
+        super().__init__()
+        self.answers: list[tuple[str, str, int, str | None]] = []
+
+    def handle_request(self, request):
+        response = super().handle_request(request)
+        self.answers.append((request.method, request.url.path, response.status_code, response.headers.get("retry-after")))
+        return response
+
+
+#: A job of a few seconds on two workers (64 points x 3000 periods).
+SLOW = {"transient_periods": 1000, "periods": 2000, "check": "none", "chunk_points": 16}
+
+
+def test_retries_past_a_small_queue_limit(server_factory):
+    """Against a server that takes one job at a time (--max-queued-jobs 1): a second job is
+    answered 429 with Retry-After, retried after it, and accepted once the first has ended;
+    a client whose budget is smaller than Retry-After gives up at once with a clear error."""
+    from datetime import datetime
+
+    from service import ServerBusy
+
+    server = server_factory(args=["--max-queued-jobs", "1"])
+    with Client(server.url) as plain:
+        first = plain.submit("lyapunov", axes={"F": (0, 0.3, 64)}, **SLOW)
+    transport = Recording()
+    with Client(server.url, transport=transport, retries=6, retry_wait=150) as client:
+        t0 = time.monotonic()
+        second = client.submit("lyapunov", axes={"F": (0, 0.3, 64)}, **SLOW)
+        elapsed = time.monotonic() - t0
+        posts = [a for a in transport.answers if a[0] == "POST"]
+        assert posts[0][2] == 429 and posts[-1][2] == 201, posts  # refused first, accepted in the end
+        assert all(status == 429 for _, _, status, _ in posts[:-1])
+        asked = sum(float(after) for _, _, _, after in posts[:-1])
+        assert asked > 0 and elapsed >= asked  # it waited what each answer asked
+        ended = datetime.fromisoformat(client.job(first.id).status()["finished"].replace("Z", "+00:00"))
+        created = datetime.fromisoformat(second.status()["created"].replace("Z", "+00:00"))
+        assert created >= ended.replace(microsecond=0)  # accepted only once the queue had room
+    # the second job holds the one place now: a budget below Retry-After gives up at once
+    with Client(server.url, retries=3, retry_wait=1) as impatient, pytest.raises(ServerBusy) as info:
+        t0 = time.monotonic()
+        impatient.submit("lyapunov", axes={"F": (0, 1, 3)}, **QUICK)
+    assert time.monotonic() - t0 < 5 and info.value.tries == 1 and info.value.status == 429
+    text = str(info.value)
+    assert "429" in text and "What to do" in text and "--max-queued-jobs" in text
+    with Client(server.url, retries=0) as once, pytest.raises(ProblemError) as info:
+        once.submit("lyapunov", axes={"F": (0, 1, 3)}, **QUICK)
+    assert info.value.status == 429
+    with Client(server.url) as c:
+        c.job(second.id).cancel()
+
+
+def test_jobs_walks_every_page(client):
+    for f in (0.1, 0.2, 0.3, 0.4, 0.5):
+        client.submit("lyapunov", axes={"F": (0, f, 2)}, **QUICK)
+    everything = [j["jobID"] for j in httpx.get(f"{client.url}jobs", params={"limit": 1000}, timeout=30).json()["jobs"]]
+    assert len(everything) >= 5
+    transport = Recording()
+    with Client(client.url, transport=transport) as paged:
+        walked = [j["jobID"] for j in paged.jobs(page_size=2)]
+        pages = [a for a in transport.answers if a[1] == "/jobs"]
+        assert walked == everything
+        assert len(pages) == -(-len(everything) // 2)  # every page, each once
+        assert [j["jobID"] for j in paged.jobs(limit=3, page_size=2)] == everything[:3]
