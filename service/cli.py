@@ -1,5 +1,16 @@
 """``rayduff``: the command line. Sub-commands are the modules of :mod:`service.commands`,
-each with ``register(subparsers)`` adding its parser (and ``set_defaults(func=...)``)."""
+each with ``register(subparsers)`` adding its parser (and ``set_defaults(func=...)``).
+
+A flag means the same in every sub-command (tests/test_cli_live.py checks it):
+
+* ``-o/--output PATH``: the file (``download``, ``plot``) or folder (``paper``) the command writes;
+* ``-O/--option NAME=VALUE``: a numerical option of a scan (``submit``; repeatable);
+* ``--url``, ``--token``: the server and its bearer token (``serve --token`` sets the token it
+  requires, the other commands send it);
+* ``--json``: print JSON instead of one line per job; ``-y/--yes``: do not ask for confirmation.
+
+``rayduff --version`` prints the installed package's version.
+"""
 
 from __future__ import annotations
 
@@ -9,7 +20,17 @@ import pkgutil
 import sys
 from pathlib import Path
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "build_parser", "version"]
+
+
+def version() -> str:
+    """The installed ``rayduff`` distribution's version (its package metadata)."""
+    from importlib import metadata
+
+    try:
+        return metadata.version("rayduff")
+    except metadata.PackageNotFoundError:
+        return "unknown (the rayduff package is not installed; run from a source tree)"
 
 
 def _command_modules():
@@ -24,7 +45,9 @@ def _command_modules():
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="rayduff", description="Distributed parameter scans of the modified "
-                                     "Rayleigh-Duffing oscillator: the service and its client.")
+                                     "Rayleigh-Duffing oscillator: the service and its client. -o/--output is "
+                                     "always the file or folder a command writes, -O/--option a scan option.")
+    parser.add_argument("--version", action="version", version=f"rayduff {version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for module in _command_modules():
         register = getattr(module, "register", None)

@@ -12,7 +12,7 @@ HELP = "download a job's result as NetCDF"
 def register(subparsers) -> None:
     p = subparsers.add_parser("download", help=HELP, description=HELP)
     p.add_argument("job", help="job id")
-    p.add_argument("-o", "--output", help="file to write (default: JOB.nc)")
+    p.add_argument("-o", "--output", metavar="FILE", help="file to write (default: JOB.nc)")
     add_url_argument(p)
     p.set_defaults(func=run)
 

@@ -1,4 +1,4 @@
-"""``rayduff paper --out DIR [--quick] [--serve]``: reproduce every figure of the paper through the service."""
+"""``rayduff paper -o DIR [--quick] [--serve]``: reproduce every figure of the paper through the service."""
 
 from __future__ import annotations
 
@@ -20,7 +20,8 @@ HELP = "recompute the paper's figures (PNGs and index.md) through a rayduff serv
 
 def register(subparsers) -> None:
     p = subparsers.add_parser("paper", help=HELP, description=HELP)
-    p.add_argument("--out", required=True, help="folder for the PNGs, index.md and jobs.json")
+    p.add_argument("-o", "--output", "--out", dest="output", metavar="DIR", required=True,
+                   help="folder to write: the PNGs, index.md and jobs.json (--out: the same, its earlier name)")
     p.add_argument("--quick", action="store_true", help="tiny grids and short windows (for tests)")
     p.add_argument("--only", nargs="*", default=None, metavar="FIG",
                    help="only these panels (fig07, fig03b) or figure numbers (7)")
@@ -81,7 +82,7 @@ def run(args) -> int:
     def go(url):
         with Client(url, token=None if args.serve else args.server_token, timeout=120) as client:
             client.health()  # fail early, with the reason, if no server answers
-            return run_paper(client, args.out, quick=args.quick, only=args.only, max_in_flight=args.max_in_flight,
+            return run_paper(client, args.output, quick=args.quick, only=args.only, max_in_flight=args.max_in_flight,
                              log=lambda m: print(m, file=sys.stderr, flush=True))
 
     if args.serve:
@@ -91,7 +92,7 @@ def run(args) -> int:
         results = go(args.server_url or default_url())
     bad = [o for o in results if o.status != "successful" or o.error]
     print(f"{len(results) - len(bad)} of {len(results)} panels in {time.monotonic() - t0:.0f} s; "
-          f"index: {os.path.join(args.out, 'index.md')}")
+          f"index: {os.path.join(args.output, 'index.md')}")
     for o in bad:
         print(f"  {o.panel.key}: {o.status} {o.error}", file=sys.stderr)
     return 1 if bad else 0

@@ -10,7 +10,7 @@ HELP = "save a job's plot as PNG"
 def register(subparsers) -> None:
     p = subparsers.add_parser("plot", help=HELP, description=HELP)
     p.add_argument("job", help="job id")
-    p.add_argument("-o", "--output", help="file to write (default: JOB.png)")
+    p.add_argument("-o", "--output", metavar="FILE", help="file to write (default: JOB.png)")
     p.add_argument("--local", action="store_true",
                    help="render here from the dataset (over HTTP) instead of fetching the server's PNG")
     add_url_argument(p)

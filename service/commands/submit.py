@@ -1,7 +1,8 @@
-"""``rayduff submit KIND [NAME=VALUE | AXIS=START:STOP:NUM | AXIS=V1,V2,...] ... [-o OPTION=VALUE]``."""
+"""``rayduff submit KIND [NAME=VALUE | AXIS=START:STOP:NUM | AXIS=V1,V2,...] ... [-O OPTION=VALUE]``."""
 
 from __future__ import annotations
 
+import argparse
 import json
 import sys
 
@@ -15,13 +16,24 @@ def register(subparsers) -> None:
     p.add_argument("kind", help="bifurcation, lyapunov, basin, amplitude or trajectory")
     p.add_argument("assignments", nargs="*", metavar="NAME=VALUE",
                    help="a fixed parameter (Omega=1/3) or an axis (F=0:30:600, F=5,10,15)")
-    p.add_argument("-o", "--option", action="append", default=[], metavar="OPTION=VALUE",
-                   help="a numerical option of the kind (repeatable), e.g. -o periods=200")
+    p.add_argument("-O", "--option", action="append", default=[], metavar="OPTION=VALUE",
+                   help="a numerical option of the kind (repeatable), e.g. -O periods=200")
+    p.add_argument("-o", "--output", action=NoOutput, nargs="?", help=argparse.SUPPRESS)
     p.add_argument("--wait", action="store_true", help="wait for the job to finish (progress bar on stderr)")
     p.add_argument("--plot", metavar="FILE", help="with --wait: save the plot PNG to FILE")
     p.add_argument("--json", action="store_true", help="print the statusInfo as JSON instead of the id")
     add_url_argument(p)
     p.set_defaults(func=run)
+
+
+class NoOutput(argparse.Action):
+    """``-o`` is ``--output`` in every command; submit writes no file, so it explains instead
+    of taking ``-o periods=200`` (the option flag of earlier versions) as something else."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        parser.error(f"{option_string} is --output (a file to write) in every rayduff command, and submit writes "
+                     f"none: give options with -O/--option NAME=VALUE (e.g. -O periods=200), a plot file with "
+                     f"--wait --plot FILE")
 
 
 def split_assignments(items):
