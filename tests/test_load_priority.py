@@ -26,6 +26,7 @@ from conftest import REPO, submit, wait_job
 from service.config import Settings
 from service.executor import TemplateWriter, task_priority, write_template
 from worker.spec import ScanSpec
+from worker.template import build_template
 
 pytestmark = pytest.mark.timeout(240)
 
@@ -250,6 +251,7 @@ def test_a_large_job_is_submitted_a_window_at_a_time(tmp_path):
     job_id = "a" * 32
     ledger.create(job_id, "lyapunov", spec.to_json(), the_plan.n_tasks)
     ledger.transition(job_id, "running")
+    ex.store(job_id).write_template(build_template(spec, job_id))  # what starting the job writes first
 
     ex._submit(job_id, spec, the_plan)  # noqa: SLF001
     first = list(ex.client.submitted)
@@ -292,6 +294,7 @@ def test_a_chunk_task_is_submitted_only_after_its_check_tasks_are_done(tmp_path)
     job_id = "b" * 32
     ledger.create(job_id, "lyapunov", spec.to_json(), the_plan.n_tasks)
     ledger.transition(job_id, "running")
+    ex.store(job_id).write_template(build_template(spec, job_id))  # what starting the job writes first
 
     ex._submit(job_id, spec, the_plan)  # noqa: SLF001
     finished: set[int] = set()
