@@ -38,7 +38,7 @@ class Server:
         self.keep = keep or os.environ.get("RAYDUFF_BENCH_KEEP") == "1"
         self.port = free_port()
         self.data = Path(tempfile.mkdtemp(prefix="rayduff-bench-"))
-        cmd = [sys.executable, "-m", "service.cli", "serve", "--host", "127.0.0.1", "--port", str(self.port),
+        cmd = [sys.executable, "-m", "rayduff.cli", "serve", "--host", "127.0.0.1", "--port", str(self.port),
                "--data-dir", str(self.data), "--workers", str(workers), "--log-level", "warning", *(extra or [])]
         self.log = open(self.data / "server.log", "wb")
         self.proc = subprocess.Popen(cmd, cwd=REPO, stdout=self.log, stderr=subprocess.STDOUT,

@@ -76,7 +76,7 @@ class ServerProcess:
         return f"http://127.0.0.1:{self.port}"
 
     def command(self) -> list[str]:
-        return [sys.executable, "-m", "service.cli", "serve", "--host", "127.0.0.1", "--port", str(self.port),
+        return [sys.executable, "-m", "rayduff.cli", "serve", "--host", "127.0.0.1", "--port", str(self.port),
                 "--data-dir", str(self.data_dir), "--workers", str(self.workers), "--log-level", "info", *self.args]
 
     def start(self, timeout: float = 180.0) -> "ServerProcess":

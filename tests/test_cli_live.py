@@ -2,8 +2,8 @@
 download, cancel (which asks, or needs --yes), and a bad request whose problem detail reaches
 stderr with a non-zero exit; one meaning per flag across the commands, and ``--version``.
 
-Most calls go through an argparse parser built exactly as service/cli.py builds it (every module of
-service.commands registers itself), in-process so they are quick; one runs the real ``rayduff``
+Most calls go through an argparse parser built exactly as rayduff/cli.py builds it (every module of
+rayduff.commands registers itself), in-process so they are quick; one runs the real ``rayduff``
 entry point in a subprocess.
 """
 
@@ -20,7 +20,7 @@ import sys
 import httpx
 import pytest
 
-import service.commands
+import rayduff.commands
 
 MINE = ("submit", "status", "list", "wait", "cancel", "download", "plot", "paper")
 
@@ -28,10 +28,10 @@ MINE = ("submit", "status", "list", "wait", "cancel", "download", "plot", "paper
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="rayduff")
     sub = p.add_subparsers(dest="command", required=True)
-    names = {m.name for m in pkgutil.iter_modules(service.commands.__path__)}
+    names = {m.name for m in pkgutil.iter_modules(rayduff.commands.__path__)}
     for name in MINE:
         assert name in names
-        importlib.import_module(f"service.commands.{name}").register(sub)
+        importlib.import_module(f"rayduff.commands.{name}").register(sub)
     return p
 
 
@@ -124,7 +124,7 @@ def test_cancel_yes_does_not_ask(cli, monkeypatch):
 
 def _option_meanings() -> dict[str, set[tuple[str, str]]]:
     """Every option string of every sub-command of the real parser → {(dest, command)}."""
-    from service.cli import build_parser
+    from rayduff.cli import build_parser
 
     sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
     found: dict[str, set[tuple[str, str]]] = {}
@@ -148,7 +148,7 @@ def test_one_meaning_per_flag():
 
 
 def test_o_in_submit_explains_instead_of_guessing(capsys):
-    from service.cli import main
+    from rayduff.cli import main
 
     with pytest.raises(SystemExit) as info:
         main(["submit", "lyapunov", "F=0:1:3", "-o", "periods=200"])
@@ -160,7 +160,7 @@ def test_o_in_submit_explains_instead_of_guessing(capsys):
 def test_version(capsys):
     from importlib import metadata
 
-    from service.cli import main
+    from rayduff.cli import main
 
     with pytest.raises(SystemExit) as info:
         main(["--version"])
@@ -181,14 +181,14 @@ def test_bad_request_reaches_stderr(cli):
 
 
 def test_the_rayduff_entry_point(live_server):
-    pytest.importorskip("service.cli", reason="service/cli.py (the other engineer's) not there yet")
+    pytest.importorskip("rayduff.cli", reason="rayduff/cli.py not there")
     env = {**os.environ, "RAYDUFF_URL": live_server}
-    r = subprocess.run([sys.executable, "-c", "import sys; from service.cli import main; sys.exit(main())",
+    r = subprocess.run([sys.executable, "-c", "import sys; from rayduff.cli import main; sys.exit(main())",
                         "submit", "lyapunov", "F=0:1:3", "Omega=-1"], capture_output=True, text=True, env=env, timeout=60)
     assert r.returncode != 0 and "Omega" in r.stderr
-    r = subprocess.run([sys.executable, "-c", "import sys; from service.cli import main; sys.exit(main())", "list"],
+    r = subprocess.run([sys.executable, "-c", "import sys; from rayduff.cli import main; sys.exit(main())", "list"],
                        capture_output=True, text=True, env=env, timeout=60)
     assert r.returncode == 0, r.stderr
-    r = subprocess.run([sys.executable, "-m", "service.cli", "--version"], capture_output=True, text=True, env=env,
+    r = subprocess.run([sys.executable, "-m", "rayduff.cli", "--version"], capture_output=True, text=True, env=env,
                        timeout=60)
     assert r.returncode == 0 and r.stdout.startswith("rayduff ") and "unknown" not in r.stdout, (r.stdout, r.stderr)

@@ -10,8 +10,8 @@ import json
 import httpx
 import pytest
 
-from service import Client, JobFailed, ProblemError
-from service.client import axis_spec, parse_assignments, parse_axis, parse_value
+from rayduff import Client, JobFailed, ProblemError
+from rayduff.parsing import axis_spec, parse_assignments, parse_axis, parse_value
 
 
 def test_parse_axis_and_values():
@@ -84,7 +84,7 @@ def test_non_json_error_body():
 
 # ----------------------------------------------------------------------------- retries (429, 503)
 def _recording_sleep(monkeypatch):
-    import service.client as client_module
+    import rayduff.client as client_module
 
     slept: list[float] = []
     monkeypatch.setattr(client_module.time, "sleep", lambda s: slept.append(s))
@@ -111,7 +111,7 @@ def test_429_is_retried_after_its_retry_after(monkeypatch):
 
 
 def test_503_gives_up_after_its_retries_with_a_clear_error(monkeypatch):
-    from service import ServerBusy
+    from rayduff import ServerBusy
 
     slept = _recording_sleep(monkeypatch)
     calls = []
@@ -132,7 +132,7 @@ def test_503_gives_up_after_its_retries_with_a_clear_error(monkeypatch):
 
 
 def test_a_retry_after_past_the_budget_gives_up_at_once(monkeypatch):
-    from service import ServerBusy
+    from rayduff import ServerBusy
 
     slept = _recording_sleep(monkeypatch)
 
@@ -171,7 +171,7 @@ def test_no_retries_when_asked_and_other_errors_are_not_retried(monkeypatch):
 def test_retry_after_forms():
     import email.utils
 
-    from service.client import retry_after
+    from rayduff.client import retry_after
 
     assert retry_after("7", 0) == 7.0
     now = 1_700_000_000.0

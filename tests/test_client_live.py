@@ -8,7 +8,7 @@ import httpx
 import numpy as np
 import pytest
 
-from service import Client, JobFailed, ProblemError
+from rayduff import Client, JobFailed, ProblemError
 
 QUICK = {"transient_periods": 10, "periods": 10, "check": "none"}
 
@@ -108,7 +108,7 @@ def test_retries_past_a_small_queue_limit(server_factory):
     a client whose budget is smaller than Retry-After gives up at once with a clear error."""
     from datetime import datetime
 
-    from service import ServerBusy
+    from rayduff import ServerBusy
 
     server = server_factory(args=["--max-queued-jobs", "1"])
     with Client(server.url) as plain:

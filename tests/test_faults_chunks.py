@@ -4,14 +4,13 @@ jobs running beside it are unaffected (their results equal the kernels called di
 chunk that fails only its first attempts succeeds on a retry, and its job's result is
 unaltered.
 
-Faults are injected by the test-only hook of :mod:`worker.tasks` (``RAYDUFF_FAULT_INJECT``):
+Faults are injected by a test-only dask worker preload (tests/fault_inject.py):
 chunk K of jobs whose fixed parameter ``x0`` has a marker value raises ``RuntimeError``;
 every attempt appends a line to a log file, so the attempts can be counted.
 """
 
 from __future__ import annotations
 
-import json
 import warnings
 
 import httpx
@@ -20,6 +19,7 @@ import pytest
 import rayduff_kernels as rk
 import xarray as xr
 
+import fault_inject
 from conftest import submit, wait_job
 
 pytestmark = pytest.mark.timeout(240)
@@ -45,7 +45,7 @@ def test_failing_chunk_is_retried_then_fails_its_job_only(server_factory, tmp_pa
     always_log, twice_log = tmp_path / "always.log", tmp_path / "twice.log"
     faults = [{"param": "x0", "value": ALWAYS, "chunk": 1, "log": str(always_log)},
               {"param": "x0", "value": TWICE, "chunk": 2, "fail_first": 2, "log": str(twice_log)}]
-    server = server_factory(env={"RAYDUFF_FAULT_INJECT": json.dumps(faults)})
+    server = server_factory(env=fault_inject.server_env(faults))
     url = server.url
     failing = submit(url, "lyapunov", {"params": {"x0": ALWAYS}, "axes": {"F": F}, "options": OPTIONS})
     flaky = submit(url, "lyapunov", {"params": {"x0": TWICE}, "axes": {"F": F}, "options": OPTIONS})
@@ -79,7 +79,7 @@ def test_failing_chunk_is_retried_then_fails_its_job_only(server_factory, tmp_pa
 def test_no_retries_when_set_to_zero(server_factory, tmp_path):
     log = tmp_path / "attempts.log"
     faults = {"param": "x0", "value": ALWAYS, "chunk": 0, "log": str(log)}
-    server = server_factory(workers=1, args=["--chunk-retries", "0"], env={"RAYDUFF_FAULT_INJECT": json.dumps(faults)})
+    server = server_factory(workers=1, args=["--chunk-retries", "0"], env=fault_inject.server_env(faults))
     job_id = submit(server.url, "lyapunov", {"params": {"x0": ALWAYS}, "axes": {"F": F}, "options": OPTIONS})
     info = wait_job(server.url, job_id, timeout=120)
     assert info["status"] == "failed" and "after 0 retries" in info["message"], info

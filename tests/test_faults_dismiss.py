@@ -11,13 +11,13 @@ ended, and nothing of it is left."""
 
 from __future__ import annotations
 
-import json
 import os
 import time
 
 import httpx
 import pytest
 
+import fault_inject
 from conftest import run_job, submit, wait_job
 from service.ledger import Ledger
 
@@ -93,7 +93,7 @@ def test_a_task_past_its_last_check_leaves_nothing_once_delete_answers(server_fa
     log = tmp_path / "pause.log"
     # chunk 0 of the job with x0 = 0.125 sleeps 3 s after writing its region, before its record
     fault = {"param": "x0", "value": 0.125, "chunk": 0, "pause_after_write": 3.0, "log": str(log)}
-    server = server_factory(workers=1, env={"RAYDUFF_FAULT_INJECT": json.dumps(fault)})
+    server = server_factory(workers=1, env=fault_inject.server_env(fault))
     job_id = submit(server.url, "lyapunov", {"params": {"x0": 0.125}, "axes": {"F": {"values": [0.1, 0.2]}},
                                              "options": {"transient_periods": 20, "periods": 30}})
     deadline = time.monotonic() + 120

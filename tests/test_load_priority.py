@@ -24,7 +24,8 @@ import pytest
 
 from conftest import REPO, submit, wait_job
 from service.config import Settings
-from service.executor import TemplateWriter, task_priority, write_template
+from service.executor import task_priority
+from service.template_writer import TemplateWriter, write_template
 from worker.spec import ScanSpec
 from worker.template import build_template
 
@@ -78,7 +79,7 @@ def test_worker_nice_setting():
 def test_lower_priority_reaches_every_thread():
     code = (
         "import os, threading, json, time\n"
-        "from service.executor import lower_priority\n"
+        "from service.worker_plugins import lower_priority\n"
         "ev = threading.Event()\n"
         "t = threading.Thread(target=ev.wait); t.start()\n"  # a thread that exists before
         "before = os.getpriority(os.PRIO_PROCESS, 0)\n"
@@ -177,7 +178,7 @@ def test_template_writer_same_files_errors_and_a_new_helper(tmp_path):
 def test_template_helper_leaves_with_the_service(tmp_path):
     code = (
         "import os, sys, time\n"
-        "from service.executor import TemplateWriter\n"
+        "from service.template_writer import TemplateWriter\n"
         "w = TemplateWriter(); w.start()\n"
         "w._pool.submit(int).result(timeout=60)\n"
         "print(list(w._pool._processes)[0], flush=True)\n"

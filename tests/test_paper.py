@@ -6,8 +6,8 @@ import argparse
 import re
 import time
 
-from service.commands import paper as paper_command
-from service.paper import PANELS
+from rayduff.commands import paper as paper_command
+from rayduff.paper import PANELS
 
 from test_plots import check_png
 

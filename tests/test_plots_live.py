@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from service import Client
+from rayduff import Client
 
 from test_plots import check_plot, check_png
 

@@ -24,7 +24,7 @@ from rayduff_kernels.types import fill_value
 
 from conftest import submit, wait_job
 from hold_chunks import held_log, server_env
-from service import Client, JobNotFinished
+from rayduff import Client, JobNotFinished
 
 pytestmark = pytest.mark.timeout(420)  # budget: one server start (~20-60 s here) and three small jobs
 

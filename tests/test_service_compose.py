@@ -78,7 +78,7 @@ def localize(cmd: list[str], ports: dict[str, int], data: Path) -> list[str]:
         elif a.startswith(":") and a[1:] in ports:
             a = f"127.0.0.1:{ports[a[1:]]}"
         out.append(a)
-    program = {"dask": [sys.executable, "-m", "dask"], "rayduff": [sys.executable, "-m", "service.cli"]}[out[0]]
+    program = {"dask": [sys.executable, "-m", "dask"], "rayduff": [sys.executable, "-m", "rayduff.cli"]}[out[0]]
     out = program + out[1:]
     if cmd[:2] == ["dask", "worker"] and "--host" not in cmd:
         out += ["--host", "127.0.0.1"]

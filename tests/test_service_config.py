@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from service.cli import build_parser
+from rayduff.cli import build_parser
 from service.config import Settings
 
 

@@ -7,17 +7,18 @@ A check task (:mod:`worker.checks`) writes its check record instead of a region.
 It returns a small JSON-able record that the service puts in its ledger.
 
 The kernels are imported once per worker process (module import; numba's on-disk cache
-means they are not recompiled either); :class:`KernelWarmup` does it when a worker starts.
+means they are not recompiled either); :func:`warm_kernels` loads them (the service's worker
+plugin calls it when a worker starts).
 """
 
 from __future__ import annotations
 
 import functools
-from collections import OrderedDict
 import os
 import socket
 import time
 import uuid
+from collections import OrderedDict
 from typing import Any, Mapping
 
 import rayduff_kernels  # noqa: F401  (imported once per worker process)
@@ -28,7 +29,7 @@ from .spec import ScanSpec
 from .store import JobStore
 from .template import regions
 
-__all__ = ["run_chunk", "ChunkTask", "KernelWarmup", "warm_kernels", "STOP_CHECK_SECONDS"]
+__all__ = ["run_chunk", "spec_of", "ChunkTask", "warm_kernels", "STOP_CHECK_SECONDS"]
 
 #: Dismissal is checked at every block boundary, but the store at most this often.
 STOP_CHECK_SECONDS = 0.5
@@ -37,7 +38,8 @@ ChunkTask = Mapping[str, Any]  # {"root", "storage_options", "job_id", "spec" (J
 
 
 @functools.lru_cache(maxsize=64)
-def _spec(spec_json: str) -> ScanSpec:
+def spec_of(spec_json: str) -> ScanSpec:
+    """The :class:`ScanSpec` of a task's spec JSON (parsed once per worker process)."""
     return ScanSpec.from_json(spec_json)
 
 
@@ -82,13 +84,12 @@ def run_chunk(task: ChunkTask) -> dict[str, Any]:
     base = {"job_id": job_id, "chunk": chunk}
     if store.is_done(chunk):
         return {**base, "status": "skipped"}
-    spec = _spec(task["spec"])
+    spec = spec_of(task["spec"])
     the_plan = plan(spec)
     is_check = the_plan.is_check(chunk)  # check tasks run while the template is written: none needed
     should_stop = _stopper(store, needs_template=not is_check)
     if should_stop():
         return {**base, "status": "dismissed"}
-    _injected_fault(spec, chunk)
     started = time.time()
     if is_check:
         indices = the_plan.check_part(chunk)
@@ -106,7 +107,6 @@ def run_chunk(task: ChunkTask) -> dict[str, Any]:
         if data is None or _gone(store, True):
             return {**base, "status": "dismissed"}
         store.write_region(data, regions(spec, block), last=spec.kind_obj.marker)
-        _injected_pause(spec, chunk)
         points = int(the_plan_points(block))
     record = {
         **base,
@@ -158,58 +158,6 @@ def _fine_lookup(store: JobStore, the_plan, chunk: int):
     return lookup
 
 
-#: Test-only fault injection (tests/test_faults_chunks.py, tests/test_faults_dismiss.py): a JSON
-#: object (or a list of them) ``{"param": NAME, "value": V, "chunk": K, "fail_first": N, "log":
-#: PATH}`` makes chunk ``K`` of every job whose fixed parameter ``NAME`` equals ``V`` raise
-#: ``RuntimeError`` (only its first ``N`` attempts when ``fail_first`` is given; attempts are
-#: counted as lines appended to ``log``, which every worker process shares). With
-#: ``"pause_after_write": S`` instead, nothing is raised: the task appends a line to ``log``
-#: and sleeps ``S`` seconds between writing its region and recording it (a dismissal then
-#: finds it past its last check, with its record still to write).
-#: Unset in production: nothing is checked.
-FAULT_ENV = "RAYDUFF_FAULT_INJECT"
-
-
-def _matching_fault(spec: ScanSpec, chunk: int, pause: bool) -> dict | None:
-    raw = os.environ.get(FAULT_ENV)
-    if not raw:
-        return None
-    import json
-
-    faults = json.loads(raw)
-    for fault in faults if isinstance(faults, list) else [faults]:
-        if (int(fault["chunk"]) == chunk and spec.params.get(fault["param"]) == float(fault["value"])
-                and ("pause_after_write" in fault) == pause):
-            return fault
-    return None
-
-
-def _injected_pause(spec: ScanSpec, chunk: int) -> None:
-    fault = _matching_fault(spec, chunk, pause=True)
-    if fault is None:
-        return
-    if fault.get("log"):
-        with open(fault["log"], "a") as f:
-            f.write(f"{chunk} {os.getpid()} paused\n")
-    time.sleep(float(fault["pause_after_write"]))
-
-
-def _injected_fault(spec: ScanSpec, chunk: int) -> None:
-    fault = _matching_fault(spec, chunk, pause=False)
-    if fault is None:
-        return
-    log = fault.get("log")
-    attempt = 1
-    if log:
-        with open(log, "a+") as f:
-            f.seek(0)
-            attempt = len(f.readlines()) + 1
-            f.write(f"{chunk} {os.getpid()}\n")
-    limit = fault.get("fail_first")
-    if limit is None or attempt <= int(limit):
-        raise RuntimeError(f"injected fault in chunk {chunk} (attempt {attempt})")
-
-
 def the_plan_points(block: Mapping[str, slice]) -> int:
     n = 1
     for s in block.values():
@@ -223,21 +171,3 @@ def warm_kernels() -> None:
     from rayduff_kernels.options import ScanOptions
 
     simulate({}, ScanOptions(transient_periods=0, periods=2, samples=1, check="none"), tangents=2)
-
-
-try:  # a WorkerPlugin when distributed is there (always, in the service)
-    from distributed.diagnostics.plugin import WorkerPlugin
-
-    class KernelWarmup(WorkerPlugin):
-        """Imports and warms the kernels once, when each worker starts."""
-
-        name = "rayduff-kernel-warmup"
-
-        def setup(self, worker):  # noqa: D401
-            try:
-                warm_kernels()
-            except Exception:  # never keep a worker from starting; the first task will tell
-                pass
-
-except ImportError:  # pragma: no cover
-    KernelWarmup = None  # type: ignore[assignment]

@@ -126,12 +126,12 @@ def netcdf(request: Request, jobID: str) -> FileResponse:
                         background=BackgroundTask(os.unlink, path))
 
 
-@router.get("/jobs/{jobID}/plot.png", summary="a plot of the result (service.plots.render)",
+@router.get("/jobs/{jobID}/plot.png", summary="a plot of the result (worker.kinds.plotting.render: the kind's own plot)",
             response_class=Response, responses={200: {"content": {"image/png": {}}}, **problem_responses(404, 501)})
 def plot(request: Request, jobID: str) -> Response:
     _ready(request, jobID)
     try:
-        from service.plots import render
+        from worker.kinds.plotting import render
     except (ImportError, AttributeError) as exc:
         raise Problem(501, f"plots are not available on this server: {exc}", type="not-implemented") from None
     png = render(open_dataset(request, jobID))

@@ -7,6 +7,8 @@ that axis is never split: a chunk is one or more whole curves of the family.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from rayduff_kernels.harmonic_balance import HB_OPTIONS
@@ -16,6 +18,11 @@ from rayduff_kernels.sweep import SWEEP_OPTIONS
 from rayduff_kernels.types import fill_value, flag_attrs
 
 from .base import Kind, Option, Variable
+
+if TYPE_CHECKING:  # pragma: no cover  (annotations only: matplotlib is imported where a plot is drawn)
+    import xarray as xr
+    from matplotlib.figure import Figure
+
 
 _HB = {o.name: o for o in HB_OPTIONS}
 _SWEEP = {o.name: o for o in SWEEP_OPTIONS}
@@ -134,3 +141,159 @@ class Amplitude(Kind):
                 return None
             curves.append(c)
         return {k: np.stack([c[k] for c in curves], axis=1) for k in curves[0]}
+
+    def plot(self, ds):
+        """Harmonic-balance branches (stable solid, unstable dashed), the simulated up and down
+        sweeps as markers, the paper's polynomial roots in their own style; a colour per family value."""
+        return _plot_amplitude(ds)
+
+    def findings(self, ds):
+        """Where harmonic-balance branches coexist, sweeps differ or escape, and how the paper's polynomial compares."""
+        from . import reading as R
+
+        dims = [d for d in ds["A"].dims if d != "branch"]
+        main = dims[0]
+        fam = dims[1] if len(dims) > 1 else None
+        x = ds[main].values
+        parts, disagree, esc_parts, poly_parts = [], [], [], []
+        for j in range(ds.sizes[fam] if fam else 1):
+            sub = ds.isel({fam: j}) if fam else ds
+            label = f"{fam} = {float(ds[fam].values[j]):.3g}: " if fam else ""
+            A = sub["A"].transpose(main, "branch").values
+            # 0/1 flags: int8 in the store, float (NaN where missing) once decoded; NaN is not 1
+            st = (np.asarray(sub["stable"].transpose(main, "branch").values, dtype=float) == 1) & np.isfinite(A)
+            n_stable = st.sum(axis=1)
+            bits = []
+            multi = n_stable >= 2
+            if multi.any():
+                bits.append(f"two or more stable harmonic-balance branches coexist (hysteresis, jumps) for {main} in {R.runs(x, multi)}")
+            else:
+                bits.append("a single stable harmonic-balance branch at most (no hysteresis predicted)")
+            if np.isfinite(A).any():
+                k = np.unravel_index(np.nanargmax(A), A.shape)
+                bits.append(f"largest harmonic-balance A = {A[k]:.3g} at {main} = {x[k[0]]:.3g}")
+            up, down = sub["sweep_up_A"].values, sub["sweep_down_A"].values
+            if np.isfinite(up).any() and np.isfinite(down).any():
+                scale = max(np.nanmax(np.abs(np.concatenate([up, down]))), 1e-9)
+                differs = np.abs(up - down) > 0.05 * scale
+                if differs.any():
+                    bits.append(f"the simulated up and down sweeps differ (hysteresis seen) for {main} in {R.runs(x, differs)}")
+                else:
+                    bits.append("the simulated up and down sweeps agree (no hysteresis seen)")
+            esc_any = np.zeros(len(x), bool)
+            for var, way in (("sweep_up_escaped", "upward"), ("sweep_down_escaped", "downward")):
+                if var in sub and (np.asarray(sub[var].values, dtype=float) == 1).any():
+                    esc = np.asarray(sub[var].values, dtype=float) == 1
+                    esc_any |= esc
+                    bits.append(f"**the {way} sweep escapes to infinity** for {main} in {R.runs(x, esc)}")
+            if esc_any.any():
+                esc_parts.append(f"{label.rstrip(': ') or 'the curve'}: {main} in {R.runs(x, esc_any)}")
+            if "paper_A" in sub:
+                pa = sub["paper_A"].transpose(main, "root").values
+                n_paper = np.isfinite(pa).sum(axis=1)
+                n_hb = np.isfinite(A).sum(axis=1)
+                diff = n_paper != n_hb
+                if diff.any():
+                    bits.append(f"the paper's Eq. (8) has a different number of positive roots than the harmonic-balance "
+                                f"equations (Eq. 2-3) for {main} in {R.runs(x, diff)}")
+                pmax = np.array([np.nanmax(r) if np.isfinite(r).any() else np.nan for r in pa])
+                hmax = np.array([np.nanmax(r) if np.isfinite(r).any() else np.nan for r in A])
+                ok = np.isfinite(pmax) & np.isfinite(hmax)
+                if ok.any():
+                    rel = np.abs(pmax[ok] - hmax[ok]) / np.maximum(hmax[ok], 1e-9)
+                    bits.append(f"its largest root differs from the largest harmonic-balance amplitude by "
+                                f"{100 * np.median(rel):.0f} % (median)")
+                    if np.median(rel) > 0.1:
+                        poly_parts.append(f"{100 * np.median(rel):.0f} %" + (f" at {label.rstrip(': ')}" if label else ""))
+            parts.append(label + "; ".join(bits))
+        if esc_parts:
+            disagree.append("the simulated sweeps (started from rest) escape to infinity, where the paper draws a bounded "
+                            "response: " + "; ".join(esc_parts))
+        if poly_parts:
+            disagree.append("the paper's printed polynomial (Eq. 8-9) does not reproduce the harmonic-balance amplitude of "
+                            "its own Eq. 2-3 (median difference of the largest root " + ", ".join(poly_parts) + ")")
+        return ". ".join(parts) + ".", disagree
+
+
+
+def _break_jumps(xv: np.ndarray, a: np.ndarray, scale: float) -> tuple[np.ndarray, np.ndarray]:
+    """Insert NaN between consecutive points whose amplitudes differ by more than ``scale``
+    (branches are stored by rank, so a fold would otherwise draw a false vertical line)."""
+    a = np.asarray(a, dtype=float)
+    cut = np.where(np.abs(np.diff(a)) > scale)[0] + 1
+    return np.insert(np.asarray(xv, dtype=float), cut, np.nan), np.insert(a, cut, np.nan)
+
+
+def _plot_amplitude(ds: xr.Dataset) -> Figure:
+    """Amplitude against the axis, per family value: HB branches, sweeps, paper polynomial."""
+    from . import plotting as P
+
+    dims = [d for d in ds["A"].dims if d != "branch"]
+    main = dims[0]
+    family = dims[1] if len(dims) > 1 else None
+    xs = P.coord(ds, main)
+    xv = np.asarray(xs.values, dtype=float)
+    fig = P.Figure(figsize=(9, 5.5), layout="constrained")
+    ax = fig.add_subplot()
+    fam_values = np.asarray(P.coord(ds, family).values) if family else [None]
+    nf = len(fam_values)
+    A_all = np.asarray(ds["A"].values, dtype=float)
+    finite = A_all[np.isfinite(A_all)]
+    span = float(finite.max() - finite.min()) if finite.size else 1.0
+    jump = max(0.08 * span, 1e-12)
+    fam_handles = []
+    escaped_any: dict[str, int] = {}
+    for j, fv in enumerate(fam_values):
+        colour = f"C{j % 10}" if nf <= 10 else P.cmap_colour(j, nf)
+        sub = ds.isel({family: j}) if family else ds
+        A = np.asarray(sub["A"].transpose(main, "branch").values, dtype=float)
+        # 0/1 flags (int8 in the store, float with NaN where missing once decoded; bool in old stores)
+        stable = (np.asarray(sub["stable"].transpose(main, "branch").values, dtype=float) == 1 if "stable" in sub
+                  else np.ones(A.shape, bool))
+        for b in range(A.shape[1]):
+            a = A[:, b]
+            for mask, ls in ((stable[:, b], "-"), (~stable[:, b], "--")):
+                y = np.where(mask, a, np.nan)
+                x2, y2 = _break_jumps(xv, y, jump)
+                if np.isfinite(y2).any():
+                    ax.plot(x2, y2, color=colour, ls=ls, lw=1.4 if ls == "-" else 1.0)
+        for var, marker in (("sweep_up_A", "^"), ("sweep_down_A", "v")):
+            if var in sub:
+                y = np.asarray(sub[var].transpose(main).values, dtype=float)
+                ax.plot(xv, y, linestyle="none", marker=marker, markersize=3.5, mfc="none", mew=0.7, color=colour, alpha=0.8)
+        for var in ("sweep_up_escaped", "sweep_down_escaped"):
+            if var in sub:
+                esc = np.asarray(sub[var].transpose(main).values, dtype=float) == 1  # NaN (missing) is not 1
+                if esc.any():
+                    P.mark_escaped(ax, xv, esc, label_it=False)
+                    escaped_any[var] = escaped_any.get(var, 0) + int(esc.sum())
+        if "paper_A" in sub:
+            pa = np.asarray(sub["paper_A"].transpose(main, "root").values, dtype=float)
+            xx = np.broadcast_to(xv[:, None], pa.shape)
+            ok = np.isfinite(pa)
+            ax.plot(xx[ok], pa[ok], linestyle="none", marker="x", markersize=3, mew=0.6, color=colour, alpha=0.55)
+        if family:
+            fam_handles.append(P.Line2D([], [], color=colour, lw=2, label=f"{P.math_name(family)} = {P.fmt(fv)}"))
+    style = [
+        P.Line2D([], [], color="k", ls="-", lw=1.4, label="harmonic balance, stable"),
+        P.Line2D([], [], color="k", ls="--", lw=1.0, label="harmonic balance, unstable"),
+    ]
+    if "sweep_up_A" in ds:
+        style.append(P.Line2D([], [], color="k", ls="none", marker="^", mfc="none", label="simulated sweep up"))
+    if "sweep_down_A" in ds:
+        style.append(P.Line2D([], [], color="k", ls="none", marker="v", mfc="none", label="simulated sweep down"))
+    if "paper_A" in ds:
+        style.append(P.Line2D([], [], color="k", ls="none", marker="x", label="paper's Eq. (8) roots"))
+    if escaped_any:
+        style.append(P.Line2D([], [], color=P.ESCAPED_COLOR, ls="none", marker="|", markersize=9,
+                            label="sweep escaped (" + ", ".join(f"{k.split('_')[1]} {v}" for k, v in escaped_any.items()) + ")"))
+    leg = ax.legend(handles=style, loc="upper left", fontsize=7, framealpha=0.85)
+    if fam_handles:
+        ax.add_artist(leg)
+        ax.legend(handles=fam_handles, loc="upper right", fontsize=7, framealpha=0.85)
+    ax.set_xlabel(P.label(xs, main))
+    ax.set_ylabel(P.label(ds["A"], "A"))
+    ax.set_ylim(bottom=0)
+    what = "Frequency-response curves" if main == "Omega" else "Amplitude-response curves"
+    P.title(fig, ds, what, exclude=dims)
+    return fig

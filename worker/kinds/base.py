@@ -28,6 +28,8 @@ from ..chunking import DEFAULT_CHUNK_MAX, DEFAULT_CHUNK_MIN, DEFAULT_CHUNK_SHARE
 from ..types import Block, ShouldStop
 
 if TYPE_CHECKING:  # pragma: no cover
+    from matplotlib.figure import Figure
+
     from worker.spec import ScanSpec
 
 __all__ = ["Option", "Variable", "Kind", "ShouldStop", "scan_option", "axis_attrs", "CHUNK_OPTION"]
@@ -173,6 +175,20 @@ class Kind:
 
         Kinds with :attr:`resolution_check` take ``fine``: the lookup of the check tasks' outcomes."""
         raise NotImplementedError
+
+    # ---------------------------------------------------------------- presentation
+    def plot(self, ds) -> "Figure":
+        """The job's figure, drawn from its dataset ``ds`` alone (labels from its CF attributes).
+
+        DESIGN CHOICE: matplotlib is imported inside the kinds' ``plot`` methods (through
+        :mod:`worker.kinds.plotting`), never at import, so a worker computing chunks or a
+        client that only submits never loads it."""
+        raise NotImplementedError(f"kind {self.name} draws no plot")
+
+    def findings(self, ds) -> tuple[str, list[str]]:
+        """What the job's dataset ``ds`` shows, in words (Markdown), and the statements where it
+        disagrees with the paper (for the paper reproduction's index)."""
+        return "", []
 
 
 def axis_attrs(name: str) -> dict[str, Any]:

@@ -2,10 +2,19 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
+import numpy as np
+
 from rayduff_kernels.options import ScanOptions
 
 from .base import Kind
 from .simulation import SUBBLOCK_ALIGN, omega_dim, per_point_variables, sample_variables, simulate_block
+
+if TYPE_CHECKING:  # pragma: no cover  (annotations only: matplotlib is imported where a plot is drawn)
+    import xarray as xr
+    from matplotlib.figure import Figure
+
 
 _PER_POINT = ("lle", "regime", "period", "escape_time", "resolved")
 
@@ -42,3 +51,84 @@ class Bifurcation(Kind):
 
     def compute_block(self, spec, block, should_stop, fine=None):
         return simulate_block(spec, block, should_stop, tangents=self.tangents, keys=("x", "v") + _PER_POINT, fine=fine)
+
+    def plot(self, ds):
+        """Stroboscopic x over the parameter (upper frame) and the largest exponent below it on the
+        same axis (the paper's layout); escaped points marked along the axis and counted."""
+        return _plot_bifurcation(ds)
+
+    def findings(self, ds):
+        """What the diagram shows, in words: the values that escape, are chaotic or periodic (periods)."""
+        from . import reading as R
+
+        dim = [d for d in ds["x"].dims if d != "sample"][0]
+        x = ds[dim].values
+        regime = ds["regime"].values
+        lle = ds["lle"].values
+        n = len(x)
+        names = {0: "escaped", 1: "periodic", 2: "quasiperiodic", 3: "chaotic"}
+        counts = {names[k]: int((regime == k).sum()) for k in names}
+        text = [f"Of {n} values of {dim}: " + ", ".join(f"{v} {k}" for k, v in counts.items()) + "."]
+        disagree = []
+        if counts["escaped"]:
+            first = x[regime == 0].min()
+            text.append(f"**The orbit from (1, 1) escapes to infinity** for {dim} in {R.runs(x, regime == 0)} "
+                        f"(first at {dim} = {first:.3g}){R.escape_times(ds)}.")
+            disagree.append(f"escape to infinity for {dim} in {R.runs(x, regime == 0)}, where the paper draws bounded motion")
+        if counts["chaotic"]:
+            k = np.nanargmax(np.where(regime == 3, lle, np.nan))
+            text.append(f"Chaotic (largest exponent > threshold) for {dim} in {R.runs(x, regime == 3)}; largest "
+                        f"exponent {lle[k]:.3g} at {dim} = {x[k]:.3g}.")
+        else:
+            text.append("No chaotic value found.")
+        if counts["periodic"]:
+            per = ds["period"].values
+            ps = sorted({int(p) for p in per[regime == 1]})
+            text.append(f"Periodic for {dim} in {R.runs(x, regime == 1)} (periods {', '.join(map(str, ps))}).")
+        return " ".join(text), disagree
+
+
+
+def _plot_bifurcation(ds: xr.Dataset) -> Figure:
+    """Stroboscopic x over the parameter (upper) and the largest exponent (lower)."""
+    from . import plotting as P
+
+    xdims = [d for d in ds["x"].dims if d != "sample"]
+    main = xdims[0]
+    others = xdims[1:]
+    cases = P.cases(ds, others)
+    n = len(cases)
+    fig = P.Figure(figsize=(9, 3.6 * n + 0.8), layout="constrained")
+    gs = fig.add_gridspec(2 * n, 1, height_ratios=[2, 1] * n)
+    xs = P.coord(ds, main)
+    xv = np.asarray(xs.values, dtype=float)
+    for i, (sel, sel_text) in enumerate(cases):
+        sub = ds.isel(sel) if sel else ds
+        top = fig.add_subplot(gs[2 * i])
+        bottom = fig.add_subplot(gs[2 * i + 1], sharex=top)
+        x = np.asarray(sub["x"].transpose(main, "sample").values, dtype=float)
+        xx = np.broadcast_to(xv[:, None], x.shape)
+        ok = np.isfinite(x)
+        top.plot(xx[ok], x[ok], linestyle="none", marker=".", markersize=1.0, color="k", alpha=0.6, rasterized=True)
+        top.set_ylabel(P.wrap(P.label(ds["x"], "x")), fontsize=8)
+        escaped = P.escaped_mask(sub, (main,))
+        if escaped is None:
+            escaped = ~np.isfinite(x).any(axis=1)
+        P.mark_escaped(top, xv, escaped)
+        if escaped.any():
+            top.legend(loc="upper left", fontsize=7, framealpha=0.8)
+        if escaped.all():
+            top.text(0.5, 0.5, "every orbit escaped to infinity", transform=top.transAxes, ha="center",
+                     va="center", color=P.ESCAPED_COLOR, fontsize=11)
+        if sel_text:
+            top.set_title(sel_text, fontsize=9)
+        top.tick_params(labelbottom=False)
+        lle = np.asarray(sub["lle"].transpose(main).values, dtype=float)
+        bottom.axhline(0.0, color="0.6", lw=0.8, ls="--")
+        bottom.plot(xv, lle, color="C0", lw=0.9, marker=".", markersize=3 if xv.size < 200 else 1.5)
+        P.mark_escaped(bottom, xv, escaped, label_it=False)
+        bottom.set_ylabel(P.wrap(P.label(ds["lle"], "lle"), 20), fontsize=8)
+        bottom.set_xlabel(P.label(xs, main))
+        bottom.set_xlim(xv.min() if xv.size else 0, xv.max() if xv.size else 1)
+    P.title(fig, ds, "Bifurcation diagram and largest Lyapunov exponent", exclude=xdims)
+    return fig

@@ -2,10 +2,19 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
+import numpy as np
+
 from rayduff_kernels.options import ScanOptions
 
 from .base import Kind
 from .simulation import SUBBLOCK_ALIGN, omega_dim, per_point_variables, simulate_block
+
+if TYPE_CHECKING:  # pragma: no cover  (annotations only: matplotlib is imported where a plot is drawn)
+    import xarray as xr
+    from matplotlib.figure import Figure
+
 
 #: The per-point variables of the lyapunov and basin kinds.
 EXPONENT_VARIABLES = ("lle", "lle2", "lle_stderr", "div_mean", "regime", "period", "escape_time", "resolved")
@@ -38,3 +47,71 @@ class Lyapunov(Kind):
 
     def compute_block(self, spec, block, should_stop, fine=None):
         return simulate_block(spec, block, should_stop, tangents=self.tangents, keys=EXPONENT_VARIABLES, fine=fine)
+
+    def plot(self, ds):
+        """1-D: the exponents over the parameter (standard-error band); 2-D: a heat map of the
+        largest in a diverging colour map centred at zero, escaped cells grey."""
+        return plot_exponents(ds)
+
+    def findings(self, ds):
+        """What the map shows, in words: the shares that are regular, chaotic and escaped, and when they escape."""
+        from . import reading as R
+
+        regime = ds["regime"].values
+        n = regime.size
+        frac = {k: 100.0 * float(np.sum(np.isin(regime, v))) / n for k, v in
+                (("regular", (1, 2)), ("chaotic", (3,)), ("escaped", (0,)))}
+        text = (f"Of {n} initial conditions: regular {frac['regular']:.1f} %, chaotic {frac['chaotic']:.1f} %, "
+                f"escaped {frac['escaped']:.1f} %.")
+        lle = ds["lle"].values
+        if np.isfinite(lle).any():
+            text += f" Largest exponent over the grid {np.nanmax(lle):.3g}."
+        disagree = []
+        if frac["escaped"] > 0:
+            when = R.escape_times(ds)
+            if when:
+                text += " The escapes happen" + when[1:] + "."
+            disagree.append(f"{frac['escaped']:.1f} % of the initial conditions escape to infinity (the paper's basins "
+                            "show only chaotic and non-chaotic regions)"
+                            + ("; not one chaotic initial condition, where the paper shows a basin of chaoticity"
+                               if frac["chaotic"] == 0 else ""))
+        elif frac["chaotic"] == 0:
+            disagree.append("not one chaotic initial condition, where the paper shows a basin of chaoticity")
+        return text, disagree
+
+
+
+def plot_exponents(ds: xr.Dataset) -> Figure:
+    """1-D: exponents over the parameter; 2-D: heat map of the largest, centred at zero."""
+    from . import plotting as P
+
+    dims = list(ds["lle"].dims)
+    if len(dims) == 1:
+        (dim,) = dims
+        fig = P.Figure(figsize=(9, 4), layout="constrained")
+        ax = fig.add_subplot()
+        xs = P.coord(ds, dim)
+        xv = np.asarray(xs.values, dtype=float)
+        lle = np.asarray(ds["lle"].values, dtype=float)
+        ax.axhline(0.0, color="0.6", lw=0.8, ls="--")
+        if "lle_stderr" in ds:
+            se = np.asarray(ds["lle_stderr"].values, dtype=float)
+            ax.fill_between(xv, lle - se, lle + se, color="C0", alpha=0.25, lw=0, label="± standard error")
+        ax.plot(xv, lle, color="C0", lw=1.2, label=ds["lle"].attrs.get("long_name", "lle"))
+        if "lle2" in ds:
+            ax.plot(xv, np.asarray(ds["lle2"].values, dtype=float), color="C1", lw=0.9, ls=":",
+                    label=ds["lle2"].attrs.get("long_name", "lle2"))
+        escaped = P.escaped_mask(ds, (dim,))
+        if escaped is not None:
+            P.mark_escaped(ax, xv, escaped)
+        ax.set_xlabel(P.label(xs, dim))
+        ax.set_ylabel(P.label(ds["lle"], "lle"))
+        ax.legend(fontsize=7, loc="best")
+        P.title(fig, ds, "Lyapunov exponents", exclude=dims)
+        return fig
+    ydim, xdim = dims[0], dims[1]
+    fig = P.Figure(figsize=(7.5, 5.5), layout="constrained")
+    ax = fig.add_subplot()
+    P.heatmap(fig, ax, ds, "lle", ydim, xdim)
+    P.title(fig, ds, "Largest Lyapunov exponent", exclude=dims)
+    return fig

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from service.client import add_url_argument, client_from, command, format_info
+from ._support import add_url_argument, client_from, command, format_info
 
 HELP = "dismiss job(s): stop them and DELETE their results on the server (asks first; --yes does not)"
 

@@ -6,8 +6,9 @@ frequency responses (harmonic balance, the simulated up/down sweep and the paper
 polynomial), Figs. 7–9 bifurcation diagrams with the largest Lyapunov exponent, Figs. 10–12
 phase portraits, Figs. 13–15 basins of chaoticity.
 
-Each panel is one job submitted over HTTP (:class:`service.client.Client`); its PNG is the
-server's ``/jobs/{id}/plot.png`` and its findings are computed from the dataset read over HTTP.
+Each panel is one job submitted over HTTP (:class:`rayduff.Client`); its PNG is the server's
+``/jobs/{id}/plot.png`` and its findings are its kind's (``Kind.findings``, the code the
+service's plots live beside), computed here from the dataset read over HTTP.
 The index (``index.md``) lists figure → job → parameters → what the paper says → what we chose
 where the paper is silent → what we find, and says plainly where we disagree with the paper.
 
@@ -18,17 +19,16 @@ findings printed then are about the quick run and not to be quoted.
 from __future__ import annotations
 
 import json
-import math
 import os
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
-import numpy as np
+from worker.status import TERMINAL
 
-from .client import Client, JobFailed, ProblemError
+from .client import Client
+from .errors import ProblemError
 
 __all__ = ["PANELS", "panels", "run", "Panel"]
 
@@ -219,199 +219,6 @@ def panels() -> list[Panel]:
 PANELS = panels()
 
 
-# ----------------------------------------------------------------------------- findings
-
-
-def _runs(x: np.ndarray, mask: np.ndarray, max_runs: int = 4) -> str:
-    """Contiguous runs of ``mask`` along ``x`` as "[a, b], [c, d]" (single points as "a")."""
-    mask = np.asarray(mask, dtype=bool)
-    runs = []
-    i, n = 0, len(mask)
-    while i < n:
-        if mask[i]:
-            j = i
-            while j + 1 < n and mask[j + 1]:
-                j += 1
-            runs.append((x[i], x[j]))
-            i = j + 1
-        else:
-            i += 1
-    if not runs:
-        return "nowhere"
-    parts = [f"{a:.3g}" if a == b else f"[{a:.3g}, {b:.3g}]" for a, b in runs[:max_runs]]
-    more = len(runs) - max_runs
-    return ", ".join(parts) + (f" and {more} more intervals" if more > 0 else "")
-
-
-def _escape_times(ds) -> str:
-    """", after 12 to 3400 forcing periods (median 250)"" for the escaped points, else ""."""
-    if "escape_time" not in ds:
-        return ""
-    t = np.asarray(ds["escape_time"].values, dtype=float)
-    t = t[np.isfinite(t)]
-    if not t.size:
-        return ""
-    omega = float(ds.attrs.get("Omega", ds["Omega"].values.mean() if "Omega" in ds.coords else 1.0))
-    n = t * omega / (2 * np.pi)
-    try:
-        transient = json.loads(ds.attrs.get("options", "{}")).get("transient_periods")
-    except (TypeError, ValueError):
-        transient = None
-    tail = f"; the transient is {transient} periods" if transient is not None else ""
-    return f", after {np.min(n):.3g} to {np.max(n):.3g} forcing periods (median {np.median(n):.3g}{tail})"
-
-
-def find_bifurcation(ds) -> tuple[str, list[str]]:
-    dim = [d for d in ds["x"].dims if d != "sample"][0]
-    x = ds[dim].values
-    regime = ds["regime"].values
-    lle = ds["lle"].values
-    n = len(x)
-    names = {0: "escaped", 1: "periodic", 2: "quasiperiodic", 3: "chaotic"}
-    counts = {names[k]: int((regime == k).sum()) for k in names}
-    text = [f"Of {n} values of {dim}: " + ", ".join(f"{v} {k}" for k, v in counts.items()) + "."]
-    disagree = []
-    if counts["escaped"]:
-        first = x[regime == 0].min()
-        text.append(f"**The orbit from (1, 1) escapes to infinity** for {dim} in {_runs(x, regime == 0)} "
-                    f"(first at {dim} = {first:.3g}){_escape_times(ds)}.")
-        disagree.append(f"escape to infinity for {dim} in {_runs(x, regime == 0)}, where the paper draws bounded motion")
-    if counts["chaotic"]:
-        k = np.nanargmax(np.where(regime == 3, lle, np.nan))
-        text.append(f"Chaotic (largest exponent > threshold) for {dim} in {_runs(x, regime == 3)}; largest "
-                    f"exponent {lle[k]:.3g} at {dim} = {x[k]:.3g}.")
-    else:
-        text.append("No chaotic value found.")
-    if counts["periodic"]:
-        per = ds["period"].values
-        ps = sorted({int(p) for p in per[regime == 1]})
-        text.append(f"Periodic for {dim} in {_runs(x, regime == 1)} (periods {', '.join(map(str, ps))}).")
-    return " ".join(text), disagree
-
-
-def find_basin(ds) -> tuple[str, list[str]]:
-    regime = ds["regime"].values
-    n = regime.size
-    frac = {k: 100.0 * float(np.sum(np.isin(regime, v))) / n for k, v in
-            (("regular", (1, 2)), ("chaotic", (3,)), ("escaped", (0,)))}
-    text = (f"Of {n} initial conditions: regular {frac['regular']:.1f} %, chaotic {frac['chaotic']:.1f} %, "
-            f"escaped {frac['escaped']:.1f} %.")
-    lle = ds["lle"].values
-    if np.isfinite(lle).any():
-        text += f" Largest exponent over the grid {np.nanmax(lle):.3g}."
-    disagree = []
-    if frac["escaped"] > 0:
-        when = _escape_times(ds)
-        if when:
-            text += " The escapes happen" + when[1:] + "."
-        disagree.append(f"{frac['escaped']:.1f} % of the initial conditions escape to infinity (the paper's basins "
-                        "show only chaotic and non-chaotic regions)"
-                        + ("; not one chaotic initial condition, where the paper shows a basin of chaoticity"
-                           if frac["chaotic"] == 0 else ""))
-    elif frac["chaotic"] == 0:
-        disagree.append("not one chaotic initial condition, where the paper shows a basin of chaoticity")
-    return text, disagree
-
-
-def find_trajectory(ds) -> tuple[str, list[str]]:
-    case_coords = [c for c in ds.coords if ds.coords[c].dims == ("case",) and c != "case"]
-    parts, disagree, escaped = [], [], []
-    for i in range(ds.sizes["case"]):
-        sub = ds.isel(case=i)
-        label = ", ".join(f"{c} = {float(sub[c].values):.3g}" for c in case_coords) or f"case {i}"
-        x, xs, vs = sub["x"].values, sub["x_strobe"].values, sub["v_strobe"].values
-        if not np.isfinite(x).all():
-            parts.append(f"{label}: **escapes to infinity**")
-            escaped.append(label)
-            continue
-        size = max(float(np.nanmax(np.abs(x))), 1e-9)
-        pts = np.round(np.stack([xs, vs], axis=1) / (1e-3 * (1 + size)))
-        distinct = len({tuple(p) for p in pts})
-        if distinct <= len(pts) // 3:
-            kind = f"period-{distinct} orbit (stroboscopic points repeat)"
-        else:
-            kind = f"not periodic within {len(pts)} stroboscopic points ({distinct} distinct)"
-        parts.append(f"{label}: {kind}, max |x| = {size:.3g}")
-    if escaped:
-        disagree.append(f"the orbit from (1, 1) escapes to infinity at {', '.join(escaped)}, where the paper shows "
-                        "a bounded phase portrait")
-    return "; ".join(parts) + ".", disagree
-
-
-def find_amplitude(ds) -> tuple[str, list[str]]:
-    dims = [d for d in ds["A"].dims if d != "branch"]
-    main = dims[0]
-    fam = dims[1] if len(dims) > 1 else None
-    x = ds[main].values
-    parts, disagree, esc_parts, poly_parts = [], [], [], []
-    for j in range(ds.sizes[fam] if fam else 1):
-        sub = ds.isel({fam: j}) if fam else ds
-        label = f"{fam} = {float(ds[fam].values[j]):.3g}: " if fam else ""
-        A = sub["A"].transpose(main, "branch").values
-        # 0/1 flags: int8 in the store, float (NaN where missing) once decoded; NaN is not 1
-        st = (np.asarray(sub["stable"].transpose(main, "branch").values, dtype=float) == 1) & np.isfinite(A)
-        n_stable = st.sum(axis=1)
-        bits = []
-        multi = n_stable >= 2
-        if multi.any():
-            bits.append(f"two or more stable harmonic-balance branches coexist (hysteresis, jumps) for {main} in {_runs(x, multi)}")
-        else:
-            bits.append("a single stable harmonic-balance branch at most (no hysteresis predicted)")
-        if np.isfinite(A).any():
-            k = np.unravel_index(np.nanargmax(A), A.shape)
-            bits.append(f"largest harmonic-balance A = {A[k]:.3g} at {main} = {x[k[0]]:.3g}")
-        up, down = sub["sweep_up_A"].values, sub["sweep_down_A"].values
-        if np.isfinite(up).any() and np.isfinite(down).any():
-            scale = max(np.nanmax(np.abs(np.concatenate([up, down]))), 1e-9)
-            differs = np.abs(up - down) > 0.05 * scale
-            if differs.any():
-                bits.append(f"the simulated up and down sweeps differ (hysteresis seen) for {main} in {_runs(x, differs)}")
-            else:
-                bits.append("the simulated up and down sweeps agree (no hysteresis seen)")
-        esc_any = np.zeros(len(x), bool)
-        for var, way in (("sweep_up_escaped", "upward"), ("sweep_down_escaped", "downward")):
-            if var in sub and (np.asarray(sub[var].values, dtype=float) == 1).any():
-                esc = np.asarray(sub[var].values, dtype=float) == 1
-                esc_any |= esc
-                bits.append(f"**the {way} sweep escapes to infinity** for {main} in {_runs(x, esc)}")
-        if esc_any.any():
-            esc_parts.append(f"{label.rstrip(': ') or 'the curve'}: {main} in {_runs(x, esc_any)}")
-        if "paper_A" in sub:
-            pa = sub["paper_A"].transpose(main, "root").values
-            n_paper = np.isfinite(pa).sum(axis=1)
-            n_hb = np.isfinite(A).sum(axis=1)
-            diff = n_paper != n_hb
-            if diff.any():
-                bits.append(f"the paper's Eq. (8) has a different number of positive roots than the harmonic-balance "
-                            f"equations (Eq. 2-3) for {main} in {_runs(x, diff)}")
-            pmax = np.array([np.nanmax(r) if np.isfinite(r).any() else np.nan for r in pa])
-            hmax = np.array([np.nanmax(r) if np.isfinite(r).any() else np.nan for r in A])
-            ok = np.isfinite(pmax) & np.isfinite(hmax)
-            if ok.any():
-                rel = np.abs(pmax[ok] - hmax[ok]) / np.maximum(hmax[ok], 1e-9)
-                bits.append(f"its largest root differs from the largest harmonic-balance amplitude by "
-                            f"{100 * np.median(rel):.0f} % (median)")
-                if np.median(rel) > 0.1:
-                    poly_parts.append(f"{100 * np.median(rel):.0f} %" + (f" at {label.rstrip(': ')}" if label else ""))
-        parts.append(label + "; ".join(bits))
-    if esc_parts:
-        disagree.append("the simulated sweeps (started from rest) escape to infinity, where the paper draws a bounded "
-                        "response: " + "; ".join(esc_parts))
-    if poly_parts:
-        disagree.append("the paper's printed polynomial (Eq. 8-9) does not reproduce the harmonic-balance amplitude of "
-                        "its own Eq. 2-3 (median difference of the largest root " + ", ".join(poly_parts) + ")")
-    return ". ".join(parts) + ".", disagree
-
-
-FINDERS: dict[str, Callable] = {
-    "bifurcation": find_bifurcation,
-    "basin": find_basin,
-    "lyapunov": find_basin,
-    "trajectory": find_trajectory,
-    "amplitude": find_amplitude,
-}
-
-
 # ----------------------------------------------------------------------------- running
 
 
@@ -466,7 +273,7 @@ def run(client: Client, out: str | os.PathLike, *, quick: bool = False, only: li
         for key in list(running):
             panel, job, started = running[key]
             info = job.status()
-            if info.get("status") not in ("successful", "failed", "dismissed"):
+            if info.get("status") not in TERMINAL:
                 continue
             del running[key]
             o = outcomes[key]
@@ -490,15 +297,17 @@ def run(client: Client, out: str | os.PathLike, *, quick: bool = False, only: li
 
 def _collect(o: Outcome, job, out: Path) -> None:
     png = out / f"{o.panel.key}.png"
+    # the kinds' own code (imported here, not with the package: it loads the kernels)
+    from worker.kinds import get_kind
+    from worker.kinds.plotting import render
+
     try:
         job.plot(png)
-    except ProblemError:
-        from .plots import render  # the server could not draw it: draw it here from the data
-
+    except ProblemError:  # the server could not draw it: draw it here from the data
         png.write_bytes(render(job.dataset()))
     o.png = png.name
     ds = job.dataset().load()
-    o.finding, o.disagree = FINDERS[o.panel.kind](ds)
+    o.finding, o.disagree = get_kind(o.panel.kind).findings(ds)
 
 
 def _axes_text(axes: dict) -> str:

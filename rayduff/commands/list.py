@@ -4,14 +4,16 @@ from __future__ import annotations
 
 import json
 
-from service.client import add_url_argument, client_from, command, format_info
+from worker.status import STATUSES
+
+from ._support import add_url_argument, client_from, command, format_info
 
 HELP = "list jobs (id, kind, status, progress, message)"
 
 
 def register(subparsers) -> None:
     p = subparsers.add_parser("list", help=HELP, description=HELP)
-    p.add_argument("--status", choices=["accepted", "running", "successful", "failed", "dismissed"])
+    p.add_argument("--status", choices=STATUSES)
     p.add_argument("--kind", help="only jobs of this kind")
     p.add_argument("--limit", type=int, default=None, help="at most this many")
     p.add_argument("--json", action="store_true", help="print the statusInfo list as JSON")

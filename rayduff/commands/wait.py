@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from service.client import add_url_argument, client_from, command, format_info
+from ._support import add_url_argument, client_from, command, format_info
 
 HELP = "wait for job(s) to finish (progress bar on stderr); non-zero exit if one failed"
 

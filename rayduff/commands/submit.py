@@ -6,7 +6,8 @@ import argparse
 import json
 import sys
 
-from service.client import add_url_argument, client_from, command, parse_assignments, parse_axis, parse_value
+from ..parsing import parse_assignments, parse_axis, parse_value
+from ._support import add_url_argument, client_from, command
 
 HELP = "submit a scan; prints its job id (axes as F=0:30:600 or F=5,10,15, parameters as name=value)"
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from service.client import add_url_argument, client_from, command, format_info
+from ._support import add_url_argument, client_from, command, format_info
 
 HELP = "show a job's status and progress"
 

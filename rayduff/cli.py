@@ -1,4 +1,4 @@
-"""``rayduff``: the command line. Sub-commands are the modules of :mod:`service.commands`,
+"""``rayduff``: the command line. Sub-commands are the modules of :mod:`rayduff.commands`,
 each with ``register(subparsers)`` adding its parser (and ``set_defaults(func=...)``).
 
 A flag means the same in every sub-command (tests/test_cli_live.py checks it):
@@ -20,27 +20,19 @@ import pkgutil
 import sys
 from pathlib import Path
 
+from .version import version
+
 __all__ = ["main", "build_parser", "version"]
 
 
-def version() -> str:
-    """The installed ``rayduff`` distribution's version (its package metadata)."""
-    from importlib import metadata
-
-    try:
-        return metadata.version("rayduff")
-    except metadata.PackageNotFoundError:
-        return "unknown (the rayduff package is not installed; run from a source tree)"
-
-
 def _command_modules():
-    import service
+    from . import commands
 
-    folder = Path(service.__file__).resolve().parent / "commands"
+    folder = Path(commands.__file__).resolve().parent
     for info in sorted(pkgutil.iter_modules([str(folder)]), key=lambda m: m.name):
         if info.name.startswith("_"):
             continue
-        yield importlib.import_module(f"service.commands.{info.name}")
+        yield importlib.import_module(f"rayduff.commands.{info.name}")
 
 
 def build_parser() -> argparse.ArgumentParser:

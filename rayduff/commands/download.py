@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from service.client import add_url_argument, client_from, command
+from ._support import add_url_argument, client_from, command
 
 HELP = "download a job's result as NetCDF"
 

@@ -1,61 +1,45 @@
-"""Python client of the rayduff HTTP API (OGC API – Processes shaped).
+"""The Python client of the rayduff HTTP API (OGC API – Processes shaped): :class:`Client` and :class:`Job`.
 
-    >>> from service import Client
-    >>> client = Client("http://127.0.0.1:8000")
+    >>> import rayduff
+    >>> client = rayduff.Client("http://127.0.0.1:8000")
     >>> job = client.submit("bifurcation", params={"Omega": 1.0},
     ...                     axes={"F": (0, 30, 600)}, periods=200)
     >>> job.wait(progress=True)
     >>> ds = job.dataset()          # xarray over HTTP (the job's zarr store)
     >>> png = job.plot()            # the server's PNG
 
-Every non-2xx answer raises :class:`ProblemError`, which carries the server's RFC 7807
-problem detail (``type``, ``title``, ``status``, ``detail`` and any extension members).
+Every non-2xx answer raises :class:`~rayduff.errors.ProblemError`, which carries the server's
+RFC 7807 problem detail (``type``, ``title``, ``status``, ``detail`` and any extension members).
 A 429 (the service's queue is full) or 503 (unavailable) answer is retried after its
 ``Retry-After``, a bounded number of times (``Client(retries=, retry_wait=)``), then raises
-:class:`ServerBusy`, a :class:`ProblemError` that says what to do.
-A job that ends failed or dismissed while being waited on raises :class:`JobFailed`;
-``Job.dataset()`` of a job not finished raises :class:`JobNotFinished` (``partial=True``
+:class:`~rayduff.errors.ServerBusy`, a ``ProblemError`` that says what to do.
+A job that ends failed or dismissed while being waited on raises ``JobFailed``;
+``Job.dataset()`` of a job not finished raises ``JobNotFinished`` (``partial=True``
 gives what is computed so far, the rest missing).
-
-This module also holds the small parsing helpers the ``rayduff`` sub-commands share
-(``F=0:30:600`` axes, ``name=value`` parameters and options).
 """
 
 from __future__ import annotations
 
 import email.utils
-import functools
-import json
 import logging
-import math
 import os
 import sys
 import time
-from typing import Any, Callable, Iterable, Mapping
+from typing import Any, Mapping
 from urllib.parse import urljoin, urlsplit
 
 import httpx
 
-__all__ = [
-    "Client",
-    "Job",
-    "RayduffError",
-    "ProblemError",
-    "JobFailed",
-    "JobNotFinished",
-    "ServerBusy",
-    "DEFAULT_URL",
-    "RETRY_STATUSES",
-    "parse_axis",
-    "parse_value",
-    "parse_assignments",
-    "axis_spec",
-]
+from worker.status import TERMINAL
+
+from .errors import JobFailed, JobNotFinished, ProblemError, RayduffError, ServerBusy, problem_of
+from .parsing import axis_spec
+
+__all__ = ["Client", "Job", "DEFAULT_URL", "RETRY_STATUSES", "default_url", "retry_after"]
 
 #: The server a client talks to when none is named: ``$RAYDUFF_URL`` or the local default.
 DEFAULT_URL = "http://127.0.0.1:8000"
 
-TERMINAL = ("successful", "failed", "dismissed")
 
 #: Answers that say "not now" (the request was not carried out): retried after ``Retry-After``.
 RETRY_STATUSES = (429, 503)
@@ -74,87 +58,6 @@ def default_url() -> str:
     return os.environ.get("RAYDUFF_URL", DEFAULT_URL)
 
 
-class RayduffError(Exception):
-    """Base class of every error this client raises."""
-
-
-class ProblemError(RayduffError):
-    """A non-2xx HTTP answer; carries the RFC 7807 problem detail of the server.
-
-    ``problem`` is the decoded body (a dict; for a non-JSON body, ``{"detail": text}``);
-    ``status``, ``title``, ``detail``, ``type`` are its members (``status`` falls back to the
-    HTTP status code).
-    """
-
-    def __init__(self, status: int, problem: Mapping[str, Any], *, method: str = "", url: str = ""):
-        self.problem = dict(problem)
-        self.status = int(self.problem.get("status") or status)
-        self.title = self.problem.get("title") or httpx.codes.get_reason_phrase(status) or "error"
-        self.detail = self.problem.get("detail")
-        self.type = self.problem.get("type")
-        self.method = method
-        self.url = url
-        super().__init__(self._message())
-
-    def _message(self) -> str:
-        msg = f"{self.status} {self.title}"
-        if self.detail:
-            detail = self.detail if isinstance(self.detail, str) else json.dumps(self.detail)
-            msg += f": {detail}"
-        extra = {k: v for k, v in self.problem.items() if k not in ("type", "title", "status", "detail", "instance")}
-        if extra:
-            msg += f" {json.dumps(extra, default=str)}"
-        if self.method and self.url:
-            msg += f" ({self.method} {self.url})"
-        return msg
-
-
-class ServerBusy(ProblemError):
-    """A 429 or 503 answer still given after the client's retries (:data:`RETRY_STATUSES`);
-    ``tries`` requests were made, ``waited`` seconds spent between them."""
-
-    def __init__(self, status: int, problem: Mapping[str, Any], *, method: str = "", url: str = "",
-                 tries: int = 1, waited: float = 0.0, retry_after: float | None = None):
-        self.tries, self.waited, self.retry_after = int(tries), float(waited), retry_after
-        super().__init__(status, problem, method=method, url=url)
-
-    def _message(self) -> str:
-        after = f"; the server asks to retry after {self.retry_after:g} s" if self.retry_after is not None else ""
-        if self.status == 429:
-            todo = ("the service is at its limit of queued jobs: wait for jobs to finish (`rayduff list --status "
-                    "running`), dismiss ones you no longer need, or ask its operator to raise --max-queued-jobs")
-        else:
-            todo = ("the service is unavailable (starting, stopping, or without its dask cluster): try again later, "
-                    "and check GET /health")
-        return (f"{super()._message()}; still refused after {self.tries} tries over {self.waited:.0f} s{after}. "
-                f"What to do: {todo}; or let the client wait longer: Client(retries=..., retry_wait=SECONDS)")
-
-
-class JobFailed(RayduffError):
-    """The job ended ``failed`` or ``dismissed``; ``info`` is its last statusInfo."""
-
-    def __init__(self, info: Mapping[str, Any], hint: str = ""):
-        self.info = dict(info)
-        self.status = self.info.get("status")
-        message = self.info.get("message") or ""
-        super().__init__(f"job {self.info.get('jobID')} {self.status}" + (f": {message}" if message else "")
-                         + (f"; {hint}" if hint else ""))
-
-
-class JobNotFinished(RayduffError):
-    """The job's result was asked for before the job finished; ``info`` is its statusInfo
-    (``status`` accepted or running) or says what its store says."""
-
-    def __init__(self, info: Mapping[str, Any]):
-        self.info = dict(info)
-        self.status = self.info.get("status")
-        pct = self.info.get("progress")
-        done = f" ({float(pct):.0f} % done)" if isinstance(pct, (int, float)) else ""
-        super().__init__(
-            f"job {self.info.get('jobID')} is {self.status}{done}: its store holds only the chunks computed so far. "
-            f"Wait for it (job.wait(), `rayduff wait`), or ask for what is there: job.dataset(partial=True) "
-            f"(points not computed yet read as missing, NaN)")
-
 
 def retry_after(value: str | None, attempt: int, now: float | None = None) -> float:
     """Seconds to wait before retry number ``attempt`` (0-based): the ``Retry-After`` header
@@ -170,106 +73,6 @@ def retry_after(value: str | None, attempt: int, now: float | None = None) -> fl
         if when is not None and when.tzinfo is not None:
             return max(0.0, when.timestamp() - (time.time() if now is None else now))
     return float(min(30, 2 ** attempt))
-
-
-# ----------------------------------------------------------------------------- parsing helpers
-
-
-def parse_value(text: str) -> Any:
-    """``"3"`` → 3, ``"0.5"`` → 0.5, ``"1/3"`` → 0.333…, ``"true"`` → True, JSON, else the string."""
-    s = text.strip()
-    low = s.lower()
-    if low in ("true", "false"):
-        return low == "true"
-    try:
-        return int(s)
-    except ValueError:
-        pass
-    try:
-        return float(s)
-    except ValueError:
-        pass
-    if "/" in s:
-        num, _, den = s.partition("/")
-        try:
-            return float(num) / float(den)
-        except (ValueError, ZeroDivisionError):
-            pass
-    if s[:1] in "[{\"":
-        try:
-            return json.loads(s)
-        except ValueError:
-            pass
-    return s
-
-
-def _number(text: str, what: str) -> float:
-    value = parse_value(text)
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ValueError(f"{what}: {text!r} is not a number")
-    return value
-
-
-def parse_axis(text: str) -> tuple[str, dict]:
-    """``"F=0:30:600"`` → ``("F", {"start": 0, "stop": 30, "num": 600})``;
-    ``"F=5,10,15"`` → ``("F", {"values": [5, 10, 15]})``."""
-    name, sep, spec = text.partition("=")
-    name = name.strip()
-    if not sep or not name:
-        raise ValueError(f"axis {text!r}: expected NAME=START:STOP:NUM or NAME=V1,V2,...")
-    return name, axis_spec(spec.strip(), name)
-
-
-def axis_spec(spec: Any, name: str = "axis") -> dict:
-    """Normalise an axis given as ``"0:30:600"``, ``"5,10"``, ``(start, stop, num)``, a list of
-    values, or already a dict, to the API's ``{start, stop, num}`` / ``{values}`` form."""
-    if isinstance(spec, Mapping):
-        return dict(spec)
-    if isinstance(spec, str):
-        if ":" in spec:
-            parts = spec.split(":")
-            if len(parts) != 3:
-                raise ValueError(f"{name!r}: expected START:STOP:NUM, got {spec!r}")
-            start, stop = (_number(p, repr(name)) for p in parts[:2])
-            num = parse_value(parts[2])
-            if not isinstance(num, int) or isinstance(num, bool):
-                raise ValueError(f"{name!r}: NUM must be an integer, got {parts[2]!r}")
-            return {"start": start, "stop": stop, "num": num}
-        return {"values": [_number(p, repr(name)) for p in spec.split(",") if p.strip()]}
-    if isinstance(spec, tuple) and len(spec) == 3:
-        start, stop, num = spec
-        return {"start": start, "stop": stop, "num": int(num)}
-    if hasattr(spec, "tolist"):
-        spec = spec.tolist()
-    if isinstance(spec, Iterable):
-        return {"values": [float(v) for v in spec]}
-    raise ValueError(f"{name!r}: cannot read an axis from {spec!r}")
-
-
-def parse_assignments(items: Iterable[str], what: str = "parameter") -> dict[str, Any]:
-    """``["F=5", "Omega=1/3"]`` → ``{"F": 5, "Omega": 0.333…}``."""
-    out: dict[str, Any] = {}
-    for item in items:
-        name, sep, value = item.partition("=")
-        if not sep or not name.strip():
-            raise ValueError(f"{what} {item!r}: expected NAME=VALUE")
-        out[name.strip()] = parse_value(value)
-    return out
-
-
-# ----------------------------------------------------------------------------- the client
-
-
-def _problem_of(response: httpx.Response) -> dict:
-    try:
-        body = response.json()
-    except ValueError:
-        body = None
-    if isinstance(body, dict):
-        # FastAPI's default {"detail": ...} shape is folded into the problem form as well
-        return body
-    text = response.text.strip()
-    return {"detail": text or None}
 
 
 class Client:
@@ -328,14 +131,14 @@ class Client:
             delay = retry_after(response.headers.get("retry-after"), attempt)
             if attempt >= self.retries or waited + delay > self.retry_wait:
                 header = response.headers.get("retry-after")
-                raise ServerBusy(response.status_code, _problem_of(response), method=method, url=str(response.url),
+                raise ServerBusy(response.status_code, problem_of(response), method=method, url=str(response.url),
                                  tries=attempt + 1, waited=waited, retry_after=delay if header else None)
             log.info("%s %s: %d; retrying in %.1f s (retry %d of %d)", method, response.url, response.status_code,
                      delay, attempt + 1, self.retries)
             time.sleep(delay)
             waited += delay
         if response.status_code >= 400:
-            raise ProblemError(response.status_code, _problem_of(response), method=method, url=str(response.url))
+            raise ProblemError(response.status_code, problem_of(response), method=method, url=str(response.url))
         return response
 
     def get_json(self, path: str, **kw) -> Any:
@@ -577,7 +380,7 @@ class Job:
             with self.client._http.stream("GET", self.client.absolute(href)) as response:
                 if response.status_code >= 400:
                     response.read()
-                    raise ProblemError(response.status_code, _problem_of(response), method="GET", url=str(response.url))
+                    raise ProblemError(response.status_code, problem_of(response), method="GET", url=str(response.url))
                 with open(path, "wb") as fh:
                     for chunk in response.iter_bytes():
                         fh.write(chunk)
@@ -609,57 +412,3 @@ def _iter_links(doc: Any):
             continue
         if isinstance(value, Mapping) and value.get("href"):
             yield {"rel": key, **value}
-
-
-# ----------------------------------------------------------------------------- CLI support
-
-
-def add_url_argument(parser) -> None:
-    """``--url`` of every sub-command that talks to a server."""
-    parser.add_argument(
-        "--url", dest="server_url", default=None, metavar="URL",
-        help=f"the rayduff server (default: $RAYDUFF_URL or {DEFAULT_URL})",
-    )
-    parser.add_argument(
-        "--token", dest="server_token", default=None, metavar="TOKEN",
-        help="bearer token of a server started with --token (default: $RAYDUFF_TOKEN)",
-    )
-
-
-def client_from(args) -> Client:
-    return Client(getattr(args, "server_url", None) or default_url(), token=getattr(args, "server_token", None))
-
-
-def command(fn: Callable[[Any], int | None]) -> Callable[[Any], int]:
-    """Run a sub-command: errors go to stderr, with the server's problem detail, and a non-zero
-    exit status (1 for server and job errors, 2 for bad command-line input)."""
-
-    @functools.wraps(fn)
-    def run(args) -> int:
-        try:
-            return int(fn(args) or 0)
-        except ProblemError as exc:
-            print(f"rayduff: error: {exc}", file=sys.stderr)
-            return 1
-        except JobFailed as exc:
-            print(f"rayduff: {exc}", file=sys.stderr)
-            return 1
-        except (RayduffError, TimeoutError) as exc:
-            print(f"rayduff: error: {exc}", file=sys.stderr)
-            return 1
-        except ValueError as exc:
-            print(f"rayduff: error: {exc}", file=sys.stderr)
-            return 2
-        except KeyboardInterrupt:
-            print("rayduff: interrupted", file=sys.stderr)
-            return 130
-
-    return run
-
-
-def format_info(info: Mapping[str, Any]) -> str:
-    """One line for a statusInfo: id, kind, status, progress, message."""
-    pct = info.get("progress")
-    pct_s = f"{float(pct):5.1f}%" if isinstance(pct, (int, float)) and not math.isnan(float(pct)) else "     -"
-    msg = info.get("message") or ""
-    return f"{info.get('jobID', '?'):<36} {str(info.get('processID', '')):<12} {str(info.get('status', '')):<11} {pct_s}  {msg}".rstrip()

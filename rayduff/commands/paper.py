@@ -13,7 +13,9 @@ from contextlib import contextmanager
 
 import httpx
 
-from service.client import Client, RayduffError, add_url_argument, command, default_url
+from ..client import Client, default_url
+from ..errors import RayduffError
+from ._support import add_url_argument, command
 
 HELP = "recompute the paper's figures (PNGs and index.md) through a rayduff server"
 
@@ -43,7 +45,7 @@ def private_server(workers: int):
     with tempfile.TemporaryDirectory(prefix="rayduff-paper-") as data:
         log = open(os.path.join(data, "server.log"), "wb")
         proc = subprocess.Popen(
-            [sys.executable, "-m", "service.cli", "serve", "--host", "127.0.0.1", "--port", str(port),
+            [sys.executable, "-m", "rayduff.cli", "serve", "--host", "127.0.0.1", "--port", str(port),
              "--data-dir", os.path.join(data, "data"), "--workers", str(workers), "--log-level", "warning"],
             stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True)
         url = f"http://127.0.0.1:{port}"
@@ -75,7 +77,7 @@ def private_server(workers: int):
 
 @command
 def run(args) -> int:
-    from service.paper import run as run_paper
+    from rayduff.paper import run as run_paper
 
     t0 = time.monotonic()
 

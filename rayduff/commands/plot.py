@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from service.client import add_url_argument, client_from, command
+from ._support import add_url_argument, client_from, command
 
 HELP = "save a job's plot as PNG"
 
@@ -23,7 +23,7 @@ def run(args) -> int:
     with client_from(args) as client:
         job = client.job(args.job)
         if args.local:
-            from service.plots import render
+            from worker.kinds.plotting import render  # the kinds' own plots (loads the kernels)
 
             with open(out, "wb") as fh:
                 fh.write(render(job.dataset()))

@@ -1,0 +1,60 @@
+"""Reading a job's dataset back: forcing periods, runs of a mask along an axis, escape times.
+
+What the kinds' plots (:mod:`worker.kinds.plotting`) and findings (``Kind.findings``) share;
+numpy and xarray only.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from rayduff_kernels.model import forcing_period
+
+__all__ = ["forcing_periods", "runs", "escape_times"]
+
+
+def forcing_periods(ds, times) -> np.ndarray:
+    """``times`` (dimensionless time, a DataArray of ``ds``) in forcing periods T = 2*pi/Omega,
+    Omega from the dataset: its coordinate where Omega is scanned, else the fixed value in its
+    attributes (every job's dataset carries one or the other)."""
+    omega = ds["Omega"].broadcast_like(times).transpose(*times.dims) if "Omega" in ds.coords else ds.attrs["Omega"]
+    return np.asarray(times, dtype=float) / forcing_period(np.asarray(omega, dtype=float))
+
+
+def runs(x: np.ndarray, mask: np.ndarray, max_runs: int = 4) -> str:
+    """Contiguous runs of ``mask`` along ``x`` as "[a, b], [c, d]" (single points as "a")."""
+    mask = np.asarray(mask, dtype=bool)
+    runs = []
+    i, n = 0, len(mask)
+    while i < n:
+        if mask[i]:
+            j = i
+            while j + 1 < n and mask[j + 1]:
+                j += 1
+            runs.append((x[i], x[j]))
+            i = j + 1
+        else:
+            i += 1
+    if not runs:
+        return "nowhere"
+    parts = [f"{a:.3g}" if a == b else f"[{a:.3g}, {b:.3g}]" for a, b in runs[:max_runs]]
+    more = len(runs) - max_runs
+    return ", ".join(parts) + (f" and {more} more intervals" if more > 0 else "")
+
+
+def escape_times(ds) -> str:
+    """", after 12 to 3400 forcing periods (median 250)"" for the escaped points, else ""."""
+    if "escape_time" not in ds:
+        return ""
+    n = forcing_periods(ds, ds["escape_time"])
+    n = n[np.isfinite(n)]
+    if not n.size:
+        return ""
+    try:
+        transient = json.loads(ds.attrs.get("options", "{}")).get("transient_periods")
+    except (TypeError, ValueError):
+        transient = None
+    tail = f"; the transient is {transient} periods" if transient is not None else ""
+    return f", after {np.min(n):.3g} to {np.max(n):.3g} forcing periods (median {np.median(n):.3g}{tail})"
