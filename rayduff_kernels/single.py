@@ -126,6 +126,8 @@ def period_map(x, v, coeffs, Omega, n_steps, radius):
     Returns ``(x1, v1, M, escaped)``: the state after one period and the 2x2 monodromy
     matrix M = d(x1, v1)/d(x, v) (float64, shape (2, 2)); M is NaN if it escaped.
     """
+    # UNROLLED RK4: the state's and the two tangent columns' stages spelled out, sharing each stage's
+    # Jacobian (the monodromy is the exact derivative of these very stages)
     em, eb, ek1, ek2, g, al, lam, F = (
         coeffs[0], coeffs[1], coeffs[2], coeffs[3], coeffs[4], coeffs[5], coeffs[6], coeffs[7]
     )

@@ -4,7 +4,8 @@ A line is compared by its *shape*: its tokens with every name, number and string
 placeholder (keywords and operators kept), so ``a = f(x, 1)`` and ``b = g(y, 2)`` are alike.
 Comments, docstrings, imports and "thin" lines (fewer than 4 tokens: a lone ``)``,
 ``return x``, ``else:``) are left out before runs are formed, so a run is 6 lines of
-substance. Two runs that overlap in one file count once.
+substance. Two runs that overlap in one file count once, and a run of one line shape six
+times over (``x = lane[0]``, ``v = lane[1]``, ...) is a table of like items, not copied logic.
 
 The one exception is code that is copied on purpose: the hand-unrolled RK4 steps of the
 kernels, where a loop over stages or tangent vectors would cost the vectorised inner loop its
@@ -93,6 +94,8 @@ def near_copies(root: Path = REPO) -> list[str]:
             lines = _shapes(path)
             for i in range(len(lines) - RUN + 1):
                 key = tuple(shape for _, shape in lines[i:i + RUN])
+                if len(set(key)) == 1:
+                    continue  # a table of like lines
                 windows[key].append((rel, lines[i][0], lines[i + RUN - 1][0]))
 
     def is_exempt(place) -> bool:
