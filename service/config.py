@@ -118,10 +118,8 @@ class Settings:
 
 
 def _base_type(f) -> type:
-    t = f.type if not isinstance(f.type, str) else f.type
-    if "int" in str(t):
-        return int
-    return str
+    """``int`` for an integer setting, else ``str`` (the annotations are strings here)."""
+    return int if "int" in str(f.type) else str
 
 
 def _convert(f, raw: str):

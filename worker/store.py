@@ -23,12 +23,12 @@ from __future__ import annotations
 import json
 import re
 import warnings
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any, Mapping
 
 import fsspec
 import numpy as np
 import zarr
-import zarr.api.asynchronous
 from zarr.storage import FsspecStore, LocalStore
 
 __all__ = ["JobStore", "valid_store_key", "RESULT", "CHUNKS", "CHECKS", "DISMISSED", "JOB_STATUS", "RUNNING"]
@@ -42,6 +42,9 @@ DISMISSED = "dismissed"
 #: the template on, ``"successful"`` or ``"failed"`` once its job ended (:meth:`JobStore.mark_finished`).
 JOB_STATUS = "job_status"
 RUNNING = "running"
+
+#: Threads writing a chunk's variables at once (a kind has at most a dozen variables).
+_WRITE_THREADS = 16
 
 _SEGMENT = re.compile(r"^[A-Za-z0-9_.\-]+$")
 
@@ -139,14 +142,15 @@ class JobStore:
         """Write each array into its variable at the explicit ``regions[name]`` slices; the
         variable ``last`` (the kind's marker) only once every other one is written.
 
-        DESIGN CHOICE: all variables are written concurrently in one call into zarr's event loop
-        (its async API): written one by one, each paid its own round trip, ~1.5 ms a variable on
-        a local disk and far more on an object store, against a chunk computed in ~0.3 s. The
-        marker goes last (one more round trip), so a reader of a running job that finds a
-        point's marker present finds all of that point's variables written: a chunk is never
-        seen half-written as a result (each zarr chunk is one object, put whole)."""
-        from zarr.core.sync import sync
-
+        DESIGN CHOICE: all variables are written concurrently, each from a thread of a small pool
+        through zarr's public synchronous API (zarr runs every such call as a coroutine on its own
+        event loop, so the writes overlap there): written one by one, each paid its own round
+        trip, ~1.5 ms a variable on a local disk and far more on an object store, against a chunk
+        computed in ~0.3 s. (zarr's own ``sync`` helper would gather them in one call, but it is
+        private: ``zarr.core.sync``.) The marker goes last (one more round trip), so a reader of
+        a running job that finds a point's marker present finds all of that point's variables
+        written: a chunk is never seen half-written as a result (each zarr chunk is one object,
+        put whole)."""
         checked = {}
         for name, data in arrays.items():
             data = np.asarray(data)
@@ -155,22 +159,19 @@ class JobStore:
             if data.shape != expected:
                 raise ValueError(f"{name}: block has shape {data.shape}, region {expected}")
             checked[name] = (sel, data)
+        group = self.open_group("r+")
 
-        async def write_all():
-            import asyncio
+        def put(name: str) -> None:
+            sel, data = checked[name]
+            target = group[name]
+            target[sel] = data.astype(target.dtype, copy=False)
 
-            group = await zarr.api.asynchronous.open_group(self.zarr_store(), mode="r+", zarr_format=3)
-            targets = {name: await group.getitem(name) for name in checked}
-
-            def put(name):
-                sel, data = checked[name]
-                return targets[name].setitem(sel, data.astype(targets[name].dtype, copy=False))
-
-            await asyncio.gather(*(put(name) for name in checked if name != last))
-            if last in checked:
-                await put(last)
-
-        sync(write_all())
+        first = [name for name in checked if name != last]
+        if first:
+            with ThreadPoolExecutor(max_workers=min(len(first), _WRITE_THREADS)) as pool:
+                list(pool.map(put, first))  # raises the first write's error, if any
+        if last in checked:
+            put(last)
 
     # ------------------------------------------------------------------ check records
     def _check_path(self, part: int) -> str:
