@@ -5,6 +5,12 @@ Job states and every allowed transition are defined here and only here
 share of chunks recorded done. Each recorded chunk keeps how many times it was reported
 computed (``computations``), so a test can prove no chunk was computed twice.
 
+Every job keeps its result-cache key (:mod:`service.result_cache`, indexed, so finding a
+successful job of the same key is one query), the job it was served from when it was served
+from a stored result (``served_from``; such a job is created ``successful`` and has no chunk
+rows: nothing of it was computed), and how its results are presented (``presentation``:
+the execute request's ``response`` and ``outputs``).
+
 One :class:`Ledger` may be used from several threads, each on a connection of its own. A
 write is one ``BEGIN IMMEDIATE`` transaction, serialised with the other writers of this
 process; a read of one statement runs without an explicit transaction (SQLite gives every
@@ -59,7 +65,10 @@ CREATE TABLE IF NOT EXISTS jobs (
     created    TEXT NOT NULL,
     started    TEXT,
     finished   TEXT,
-    updated    TEXT NOT NULL
+    updated    TEXT NOT NULL,
+    cache_key  TEXT,
+    served_from TEXT,
+    presentation TEXT
 );
 CREATE INDEX IF NOT EXISTS jobs_status ON jobs(status);
 CREATE TABLE IF NOT EXISTS chunks (
@@ -71,6 +80,12 @@ CREATE TABLE IF NOT EXISTS chunks (
     PRIMARY KEY (job_id, chunk)
 );
 """
+
+#: Columns added to ``jobs`` after its first version: a ledger written before them gains them
+#: (NULL for the jobs already there: such a job is never served from and presents its results
+#: as the default).
+_ADDED_COLUMNS = {"cache_key": "TEXT", "served_from": "TEXT", "presentation": "TEXT"}
+_INDEXES = "CREATE INDEX IF NOT EXISTS jobs_cache_key ON jobs(cache_key, status);"
 
 
 @dataclass(frozen=True)
@@ -87,6 +102,10 @@ class Job:
     started: str | None
     finished: str | None
     updated: str
+    cache_key: str | None = None
+    served_from: str | None = None
+    #: How the results are presented: ``{"response": "document"|"raw", "outputs": [ids] | None}``.
+    presentation: dict[str, Any] | None = None
 
     @property
     def progress(self) -> int:
@@ -107,6 +126,12 @@ class Ledger:
         raw = self._raw()
         raw.execute("PRAGMA journal_mode=WAL")
         raw.executescript(_SCHEMA)
+        with self._lock, self._conn() as c:
+            have = {r["name"] for r in c.execute("PRAGMA table_info(jobs)")}
+            for name, decl in _ADDED_COLUMNS.items():
+                if name not in have:
+                    c.execute(f"ALTER TABLE jobs ADD COLUMN {name} {decl}")
+        raw.executescript(_INDEXES)
 
     def _raw(self) -> sqlite3.Connection:
         conn = getattr(self._local, "conn", None)
@@ -142,23 +167,67 @@ class Ledger:
             self._local.conn = None
 
     # ------------------------------------------------------------------ jobs
-    def create(self, job_id: str, kind: str, spec: dict[str, Any], n_chunks: int) -> Job:
+    def create(self, job_id: str, kind: str, spec: dict[str, Any], n_chunks: int, *, cache_key: str | None = None,
+               presentation: dict[str, Any] | None = None) -> Job:
         t = now()
         with self._lock, self._conn() as c:
             c.execute(
-                "INSERT INTO jobs (id, kind, status, spec, n_chunks, created, updated) VALUES (?, ?, 'accepted', ?, ?, ?, ?)",
-                (job_id, kind, json.dumps(spec, sort_keys=True), int(n_chunks), t, t),
+                "INSERT INTO jobs (id, kind, status, spec, n_chunks, created, updated, cache_key, presentation) "
+                "VALUES (?, ?, 'accepted', ?, ?, ?, ?, ?, ?)",
+                (job_id, kind, json.dumps(spec, sort_keys=True), int(n_chunks), t, t, cache_key, _dumps(presentation)),
             )
         return self.get(job_id)  # type: ignore[return-value]
+
+    def create_served(self, job_id: str, kind: str, spec: dict[str, Any], n_chunks: int, *, cache_key: str,
+                      served_from: str, presentation: dict[str, Any] | None = None) -> Job | None:
+        """Record a job served from the stored result of ``served_from``: created ``successful``
+        (started and finished at its creation), no chunk rows. None, and nothing recorded, if
+        ``served_from`` is no longer successful (dismissed meanwhile): checked in the same
+        transaction as the insert.
+
+        DESIGN CHOICE: the one place a job is created in a terminal state, outside
+        :data:`TRANSITIONS`: nothing of it runs, so it never passes through accepted and running
+        (a client that reads its creation response sees it done)."""
+        t = now()
+        with self._lock, self._conn() as c:
+            row = c.execute("SELECT status FROM jobs WHERE id = ?", (served_from,)).fetchone()
+            if row is None or row["status"] != "successful":
+                return None
+            c.execute(
+                "INSERT INTO jobs (id, kind, status, spec, n_chunks, planned, message, created, started, finished, "
+                "updated, cache_key, served_from, presentation) VALUES (?, ?, 'successful', ?, ?, 1, ?, ?, ?, ?, ?, ?, ?, ?)",
+                (job_id, kind, json.dumps(spec, sort_keys=True), int(n_chunks),
+                 f"served from the stored result of job {served_from}", t, t, t, t, cache_key, served_from,
+                 _dumps(presentation)),
+            )
+        for listener in list(self._listeners):
+            listener(job_id)
+        return self.get(job_id)
+
+    def find_cached(self, cache_key: str) -> Job | None:
+        """The newest successful job of ``cache_key`` (one indexed query), or None."""
+        rows = self._read(_SELECT + " WHERE j.cache_key = ? AND j.status = 'successful' ORDER BY j.seq DESC LIMIT 1",
+                          (cache_key,))
+        return _job(rows[0]) if rows else None
 
     def get(self, job_id: str) -> Job | None:
         rows = self._read(_SELECT + " WHERE j.id = ?", (job_id,))
         return _job(rows[0]) if rows else None
 
     def list(
-        self, *, statuses: Iterable[str] | None = None, kinds: Iterable[str] | None = None, limit: int = 100, offset: int = 0
+        self, *, statuses: Iterable[str] | None = None, kinds: Iterable[str] | None = None, limit: int = 100,
+        offset: int = 0, created_from: str | None = None, created_to: str | None = None,
+        min_duration: float | None = None, max_duration: float | None = None, at: str | None = None,
     ) -> tuple[list[Job], int]:
-        """Jobs newest first, filtered; returns (page, number matched)."""
+        """Jobs newest first, filtered; returns (page, number matched).
+
+        ``created_from``/``created_to``: ``created`` within these bounds (both included; ledger
+        time strings, :func:`now`'s format, which sort as the instants they name).
+        ``min_duration``/``max_duration`` (seconds, both included): a job's duration is
+        ``finished - started`` once it ended, ``at - started`` while it runs (``at``: the time
+        of the request, default now); a job without a start, or ended without one, has none and
+        is left out when either is given, as are accepted jobs (OGC /req/job-list/duration-response).
+        """
         where, args = [], []
         statuses, kinds = list(statuses or []), list(kinds or [])
         if statuses:
@@ -167,6 +236,24 @@ class Ledger:
         if kinds:
             where.append(f"j.kind IN ({','.join('?' * len(kinds))})")
             args += kinds
+        if created_from is not None:
+            where.append("j.created >= ?")
+            args.append(created_from)
+        if created_to is not None:
+            where.append("j.created <= ?")
+            args.append(created_to)
+        if min_duration is not None or max_duration is not None:
+            # julianday() reads the ledger's time strings (ISO 8601 with 'Z'); its difference in
+            # days, as a double near 2.45e6, is off by ~1e-5 s, so it is rounded to the
+            # milliseconds the ledger records (else a job of 5.000 s did not match maxDuration=5)
+            duration = ("ROUND((CASE WHEN j.status = 'running' THEN julianday(?) - julianday(j.started) "
+                        "WHEN j.status IN ('successful', 'failed', 'dismissed') THEN julianday(j.finished) - "
+                        "julianday(j.started) END) * 86400000.0)")
+            where.append("j.started IS NOT NULL")
+            for bound, op in ((min_duration, ">="), (max_duration, "<=")):
+                if bound is not None:
+                    where.append(f"{duration} {op} ?")
+                    args += [at or now(), round(float(bound) * 1000.0)]
         cond = (" WHERE " + " AND ".join(where)) if where else ""
         with self._conn(write=False) as c:  # two statements, one snapshot
             total = c.execute(f"SELECT COUNT(*) FROM jobs j{cond}", args).fetchone()[0]
@@ -288,12 +375,17 @@ _SELECT = (
 )
 
 
+def _dumps(value: Any) -> str | None:
+    return None if value is None else json.dumps(value, sort_keys=True)
+
+
 def _job(row: sqlite3.Row) -> Job:
     return Job(
         id=row["id"], kind=row["kind"], status=row["status"], spec=json.loads(row["spec"]),
         n_chunks=row["n_chunks"], chunks_done=row["chunks_done"], planned=bool(row["planned"]),
         message=row["message"], created=row["created"], started=row["started"], finished=row["finished"],
-        updated=row["updated"],
+        updated=row["updated"], cache_key=row["cache_key"], served_from=row["served_from"],
+        presentation=json.loads(row["presentation"]) if row["presentation"] else None,
     )
 
 
