@@ -1,4 +1,10 @@
-"""``GET /jobs`` (filtered, paged), ``GET /jobs/{jobID}``, ``DELETE /jobs/{jobID}``."""
+"""``GET /jobs`` (filtered, paged), ``GET /jobs/{jobID}``, ``DELETE /jobs/{jobID}``.
+
+The job list is OGC API - Processes 1.0's (class job-list): filters ``type``, ``processID``
+(or ``kind``), ``status``, ``datetime`` (on ``created``) and ``minDuration``/``maxDuration``
+(:mod:`service.job_filters`, applied in one ledger query), ``limit``/``offset`` pages whose
+``self``/``next``/``prev`` links keep every filter.
+"""
 
 from __future__ import annotations
 
@@ -10,6 +16,7 @@ from fastapi import APIRouter, Query, Request
 from starlette.concurrency import run_in_threadpool
 from urllib.parse import urlencode
 
+from service.job_filters import created_bounds, duration_bound
 from service.ledger import STATUSES, TERMINAL
 from service.problems import Problem
 from service.schemas import problem_responses, JOB_STATUS, JobList, Link, StatusInfo
@@ -22,14 +29,27 @@ __all__ = ["router"]
 log = logging.getLogger("rayduff.service")
 router = APIRouter(tags=["jobs"], responses=problem_responses(422))
 KIND = Literal[tuple(KINDS)]  # type: ignore[valid-type]
+#: The type of every job here (statusInfo ``type``): created by this OGC API - Processes.
+JOB_TYPE = "process"
 
 
-@router.get("/jobs", response_model=JobList, responses=problem_responses(422), response_model_exclude_none=True, summary="jobs, newest first, filtered by status and kind, paged")
+@router.get("/jobs", response_model=JobList, responses=problem_responses(422), response_model_exclude_none=True,
+            summary="jobs, newest first, filtered (OGC job list: type, processID, status, datetime, minDuration, maxDuration), paged")
 def list_jobs(
     request: Request,
     status: Annotated[Optional[list[JOB_STATUS]], Query(description="only jobs in these states")] = None,
     kind: Annotated[Optional[list[KIND]], Query(description="only jobs of these kinds")] = None,
     processID: Annotated[Optional[list[KIND]], Query(description="the same as kind (OGC name)")] = None,
+    type: Annotated[Optional[list[str]], Query(description=(
+        "only jobs of these types; every job here is of type 'process' (created by this OGC API - Processes)"))] = None,
+    datetime: Annotated[Optional[str], Query(description=(
+        "only jobs created at this RFC 3339 date-time or within this interval: start/end, either end open as "
+        "'..' or empty (2024-05-01T00:00:00Z/.., ../2024-05-02T12:00:00+02:00)"))] = None,
+    minDuration: Annotated[Optional[list[int]], Query(description=(
+        "only jobs that ran at least this many seconds (finished - started; now - started while running); "
+        "jobs never started are left out"))] = None,
+    maxDuration: Annotated[Optional[list[int]], Query(description=(
+        "only jobs that ran at most this many seconds (as minDuration)"))] = None,
     limit: Annotated[int, Query(ge=1, le=1000, description="jobs per page")] = 100,
     offset: Annotated[int, Query(ge=0, le=10**9, description="jobs skipped")] = 0,
 ) -> JobList:
@@ -38,12 +58,19 @@ def list_jobs(
         if k not in KINDS:
             raise Problem(422, f"kind: unknown kind {k!r}; known are {', '.join(KINDS)}", type="invalid-input",
                           field="kind", errors=[{"field": "kind", "message": f"unknown kind {k!r}"}])
-    jobs, total = state(request).ledger.list(statuses=status, kinds=kinds, limit=limit, offset=offset)
+    created_from, created_to = created_bounds(datetime)
+    min_s, max_s = duration_bound(minDuration, "minDuration"), duration_bound(maxDuration, "maxDuration")
+    if type is not None and JOB_TYPE not in type:
+        jobs, total = [], 0  # (/req/job-list/type-response) no job here is of another type
+    else:
+        jobs, total = state(request).ledger.list(statuses=status, kinds=kinds, limit=limit, offset=offset,
+                                                 created_from=created_from, created_to=created_to,
+                                                 min_duration=min_s, max_duration=max_s)
     infos = [status_info(request, j) for j in jobs]
+    kept = [(k, v) for k, v in request.query_params.multi_items() if k not in ("limit", "offset")]
 
-    def page(off: int) -> str:
-        q = [("limit", limit), ("offset", off)] + [("status", s) for s in status or []] + [("kind", k) for k in kinds]
-        return href(request, "jobs") + "?" + urlencode(q)
+    def page(off: int) -> str:  # every filter of this request, so that the pages are of one selection
+        return href(request, "jobs") + "?" + urlencode(kept + [("limit", limit), ("offset", off)])
 
     links = [Link(href=page(offset), rel="self", type="application/json")]
     if offset + len(jobs) < total:
