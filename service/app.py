@@ -2,8 +2,9 @@
 
 The app's lifespan starts the :class:`~service.executor.Executor` (dask cluster or
 client, resuming unfinished jobs) before the first request is served and stops it at
-shutdown. Route groups live in :mod:`service.routes`; the web page (``service.web``) is
-included when it is there.
+shutdown. Route groups live in :mod:`service.routes` (the JSON landing page at ``/`` among them);
+the web page's assets (``service.web``) are included when it is there, and ``/`` serves the
+page itself to browsers.
 """
 
 from __future__ import annotations
@@ -24,15 +25,25 @@ from service.routes import ROUTERS
 from service.routes.common import State
 from service.routes.processes import VERSION
 
-__all__ = ["create_app"]
+__all__ = ["create_app", "CONFORMANCE"]
 
 log = logging.getLogger("rayduff.service")
 
 DESCRIPTION = (
-    "Distributed parameter scans of the modified Rayleigh-Duffing oscillator, shaped after "
-    "OGC API - Processes Part 1: Core. Submit a scan with POST /processes/{kind}/execution, "
-    "follow it at /jobs/{jobID}, read the result as a zarr store at /jobs/{jobID}/zarr."
+    "Distributed parameter scans of the modified Rayleigh-Duffing oscillator, an OGC API - Processes "
+    "Part 1: Core 1.0 server (conformance classes core, json, job-list, dismiss). Submit a scan with POST "
+    "/processes/{kind}/execution, follow it at /jobs/{jobID}, read the result as a zarr store at "
+    "/jobs/{jobID}/zarr. A request identical to an earlier successful one is served from its stored result."
 )
+
+#: The OGC API - Processes 1.0 conformance classes this server claims (tests/test_ogc_*.py test
+#: every requirement of each).
+CONFORMANCE = [
+    "http://www.opengis.net/spec/ogcapi-processes-1/1.0/conf/core",
+    "http://www.opengis.net/spec/ogcapi-processes-1/1.0/conf/json",
+    "http://www.opengis.net/spec/ogcapi-processes-1/1.0/conf/job-list",
+    "http://www.opengis.net/spec/ogcapi-processes-1/1.0/conf/dismiss",
+]
 
 
 def create_app(settings: Settings | None = None, *, executor: Executor | None = None) -> FastAPI:
@@ -65,12 +76,7 @@ def create_app(settings: Settings | None = None, *, executor: Executor | None = 
 
     @app.get("/conformance", tags=["processes"], summary="OGC conformance classes")
     def conformance() -> dict:
-        return {"conformsTo": [
-            "http://www.opengis.net/spec/ogcapi-processes-1/1.0/conf/core",
-            "http://www.opengis.net/spec/ogcapi-processes-1/1.0/conf/json",
-            "http://www.opengis.net/spec/ogcapi-processes-1/1.0/conf/job-list",
-            "http://www.opengis.net/spec/ogcapi-processes-1/1.0/conf/dismiss",
-        ]}
+        return {"conformsTo": list(CONFORMANCE)}
 
     try:  # the web page (another module's); the API works without it
         from service.web import router as web_router

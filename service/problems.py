@@ -45,14 +45,20 @@ TYPES = {
     "too-large": "urn:rayduff:problem:too-large",
     "too-many-jobs": "urn:rayduff:problem:too-many-jobs",
     "not-implemented": "urn:rayduff:problem:not-implemented",
+    "not-supported": "urn:rayduff:problem:not-supported",
+    "input-reference": "urn:rayduff:problem:input-reference",
+    "computation-failed": "urn:rayduff:problem:computation-failed",
+    "storage-failed": "urn:rayduff:problem:storage-failed",
+    "job-failed": "urn:rayduff:problem:job-failed",
     "not-found": "urn:rayduff:problem:not-found",
     "method-not-allowed": "urn:rayduff:problem:method-not-allowed",
+    "not-acceptable": "urn:rayduff:problem:not-acceptable",
     "unavailable": "urn:rayduff:problem:unavailable",
     "server-error": "urn:rayduff:problem:server-error",
 }
-_TITLES = {400: "Bad request", 404: "Not found", 405: "Method not allowed", 413: "Too large", 415: "Unsupported media type",
-           422: "Invalid input", 429: "Too many jobs", 500: "Internal server error", 501: "Not implemented",
-           503: "Service unavailable"}
+_TITLES = {400: "Bad request", 404: "Not found", 405: "Method not allowed", 406: "Not acceptable", 413: "Too large",
+           415: "Unsupported media type", 422: "Invalid input", 429: "Too many jobs", 500: "Internal server error",
+           501: "Not implemented", 503: "Service unavailable"}
 
 
 class Problem(Exception):
@@ -108,9 +114,13 @@ def from_value_error(exc: ValueError, *, prefix: str = "", status: int = 422, ty
 
 
 def _loc_to_field(loc) -> str:
+    from service.schemas import INPUT_FORMS
+
     parts = [str(p) for p in loc]
     if parts and parts[0] in ("body", "query", "path", "header"):
         parts = parts[1:]
+    if len(parts) > 2 and parts[0] == "inputs" and parts[2] in INPUT_FORMS:
+        del parts[2]  # the form an input was given in (inline, qualified, reference) is no field
     out = []
     for p in parts:
         if p.isdigit() and out:

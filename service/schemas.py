@@ -13,11 +13,12 @@ The deeper checks that need more than one field (axis rules of a kind, limits) a
 from __future__ import annotations
 
 from functools import lru_cache
-from typing import Annotated, Any, Literal, Optional
+from typing import Annotated, Any, Literal, Optional, Union
 
-from pydantic import BaseModel, ConfigDict, Field, create_model, model_validator
+from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, create_model, model_validator
 
 from rayduff_kernels.model import FIELDS, python_name
+from service.outputs import OUTPUTS
 from worker.kinds import KINDS, Kind
 
 __all__ = [
@@ -28,6 +29,11 @@ __all__ = [
     "inputs_model",
     "execute_model",
     "request_inputs",
+    "INPUT_FORMS",
+    "InputReference",
+    "QualifiedValue",
+    "OutputRequest",
+    "LandingPage",
     "Link",
     "StatusInfo",
     "JobList",
@@ -134,40 +140,125 @@ def _axes_type(kind: Kind):
     ]
 
 
+#: The forms an input value takes in an execute request (OGC API - Processes 1.0, 7.11.2):
+#: the object itself, a qualified value ``{"value": object, "mediaType": "application/json"}``
+#: (/req/core/process-execute-input-inline-object) or a reference ``{"href": URL}``
+#: (/req/core/process-execute-inputs, resolved by the route). Error locations name the form
+#: after the input (``inputs.params.qualified.value.F``); problems leave it out of ``field``.
+INPUT_FORMS = ("inline", "qualified", "reference")
+
+
+def _input_form(value: Any) -> str:
+    if isinstance(value, dict):
+        if "href" in value:
+            return "reference"
+        if "value" in value:
+            return "qualified"
+    return "inline"
+
+
+class InputReference(BaseModel):
+    """An input given by reference: a link to its JSON value (OGC link.yaml)."""
+
+    model_config = ConfigDict(extra="forbid", strict=True)
+    href: str = Field(..., description="http(s) URL of the input's JSON value")
+    rel: Optional[str] = None
+    type: Optional[str] = Field(None, description="media type of the value; application/json if given")
+    hreflang: Optional[str] = None
+    title: Optional[str] = None
+
+
+class QualifiedValue(BaseModel):
+    """Base of the qualified input values (OGC qualifiedInputValue.yaml): ``value`` and its media type."""
+
+    model_config = STRICT
+
+
+def _input_type(name: str, plain: Any, optional: bool = False):
+    """``plain`` or its qualified value or a reference, chosen by the value's shape."""
+    qualified = create_model(
+        f"Qualified{name}", __base__=QualifiedValue, __doc__=f"{name} as an OGC qualified value",
+        value=(plain, Field(..., description="the value")),
+        mediaType=(Optional[Literal["application/json"]], Field(None, description="application/json if given")),
+    )
+    union = Annotated[Union[Annotated[plain, Tag("inline")], Annotated[qualified, Tag("qualified")],
+                            Annotated[InputReference, Tag("reference")]], Discriminator(_input_form)]
+    return Optional[union] if optional else union
+
+
 @lru_cache(maxsize=None)
 def inputs_model(kind_name: str) -> type[BaseModel]:
     kind = KINDS[kind_name]
+    prefix = kind_name.capitalize()
     axes_t = _axes_type(kind)
     axes_default = None if (kind.default_axes or kind.min_axes == 0) else ...
     return create_model(
-        f"{kind_name.capitalize()}Inputs",
+        f"{prefix}Inputs",
         __config__=STRICT,
-        params=(params_model(), Field(default_factory=lambda: params_model()(), description="fixed parameters")),
-        axes=(Optional[axes_t] if axes_default is None else axes_t, Field(axes_default, description="scanned axes")),
-        options=(options_model(kind_name), Field(default_factory=lambda: options_model(kind_name)(), description="options")),
+        params=(_input_type("Parameters", params_model()),
+                Field(default_factory=lambda: params_model()(), description="fixed parameters")),
+        axes=(_input_type(f"{prefix}Axes", axes_t, optional=axes_default is None),
+              Field(axes_default, description="scanned axes")),
+        options=(_input_type(f"{prefix}Options", options_model(kind_name)),
+                 Field(default_factory=lambda: options_model(kind_name)(), description="options")),
     )
+
+
+class OutputFormat(BaseModel):
+    model_config = STRICT
+    mediaType: Optional[str] = Field(None, description="the output's media type (as its description says)")
+    encoding: Optional[str] = Field(None, description="not offered: refused")
+    schema_: Optional[Any] = Field(None, alias="schema", description="not offered: refused")
+
+
+class OutputRequest(BaseModel):
+    """One requested output (OGC output.yaml)."""
+
+    model_config = STRICT
+    format: Optional[OutputFormat] = None
+    transmissionMode: Optional[Literal["value", "reference"]] = Field(
+        None, description="only 'reference' is offered (the default here)")
+
+
+_OUTPUT_ID = Literal[tuple(OUTPUTS)]  # type: ignore[valid-type]
 
 
 @lru_cache(maxsize=None)
 def execute_model(kind_name: str) -> type[BaseModel]:
-    """The body of ``POST /processes/{kind}/execution`` (OGC execute request)."""
+    """The body of ``POST /processes/{kind}/execution`` (OGC execute request, execute.yaml)."""
     return create_model(
         f"{kind_name.capitalize()}Execute",
         __config__=STRICT,
         inputs=(inputs_model(kind_name), Field(..., description="params, axes and options")),
-        response=(Optional[Literal["document"]], Field(None, description="only 'document' is offered")),
+        outputs=(Optional[dict[_OUTPUT_ID, OutputRequest]], Field(  # type: ignore[valid-type]
+            None, description="the outputs the results present (default: all); every one by reference")),
+        response=(Optional[Literal["raw", "document"]], Field(None, description=(
+            "how GET /jobs/{jobID}/results presents them: 'document' (a JSON object of links, the "
+            "default here) or 'raw' (204 with one Link header per output)"))),
+        subscriber=(Optional[dict[str, Any]], Field(None, description="callbacks are not offered: refused")),
     )
 
 
-def request_inputs(body: BaseModel) -> dict[str, Any]:
-    """The inputs a client gave, as plain JSON with only what it set (public names)."""
+def request_inputs(body: BaseModel, resolved: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The inputs a client gave, as plain JSON with only what it set (public names).
+
+    ``resolved``: input name → the plain model of an input given by reference (resolved by
+    the route); a qualified value is its ``value``."""
     inputs = body.inputs  # type: ignore[attr-defined]
+
+    def plain(name: str):
+        value = (resolved or {}).get(name, getattr(inputs, name))
+        if isinstance(value, InputReference):
+            raise ValueError(f"inputs.{name}: a reference not resolved")
+        return value.value if isinstance(value, QualifiedValue) else value
+
+    params, options, axes = plain("params"), plain("options"), plain("axes")
     out: dict[str, Any] = {
-        "params": inputs.params.model_dump(by_alias=True, exclude_unset=True),
-        "options": inputs.options.model_dump(exclude_unset=True),
+        "params": params.model_dump(by_alias=True, exclude_unset=True),
+        "options": options.model_dump(exclude_unset=True),
     }
-    if inputs.axes is not None:
-        out["axes"] = {name: axis.as_json() for name, axis in inputs.axes.items()}
+    if axes is not None:
+        out["axes"] = {name: axis.as_json() for name, axis in axes.items()}
     return out
 
 
@@ -220,12 +311,22 @@ class ProcessList(BaseModel):
 
 
 class Results(BaseModel):
-    """Where a successful job's result is: links and the same as named outputs."""
+    """Where a successful job's result is (OGC results.yaml, ``response: document``): each
+    requested output by reference, and the same in ``links``."""
 
-    zarr: Link
-    netcdf: Link
-    plot: Link
+    zarr: Optional[Link] = None
+    netcdf: Optional[Link] = None
+    plot: Optional[Link] = None
     links: list[Link] = []
+
+
+class LandingPage(BaseModel):
+    """OGC API landing page (landingPage.yaml): links to the API definition, conformance,
+    processes and jobs."""
+
+    title: str
+    description: str
+    links: list[Link]
 
 
 class Health(BaseModel):
@@ -260,6 +361,8 @@ class ProblemDetail(BaseModel):
 _PROBLEM_TEXT = {
     400: "malformed request (e.g. malformed JSON)",
     404: "unknown process, job or key; or results not ready (OGC result-not-ready)",
+    500: "the job failed in its computation or storage (GET /jobs/{jobID}/results of a failed job)",
+    406: "the Accept header accepts none of this resource's media types",
     413: "over a limit: request size, points per job or result size",
     422: "invalid input; `field` names it",
     429: "too many jobs queued or running; retry later",

@@ -1,11 +1,14 @@
-"""The web page at ``GET /``: jobs with live status, a form per kind, a job page with its plot.
+"""The web page: jobs with live status, a form per kind, a job page with its plot.
 
 Plain HTML, CSS and a little JavaScript from :mod:`service.static`, no build step. Everything the
 page shows comes from the public API (``/processes``, ``/jobs``, ``/jobs/{id}``, ``/jobs/{id}/results``,
 ``/jobs/{id}/plot.png``); ``/ui/model.json`` adds the parameter symbols and descriptions from
 :mod:`rayduff_kernels.model` (the one source of truth) for labels.
 
-The app includes it with ``app.include_router(service.web.router)``.
+The page is served at ``GET /`` to browsers (``Accept: text/html``, or ``/?f=html``) by the
+landing page's content negotiation (:mod:`service.routes.landing`, which calls :func:`index`);
+everyone else gets the JSON landing page there. The app includes the page's assets with
+``app.include_router(service.web.router)``.
 """
 
 from __future__ import annotations
@@ -15,7 +18,7 @@ from pathlib import Path
 from fastapi import APIRouter, HTTPException
 from fastapi.responses import FileResponse, HTMLResponse, JSONResponse
 
-__all__ = ["router", "STATIC"]
+__all__ = ["router", "STATIC", "index"]
 
 STATIC = Path(__file__).resolve().parent / "static"
 _FILES = {
@@ -26,8 +29,8 @@ _FILES = {
 router = APIRouter(tags=["web page"])
 
 
-@router.get("/", response_class=HTMLResponse, include_in_schema=False)
 def index() -> HTMLResponse:
+    """The web page (for ``GET /`` when HTML is asked for)."""
     return HTMLResponse((STATIC / "index.html").read_text(encoding="utf-8"), headers={"Cache-Control": "no-cache"})
 
 

@@ -139,11 +139,11 @@ class ServerProcess:
 
 # ---------------------------------------------------------------------- helpers
 def submit(url: str, kind: str, inputs: dict[str, Any] | None = None) -> str:
-    """POST an execution request; return the job id (asserts 201 and the Location header)."""
+    """POST an execution request; return the job id (asserts 201 and the absolute Location header)."""
     r = httpx.post(f"{url}/processes/{kind}/execution", json={"inputs": inputs or {}}, timeout=30)
     assert r.status_code == 201, r.text
     job_id = r.json()["jobID"]
-    assert r.headers["location"] == f"/jobs/{job_id}"
+    assert r.headers["location"] == f"{url}/jobs/{job_id}"
     return job_id
 
 

@@ -65,9 +65,11 @@ def test_failing_chunk_is_retried_then_fails_its_job_only(server_factory, tmp_pa
             np.testing.assert_array_equal(ds[name].values, ref[name], err_msg=f"{job_id} {name}")
     assert len(twice_log.read_text().splitlines()) == 3  # failed twice, then computed
 
-    # the failed job's results are refused with its message; the service keeps going
+    # the failed job's results are its failure (OGC /req/core/job-results-failed: a server-side
+    # computation error, 500), with its message; the service keeps going
     r = httpx.get(f"{url}/jobs/{failing}/results")
-    assert r.status_code == 404 and "injected fault" in r.json()["detail"]
+    assert r.status_code == 500 and r.json()["type"] == "urn:rayduff:problem:computation-failed"
+    assert "injected fault" in r.json()["detail"]
     again = submit(url, "lyapunov", {"params": {"x0": 0.25}, "axes": {"F": {"values": [1.0]}}, "options": OPTIONS})
     assert wait_job(url, again, timeout=60)["status"] == "successful"
 

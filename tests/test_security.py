@@ -107,7 +107,7 @@ def test_browser_signs_in_once_with_the_token_as_a_cookie(server_factory):
     cookie = signin.headers["set-cookie"]
     assert "HttpOnly" in cookie and "SameSite=Strict" in cookie
     with httpx.Client(base_url=url, cookies=signin.cookies) as browser:
-        page = browser.get("/")
+        page = browser.get("/", headers={"Accept": "text/html"})  # a browser's page load (others get JSON there)
         assert page.status_code == 200 and "<html" in page.text.lower()
         assert browser.get("/ui/app.js").status_code == 200
         assert browser.get("/jobs").status_code == 200
@@ -216,7 +216,7 @@ def test_chunked_body_over_limit_is_413(live_server):
 @pytest.mark.parametrize("body, field", [
     ({"inputs": SMALL, "mode": "sync"}, "mode"),
     ({"inputs": {**SMALL, "options": {**SMALL["options"], "periods": 1e400}}}, "inputs.options.periods"),
-    ({"inputs": SMALL, "response": "raw"}, "response"),
+    ({"inputs": SMALL, "response": "inline"}, "response"),  # raw and document are the standard's values
 ])
 def test_strict_top_level(live_server, body, field):
     raw = json.dumps(body).replace("Infinity", "1e400")

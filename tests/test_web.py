@@ -1,4 +1,4 @@
-"""The web page's router on its own (no server, no kernels run)."""
+"""The web page's router with the landing page that serves it to browsers (no server, no kernels run)."""
 
 from __future__ import annotations
 
@@ -6,18 +6,21 @@ from fastapi import FastAPI
 from fastapi.testclient import TestClient
 
 from rayduff_kernels.model import FIELD_NAMES
+from service.routes.landing import router as landing_router
 from service.web import router
 
 
 def _client():
     app = FastAPI()
+    app.include_router(landing_router)
     app.include_router(router)
     return TestClient(app)
 
 
 def test_index_and_assets():
     c = _client()
-    r = c.get("/")
+    # a browser's Accept header: the web page (everyone else gets the JSON landing page, tests/test_ogc_core.py)
+    r = c.get("/", headers={"Accept": "text/html,application/xhtml+xml,application/xml;q=0.9,*/*;q=0.8"})
     assert r.status_code == 200 and r.headers["content-type"].startswith("text/html")
     for needle in ('id="jobs"', 'id="kind-tabs"', 'id="job-plot"', 'id="job-snippet"', "/ui/app.js"):
         assert needle in r.text

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from . import health, jobs, processes, results
+from . import health, jobs, landing, processes, results
 
-ROUTERS = (processes.router, jobs.router, results.router, health.router)
+ROUTERS = (landing.router, processes.router, jobs.router, results.router, health.router)
 
 __all__ = ["ROUTERS"]

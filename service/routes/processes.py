@@ -2,19 +2,31 @@
 
 One execution route per kind, each with its own strict body model (so the OpenAPI document
 says exactly what every kind accepts), and a catch-all that answers 404 for unknown kinds.
+
+Every process executes asynchronously only (``jobControlOptions``: async-execute, dismiss), so a
+request is answered ``201`` with the job's statusInfo and its absolute ``Location`` whether or
+not it asked ``Prefer: respond-async`` (OGC /req/core/process-execute-default-execution-mode,
+/req/core/process-execute-auto-execution-mode); when it did, ``Preference-Applied:
+respond-async`` says it was honoured (/rec/core/process-execute-preference-applied).
 """
 
 from __future__ import annotations
 
 import secrets
-from typing import Any
+from typing import Annotated, Any, Optional
+from urllib.parse import urlencode
 
-from fastapi import APIRouter, Request, Response
+from fastapi import APIRouter, Header, Query, Request, Response
+from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from pydantic import TypeAdapter, ValidationError
 
 from rayduff_kernels.model import FIELDS
-from service.problems import Problem, from_value_error
-from service.schemas import problem_responses, Axis, ProcessList, ProcessSummary, StatusInfo, execute_model, options_model, params_model, request_inputs
+from service.input_references import fetch_reference
+from service.outputs import OUTPUTS, TRANSMISSION
+from service.problems import Problem, from_value_error, invalid_input
+from service.schemas import (problem_responses, Axis, InputReference, Link, ProcessList, ProcessSummary, StatusInfo,
+                             execute_model, inputs_model, options_model, params_model, request_inputs)
 from worker.kinds import KINDS
 from worker.planning import plan
 from worker.spec import LimitExceeded, ScanSpec
@@ -34,17 +46,31 @@ def _summary(request: Request, name: str) -> ProcessSummary:
     kind = KINDS[name]
     return ProcessSummary(
         id=name, title=kind.title, description=kind.description, version=VERSION,
-        jobControlOptions=JOB_CONTROL, outputTransmission=["reference"],
+        jobControlOptions=JOB_CONTROL, outputTransmission=[TRANSMISSION],
         links=[{"href": href(request, f"processes/{name}"), "rel": "self", "type": "application/json"},
                {"href": href(request, f"processes/{name}/execution"), "rel": "http://www.opengis.net/def/rel/ogc/1.0/execute",
                 "type": "application/json"}],
     )
 
 
-@router.get("/processes", response_model=ProcessList, response_model_exclude_none=True, summary="the scan kinds")
-def list_processes(request: Request) -> ProcessList:
-    return ProcessList(processes=[_summary(request, n) for n in KINDS],
-                       links=[{"href": href(request, "processes"), "rel": "self", "type": "application/json"}])
+@router.get("/processes", response_model=ProcessList, response_model_exclude_none=True, summary="the scan kinds, paged")
+def list_processes(
+    request: Request,
+    limit: Annotated[int, Query(ge=1, le=10000, description="processes per page")] = 10,
+    offset: Annotated[int, Query(ge=0, le=10**9, description="processes skipped")] = 0,
+) -> ProcessList:
+    names = list(KINDS)
+    page = names[offset:offset + limit]
+
+    def at(off: int) -> str:
+        return href(request, "processes") + "?" + urlencode([("limit", limit), ("offset", off)])
+
+    links = [Link(href=at(offset), rel="self", type="application/json")]
+    if offset + len(page) < len(names):
+        links.append(Link(href=at(offset + limit), rel="next", type="application/json"))
+    if offset > 0:
+        links.append(Link(href=at(max(0, offset - limit)), rel="prev", type="application/json"))
+    return ProcessList(processes=[_summary(request, n) for n in page], links=links)
 
 
 def describe_process(request: Request, name: str) -> dict[str, Any]:
@@ -80,13 +106,8 @@ def describe_process(request: Request, name: str) -> dict[str, Any]:
         "options": {"title": "numerical options", "description": f"options of a {name} scan, every one with a default",
                     "schema": options_schema, "minOccurs": 0, "maxOccurs": 1},
     }
-    out["outputs"] = {
-        "zarr": {"title": "zarr v3 store (consolidated metadata) over HTTP", "schema": {"type": "string", "format": "uri",
-                 "contentMediaType": "application/vnd+zarr"}},
-        "netcdf": {"title": "NetCDF-4 download", "schema": {"type": "string", "format": "uri",
-                   "contentMediaType": "application/x-netcdf"}},
-        "plot": {"title": "PNG plot", "schema": {"type": "string", "format": "uri", "contentMediaType": "image/png"}},
-    }
+    out["outputs"] = {o.id: {"title": o.title, "schema": {"type": "string", "format": "uri", "contentMediaType": o.media_type}}
+                      for o in OUTPUTS.values()}
     out["axes"] = {"min": kind.min_axes, "max": kind.max_axes, "allowed": list(kind.axis_names),
                    "default": axes_input.get("default")}
     out["options"] = kind.describe_options()
@@ -102,7 +123,8 @@ def get_process(request: Request, kind: str) -> JSONResponse:
     return JSONResponse(describe_process(request, kind))
 
 
-def create_job(request: Request, kind: str, inputs: dict[str, Any]) -> tuple[str, StatusInfo]:
+def create_job(request: Request, kind: str, inputs: dict[str, Any],
+               presentation: dict[str, Any] | None = None) -> tuple[str, StatusInfo]:
     """Validate, record and queue a job (nothing is computed here)."""
     st = state(request)
     s = st.settings
@@ -121,27 +143,116 @@ def create_job(request: Request, kind: str, inputs: dict[str, Any]) -> tuple[str
         raise Problem(429, f"{active} jobs are queued or running, the most this service takes; retry later",
                       type="too-many-jobs", headers={"Retry-After": "10"})
     job_id = secrets.token_hex(16)
-    job = st.ledger.create(job_id, spec.kind, spec.to_json(), plan(spec).n_tasks)
+    job = st.ledger.create(job_id, spec.kind, spec.to_json(), plan(spec).n_tasks, presentation=presentation)
     st.executor.enqueue(job_id)
     return job_id, status_info(request, job)
+
+
+def _not_supported(field: str, message: str) -> Problem:
+    """A value the standard allows but this server does not offer: a 422 naming its field."""
+    problem = invalid_input([(field, message)], type="not-supported")
+    problem.title = "Not supported by this server"
+    return problem
+
+
+def presentation_of(body) -> dict[str, Any]:
+    """How the job's results are to be presented (``response``, ``outputs``), checked: what the
+    standard allows but this service does not offer is a 422 problem naming the field."""
+    if body.subscriber is not None:
+        raise _not_supported("subscriber", "callbacks (OGC conformance class callback) are not offered by this "
+                                           "server; follow the job at its Location instead")
+    outputs = None
+    if body.outputs is not None:
+        if not body.outputs:
+            raise invalid_input([("outputs", "name at least one output, or leave outputs out for all of them")])
+        for oid, req in body.outputs.items():
+            if req.transmissionMode not in (None, TRANSMISSION):
+                raise _not_supported(f"outputs.{oid}.transmissionMode",
+                                     f"this server transmits outputs by {TRANSMISSION} only, not by {req.transmissionMode}")
+            fmt = req.format
+            if fmt is not None:
+                if fmt.mediaType is not None and fmt.mediaType != OUTPUTS[oid].media_type:
+                    raise _not_supported(f"outputs.{oid}.format.mediaType",
+                                         f"output {oid} is {OUTPUTS[oid].media_type} only, not {fmt.mediaType}")
+                for name, value in (("encoding", fmt.encoding), ("schema", fmt.schema_)):
+                    if value is not None:
+                        raise _not_supported(f"outputs.{oid}.format.{name}", f"output {oid} offers no choice of {name}")
+        outputs = sorted(body.outputs)
+    return {"response": body.response, "outputs": outputs}
+
+
+def resolve_references(request: Request, kind: str, body) -> dict[str, Any]:
+    """Each input given by reference, fetched and validated as if it had been given in-line
+    (OGC /req/core/process-execute-input-validation): input name → its validated value."""
+    refs = {name: value for name in ("params", "axes", "options")
+            if isinstance(value := getattr(body.inputs, name), InputReference)}
+    if not refs:
+        return {}
+    max_bytes = state(request).settings.max_request_bytes
+    fetched = {name: fetch_reference(name, ref.href, ref.type, max_bytes=max_bytes) for name, ref in refs.items()}
+    for name, value in fetched.items():
+        if isinstance(value, dict) and ("href" in value or "value" in value):
+            raise invalid_input([(f"inputs.{name}.href", "a reference must name the value itself, not another "
+                                                          "reference or a qualified value")])
+    fields = inputs_model(kind).model_fields
+    out = {}
+    for name, value in fetched.items():
+        try:
+            out[name] = TypeAdapter(fields[name].annotation).validate_python(value)
+        except ValidationError as exc:
+            raise RequestValidationError([{**e, "loc": ("body", "inputs", name, *e["loc"])} for e in exc.errors()]) from None
+    return out
+
+
+#: RFC 7240 preferences this service honours when asked: every execution is asynchronous.
+HONOURED_PREFERENCES = ("respond-async",)
+
+
+def applied_preferences(request: Request) -> str | None:
+    """The ``Preference-Applied`` value for the request's ``Prefer`` headers (RFC 7240: a
+    comma-separated list of preferences, each a token with an optional value and parameters;
+    tokens are case-insensitive)."""
+    asked = set()
+    for value in request.headers.getlist("prefer"):
+        for pref in value.split(","):
+            token = pref.split(";", 1)[0].split("=", 1)[0].strip().lower()
+            if token:
+                asked.add(token)
+    applied = [p for p in HONOURED_PREFERENCES if p in asked]
+    return ", ".join(applied) or None
 
 
 def _execution_route(name: str):
     model = execute_model(name)
 
-    def execute(request: Request, response: Response, body: model) -> StatusInfo:  # type: ignore[valid-type]
-        job_id, info = create_job(request, name, request_inputs(body))
+    def execute(request: Request, response: Response, body: model, prefer=None) -> StatusInfo:  # type: ignore[valid-type]
+        presentation = presentation_of(body)
+        job_id, info = create_job(request, name, request_inputs(body, resolve_references(request, name, body)),
+                                  presentation)
         response.status_code = 201
-        response.headers["Location"] = f"/jobs/{job_id}"
+        response.headers["Location"] = href(request, f"jobs/{job_id}")
+        applied = applied_preferences(request)
+        if applied:
+            response.headers["Preference-Applied"] = applied
         return info
 
     execute.__name__ = f"execute_{name}"
-    execute.__annotations__ = {"request": Request, "response": Response, "body": model, "return": StatusInfo}
+    execute.__annotations__ = {
+        "request": Request, "response": Response, "body": model,
+        "prefer": Annotated[Optional[str], Header(description=(
+            "RFC 7240 preferences; respond-async is honoured (and said so in Preference-Applied): every "
+            "execution is asynchronous, with or without it"))],
+        "return": StatusInfo,
+    }
     router.add_api_route(
         f"/processes/{name}/execution", execute, methods=["POST"], status_code=201, response_model=StatusInfo,
         response_model_exclude_none=True,
         summary=f"submit a {name} scan",
-        responses={201: {"description": "job accepted; Location: /jobs/{jobID}"}, **problem_responses(400, 413, 422, 429)},
+        responses={201: {"description": "job accepted; Location: its absolute URL",
+                         "headers": {"Location": {"description": "the job's URL", "schema": {"type": "string"}},
+                                     "Preference-Applied": {"description": "respond-async, when it was asked",
+                                                            "schema": {"type": "string"}}}},
+                   **problem_responses(400, 413, 422, 429)},
     )
 
 

@@ -1,6 +1,12 @@
 """A job's results: ``GET /jobs/{jobID}/results`` (links), the zarr store read-only over HTTP,
 the NetCDF download and the PNG plot.
 
+``/results`` presents the outputs the execute request asked for (all by default), as it asked:
+``response: document`` (and when it said nothing) a JSON object of links, ``response: raw``
+``204 No Content`` with one ``Link`` header per output (OGC /req/core/job-results-async-document,
+/req/core/job-results-async-raw-ref). A failed job's ``/results`` is its failure: a problem whose
+status and type say what failed (/req/core/job-results-failed, :func:`failure_problem`).
+
 The zarr route serves keys of the job's store and nothing else: a key is plain path
 segments (no ``..``, no absolute path, no backslash), looked up through the store object
 itself, so nothing outside the store is reachable. The root ``zarr.json`` carries the
@@ -17,6 +23,8 @@ from fastapi import APIRouter, Request
 from fastapi.responses import FileResponse, Response
 from starlette.background import BackgroundTask
 
+from service.ledger import Job
+from service.outputs import OUTPUTS
 from service.problems import Problem
 from service.schemas import Link, Results, problem_responses
 from worker.store import valid_store_key
@@ -29,27 +37,63 @@ log = logging.getLogger("rayduff.service")
 router = APIRouter(tags=["results"], responses=problem_responses(422))
 
 
-def _ready(request: Request, job_id: str):
+#: A failed job's message, as the executor writes it → the HTTP status and problem type of its
+#: failure. DESIGN CHOICE: read from the message, the one record of the failure the ledger keeps
+#: (its first words are fixed by service/executor.py's ``_fail`` calls); a message that fits none
+#: is a failure of this server all the same (500 job-failed).
+FAILURES: tuple[tuple[str, int, str, str], ...] = (
+    # (message starts with, status, type, title)
+    ("chunk ", 500, "computation-failed", "The computation failed"),
+    ("could not write the result store", 500, "storage-failed", "The result could not be stored"),
+    ("the job's request is no longer valid", 422, "invalid-input", "The request is not valid on this server any more"),
+    ("the job was planned as", 422, "invalid-input", "The request is not valid on this server any more"),
+)
+
+
+def failure_problem(job: Job) -> Problem:
+    """The problem ``GET /jobs/{jobID}/results`` answers for a failed job: status and type by
+    what failed (OGC /req/core/job-results-failed), the job's message as the detail."""
+    message = job.message or "the job failed"
+    for prefix, status, kind, title in FAILURES:
+        if message.startswith(prefix):
+            break
+    else:
+        status, kind, title = 500, "job-failed", "The job failed"
+    return Problem(status, f"job {job.id} failed: {message}", type=kind, title=title, status_of_job=job.status)
+
+
+def _ready(request: Request, job_id: str) -> Job:
     job = get_job(request, job_id)
     if job.status == "successful":
         return job
     if job.status == "dismissed":
         raise Problem(404, f"job {job_id} was dismissed; its results are gone", type="no-such-job", field="jobID")
-    detail = f"job {job_id} is {job.status}" + (f": {job.message}" if job.status == "failed" and job.message else
-                                                 f" ({job.progress}% done); its results are not ready")
-    raise Problem(404, detail, type="result-not-ready", status_of_job=job.status)
+    if job.status == "failed":
+        raise failure_problem(job)
+    raise Problem(404, f"job {job_id} is {job.status} ({job.progress}% done); its results are not ready",
+                  type="result-not-ready", status_of_job=job.status)
 
 
-@router.get("/jobs/{jobID}/results", response_model=Results, response_model_exclude_none=True, summary="links to the result: zarr store, NetCDF, plot",
-            responses=problem_responses(404))
-def results(request: Request, jobID: str) -> Results:
-    _ready(request, jobID)
-    zarr = Link(href=href(request, f"jobs/{jobID}/zarr"), rel="http://www.opengis.net/def/rel/ogc/1.0/results",
-                type="application/vnd+zarr", title="zarr v3 store; xarray.open_zarr(href)")
-    nc = Link(href=href(request, f"jobs/{jobID}/result.nc"), rel="enclosure", type="application/x-netcdf",
-              title="NetCDF-4 download")
-    plot = Link(href=href(request, f"jobs/{jobID}/plot.png"), rel="preview", type="image/png", title="plot")
-    return Results(zarr=zarr, netcdf=nc, plot=plot, links=[zarr, nc, plot])
+def _requested(job: Job) -> tuple[str, list[str]]:
+    """The job's ``response`` ("document" when it gave none) and the ids of its requested outputs."""
+    presentation = job.presentation or {}
+    return presentation.get("response") or "document", list(presentation.get("outputs") or OUTPUTS)
+
+
+@router.get("/jobs/{jobID}/results", response_model=Results, response_model_exclude_none=True,
+            summary="the job's outputs by reference: a document of links (response=document), or Link headers (raw)",
+            responses={204: {"description": "response=raw: one Link header per requested output, no body",
+                             "headers": {"Link": {"description": "RFC 8288 links to the outputs", "schema": {"type": "string"}}}},
+                       **problem_responses(404, 422, 500)})
+def results(request: Request, jobID: str):
+    job = _ready(request, jobID)
+    response_form, ids = _requested(job)
+    links = [Link(href=href(request, f"jobs/{jobID}/{OUTPUTS[i].path}"), rel=OUTPUTS[i].rel,
+                  type=OUTPUTS[i].media_type, title=OUTPUTS[i].title) for i in ids]
+    if response_form == "raw":
+        header = ", ".join(f'<{link.href}>; rel="{link.rel}"; type="{link.type}"; title="{i}"' for i, link in zip(ids, links))
+        return Response(status_code=204, headers={"Link": header})
+    return Results(**dict(zip(ids, links)), links=links)
 
 
 def open_dataset(request: Request, job_id: str):
