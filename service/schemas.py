@@ -284,7 +284,9 @@ class StatusInfo(BaseModel):
     finished: Optional[str] = None
     updated: str
     chunks: int = Field(..., ge=0, description="chunks (tasks) planned")
-    chunksDone: int = Field(..., ge=0, description="chunks recorded done")
+    chunksDone: int = Field(..., ge=0, description="chunks recorded done (none for a job served from a stored result)")
+    servedFrom: Optional[str] = Field(None, description=(
+        "the job whose stored result this job was served from (an identical request, same code): nothing was computed"))
     links: list[Link] = []
 
 

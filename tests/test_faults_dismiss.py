@@ -85,7 +85,7 @@ def test_saturated_cluster_then_dismissal(live_server, live_server_process):
 
     # the workers are free again: a small job runs at once
     t0 = time.monotonic()
-    run_job(live_server, "lyapunov", SMALL, timeout=60)
+    run_job(live_server, "lyapunov", {**SMALL, "options": {**SMALL["options"], "fresh": True}}, timeout=60)
     assert time.monotonic() - t0 < 20
 
 

@@ -25,6 +25,8 @@ from conftest import run_job, submit, wait_job
 pytestmark = pytest.mark.timeout(240)
 
 SMALL = {"axes": {"F": {"start": 0.0, "stop": 2.0, "num": 6}}, "options": {"transient_periods": 20, "periods": 30}}
+# the same, computed anew rather than served from the stored result of SMALL (service/result_cache.py)
+FRESH_SMALL = {**SMALL, "options": {**SMALL["options"], "fresh": True}}
 
 
 def direct_small():
@@ -73,7 +75,7 @@ def test_unwritable_store_root(server_factory, tmp_path):
     blocker.unlink()
     shutil.move(str(tmp_path / "stores-aside"), str(blocker))
     check_small(url, ok)
-    check_small(url, run_job(url, "lyapunov", SMALL))
+    check_small(url, run_job(url, "lyapunov", FRESH_SMALL))
 
 
 @pytest.fixture
@@ -110,4 +112,4 @@ def test_full_store_root(server_factory, tmp_path, small_tmpfs):
     check_small(url, ok)  # the earlier result is untouched
     # dismissing the failed job frees its space; the service computes again
     assert httpx.delete(f"{url}/jobs/{big}").json()["status"] == "dismissed"
-    check_small(url, run_job(url, "lyapunov", SMALL))
+    check_small(url, run_job(url, "lyapunov", FRESH_SMALL))

@@ -396,7 +396,7 @@ def test_req_core_process_execute_inputs(url, json_server):
     by_reference = run(url, "lyapunov", {"inputs": {"params": {"href": f"{refs.url}/params", "type": "application/json"},
                                                     "axes": {"href": f"{refs.url}/axes"}, "options": SIM}})
     inline = run(url, "lyapunov", {"inputs": {"params": {"Omega": 1.1, "x0": 0.5}, "axes": {"F": {"values": F_VALUES}},
-                                              "options": SIM}})
+                                              "options": {**SIM, "fresh": True}}})
     ref = direct(F_VALUES, Omega=1.1, x0=0.5)
     for info in (by_reference, inline):
         ds = open_http(url, info["jobID"])

@@ -5,6 +5,7 @@ one per computation, prove it)."""
 
 from __future__ import annotations
 
+import json
 import time
 import warnings
 
@@ -63,12 +64,15 @@ def test_killed_service_resumes_without_recomputing(server_factory, tmp_path):
     assert info["status"] == "successful", info
     assert "resuming job " + job_id in second.log_text()
 
-    # the same request, uninterrupted, on the restarted service
-    clean = submit(second.url, "lyapunov", INPUTS)
+    # the same request, uninterrupted, on the restarted service (fresh: not served from the
+    # resumed job's stored result, service/result_cache.py)
+    clean = submit(second.url, "lyapunov", {**INPUTS, "options": {**INPUTS["options"], "fresh": True}})
     assert wait_job(second.url, clean, timeout=240)["status"] == "successful"
     resumed, reference = open_http(second.url, job_id), open_http(second.url, clean)
     xr.testing.assert_identical(resumed.drop_attrs(deep=False), reference.drop_attrs(deep=False))
-    assert resumed.attrs["request"] == reference.attrs["request"]
+    request = json.loads(reference.attrs["request"])
+    del request["inputs"]["options"]["fresh"]
+    assert json.loads(resumed.attrs["request"]) == request
 
     # no chunk computed twice: one computation per chunk in the ledger and in the store
     ledger = Ledger(data / "ledger.sqlite")

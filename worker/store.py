@@ -219,3 +219,42 @@ class JobStore:
     def remove_all(self) -> None:
         if self.fs.exists(self.path):
             self.fs.rm(self.path, recursive=True)
+
+    # ------------------------------------------------------------------ result cache
+    def link_result_from(self, source: "JobStore", attrs: Mapping[str, Any], *, history: str | None = None) -> None:
+        """Make this job's files those of ``source`` (a successful job on the same data root),
+        for a request served from its stored result (:mod:`service.result_cache`).
+
+        On a local root every file is hard-linked, so nothing is copied and neither job's
+        removal touches the other's files (a file's data goes only with its last link); on an
+        fsspec root every file is copied. The dismissed marker is left out, and the store's root
+        ``zarr.json`` is written anew (never linked: it differs) with ``attrs`` set in its
+        attributes and ``history`` appended to theirs, after every other file, so the store
+        opens only once it is whole. Raises if this job has files already or a file of
+        ``source`` went missing meanwhile (the caller then removes what was made).
+        """
+        import os
+
+        if self.fs.exists(self.path):
+            raise FileExistsError(f"job_id: job {self.job_id} has files already")
+        root_meta = f"{RESULT}/zarr.json"
+        files = {f[len(source.path):].strip("/"): f for f in self.fs.find(source.path)}
+        if root_meta not in files:
+            raise FileNotFoundError(f"{source.result_path}/zarr.json")
+        for rel, path in sorted(files.items()):
+            if rel in (DISMISSED, root_meta):
+                continue
+            dest = f"{self.path}/{rel}"
+            if self.local:
+                os.makedirs(os.path.dirname(dest), exist_ok=True)
+                os.link(path, dest)
+            else:
+                self.fs.cp_file(path, dest)
+        meta = json.loads(self.fs.cat_file(files[root_meta]))
+        attributes = meta.setdefault("attributes", {})
+        attributes.update(attrs)
+        if history:
+            attributes["history"] = f"{attributes['history']}\n{history}" if attributes.get("history") else history
+        if self.local:
+            self.fs.makedirs(self.result_path, exist_ok=True)
+        self.fs.pipe_file(f"{self.result_path}/zarr.json", json.dumps(meta, indent=2).encode())

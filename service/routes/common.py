@@ -62,8 +62,11 @@ def status_info(request: Request, job: Job) -> StatusInfo:
                  title="NetCDF download"),
             Link(href=href(request, f"jobs/{job.id}/plot.png"), rel="preview", type="image/png", title="plot"),
         ]
+    if job.served_from:
+        links.append(Link(href=href(request, f"jobs/{job.served_from}"), rel="via", type="application/json",
+                          title="the job whose stored result this job was served from"))
     return StatusInfo(
         jobID=job.id, processID=job.kind, status=job.status, message=job.message, progress=job.progress,
         created=job.created, started=job.started, finished=job.finished, updated=job.updated,
-        chunks=job.n_chunks, chunksDone=min(job.chunks_done, job.n_chunks), links=links,
+        chunks=job.n_chunks, chunksDone=min(job.chunks_done, job.n_chunks), servedFrom=job.served_from, links=links,
     )

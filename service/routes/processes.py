@@ -7,7 +7,8 @@ Every process executes asynchronously only (``jobControlOptions``: async-execute
 request is answered ``201`` with the job's statusInfo and its absolute ``Location`` whether or
 not it asked ``Prefer: respond-async`` (OGC /req/core/process-execute-default-execution-mode,
 /req/core/process-execute-auto-execution-mode); when it did, ``Preference-Applied:
-respond-async`` says it was honoured (/rec/core/process-execute-preference-applied).
+respond-async`` says it was honoured (/rec/core/process-execute-preference-applied). A request
+equal to a successful job's is served from that job's stored result (:mod:`service.result_cache`).
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from rayduff_kernels.model import FIELDS
 from service.input_references import fetch_reference
 from service.outputs import OUTPUTS, TRANSMISSION
 from service.problems import Problem, from_value_error, invalid_input
+from service.result_cache import cache_key, serve_from_cache, wants_fresh
 from service.schemas import (problem_responses, Axis, InputReference, Link, ProcessList, ProcessSummary, StatusInfo,
                              execute_model, inputs_model, options_model, params_model, request_inputs)
 from worker.kinds import KINDS
@@ -125,7 +127,8 @@ def get_process(request: Request, kind: str) -> JSONResponse:
 
 def create_job(request: Request, kind: str, inputs: dict[str, Any],
                presentation: dict[str, Any] | None = None) -> tuple[str, StatusInfo]:
-    """Validate, record and queue a job (nothing is computed here)."""
+    """Validate, record and queue a job (nothing is computed here), or serve it from the stored
+    result of an identical successful job (then it is successful at once)."""
     st = state(request)
     s = st.settings
     try:
@@ -138,12 +141,20 @@ def create_job(request: Request, kind: str, inputs: dict[str, Any],
     if size > s.max_result_bytes:
         raise Problem(413, f"inputs.axes: the result would take {size} bytes, more than this service's limit of "
                            f"{s.max_result_bytes} per job", type="too-large", field="inputs.axes")
+    job_id = secrets.token_hex(16)
+    key = cache_key(spec)
+    # DESIGN CHOICE: looked up before the queue limit: a job served from a stored result takes
+    # no worker time, so a full queue does not hold it back
+    if not wants_fresh(spec):
+        served = serve_from_cache(st.ledger, lambda j: st.executor.store(j), spec, key, job_id, presentation)
+        if served is not None:
+            return job_id, status_info(request, served)
     active = st.ledger.count_active()
     if active >= s.max_queued_jobs:
         raise Problem(429, f"{active} jobs are queued or running, the most this service takes; retry later",
                       type="too-many-jobs", headers={"Retry-After": "10"})
-    job_id = secrets.token_hex(16)
-    job = st.ledger.create(job_id, spec.kind, spec.to_json(), plan(spec).n_tasks, presentation=presentation)
+    job = st.ledger.create(job_id, spec.kind, spec.to_json(), plan(spec).n_tasks, cache_key=key,
+                           presentation=presentation)
     st.executor.enqueue(job_id)
     return job_id, status_info(request, job)
 
@@ -248,7 +259,8 @@ def _execution_route(name: str):
         f"/processes/{name}/execution", execute, methods=["POST"], status_code=201, response_model=StatusInfo,
         response_model_exclude_none=True,
         summary=f"submit a {name} scan",
-        responses={201: {"description": "job accepted; Location: its absolute URL",
+        responses={201: {"description": "job accepted (or served from the stored result of an identical job: then "
+                                        "already successful); Location: its absolute URL",
                          "headers": {"Location": {"description": "the job's URL", "schema": {"type": "string"}},
                                      "Preference-Applied": {"description": "respond-async, when it was asked",
                                                             "schema": {"type": "string"}}}},

@@ -28,7 +28,7 @@ from ..planning import DEFAULT_CHUNK_MAX, DEFAULT_CHUNK_MIN, DEFAULT_CHUNK_SHARE
 if TYPE_CHECKING:  # pragma: no cover
     from worker.spec import ScanSpec
 
-__all__ = ["Option", "Variable", "Kind", "ShouldStop", "reprefix_option_error"]
+__all__ = ["Option", "Variable", "Kind", "ShouldStop", "reprefix_option_error", "FRESH_OPTION", "PRESENTATION_OPTIONS"]
 
 #: Called between blocks of a task; True means the job was dismissed and the task stops.
 ShouldStop = Callable[[], bool]
@@ -125,6 +125,16 @@ CHUNK_OPTION = Option(
     minimum=1, maximum=10**7,
 )
 
+FRESH_OPTION = Option(
+    "fresh", "boolean", False,
+    "compute the scan anew even when a stored result of the same request (same inputs, same "
+    "computing code) exists; by default such a request is served from that result at once. Never "
+    "changes the result",
+)
+
+#: Options that change neither the result nor its layout (left out of the result-cache key).
+PRESENTATION_OPTIONS = frozenset({FRESH_OPTION.name})
+
 
 @dataclass(frozen=True)
 class Variable:
@@ -165,7 +175,7 @@ class Kind:
         cached = self.__dict__.get("_options")
         if cached is None:
             cached = {name: scan_option(name, default) for name, default in self.scan_options.items()}
-            for opt in self.extra_options + (CHUNK_OPTION,):
+            for opt in self.extra_options + (CHUNK_OPTION, FRESH_OPTION):
                 cached[opt.name] = opt
             self.__dict__["_options"] = cached
         return cached
