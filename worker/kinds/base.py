@@ -32,7 +32,8 @@ if TYPE_CHECKING:  # pragma: no cover
 
     from worker.spec import ScanSpec
 
-__all__ = ["Option", "Variable", "Kind", "ShouldStop", "scan_option", "axis_attrs", "CHUNK_OPTION"]
+__all__ = ["Option", "Variable", "Kind", "ShouldStop", "scan_option", "axis_attrs", "CHUNK_OPTION", "FRESH_OPTION",
+           "PRESENTATION_OPTIONS"]
 
 
 def scan_option(name: str, default: Any = None) -> Option:
@@ -48,6 +49,16 @@ CHUNK_OPTION = Option(
     f"{DEFAULT_CHUNK_MIN} and at most {DEFAULT_CHUNK_MAX}",
     minimum=1, maximum=10**7,
 )
+
+FRESH_OPTION = Option(
+    "fresh", "boolean", False,
+    "compute the scan anew even when a stored result of the same request (same inputs, same "
+    "computing code) exists; by default such a request is served from that result at once. Never "
+    "changes the result",
+)
+
+#: Options that change neither the result nor its layout (left out of the result-cache key).
+PRESENTATION_OPTIONS = frozenset({FRESH_OPTION.name})
 
 
 @dataclass(frozen=True)
@@ -96,7 +107,7 @@ class Kind:
         cached = self.__dict__.get("_options")
         if cached is None:
             cached = {name: scan_option(name, default) for name, default in self.scan_options.items()}
-            for opt in self.extra_options + (CHUNK_OPTION,):
+            for opt in self.extra_options + (CHUNK_OPTION, FRESH_OPTION):
                 cached[opt.name] = opt
             self.__dict__["_options"] = cached
         return cached
