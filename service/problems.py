@@ -21,13 +21,15 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
+from rayduff_kernels.validation import InputError, render_loc
+
 __all__ = [
     "MEDIA_TYPE",
     "Problem",
     "problem_response",
     "install",
     "invalid_input",
-    "from_value_error",
+    "from_input_error",
     "OGC",
     "TYPES",
 ]
@@ -87,14 +89,6 @@ def problem_response(status: int, detail: str, **kw: Any) -> JSONResponse:
     return Problem(status, detail, **kw).response()
 
 
-def split_field(message: str) -> tuple[str | None, str]:
-    """``"axes.F.num: must be >= 1"`` → ``("axes.F.num", "must be >= 1")``; kernels' ``"'F': ..."`` too."""
-    head, sep, rest = message.partition(": ")
-    if sep and head and " " not in head:
-        return head.strip("'\""), rest
-    return None, message
-
-
 def invalid_input(errors: list[tuple[str | None, str]], *, status: int = 422, type: str = "invalid-input") -> Problem:
     """A problem listing ``(field, message)`` pairs; the first names the ``detail``."""
     first_field, first_msg = errors[0]
@@ -105,29 +99,20 @@ def invalid_input(errors: list[tuple[str | None, str]], *, status: int = 422, ty
     )
 
 
-def from_value_error(exc: ValueError, *, prefix: str = "", status: int = 422, type: str = "invalid-input") -> Problem:
-    """A ``ValueError`` whose message starts with the field path → a problem naming it."""
-    field, message = split_field(str(exc))
-    if field and prefix:
-        field = f"{prefix}.{field}"
-    return invalid_input([(field, message)], status=status, type=type)
+def from_input_error(exc: InputError, *, status: int = 422, type: str = "invalid-input") -> Problem:
+    """An :class:`~rayduff_kernels.validation.InputError` located in the request body → a problem
+    naming its field (for a missing member, the object that lacks it; the detail names the member)."""
+    where = render_loc(exc.field_loc)
+    return Problem(status, str(exc), type=type, field=where or None,
+                   errors=[{"field": where or None, "message": exc.message}])
 
 
 def _loc_to_field(loc) -> str:
-    from service.schemas import INPUT_FORMS
-
-    parts = [str(p) for p in loc]
+    """A pydantic error location (the request's envelope) as a dotted field path."""
+    parts = list(loc)
     if parts and parts[0] in ("body", "query", "path", "header"):
         parts = parts[1:]
-    if len(parts) > 2 and parts[0] == "inputs" and parts[2] in INPUT_FORMS:
-        del parts[2]  # the form an input was given in (inline, qualified, reference) is no field
-    out = []
-    for p in parts:
-        if p.isdigit() and out:
-            out[-1] = f"{out[-1]}[{p}]"
-        else:
-            out.append(p)
-    return ".".join(out) or "body"
+    return render_loc(tuple(int(p) if isinstance(p, str) and p.isdigit() else p for p in parts)) or "body"
 
 
 def _message(err: dict[str, Any]) -> str:

@@ -5,7 +5,7 @@ The requirement texts are the standard's (core/requirements/core/*.adoc and json
 opengeospatial/ogcapi-processes at bf31850, the published 1.0.0; see tests/ogc_schemas.py), and
 the schemas the responses are validated against are its core/openapi/schemas. The server is this
 module's own (1 worker; a fault hook holds one job running and fails another, see
-worker/tasks.py ``RAYDUFF_FAULT_INJECT``; its store root can be made unwritable), so no other
+the test-only worker preload tests/fault_inject.py; its store root can be made unwritable), so no other
 test's jobs are touched.
 
 Requirements whose conditions can never hold here, each with the reason (and a test that checks
@@ -52,6 +52,7 @@ import pytest
 import xarray as xr
 
 import rayduff_kernels as rk
+import fault_inject
 from conftest import ServerProcess, wait_job
 from ogc_schemas import CONF, EXC, validate
 from service.ledger import Job
@@ -80,7 +81,7 @@ def server(tmp_path_factory):
     faults = [{"param": "x0", "value": HELD_X0, "chunk": 0, "pause_after_write": 6.0},
               {"param": "x0", "value": FAILING_X0, "chunk": 0}]
     srv = ServerProcess(base / "data", workers=1, args=["--chunk-retries", "0", "--store-root", str(base / "stores" / "jobs")],
-                        env={"RAYDUFF_FAULT_INJECT": json.dumps(faults)})
+                        env=fault_inject.server_env(faults))
     srv.start()
     srv.stores = base / "stores"
     try:

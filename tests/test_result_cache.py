@@ -186,7 +186,7 @@ def test_fresh_computes_anew(server):
 PATCHED = (
     "import sys; from pathlib import Path; import service.result_cache as rc; extra = Path(sys.argv.pop(1)); "
     "dirs = rc._package_dirs; rc._package_dirs = lambda: [*dirs(), extra]; "
-    "from service.cli import main; sys.exit(main(sys.argv[1:]))"
+    "from rayduff.cli import main; sys.exit(main(sys.argv[1:]))"
 )
 
 

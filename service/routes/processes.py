@@ -18,17 +18,16 @@ from typing import Annotated, Any, Optional
 from urllib.parse import urlencode
 
 from fastapi import APIRouter, Header, Query, Request, Response
-from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
-from pydantic import TypeAdapter, ValidationError
 
 from rayduff_kernels.model import FIELDS
+from rayduff_kernels.validation import InputError
 from service.input_references import fetch_reference
+from service.inputs import axes_schema, locate, options_schema, params_schema, unwrap
 from service.outputs import OUTPUTS, TRANSMISSION
-from service.problems import Problem, from_value_error, invalid_input
+from service.problems import Problem, from_input_error, invalid_input
 from service.result_cache import cache_key, serve_from_cache, wants_fresh
-from service.schemas import (problem_responses, Axis, InputReference, Link, ProcessList, ProcessSummary, StatusInfo,
-                             execute_model, inputs_model, options_model, params_model, request_inputs)
+from service.schemas import Link, ProcessList, ProcessSummary, StatusInfo, execute_model, problem_responses
 from worker.kinds import KINDS
 from worker.planning import plan
 from worker.spec import LimitExceeded, ScanSpec
@@ -78,35 +77,24 @@ def list_processes(
 def describe_process(request: Request, name: str) -> dict[str, Any]:
     """A kind's OGC process description: every input with its schema, defaults, bounds, units."""
     kind = KINDS[name]
-    params_schema = params_model().model_json_schema(by_alias=True)
-    options_schema = options_model(name).model_json_schema()
-    axis_schema = Axis.model_json_schema()
-    axes_schema = {
-        "type": "object",
-        "propertyNames": {"enum": list(kind.axis_names)},
-        "additionalProperties": axis_schema,
-        "minProperties": kind.min_axes,
-        "maxProperties": kind.max_axes,
-    }
     axes_input: dict[str, Any] = {
         "title": "scanned axes",
         "description": "parameter name → {start, stop, num} (both ends included) or {values: [...]}; "
                        f"{kind.min_axes} to {kind.max_axes} axes" + (f", allowed: {', '.join(kind.axis_names)}"
                                                                      if len(kind.axis_names) < len(FIELDS) else ""),
-        "schema": axes_schema,
+        "schema": axes_schema(kind),
         "minOccurs": 1 if (kind.min_axes and not kind.default_axes) else 0,
         "maxOccurs": 1,
     }
     if kind.default_axes:
         axes_input["default"] = {k: dict(v) for k, v in kind.default_axes.items()}
-        axes_schema["default"] = axes_input["default"]
     out = _summary(request, name).model_dump(exclude_none=True)
     out["inputs"] = {
         "params": {"title": "fixed parameters", "description": "model parameters and initial conditions not scanned; "
-                   "missing ones take their defaults", "schema": params_schema, "minOccurs": 0, "maxOccurs": 1},
+                   "missing ones take their defaults", "schema": params_schema(), "minOccurs": 0, "maxOccurs": 1},
         "axes": axes_input,
         "options": {"title": "numerical options", "description": f"options of a {name} scan, every one with a default",
-                    "schema": options_schema, "minOccurs": 0, "maxOccurs": 1},
+                    "schema": options_schema(kind), "minOccurs": 0, "maxOccurs": 1},
     }
     out["outputs"] = {o.id: {"title": o.title, "schema": {"type": "string", "format": "uri", "contentMediaType": o.media_type}}
                       for o in OUTPUTS.values()}
@@ -125,18 +113,27 @@ def get_process(request: Request, kind: str) -> JSONResponse:
     return JSONResponse(describe_process(request, kind))
 
 
-def create_job(request: Request, kind: str, inputs: dict[str, Any],
+def create_job(request: Request, kind: str, inputs: Any,
                presentation: dict[str, Any] | None = None) -> tuple[str, StatusInfo]:
     """Validate, record and queue a job (nothing is computed here), or serve it from the stored
-    result of an identical successful job (then it is successful at once)."""
+    result of an identical successful job (then it is successful at once).
+
+    ``inputs``: the request's ``inputs`` member as the client wrote it (each input in-line, as a
+    qualified value or by reference); checked by :meth:`ScanSpec.parse`, the one validator."""
     st = state(request)
     s = st.settings
+
+    def fetch(name: str, href: str, media: str | None):
+        return fetch_reference(name, href, media, max_bytes=s.max_request_bytes)
+
+    forms: dict = {}  # how each input was given (unwrap's own errors are located already)
     try:
-        spec = ScanSpec.parse(kind, inputs, max_points=s.max_points)
+        plain, forms = unwrap(inputs, fetch)
+        spec = ScanSpec.parse(kind, plain, max_points=s.max_points)
     except LimitExceeded as exc:
-        raise from_value_error(exc, prefix="inputs", status=413, type="too-large") from None
-    except ValueError as exc:
-        raise from_value_error(exc, prefix="inputs") from None
+        raise from_input_error(locate(exc, forms), status=413, type="too-large") from None
+    except InputError as exc:
+        raise from_input_error(locate(exc, forms)) from None
     size = estimate_bytes(spec)
     if size > s.max_result_bytes:
         raise Problem(413, f"inputs.axes: the result would take {size} bytes, more than this service's limit of "
@@ -192,29 +189,6 @@ def presentation_of(body) -> dict[str, Any]:
     return {"response": body.response, "outputs": outputs}
 
 
-def resolve_references(request: Request, kind: str, body) -> dict[str, Any]:
-    """Each input given by reference, fetched and validated as if it had been given in-line
-    (OGC /req/core/process-execute-input-validation): input name → its validated value."""
-    refs = {name: value for name in ("params", "axes", "options")
-            if isinstance(value := getattr(body.inputs, name), InputReference)}
-    if not refs:
-        return {}
-    max_bytes = state(request).settings.max_request_bytes
-    fetched = {name: fetch_reference(name, ref.href, ref.type, max_bytes=max_bytes) for name, ref in refs.items()}
-    for name, value in fetched.items():
-        if isinstance(value, dict) and ("href" in value or "value" in value):
-            raise invalid_input([(f"inputs.{name}.href", "a reference must name the value itself, not another "
-                                                          "reference or a qualified value")])
-    fields = inputs_model(kind).model_fields
-    out = {}
-    for name, value in fetched.items():
-        try:
-            out[name] = TypeAdapter(fields[name].annotation).validate_python(value)
-        except ValidationError as exc:
-            raise RequestValidationError([{**e, "loc": ("body", "inputs", name, *e["loc"])} for e in exc.errors()]) from None
-    return out
-
-
 #: RFC 7240 preferences this service honours when asked: every execution is asynchronous.
 HONOURED_PREFERENCES = ("respond-async",)
 
@@ -238,8 +212,7 @@ def _execution_route(name: str):
 
     def execute(request: Request, response: Response, body: model, prefer=None) -> StatusInfo:  # type: ignore[valid-type]
         presentation = presentation_of(body)
-        job_id, info = create_job(request, name, request_inputs(body, resolve_references(request, name, body)),
-                                  presentation)
+        job_id, info = create_job(request, name, body.inputs, presentation)
         response.status_code = 201
         response.headers["Location"] = href(request, f"jobs/{job_id}")
         applied = applied_preferences(request)
