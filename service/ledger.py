@@ -25,23 +25,32 @@ import sqlite3
 import threading
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Iterable, Literal, get_args
+from typing import Any, Callable, Iterable
+
+from worker.status import ACTIVE, STATUSES, TERMINAL, JobStatus
 
 __all__ = ["Status", "STATUSES", "TRANSITIONS", "TERMINAL", "ACTIVE", "Job", "Ledger", "InvalidTransition", "now"]
 
-Status = Literal["accepted", "running", "successful", "failed", "dismissed"]
-STATUSES: tuple[str, ...] = get_args(Status)
+#: The one status type (:mod:`worker.status`), by the name the ledger has always used.
+Status = JobStatus
 
 #: status → the statuses it may move to. Nothing else changes a job's status.
-TRANSITIONS: dict[str, frozenset[str]] = {
+TRANSITIONS: dict[JobStatus, frozenset[JobStatus]] = {
     "accepted": frozenset({"running", "failed", "dismissed"}),
     "running": frozenset({"successful", "failed", "dismissed"}),
     "successful": frozenset({"dismissed"}),
     "failed": frozenset({"dismissed"}),
     "dismissed": frozenset(),
 }
-TERMINAL = frozenset({"successful", "failed", "dismissed"})
-ACTIVE = frozenset({"accepted", "running"})
+assert set(TRANSITIONS) == set(STATUSES)
+
+#: The status of a new job.
+_FIRST: JobStatus = "accepted"
+
+
+def _in(statuses) -> str:
+    """``('a', 'b')``: an SQL list of status literals (from the status type, never from input)."""
+    return "(" + ", ".join(f"'{s}'" for s in sorted(statuses)) + ")"
 
 
 class InvalidTransition(ValueError):
@@ -92,7 +101,7 @@ _INDEXES = "CREATE INDEX IF NOT EXISTS jobs_cache_key ON jobs(cache_key, status)
 class Job:
     id: str
     kind: str
-    status: str
+    status: JobStatus
     spec: dict[str, Any]
     n_chunks: int
     chunks_done: int
@@ -173,8 +182,8 @@ class Ledger:
         with self._lock, self._conn() as c:
             c.execute(
                 "INSERT INTO jobs (id, kind, status, spec, n_chunks, created, updated, cache_key, presentation) "
-                "VALUES (?, ?, 'accepted', ?, ?, ?, ?, ?, ?)",
-                (job_id, kind, json.dumps(spec, sort_keys=True), int(n_chunks), t, t, cache_key, _dumps(presentation)),
+                "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                (job_id, kind, _FIRST, json.dumps(spec, sort_keys=True), int(n_chunks), t, t, cache_key, _dumps(presentation)),
             )
         return self.get(job_id)  # type: ignore[return-value]
 
@@ -247,7 +256,7 @@ class Ledger:
             # days, as a double near 2.45e6, is off by ~1e-5 s, so it is rounded to the
             # milliseconds the ledger records (else a job of 5.000 s did not match maxDuration=5)
             duration = ("ROUND((CASE WHEN j.status = 'running' THEN julianday(?) - julianday(j.started) "
-                        "WHEN j.status IN ('successful', 'failed', 'dismissed') THEN julianday(j.finished) - "
+                        f"WHEN j.status IN {_in(TERMINAL)} THEN julianday(j.finished) - "
                         "julianday(j.started) END) * 86400000.0)")
             where.append("j.started IS NOT NULL")
             for bound, op in ((min_duration, ">="), (max_duration, "<=")):
@@ -261,13 +270,13 @@ class Ledger:
         return [_job(r) for r in rows], int(total)
 
     def count_active(self) -> int:
-        return int(self._read("SELECT COUNT(*) FROM jobs WHERE status IN ('accepted', 'running')")[0][0])
+        return int(self._read(f"SELECT COUNT(*) FROM jobs WHERE status IN {_in(ACTIVE)}")[0][0])
 
     def active(self) -> list[Job]:
         """Jobs accepted or running, oldest first (the order they resume in)."""
-        return [_job(r) for r in self._read(_SELECT + " WHERE j.status IN ('accepted', 'running') ORDER BY j.seq")]
+        return [_job(r) for r in self._read(_SELECT + f" WHERE j.status IN {_in(ACTIVE)} ORDER BY j.seq")]
 
-    def transition(self, job_id: str, new: str, message: str | None = None) -> Job:
+    def transition(self, job_id: str, new: JobStatus, message: str | None = None) -> Job:
         """Move a job to ``new``; :class:`InvalidTransition` if the state machine forbids it."""
         if new not in STATUSES:
             raise InvalidTransition(f"status: unknown status {new!r}")

@@ -1,9 +1,9 @@
 """The web page: jobs with live status, a form per kind, a job page with its plot.
 
 Plain HTML, CSS and a little JavaScript from :mod:`service.static`, no build step. Everything the
-page shows comes from the public API (``/processes``, ``/jobs``, ``/jobs/{id}``, ``/jobs/{id}/results``,
-``/jobs/{id}/plot.png``); ``/ui/model.json`` adds the parameter symbols and descriptions from
-:mod:`rayduff_kernels.model` (the one source of truth) for labels.
+page shows comes from the public API (``/model`` for the equation and the parameters' symbols,
+``/processes``, ``/jobs``, ``/jobs/{id}``, ``/jobs/{id}/results``, ``/jobs/{id}/plot.png``); this
+router serves only the page's static files.
 
 The page is served at ``GET /`` to browsers (``Accept: text/html``, or ``/?f=html``) by the
 landing page's content negotiation (:mod:`service.routes.landing`, which calls :func:`index`);
@@ -16,7 +16,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from fastapi import APIRouter, HTTPException
-from fastapi.responses import FileResponse, HTMLResponse, JSONResponse
+from fastapi.responses import FileResponse, HTMLResponse
 
 __all__ = ["router", "STATIC", "index"]
 
@@ -32,21 +32,6 @@ router = APIRouter(tags=["web page"])
 def index() -> HTMLResponse:
     """The web page (for ``GET /`` when HTML is asked for)."""
     return HTMLResponse((STATIC / "index.html").read_text(encoding="utf-8"), headers={"Cache-Control": "no-cache"})
-
-
-@router.get("/ui/model.json", include_in_schema=False)
-def model() -> JSONResponse:
-    from rayduff_kernels.model import EQUATION, INITIAL_CONDITIONS, PARAMETERS
-
-    def row(p):
-        return {"name": p.name, "default": p.default, "description": p.description, "long_name": p.long_name,
-                "symbol": p.symbol, "unit": p.unit, "positive": p.positive}
-
-    return JSONResponse({
-        "equation": EQUATION,
-        "parameters": [row(p) for p in PARAMETERS],
-        "initial_conditions": [row(p) for p in INITIAL_CONDITIONS],
-    })
 
 
 @router.get("/ui/{name}", include_in_schema=False)

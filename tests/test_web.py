@@ -7,12 +7,14 @@ from fastapi.testclient import TestClient
 
 from rayduff_kernels.model import FIELD_NAMES
 from service.routes.landing import router as landing_router
+from service.routes.model import router as model_router
 from service.web import router
 
 
 def _client():
     app = FastAPI()
     app.include_router(landing_router)
+    app.include_router(model_router)
     app.include_router(router)
     return TestClient(app)
 
@@ -33,7 +35,7 @@ def test_index_and_assets():
 
 
 def test_model_json_is_the_model():
-    m = _client().get("/ui/model.json").json()
+    m = _client().get("/model").json()
     names = [p["name"] for p in m["parameters"] + m["initial_conditions"]]
     assert tuple(names) == FIELD_NAMES
     assert all(p["description"] for p in m["parameters"])

@@ -13,10 +13,7 @@ from service.ledger import Job, Ledger
 from service.problems import Problem
 from service.schemas import Link, StatusInfo
 
-__all__ = ["State", "state", "get_job", "status_info", "href", "JOB_ID_PATTERN"]
-
-#: Job ids are 32 lowercase hex digits (``secrets.token_hex(16)``).
-JOB_ID_PATTERN = r"^[0-9a-f]{32}$"
+__all__ = ["State", "state", "get_job", "status_info", "href"]
 
 
 @dataclass

@@ -17,7 +17,7 @@ from starlette.concurrency import run_in_threadpool
 from urllib.parse import urlencode
 
 from service.job_filters import created_bounds, duration_bound
-from service.ledger import STATUSES, TERMINAL
+from worker.status import STATUSES, TERMINAL
 from service.problems import Problem
 from service.schemas import problem_responses, JOB_STATUS, JobList, Link, StatusInfo
 from worker.kinds import KINDS

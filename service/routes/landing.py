@@ -50,6 +50,7 @@ def landing_page(request: Request, *, html: bool) -> LandingPage:
              title="OGC conformance classes this server implements"),
         Link(href=href(request, "processes"), rel=OGC_REL + "processes", type=JSON, title="the scan kinds (processes)"),
         Link(href=href(request, "jobs"), rel=OGC_REL + "job-list", type=JSON, title="the jobs"),
+        Link(href=href(request, "model"), rel="describedby", type=JSON, title="the oscillator: equation and parameters"),
     ]
     if html:
         links.insert(1, Link(href=href(request, "?f=html"), rel="alternate", type=HTML, title="the web page"))

@@ -219,7 +219,7 @@ function showKind(kind) {
 }
 
 async function loadForms() {
-  try { state.model = (await api("GET", "/ui/model.json")).data; $("#equation").textContent = state.model.equation; } catch (e) { /* labels only */ }
+  try { state.model = (await api("GET", "/model")).data; $("#equation").textContent = state.model.equation; } catch (e) { /* labels only */ }
   const { data } = await api("GET", "/processes");
   const list = Array.isArray(data) ? data : (data.processes || []);
   state.kinds = list.map(p => p.id || p.processID || p.name);
