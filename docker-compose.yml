@@ -1,12 +1,21 @@
-# rayduff on a dask cluster: one scheduler, two workers and the API, all from one image,
+# rayduff on a dask cluster: one scheduler, worker replicas and the API, all from one image,
 # sharing one volume mounted at /data in every container (ledger and result stores).
-#   docker compose up --build        then   curl http://localhost:8000/health
-# tests/test_service_compose.py runs these same commands as local processes on loopback.
-name: rayduff
+#   RAYDUFF_TOKEN=... docker-compose up -d --build      then   curl http://127.0.0.1:8000/health
+# The API needs a bearer token (RAYDUFF_TOKEN, at least 8 characters) for everything but /health,
+# and is published on the host's loopback only: RAYDUFF_PUBLISH=0.0.0.0 publishes it on every
+# interface. More workers: RAYDUFF_WORKERS=4 (or `docker-compose up --scale worker=4`).
+# Without an image registry, build on a base made from Debian's packages (.ci/base-image):
+#   RAYDUFF_BASE_IMAGE=rayduff-base:bookworm ...
+# tests/test_service_compose.py runs these same commands as local processes on loopback;
+# tests/test_container.py runs the stack itself, with docker-compose.hostnet.yml over this file.
 
 x-rayduff: &rayduff
-  build: .
-  image: rayduff:latest
+  build:
+    context: .
+    network: host  # pip in the build reaches the package index through the host's network
+    args:
+      BASE_IMAGE: ${RAYDUFF_BASE_IMAGE:-python:3.11-slim}
+  image: ${RAYDUFF_IMAGE:-rayduff:latest}
   volumes:
     - rayduff-data:/data
   restart: unless-stopped
@@ -16,43 +25,40 @@ services:
     <<: *rayduff
     command: ["dask", "scheduler", "--host", "0.0.0.0", "--port", "8786", "--dashboard-address", ":8787"]
     healthcheck:
-      test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8787/health', timeout=5)"]
+      test: ["CMD", "python3", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8787/health', timeout=5)"]
       interval: 10s
       timeout: 6s
       retries: 5
       start_period: 10s
 
-  worker-1:
+  # the workers: replicas of one service (each container is one dask worker process, one thread)
+  worker:
     <<: *rayduff
-    command: ["dask", "worker", "tcp://scheduler:8786", "--nthreads", "1", "--name", "worker-1", "--dashboard-address", ":8788"]
+    command: ["dask", "worker", "tcp://scheduler:8786", "--nthreads", "1", "--dashboard-address", ":8788"]
+    deploy:
+      replicas: ${RAYDUFF_WORKERS:-2}
     depends_on:
       scheduler:
         condition: service_healthy
-    healthcheck: &worker-health
-      test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8788/health', timeout=5)"]
+    healthcheck:
+      test: ["CMD", "python3", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8788/health', timeout=5)"]
       interval: 10s
       timeout: 6s
       retries: 5
       start_period: 20s
 
-  worker-2:
-    <<: *rayduff
-    command: ["dask", "worker", "tcp://scheduler:8786", "--nthreads", "1", "--name", "worker-2", "--dashboard-address", ":8788"]
-    depends_on:
-      scheduler:
-        condition: service_healthy
-    healthcheck: *worker-health
-
   api:
     <<: *rayduff
     command: ["rayduff", "serve", "--host", "0.0.0.0", "--port", "8000", "--scheduler", "tcp://scheduler:8786", "--data-dir", "/data"]
+    environment:
+      RAYDUFF_TOKEN: ${RAYDUFF_TOKEN:?set RAYDUFF_TOKEN, the bearer token the API requires (at least 8 characters)}
     ports:
-      - "8000:8000"
+      - "${RAYDUFF_PUBLISH:-127.0.0.1}:8000:8000"
     depends_on:
       scheduler:
         condition: service_healthy
     healthcheck:
-      test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8000/health', timeout=5)"]
+      test: ["CMD", "python3", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8000/health', timeout=5)"]
       interval: 10s
       timeout: 6s
       retries: 5
