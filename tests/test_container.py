@@ -1,0 +1,202 @@
+"""Issue 13, must show 5: the container image built and its compose stack run, every container on
+the host's network (docker-compose.yml with docker-compose.hostnet.yml over it): a scheduler, two
+worker replicas and the API with a bearer token; a job submitted from outside reads back over HTTP
+with xarray equal to the kernels called directly.
+
+Needs a docker daemon, a compose implementation (Debian's ``docker-compose``, or the ``docker
+compose`` plugin) and a base image: ``$RAYDUFF_BASE_IMAGE``, else ``rayduff-base:bookworm``
+(made by ``.ci/base-image`` from Debian's packages), else ``python:3.11-slim`` if present. Where
+one is missing the test skips, except in CI (``CI`` set), where it fails: ``.ci/run`` provides
+them all.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import secrets
+import shutil
+import subprocess
+import time
+import warnings
+
+import httpx
+import numpy as np
+import psutil
+import pytest
+import xarray as xr
+import yaml
+
+import rayduff_kernels as rk
+from conftest import REPO, free_port
+
+# Time budget: measured here (2 shared cores) 44 s with the image's layers cached, 112 s building
+# them on the base image (73 s of it the build, pip downloading every dependency).
+BUDGET_S = 300
+pytestmark = pytest.mark.timeout(BUDGET_S)
+
+BASE_FILE = REPO / "docker-compose.yml"
+HOSTNET_FILE = REPO / "docker-compose.hostnet.yml"
+BASE_CANDIDATES = ("rayduff-base:bookworm", "python:3.11-slim")
+
+
+def _unavailable(reason: str):
+    if os.environ.get("CI"):
+        pytest.fail(f"{reason}; CI is set, so this is a failure, not a skip (.ci/run provides it)")
+    pytest.skip(reason)
+
+
+def _ok(*cmd: str) -> bool:
+    try:
+        return subprocess.run(cmd, capture_output=True, timeout=60).returncode == 0
+    except (OSError, subprocess.TimeoutExpired):
+        return False
+
+
+def compose_command() -> list[str] | None:
+    """The compose implementation here: Debian's ``docker-compose``, else the ``docker compose`` plugin."""
+    if shutil.which("docker-compose") and _ok("docker-compose", "version"):
+        return ["docker-compose"]
+    if _ok("docker", "compose", "version"):
+        return ["docker", "compose"]
+    return None
+
+
+def base_image() -> str | None:
+    if os.environ.get("RAYDUFF_BASE_IMAGE"):
+        return os.environ["RAYDUFF_BASE_IMAGE"]
+    return next((tag for tag in BASE_CANDIDATES if _ok("docker", "image", "inspect", tag)), None)
+
+
+def run(cmd: list[str], env: dict, timeout: float, check: bool = True) -> subprocess.CompletedProcess:
+    p = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=timeout,
+                       stdin=subprocess.DEVNULL)
+    if check and p.returncode != 0:
+        raise AssertionError(f"{' '.join(cmd)} exited {p.returncode}:\n{p.stdout[-3000:]}\n{p.stderr[-3000:]}")
+    return p
+
+
+def hostnet_config(compose: list[str], project: str, env: dict) -> dict:
+    """docker-compose.yml with docker-compose.hostnet.yml over it, as one configuration.
+
+    The API's published ``ports`` are dropped: under host networking Docker would discard them,
+    and docker-compose 1.29 refuses the combination (the override can only add ports).
+    """
+    out = run([*compose, "-p", project, "-f", str(BASE_FILE), "-f", str(HOSTNET_FILE), "config"], env, 60).stdout
+    doc = yaml.safe_load(out)
+    for service in doc["services"].values():
+        service.pop("ports", None)
+    return doc
+
+
+def listening(container_ids: list[str]) -> set[tuple[str, int]]:
+    """(address, port) of every TCP socket listened on by the processes of these containers."""
+    pids = set()
+    for cid in container_ids:
+        pid = int(subprocess.run(["docker", "inspect", "-f", "{{.State.Pid}}", cid], capture_output=True,
+                                 text=True, check=True).stdout)
+        proc = psutil.Process(pid)
+        pids |= {proc.pid, *(c.pid for c in proc.children(recursive=True))}
+    return {(c.laddr.ip, c.laddr.port) for c in psutil.net_connections("tcp")
+            if c.status == psutil.CONN_LISTEN and c.pid in pids}
+
+
+def test_image_and_compose_stack_serve_a_job(tmp_path):
+    if not shutil.which("docker"):
+        _unavailable("no docker command (Debian package docker.io)")
+    if not _ok("docker", "info"):
+        _unavailable("the docker daemon does not answer (dockerd not running?)")
+    compose = compose_command()
+    if compose is None:
+        _unavailable("no compose implementation (Debian package docker-compose)")
+    base = base_image()
+    if base is None:
+        _unavailable(f"no base image ({' or '.join(BASE_CANDIDATES)}; .ci/base-image makes the first)")
+
+    tag = secrets.token_hex(4)
+    project, image = f"rayduff-test-{tag}", f"rayduff:test-{tag}"
+    token = secrets.token_urlsafe(16)
+    ports = {"RAYDUFF_SCHEDULER_PORT": free_port(), "RAYDUFF_SCHEDULER_HTTP_PORT": free_port(),
+             "RAYDUFF_API_PORT": free_port()}
+    env = {**os.environ, "RAYDUFF_TOKEN": token, "RAYDUFF_BASE_IMAGE": base, "RAYDUFF_IMAGE": image,
+           "RAYDUFF_WORKERS": "2", **{k: str(v) for k, v in ports.items()}}
+    url = f"http://127.0.0.1:{ports['RAYDUFF_API_PORT']}"
+    auth = {"Authorization": f"Bearer {token}"}
+    times = {}
+
+    # the image, through the compose file's own build section (base image argument, host network)
+    t0 = time.monotonic()
+    run([*compose, "-p", project, "-f", str(BASE_FILE), "build", "scheduler"], env, BUDGET_S - 120)
+    times["build"] = time.monotonic() - t0
+
+    doc = hostnet_config(compose, project, env)
+    services = doc["services"]
+    assert set(services) == {"scheduler", "worker", "api"}
+    assert all(s["network_mode"] == "host" and s["image"] == image for s in services.values())
+    assert services["worker"]["deploy"]["replicas"] == 2
+    assert services["api"]["environment"]["RAYDUFF_TOKEN"] == token
+    merged = tmp_path / "hostnet.yml"
+    merged.write_text(yaml.safe_dump(doc))
+    stack = [*compose, "-p", project, "-f", str(merged)]
+    try:
+        t0 = time.monotonic()
+        run([*stack, "up", "-d", "--no-build"], env, 180)
+        deadline, health = time.monotonic() + 120, {}
+        while time.monotonic() < deadline:
+            try:
+                r = httpx.get(url + "/health", timeout=5)
+                health = r.json()
+                if r.status_code == 200 and health["workers"] == 2:
+                    break
+            except httpx.HTTPError:
+                pass
+            time.sleep(0.5)
+        else:
+            raise AssertionError(f"the API did not report 2 workers within 120 s: {health}")
+        times["up"] = time.monotonic() - t0
+        assert health["scheduler"] == f"tcp://127.0.0.1:{ports['RAYDUFF_SCHEDULER_PORT']}"
+        workers = run([*stack, "ps", "-q", "worker"], env, 60).stdout.split()
+        assert len(workers) == 2  # two replicas of one service, each one dask worker
+        assert len({a.rsplit(":", 1)[1] for a in health["worker_addresses"]}) == 2
+
+        # the API needs the token; everything of the stack listens on loopback only
+        assert httpx.get(url + "/processes", timeout=10).status_code == 401
+        all_ids = run([*stack, "ps", "-q"], env, 60).stdout.split()
+        sockets = listening(all_ids)
+        assert ("127.0.0.1", ports["RAYDUFF_API_PORT"]) in sockets
+        assert ("127.0.0.1", ports["RAYDUFF_SCHEDULER_PORT"]) in sockets
+        assert {ip for ip, _ in sockets} == {"127.0.0.1"}, sockets
+
+        # a job from outside, read back over HTTP with xarray
+        t0 = time.monotonic()
+        inputs = {"axes": {"F": {"start": 0.0, "stop": 2.0, "num": 8}},
+                  "options": {"transient_periods": 20, "periods": 30, "chunk_points": 2}}
+        r = httpx.post(f"{url}/processes/lyapunov/execution", json={"inputs": inputs}, headers=auth, timeout=30)
+        assert r.status_code == 201, r.text
+        job_id = r.json()["jobID"]
+        info = {}
+        while time.monotonic() - t0 < 120:
+            info = httpx.get(f"{url}/jobs/{job_id}", params={"wait": 30}, headers=auth, timeout=40).json()
+            if info["status"] in ("successful", "failed", "dismissed"):
+                break
+        assert info["status"] == "successful", info
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            ds = xr.open_zarr(f"{url}/jobs/{job_id}/zarr", storage_options={"headers": auth}).load()
+        times["job"] = time.monotonic() - t0
+        direct = rk.simulate({"F": np.linspace(0, 2, 8)}, rk.ScanOptions(transient_periods=20, periods=30, samples=1))
+        assert ds.sizes == {"F": 8}
+        for name in ("lle", "lle2", "regime", "period", "resolved"):
+            np.testing.assert_array_equal(ds[name].values, direct[name], err_msg=name)
+        np.testing.assert_array_equal(ds.F.values, np.linspace(0, 2, 8))
+        print(f"container test stages (s): {json.dumps({k: round(v, 1) for k, v in times.items()})}")
+    except BaseException:
+        logs = run([*stack, "logs", "--no-color", "--tail", "40"], env, 60, check=False)
+        print(logs.stdout[-8000:], logs.stderr[-2000:])
+        raise
+    finally:
+        t0 = time.monotonic()
+        run([*stack, "down", "-v", "--remove-orphans", "-t", "10"], env, 120, check=False)
+        print(f"container test: stack down in {time.monotonic() - t0:.1f} s")
+        # --no-prune keeps the untagged layers below, the build cache of the next run
+        run(["docker", "rmi", "--no-prune", image], env, 60, check=False)
