@@ -30,9 +30,12 @@ import yaml
 import rayduff_kernels as rk
 from conftest import REPO, free_port
 
-# Time budget: measured here (2 shared cores) 44 s with the image's layers cached, 112 s building
-# them on the base image (73 s of it the build, pip downloading every dependency).
-BUDGET_S = 300
+# Time budget. Measured here (2 cores shared with other engineers' tests): 44 s with the image's
+# layers cached and the machine quiet, 73-119 s at load 6-8 (stack start-up 53-91 s of it: the
+# workers run at nice 10, so loading the kernels competes badly); building the layers on a new
+# base image 112 s quiet (the build 73 s, pip downloading every dependency), 241 s at load 6.5
+# (the build 178 s).
+BUDGET_S = 480
 pytestmark = pytest.mark.timeout(BUDGET_S)
 
 BASE_FILE = REPO / "docker-compose.yml"
