@@ -1,7 +1,8 @@
 """Issue 13, must show 5: the container image built and its compose stack run, every container on
 the host's network (docker-compose.yml with docker-compose.hostnet.yml over it): a scheduler, two
 worker replicas and the API with a bearer token; a job submitted from outside reads back over HTTP
-with xarray equal to the kernels called directly.
+with xarray equal to the kernels called directly. Without a token, compose refuses the stack and
+the image's default command refuses to start; every socket the stack listens on is on loopback.
 
 Needs a docker daemon, a compose implementation (Debian's ``docker-compose``, or the ``docker
 compose`` plugin) and a base image: ``$RAYDUFF_BASE_IMAGE``, else ``rayduff-base:bookworm``
@@ -131,6 +132,14 @@ def test_image_and_compose_stack_serve_a_job(tmp_path):
     t0 = time.monotonic()
     run([*compose, "-p", project, "-f", str(BASE_FILE), "build", "scheduler"], env, BUDGET_S - 120)
     times["build"] = time.monotonic() - t0
+
+    # no unauthenticated API on every interface: compose refuses to start without a token, and so
+    # does the image's own default command
+    no_token = {k: v for k, v in env.items() if k != "RAYDUFF_TOKEN"}
+    refused = run([*compose, "-p", project, "-f", str(BASE_FILE), "config"], no_token, 60, check=False)
+    assert refused.returncode != 0 and "RAYDUFF_TOKEN" in refused.stdout + refused.stderr, refused
+    refused = run(["docker", "run", "--rm", "--network", "none", image], no_token, 60, check=False)
+    assert refused.returncode == 2 and "RAYDUFF_TOKEN" in refused.stderr, refused
 
     doc = hostnet_config(compose, project, env)
     services = doc["services"]
