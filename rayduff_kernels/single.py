@@ -33,7 +33,8 @@ from numba import njit
 
 from .rhs import acc, dadv, dadx
 
-__all__ = ["forcing_table", "advance", "advance_extrema", "period_map", "period_samples"]
+__all__ = ["forcing_table", "advance", "advance_extrema", "period_map", "period_samples", "period_map_tangents",
+           "N_DIRECTION"]
 
 
 @njit(cache=True, nogil=True)
@@ -212,3 +213,133 @@ def period_samples(x, v, coeffs, Omega, n_steps, radius):
         xs[i] = x
         x, v = _rk4(x, v, h, tab[2 * i], tab[2 * i + 1], tab[2 * i + 2], em, eb, ek1, ek2, g, al, lam, F)
     return xs, False
+
+
+#: Length of one parameter direction of :func:`period_map_tangents`: the derivatives of the
+#: eight coefficients (em, eb, ek1, ek2, g, al, lam, F) and of Omega.
+N_DIRECTION = 9
+
+
+@njit(inline="always")
+def _dacc_dcoeffs(x, v, c, d):
+    """Sum over the coefficients of (da/dcoeff_i) * d[i], a being linear in every coefficient."""
+    v2 = v * v
+    return (-v * (1.0 - v2) * d[0] - v2 * d[1] - x * v * d[2] - x * v2 * d[3] - x * d[4] - c * x * d[5]
+            - x * x * x * d[6] + c * d[7])
+
+
+@njit(cache=True, nogil=True)
+def period_map_tangents(x, v, coeffs, Omega, n_steps, periods, radius, directions):
+    """``periods`` forcing periods from (x, v) at t = 0 (mod T), differentiated exactly.
+
+    The tangents are the forward-mode derivatives of the same RK4 stages as the state (so
+    they are the exact derivatives of the discrete map, as in :func:`period_map`): two
+    columns d/dx0, d/dv0 and one column per row of ``directions`` (float64, shape
+    (k, :data:`N_DIRECTION`)): a parameter direction given as the derivatives of the eight
+    coefficients (``coeffs`` order) and of Omega. Omega enters the discrete map only through
+    the step h = 2*pi/(Omega*n_steps) (the stage forcings cos(pi*j/n_steps) do not depend on
+    it), so d/dOmega is the derivative with respect to h times dh/dOmega = -h/Omega.
+
+    Returns ``(x1, v1, tangents, strobe, xmin, xmax, escaped)``: the state after ``periods``
+    periods; ``tangents`` (2, 2 + k): the monodromy matrix of the ``periods``-th iterate in
+    columns 0-1 and d(x1, v1)/d(direction) in the others; ``strobe`` (periods, 2): the state
+    at t = 0, T, ..., (periods-1)*T; ``xmin``, ``xmax``: the extremes of x over every step
+    (the start included). After an escape everything but the state is NaN.
+    """
+    em, eb, ek1, ek2, g, al, lam, F = (
+        coeffs[0], coeffs[1], coeffs[2], coeffs[3], coeffs[4], coeffs[5], coeffs[6], coeffs[7]
+    )
+    k = directions.shape[0]
+    m = 2 + k
+    tab = forcing_table(n_steps)
+    h = 2.0 * math.pi / Omega / n_steps
+    h2 = 0.5 * h
+    s6 = h / 6.0
+    # per column: dh and the coefficient derivatives (zero for the two state columns)
+    dh = np.zeros(m)
+    dc = np.zeros((m, 8))
+    for j in range(k):
+        dh[2 + j] = -h / Omega * directions[j, 8]
+        for i in range(8):
+            dc[2 + j, i] = directions[j, i]
+    tx = np.zeros(m)
+    tv = np.zeros(m)
+    tx[0] = 1.0
+    tv[1] = 1.0
+    k1x = np.empty(m)
+    k1v = np.empty(m)
+    k2x = np.empty(m)
+    k2v = np.empty(m)
+    k3x = np.empty(m)
+    k3v = np.empty(m)
+    k4x = np.empty(m)
+    k4v = np.empty(m)
+    tangents = np.full((2, m), np.nan)
+    strobe = np.full((periods, 2), np.nan)
+    if not _bounded(x, v, radius):
+        return x, v, tangents, strobe, np.nan, np.nan, True
+    xmin = x
+    xmax = x
+    for p in range(periods):
+        strobe[p, 0] = x
+        strobe[p, 1] = v
+        for i in range(n_steps):
+            c0, ch, c1 = tab[2 * i], tab[2 * i + 1], tab[2 * i + 2]
+            # stage 1
+            kx1 = v
+            kv1 = acc(x, v, c0, em, eb, ek1, ek2, g, al, lam, F)
+            jx = dadx(x, v, c0, em, eb, ek1, ek2, g, al, lam)
+            jv = dadv(x, v, em, eb, ek1, ek2)
+            for j in range(m):
+                k1x[j] = tv[j]
+                k1v[j] = jx * tx[j] + jv * tv[j] + _dacc_dcoeffs(x, v, c0, dc[j])
+            # stage 2
+            x2, v2 = x + h2 * kx1, v + h2 * kv1
+            kx2 = v2
+            kv2 = acc(x2, v2, ch, em, eb, ek1, ek2, g, al, lam, F)
+            jx = dadx(x2, v2, ch, em, eb, ek1, ek2, g, al, lam)
+            jv = dadv(x2, v2, em, eb, ek1, ek2)
+            for j in range(m):
+                dx2 = tx[j] + 0.5 * dh[j] * kx1 + h2 * k1x[j]
+                dv2 = tv[j] + 0.5 * dh[j] * kv1 + h2 * k1v[j]
+                k2x[j] = dv2
+                k2v[j] = jx * dx2 + jv * dv2 + _dacc_dcoeffs(x2, v2, ch, dc[j])
+            # stage 3
+            x3, v3 = x + h2 * kx2, v + h2 * kv2
+            kx3 = v3
+            kv3 = acc(x3, v3, ch, em, eb, ek1, ek2, g, al, lam, F)
+            jx = dadx(x3, v3, ch, em, eb, ek1, ek2, g, al, lam)
+            jv = dadv(x3, v3, em, eb, ek1, ek2)
+            for j in range(m):
+                dx3 = tx[j] + 0.5 * dh[j] * kx2 + h2 * k2x[j]
+                dv3 = tv[j] + 0.5 * dh[j] * kv2 + h2 * k2v[j]
+                k3x[j] = dv3
+                k3v[j] = jx * dx3 + jv * dv3 + _dacc_dcoeffs(x3, v3, ch, dc[j])
+            # stage 4
+            x4, v4 = x + h * kx3, v + h * kv3
+            kx4 = v4
+            kv4 = acc(x4, v4, c1, em, eb, ek1, ek2, g, al, lam, F)
+            jx = dadx(x4, v4, c1, em, eb, ek1, ek2, g, al, lam)
+            jv = dadv(x4, v4, em, eb, ek1, ek2)
+            for j in range(m):
+                dx4 = tx[j] + dh[j] * kx3 + h * k3x[j]
+                dv4 = tv[j] + dh[j] * kv3 + h * k3v[j]
+                k4x[j] = dv4
+                k4v[j] = jx * dx4 + jv * dv4 + _dacc_dcoeffs(x4, v4, c1, dc[j])
+            sx = kx1 + 2.0 * kx2 + 2.0 * kx3 + kx4
+            sv = kv1 + 2.0 * kv2 + 2.0 * kv3 + kv4
+            for j in range(m):
+                tx[j] += dh[j] / 6.0 * sx + s6 * (k1x[j] + 2.0 * k2x[j] + 2.0 * k3x[j] + k4x[j])
+                tv[j] += dh[j] / 6.0 * sv + s6 * (k1v[j] + 2.0 * k2v[j] + 2.0 * k3v[j] + k4v[j])
+            x = x + s6 * sx
+            v = v + s6 * sv
+            if not _bounded(x, v, radius):
+                return x, v, tangents, strobe, np.nan, np.nan, True
+            if x < xmin:
+                xmin = x
+            if x > xmax:
+                xmax = x
+    for j in range(m):
+        tangents[0, j] = tx[j]
+        tangents[1, j] = tv[j]
+    return x, v, tangents, strobe, xmin, xmax, False
