@@ -7,6 +7,8 @@ grid scans (:func:`simulate`), phase portraits (:func:`trajectory`) and harmonic
 
 from . import _numba_setup  # noqa: F401  (code-generation settings before any compile)
 from .integrate import LANES
+from .continuation import *  # noqa: F401,F403
+from .continuation import __all__ as _continuation_all
 from .harmonic_balance import *  # noqa: F401,F403
 from .harmonic_balance import __all__ as _hb_all
 from .model import *  # noqa: F401,F403
@@ -28,3 +30,4 @@ __version__ = "0.1.0"
 
 __all__ = ["LANES", *_model_all, *_options_all, *_types_all, *_scan_all, *_trajectory_all, *_hb_all, *_paper_all,
            *_sweep_all]
+__all__ += list(_continuation_all)
