@@ -88,6 +88,7 @@ def exact_at(curve: Curve, seg: Segment, index: int, value: float, tol: float) -
     out = curve.point(res, seg.a.tau, 0.0)
     if out is None:
         return pt
+    out.u[index] = value  # exact, not (S*value)/S: the two differ in the last bit
     out.s = seg.a.s + float(np.linalg.norm(out.su - seg.a.su))
     return out
 
@@ -167,6 +168,8 @@ def continue_orbit(seed: Seed, parameter: str, bounds: Sequence[float], *, direc
     def on_bound(seg: Segment, index: int, bound: float) -> Point | None:
         return exact_at(curve, seg, index, bound, options.bifurcation_tol)
 
+    if np.any(wanted == lam0):
+        found.append(special_point("value", problem, 2, start, 0, (start, start), options, None, 0.0))
     points, reason = follow(curve, start, bounds=[(2, lo, hi)], on_segment=on_segment, on_bound=on_bound,
                             max_points=options.max_points, change=change, ds=ds0)
     found.sort(key=lambda p: p.s)

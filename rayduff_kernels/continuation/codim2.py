@@ -100,6 +100,8 @@ def continue_bifurcation(point: SpecialPoint, parameter: str, bounds: Sequence[f
     def on_bound(seg: Segment, index: int, bound: float) -> Point | None:
         return exact_at(curve, seg, index, bound, options.bifurcation_tol)
 
+    if np.any(wanted == u0[3]):
+        found.append(special_point("value", problem, 3, start, 0, (start, start), options, None, 0.0))
     points, reason = follow(curve, start, bounds=[(3, lo, hi), (2, lo1, hi1)], on_segment=on_segment,
                             on_bound=on_bound, max_points=options.max_points, change=change)
     if reason == "bifurcation":
