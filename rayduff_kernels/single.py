@@ -292,14 +292,21 @@ def period_map_tangents(x, v, coeffs, Omega, n_steps, periods, radius, direction
             jv = dadv(x, v, em, eb, ek1, ek2)
             for j in range(m):
                 k1x[j] = tv[j]
-                k1v[j] = jx * tx[j] + jv * tv[j] + _dacc_dcoeffs(x, v, c0, dc[j])
+                k1v[j] = jx * tx[j] + jv * tv[j]
+            for j in range(2, m):
+                k1v[j] += _dacc_dcoeffs(x, v, c0, dc[j])
             # stage 2
             x2, v2 = x + h2 * kx1, v + h2 * kv1
             kx2 = v2
             kv2 = acc(x2, v2, ch, em, eb, ek1, ek2, g, al, lam, F)
             jx = dadx(x2, v2, ch, em, eb, ek1, ek2, g, al, lam)
             jv = dadv(x2, v2, em, eb, ek1, ek2)
-            for j in range(m):
+            for j in range(2):
+                dx2 = tx[j] + h2 * k1x[j]
+                dv2 = tv[j] + h2 * k1v[j]
+                k2x[j] = dv2
+                k2v[j] = jx * dx2 + jv * dv2
+            for j in range(2, m):
                 dx2 = tx[j] + 0.5 * dh[j] * kx1 + h2 * k1x[j]
                 dv2 = tv[j] + 0.5 * dh[j] * kv1 + h2 * k1v[j]
                 k2x[j] = dv2
@@ -310,7 +317,12 @@ def period_map_tangents(x, v, coeffs, Omega, n_steps, periods, radius, direction
             kv3 = acc(x3, v3, ch, em, eb, ek1, ek2, g, al, lam, F)
             jx = dadx(x3, v3, ch, em, eb, ek1, ek2, g, al, lam)
             jv = dadv(x3, v3, em, eb, ek1, ek2)
-            for j in range(m):
+            for j in range(2):
+                dx3 = tx[j] + h2 * k2x[j]
+                dv3 = tv[j] + h2 * k2v[j]
+                k3x[j] = dv3
+                k3v[j] = jx * dx3 + jv * dv3
+            for j in range(2, m):
                 dx3 = tx[j] + 0.5 * dh[j] * kx2 + h2 * k2x[j]
                 dv3 = tv[j] + 0.5 * dh[j] * kv2 + h2 * k2v[j]
                 k3x[j] = dv3
@@ -321,7 +333,12 @@ def period_map_tangents(x, v, coeffs, Omega, n_steps, periods, radius, direction
             kv4 = acc(x4, v4, c1, em, eb, ek1, ek2, g, al, lam, F)
             jx = dadx(x4, v4, c1, em, eb, ek1, ek2, g, al, lam)
             jv = dadv(x4, v4, em, eb, ek1, ek2)
-            for j in range(m):
+            for j in range(2):
+                dx4 = tx[j] + h * k3x[j]
+                dv4 = tv[j] + h * k3v[j]
+                k4x[j] = dv4
+                k4v[j] = jx * dx4 + jv * dv4
+            for j in range(2, m):
                 dx4 = tx[j] + dh[j] * kx3 + h * k3x[j]
                 dv4 = tv[j] + dh[j] * kv3 + h * k3v[j]
                 k4x[j] = dv4
@@ -329,8 +346,11 @@ def period_map_tangents(x, v, coeffs, Omega, n_steps, periods, radius, direction
             sx = kx1 + 2.0 * kx2 + 2.0 * kx3 + kx4
             sv = kv1 + 2.0 * kv2 + 2.0 * kv3 + kv4
             for j in range(m):
-                tx[j] += dh[j] / 6.0 * sx + s6 * (k1x[j] + 2.0 * k2x[j] + 2.0 * k3x[j] + k4x[j])
-                tv[j] += dh[j] / 6.0 * sv + s6 * (k1v[j] + 2.0 * k2v[j] + 2.0 * k3v[j] + k4v[j])
+                tx[j] += s6 * (k1x[j] + 2.0 * k2x[j] + 2.0 * k3x[j] + k4x[j])
+                tv[j] += s6 * (k1v[j] + 2.0 * k2v[j] + 2.0 * k3v[j] + k4v[j])
+            for j in range(2, m):
+                tx[j] += dh[j] / 6.0 * sx
+                tv[j] += dh[j] / 6.0 * sv
             x = x + s6 * sx
             v = v + s6 * sv
             if not _bounded(x, v, radius):

@@ -216,7 +216,12 @@ def _resolution(problem: OrbitProblem, points: list[Point], options: Continuatio
             err[i] = math.inf
             continue
         J = pt.result.evaluation.jac[:2] * S[:2, None] / S[None, :]
-        delta, *_ = np.linalg.lstsq(J, -(r2 * S[:2]), rcond=None)
+        # minimum-norm solution of J delta = -r: delta = -J^T (J J^T)^-1 r (J has full rank 2
+        # on a regular branch, folds included)
+        try:
+            delta = -J.T @ np.linalg.solve(J @ J.T, r2 * S[:2])
+        except np.linalg.LinAlgError:
+            delta = np.full(J.shape[1], np.inf)
         err[i] = float(np.linalg.norm(delta))
         flag[i] = 1 if err[i] <= options.resolution_tol else 0
     return err, flag

@@ -120,6 +120,8 @@ class OrbitProblem:
         self._c00 = corners[0]
         self._d = [corners[1 << i] - corners[0] for i in range(k)]
         self._d12 = corners[3] - corners[1] - corners[2] + corners[0] if k == 2 else None
+        self._constant_dirs = None
+        self._constant_dirs = self._directions([0.0] * k) if self._d12 is None else None
         probe = [0.37 + 0.11 * i for i in range(k)]
         if not np.allclose(self._coeffs(probe), self._coeffs_at(probe), rtol=1e-12, atol=1e-14):
             raise RuntimeError("rhs.coefficient_rows is no longer multilinear in the parameters")
@@ -133,6 +135,8 @@ class OrbitProblem:
         return c
 
     def _directions(self, lam: Sequence[float]) -> np.ndarray:
+        if self._d12 is None and self._constant_dirs is not None:
+            return self._constant_dirs
         dirs = np.zeros((self.k, N_DIRECTION))
         for i in range(self.k):
             dirs[i, :8] = self._d[i]
@@ -192,7 +196,9 @@ class OrbitProblem:
 
     def residual_norm(self, ev: Evaluation) -> float:
         """|S r|_inf / (1 + |S z|_inf): the scaled, relative shooting residual."""
-        return float(np.max(np.abs(ev.r * self.scale[:2])) / (1.0 + np.max(np.abs(ev.u[:2] * self.scale[:2]))))
+        s1 = self.scale[1]
+        r = max(abs(ev.r[0]), abs(ev.r[1]) * s1)
+        return float(r / (1.0 + max(abs(ev.u[0]), abs(ev.u[1]) * s1)))
 
 
 @dataclass
@@ -219,35 +225,41 @@ def newton(problem: OrbitProblem, u: np.ndarray, *, A: np.ndarray | None = None,
     it. Returns None on escape, a singular system or no convergence in ``max_iter`` steps.
     """
     S = problem.scale
+    d = S.size
+    closing = 2 + (0 if A is None else A.shape[0])
     u = np.asarray(u, dtype=np.float64).copy()
+    scale_rows = S[:2, None] / S[None, :]   # G's rows in scaled unknowns, scaled like S z
+    J = np.empty((d, d))
+    F = np.empty(d)
     for it in range(1, max_iter + 2):
         ev = problem.evaluate(u)
         if ev is None:
             return None
-        rows = [ev.jac]
-        vals = [ev.r]
         ok = problem.residual_norm(ev) <= tol
+        J[:2] = ev.jac * scale_rows
+        F[:2] = ev.r * S[:2]
+        row = 2
         if extra is not None:
             ev_vals, ev_grad = extra(u, ev)
-            rows.append(ev_grad)
-            vals.append(ev_vals)
+            q = ev_vals.size
+            J[2:2 + q] = ev_grad / S[None, :]
+            F[2:2 + q] = ev_vals
+            row += q
+            if it == 1 and closing + q != d:
+                raise RuntimeError(f"newton: {closing + q} equations for {d} unknowns")
             ok = ok and bool(np.all(np.abs(ev_vals) <= extra_tol))
+        if it == 1 and extra is None and closing != d:
+            raise RuntimeError(f"newton: {closing} equations for {d} unknowns")
         su = S * u
         if A is not None:
             cval = A @ su - b
+            J[row:] = A
+            F[row:] = cval
             ok = ok and bool(np.all(np.abs(cval) <= 1e-12 * (1.0 + np.max(np.abs(su)))))
         if ok:
             return NewtonResult(u=u, evaluation=ev, iterations=it)
         if it > max_iter:
             return None
-        # scaled system: unknowns S u, equations scaled like S z for G
-        J = np.vstack(rows) / S[None, :]
-        J[:2] *= S[:2, None]
-        F = np.concatenate(vals)
-        F[:2] *= S[:2]
-        if A is not None:
-            J = np.vstack([J, A])
-            F = np.concatenate([F, cval])
         try:
             step = np.linalg.solve(J, -F)
         except np.linalg.LinAlgError:
