@@ -117,6 +117,11 @@ def test_period_doubling_against_the_split_of_brute_force_strobe_samples():
     two = np.max(np.abs(x[:, 2:] - x[:, :-2]), axis=1)   # period-2 test
     assert np.all(one[:2] < 1e-9)                        # below: a single point
     assert np.all(two[2:] < 1e-9) and np.all(one[2:] > 1e-3)  # above: two points
+    # a settled period-2 point of the simulation seeds the period-2 orbit (the two
+    # discretisations, 320 and 315 steps, differ by ~1e-9 here)
+    two_seed = rk.seed_from_samples({**FIG1, "gamma": -1.0, "F": above[0]}, x[2], out["v"][2], 2)
+    assert two_seed.period == 2 and abs(two_seed.x - x[2, -1]) < 1e-7 and abs(two_seed.v - out["v"][2, -1]) < 1e-7
+    assert np.max(np.abs(two_seed.multipliers)) < 1
     d2 = (x[2:, -1] - x[2:, -2]) ** 2
     coef = np.polyfit(above - 0.457, d2, 2)
     roots = np.roots(coef) + 0.457
@@ -187,3 +192,36 @@ def test_codim2_fold_curve_in_F_Omega_against_one_parameter_continuation():
         f = [b.value for b in one.bifurcations if b.kind == "fold" and b.value > 0.8]
         assert len(f) == 1
         assert abs(curve[W] - f[0]) < 1e-10, (W, curve[W], f[0])  # measured: <= 7e-12
+
+
+@pytest.mark.timeout(180)
+@pytest.mark.parametrize("gamma, kind", [(-1.0, "period_doubling"), (1.0, "neimark_sacker")])
+def test_codim2_period_doubling_and_neimark_sacker_curves(gamma, kind):
+    """The first period doubling (gamma = -1) and the Neimark-Sacker point (gamma = +1)
+    followed in (F, Omega): at Omega = 1.07 the curve's F against the point found by
+    one-parameter continuation in F there (measured: agree to 1e-13), the multipliers on the
+    curve at -1 or on the unit circle. Decreasing Omega, the Neimark-Sacker curve ends where
+    its pair becomes real: a 1:2 resonance (double multiplier -1) at Omega = 0.95407,
+    F = 0.51685, checked here by the multipliers at the located point."""
+    opts = {"steps_per_period": 400}
+    x0 = 1.0 if gamma < 0 else 0.0
+    seed = seed_from_state({**FIG1, "gamma": gamma, "F": 0.0}, x0, 0.0, options=opts)
+    p = continue_orbit(seed, "F", (0.0, 2.0), stop_at=(kind,), options=opts).bifurcations[-1]
+    up = continue_bifurcation(p, "Omega", (0.9, 1.1), values=[1.07], options=opts)
+    assert up.stop_reason == "bound" and up.valid.all()
+    if kind == "period_doubling":
+        assert np.all(np.abs(up.multipliers[:, 0] + 1) < 1e-7)
+    else:
+        assert np.all(np.abs(np.abs(up.multipliers) - 1) < 1e-7) and np.all(np.abs(up.multipliers.imag) > 0)
+    (q,) = up.values_found
+    s = seed_from_state({**FIG1, "gamma": gamma, "F": 0.0, "Omega": 1.07}, x0, 0.0, options=opts)
+    one = continue_orbit(s, "F", (0.0, 2.0), stop_at=(kind,), options=opts).bifurcations[-1]
+    assert one.kind == kind and abs(one.value - q.params["F"]) < 1e-10
+    down = continue_bifurcation(p, "Omega", (0.9, 1.1), direction=-1, options=opts)
+    if kind == "neimark_sacker":
+        assert down.stop_reason == "invalid" and not down.valid[-1] and down.valid[:-1].all()
+        (r,) = down.special_points
+        assert r.kind == "resonance_1_2" and np.all(np.abs(r.multipliers + 1) < 1e-6)
+        assert abs(r.value - 0.95407) < 1e-4 and abs(r.params["F"] - 0.51685) < 1e-4
+    else:
+        assert down.stop_reason == "bound" and down.special_points == ()

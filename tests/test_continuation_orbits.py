@@ -236,6 +236,11 @@ def test_through_two_folds_and_back_returns_to_the_starting_orbit():
     assert np.all(fwd.resolved == 1)
 
 
+def _fold():
+    seed = seed_from_state({**FIG1, "gamma": -1.0, "F": 0.0}, 1.0, 0.0)
+    return continue_orbit(seed, "F", (0.0, 2.0), stop_at=("fold",)).bifurcations[-1]
+
+
 @pytest.mark.parametrize("call, field", [
     (lambda s: continue_orbit(s, "x0", (0, 1)), "parameter"),
     (lambda s: continue_orbit(s, "nope", (0, 1)), "parameter"),
@@ -258,6 +263,11 @@ def test_through_two_folds_and_back_returns_to_the_starting_orbit():
     (lambda s: seed_from_harmonic_balance({**FIG1, "F": 0.1}, 7), "solution"),
     (lambda s: rk.switch_period_doubling(s), "point"),
     (lambda s: rk.follow_period_doublings(s, "F", (0, 1), 0), "doublings"),
+    (lambda s: rk.continue_bifurcation(s, "Omega", (0.5, 1.5)), "point"),
+    (lambda s: rk.continue_bifurcation(_fold(), "F", (0.5, 1.5)), "parameter"),
+    (lambda s: rk.continue_bifurcation(_fold(), "Omega", (1.5, 2.5)), "bounds"),
+    (lambda s: rk.continue_bifurcation(_fold(), "Omega", (0.5, 1.5), first_bounds=(0, 0.5)), "first_bounds"),
+    (lambda s: rk.continue_bifurcation(_fold(), "Omega", (0.5, 1.5), values="abc"), "values"),
 ])
 @pytest.mark.timeout(60)
 def test_bad_input_names_the_field(call, field):

@@ -39,7 +39,8 @@ def continue_bifurcation(point: SpecialPoint, parameter: str, bounds: Sequence[f
     on the bound. ``direction``: +1 to start with ``parameter`` increasing. ``values``:
     values of ``parameter`` at which curve points are located exactly
     (:attr:`BifurcationCurve.values_found`). A Neimark-Sacker curve stops where its
-    multipliers become real (a strong resonance).
+    multipliers become real, a strong resonance (double multiplier +1 or -1), located and
+    labelled ``resonance_1_1`` or ``resonance_1_2`` in :attr:`BifurcationCurve.special_points`.
 
     Returns a :class:`BifurcationCurve`. Raises ``ValueError`` naming the field.
     """
@@ -81,6 +82,7 @@ def continue_bifurcation(point: SpecialPoint, parameter: str, bounds: Sequence[f
     start.tau = (1.0 if start.tau[3] * direction >= 0 else -1.0) * start.tau
 
     found: list[SpecialPoint] = []
+    special: list[SpecialPoint] = []
     counter = [0]
 
     def valid(pt: Point) -> bool:
@@ -95,7 +97,17 @@ def continue_bifurcation(point: SpecialPoint, parameter: str, bounds: Sequence[f
                 if pt is not None:
                     found.append(special_point("value", problem, 3, pt, index, (pt, pt), options, None,
                                                pt.u[3] - value))
-        return not valid(seg.b)
+        if valid(seg.a) and not valid(seg.b):
+            # the pair became real: a double multiplier +1 (1:1) or -1 (1:2 resonance)
+            located = seg.locate(lambda q: test_values(q.result.evaluation.M)[3], options.bifurcation_tol)
+            if located is not None:
+                pt, ea, eb = located
+                M = pt.result.evaluation.M
+                label = "resonance_1_1" if M[0, 0] + M[1, 1] > 0 else "resonance_1_2"
+                special.append(special_point(label, problem, 3, pt, index, (ea, eb), options, 3,
+                                             test_values(M)[3]))
+            return True
+        return False
 
     def on_bound(seg: Segment, index: int, bound: float) -> Point | None:
         return exact_at(curve, seg, index, bound, options.bifurcation_tol)
@@ -120,5 +132,5 @@ def continue_bifurcation(point: SpecialPoint, parameter: str, bounds: Sequence[f
         multipliers=np.array([multipliers(ev.M) for ev in evs]).reshape(m, 2),
         newton_iterations=np.array([pt.result.iterations for pt in points], dtype=np.int16),
         valid=np.array([valid(pt) for pt in points]), step_error=err, resolved=flag,
-        values_found=tuple(found), stop_reason=reason,
+        values_found=tuple(found), special_points=tuple(special), stop_reason=reason,
     )

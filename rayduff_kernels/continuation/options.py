@@ -8,7 +8,7 @@ scan unless told otherwise; validation uses the same checker.
 from __future__ import annotations
 
 from dataclasses import MISSING, asdict, dataclass, field, fields, replace
-from typing import Any
+from typing import Any, Mapping
 
 from ..options import ScanOptions, _check_option, _opt
 
@@ -102,8 +102,8 @@ class ContinuationOptions:
             return cls()
         if isinstance(options, cls):
             return options
-        if isinstance(options, dict):
-            return cls.from_mapping(options)
+        if isinstance(options, Mapping):
+            return cls.from_mapping(dict(options))
         raise ValueError(f"'options': must be a ContinuationOptions or a mapping, got {type(options).__name__}")
 
     def replace(self, **changes) -> "ContinuationOptions":

@@ -21,8 +21,8 @@ BIFURCATION_KINDS = ("fold", "branch_point", "period_doubling", "neimark_sacker"
 class SpecialPoint:
     """A located point of a branch: a bifurcation, or a point at a requested parameter value.
 
-    - ``kind``: one of :data:`BIFURCATION_KINDS`, or ``"value"`` (a requested value) or
-      ``"end"`` (the branch reached a bound of its range);
+    - ``kind``: one of :data:`BIFURCATION_KINDS`, ``"value"`` (a requested value), or on a
+      two-parameter curve ``"resonance_1_1"`` / ``"resonance_1_2"`` (a strong resonance);
     - ``parameter`` and ``value``: the branch's parameter and its value here;
     - ``x``, ``v``: the orbit's state at t = 0 (mod T); ``period``: in forcing periods;
       ``strobe`` (period, 2): its states at t = 0, T, ..., (period-1)T;
@@ -135,6 +135,8 @@ class BifurcationCurve:
       as in :class:`Branch` (the bifurcation condition itself is not rechecked);
 
     ``values_found``: points at requested values of the second parameter;
+    ``special_points``: codimension-two points located on the curve (so far the strong
+    resonances ``resonance_1_1``, ``resonance_1_2`` where a Neimark-Sacker curve ends);
     ``stop_reason`` as in :class:`Branch` (``"invalid"``: the Neimark-Sacker pair became
     real, a strong resonance).
     """
@@ -157,6 +159,7 @@ class BifurcationCurve:
     step_error: np.ndarray
     resolved: np.ndarray
     values_found: tuple[SpecialPoint, ...]
+    special_points: tuple[SpecialPoint, ...]
     stop_reason: str
 
     def __len__(self) -> int:
@@ -166,7 +169,7 @@ class BifurcationCurve:
         out = {}
         for f in fields(self):
             value = getattr(self, f.name)
-            if f.name == "values_found":
+            if f.name in ("values_found", "special_points"):
                 value = [{g.name: getattr(p, g.name) for g in fields(p)} for p in value]
             out[f.name] = value
         return out
