@@ -225,3 +225,60 @@ def test_codim2_period_doubling_and_neimark_sacker_curves(gamma, kind):
         assert abs(r.value - 0.95407) < 1e-4 and abs(r.params["F"] - 0.51685) < 1e-4
     else:
         assert down.stop_reason == "bound" and down.special_points == ()
+
+
+@pytest.mark.timeout(180)
+def test_branch_point_of_a_symmetric_system_from_both_of_its_branches():
+    """With beta = k1 = alpha = 0 the model is symmetric under x -> -x, t -> t + T/2, and the
+    symmetric orbit grown from the saddle (0, 0) loses its symmetry at a pitchfork: a branch
+    point (multiplier +1, the parameter not turning: measured F = 1.136470). The asymmetric
+    orbit grown from (1, 0) reaches the same point from the other branch of the pitchfork
+    (there det(M - I) keeps its sign and the parameter turns) and goes on to the mirror
+    orbits, ending at the mirror equilibrium (-1, 0). Reference: DOP853 over half a period,
+    A(z) = |z + Phi_{T/2}(z)| (zero exactly for a symmetric orbit): zero on the symmetric
+    branch, and on the asymmetric one growing like sqrt(F_bp - F) (pitchfork).
+
+    316 steps per period: an even count, so that the discrete map keeps the symmetry exactly
+    (half a period is a whole number of steps; with 315 the pitchfork is imperfect at the
+    RK4 error). The two locations agree to 1.4e-8 in F but only to ~5e-5 in x: at a branch
+    point the Jacobian [M - I | g] has rank one, so the tangent (and with it the parameter
+    component whose zero locates the point on the asymmetric branch) is ill-defined near it;
+    its error is the Newton residual over the distance to the point."""
+    SYM = dict(FIG1, gamma=-1.0, beta=0.0, k1=0.0)
+    opts = {"steps_per_period": 316}
+    sym = continue_orbit(seed_from_state({**SYM, "F": 0.0}, 0.0, 0.0, options=opts), "F", (0.0, 2.0), values=[1.0],
+                         options=opts)
+    bps = [b for b in sym.bifurcations if b.kind == "branch_point"]
+    assert len(bps) == 1
+    bp = bps[0]
+    # measured 1.4e-7: the corrector's bordered matrix is itself singular at a branch point
+    assert abs(bp.multipliers[0] - 1) < 1e-6
+    i = bp.index
+    assert sym.tangent[i, 2] * sym.tangent[i + 1, 2] > 0  # no turn
+    asym = continue_orbit(seed_from_state({**SYM, "F": 0.0}, 1.0, 0.0, options=opts), "F", (0.0, 2.0),
+                          values=[bp.value - 4e-3, bp.value - 1e-3], options=opts)
+    bps2 = [b for b in asym.bifurcations if b.kind == "branch_point"]
+    assert len(bps2) == 1
+    i2 = bps2[0].index
+    assert asym.tangent[i2, 2] * asym.tangent[i2 + 1, 2] < 0  # a turn, with the multiplier touching +1
+    assert abs(bps2[0].multipliers[0] - 1) < 1e-6
+    assert abs(bps2[0].value - bp.value) < 1e-7
+    assert abs(bps2[0].x - bp.x) < 1e-4 and abs(bps2[0].v - bp.v) < 1e-4
+    assert asym.stop_reason == "bound" and abs(asym.offset[-1] + 1) < 1e-9 and asym.values[-1] == 0.0
+
+    def asymmetry(p):
+        P = {**{k.name: k.default for k in rk.PARAMETERS}, **p.params}
+        sol = solve_ivp(lambda t, y: [y[1], accel(y[0], y[1], t, P)], (0, math.pi / P["Omega"]), [p.x, p.v],
+                        method="DOP853", rtol=1e-12, atol=1e-13)
+        return math.hypot(p.x + sol.y[0, -1], p.v + sol.y[1, -1])
+
+    assert len(sym.values_found) >= 2  # before the branch point and after the folds beyond it
+    # symmetric within the RK4 orbit's error amplified over half a period (~ sqrt|mu|);
+    # measured 2.8e-9, 5.3e-8, 1.1e-6 at |mu| = 27, 128, 3186
+    assert all(asymmetry(p) < 1e-7 * (1 + abs(p.multipliers[0]) ** 0.5) for p in sym.values_found)
+    far = [asymmetry(p) for p in asym.values_found if abs(p.value - (bp.value - 4e-3)) < 1e-12]
+    near = [asymmetry(p) for p in asym.values_found if abs(p.value - (bp.value - 1e-3)) < 1e-12]
+    assert len(far) == len(near) == 2                  # one orbit and its mirror image
+    assert min(near) > 1e-3
+    ratio = np.mean(far) / np.mean(near)
+    assert abs(ratio - 2.0) < 0.02, ratio              # sqrt(4e-3 / 1e-3); measured 2.0003

@@ -184,7 +184,7 @@ def follow(curve: Curve, start: Point, *, bounds: Sequence[tuple[int, float, flo
     """
     o = curve.options
     points = [start]
-    ds = o.ds if ds is None else min(max(ds, o.ds_min), o.ds_max)
+    ds = min(max(o.ds if ds is None else ds, o.ds_min), o.ds_max)
     cos_max = math.cos(o.max_angle)
     while True:
         if len(points) >= max_points:

@@ -6,8 +6,13 @@ Test functions (:mod:`.spectrum`), evaluated at every point from its monodromy m
 unit tangent t (t_par: the parameter's component):
 
 - fold: det(M - I) changes sign and so does t_par (the parameter turns);
-- branch point: det(M - I) changes sign and t_par does not (with the tangent oriented by
-  continuity, it flips at a fold and not at a branch point);
+- branch point: the orientation sign(det(M - I) * t_par) changes. With J = [M - I | g] the
+  tangent is sigma*c/|c|, c the vector of J's cofactors (c_par = det(M - I)) and sigma = +-1
+  chosen by continuity; c vanishes at a simple branch point and sigma flips there, nowhere
+  else. So along a branch on which det(M - I) changes sign, t_par keeps its sign (+1 without
+  a turn), and along one on which det(M - I) keeps its sign (the other branch of a
+  pitchfork), t_par changes sign (a turn with a multiplier touching +1): both are branch
+  points, located on the zero of whichever of the two changes sign;
 - period doubling: det(M + I) changes sign;
 - Neimark-Sacker: det(M) - 1 changes sign and the multipliers are a complex pair at the
   located point (a real pair with det(M) = 1 is a neutral saddle and is not reported).
@@ -46,6 +51,10 @@ _FD_STEP = 1e-5
 # lies past the period-32 orbit's own doubling (multiplier -2.5).
 _SWITCH_NEAR_ONE = 0.25
 _SWITCH_TRIES = 20  # scaled step of the central differences of the test function (see condition)
+
+
+#: names of the entries of :func:`tests`
+_NAMES = TEST_NAMES + ("tangent's parameter component",)
 
 
 def tests(point: Point, par: int) -> np.ndarray:
@@ -121,7 +130,7 @@ def special_point(kind: str, problem: OrbitProblem, par_index: int, pt: Point, i
     return SpecialPoint(
         kind=kind, parameter=name, value=float(pt.u[par_index]), x=float(pt.u[0]), v=float(pt.u[1]),
         period=problem.period, strobe=ev.strobe.copy(), multipliers=multipliers(ev.M), s=float(pt.s), index=index,
-        test_function=TEST_NAMES[test_index] if test_index is not None else f"{name} - value",
+        test_function=_NAMES[test_index] if test_index is not None else f"{name} - value",
         test_value=float(test_value),
         bracket=np.array([ends[0].u[par_index], ends[1].u[par_index]]), tolerance=options.bifurcation_tol,
         step_error=math.nan, resolved=-1, steps_per_period=problem.n_steps, params=problem.params_at(pt.u),
@@ -129,7 +138,7 @@ def special_point(kind: str, problem: OrbitProblem, par_index: int, pt: Point, i
 
 
 def relocate(problem: OrbitProblem, which: int, pt: Point, options: ContinuationOptions) -> float:
-    """The parameter value of the zero of test function ``which`` near ``pt`` on the branch
+    """The parameter value of the zero of test ``which`` (an index into :func:`tests`) near ``pt`` on the branch
     at twice the steps per period; NaN if it cannot be bracketed there.
 
     DESIGN CHOICE: the zero is located along the fine branch exactly as on the coarse one
@@ -153,11 +162,10 @@ def relocate(problem: OrbitProblem, which: int, pt: Point, options: Continuation
         b = curve.point(res, a.tau, 0.0) if res is not None else None
         if b is None:
             return math.nan
-        fa = test_values(a.result.evaluation.M)[which]
-        fb = test_values(b.result.evaluation.M)[which]
+        fa, fb = tests(a, 2)[which], tests(b, 2)[which]
         if fa * fb <= 0.0:
-            located = Segment(curve, a, b, 2.0 * delta).locate(
-                lambda q: test_values(q.result.evaluation.M)[which], options.bifurcation_tol)
+            located = Segment(curve, a, b, 2.0 * delta).locate(lambda q: tests(q, 2)[which],
+                                                                options.bifurcation_tol)
             return float(located[0].u[2]) if located is not None else math.nan
         delta *= 4.0
     return math.nan
@@ -168,8 +176,12 @@ def detect(seg: Segment, problem: OrbitProblem, options: ContinuationOptions, in
     par = 2
     ta, tb = tests(seg.a, par), tests(seg.b, par)
     found: list[tuple[str, int]] = []
+    # orientation sign of the tangent: sign(det(M - I) * t_par) (see the module notes)
+    flips = (ta[0] * ta[4]) * (tb[0] * tb[4]) < 0.0
     if ta[0] * tb[0] < 0.0:
-        found.append(("fold" if ta[4] * tb[4] < 0.0 else "branch_point", 0))
+        found.append(("branch_point" if flips else "fold", 0))
+    elif flips and ta[4] * tb[4] < 0.0:
+        found.append(("branch_point", 4))  # crossed along a branch on which det(M - I) keeps its sign
     if ta[1] * tb[1] < 0.0:
         found.append(("period_doubling", 1))
     if ta[2] * tb[2] < 0.0 and (ta[3] < 0.0 or tb[3] < 0.0):

@@ -34,7 +34,7 @@ class ContinuationOptions:
         "(the smallest Omega of the range when Omega is the parameter)", minimum=0, maximum=10**6,
     )
     escape_radius: float = _from_scan("escape_radius")
-    ds: float = _opt(0.01, "first pseudo-arclength step (scaled units)", minimum=0.0, maximum=10.0,
+    ds: float = _opt(0.01, "first pseudo-arclength step (scaled units), clipped to [ds_min, ds_max]", minimum=0.0, maximum=10.0,
                      exclusive_minimum=True)
     ds_min: float = _opt(1e-8, "smallest step; a branch that cannot be followed with it stops",
                          minimum=0.0, maximum=1.0, exclusive_minimum=True)
@@ -82,8 +82,6 @@ class ContinuationOptions:
             _check_option(f.name, getattr(self, f.name), f.type, f.metadata)
         if self.ds_min > self.ds_max:
             raise ValueError(f"'ds_min': must be <= ds_max ({self.ds_max}), got {self.ds_min}")
-        if not (self.ds_min <= self.ds <= self.ds_max):
-            raise ValueError(f"'ds': must lie in [ds_min, ds_max] = [{self.ds_min}, {self.ds_max}], got {self.ds}")
 
     @classmethod
     def from_mapping(cls, values: dict[str, Any] | None) -> "ContinuationOptions":
