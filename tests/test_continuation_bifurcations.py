@@ -282,3 +282,21 @@ def test_branch_point_of_a_symmetric_system_from_both_of_its_branches():
     assert min(near) > 1e-3
     ratio = np.mean(far) / np.mean(near)
     assert abs(ratio - 2.0) < 0.02, ratio              # sqrt(4e-3 / 1e-3); measured 2.0003
+
+
+@pytest.mark.timeout(120)
+def test_gamma_minus_one_restabilises_just_before_its_fold():
+    """gamma = -1: between the second period doubling (F = 0.964237) and the fold
+    (F = 0.964575) the x ~ +1 orbit is stable again. Reference: simulate started 1e-3 off the
+    orbit settles on it at F = 0.9644 (inside the window) and leaves it at F = 0.9641 (below,
+    where a multiplier is < -1)."""
+    br = well_branch(-1.0, values=[0.9641, 0.9644])
+    kinds = [(b.kind, round(b.value, 6)) for b in br.bifurcations]
+    assert kinds == [("period_doubling", 0.454083), ("period_doubling", 0.964237), ("fold", 0.964575)]
+    first = {round(p.value, 6): p for p in reversed(br.values_found)}  # the crossing before the fold
+    inside, below = first[0.9644], first[0.9641]
+    assert np.max(np.abs(inside.multipliers)) < 1 and below.multipliers[0].real < -1
+    out = rk.simulate({**inside.params, "F": np.array([0.9644, 0.9641]), "x0": np.array([inside.x, below.x]) + 1e-3,
+                       "v0": np.array([inside.v, below.v])}, {"transient_periods": 600, "check": "none"}, tangents=0)
+    assert int(out["period"][0]) == 1 and np.max(np.abs(out["x"][0] - inside.x)) < 1e-8
+    assert np.min(np.abs(out["x"][1] - below.x)) > 1e-3

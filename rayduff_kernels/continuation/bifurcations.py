@@ -17,6 +17,11 @@ unit tangent t (t_par: the parameter's component):
 - Neimark-Sacker: det(M) - 1 changes sign and the multipliers are a complex pair at the
   located point (a real pair with det(M) = 1 is a neutral saddle and is not reported).
 
+Branch points are bracketed to the same tolerance, but their state is less certain: the
+Jacobian has rank one there, so points and tangents near it are only as good as the Newton
+residual over the distance to it (measured on a symmetric pitchfork: the two branches'
+locations agree to 1.4e-8 in the parameter, 5e-5 in x; tests/test_continuation_bifurcations.py).
+
 Each is located to ``options.bifurcation_tol`` in arclength (:meth:`.arclength.Segment.locate`)
 on the zero of its test function (det(M - I) for folds and branch points). With ``check``
 set, the point is then solved again at twice the steps per period from its minimally
