@@ -14,8 +14,10 @@ and a step that fails (no convergence, escape), turns the tangent by more than
 ``max_angle`` or moves the test functions by more than ``max_test_change`` is retried at
 half the size, down to ``ds_min``. The last rule keeps bifurcations from being stepped over
 in pairs (in a period-doubling cascade a whole branch is a tiny fraction of a unit step:
-without it a first step of 0.01 jumped from the period-16 orbit to a distant one). Each Newton correction is limited to the
-step length itself, so a corrector cannot jump to a distant branch.
+without it a first step of 0.01 jumped from the period-16 orbit to a distant one). Each
+Newton correction is limited to the step length itself, so a corrector cannot jump to a
+distant branch, and Newton starts from the second-order prediction (the curvature from the
+last two tangents; see :func:`follow`).
 """
 
 from __future__ import annotations

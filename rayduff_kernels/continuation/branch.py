@@ -179,7 +179,6 @@ def continue_orbit(seed: Seed, parameter: str, bounds: Sequence[float], *, direc
 def _branch(problem: OrbitProblem, points: list[Point], reason: str, bifurcations, found,
             options: ContinuationOptions) -> Branch:
     n, p = len(points), problem.period
-    S = problem.scale
     out = {
         "s": np.array([pt.s for pt in points]),
         "values": np.array([pt.u[2] for pt in points]),

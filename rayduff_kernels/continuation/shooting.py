@@ -21,7 +21,7 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 
 from ..model import FIELD_NAMES, PARAMETERS, get_field, resolve_fields
-from ..rhs import ROW, coefficient_rows
+from ..rhs import coefficient_rows
 from ..single import N_DIRECTION, advance, period_map_tangents
 
 __all__ = ["OrbitProblem", "Evaluation", "NewtonResult", "newton", "full_params", "steps_for"]
