@@ -7,29 +7,23 @@ bounds, description); the worker's kinds and the HTTP schemas derive their optio
 
 from __future__ import annotations
 
-import math
-from dataclasses import asdict, dataclass, field, fields, replace
-from typing import Any, Literal
+from dataclasses import dataclass
+from typing import Literal
 
+from .option_set import OptionSet, option_field
 from .types import MAX_PERIOD
-from .validation import InputError, Option
+from .validation import InputError
 
 __all__ = ["ScanOptions", "CheckMode"]
 
 CheckMode = Literal["none", "sample", "all"]
 
-_JSON_TYPES = {int: "integer", float: "number", str: "string", bool: "boolean"}
-
-
-def _opt(default, description: str, *, minimum=None, maximum=None, exclusive_minimum=False, choices=None):
-    # the field's name is filled in by ScanOptions.option (a dataclass field does not know it yet)
-    spec = Option("", _JSON_TYPES[type(default)], default, description, minimum=minimum, maximum=maximum,
-                  exclusive_minimum=exclusive_minimum, choices=tuple(choices) if choices else None)
-    return field(default=default, metadata={"option": spec})
+#: Each field's Option rides in its metadata (:mod:`rayduff_kernels.option_set`).
+_opt = option_field
 
 
 @dataclass(frozen=True)
-class ScanOptions:
+class ScanOptions(OptionSet):
     """How trajectories are integrated, sampled and classified. Times in forcing periods T."""
 
     transient_periods: int = _opt(
@@ -108,37 +102,6 @@ class ScanOptions:
         1e-3, "non-chaotic samples agree within this, relative to 1 + attractor size", minimum=0.0, maximum=1.0
     )
 
-    def __post_init__(self):
-        for f in fields(self):
-            object.__setattr__(self, f.name, self.option(f.name).check(getattr(self, f.name)))
+    def check_together(self) -> None:
         if self.samples > self.periods:
             raise InputError(("samples",), f"must be <= periods ({self.periods}), got {self.samples}", quote=True)
-
-    @classmethod
-    def option(cls, name: str) -> Option:
-        """The specification of option ``name`` (``KeyError`` if there is none)."""
-        return _OPTIONS[name]
-
-    @classmethod
-    def from_mapping(cls, values: dict[str, Any] | None) -> "ScanOptions":
-        """Build from a mapping; unknown names raise :class:`InputError` naming them."""
-        values = dict(values or {})
-        unknown = sorted(set(values) - set(_OPTIONS))
-        if unknown:
-            raise InputError((unknown[0],), f"unknown option; known are {', '.join(sorted(_OPTIONS))}", quote=True)
-        return cls(**values)
-
-    def replace(self, **changes) -> "ScanOptions":
-        return replace(self, **changes)
-
-    def as_dict(self) -> dict[str, Any]:
-        return asdict(self)
-
-    @classmethod
-    def describe(cls) -> dict[str, dict[str, Any]]:
-        """Every option: type name, default, description and bounds (for schemas and docs)."""
-        return {name: opt.describe() for name, opt in _OPTIONS.items()}
-
-
-#: Option name → its specification, in field order.
-_OPTIONS: dict[str, Option] = {f.name: f.metadata["option"].renamed(f.name) for f in fields(ScanOptions)}

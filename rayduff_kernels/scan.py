@@ -16,7 +16,7 @@ from .integrate import integrate_groups
 from .model import resolve_fields
 from .options import ScanOptions
 from .rhs import ROW, coefficient_rows
-from .validation import InputError, Option
+from .validation import Option
 
 __all__ = ["simulate", "steps_per_period", "as_options", "check_selection", "half_step", "resolution_agreement",
            "CHECK_KEYS"]
@@ -28,13 +28,7 @@ TANGENTS = Option("tangents", "integer", 2, "tangent vectors integrated (0, 1 or
 
 def as_options(options: ScanOptions | Mapping | None) -> ScanOptions:
     """A :class:`ScanOptions` from an instance, a mapping of option names, or ``None`` (defaults)."""
-    if options is None:
-        return ScanOptions()
-    if isinstance(options, ScanOptions):
-        return options
-    if isinstance(options, Mapping):
-        return ScanOptions.from_mapping(dict(options))
-    raise InputError(("options",), f"must be a ScanOptions or a mapping, got {type(options).__name__}", quote=True)
+    return ScanOptions.coerce(options)
 
 
 def steps_per_period(Omega: np.ndarray, options: ScanOptions, multiple: int = 1) -> np.ndarray:

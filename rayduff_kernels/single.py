@@ -248,6 +248,9 @@ def period_map_tangents(x, v, coeffs, Omega, n_steps, periods, radius, direction
     at t = 0, T, ..., (periods-1)*T; ``xmin``, ``xmax``: the extremes of x over every step
     (the start included). After an escape everything but the state is NaN.
     """
+    # UNROLLED RK4: the state's four stages spelled out beside its tangent directions' (a loop
+    # over the directions, each stage sharing the state's Jacobian): the derivatives are then the
+    # exact derivatives of these very stages
     em, eb, ek1, ek2, g, al, lam, F = (
         coeffs[0], coeffs[1], coeffs[2], coeffs[3], coeffs[4], coeffs[5], coeffs[6], coeffs[7]
     )

@@ -2,7 +2,7 @@
 
 A line is compared by its *shape*: its tokens with every name, number and string replaced by a
 placeholder (keywords and operators kept), so ``a = f(x, 1)`` and ``b = g(y, 2)`` are alike.
-Comments, docstrings, imports and "thin" lines (fewer than 4 tokens: a lone ``)``,
+Comments, docstrings, imports, bare declarations (``x: np.ndarray``) and "thin" lines (fewer than 4 tokens: a lone ``)``,
 ``return x``, ``else:``) are left out before runs are formed, so a run is 6 lines of
 substance. Two runs that overlap in one file count once, and a run of one line shape six
 times over (``x = lane[0]``, ``v = lane[1]``, ...) is a table of like items, not copied logic.
@@ -64,7 +64,9 @@ def _shapes(path: Path) -> list[tuple[int, str]]:
                 first = tokens[0]
                 docstring = len(tokens) == 1 and first == "S"
                 importing = first in ("import", "from")
-                if not docstring and not importing and len(tokens) >= THIN:
+                # ``name: type`` alone: a declaration (a dataclass field), not logic
+                declaring = len(tokens) > 2 and tokens[:2] == ["N", ":"] and "=" not in tokens
+                if not docstring and not importing and not declaring and len(tokens) >= THIN:
                     out.append((start, " ".join(tokens)))
             tokens, start = [], None
             continue

@@ -9,7 +9,8 @@ harmonic balance, explicit states or simulations (:mod:`.seeds`); results are pl
 arrays in small dataclasses (:mod:`.results`).
 """
 
-from .bifurcations import Cascade, follow_period_doublings, switch_period_doubling
+from .bifurcations import switch_period_doubling
+from .cascade import Cascade, follow_period_doublings
 from .branch import continue_orbit
 from .codim2 import continue_bifurcation
 from .options import ContinuationOptions

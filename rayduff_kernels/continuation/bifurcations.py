@@ -32,8 +32,6 @@ parameter's shift is its ``step_error``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
@@ -44,7 +42,7 @@ from .seeds import Seed
 from .shooting import Evaluation, OrbitProblem, newton
 from .spectrum import TEST_NAMES, multipliers, test_values
 
-__all__ = ["switch_period_doubling", "follow_period_doublings", "Cascade", "condition", "CONDITIONS"]
+__all__ = ["switch_period_doubling", "condition", "CONDITIONS"]
 
 #: the test function whose zero defines each bifurcation (index into spectrum.test_values)
 CONDITIONS = {"fold": 0, "branch_point": 0, "period_doubling": 1, "neimark_sacker": 2}
@@ -266,61 +264,3 @@ def switch_period_doubling(point: SpecialPoint, options=None) -> Seed:
         h *= 0.5
     raise ValueError(f"'point': no period-{2 * p} orbit found near the period doubling at "
                      f"{point.parameter} = {point.value}")
-
-
-@dataclass(frozen=True)
-class Cascade:
-    """A followed period-doubling cascade: ``branches`` (periods p, 2p, 4p, ...; each up to
-    its period doubling), ``points`` (the period doublings, :class:`SpecialPoint`, in order),
-    ``stop_reason``: ``"done"`` (as many doublings as asked), ``"no_doubling"`` (the last
-    branch ended without one: its own ``stop_reason`` says why) or ``"switch_failed"``."""
-
-    branches: tuple
-    points: tuple[SpecialPoint, ...]
-    stop_reason: str
-
-    @property
-    def values(self) -> np.ndarray:
-        """The parameter at each period doubling, shape (len(points),)."""
-        return np.array([p.value for p in self.points])
-
-    def ratios(self) -> np.ndarray:
-        """(l_k - l_{k-1})/(l_{k+1} - l_k) of successive doubling values (Feigenbaum's delta
-        is their limit, 4.669...), shape (max(len(points) - 2, 0),)."""
-        d = np.diff(self.values)
-        return d[:-1] / d[1:]
-
-
-def follow_period_doublings(seed: Seed, parameter: str, bounds: Sequence[float], doublings: int, *,
-                            direction: int = 1, options=None) -> "Cascade":
-    """Follow a period-doubling cascade: the seed's branch up to its first period doubling,
-    then the period-2p branch born there up to its own, ``doublings`` times.
-
-    Returns a :class:`Cascade`; it stops early, with fewer points, if a branch ends without
-    a period doubling or switching fails. One step size (the first branch's steps per
-    period) serves the whole cascade.
-    """
-    from .branch import continue_orbit
-
-    if isinstance(doublings, bool) or not isinstance(doublings, (int, np.integer)) or doublings < 1:
-        raise ValueError(f"'doublings': must be an integer >= 1, got {doublings!r}")
-    options = ContinuationOptions.coerce(options)
-    branches, points = [], []
-    current = seed
-    step_options = options
-    for _ in range(int(doublings)):
-        br = continue_orbit(current, parameter, bounds, direction=direction, options=step_options,
-                            stop_at=("period_doubling",))
-        branches.append(br)
-        pds = [b for b in br.bifurcations if b.kind == "period_doubling"]
-        if not pds:
-            return Cascade(tuple(branches), tuple(points), "no_doubling")
-        points.append(pds[0])
-        step_options = options.replace(steps_per_period=br.steps_per_period)
-        if len(points) == doublings:
-            break
-        try:
-            current = switch_period_doubling(pds[0], options)
-        except ValueError:
-            return Cascade(tuple(branches), tuple(points), "switch_failed")
-    return Cascade(tuple(branches), tuple(points), "done")

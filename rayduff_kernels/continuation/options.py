@@ -2,27 +2,31 @@
 
 The integration options (step, escape radius) take their defaults and descriptions from
 :class:`rayduff_kernels.options.ScanOptions`, so a continuation integrates exactly like a
-scan unless told otherwise; validation uses the same checker.
+scan unless told otherwise; every option is an :class:`~rayduff_kernels.validation.Option`,
+checked by the one validator.
 """
 
 from __future__ import annotations
 
-from dataclasses import MISSING, asdict, dataclass, field, fields, replace
-from typing import Any, Mapping
+from dataclasses import MISSING, dataclass, fields
 
-from ..options import ScanOptions, _check_option, _opt
+from ..option_set import OptionSet, option_field, option_field_from
+from ..options import ScanOptions
+from ..validation import InputError
 
 __all__ = ["ContinuationOptions"]
 
 
 def _from_scan(name: str):
     """A field with the default, description and bounds of ScanOptions' field ``name``."""
-    f = next(f for f in fields(ScanOptions) if f.name == name)
-    return field(default=f.default, metadata=dict(f.metadata))
+    return option_field_from(ScanOptions.option(name))
+
+
+_opt = option_field
 
 
 @dataclass(frozen=True)
-class ContinuationOptions:
+class ContinuationOptions(OptionSet):
     """How a branch (or a bifurcation curve) is followed. Arclength is measured in scaled
     units: x, v/Omega_seed and (parameter)/``parameter_scale`` count alike."""
 
@@ -77,41 +81,9 @@ class ContinuationOptions:
         "period-2p branch is first corrected", minimum=0.0, maximum=1.0, exclusive_minimum=True,
     )
 
-    def __post_init__(self):
-        for f in fields(self):
-            _check_option(f.name, getattr(self, f.name), f.type, f.metadata)
+    def check_together(self) -> None:
         if self.ds_min > self.ds_max:
-            raise ValueError(f"'ds_min': must be <= ds_max ({self.ds_max}), got {self.ds_min}")
-
-    @classmethod
-    def from_mapping(cls, values: dict[str, Any] | None) -> "ContinuationOptions":
-        """Build from a mapping; unknown names raise ``ValueError`` naming them."""
-        values = dict(values or {})
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(values) - known)
-        if unknown:
-            raise ValueError(f"{unknown[0]!r}: unknown option; known are {', '.join(sorted(known))}")
-        return cls(**values)
-
-    @classmethod
-    def coerce(cls, options) -> "ContinuationOptions":
-        """An instance from an instance, a mapping of option names, or ``None`` (defaults)."""
-        if options is None:
-            return cls()
-        if isinstance(options, cls):
-            return options
-        if isinstance(options, Mapping):
-            return cls.from_mapping(dict(options))
-        raise ValueError(f"'options': must be a ContinuationOptions or a mapping, got {type(options).__name__}")
-
-    def replace(self, **changes) -> "ContinuationOptions":
-        return replace(self, **changes)
-
-    def as_dict(self) -> dict[str, Any]:
-        return asdict(self)
-
-    # the same listing as ScanOptions.describe: type name, default, description and bounds
-    describe = classmethod(ScanOptions.describe.__func__)
+            raise InputError(("ds_min",), f"must be <= ds_max ({self.ds_max}), got {self.ds_min}", quote=True)
 
 
 assert all(f.default is not MISSING for f in fields(ContinuationOptions))

@@ -111,13 +111,7 @@ class Branch:
 
     def as_dict(self) -> dict[str, object]:
         """Every field; the arrays as they are, special points as lists of dicts."""
-        out = {}
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if f.name in ("bifurcations", "values_found"):
-                value = [{g.name: getattr(p, g.name) for g in fields(p)} for p in value]
-            out[f.name] = value
-        return out
+        return _as_dict(self, ("bifurcations", "values_found"))
 
 
 @dataclass(frozen=True)
@@ -166,10 +160,17 @@ class BifurcationCurve:
         return int(self.s.size)
 
     def as_dict(self) -> dict[str, object]:
-        out = {}
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if f.name in ("values_found", "special_points"):
-                value = [{g.name: getattr(p, g.name) for g in fields(p)} for p in value]
-            out[f.name] = value
-        return out
+        """Every field; the arrays as they are, special points as lists of dicts."""
+        return _as_dict(self, ("values_found", "special_points"))
+
+
+def _as_dict(track, point_fields: tuple[str, ...]) -> dict[str, object]:
+    """Every field of ``track``; the fields named in ``point_fields`` (tuples of
+    :class:`SpecialPoint`) as lists of dicts."""
+    out = {}
+    for f in fields(track):
+        value = getattr(track, f.name)
+        if f.name in point_fields:
+            value = [{g.name: getattr(p, g.name) for g in fields(p)} for p in value]
+        out[f.name] = value
+    return out
