@@ -40,6 +40,7 @@ COPY README.md ./
 COPY rayduff_kernels ./rayduff_kernels
 COPY worker ./worker
 COPY service ./service
+COPY rayduff ./rayduff
 # --no-deps: every dependency is in the layer above; `pip check` fails the build if one is missing
 RUN pip install --no-deps --no-build-isolation . \
  && pip check \

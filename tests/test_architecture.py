@@ -70,3 +70,16 @@ def test_import_rayduff_loads_no_numerics_nor_server():
     loaded = set(json.loads(out.stdout))
     assert "rayduff" in loaded
     assert not loaded & {"numba", "dask", "distributed", "fastapi", "service"}, sorted(loaded)
+
+
+def test_every_module_opens_with_a_sentence_saying_what_it_holds():
+    import ast
+
+    missing = []
+    for pkg in PACKAGES:
+        for path in sorted((REPO / pkg).rglob("*.py")):
+            doc = ast.get_docstring(ast.parse(path.read_text()))
+            first = (doc or "").split("\n\n")[0].strip()
+            if not first or not first.endswith((".", ":")):
+                missing.append(str(path.relative_to(REPO)))
+    assert not missing, f"modules without an opening sentence: {missing}"
