@@ -116,7 +116,8 @@ def test_retries_past_a_small_queue_limit(server_factory):
     transport = Recording()
     with Client(server.url, transport=transport, retries=6, retry_wait=150) as client:
         t0 = time.monotonic()
-        second = client.submit("lyapunov", axes={"F": (0, 0.3, 64)}, **SLOW)
+        # fresh: the same request as the first, computed again (not served from its stored result)
+        second = client.submit("lyapunov", axes={"F": (0, 0.3, 64)}, fresh=True, **SLOW)
         elapsed = time.monotonic() - t0
         posts = [a for a in transport.answers if a[0] == "POST"]
         assert posts[0][2] == 429 and posts[-1][2] == 201, posts  # refused first, accepted in the end
