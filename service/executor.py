@@ -368,9 +368,10 @@ class Executor:
             self._maybe_finish(job_id)
             return
         room = max(0, self._window() - len(live))
-        # a chunk task goes out once its check tasks are done (recorded in the ledger)
+        # a task goes out once the tasks it depends on are done (recorded in the ledger): a
+        # chunk task its check tasks, a stage task what it names
         missing = [i for i in pending if the_plan.is_check(i)
-                   or (not checks_only and all(k in done for k in the_plan.checks_of(i)))][:room]
+                   or (not checks_only and all(k in done for k in the_plan.depends_on(i)))][:room]
         with self._lock:
             if len(pending) > len(missing):
                 self._unsubmitted[job_id] = (spec, the_plan)

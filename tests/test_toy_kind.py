@@ -3,7 +3,9 @@ live service, with no other file edited (issue 14: "a kind is one place").
 
 The kind, ``linear_response``, is the closed-form stationary amplitude of the linearised
 oscillator, A = F / sqrt((gamma - Omega^2)^2 + (eps*mu*Omega)^2), over one or two parameters,
-times an option of its own (``gain``). A server is started whose environment names this module
+times an option of its own (``gain``); a stage task of its own, run once every chunk is done,
+reads them all back and writes their largest value (a job-level reduce, as an attractor
+catalogue's merge is). A server is started whose environment names this module
 in ``RAYDUFF_KIND_MODULES`` (the kind registry imports it, in the service and in every dask
 worker), and the test drives it over HTTP like any client.
 """
@@ -19,6 +21,7 @@ import xarray as xr
 
 from rayduff_kernels.model import FIELD_NAMES
 from worker.kinds.base import Kind, Option, Variable
+from worker.types import StageTask
 
 pytestmark = pytest.mark.timeout(300)
 
@@ -37,7 +40,16 @@ class LinearResponse(Kind):
     marker = "A"
 
     def variables(self, spec):
-        return [Variable("A", tuple(spec.axes), "float64", {"long_name": "linear response amplitude", "units": "1"})]
+        return [Variable("A", tuple(spec.axes), "float64", {"long_name": "linear response amplitude", "units": "1"}),
+                Variable("A_max", (), "float64", {"long_name": "largest amplitude of the map", "units": "1"})]
+
+    def stage_tasks(self, spec, plan):
+        return (StageTask("largest", depends_on=tuple(range(plan.n_chunks))),)
+
+    def run_stage_task(self, spec, task, store, should_stop):
+        group = store.open_group("r+")
+        group["A_max"][...] = float(np.max(group["A"][...]))
+        return 1
 
     def compute_block(self, spec, block, should_stop):
         from worker.grid import grid_points
@@ -46,7 +58,7 @@ class LinearResponse(Kind):
         p = {**spec.fixed, **points}
         eps, mu, gamma, F, W = (np.asarray(p[k], dtype=float) for k in ("eps", "mu", "gamma", "F", "Omega"))
         A = spec.options["gain"] * F / np.sqrt((gamma - W ** 2) ** 2 + (eps * mu * W) ** 2)
-        return {"A": np.broadcast_to(A, (int(np.prod(shape)),)).reshape(shape)}
+        return {"A": np.broadcast_to(A, (int(np.prod(shape)),)).reshape(shape)}  # A_max: the stage task's
 
     def plot(self, ds):
         from worker.kinds import plotting as P
@@ -104,10 +116,11 @@ def test_the_toy_kind_is_planned_computed_served_and_plotted(toy_server):
         "axes": {"F": {"values": F.tolist()}, "Omega": {"start": 0.5, "stop": 1.5, "num": 300}},
         "options": {"gain": 2.0}})
     info = httpx.get(f"{toy_server}/jobs/{job}").json()
-    assert info["chunks"] > 1 and info["chunksDone"] == info["chunks"], info
+    assert info["chunks"] > 2 and info["chunksDone"] == info["chunks"], info  # chunks and the stage task
     ds = xr.open_zarr(f"{toy_server}/jobs/{job}/zarr", consolidated=True)
     expected = 2.0 * F[:, None] / np.sqrt((1.0 - W[None, :] ** 2) ** 2 + (0.2 * W[None, :]) ** 2)
     np.testing.assert_allclose(ds["A"].values, expected, rtol=1e-12)
+    assert float(ds["A_max"]) == pytest.approx(expected.max(), rel=1e-12)  # after every chunk
     assert ds.attrs["kind"] == "linear_response" and ds.attrs["job_status"] == "successful"
     png = httpx.get(f"{toy_server}/jobs/{job}/plot.png", timeout=60)
     assert png.status_code == 200 and png.content[:8] == b"\x89PNG\r\n\x1a\n"

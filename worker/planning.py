@@ -5,10 +5,12 @@ along its trailing dimensions (sample, branch, time…), so one planned chunk is
 chunk of every variable: a task writes whole zarr chunks and no two tasks touch the same
 one. Chunks are numbered in C order over the chunk grid.
 
-A job's tasks are its chunks (task ``i < n_chunks`` computes chunk ``i``) followed by its
-check tasks (task ``n_chunks + k`` runs check part ``k``, :mod:`worker.checks`); a chunk task
-runs after the check tasks of its points (:meth:`Plan.checks_of`). :attr:`Plan.order` is the
-order to run them in: longest first.
+A job's tasks are its chunks (task ``i < n_chunks`` computes chunk ``i``), then its check
+tasks (task ``n_chunks + k`` runs check part ``k``, :mod:`worker.checks`), then its kind's own
+stage tasks (:class:`~worker.types.StageTask`, :meth:`worker.kinds.base.Kind.stage_tasks`: a
+job-level merge, levels of refinement). A task runs once the tasks it depends on are done
+(:meth:`Plan.depends_on`: a chunk task on the check tasks of its points, a stage task on what
+it names). :attr:`Plan.order` is the order to run them in: longest first, dependencies first.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from rayduff_kernels import steps_per_period
 
 from .checks import check_parts, pooled
 from .chunking import choose_chunks
+from .types import StageTask
 
 __all__ = ["Plan", "plan"]
 
@@ -42,14 +45,37 @@ class Plan:
     chunks: tuple[int, ...]
     checks: tuple[np.ndarray, ...] = field(default=(), compare=False, repr=False)
     weights: Mapping[str, np.ndarray] = field(default_factory=dict, compare=False, repr=False)
+    stages: tuple[StageTask, ...] = field(default=(), compare=False, repr=False)
 
     @property
     def n_tasks(self) -> int:
-        """Chunk tasks, then check tasks."""
+        """Chunk tasks, then check tasks, then stage tasks."""
+        return self.n_chunks + len(self.checks) + len(self.stages)
+
+    @property
+    def first_stage(self) -> int:
+        """The task number of the first stage task."""
         return self.n_chunks + len(self.checks)
 
     def is_check(self, task: int) -> bool:
-        return self.n_chunks <= task < self.n_tasks
+        return self.n_chunks <= task < self.first_stage
+
+    def is_stage(self, task: int) -> bool:
+        return self.first_stage <= task < self.n_tasks
+
+    def stage(self, task: int) -> StageTask:
+        """The stage task numbered ``task``."""
+        if not self.is_stage(task):
+            raise IndexError(f"task {task} is not a stage task of this plan")
+        return self.stages[task - self.first_stage]
+
+    def depends_on(self, task: int) -> tuple[int, ...]:
+        """The tasks that must be done before ``task`` runs."""
+        if self.is_stage(task):
+            return self.stage(task).depends_on
+        if self.is_check(task):
+            return ()
+        return self.checks_of(task)
 
     def check_part(self, task: int) -> np.ndarray:
         """The flat point indices of check task ``task``."""
@@ -77,6 +103,8 @@ class Plan:
     def cost(self, task: int) -> float:
         """The relative work of task ``task`` (points times their weights; a check point counts
         twice: it runs at half the step)."""
+        if self.is_stage(task):
+            return float(self.stage(task).cost)
         if self.is_check(task):
             idx = self.check_part(task)
             multi = np.unravel_index(idx, self.shape)
@@ -108,9 +136,10 @@ class Plan:
             for pos, c in enumerate(chunks):
                 for k in self.checks_of(c):
                     first.setdefault(k, pos)
-            checks = sorted(range(self.n_chunks, self.n_tasks),
+            checks = sorted(range(self.n_chunks, self.first_stage),
                             key=lambda t: (first.get(t, len(chunks)), -self.cost(t), t))
-            cached = (*checks, *chunks)
+            # stage tasks in their own order: a kind numbers them after what they depend on
+            cached = (*checks, *chunks, *range(self.first_stage, self.n_tasks))
             object.__setattr__(self, "_order_cache", cached)
         return cached
 
@@ -168,6 +197,13 @@ def plan(spec, chunk_points: int | None = None) -> Plan:
     cut = Plan(dims, shape, choose_chunks(shape, points, unsplit, kind.align, last), weights=weights)
     if pooled(spec):
         cut = Plan(dims, shape, cut.chunks, check_parts(spec, shape, points), weights)
+    stages = tuple(kind.stage_tasks(spec, cut))
+    if stages:
+        cut = Plan(dims, shape, cut.chunks, cut.checks, weights, stages)
+        for k, st in enumerate(stages):
+            task = cut.first_stage + k
+            if any(not 0 <= d < task for d in st.depends_on):
+                raise ValueError(f"stage task {st.name} ({task}) depends on a task not before it: {st.depends_on}")
     _PLANS[key] = cut
     while len(_PLANS) > 32:
         _PLANS.popitem(last=False)

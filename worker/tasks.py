@@ -73,8 +73,9 @@ def _stopper(store: JobStore, needs_template: bool = True):
 def run_chunk(task: ChunkTask) -> dict[str, Any]:
     """Compute and store task ``task["chunk"]`` of job ``task["job_id"]``; return its record.
 
-    A chunk task must run after the check tasks of its points (the service submits it once
-    they are done); what they computed is read from the store.
+    Task numbers are the plan's: a chunk, a check part, or a stage task of the kind
+    (:meth:`worker.planning.Plan.depends_on` says what must run first; the service submits a
+    task once that is done, and what it computed is read from the store).
     ``status`` of the returned dict: ``"done"`` (computed now), ``"skipped"`` (a record
     already existed: nothing computed) or ``"dismissed"`` (the job was dismissed; nothing
     written).
@@ -91,7 +92,11 @@ def run_chunk(task: ChunkTask) -> dict[str, Any]:
     if should_stop():
         return {**base, "status": "dismissed"}
     started = time.time()
-    if is_check:
+    if the_plan.is_stage(chunk):
+        points = spec.kind_obj.run_stage_task(spec, the_plan.stage(chunk), store, should_stop)
+        if points is None or _gone(store, True):
+            return {**base, "status": "dismissed"}
+    elif is_check:
         indices = the_plan.check_part(chunk)
         data = checks.compute_check(spec, indices, the_plan.shape, should_stop)
         if data is None or _gone(store, False):

@@ -1,12 +1,13 @@
-"""The small vocabulary the worker's modules speak in: blocks of a grid, stop checks, check lookups."""
+"""The small vocabulary the worker's modules speak in: blocks of a grid, stop checks, check lookups, stage tasks."""
 
 from __future__ import annotations
 
-from typing import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
-__all__ = ["Block", "ShouldStop", "FineLookup"]
+__all__ = ["Block", "ShouldStop", "FineLookup", "StageTask"]
 
 #: A rectangular block of a job's grid: grid dimension → the slice of its indices.
 Block = Mapping[str, slice]
@@ -17,3 +18,18 @@ ShouldStop = Callable[[], bool]
 #: Looks up the half-step outcomes of a block's checked points (:mod:`worker.checks`):
 #: flat point indices → (checked mask, half-step outcomes of the checked ones).
 FineLookup = Callable[[np.ndarray], tuple[np.ndarray, dict]]
+
+
+@dataclass(frozen=True)
+class StageTask:
+    """A task of a kind's own, after its job's chunk and check tasks (a job-level merge, a level
+    of refinement): run by :meth:`worker.kinds.base.Kind.run_stage_task` once every task in
+    ``depends_on`` (task numbers of the job's plan) is done.
+
+    ``name`` says what it is (for records and logs); ``cost`` its relative work (orders the
+    tasks, never a result); ``payload`` what the kind needs to run it (JSON-able)."""
+
+    name: str
+    depends_on: tuple[int, ...] = ()
+    cost: float = 1.0
+    payload: Mapping[str, Any] = field(default_factory=dict)

@@ -25,7 +25,7 @@ from rayduff_kernels.options import ScanOptions
 from rayduff_kernels.validation import InputError, Option
 
 from ..chunking import DEFAULT_CHUNK_MAX, DEFAULT_CHUNK_MIN, DEFAULT_CHUNK_SHARE
-from ..types import Block, ShouldStop
+from ..types import Block, ShouldStop, StageTask
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.figure import Figure
@@ -186,6 +186,21 @@ class Kind:
 
         Kinds with :attr:`resolution_check` take ``fine``: the lookup of the check tasks' outcomes."""
         raise NotImplementedError
+
+    # ---------------------------------------------------------------- stage tasks
+    def stage_tasks(self, spec: "ScanSpec", plan) -> tuple[StageTask, ...]:
+        """Tasks of the kind's own after the job's chunk and check tasks (``plan``: the job's
+        :class:`~worker.planning.Plan` without them): a job-level merge of what the chunks
+        found, levels of refinement. Each names the tasks it depends on (task numbers: chunks
+        ``0 .. plan.n_chunks - 1``, checks next, then these in their order). None by default."""
+        return ()
+
+    def run_stage_task(self, spec: "ScanSpec", task: StageTask, store, should_stop: ShouldStop) -> int | None:
+        """Run stage task ``task`` of a job whose store is ``store`` (a
+        :class:`~worker.store.JobStore`), once the tasks it depends on are done: read what they
+        wrote, write what it computes. Returns the points it computed (for its record), or None
+        if stopped (the job was dismissed)."""
+        raise NotImplementedError(f"kind {self.name} declares no stage tasks")
 
     # ---------------------------------------------------------------- presentation
     def plot(self, ds) -> "Figure":
