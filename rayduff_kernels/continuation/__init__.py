@@ -15,7 +15,7 @@ from .branch import continue_orbit
 from .codim2 import continue_bifurcation
 from .options import ContinuationOptions
 from .results import BIFURCATION_KINDS, BifurcationCurve, Branch, SpecialPoint
-from .seeds import Seed, seed_from_harmonic_balance, seed_from_samples, seed_from_state
+from .seeds import Seed, harmonic_balance_states, seed_from_harmonic_balance, seed_from_samples, seed_from_state
 
 __all__ = [
     "ContinuationOptions",
@@ -23,6 +23,7 @@ __all__ = [
     "seed_from_state",
     "seed_from_harmonic_balance",
     "seed_from_samples",
+    "harmonic_balance_states",
     "continue_orbit",
     "switch_period_doubling",
     "follow_period_doublings",

@@ -21,7 +21,7 @@ from .options import ContinuationOptions
 from .shooting import OrbitProblem, full_params, newton, steps_for
 from .spectrum import multipliers
 
-__all__ = ["Seed", "seed_from_state", "seed_from_harmonic_balance", "seed_from_samples"]
+__all__ = ["Seed", "seed_from_state", "seed_from_harmonic_balance", "seed_from_samples", "harmonic_balance_states"]
 
 _MAX_PERIOD = 4096
 
@@ -134,6 +134,21 @@ def seed_from_samples(params: Mapping, x_samples, v_samples, period: int, option
     return seed
 
 
+def _hb_solutions(params: dict[str, float], amplitude_max: float | None):
+    """(coefficient row, Omega, HB solutions (a, b, xi) smallest amplitude first) at ``params``."""
+    _, table = resolve_fields(params)
+    c = np.ascontiguousarray(coefficient_rows(table)[:, 0])
+    return c, params["Omega"], solve_point(c, params["Omega"], amplitude_max)
+
+
+def harmonic_balance_states(params: Mapping, *, amplitude_max: float | None = None) -> np.ndarray:
+    """Every first-order harmonic-balance solution at ``params`` (scalars, public names), shape
+    (k, 3): rows (a, b, xi), smallest amplitude A = hypot(a, b) first: the solutions
+    :func:`seed_from_harmonic_balance` indexes (numpy only, no integration)."""
+    sols = _hb_solutions(full_params(params), amplitude_max)[2]
+    return np.array(sols, dtype=np.float64).reshape(len(sols), 3)
+
+
 def seed_from_harmonic_balance(params: Mapping, solution: int = 0, options=None, *,
                                amplitude_max: float | None = None) -> Seed:
     """The true period-1 orbit near a first-order harmonic-balance solution.
@@ -149,10 +164,7 @@ def seed_from_harmonic_balance(params: Mapping, solution: int = 0, options=None,
     params = full_params(params)
     if isinstance(solution, bool) or not isinstance(solution, (int, np.integer)) or solution < 0:
         raise ValueError(f"'solution': must be an integer >= 0, got {solution!r}")
-    _, table = resolve_fields(params)
-    c = np.ascontiguousarray(coefficient_rows(table)[:, 0])
-    W = params["Omega"]
-    sols = solve_point(c, W, amplitude_max)
+    c, W, sols = _hb_solutions(params, amplitude_max)
     if solution >= len(sols):
         raise ValueError(f"'solution': there are {len(sols)} harmonic-balance solutions here, got index {solution}")
     a, b, xi = sols[solution]
