@@ -163,11 +163,14 @@ class Client:
         params: Mapping[str, Any] | None = None,
         axes: Mapping[str, Any] | None = None,
         options: Mapping[str, Any] | None = None,
+        *,
+        inputs: Mapping[str, Any] | None = None,
         **more_options: Any,
     ) -> "Job":
         """Post a scan. ``axes`` values may be ``(start, stop, num)``, ``"0:30:600"``, a list of
-        values or the API's dict form; keyword arguments are further options."""
-        inputs: dict[str, Any] = {"params": dict(params or {})}
+        values or the API's dict form; ``inputs``: the kind's own inputs (a continuation's
+        ``parameter``, ``range`` and ``seeds``); keyword arguments are further options."""
+        inputs = {**dict(inputs or {}), "params": dict(params or {})}
         if axes:
             inputs["axes"] = {name: axis_spec(spec, name) for name, spec in axes.items()}
         opts = {**dict(options or {}), **more_options}
@@ -360,9 +363,11 @@ class Job:
             raise JobNotFinished({**info, "status": f"{status}, but its store says {stored}"})
         return ds
 
-    def plot(self, path: str | os.PathLike | None = None) -> bytes:
-        """The server's PNG of the result; also written to ``path`` if given."""
-        data = self.client.request("GET", f"jobs/{self.id}/plot.png").content
+    def plot(self, path: str | os.PathLike | None = None, *, overlay: "str | Job | None" = None) -> bytes:
+        """The server's PNG of the result (with ``overlay``, a job id or :class:`Job`, drawn over
+        it: a continuation's branches, a bifurcation_curve's curves); also written to ``path``."""
+        query = {"params": {"overlay": getattr(overlay, "id", overlay)}} if overlay is not None else {}
+        data = self.client.request("GET", f"jobs/{self.id}/plot.png", **query).content
         if path is not None:
             with open(path, "wb") as fh:
                 fh.write(data)

@@ -1,6 +1,7 @@
 """The inputs of an execute request: their three forms unwrapped for the one validator, and their JSON schema.
 
-OGC API - Processes 1.0 (7.11.2) lets each input (``params``, ``axes``, ``options``) be given
+OGC API - Processes 1.0 (7.11.2) lets each input (``params``, ``axes``, ``options``, and a kind's
+own, :class:`worker.kinds.base.KindInput`) be given
 as the object itself, as a qualified value ``{"value": object, "mediaType": "application/json"}``
 (/req/core/process-execute-input-inline-object) or by reference ``{"href": URL}``
 (/req/core/process-execute-inputs). :func:`unwrap` turns every input into the object itself
@@ -13,7 +14,8 @@ in-line).
 
 The JSON schemas (:func:`inputs_schema`) are derived from the same specifications
 (:meth:`rayduff_kernels.validation.Option.json_schema`: the model's parameters, the kind's
-options, the axis members), for the OpenAPI document and the process descriptions.
+options, the axis members; a kind's own inputs state theirs), for the OpenAPI document and the
+process descriptions.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ from rayduff_kernels.model import FIELDS
 from rayduff_kernels.validation import InputError
 from worker.axes import AXIS_SCHEMA
 from worker.kinds.base import Kind
-from worker.spec import INPUT_KEYS
+from worker.spec import INPUT_KEYS, input_keys
 
 __all__ = ["InputForm", "form_of", "unwrap", "locate", "params_schema", "options_schema", "axes_schema",
            "input_schema", "inputs_schema", "JSON_MEDIA_TYPE"]
@@ -58,15 +60,16 @@ def _members(name: str, value: Mapping, allowed: tuple[str, ...], what: str) -> 
             raise InputError(("inputs", name, member), f"unknown member of {what}; known are {', '.join(allowed)}")
 
 
-def unwrap(inputs: Any, fetch: Fetch) -> tuple[Any, dict[str, InputForm]]:
+def unwrap(inputs: Any, fetch: Fetch, keys: tuple[str, ...] = INPUT_KEYS) -> tuple[Any, dict[str, InputForm]]:
     """``inputs`` with every input given as the object itself, and each input's form.
 
-    A reference is fetched (``fetch``); what is fetched must be the value itself, not another
-    reference or qualified value. Raises :class:`InputError` located in the request."""
+    ``keys``: the inputs the kind takes (:func:`worker.spec.input_keys`). A reference is
+    fetched (``fetch``); what is fetched must be the value itself, not another reference or
+    qualified value. Raises :class:`InputError` located in the request."""
     if not isinstance(inputs, Mapping):
         return inputs, {}
     plain, forms = dict(inputs), {}
-    for name in INPUT_KEYS:
+    for name in keys:
         if name not in inputs:
             continue
         value = inputs[name]
@@ -154,10 +157,12 @@ def input_schema(plain: dict[str, Any], name: str) -> dict[str, Any]:
 
 def inputs_schema(kind: Kind) -> dict[str, Any]:
     """The ``inputs`` member of an execute request for ``kind``."""
-    axes_required = bool(kind.min_axes and not kind.default_axes)
+    required = ["axes"] if kind.min_axes and not kind.default_axes else []
+    required += [i.name for i in kind.inputs if i.required]
     return {"title": f"{kind.name.capitalize()}Inputs", "type": "object", "additionalProperties": False,
-            "description": "params, axes and options",
+            "description": ", ".join(input_keys(kind)),
             "properties": {"params": input_schema(params_schema(), "params"),
                            "axes": input_schema(axes_schema(kind), "axes"),
-                           "options": input_schema(options_schema(kind), "options")},
-            **({"required": ["axes"]} if axes_required else {})}
+                           "options": input_schema(options_schema(kind), "options"),
+                           **{i.name: input_schema(dict(i.schema), i.name) for i in kind.inputs}},
+            **({"required": required} if required else {})}

@@ -98,13 +98,15 @@ def canonical(spec: "ScanSpec") -> dict[str, Any]:
     """What a request computes, independent of how it was written: the kind, every fixed
     parameter (defaults filled in), each axis in order with its values (as the float64 bytes'
     SHA-256: ``{start, stop, num}`` and the same ``values`` are one axis), and every option
-    resolved (defaults filled in) but those that change nothing stored (``fresh``).
+    resolved (defaults filled in) but those that change nothing stored (``fresh``), and the
+    kind's own inputs as checked (a continuation's seeds: a seed naming a finished job names it
+    by id, and a successful job's result never changes).
 
     ``chunk_points`` stays in: it fixes the store's chunks, which a served store keeps."""
     axes = [[name, int(len(values)), hashlib.sha256(np.ascontiguousarray(values, dtype=np.float64).tobytes()).hexdigest()]
             for name, values in spec.axes.items()]
     options = {k: v for k, v in spec.options.items() if k not in PRESENTATION_OPTIONS}
-    return {"kind": spec.kind, "params": spec.fixed, "axes": axes, "options": options}
+    return {"kind": spec.kind, "params": spec.fixed, "axes": axes, "options": options, "inputs": spec.kind_inputs}
 
 
 def cache_key(spec: "ScanSpec") -> str:

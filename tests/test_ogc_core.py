@@ -21,9 +21,11 @@ the reason where it is a property of the server):
   here is by reference only (``outputTransmission: [reference]``; a request for ``value`` is
   refused with a 422 naming the field), test_value_transmission_requirements_cannot_apply.
 * ``/req/core/process-execute-input-array``: its condition is an input of maxOccurs > 1; every
-  input here (params, axes, options) has maxOccurs 1.
+  input here (params, axes, options, and a continuation's parameter, range, seeds, values) has
+  maxOccurs 1 (a list of seeds is one value).
 * ``/req/core/process-execute-input-mixed-type``: its condition is an input whose schema offers
-  several media types (``oneOf`` of formats); every input here is one JSON object.
+  several media types (``oneOf`` of formats); every input here is one JSON value (an object, or
+  a continuation's list, its parameter's name) of one media type.
 * ``/req/core/process-execute-input-inline-binary``, ``/req/core/process-execute-input-inline-bbox``:
   no input here is binary or a bounding box (test_input_requirements_cannot_apply checks these three).
 
@@ -60,7 +62,7 @@ from service.routes.results import failure_problem
 
 pytestmark = pytest.mark.timeout(300)
 
-KINDS = ("bifurcation", "lyapunov", "basin", "amplitude", "trajectory")
+KINDS = ("bifurcation", "lyapunov", "basin", "amplitude", "trajectory", "continuation", "bifurcation_curve")
 HELD_X0, FAILING_X0 = 0.0625, 0.03125  # the fault hook's markers (params.x0)
 SIM = {"transient_periods": 20, "periods": 30}
 F_VALUES = [0.25, 0.75]
@@ -72,7 +74,16 @@ TINY = {  # one small job of each kind (seconds at most on one worker)
               "options": {"transient_periods": 2, "periods": 4, "warmup_periods": 0}},
     "amplitude": {"axes": {"Omega": {"values": [1.0]}}, "options": {"sweep_transient_periods": 2, "sweep_average_periods": 2}},
     "trajectory": {"options": {"transient_periods": 1, "periods": 2, "points_per_period": 4}},
+    "continuation": {"parameter": "F", "range": [0.0, 0.1], "seeds": [{"from": "state", "x": 0.0, "v": 0.0, "value": 0.0}],
+                     "options": {"max_points": 4, "check": "none"}},
+    "bifurcation_curve": {"parameter": "F", "range": [0.0, 0.1], "bifurcation": "fold", "second_parameter": "Omega",
+                          "second_range": [0.9, 1.1], "seeds": [{"from": "state", "x": 0.0, "v": 0.0, "value": 0.0}],
+                          "options": {"max_points": 4, "check": "none"}},
 }
+#: The inputs of each process beyond params, axes and options (a continuation's own).
+OWN_INPUTS = {"continuation": {"parameter", "range", "seeds", "values"},
+              "bifurcation_curve": {"parameter", "range", "seeds", "values", "bifurcation", "second_parameter",
+                                    "second_range"}}
 
 
 @pytest.fixture(scope="module")
@@ -303,7 +314,7 @@ def test_req_core_process_success(url):
         assert r.status_code == 200
         doc = r.json()
         validate(doc, "process")
-        assert doc["id"] == kind and set(doc["inputs"]) == {"params", "axes", "options"}
+        assert doc["id"] == kind and set(doc["inputs"]) == {"params", "axes", "options"} | OWN_INPUTS.get(kind, set())
         assert set(doc["outputs"]) == {"zarr", "netcdf", "plot"}
         assert doc["jobControlOptions"] == ["async-execute", "dismiss"] and doc["outputTransmission"] == ["reference"]
 
@@ -653,9 +664,12 @@ def test_value_transmission_requirements_cannot_apply(url):
 def test_input_requirements_cannot_apply(url):
     """Why /req/core/process-execute-input-array, -input-mixed-type, -input-inline-binary and
     -input-inline-bbox cannot apply: every input of every process has maxOccurs 1 and is one JSON
-    object (no array of values, no choice of media types, no binary value, no bounding box)."""
+    value (an object; a continuation's lists and parameter name), no choice of media types, no
+    binary value, no bounding box."""
     for kind in KINDS:
         for name, desc in httpx.get(f"{url}/processes/{kind}").json()["inputs"].items():
             assert desc["maxOccurs"] == 1, (kind, name)
-            assert desc["schema"]["type"] == "object" and "oneOf" not in desc["schema"], (kind, name)
+            want = "object" if name in ("params", "axes", "options") else desc["schema"]["type"]
+            assert desc["schema"]["type"] == want in ("object", "array", "string"), (kind, name)
+            assert "oneOf" not in desc["schema"], (kind, name)
             assert "contentMediaType" not in json.dumps(desc["schema"]) and "bbox" not in json.dumps(desc["schema"])

@@ -1,10 +1,11 @@
-"""ScanSpec: one validated scan request (kind, fixed parameters, axes, options).
+"""ScanSpec: one validated scan request (kind, fixed parameters, axes, options, the kind's own inputs).
 
 :meth:`ScanSpec.parse` takes the ``inputs`` object of an execution request (plain JSON)
 and either returns a spec or raises :class:`~rayduff_kernels.validation.InputError` located
 at the offending member, relative to ``inputs`` (``("axes", "F", "num")``, rendered
 ``"axes.F.num: must be >= 1"``); an unknown member of ``inputs`` itself is located at
-``("inputs", NAME)``. A spec goes
+``("inputs", NAME)``. A kind may take inputs of its own beside the three
+(:class:`~worker.kinds.base.KindInput`, e.g. a continuation's ``seeds``), checked here too. A spec goes
 to the ledger and to every task as :meth:`to_json` and comes back with :meth:`from_json`;
 the axis arrays are rebuilt from their specification, so they are the same everywhere.
 """
@@ -27,10 +28,15 @@ from .chunking import default_chunk_points
 from .kinds import get_kind
 from .kinds.base import Kind
 
-__all__ = ["ScanSpec", "LimitExceeded", "INPUT_KEYS"]
+__all__ = ["ScanSpec", "LimitExceeded", "INPUT_KEYS", "input_keys"]
 
-#: The members of an execution request's ``inputs``.
+#: The members of every execution request's ``inputs``.
 INPUT_KEYS = ("params", "axes", "options")
+
+
+def input_keys(kind: Kind) -> tuple[str, ...]:
+    """The members a request's ``inputs`` may have for ``kind``: the three, then its own."""
+    return INPUT_KEYS + tuple(i.name for i in kind.inputs)
 
 
 class LimitExceeded(InputError):
@@ -55,6 +61,8 @@ class ScanSpec:
     options: dict[str, Any]
     #: Options exactly as the request gave them.
     options_request: dict[str, Any] = field(default_factory=dict)
+    #: The kind's own inputs (:attr:`Kind.inputs`), normalised (plain JSON), defaults filled in.
+    kind_inputs: dict[str, Any] = field(default_factory=dict)
 
     # ------------------------------------------------------------------ parse
     @classmethod
@@ -70,9 +78,10 @@ class ScanSpec:
             inputs = {}
         if not isinstance(inputs, Mapping):
             raise InputError(("inputs",), "must be an object with params, axes and options")
+        keys = input_keys(k)
         for key in inputs:
-            if key not in INPUT_KEYS:
-                raise InputError(("inputs", key), f"unknown input; known are {', '.join(INPUT_KEYS)}")
+            if key not in keys:
+                raise InputError(("inputs", key), f"unknown input; known are {', '.join(keys)}")
         params_in = inputs.get("params") or {}
         axes_in = inputs.get("axes")
         options_in = inputs.get("options") or {}
@@ -101,6 +110,15 @@ class ScanSpec:
         options = k.resolve_options(options_in)
         if options.get("chunk_points") is None:  # its default depends on the grid
             options["chunk_points"] = default_chunk_points(points)
+        own = {}
+        for item in k.inputs:
+            if item.name in inputs:
+                own[item.name] = item.check(inputs[item.name], (item.name,))
+            elif item.required:
+                raise InputError(("inputs", item.name), f"required by kind {k.name}: {item.description}", missing=True)
+            else:
+                own[item.name] = item.default
+        k.check_inputs(own, params, options)
         return cls(
             kind=k.name,
             params=params,
@@ -108,6 +126,7 @@ class ScanSpec:
             axes_request={name: normalize_axis(name, spec) for name, spec in axes_in.items()},
             options=options,
             options_request=dict(options_in),
+            kind_inputs=own,
         )
 
     # ------------------------------------------------------------------ derived
@@ -129,19 +148,22 @@ class ScanSpec:
 
     @property
     def fixed(self) -> dict[str, float]:
-        """Every model input not scanned: the given values, else the defaults (public names)."""
-        return {name: float(self.params.get(name, DEFAULTS[name])) for name in FIELD_NAMES if name not in self.axes}
+        """Every model input not varied (scanned, continued): the given values, else the defaults (public names)."""
+        varied = self.kind_obj.varied(self)
+        return {name: float(self.params.get(name, DEFAULTS[name])) for name in FIELD_NAMES if name not in varied}
 
     # ------------------------------------------------------------------ JSON
     def to_json(self) -> dict[str, Any]:
         """The spec as plain JSON: ``{"kind", "inputs": {params, axes, options}, "axis_order"}``.
 
-        Options are as the request gave them; ``axis_order`` keeps the order of the axes (it
-        fixes the dimension order) even where the JSON is stored with sorted keys.
+        Options are as the request gave them, the kind's own inputs normalised; ``axis_order``
+        keeps the order of the axes (it fixes the dimension order) even where the JSON is stored
+        with sorted keys.
         """
         return {
             "kind": self.kind,
-            "inputs": {"params": dict(self.params), "axes": dict(self.axes_request), "options": dict(self.options_request)},
+            "inputs": {"params": dict(self.params), "axes": dict(self.axes_request), "options": dict(self.options_request),
+                       **self.kind_inputs},
             "axis_order": list(self.axes),
         }
 

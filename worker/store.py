@@ -131,6 +131,13 @@ class JobStore:
         attrs["history"] = (history + "\n" if history else "") + f"{when} job ended {status}"
         group.attrs.update(attrs)
 
+    def open_dataset(self):
+        """The job's result as a lazy xarray Dataset (consolidated metadata; missing values
+        decoded as NaN)."""
+        import xarray as xr
+
+        return xr.open_zarr(self.zarr_store(read_only=True), consolidated=True, zarr_format=3)
+
     def has_template(self) -> bool:
         return self.fs.exists(f"{self.result_path}/zarr.json")
 

@@ -108,6 +108,8 @@ def run_chunk(task: ChunkTask) -> dict[str, Any]:
         extra = {}
         if checks.pooled(spec):
             extra["fine"] = _fine_lookup(store, the_plan, chunk)
+        if spec.kind_obj.reads_jobs:  # another job's result, on the same data root
+            extra["open_job"] = lambda job_id: JobStore(task["root"], job_id, task.get("storage_options")).open_dataset()
         data = spec.kind_obj.compute_block(spec, block, should_stop, **extra)
         if data is None or _gone(store, True):
             return {**base, "status": "dismissed"}

@@ -87,6 +87,7 @@ def build_template(spec, job_id: str, *, created: str | None = None, the_plan: P
         "history": f"{created} rayduff {versions.get('rayduff', '?')}: {kind.name} job {job_id}",
         "source": "rayduff_kernels (modified Rayleigh-Duffing oscillator)",
         JOB_STATUS: RUNNING,
+        **kind.attrs(spec),
     }
     from rayduff_kernels.model import EQUATION
 

@@ -1,4 +1,4 @@
-"""``rayduff plot JOB [-o FILE.png]``: the job's plot as PNG (the server's, or ``--local``)."""
+"""``rayduff plot JOB [-o FILE.png] [--overlay JOB2] [--local]``: the job's plot as PNG (the server's, or drawn here)."""
 
 from __future__ import annotations
 
@@ -11,6 +11,9 @@ def register(subparsers) -> None:
     p = subparsers.add_parser("plot", help=HELP, description=HELP)
     p.add_argument("job", help="job id")
     p.add_argument("-o", "--output", metavar="FILE", help="file to write (default: JOB.png)")
+    p.add_argument("--overlay", metavar="JOB2",
+                   help="a job drawn over the plot: a continuation's branches over an amplitude or bifurcation plot, "
+                        "a bifurcation_curve's curves over a 2-D lyapunov map")
     p.add_argument("--local", action="store_true",
                    help="render here from the dataset (over HTTP) instead of fetching the server's PNG")
     add_url_argument(p)
@@ -25,9 +28,10 @@ def run(args) -> int:
         if args.local:
             from worker.kinds.plotting import render  # the kinds' own plots (loads the kernels)
 
+            over = client.job(args.overlay).dataset() if args.overlay else None
             with open(out, "wb") as fh:
-                fh.write(render(job.dataset()))
+                fh.write(render(job.dataset(), overlay=over))
         else:
-            job.plot(out)
+            job.plot(out, overlay=args.overlay)
     print(out)
     return 0

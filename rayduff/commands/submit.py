@@ -1,4 +1,4 @@
-"""``rayduff submit KIND [NAME=VALUE | AXIS=START:STOP:NUM | AXIS=V1,V2,...] ... [-O OPTION=VALUE]``."""
+"""``rayduff submit KIND [NAME=VALUE | AXIS=START:STOP:NUM | AXIS=V1,V2,...] ... [-O OPTION=VALUE] [-I INPUT=JSON]``."""
 
 from __future__ import annotations
 
@@ -19,6 +19,9 @@ def register(subparsers) -> None:
                    help="a fixed parameter (Omega=1/3) or an axis (F=0:30:600, F=5,10,15)")
     p.add_argument("-O", "--option", action="append", default=[], metavar="OPTION=VALUE",
                    help="a numerical option of the kind (repeatable), e.g. -O periods=200")
+    p.add_argument("-I", "--input", action="append", default=[], metavar="INPUT=JSON",
+                   help="an input of the kind's own, as JSON (repeatable), e.g. for continuation -I parameter='\"F\"' "
+                        "-I range=[0,2] -I seeds='[{\"from\": \"state\", \"x\": 1, \"v\": 0}]'")
     p.add_argument("-o", "--output", action=NoOutput, nargs="?", help=argparse.SUPPRESS)
     p.add_argument("--wait", action="store_true", help="wait for the job to finish (progress bar on stderr)")
     p.add_argument("--plot", metavar="FILE", help="with --wait: save the plot PNG to FILE")
@@ -52,12 +55,27 @@ def split_assignments(items):
     return params, axes
 
 
+def json_inputs(items) -> dict:
+    """The kind's own inputs from INPUT=JSON tokens."""
+    out = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or not name.strip():
+            raise ValueError(f"{item!r}: expected INPUT=JSON")
+        try:
+            out[name.strip()] = json.loads(value)
+        except ValueError as exc:
+            raise ValueError(f"--input {name.strip()}: not JSON ({exc})") from None
+    return out
+
+
 @command
 def run(args) -> int:
     params, axes = split_assignments(args.assignments)
     options = parse_assignments(args.option, "option")
+    own = json_inputs(args.input)
     with client_from(args) as client:
-        job = client.submit(args.kind, params=params, axes=axes, options=options)
+        job = client.submit(args.kind, params=params, axes=axes, options=options, inputs=own)
         info = job.info
         if args.wait:
             info = job.wait(progress=True)

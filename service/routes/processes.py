@@ -30,10 +30,11 @@ from service.result_cache import cache_key, serve_from_cache, wants_fresh
 from service.schemas import Link, ProcessList, ProcessSummary, StatusInfo, execute_model, problem_responses
 from worker.kinds import KINDS
 from worker.planning import plan
-from worker.spec import LimitExceeded, ScanSpec
+from worker.spec import LimitExceeded, ScanSpec, input_keys
 from worker.template import estimate_bytes
 
 from .common import href, state, status_info
+from .results import open_dataset
 
 __all__ = ["router", "describe_process", "create_job"]
 
@@ -95,6 +96,8 @@ def describe_process(request: Request, name: str) -> dict[str, Any]:
         "axes": axes_input,
         "options": {"title": "numerical options", "description": f"options of a {name} scan, every one with a default",
                     "schema": options_schema(kind), "minOccurs": 0, "maxOccurs": 1},
+        **{i.name: {"title": i.title, "description": i.description, "schema": dict(i.schema),
+                    "minOccurs": 1 if i.required else 0, "maxOccurs": 1} for i in kind.inputs},
     }
     out["outputs"] = {o.id: {"title": o.title, "schema": {"type": "string", "format": "uri", "contentMediaType": o.media_type}}
                       for o in OUTPUTS.values()}
@@ -128,8 +131,9 @@ def create_job(request: Request, kind: str, inputs: Any,
 
     forms: dict = {}  # how each input was given (unwrap's own errors are located already)
     try:
-        plain, forms = unwrap(inputs, fetch)
+        plain, forms = unwrap(inputs, fetch, input_keys(KINDS[kind]))
         spec = ScanSpec.parse(kind, plain, max_points=s.max_points)
+        spec.kind_obj.check_references(spec, lambda loc, ref: _finished_job(request, loc, ref))
     except LimitExceeded as exc:
         raise from_input_error(locate(exc, forms), status=413, type="too-large") from None
     except InputError as exc:
@@ -154,6 +158,19 @@ def create_job(request: Request, kind: str, inputs: Any,
                            presentation=presentation)
     st.executor.enqueue(job_id)
     return job_id, status_info(request, job)
+
+
+def _finished_job(request: Request, loc: tuple, job_id: Any):
+    """The dataset of the successful job ``job_id`` that an input names (at ``loc``), for
+    :meth:`worker.kinds.base.Kind.check_references`; an :class:`InputError` at ``loc`` if there
+    is no such job or it has not (yet) succeeded."""
+    st = state(request)
+    job = st.ledger.get(job_id) if isinstance(job_id, str) else None
+    if job is None:
+        raise InputError(loc, f"no job with id {job_id!r}")
+    if job.status != "successful":
+        raise InputError(loc, f"job {job_id} is {job.status}, not successful: only a finished result can be used")
+    return open_dataset(request, job_id)
 
 
 def _not_supported(field: str, message: str) -> Problem:

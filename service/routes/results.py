@@ -18,14 +18,16 @@ from __future__ import annotations
 import logging
 import os
 import tempfile
+from typing import Annotated, Optional
 
-from fastapi import APIRouter, Request
+from fastapi import APIRouter, Query, Request
 from fastapi.responses import FileResponse, Response
 from starlette.background import BackgroundTask
 
 from service.ledger import Job
 from service.outputs import OUTPUTS
-from service.problems import Problem
+from rayduff_kernels.validation import InputError
+from service.problems import Problem, from_input_error
 from service.schemas import Link, Results, problem_responses
 from worker.store import valid_store_key
 
@@ -98,10 +100,7 @@ def results(request: Request, jobID: str):
 
 def open_dataset(request: Request, job_id: str):
     """The job's result as a lazy xarray Dataset read straight from its store."""
-    import xarray as xr
-
-    store = state(request).executor.store(job_id).zarr_store(read_only=True)
-    return xr.open_zarr(store, consolidated=True, zarr_format=3)
+    return state(request).executor.store(job_id).open_dataset()
 
 
 # ---------------------------------------------------------------------- zarr over HTTP
@@ -170,13 +169,37 @@ def netcdf(request: Request, jobID: str) -> FileResponse:
                         background=BackgroundTask(os.unlink, path))
 
 
-@router.get("/jobs/{jobID}/plot.png", summary="a plot of the result (worker.kinds.plotting.render: the kind's own plot)",
+@router.get("/jobs/{jobID}/plot.png", summary="a plot of the result (worker.kinds.plotting.render: the kind's own plot), "
+                                        "optionally with another job's branches or curves over it",
             response_class=Response, responses={200: {"content": {"image/png": {}}}, **problem_responses(404, 501)})
-def plot(request: Request, jobID: str) -> Response:
+def plot(request: Request, jobID: str, overlay: Annotated[Optional[str], Query(description=(
+        "id of a successful job drawn over this plot: a continuation job's branches over an amplitude or "
+        "bifurcation plot (same continued parameter as the plot's axis, same fixed parameters), a "
+        "bifurcation_curve job's curves over a 2-D lyapunov map of the same plane"))] = None) -> Response:
     _ready(request, jobID)
     try:
         from worker.kinds.plotting import render
     except (ImportError, AttributeError) as exc:
         raise Problem(501, f"plots are not available on this server: {exc}", type="not-implemented") from None
-    png = render(open_dataset(request, jobID))
+    over = None
+    if overlay is not None:
+        job = get_job_or_none(request, overlay)
+        if job is None:
+            raise Problem(404, f"overlay: no job with id {overlay!r}", type="no-such-job", field="overlay")
+        if job.status != "successful":
+            raise Problem(422, f"overlay: job {overlay} is {job.status}; only a successful job's result can be drawn",
+                          type="invalid-input", field="overlay")
+        over = open_dataset(request, overlay)
+    try:
+        png = render(open_dataset(request, jobID), overlay=over)
+    except InputError as exc:
+        raise from_input_error(exc) from None
     return Response(png, media_type="image/png", headers={"Cache-Control": "max-age=300"})
+
+
+def get_job_or_none(request: Request, job_id: str) -> Job | None:
+    """The ledger's job ``job_id``, or None (the lookup of an id given as a query parameter)."""
+    try:
+        return get_job(request, job_id)
+    except Problem:
+        return None

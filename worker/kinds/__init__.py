@@ -23,6 +23,8 @@ from .amplitude import Amplitude
 from .base import Kind
 from .basin import Basin
 from .bifurcation import Bifurcation
+from .bifurcation_curve import BifurcationCurve
+from .continuation import Continuation
 from .lyapunov import Lyapunov
 from .trajectory import Trajectory
 
@@ -53,7 +55,7 @@ def get_kind(name: str) -> Kind:
         raise InputError(("kind",), f"unknown kind {name!r}; known are {', '.join(KINDS)}") from None
 
 
-for _kind in (Bifurcation(), Lyapunov(), Basin(), Amplitude(), Trajectory()):
+for _kind in (Bifurcation(), Lyapunov(), Basin(), Amplitude(), Trajectory(), Continuation(), BifurcationCurve()):
     register(_kind)
 
 for _module in filter(None, (m.strip() for m in os.environ.get(KIND_MODULES_ENV, "").split(","))):

@@ -60,6 +60,8 @@ SWEEP_VARIABLES = {
 
 class Amplitude(Kind):
     name = "amplitude"
+    #: a continuation job's branches (the true periodic orbits) drawn over the curves
+    overlay_kinds = ("continuation",)
     title = "Amplitude response"
     description = (
         "Every harmonic-balance solution (amplitude, offset, phase, stability) along a swept parameter, "
@@ -142,16 +144,31 @@ class Amplitude(Kind):
             curves.append(c)
         return {k: np.stack([c[k] for c in curves], axis=1) for k in curves[0]}
 
-    def plot(self, ds):
-        """Harmonic-balance branches (stable solid, unstable dashed), the simulated up and down
-        sweeps as markers, the paper's polynomial roots in their own style; a colour per family value."""
-        return _plot_amplitude(ds)
+    def overlay_axes(self, ds):
+        return (_dims(ds)[0],)
 
-    def findings(self, ds):
-        """Where harmonic-balance branches coexist, sweeps differ or escape, and how the paper's polynomial compares."""
+    def plot(self, ds, overlay=None):
+        """Harmonic-balance branches (stable solid, unstable dashed), the simulated up and down
+        sweeps as markers, the paper's polynomial roots in their own style; a colour per family
+        value. ``overlay``: a continuation job's true orbits over them, thick and translucent in
+        their family's colour (stable solid, unstable dashed, bifurcations marked)."""
+        return _plot_amplitude(ds, overlay)
+
+    def findings(self, ds, overlay=None):
+        """Where harmonic-balance branches coexist, sweeps differ or escape, and how the paper's
+        polynomial compares; with ``overlay`` (a continuation job seeded from these harmonic-
+        balance solutions), where each true orbit and its harmonic-balance solution exist and
+        are stable, in numbers (:func:`compare_true_orbits`)."""
+        text, disagree = self._findings(ds)
+        if overlay is not None:
+            more, differ = compare_true_orbits(ds, overlay)
+            text, disagree = text + " " + more, disagree + differ
+        return text, disagree
+
+    def _findings(self, ds):
         from . import reading as R
 
-        dims = [d for d in ds["A"].dims if d != "branch"]
+        dims = _dims(ds)
         main = dims[0]
         fam = dims[1] if len(dims) > 1 else None
         x = ds[main].values
@@ -224,16 +241,144 @@ def _break_jumps(xv: np.ndarray, a: np.ndarray, scale: float) -> tuple[np.ndarra
     return np.insert(np.asarray(xv, dtype=float), cut, np.nan), np.insert(a, cut, np.nan)
 
 
-def _plot_amplitude(ds: xr.Dataset) -> Figure:
-    """Amplitude against the axis, per family value: HB branches, sweeps, paper polynomial."""
+def _dims(ds) -> list[str]:
+    """The amplitude dataset's axes: the swept one first, then the family's (if any)."""
+    return [d for d in ds["A"].dims if d != "branch"]
+
+
+def _family_index(ds, family: str | None, params: dict) -> int | None:
+    """Which family value (index along ``family``) a branch's ``params`` belong to (0 without a family)."""
+    if family is None:
+        return 0
+    hit = np.flatnonzero(np.isclose(np.asarray(ds[family].values, dtype=float), params.get(family, np.nan),
+                                    rtol=1e-12, atol=1e-15))
+    return int(hit[0]) if hit.size else None
+
+
+def _track_hb(A: np.ndarray, xi: np.ndarray, j0: int, k0: int, step: int) -> list[tuple[int, int]]:
+    """Harmonic balance's solution ``k0`` at grid value ``j0`` followed along the grid in
+    direction ``step`` (+1, -1): [(grid index, solution index), ...]. The next value's
+    solution is the one nearest in (A, xi), kept only if the present one is in turn the
+    nearest to it (mutual nearest neighbours: scale-free, and at a fold, where the solution
+    vanishes, the nearest left is another branch's, whose own nearest is not ours). It ends
+    where the solution is gone (its fold, to the grid's resolution)."""
+    path = [(j0, k0)]
+    j = j0 + step
+    while 0 <= j < A.shape[0]:
+        jp, kp = path[-1]
+        d = np.hypot(A[j] - A[jp, kp], xi[j] - xi[jp, kp])
+        if not np.isfinite(d).any():
+            break
+        k = int(np.nanargmin(d))
+        back = np.hypot(A[jp] - A[j, k], xi[jp] - xi[j, k])
+        if int(np.nanargmin(back)) != kp:
+            break
+        path.append((j, k))
+        j += step
+    return path
+
+
+def _same_runs(mask: np.ndarray, x: np.ndarray, intervals, dx: float) -> bool:
+    """Whether the grid values where ``mask`` holds are those inside ``intervals``, to within a grid step ``dx``."""
+    inside = np.zeros(x.size, bool)
+    for lo, hi in intervals:
+        inside |= (x >= lo - dx) & (x <= hi + dx)
+    core = np.zeros(x.size, bool)
+    for lo, hi in intervals:
+        core |= (x >= lo + dx) & (x <= hi - dx)
+    return bool(np.all(mask <= inside) and np.all(core <= mask))
+
+
+def compare_true_orbits(ds, overlay) -> tuple[str, list[str]]:
+    """Each true-orbit branch of the continuation job ``overlay`` beside the harmonic-balance
+    solution it was seeded from (else the one nearest its first point), in numbers: the range
+    of the parameter over which each exists and is stable. Harmonic balance's ranges are grid
+    values (its fold lies before the next one); the true orbit's ends are located points
+    (folds, bifurcations: :func:`worker.kinds.branches.stable_intervals`)."""
+    from . import branches as B
+    from . import reading as R
+
+    dims = _dims(ds)
+    main, family = dims[0], (dims[1] if len(dims) > 1 else None)
+    x = np.asarray(ds[main].values, dtype=float)
+    seeds = B.request_seeds(overlay)
+    parts, differ = [], []
+    curves: dict[tuple, int] = {}
+    for b in B.fitting(ds, B.branches(overlay)):
+        j = _family_index(ds, family, b.params)
+        label = f"{family} = {b.params[family]:g}, " if family else ""
+        if j is None or not b.values.size:
+            continue
+        # two seeds on one curve (a saddle's orbit and a well's, joined at their fold) give one curve twice
+        key = (j, tuple(round(p["value"], 6) for p in b.bifurcations if "value" in p), round(B.existence(b)[1], 6))
+        if key[1] and key in curves:
+            parts.append(f"({label}branch {b.index}, from {b.seed}: the curve of branch {curves[key]}, from its "
+                         "other end.)")
+            continue
+        curves[key] = b.index
+        sub = ds.isel({family: j}) if family else ds
+        A = np.asarray(sub["A"].transpose(main, "branch").values, dtype=float)
+        xi = np.asarray(sub["xi"].transpose(main, "branch").values, dtype=float)
+        st = np.asarray(sub["stable"].transpose(main, "branch").values, dtype=float) == 1
+        j0 = int(np.argmin(np.abs(x - b.values[0])))
+        seed = seeds[b.index] if b.index < len(seeds) else {}
+        if seed.get("from") == "harmonic_balance" and seed.get("solution", 0) < A.shape[1] \
+                and np.isfinite(A[j0, seed["solution"]]):
+            k0 = int(seed["solution"])
+        elif np.isfinite(A[j0]).any():
+            k0 = int(np.nanargmin(np.hypot(A[j0] - b.amplitude[0], xi[j0] - b.offset[0])))
+        else:
+            continue
+        step = 1 if b.values.size < 2 or b.values[min(1, b.values.size - 1)] >= b.values[0] else -1
+        path = _track_hb(A, xi, j0, k0, step)
+        js = np.array([p[0] for p in path])
+        hb_lo, hb_hi = float(x[js].min()), float(x[js].max())
+        end = path[-1][0]
+        gone = (f" (its fold lies before {main} = {x[end + step]:.4g})" if 0 <= end + step < x.size else
+                " (to the end of the grid)")
+        hb_stable = np.zeros(x.size, bool)
+        for jj, kk in path:
+            hb_stable[jj] = st[jj, kk]
+        t_lo, t_hi = B.existence(b)
+        t_stable = B.stable_intervals(b)
+        bifs = "; ".join(B.describe_bifurcation(p, main) for p in b.bifurcations) or "no bifurcation"
+        parts.append(
+            f"True orbit vs harmonic balance ({label}branch {b.index}, from {b.seed}): harmonic balance's solution "
+            f"exists for {main} in [{hb_lo:.4g}, {hb_hi:.4g}]{gone} and is stable (shooting) for {main} in "
+            f"{R.runs(x, hb_stable)}; the true period-{b.period} orbit exists for {main} in [{t_lo:.6g}, {t_hi:.6g}] "
+            f"and is stable for {main} in {B.interval_text(t_stable)} ({bifs}; ended: {b.stop_reason.replace('_', ' ')}).")
+        dx = float(np.median(np.abs(np.diff(x)))) if x.size > 1 else 0.0
+        far = abs((t_hi if step > 0 else t_lo) - (hb_hi if step > 0 else hb_lo)) > dx  # beyond a grid step
+        lost = B.loses_stability(b)
+        beyond = next((p for p in b.bifurcations if p.get("kind") in ("period_doubling", "neimark_sacker")), None)
+        hb_runs = R.runs(x, hb_stable)
+        if far or beyond is not None or not _same_runs(hb_stable, x, t_stable, dx):
+            if lost is not None:
+                note = f"; it loses stability at a {B.LONG[lost['kind']]} at {main} = {lost['value']:.6f}"
+            else:
+                note = ""
+            if beyond is not None:  # a bifurcation of the orbit's period, or a torus: beyond a first-order ansatz
+                note += (f"; its first {B.LONG[beyond['kind']]} (at {main} = {beyond['value']:.6f}) is one the "
+                         "first-order ansatz cannot represent")
+            cut = "" if b.stop_reason in ("bound", "closed_loop") else f" (followed until {b.stop_reason.replace('_', ' ')})"
+            differ.append(f"the true period-{b.period} orbit ({label}from {b.seed}) exists for {main} in "
+                          f"[{t_lo:.6g}, {t_hi:.6g}]{cut} and is stable for {main} in {B.interval_text(t_stable)}{note}; "
+                          f"harmonic balance's solution exists for {main} in [{hb_lo:.4g}, {hb_hi:.4g}]{gone} and is "
+                          f"stable for {main} in {hb_runs}")
+    return " ".join(parts), differ
+
+
+def _plot_amplitude(ds: xr.Dataset, overlay: xr.Dataset | None = None) -> Figure:
+    """Amplitude against the axis, per family value: HB branches, sweeps, paper polynomial, and
+    ``overlay``'s true orbits."""
     from . import plotting as P
 
-    dims = [d for d in ds["A"].dims if d != "branch"]
+    dims = _dims(ds)
     main = dims[0]
     family = dims[1] if len(dims) > 1 else None
     xs = P.coord(ds, main)
     xv = np.asarray(xs.values, dtype=float)
-    fig = P.Figure(figsize=(9, 5.5), layout="constrained")
+    fig = P.Figure(figsize=(10.5, 5.5) if overlay is not None else (9, 5.5), layout="constrained")
     ax = fig.add_subplot()
     fam_values = np.asarray(P.coord(ds, family).values) if family else [None]
     nf = len(fam_values)
@@ -274,6 +419,17 @@ def _plot_amplitude(ds: xr.Dataset) -> Figure:
             ax.plot(xx[ok], pa[ok], linestyle="none", marker="x", markersize=3, mew=0.6, color=colour, alpha=0.55)
         if family:
             fam_handles.append(P.Line2D([], [], color=colour, lw=2, label=f"{P.math_name(family)} = {P.fmt(fv)}"))
+    if overlay is not None:
+        from . import branches as B
+
+        views = B.fitting(ds, B.branches(overlay))
+        by_index = {v.index: v for v in views}
+
+        def colour_of(b):
+            j = _family_index(ds, family, by_index[b].params)
+            return "k" if not family or j is None else (f"C{j % 10}" if nf <= 10 else P.cmap_colour(j, nf))
+
+        P.draw_branches(ax, views, "amplitude", colour_of, style="overlay")
     style = [
         P.Line2D([], [], color="k", ls="-", lw=1.4, label="harmonic balance, stable"),
         P.Line2D([], [], color="k", ls="--", lw=1.0, label="harmonic balance, unstable"),
@@ -284,15 +440,21 @@ def _plot_amplitude(ds: xr.Dataset) -> Figure:
         style.append(P.Line2D([], [], color="k", ls="none", marker="v", mfc="none", label="simulated sweep down"))
     if "paper_A" in ds:
         style.append(P.Line2D([], [], color="k", ls="none", marker="x", label="paper's Eq. (8) roots"))
+    if overlay is not None:
+        style += P.overlay_legend(overlay.attrs.get("job_id"))
     if escaped_any:
         style.append(P.Line2D([], [], color=P.ESCAPED_COLOR, ls="none", marker="|", markersize=9,
                             label="sweep escaped (" + ", ".join(f"{k.split('_')[1]} {v}" for k, v in escaped_any.items()) + ")"))
-    leg = ax.legend(handles=style, loc="upper left", fontsize=7, framealpha=0.85)
-    if fam_handles:
-        ax.add_artist(leg)
-        ax.legend(handles=fam_handles, loc="upper right", fontsize=7, framealpha=0.85)
+    if overlay is not None:  # true orbits drawn over the curves: the legends go beside the axes, off the data
+        fig.legend(handles=style + fam_handles, loc="outside right upper", fontsize=7, framealpha=0.85)
+    else:
+        leg = ax.legend(handles=style, loc="upper left", fontsize=7, framealpha=0.85)
+        if fam_handles:
+            ax.add_artist(leg)
+            ax.legend(handles=fam_handles, loc="upper right", fontsize=7, framealpha=0.85)
     ax.set_xlabel(P.label(xs, main))
-    ax.set_ylabel(P.label(ds["A"], "A"))
+    ax.set_ylabel(P.label(ds["A"], "A") if overlay is None else
+                  "amplitude [1]: harmonic balance's A; the true orbits' (max x - min x)/2")
     ax.set_ylim(bottom=0)
     what = "Frequency-response curves" if main == "Omega" else "Amplitude-response curves"
     P.title(fig, ds, what, exclude=dims)

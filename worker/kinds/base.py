@@ -6,7 +6,11 @@ A kind is a small object (one module each under :mod:`worker.kinds`) that answer
 * which options apply (a subset of :class:`rayduff_kernels.ScanOptions`, with kind-specific
   defaults, plus options of its own, usually a kernel function's keywords renamed),
 * the dataset it produces (grid dimensions, trailing dimensions, variables, coordinates),
-* how one block of the grid is computed with the kernels (:meth:`Kind.compute_block`).
+* how one block of the grid is computed with the kernels (:meth:`Kind.compute_block`),
+* and, where it has them, inputs of its own beyond params, axes and options
+  (:class:`KindInput`: a continuation's seeds), the finished jobs its inputs name
+  (:meth:`Kind.check_references`, checked by the service at submission), and the overlays
+  its plot draws over its own data (:attr:`Kind.overlay_kinds`).
 
 Options are :class:`rayduff_kernels.validation.Option` objects taken from the kernels
 (``ScanOptions.option``, ``HB_OPTIONS``, ...): their bounds, defaults and descriptions are
@@ -16,7 +20,7 @@ stated there once, and :meth:`Option.check` is the one check every layer runs.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Mapping
+from typing import TYPE_CHECKING, Any, Callable, Mapping
 
 import numpy as np
 
@@ -32,8 +36,8 @@ if TYPE_CHECKING:  # pragma: no cover
 
     from worker.spec import ScanSpec
 
-__all__ = ["Option", "Variable", "Kind", "ShouldStop", "scan_option", "axis_attrs", "CHUNK_OPTION", "FRESH_OPTION",
-           "PRESENTATION_OPTIONS"]
+__all__ = ["Option", "Variable", "Kind", "KindInput", "OpenJob", "ShouldStop", "scan_option", "axis_attrs",
+           "CHUNK_OPTION", "FRESH_OPTION", "PRESENTATION_OPTIONS"]
 
 
 def scan_option(name: str, default: Any = None) -> Option:
@@ -59,6 +63,31 @@ FRESH_OPTION = Option(
 
 #: Options that change neither the result nor its layout (left out of the result-cache key).
 PRESENTATION_OPTIONS = frozenset({FRESH_OPTION.name})
+
+
+#: Opens a finished job's dataset for a kind whose inputs name jobs: (location of the
+#: reference in the request, job id) → the lazy xarray Dataset; raises
+#: :class:`InputError` at that location where there is no such successful job.
+OpenJob = Callable[[tuple, str], Any]
+
+
+@dataclass(frozen=True)
+class KindInput:
+    """An input of a kind's own, beside params, axes and options (a continuation's seeds).
+
+    ``check(value, loc)`` returns the value normalised (plain JSON) or raises
+    :class:`InputError` located inside ``loc`` (``("seeds", 1, "x")``); it is the one check of
+    the input (the service adds none). ``schema`` is its JSON schema (for the OpenAPI document
+    and the process description); ``required``: a request must give it, else it takes
+    ``default``."""
+
+    name: str
+    title: str
+    description: str
+    schema: Mapping[str, Any]
+    check: Callable[[Any, tuple], Any]
+    required: bool = True
+    default: Any = None
 
 
 @dataclass(frozen=True)
@@ -100,6 +129,13 @@ class Kind:
     resolution_check: bool = False
     #: Tangent vectors the kernels integrate for this kind (0, 1 or 2; simulate-based kinds).
     tangents: int = 0
+    #: Inputs of the kind's own (beyond params, axes and options), in the order they are checked.
+    inputs: tuple[KindInput, ...] = ()
+    #: Whether ``compute_block`` reads other jobs' results (then it takes ``open_job``: job id →
+    #: that job's lazy dataset, read from the same data root).
+    reads_jobs: bool = False
+    #: Kinds of the jobs whose results this kind's plot can draw over its own data.
+    overlay_kinds: tuple[str, ...] = ()
 
     # ---------------------------------------------------------------- options
     def options(self) -> dict[str, Option]:
@@ -107,7 +143,8 @@ class Kind:
         cached = self.__dict__.get("_options")
         if cached is None:
             cached = {name: scan_option(name, default) for name, default in self.scan_options.items()}
-            for opt in self.extra_options + (CHUNK_OPTION, FRESH_OPTION):
+            own = {opt.name for opt in self.extra_options}
+            for opt in self.extra_options + tuple(o for o in (CHUNK_OPTION, FRESH_OPTION) if o.name not in own):
                 cached[opt.name] = opt
             self.__dict__["_options"] = cached
         return cached
@@ -140,6 +177,26 @@ class Kind:
             return ScanOptions.from_mapping(values)
         except InputError as exc:
             raise exc.within("options") from None
+
+    # ---------------------------------------------------------------- inputs of its own, references
+    def check_inputs(self, resolved: dict[str, Any], params: Mapping[str, float], options: Mapping[str, Any]) -> None:
+        """Hook: checks across the kind's own inputs (``resolved``, normalised; may be changed in
+        place), the fixed ``params`` and the resolved ``options`` (an :class:`InputError`)."""
+
+    def check_references(self, spec: "ScanSpec", open_job: OpenJob) -> None:
+        """Check the finished jobs ``spec``'s inputs name (none by default): ``open_job(loc,
+        job_id)`` gives each one's dataset (or refuses it at ``loc``); raise
+        :class:`InputError` at the offending input where a job does not suit. Run by the
+        service at submission, where the ledger is."""
+
+    def varied(self, spec: "ScanSpec") -> tuple[str, ...]:
+        """The model inputs the job varies (its axes by default); the rest are its fixed
+        parameters (:attr:`ScanSpec.fixed`, the dataset's global attributes)."""
+        return tuple(spec.axes)
+
+    def attrs(self, spec: "ScanSpec") -> dict[str, Any]:
+        """Global attributes of the kind's own for the dataset (none by default)."""
+        return {}
 
     # ---------------------------------------------------------------- axes
     def check_axes(self, axes: Mapping[str, Any]) -> None:
@@ -203,18 +260,26 @@ class Kind:
         raise NotImplementedError(f"kind {self.name} declares no stage tasks")
 
     # ---------------------------------------------------------------- presentation
-    def plot(self, ds) -> "Figure":
-        """The job's figure, drawn from its dataset ``ds`` alone (labels from its CF attributes).
+    def plot(self, ds, overlay=None) -> "Figure":
+        """The job's figure, drawn from its dataset ``ds`` alone (labels from its CF attributes),
+        with ``overlay`` (another job's dataset, checked by :meth:`check_overlay`) drawn over it
+        where the kind takes one.
 
         DESIGN CHOICE: matplotlib is imported inside the kinds' ``plot`` methods (through
         :mod:`worker.kinds.plotting`), never at import, so a worker computing chunks or a
         client that only submits never loads it."""
         raise NotImplementedError(f"kind {self.name} draws no plot")
 
-    def findings(self, ds) -> tuple[str, list[str]]:
+    def findings(self, ds, overlay=None) -> tuple[str, list[str]]:
         """What the job's dataset ``ds`` shows, in words (Markdown), and the statements where it
-        disagrees with the paper (for the paper reproduction's index)."""
+        disagrees with the paper (for the paper reproduction's index); with ``overlay``, also
+        how the two compare, where the kind takes one."""
         return "", []
+
+    def overlay_axes(self, ds) -> tuple[str, ...]:
+        """The parameters along the plot's axes that an overlay must vary (its continued
+        parameters, in any order; :func:`worker.kinds.branches.check_overlay`); none by default."""
+        return ()
 
 
 def axis_attrs(name: str) -> dict[str, Any]:

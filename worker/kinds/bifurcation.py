@@ -33,6 +33,8 @@ class Bifurcation(Kind):
     align = SUBBLOCK_ALIGN
     resolution_check = True
     tangents = 1
+    #: a continuation job's branches (their strobe points x(kT)) drawn over the diagram
+    overlay_kinds = ("continuation",)
 
     def step_dim(self, spec):
         return omega_dim(spec)
@@ -52,10 +54,15 @@ class Bifurcation(Kind):
     def compute_block(self, spec, block, should_stop, fine=None):
         return simulate_block(spec, block, should_stop, tangents=self.tangents, keys=("x", "v") + _PER_POINT, fine=fine)
 
-    def plot(self, ds):
+    def overlay_axes(self, ds):
+        return ([d for d in ds["x"].dims if d != "sample"][0],)
+
+    def plot(self, ds, overlay=None):
         """Stroboscopic x over the parameter (upper frame) and the largest exponent below it on the
-        same axis (the paper's layout); escaped points marked along the axis and counted."""
-        return _plot_bifurcation(ds)
+        same axis (the paper's layout); escaped points marked along the axis and counted.
+        ``overlay``: a continuation job's orbits (every strobe point x(kT) of each, stable solid,
+        unstable dashed, bifurcations marked) over the upper frame."""
+        return _plot_bifurcation(ds, overlay)
 
     def findings(self, ds):
         """What the diagram shows, in words: the values that escape, are chaotic or periodic (periods)."""
@@ -89,7 +96,7 @@ class Bifurcation(Kind):
 
 
 
-def _plot_bifurcation(ds: xr.Dataset) -> Figure:
+def _plot_bifurcation(ds: xr.Dataset, overlay: xr.Dataset | None = None) -> Figure:
     """Stroboscopic x over the parameter (upper) and the largest exponent (lower)."""
     from . import plotting as P
 
@@ -120,6 +127,13 @@ def _plot_bifurcation(ds: xr.Dataset) -> Figure:
         if escaped.all():
             top.text(0.5, 0.5, "every orbit escaped to infinity", transform=top.transAxes, ha="center",
                      va="center", color=P.ESCAPED_COLOR, fontsize=11)
+        if overlay is not None:
+            from . import branches as B
+
+            views = B.fitting(ds.isel(sel) if sel else ds, B.branches(overlay))
+            P.draw_branches(top, views, "x", lambda b: f"C{(b + 1) % 10}", style="overlay")
+            P.add_legend(top, P.overlay_legend(overlay.attrs.get("job_id")), loc="upper right", fontsize=6,
+                       framealpha=0.8)
         if sel_text:
             top.set_title(sel_text, fontsize=9)
         top.tick_params(labelbottom=False)

@@ -48,10 +48,28 @@ class Lyapunov(Kind):
     def compute_block(self, spec, block, should_stop, fine=None):
         return simulate_block(spec, block, should_stop, tangents=self.tangents, keys=EXPONENT_VARIABLES, fine=fine)
 
-    def plot(self, ds):
+    #: a bifurcation_curve job's curves drawn over a 2-D map of the same plane
+    overlay_kinds = ("bifurcation_curve",)
+
+    def overlay_axes(self, ds):
+        return tuple(ds["lle"].dims) if ds["lle"].ndim == 2 else ()
+
+    def plot(self, ds, overlay=None):
         """1-D: the exponents over the parameter (standard-error band); 2-D: a heat map of the
-        largest in a diverging colour map centred at zero, escaped cells grey."""
-        return plot_exponents(ds)
+        largest in a diverging colour map centred at zero, escaped cells grey; ``overlay``: a
+        bifurcation_curve job's curves over the map (:func:`worker.kinds.plotting.draw_curves`)."""
+        fig = plot_exponents(ds)
+        if overlay is not None:
+            from . import branches as B
+            from . import plotting as P
+
+            ydim, xdim = ds["lle"].dims
+            ax = fig.axes[0]
+            P.draw_curves(ax, B.fitting(ds, B.curves(overlay)), xdim, ydim)
+            P.add_legend(ax, [P.Line2D([], [], color="k", lw=1.6, label=B.LONG.get(overlay.attrs.get(
+                "bifurcation_kind"), "bifurcation") + f" curve (job {str(overlay.attrs.get('job_id'))[:12]})")],
+                loc="lower right", fontsize=7, framealpha=0.85)
+        return fig
 
     def findings(self, ds):
         """What the map shows, in words: the shares that are regular, chaotic and escaped, and when they escape."""

@@ -3,7 +3,9 @@
 A kind draws its own figure (:meth:`worker.kinds.base.Kind.plot`, in the kind's module) from
 its job's dataset alone, with the helpers here; :func:`figure` and :func:`render` choose the
 kind from ``ds.attrs["kind"]`` through the registry (:mod:`worker.kinds`), so the server's
-``plot.png`` route and the user package draw with the same code. Headless matplotlib (Agg):
+``plot.png`` route and the user package draw with the same code, an overlay too (another job's
+branches or bifurcation curves over the plot, :func:`draw_branches`, :func:`draw_curves`, checked
+by :func:`worker.kinds.branches.check_overlay`). Headless matplotlib (Agg):
 every figure is a bare :class:`~matplotlib.figure.Figure`, no pyplot, so rendering is
 thread-safe inside the server.
 
@@ -32,7 +34,8 @@ from rayduff_kernels.validation import InputError
 from .reading import forcing_periods
 
 __all__ = ["figure", "render", "label", "LLE_CMAP", "ESCAPED_COLOR", "Figure", "Line2D", "Patch", "ListedColormap",
-           "BoundaryNorm", "LogNorm", "Normalize", "forcing_periods"]
+           "BoundaryNorm", "LogNorm", "Normalize", "forcing_periods", "draw_branches", "draw_curves",
+           "bifurcation_legend", "overlay_legend", "add_legend"]
 
 ESCAPED_COLOR = "#d62728"
 LLE_CMAP = "RdBu_r"
@@ -172,21 +175,123 @@ def cmap_colour(j: int, n: int):
     return colormaps["viridis"](j / max(n - 1, 1))
 
 
-def figure(ds: xr.Dataset) -> Figure:
-    """The figure for ``ds``, drawn by its kind (``ds.attrs["kind"]``); ``ValueError`` for a kind
-    that is not registered or draws no plot."""
+# ----------------------------------------------------------------------------- branches and curves
+#: How a bifurcation point is marked (matplotlib marker) on every plot.
+BIFURCATION_MARKERS = {"fold": "s", "branch_point": "^", "period_doubling": "D", "neimark_sacker": "o",
+                       "resonance_1_1": "P", "resonance_1_2": "X"}
+#: Line widths and opacity: a kind's own branches, and branches drawn over another plot's data.
+_BRANCH_STYLE = {"own": {"lw": 1.6, "alpha": 1.0}, "overlay": {"lw": 2.8, "alpha": 0.45}}
+
+
+def _with_next(mask: np.ndarray) -> np.ndarray:
+    """``mask`` with each run extended by one point, so stable and unstable stretches meet."""
+    return mask | np.r_[False, mask[:-1]]
+
+
+def draw_branches(ax, views, y: str, colour_of, *, label_points: bool = False, style: str = "own") -> None:
+    """Branches (:func:`worker.kinds.branches.branches`) on ``ax`` against their parameter:
+    ``y`` = "amplitude" ((max - min)/2 over the period) or "x" (every strobe point x(kT));
+    stable solid, unstable dashed, in ``colour_of(branch index)``; their bifurcations marked
+    (and labelled with ``label_points``)."""
+    from .branches import SHORT
+
+    look = _BRANCH_STYLE[style]
+    for b in views:
+        colour = colour_of(b.index)
+        ys = [b.amplitude] if y == "amplitude" else [b.x_strobe[:, k] for k in range(b.x_strobe.shape[1])]
+        for yy in ys:
+            for mask, ls, lw in ((b.stable, "-", look["lw"]), (~b.stable, "--", 0.7 * look["lw"])):
+                shown = _with_next(mask)
+                if shown.any():
+                    ax.plot(b.values, np.where(shown, yy, np.nan), color=colour, ls=ls, lw=lw, alpha=look["alpha"],
+                            solid_capstyle="butt")
+        for k, pt in enumerate(b.bifurcations):
+            if pt["kind"] not in BIFURCATION_MARKERS:
+                continue
+            yv = pt["amplitude"] if y == "amplitude" else pt["x"]
+            ax.plot([pt["value"]], [yv], linestyle="none", marker=BIFURCATION_MARKERS[pt["kind"]], markersize=6,
+                    mfc="white", mec=colour if style == "own" else "k", mew=1.2, zorder=6)
+            if label_points:
+                # staggered: neighbouring points (a period doubling just before a fold) keep apart
+                ax.annotate(f"{SHORT[pt['kind']]} {pt['value']:.6g}", (pt["value"], yv), textcoords="offset points",
+                            xytext=(4, 4 - 9 * (k % 3)), fontsize=6, color="0.2", zorder=7)
+
+
+def draw_curves(ax, views, x: str, y: str, colour="k", *, label_points: bool = True) -> None:
+    """Bifurcation curves (:func:`worker.kinds.branches.curves`) in the (``x``, ``y``)
+    parameter plane: where the condition holds solid (a white halo, to stand out on a map),
+    past it dashed; the point each curve started from (a star) and its end points marked."""
+    from matplotlib import patheffects
+
+    from .branches import SHORT
+
+    halo = [patheffects.withStroke(linewidth=3.2, foreground="white")]
+    for c in views:
+        if not c.values.size:
+            continue
+        ix, iy = c.parameters.index(x), c.parameters.index(y)
+        for mask, ls in ((c.valid, "-"), (~c.valid, "--")):
+            shown = _with_next(mask)
+            if shown.any():
+                ax.plot(np.where(shown, c.values[:, ix], np.nan), np.where(shown, c.values[:, iy], np.nan),
+                        color=colour, ls=ls, lw=1.6, path_effects=halo, zorder=5)
+        ax.plot([c.start[ix]], [c.start[iy]], linestyle="none", marker="*", markersize=9, mfc="white", mec=colour,
+                zorder=6)
+        for end in c.ends:
+            if end["kind"] in BIFURCATION_MARKERS:
+                ax.plot([end["values"][ix]], [end["values"][iy]], linestyle="none",
+                        marker=BIFURCATION_MARKERS[end["kind"]], markersize=7, mfc="white", mec=colour, zorder=6)
+                if label_points:
+                    ax.annotate(SHORT[end["kind"]], (end["values"][ix], end["values"][iy]), textcoords="offset points",
+                                xytext=(4, 4), fontsize=7, zorder=7)
+
+
+def bifurcation_legend(kinds=("fold", "branch_point", "period_doubling", "neimark_sacker")) -> list:
+    """Legend handles of the bifurcation markers."""
+    from .branches import LONG
+
+    return [Line2D([], [], linestyle="none", marker=BIFURCATION_MARKERS[k], mfc="white", mec="k", label=LONG[k])
+            for k in kinds]
+
+
+def overlay_legend(job_id) -> list:
+    """Legend handles of branches drawn over a plot (:func:`draw_branches`, style "overlay")."""
+    look = _BRANCH_STYLE["overlay"]
+    job = str(job_id or "")[:12]
+    return [Line2D([], [], color="k", lw=look["lw"], alpha=look["alpha"], label=f"true orbit, stable (job {job})"),
+            Line2D([], [], color="k", lw=0.7 * look["lw"], alpha=look["alpha"], ls="--", label="true orbit, unstable"),
+            *bifurcation_legend()]
+
+
+def add_legend(ax, handles, **kw) -> None:
+    """A legend of ``handles`` on ``ax``, keeping the one it has (matplotlib keeps only the last)."""
+    old = ax.get_legend()
+    if old is not None:
+        ax.add_artist(old)
+    ax.legend(handles=handles, **kw)
+
+
+def figure(ds: xr.Dataset, overlay: xr.Dataset | None = None) -> Figure:
+    """The figure for ``ds``, drawn by its kind (``ds.attrs["kind"]``), with ``overlay``
+    (another job's dataset) drawn over it where the kind takes it; ``InputError`` for a kind
+    that is not registered or draws no plot, or an overlay it does not take (at ``overlay``)."""
     from . import KINDS
+    from .branches import check_overlay
 
     kind = KINDS.get(ds.attrs.get("kind"))
     if kind is None:
         raise InputError(("kind",), f"no plot for {ds.attrs.get('kind')!r}; known are {', '.join(KINDS)}",
                          quote=True)
-    return kind.plot(ds)
+    if overlay is None:
+        return kind.plot(ds)
+    check_overlay(kind, ds, overlay)
+    return kind.plot(ds, overlay=overlay)
 
 
-def render(ds: xr.Dataset, dpi: int = 110) -> bytes:
-    """PNG bytes of :func:`figure` (``ds`` is loaded into memory first)."""
-    fig = figure(ds.load() if hasattr(ds, "load") else ds)
+def render(ds: xr.Dataset, dpi: int = 110, overlay: xr.Dataset | None = None) -> bytes:
+    """PNG bytes of :func:`figure` (``ds`` and ``overlay`` are loaded into memory first)."""
+    load = (lambda d: d.load() if hasattr(d, "load") else d)
+    fig = figure(load(ds), None if overlay is None else load(overlay))
     FigureCanvasAgg(fig)
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi)

@@ -1,4 +1,4 @@
-"""Reading a job's dataset back: forcing periods, runs of a mask along an axis, escape times.
+"""Reading a job's dataset back: forcing periods, runs of a mask along an axis, escape times, one point's parameters.
 
 What the kinds' plots (:mod:`worker.kinds.plotting`) and findings (``Kind.findings``) share;
 numpy and xarray only.
@@ -10,9 +10,9 @@ import json
 
 import numpy as np
 
-from rayduff_kernels.model import forcing_period
+from rayduff_kernels.model import PARAMETERS, forcing_period
 
-__all__ = ["forcing_periods", "runs", "escape_times"]
+__all__ = ["forcing_periods", "runs", "escape_times", "point_of", "model_params"]
 
 
 def forcing_periods(ds, times) -> np.ndarray:
@@ -58,3 +58,29 @@ def escape_times(ds) -> str:
         transient = None
     tail = f"; the transient is {transient} periods" if transient is not None else ""
     return f", after {np.min(n):.3g} to {np.max(n):.3g} forcing periods (median {np.median(n):.3g}{tail})"
+
+
+def model_params(ds, sel=None) -> dict[str, float]:
+    """Every model parameter (public names; not x0, v0) at ``sel`` (dim → index) of ``ds``: a
+    coordinate's value there where the parameter is one (a scanned axis, a per-branch value),
+    else the fixed value in the global attributes; parameters in neither are left out."""
+    out = {}
+    for p in PARAMETERS:
+        if p.name in ds.coords:
+            c = ds.coords[p.name]
+            out[p.name] = float(c.isel({d: (sel or {})[d] for d in c.dims}).values) if c.ndim else float(c.values)
+        elif p.name in ds.attrs:
+            out[p.name] = float(ds.attrs[p.name])
+    return out
+
+
+def point_of(ds, index: int, grid_var: str = "regime") -> dict | None:
+    """Point ``index`` (flat, C order over ``grid_var``'s dimensions) of a scan's dataset:
+    ``{"sel": dim → index, "params": model_params there, plus each variable of ``grid_var``'s
+    dimensions read there}``; None when ``index`` lies outside the grid."""
+    dims = ds[grid_var].dims
+    shape = tuple(ds.sizes[d] for d in dims)
+    if not 0 <= index < int(np.prod(shape)):
+        return None
+    sel = dict(zip(dims, (int(i) for i in np.unravel_index(index, shape))))
+    return {"sel": sel, "params": model_params(ds, sel)}
