@@ -303,19 +303,25 @@ def compare_true_orbits(ds, overlay) -> tuple[str, list[str]]:
     x = np.asarray(ds[main].values, dtype=float)
     seeds = B.request_seeds(overlay)
     parts, differ = [], []
-    curves: dict[tuple, int] = {}
-    for b in B.fitting(ds, B.branches(overlay)):
+    views = [b for b in B.fitting(ds, B.branches(overlay)) if b.values.size]
+    # two seeds on one curve (a saddle's orbit and a well's, joined at their fold) give one curve twice: it is
+    # described once, from the seed whose orbit is stable (where a sweep would find it), else the first
+    def key(b):
+        return (_family_index(ds, family, b.params), tuple(sorted(round(p["value"], 6) for p in b.bifurcations
+                                                                  if "value" in p)), round(B.existence(b)[1], 6))
+
+    told: dict[tuple, int] = {}
+    for b in sorted(views, key=lambda b: (not b.stable[0], b.index)):
+        told.setdefault(key(b) if key(b)[1] else (b.index,), b.index)
+    for b in views:
         j = _family_index(ds, family, b.params)
         label = f"{family} = {b.params[family]:g}, " if family else ""
-        if j is None or not b.values.size:
+        if j is None:
             continue
-        # two seeds on one curve (a saddle's orbit and a well's, joined at their fold) give one curve twice
-        key = (j, tuple(round(p["value"], 6) for p in b.bifurcations if "value" in p), round(B.existence(b)[1], 6))
-        if key[1] and key in curves:
-            parts.append(f"({label}branch {b.index}, from {b.seed}: the curve of branch {curves[key]}, from its "
-                         "other end.)")
+        same = told.get(key(b) if key(b)[1] else (b.index,))
+        if same != b.index:
+            parts.append(f"({label}branch {b.index}, from {b.seed}: the curve of branch {same}, from its other end.)")
             continue
-        curves[key] = b.index
         sub = ds.isel({family: j}) if family else ds
         A = np.asarray(sub["A"].transpose(main, "branch").values, dtype=float)
         xi = np.asarray(sub["xi"].transpose(main, "branch").values, dtype=float)
@@ -357,9 +363,11 @@ def compare_true_orbits(ds, overlay) -> tuple[str, list[str]]:
                 note = f"; it loses stability at a {B.LONG[lost['kind']]} at {main} = {lost['value']:.6f}"
             else:
                 note = ""
-            if beyond is not None:  # a bifurcation of the orbit's period, or a torus: beyond a first-order ansatz
-                note += (f"; its first {B.LONG[beyond['kind']]} (at {main} = {beyond['value']:.6f}) is one the "
-                         "first-order ansatz cannot represent")
+            if beyond is not None and beyond is lost:  # a new period, or a torus: beyond a first-order ansatz
+                note += ", a bifurcation the first-order ansatz cannot represent"
+            elif beyond is not None:
+                note += (f"; its first {B.LONG[beyond['kind']]} (at {main} = {beyond['value']:.6f}) is a bifurcation "
+                         "the first-order ansatz cannot represent")
             cut = "" if b.stop_reason in ("bound", "closed_loop") else f" (followed until {b.stop_reason.replace('_', ' ')})"
             differ.append(f"the true period-{b.period} orbit ({label}from {b.seed}) exists for {main} in "
                           f"[{t_lo:.6g}, {t_hi:.6g}]{cut} and is stable for {main} in {B.interval_text(t_stable)}{note}; "
