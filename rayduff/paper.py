@@ -8,18 +8,25 @@ phase portraits, Figs. 13–15 basins of chaoticity.
 
 Each panel is one job submitted over HTTP (:class:`rayduff.Client`); its PNG is the server's
 ``/jobs/{id}/plot.png`` and its findings are its kind's (``Kind.findings``, the code the
-service's plots live beside), computed here from the dataset read over HTTP.
+service's plots live beside), computed here from the dataset read over HTTP. Each amplitude
+panel (Figs. 1-6) gets a second job once its own is done: a ``continuation`` of the true
+period-1 orbits seeded from its harmonic-balance solutions at the first value of its axis
+(every solution there, for every family value), drawn over it (``plot.png?overlay=``) and
+compared with harmonic balance in its findings (the amplitude kind's, with the overlay).
 The index (``index.md``) lists figure → job → parameters → what the paper says → what we chose
 where the paper is silent → what we find, and says plainly where we disagree with the paper.
 
 ``--quick`` shrinks every grid and integration window so the whole set runs in a test; the
-findings printed then are about the quick run and not to be quoted.
+findings printed then are about the quick run and not to be quoted. With ``only`` (``--only``)
+the panels not run keep their entries of an earlier run in the same folder (its ``jobs.json``
+and ``index.md``), so part of the set can be regenerated.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import re
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -67,6 +74,8 @@ class Panel:
     full_options: dict = field(default_factory=dict)
     quick_axes: dict | None = None
     quick_options: dict = field(default_factory=dict)
+    #: the kind of a second job drawn over this one (an amplitude panel: "continuation")
+    overlay: str | None = None
 
 
 def _fmt(v) -> str:
@@ -216,7 +225,23 @@ def panels() -> list[Panel]:
     return out
 
 
-PANELS = panels()
+#: The true orbits drawn over every amplitude panel: continuation options (full, quick).
+TRUE_ORBITS = {"max_points": 2000}
+TRUE_ORBITS_QUICK = {"max_points": 30, "check": "none", "ds_max": 0.2}
+
+
+def _with_overlays(items: list[Panel]) -> list[Panel]:
+    for p in items:
+        if p.kind == "amplitude":
+            p.overlay = "continuation"
+            p.chosen += (" True orbits: a continuation job seeded from every harmonic-balance solution at the "
+                         "axis's first value (for each family value), the period-1 orbits followed over the "
+                         "axis's range, drawn thick and translucent (stable solid, unstable dashed, bifurcations "
+                         "marked).")
+    return items
+
+
+PANELS = _with_overlays(panels())
 
 
 # ----------------------------------------------------------------------------- running
@@ -232,6 +257,7 @@ class Outcome:
     disagree: list = field(default_factory=list)
     seconds: float = 0.0
     error: str = ""
+    overlay_id: str | None = None
 
 
 def _request_of(panel: Panel, quick: bool) -> tuple[dict, dict, dict]:
@@ -240,16 +266,41 @@ def _request_of(panel: Panel, quick: bool) -> tuple[dict, dict, dict]:
     return dict(panel.params), dict(axes), options
 
 
+def true_orbits_request(ds, quick: bool = False) -> dict:
+    """The continuation request of an amplitude panel's true orbits, from its dataset ``ds``: the
+    period-1 orbits through every harmonic-balance solution at the first value of the swept axis,
+    for every family value (one seed each), followed over the axis's range."""
+    import numpy as np
+
+    dims = [d for d in ds["A"].dims if d != "branch"]
+    main, family = dims[0], (dims[1] if len(dims) > 1 else None)
+    x = np.asarray(ds[main].values, dtype=float)
+    from rayduff_kernels.model import PARAMETERS  # (the model's names; loaded with the kinds' code, as here)
+
+    names = {p.name for p in PARAMETERS}
+    fixed = {k: float(v) for k, v in ds.attrs.items() if k in names and k not in dims}
+    seeds = []
+    for j in range(ds.sizes[family] if family else 1):
+        A = np.asarray((ds.isel({family: j}) if family else ds)["A"].transpose(main, "branch").values, dtype=float)
+        own = {family: float(ds[family].values[j])} if family else {}
+        for k in np.flatnonzero(np.isfinite(A[0])):
+            seeds.append({"from": "harmonic_balance", "solution": int(k), "value": float(x[0]), "params": own})
+    return {"params": fixed, "parameter": main, "range": [float(x.min()), float(x.max())], "seeds": seeds,
+            "options": dict(TRUE_ORBITS_QUICK if quick else TRUE_ORBITS)}
+
+
 def run(client: Client, out: str | os.PathLike, *, quick: bool = False, only: list[str] | None = None,
         max_in_flight: int = 4, log=print, progress: bool = False) -> list[Outcome]:
-    """Submit every panel (at most ``max_in_flight`` at a time), collect PNGs and findings,
-    write ``index.md`` and ``jobs.json`` into ``out``."""
+    """Submit every panel (at most ``max_in_flight`` at a time) and, once an amplitude panel's
+    job is done, its true orbits; collect PNGs and findings, write ``index.md`` and ``jobs.json``
+    into ``out`` (with ``only``: the other panels' entries kept from an earlier run there)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     todo = [p for p in PANELS if not only or p.key in only or str(p.figure) in only or f"fig{p.figure:02d}" in only]
+    kept = _earlier(out, {p.key for p in todo}) if only else {}
     outcomes = {p.key: Outcome(p) for p in todo}
     pending = list(todo)
-    running: dict[str, tuple[Panel, Any, float]] = {}
+    running: dict[str, tuple[Panel, Any, float, Any]] = {}  # key -> (panel, job, started, overlay job or None)
     t0 = time.monotonic()
     while pending or running:
         while pending and len(running) < max_in_flight:
@@ -266,48 +317,80 @@ def run(client: Client, out: str | os.PathLike, *, quick: bool = False, only: li
                 log(f"{panel.key}: rejected: {exc}")
                 continue
             pending.pop(0)
-            running[panel.key] = (panel, job, time.monotonic())
+            running[panel.key] = (panel, job, time.monotonic(), None)
             outcomes[panel.key].job_id = job.id
             log(f"{panel.key}: submitted {panel.kind} job {job.id}")
         time.sleep(0.3)
         for key in list(running):
-            panel, job, started = running[key]
-            info = job.status()
+            panel, job, started, over = running[key]
+            watched = over or job
+            info = watched.status()
             if info.get("status") not in TERMINAL:
                 continue
-            del running[key]
             o = outcomes[key]
-            o.status = info["status"]
+            if over is None and panel.overlay and info["status"] == "successful":
+                try:  # the panel's own job is done: now its true orbits
+                    request = true_orbits_request(job.dataset().load(), quick)
+                    over = client.submit(panel.overlay, params=request.pop("params"), options=request.pop("options"),
+                                         inputs=request)
+                except Exception as exc:  # keep the panel without its overlay, saying why
+                    o.error = f"true orbits not submitted: {type(exc).__name__}: {exc}"
+                    log(f"{key}: {o.error}")
+                else:
+                    running[key] = (panel, job, started, over)
+                    o.overlay_id = over.id
+                    log(f"{key}: submitted {panel.overlay} job {over.id} (true orbits)")
+                    continue
+            del running[key]
+            o.status = info["status"] if over is None else job.status().get("status", info["status"])
             o.seconds = time.monotonic() - started
-            if o.status != "successful":
-                o.error = info.get("message") or o.status
-                log(f"{key}: {o.status}: {o.error}")
-                continue
+            if info["status"] != "successful":
+                o.error = (o.error + "; " if o.error else "") + (info.get("message") or info["status"])
+                log(f"{key}: {info['status']}: {o.error}")
+                if o.status != "successful":
+                    continue
+                over = None
             try:
-                _collect(o, job, out)
+                _collect(o, job, out, over)
             except Exception as exc:  # keep going: one broken panel must not lose the others
                 o.error = f"{type(exc).__name__}: {exc}"
                 log(f"{key}: could not collect results: {o.error}")
             log(f"{key}: done in {o.seconds:.1f} s")
     total = time.monotonic() - t0
     results = [outcomes[p.key] for p in todo]
-    _write_index(out, results, quick=quick, total=total, server=client.url)
+    _write_index(out, results, quick=quick, total=total, server=client.url, kept=kept, only=only)
     return results
 
 
-def _collect(o: Outcome, job, out: Path) -> None:
+def _collect(o: Outcome, job, out: Path, over=None) -> None:
     png = out / f"{o.panel.key}.png"
     # the kinds' own code (imported here, not with the package: it loads the kernels)
     from worker.kinds import get_kind
     from worker.kinds.plotting import render
 
-    try:
-        job.plot(png)
-    except ProblemError:  # the server could not draw it: draw it here from the data
-        png.write_bytes(render(job.dataset()))
-    o.png = png.name
     ds = job.dataset().load()
-    o.finding, o.disagree = get_kind(o.panel.kind).findings(ds)
+    overlay = over.dataset().load() if over is not None else None
+    try:
+        job.plot(png, overlay=over)
+    except ProblemError:  # the server could not draw it: draw it here from the data
+        png.write_bytes(render(ds, overlay=overlay))
+    o.png = png.name
+    kind = get_kind(o.panel.kind)
+    o.finding, o.disagree = kind.findings(ds, overlay) if overlay is not None else kind.findings(ds)
+
+
+def _earlier(out: Path, rerun: set[str]) -> dict[str, tuple[dict, str]]:
+    """The entries of an earlier run in ``out`` of the panels not in ``rerun``: key -> (its
+    ``jobs.json`` record, its section of ``index.md``)."""
+    try:
+        records = {r["key"]: r for r in json.loads((out / "jobs.json").read_text(encoding="utf-8"))}
+        index = (out / "index.md").read_text(encoding="utf-8")
+    except (OSError, ValueError, KeyError, TypeError):
+        return {}
+    sections = {}
+    for m in re.finditer(r"^#### (\S+): .*?(?=^#{2,4} |\Z)", index, flags=re.M | re.S):
+        sections[m.group(1)] = m.group(0).rstrip("\n") + "\n"
+    return {k: (r, sections[k]) for k, r in records.items() if k not in rerun and k in sections}
 
 
 def _axes_text(axes: dict) -> str:
@@ -320,7 +403,17 @@ def _axes_text(axes: dict) -> str:
     return "; ".join(parts)
 
 
-def _write_index(out: Path, results: list[Outcome], *, quick: bool, total: float, server: str) -> None:
+def _write_index(out: Path, results: list[Outcome], *, quick: bool, total: float, server: str,
+                 kept: dict | None = None, only: list[str] | None = None) -> None:
+    kept = kept or {}
+    if kept:
+        run_text = (f"Panels {', '.join(o.panel.key for o in results)} regenerated by `rayduff paper --only "
+                    f"{' '.join(only or [])}{' --quick' if quick else ''}` against {server.rstrip('/')} in "
+                    f"{total / 60:.1f} min; the others are kept from the earlier run "
+                    f"({len(kept)} panels, their jobs as listed).")
+    else:
+        run_text = (f"Generated by `rayduff paper{' --quick' if quick else ''}` against {server.rstrip('/')} in "
+                    f"{total / 60:.1f} min ({'QUICK resolution: tiny grids and short windows; the findings below describe the quick run only' if quick else 'full resolution'}).")
     lines = [
         "# The paper's figures, recomputed with rayduff",
         "",
@@ -328,37 +421,50 @@ def _write_index(out: Path, results: list[Outcome], *, quick: bool, total: float
         "oscillator* (`shared/paper/rayleigh-duffing.tex`). Every panel below is one rayduff job; the picture is "
         "the service's `/jobs/{id}/plot.png`, the findings are computed from the job's dataset.",
         "",
-        f"Generated by `rayduff paper{' --quick' if quick else ''}` against {server.rstrip('/')} in "
-        f"{total / 60:.1f} min ({'QUICK resolution: tiny grids and short windows; the findings below describe the quick run only' if quick else 'full resolution'}).",
+        run_text,
         "",
         "Conventions everywhere: eps = 1 (the paper never states it); amplitude figures show every "
         "first-order harmonic-balance solution of the paper's Eq. 2-3 (stable solid, unstable dashed), the "
         "brute-force simulated sweep up (▲) and down (▼) and the real positive roots of the paper's printed "
-        "polynomial Eq. 8-9 (×); escaped values are marked in red along the axis.",
+        "polynomial Eq. 8-9 (×); escaped values are marked in red along the axis. Over them, thick and "
+        "translucent, the true period-1 orbits (a continuation job seeded from the harmonic-balance solutions: "
+        "stable solid, unstable dashed; folds ■, period doublings ◆, Neimark-Sacker points ●).",
         "",
     ]
-    disagreements = [(o, d) for o in results for d in o.disagree]
-    failed = [o for o in results if o.status != "successful" or o.error]
+    order = {p.key: i for i, p in enumerate(PANELS)}
+    entries = sorted([("new", o.panel.key, o) for o in results] + [("kept", k, v) for k, v in kept.items()],
+                     key=lambda e: order.get(e[1], len(order)))
     lines += ["## Where we disagree with the paper", ""]
-    if disagreements:
+    flagged = [(key, e) for what, key, e in entries if (e.disagree if what == "new" else e[0].get("disagree"))]
+    if flagged:
         lines += ["Computed from the results below, not written by hand; one line per panel.", ""]
-        for o in results:
-            if o.disagree:
-                lines.append(f"- **Fig. {o.panel.figure}** ({o.panel.key}): " + "; ".join(o.disagree) + ".")
+        for what, key, e in entries:
+            disagree = e.disagree if what == "new" else e[0].get("disagree")
+            figure = e.panel.figure if what == "new" else e[0].get("figure")
+            if disagree:
+                lines.append(f"- **Fig. {figure}** ({key}): " + "; ".join(disagree) + ".")
     else:
         lines.append("- Nothing flagged automatically.")
+    failed = [o for o in results if o.status != "successful" or o.error]
     if failed:
         lines += ["", "## Panels that did not complete", ""]
         for o in failed:
             lines.append(f"- {o.panel.key}: {o.status} {o.error}")
     lines += ["", "## Figures", ""]
     current = None
-    for o in results:
-        p = o.panel
-        if p.figure != current:
-            current = p.figure
-            lines += [f"### Figure {p.figure}", ""]
+    for what, key, e in entries:
+        figure = e.panel.figure if what == "new" else e[0].get("figure")
+        if figure != current:
+            current = figure
+            lines += [f"### Figure {figure}", ""]
+        if what == "kept":
+            lines += [e[1]]
+            continue
+        o, p = e, e.panel
         params, axes, options = _request_of(p, quick)
+        jobs = f"`{o.job_id}` ({p.kind}, {o.status}, {o.seconds:.0f} s)"
+        if o.overlay_id:
+            jobs += f"; true orbits: `{o.overlay_id}` ({p.overlay})"
         lines += [
             f"#### {p.key}: {p.title}",
             "",
@@ -366,7 +472,7 @@ def _write_index(out: Path, results: list[Outcome], *, quick: bool, total: float
             "",
             "| | |",
             "|---|---|",
-            f"| job | `{o.job_id}` ({p.kind}, {o.status}, {o.seconds:.0f} s) |",
+            f"| job | {jobs} |",
             f"| parameters | {', '.join(f'{k} = {_fmt(v)}' for k, v in params.items())} |",
             f"| axes | {_axes_text(axes)} |",
             f"| options | {', '.join(f'{k} = {v}' for k, v in options.items()) or 'defaults'} |",
@@ -376,8 +482,9 @@ def _write_index(out: Path, results: list[Outcome], *, quick: bool, total: float
             "",
         ]
     (out / "index.md").write_text("\n".join(lines), encoding="utf-8")
-    (out / "jobs.json").write_text(json.dumps(
-        [{"key": o.panel.key, "figure": o.panel.figure, "job": o.job_id, "status": o.status, "kind": o.panel.kind,
-          "seconds": round(o.seconds, 1), "png": o.png, "disagree": o.disagree,
-          "request": dict(zip(("params", "axes", "options"), _request_of(o.panel, quick)))} for o in results],
-        indent=2), encoding="utf-8")
+    records = [{"key": o.panel.key, "figure": o.panel.figure, "job": o.job_id, "status": o.status, "kind": o.panel.kind,
+                "seconds": round(o.seconds, 1), "png": o.png, "disagree": o.disagree, "overlay_job": o.overlay_id,
+                "request": dict(zip(("params", "axes", "options"), _request_of(o.panel, quick)))} for o in results]
+    records += [rec for rec, _ in kept.values()]
+    records.sort(key=lambda r: order.get(r["key"], len(order)))
+    (out / "jobs.json").write_text(json.dumps(records, indent=2), encoding="utf-8")

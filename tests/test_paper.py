@@ -34,4 +34,8 @@ def test_paper_quick(live_server, tmp_path, capsys):
     for heading in ("the paper says", "we chose", "we find", "## Where we disagree with the paper"):
         assert heading in index
     assert len(re.findall(r"\| job \| `[^`]+`", index)) == len(PANELS)
+    # every amplitude panel has its true orbits (a continuation job) drawn over it and compared in its findings
+    amplitude = [p for p in PANELS if p.kind == "amplitude"]
+    assert len(re.findall(r"; true orbits: `[0-9a-f]{32}` \(continuation\)", index)) == len(amplitude) == 16
+    assert index.count("True orbit vs harmonic balance") >= len(amplitude)
     assert (tmp_path / "jobs.json").exists()
