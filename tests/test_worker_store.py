@@ -111,8 +111,12 @@ def test_reserved_fill_values_are_never_a_code():
     assert fill_value("int16") < 0 < MAX_PERIOD < np.iinfo(np.int16).max
     with pytest.raises(ValueError, match="dtype: bool"):
         fill_value("bool")
+    seeds = {"parameter": "F", "range": [0.0, 1.0], "seeds": [{"from": "state", "x": 0.0, "v": 0.0, "value": 0.0}]}
+    examples = {"basin": {}, "continuation": seeds,
+                "bifurcation_curve": {**seeds, "bifurcation": "fold", "second_parameter": "Omega",
+                                      "second_range": [0.5, 1.5]}}
     for kind in KINDS.values():
-        spec = ScanSpec.parse(kind.name, {} if kind.name == "basin" else {"axes": {"F": {"values": [0.5]}}})
+        spec = ScanSpec.parse(kind.name, examples.get(kind.name, {"axes": {"F": {"values": [0.5]}}}))
         names = {v.name for v in kind.variables(spec)}
         assert kind.marker in names, kind.name
         for var in kind.variables(spec):
