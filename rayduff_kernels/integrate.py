@@ -62,165 +62,180 @@ _ESCAPED = 1
 _N_LANE_ROWS = 33
 
 
-@njit(inline="always", fastmath=FASTMATH)
-def _steps_plain(N, ctab, x, v, mx, mv, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v):
-    for k in range(N):
-        c0 = ctab[2 * k]
-        c1 = ctab[2 * k + 1]
-        c2 = ctab[2 * k + 2]
-        for l in range(LANES):
-            xa = x[l]
-            va = v[l]
-            h = hv[l]
-            hh = hhv[l]
-            h6 = h6v[l]
-            a1 = acc(xa, va, c0, em[l], eb[l], ek1[l], ek2[l], g[l], al[l], lam[l], F[l])
-            x2 = xa + hh * va
-            v2 = va + hh * a1
-            a2 = acc(x2, v2, c1, em[l], eb[l], ek1[l], ek2[l], g[l], al[l], lam[l], F[l])
-            x3 = xa + hh * v2
-            v3 = va + hh * a2
-            a3 = acc(x3, v3, c1, em[l], eb[l], ek1[l], ek2[l], g[l], al[l], lam[l], F[l])
-            x4 = xa + h * v3
-            v4 = va + h * a3
-            a4 = acc(x4, v4, c2, em[l], eb[l], ek1[l], ek2[l], g[l], al[l], lam[l], F[l])
-            xn = xa + h6 * (va + 2.0 * v2 + 2.0 * v3 + v4)
-            vn = va + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-            x[l] = xn
-            v[l] = vn
-            ax = abs(xn)
-            av = abs(vn)
-            mx[l] = ax if ax > mx[l] else mx[l]
-            mv[l] = av if av > mv[l] else mv[l]
+def _make_steps(width):
+    """The RK4 step loops over ``width`` lanes (a compile-time constant: the loops vectorise
+    with no scalar remainder when ``width`` is a multiple of the vector width): state only
+    (`steps_plain`), with one tangent vector (`steps_t1`), with two and the divergence
+    (`steps_t2`). Each advances N steps from the phase table ``ctab``.
+
+    DESIGN CHOICE: a factory, so the adaptive runner can step a set narrowed to its active
+    lanes (:mod:`.adaptive`) with the very code of the full-width loops.
+    """
+
+    @njit(inline="always", fastmath=FASTMATH)
+    def steps_plain(N, ctab, x, v, mx, mv, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v):
+        for k in range(N):
+            c0 = ctab[2 * k]
+            c1 = ctab[2 * k + 1]
+            c2 = ctab[2 * k + 2]
+            for l in range(width):
+                xa = x[l]
+                va = v[l]
+                h = hv[l]
+                hh = hhv[l]
+                h6 = h6v[l]
+                a1 = acc(xa, va, c0, em[l], eb[l], ek1[l], ek2[l], g[l], al[l], lam[l], F[l])
+                x2 = xa + hh * va
+                v2 = va + hh * a1
+                a2 = acc(x2, v2, c1, em[l], eb[l], ek1[l], ek2[l], g[l], al[l], lam[l], F[l])
+                x3 = xa + hh * v2
+                v3 = va + hh * a2
+                a3 = acc(x3, v3, c1, em[l], eb[l], ek1[l], ek2[l], g[l], al[l], lam[l], F[l])
+                x4 = xa + h * v3
+                v4 = va + h * a3
+                a4 = acc(x4, v4, c2, em[l], eb[l], ek1[l], ek2[l], g[l], al[l], lam[l], F[l])
+                xn = xa + h6 * (va + 2.0 * v2 + 2.0 * v3 + v4)
+                vn = va + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+                x[l] = xn
+                v[l] = vn
+                ax = abs(xn)
+                av = abs(vn)
+                mx[l] = ax if ax > mx[l] else mx[l]
+                mv[l] = av if av > mv[l] else mv[l]
 
 
-@njit(inline="always", fastmath=FASTMATH)
-def _steps_t1(N, ctab, x, v, u, w, mx, mv, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v):
-    for k in range(N):
-        c0 = ctab[2 * k]
-        c1 = ctab[2 * k + 1]
-        c2 = ctab[2 * k + 2]
-        for l in range(LANES):
-            xa = x[l]
-            va = v[l]
-            ua = u[l]
-            wa = w[l]
-            h = hv[l]
-            hh = hhv[l]
-            h6 = h6v[l]
-            e_m = em[l]
-            e_b = eb[l]
-            e_1 = ek1[l]
-            e_2 = ek2[l]
-            gl = g[l]
-            all_ = al[l]
-            lm = lam[l]
-            a1 = acc(xa, va, c0, e_m, e_b, e_1, e_2, gl, all_, lm, F[l])
-            b1 = dadx(xa, va, c0, e_m, e_b, e_1, e_2, gl, all_, lm) * ua + dadv(xa, va, e_m, e_b, e_1, e_2) * wa
-            x2 = xa + hh * va
-            v2 = va + hh * a1
-            u2 = ua + hh * wa
-            w2 = wa + hh * b1
-            a2 = acc(x2, v2, c1, e_m, e_b, e_1, e_2, gl, all_, lm, F[l])
-            b2 = dadx(x2, v2, c1, e_m, e_b, e_1, e_2, gl, all_, lm) * u2 + dadv(x2, v2, e_m, e_b, e_1, e_2) * w2
-            x3 = xa + hh * v2
-            v3 = va + hh * a2
-            u3 = ua + hh * w2
-            w3 = wa + hh * b2
-            a3 = acc(x3, v3, c1, e_m, e_b, e_1, e_2, gl, all_, lm, F[l])
-            b3 = dadx(x3, v3, c1, e_m, e_b, e_1, e_2, gl, all_, lm) * u3 + dadv(x3, v3, e_m, e_b, e_1, e_2) * w3
-            x4 = xa + h * v3
-            v4 = va + h * a3
-            u4 = ua + h * w3
-            w4 = wa + h * b3
-            a4 = acc(x4, v4, c2, e_m, e_b, e_1, e_2, gl, all_, lm, F[l])
-            b4 = dadx(x4, v4, c2, e_m, e_b, e_1, e_2, gl, all_, lm) * u4 + dadv(x4, v4, e_m, e_b, e_1, e_2) * w4
-            xn = xa + h6 * (va + 2.0 * v2 + 2.0 * v3 + v4)
-            vn = va + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-            x[l] = xn
-            v[l] = vn
-            u[l] = ua + h6 * (wa + 2.0 * w2 + 2.0 * w3 + w4)
-            w[l] = wa + h6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
-            ax = abs(xn)
-            av = abs(vn)
-            mx[l] = ax if ax > mx[l] else mx[l]
-            mv[l] = av if av > mv[l] else mv[l]
+    @njit(inline="always", fastmath=FASTMATH)
+    def steps_t1(N, ctab, x, v, u, w, mx, mv, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v):
+        for k in range(N):
+            c0 = ctab[2 * k]
+            c1 = ctab[2 * k + 1]
+            c2 = ctab[2 * k + 2]
+            for l in range(width):
+                xa = x[l]
+                va = v[l]
+                ua = u[l]
+                wa = w[l]
+                h = hv[l]
+                hh = hhv[l]
+                h6 = h6v[l]
+                e_m = em[l]
+                e_b = eb[l]
+                e_1 = ek1[l]
+                e_2 = ek2[l]
+                gl = g[l]
+                all_ = al[l]
+                lm = lam[l]
+                a1 = acc(xa, va, c0, e_m, e_b, e_1, e_2, gl, all_, lm, F[l])
+                b1 = dadx(xa, va, c0, e_m, e_b, e_1, e_2, gl, all_, lm) * ua + dadv(xa, va, e_m, e_b, e_1, e_2) * wa
+                x2 = xa + hh * va
+                v2 = va + hh * a1
+                u2 = ua + hh * wa
+                w2 = wa + hh * b1
+                a2 = acc(x2, v2, c1, e_m, e_b, e_1, e_2, gl, all_, lm, F[l])
+                b2 = dadx(x2, v2, c1, e_m, e_b, e_1, e_2, gl, all_, lm) * u2 + dadv(x2, v2, e_m, e_b, e_1, e_2) * w2
+                x3 = xa + hh * v2
+                v3 = va + hh * a2
+                u3 = ua + hh * w2
+                w3 = wa + hh * b2
+                a3 = acc(x3, v3, c1, e_m, e_b, e_1, e_2, gl, all_, lm, F[l])
+                b3 = dadx(x3, v3, c1, e_m, e_b, e_1, e_2, gl, all_, lm) * u3 + dadv(x3, v3, e_m, e_b, e_1, e_2) * w3
+                x4 = xa + h * v3
+                v4 = va + h * a3
+                u4 = ua + h * w3
+                w4 = wa + h * b3
+                a4 = acc(x4, v4, c2, e_m, e_b, e_1, e_2, gl, all_, lm, F[l])
+                b4 = dadx(x4, v4, c2, e_m, e_b, e_1, e_2, gl, all_, lm) * u4 + dadv(x4, v4, e_m, e_b, e_1, e_2) * w4
+                xn = xa + h6 * (va + 2.0 * v2 + 2.0 * v3 + v4)
+                vn = va + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+                x[l] = xn
+                v[l] = vn
+                u[l] = ua + h6 * (wa + 2.0 * w2 + 2.0 * w3 + w4)
+                w[l] = wa + h6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+                ax = abs(xn)
+                av = abs(vn)
+                mx[l] = ax if ax > mx[l] else mx[l]
+                mv[l] = av if av > mv[l] else mv[l]
 
 
-@njit(inline="always", fastmath=FASTMATH)
-def _steps_t2(N, ctab, x, v, u1, w1, u2, w2, dsum, mx, mv, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v):
-    for k in range(N):
-        c0 = ctab[2 * k]
-        c1 = ctab[2 * k + 1]
-        c2 = ctab[2 * k + 2]
-        for l in range(LANES):
-            xa = x[l]
-            va = v[l]
-            pa = u1[l]
-            qa = w1[l]
-            ra = u2[l]
-            sa = w2[l]
-            h = hv[l]
-            hh = hhv[l]
-            h6 = h6v[l]
-            e_m = em[l]
-            e_b = eb[l]
-            e_1 = ek1[l]
-            e_2 = ek2[l]
-            gl = g[l]
-            all_ = al[l]
-            lm = lam[l]
-            a1 = acc(xa, va, c0, e_m, e_b, e_1, e_2, gl, all_, lm, F[l])
-            jx = dadx(xa, va, c0, e_m, e_b, e_1, e_2, gl, all_, lm)
-            d1 = dadv(xa, va, e_m, e_b, e_1, e_2)
-            q1 = jx * pa + d1 * qa
-            s1 = jx * ra + d1 * sa
-            x2 = xa + hh * va
-            v2 = va + hh * a1
-            p2 = pa + hh * qa
-            q2_ = qa + hh * q1
-            r2 = ra + hh * sa
-            s2_ = sa + hh * s1
-            a2 = acc(x2, v2, c1, e_m, e_b, e_1, e_2, gl, all_, lm, F[l])
-            jx = dadx(x2, v2, c1, e_m, e_b, e_1, e_2, gl, all_, lm)
-            d2 = dadv(x2, v2, e_m, e_b, e_1, e_2)
-            q2 = jx * p2 + d2 * q2_
-            s2 = jx * r2 + d2 * s2_
-            x3 = xa + hh * v2
-            v3 = va + hh * a2
-            p3 = pa + hh * q2_
-            q3_ = qa + hh * q2
-            r3 = ra + hh * s2_
-            s3_ = sa + hh * s2
-            a3 = acc(x3, v3, c1, e_m, e_b, e_1, e_2, gl, all_, lm, F[l])
-            jx = dadx(x3, v3, c1, e_m, e_b, e_1, e_2, gl, all_, lm)
-            d3 = dadv(x3, v3, e_m, e_b, e_1, e_2)
-            q3 = jx * p3 + d3 * q3_
-            s3 = jx * r3 + d3 * s3_
-            x4 = xa + h * v3
-            v4 = va + h * a3
-            p4 = pa + h * q3_
-            q4_ = qa + h * q3
-            r4 = ra + h * s3_
-            s4_ = sa + h * s3
-            a4 = acc(x4, v4, c2, e_m, e_b, e_1, e_2, gl, all_, lm, F[l])
-            jx = dadx(x4, v4, c2, e_m, e_b, e_1, e_2, gl, all_, lm)
-            d4 = dadv(x4, v4, e_m, e_b, e_1, e_2)
-            q4 = jx * p4 + d4 * q4_
-            s4 = jx * r4 + d4 * s4_
-            xn = xa + h6 * (va + 2.0 * v2 + 2.0 * v3 + v4)
-            vn = va + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-            x[l] = xn
-            v[l] = vn
-            u1[l] = pa + h6 * (qa + 2.0 * q2_ + 2.0 * q3_ + q4_)
-            w1[l] = qa + h6 * (q1 + 2.0 * q2 + 2.0 * q3 + q4)
-            u2[l] = ra + h6 * (sa + 2.0 * s2_ + 2.0 * s3_ + s4_)
-            w2[l] = sa + h6 * (s1 + 2.0 * s2 + 2.0 * s3 + s4)
-            dsum[l] += h6 * (d1 + 2.0 * d2 + 2.0 * d3 + d4)
-            ax = abs(xn)
-            av = abs(vn)
-            mx[l] = ax if ax > mx[l] else mx[l]
-            mv[l] = av if av > mv[l] else mv[l]
+    @njit(inline="always", fastmath=FASTMATH)
+    def steps_t2(N, ctab, x, v, u1, w1, u2, w2, dsum, mx, mv, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v):
+        for k in range(N):
+            c0 = ctab[2 * k]
+            c1 = ctab[2 * k + 1]
+            c2 = ctab[2 * k + 2]
+            for l in range(width):
+                xa = x[l]
+                va = v[l]
+                pa = u1[l]
+                qa = w1[l]
+                ra = u2[l]
+                sa = w2[l]
+                h = hv[l]
+                hh = hhv[l]
+                h6 = h6v[l]
+                e_m = em[l]
+                e_b = eb[l]
+                e_1 = ek1[l]
+                e_2 = ek2[l]
+                gl = g[l]
+                all_ = al[l]
+                lm = lam[l]
+                a1 = acc(xa, va, c0, e_m, e_b, e_1, e_2, gl, all_, lm, F[l])
+                jx = dadx(xa, va, c0, e_m, e_b, e_1, e_2, gl, all_, lm)
+                d1 = dadv(xa, va, e_m, e_b, e_1, e_2)
+                q1 = jx * pa + d1 * qa
+                s1 = jx * ra + d1 * sa
+                x2 = xa + hh * va
+                v2 = va + hh * a1
+                p2 = pa + hh * qa
+                q2_ = qa + hh * q1
+                r2 = ra + hh * sa
+                s2_ = sa + hh * s1
+                a2 = acc(x2, v2, c1, e_m, e_b, e_1, e_2, gl, all_, lm, F[l])
+                jx = dadx(x2, v2, c1, e_m, e_b, e_1, e_2, gl, all_, lm)
+                d2 = dadv(x2, v2, e_m, e_b, e_1, e_2)
+                q2 = jx * p2 + d2 * q2_
+                s2 = jx * r2 + d2 * s2_
+                x3 = xa + hh * v2
+                v3 = va + hh * a2
+                p3 = pa + hh * q2_
+                q3_ = qa + hh * q2
+                r3 = ra + hh * s2_
+                s3_ = sa + hh * s2
+                a3 = acc(x3, v3, c1, e_m, e_b, e_1, e_2, gl, all_, lm, F[l])
+                jx = dadx(x3, v3, c1, e_m, e_b, e_1, e_2, gl, all_, lm)
+                d3 = dadv(x3, v3, e_m, e_b, e_1, e_2)
+                q3 = jx * p3 + d3 * q3_
+                s3 = jx * r3 + d3 * s3_
+                x4 = xa + h * v3
+                v4 = va + h * a3
+                p4 = pa + h * q3_
+                q4_ = qa + h * q3
+                r4 = ra + h * s3_
+                s4_ = sa + h * s3
+                a4 = acc(x4, v4, c2, e_m, e_b, e_1, e_2, gl, all_, lm, F[l])
+                jx = dadx(x4, v4, c2, e_m, e_b, e_1, e_2, gl, all_, lm)
+                d4 = dadv(x4, v4, e_m, e_b, e_1, e_2)
+                q4 = jx * p4 + d4 * q4_
+                s4 = jx * r4 + d4 * s4_
+                xn = xa + h6 * (va + 2.0 * v2 + 2.0 * v3 + v4)
+                vn = va + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+                x[l] = xn
+                v[l] = vn
+                u1[l] = pa + h6 * (qa + 2.0 * q2_ + 2.0 * q3_ + q4_)
+                w1[l] = qa + h6 * (q1 + 2.0 * q2 + 2.0 * q3 + q4)
+                u2[l] = ra + h6 * (sa + 2.0 * s2_ + 2.0 * s3_ + s4_)
+                w2[l] = sa + h6 * (s1 + 2.0 * s2 + 2.0 * s3 + s4)
+                dsum[l] += h6 * (d1 + 2.0 * d2 + 2.0 * d3 + d4)
+                ax = abs(xn)
+                av = abs(vn)
+                mx[l] = ax if ax > mx[l] else mx[l]
+                mv[l] = av if av > mv[l] else mv[l]
+
+    return steps_plain, steps_t1, steps_t2
+
+
+_steps_plain, _steps_t1, _steps_t2 = _make_steps(LANES)
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -352,6 +367,81 @@ def _refine_period(s, co, h, N, ntan, accuracy, max_refine, radius, fine_tab, de
     return _OK, m_used, np.nan, limited
 
 
+# Rows of a lane buffer (`_run_block` and :mod:`.adaptive` share the layout of rows 0-30).
+R_X, R_V, R_U1, R_W1, R_U2, R_W2, R_DSUM, R_MX, R_MV = 0, 1, 2, 3, 4, 5, 6, 7, 8
+R_EM, R_EB, R_EK1, R_EK2, R_G, R_AL, R_LAM, R_F = 9, 10, 11, 12, 13, 14, 15, 16
+R_H, R_HH, R_H6, R_T = 17, 18, 19, 20
+R_SX, R_SV, R_SU1, R_SW1, R_SU2, R_SW2, R_SDS, R_FLAG = 23, 24, 25, 26, 27, 28, 29, 30
+
+
+@njit(inline="always", fastmath=FASTMATH)
+def _flag_periods(lane, accuracy, radius):
+    """Accuracy control, step 1: flag (row R_FLAG = 1) every lane whose last period broke the
+    accuracy bound h*rate <= ``accuracy``, left the escape radius or became non-finite.
+
+    A branch-free pass over all LANES lanes (vectorised); parked and padding lanes pass.
+    DESIGN CHOICE: the accuracy control is these two functions (`_flag_periods`, `_redo_period`),
+    shared by the fixed and the adaptive runners, so a change of it (issue 17) is made once."""
+    x = lane[R_X]
+    v = lane[R_V]
+    mx = lane[R_MX]
+    mv = lane[R_MV]
+    hv = lane[R_H]
+    em = lane[R_EM]
+    eb = lane[R_EB]
+    ek1 = lane[R_EK1]
+    ek2 = lane[R_EK2]
+    g = lane[R_G]
+    al = lane[R_AL]
+    lam = lane[R_LAM]
+    flag = lane[R_FLAG]
+    for l in range(LANES):
+        sig = hv[l] * stiffness(mx[l], mv[l], em[l], eb[l], ek1[l], ek2[l], g[l], al[l], lam[l])
+        # NaN fails every comparison; x - x is NaN for an infinite x too
+        ok = (sig <= accuracy) & (mx[l] <= radius) & (mv[l] <= radius) & (x[l] - x[l] == 0.0) & (v[l] - v[l] == 0.0)
+        flag[l] = 0.0 if ok else 1.0
+
+
+@njit(inline="always", fastmath=FASTMATH)
+def _save_period_start(lane):
+    """Keep every lane's state at the period start (rows R_SX..R_SDS) and start its extrema."""
+    for l in range(LANES):
+        lane[R_MX, l] = abs(lane[R_X, l])
+        lane[R_MV, l] = abs(lane[R_V, l])
+        lane[R_SX, l] = lane[R_X, l]
+        lane[R_SV, l] = lane[R_V, l]
+        lane[R_SU1, l] = lane[R_U1, l]
+        lane[R_SW1, l] = lane[R_W1, l]
+        lane[R_SU2, l] = lane[R_U2, l]
+        lane[R_SW2, l] = lane[R_W2, l]
+        lane[R_SDS, l] = lane[R_DSUM, l]
+
+
+@njit(inline="always", fastmath=FASTMATH)
+def _redo_period(lane, l, N, lane_tan, accuracy, max_refine, radius, fine_tab, fine_ready,
+                 dense, dense_on, drow, dstart, dstride, saved, co):
+    """Accuracy control, step 2: recompute lane ``l``'s last period from its saved start state
+    with the step refined as :func:`_refine_period` needs. On success the lane's state (rows
+    R_X..R_DSUM) is the recomputed one; on escape it is left to the caller (which parks the
+    lane). Returns ``_refine_period``'s (status, refinement used, time into the period, limited)."""
+    for k in range(8):
+        co[k] = lane[R_EM + k, l]
+    for k in range(7):
+        saved[k] = lane[R_SX + k, l]
+    if not fine_ready[0]:  # the refinement table, filled when the group first needs it
+        for j in range(2 * FINE * N + 1):
+            fine_tab[j] = math.cos(math.pi * j / (FINE * N))
+        fine_ready[0] = True
+    status, m, t_in, limited = _refine_period(
+        saved, co, lane[R_H, l], N, lane_tan, accuracy, max_refine, radius, fine_tab,
+        dense, dense_on, drow, dstart, dstride,
+    )
+    if status == _OK:
+        for k in range(7):
+            lane[R_X + k, l] = saved[k]
+    return status, m, t_in, limited
+
+
 @njit(cache=True, fastmath=FASTMATH)
 def _run_block(
     table_idx, co_all, T_all, x0_all, v0_all, N, ntan, n_transient, n_warm, n_periods, n_samples,
@@ -444,16 +534,7 @@ def _run_block(
             for l in range(LANES):
                 dsum[l] = 0.0
         # keep the period's start state for lanes that need a refined recomputation
-        for l in range(LANES):
-            mx[l] = abs(x[l])
-            mv[l] = abs(v[l])
-            sx[l] = x[l]
-            sv[l] = v[l]
-            su1[l] = u1[l]
-            sw1[l] = w1[l]
-            su2[l] = u2[l]
-            sw2[l] = w2[l]
-            sds[l] = dsum[l]
+        _save_period_start(lane)
         # a period runs in `pieces` runs of `stride` steps: one run, or one per dense output point
         pieces = dpp if (dense_on and in_window) else 1
         stride = dense_stride if (dense_on and in_window) else N
@@ -474,39 +555,16 @@ def _run_block(
 
         # which lanes need the period recomputed: a branch-free pass over all lanes (vectorised;
         # parked and padding lanes pass), then the few flagged ones one by one
-        for l in range(LANES):
-            sig = hv[l] * stiffness(mx[l], mv[l], em[l], eb[l], ek1[l], ek2[l], g[l], al[l], lam[l])
-            # NaN fails every comparison; x - x is NaN for an infinite x too
-            ok = (sig <= accuracy) & (mx[l] <= radius) & (mv[l] <= radius) & (x[l] - x[l] == 0.0) & (v[l] - v[l] == 0.0)
-            flag[l] = 0.0 if ok else 1.0
+        _flag_periods(lane, accuracy, radius)
         for l in range(count):
             if flag[l] == 0.0 or esc[l]:
                 continue
-            co[0] = em[l]
-            co[1] = eb[l]
-            co[2] = ek1[l]
-            co[3] = ek2[l]
-            co[4] = g[l]
-            co[5] = al[l]
-            co[6] = lam[l]
-            co[7] = F[l]
-            saved[0] = sx[l]
-            saved[1] = sv[l]
-            saved[2] = su1[l]
-            saved[3] = sw1[l]
-            saved[4] = su2[l]
-            saved[5] = sw2[l]
-            saved[6] = sds[l]
-            if not fine_ready[0]:  # the refinement table, filled when the group first needs it
-                for j in range(2 * FINE * N + 1):
-                    fine_tab[j] = math.cos(math.pi * j / (FINE * N))
-                fine_ready[0] = True
             lane_tan = ntan if tan_on else 0
             drow = table_idx[l]
             dstart = (p - n_transient) * dpp
-            status, m, t_in, limited = _refine_period(
-                saved, co, hv[l], N, lane_tan, accuracy, max_refine, radius, fine_tab,
-                out_dense, dense_on and in_window, drow, dstart, dense_stride,
+            status, m, t_in, limited = _redo_period(
+                lane, l, N, lane_tan, accuracy, max_refine, radius, fine_tab, fine_ready,
+                out_dense, dense_on and in_window, drow, dstart, dense_stride, saved, co,
             )
             i = table_idx[l]
             if m > out_refine[i]:
@@ -531,14 +589,6 @@ def _run_block(
                 w1[l] = 0.0
                 u2[l] = 0.0
                 w2[l] = 1.0
-            else:
-                x[l] = saved[0]
-                v[l] = saved[1]
-                u1[l] = saved[2]
-                w1[l] = saved[3]
-                u2[l] = saved[4]
-                w2[l] = saved[5]
-                dsum[l] = saved[6]
 
         # tangent renormalisation (Gram-Schmidt) at the end of the warm-up and every `renorm` periods
         if tan_on:

@@ -1,5 +1,10 @@
 """Numerical options of a scan: one dataclass, with each option's specification beside it.
 
+Duration (``duration``): ``adaptive`` (the default) runs each trajectory as long as its outcome
+needs (:mod:`rayduff_kernels.settle` states the tests, their significance levels and windows);
+``fixed`` runs every trajectory ``transient_periods`` + ``periods`` forcing periods (the
+behaviour before issue 15). Labels follow the same rules in both (:mod:`rayduff_kernels.classify`).
+
 Each field's metadata holds its :class:`~rayduff_kernels.validation.Option` (type, default,
 bounds, description); the worker's kinds and the HTTP schemas derive their option lists from
 :meth:`ScanOptions.option`, and every layer checks values with that same object.
@@ -31,15 +36,61 @@ def _opt(default, description: str, *, minimum=None, maximum=None, exclusive_min
 class ScanOptions:
     """How trajectories are integrated, sampled and classified. Times in forcing periods T."""
 
+    duration: str = _opt(
+        "adaptive",
+        "how long each trajectory runs: adaptive (the transient ends when the orbit settles: a recurrence "
+        "of period <= max_period, a stationarity test, or escape; the averaging window then ends when the "
+        "exponent's standard error reaches lle_stderr_target, at most `periods`) or fixed "
+        "(transient_periods + periods for every trajectory)",
+        choices=("adaptive", "fixed"),
+    )
     transient_periods: int = _opt(
-        300, "forcing periods integrated and discarded before anything is recorded", minimum=0, maximum=10**6
+        300, "duration fixed: forcing periods integrated and discarded before anything is recorded "
+        "(duration adaptive: not used; see max_transient_periods)", minimum=0, maximum=10**6
     )
     periods: int = _opt(
         300,
         "forcing periods recorded after the transient: the averaging window of the Lyapunov "
-        "exponents and the stroboscopic series used for the regime",
+        "exponents and the stroboscopic series used for the regime (duration adaptive: the longest "
+        "averaging window)",
         minimum=1,
         maximum=10**6,
+    )
+    max_transient_periods: int = _opt(
+        5000,
+        "duration adaptive: a trajectory not settled after this many forcing periods is labelled unsettled "
+        "(its exponents are still averaged over `periods`)",
+        minimum=1, maximum=10**7,
+    )
+    settle_window: int = _opt(
+        64,
+        "duration adaptive: forcing periods W of each window of the stationarity test (two-sample "
+        "Kolmogorov-Smirnov on x(nT), v(nT) and their radius, two consecutive windows)",
+        minimum=8, maximum=10**5,
+    )
+    settle_alpha: float = _opt(
+        0.01,
+        "duration adaptive: significance level of each stationarity test (x, v and the radius tested at "
+        "settle_alpha/3 each); windows agree when none rejects",
+        minimum=0.0, maximum=0.5, exclusive_minimum=True,
+    )
+    settle_cycles: int = _opt(
+        4,
+        "duration adaptive: a period-p recurrence must hold over this many consecutive cycles, and its "
+        "residual must have shrunk against the cycles before enough to put the orbit within periodic_tol",
+        minimum=1, maximum=1000,
+    )
+    lle_block_periods: int = _opt(
+        10,
+        "duration adaptive: forcing periods per block of the averaging window; the standard error of the "
+        "largest exponent is that of the block means",
+        minimum=1, maximum=10**5,
+    )
+    lle_stderr_target: float = _opt(
+        1e-3,
+        "duration adaptive: the averaging window ends once the largest exponent's standard error is at most "
+        "this (1/time), after at least max(samples, 5 blocks) periods (2 settle windows for an aperiodic orbit)",
+        minimum=0.0, maximum=100.0, exclusive_minimum=True,
     )
     samples: int = _opt(
         100, "stroboscopic samples x(nT), v(nT) returned: the last ones of the window (at most `periods`)",
@@ -75,18 +126,48 @@ class ScanOptions:
         minimum=0, maximum=10**5,
     )
     lle_blocks: int = _opt(
-        10, "blocks of the window whose means give the standard error of the largest exponent",
+        10, "duration fixed: blocks of the window whose means give the standard error of the largest exponent",
         minimum=2, maximum=10**4,
     )
     max_period: int = _opt(16, "largest period (in forcing periods) detected as periodic", minimum=1, maximum=10**4)
     periodic_tol: float = _opt(
         1e-4,
-        "samples repeat when |x(n+p) - x(n)| and |v(n+p) - v(n)| stay below periodic_tol*(1 + attractor size)",
+        "samples repeat when |x(n+p) - x(n)| and |v(n+p) - v(n)| stay below periodic_tol*(1 + attractor size) "
+        "(duration adaptive: also the estimated distance to the cycle must be below it when the transient ends)",
         minimum=0.0, maximum=1.0, exclusive_minimum=True,
     )
     chaos_threshold: float = _opt(
-        0.01, "a bounded, non-periodic orbit is chaotic when its largest exponent exceeds this (1/time)",
+        0.01, "a bounded, settled, non-periodic orbit is chaotic when its largest exponent exceeds this (1/time) "
+        "and lies more than 3 standard errors above zero (weakly_chaotic when only the latter holds)",
         minimum=0.0, maximum=100.0,
+    )
+    attractor_points: int = _opt(
+        64,
+        "stroboscopic points of the end of each window kept to identify its attractor (at least max_period "
+        "are kept)",
+        minimum=1, maximum=10**4,
+    )
+    cell_size: float = _opt(
+        0.05,
+        "side of the cells (x and v units) on which aperiodic attractors are identified: trajectories whose "
+        "strobe points occupy the same or neighbouring cells are on one attractor",
+        minimum=0.0, maximum=1e6, exclusive_minimum=True,
+    )
+    cycle_tol: float = _opt(
+        1e-3,
+        "side of the cells (x and v units) on which periodic attractors are identified: cycles of one period "
+        "whose points occupy the same or neighbouring cells are one attractor",
+        minimum=0.0, maximum=1e6, exclusive_minimum=True,
+    )
+    twin: str = _opt(
+        "offset",
+        "the twin of the final-state sensitivity test: offset (initial state moved by twin_offset in x0 and "
+        "v0, same step) or half_step (same initial state, half the step)",
+        choices=("offset", "half_step"),
+    )
+    twin_offset: float = _opt(
+        1e-6, "offset added to x0 and to v0 for an offset twin (x and v units)",
+        minimum=0.0, maximum=1.0, exclusive_minimum=True,
     )
     check: str = _opt(
         "sample", "resolution check at half the step: none, a sample of points, or all points",

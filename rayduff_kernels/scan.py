@@ -11,15 +11,17 @@ from typing import Mapping
 
 import numpy as np
 
-from .classify import classify, compare_runs
+from .adaptive import integrate_adaptive
+from .classify import compare_runs, label, period_of
 from .integrate import integrate_groups
 from .model import resolve_fields
 from .options import ScanOptions
 from .rhs import ROW, coefficient_rows
+from .types import Outcome
 from .validation import InputError, Option
 
 __all__ = ["simulate", "steps_per_period", "as_options", "check_selection", "half_step", "resolution_agreement",
-           "CHECK_KEYS"]
+           "CHECK_KEYS", "tail_length"]
 
 
 #: The tangent vectors :func:`simulate` integrates: 0 none, 1 the largest exponent, 2 both.
@@ -55,32 +57,71 @@ def steps_per_period(Omega: np.ndarray, options: ScanOptions, multiple: int = 1)
     return N
 
 
+def tail_length(opts: ScanOptions) -> int:
+    """Strobe points kept per trajectory to identify its attractor: ``attractor_points``, at
+    least ``max_period`` (a cycle's points come from them)."""
+    return max(opts.attractor_points, opts.max_period)
+
+
 def _run(table: np.ndarray, opts: ScanOptions, tangents: int, factor: int) -> dict[str, np.ndarray]:
     Omega = table[ROW["Omega"]]
     T = 2.0 * np.pi / Omega
     N = steps_per_period(Omega, opts) * factor
+    K = tail_length(opts)
+    args = (coefficient_rows(table), T, table[ROW["x0"]].copy(), table[ROW["v0"]].copy(), N)
+    if opts.duration == "adaptive":
+        raw = integrate_adaptive(*args, tangents=tangents, options=opts, tail=K)
+    else:
+        raw = _run_fixed(args, opts, tangents, K)
+    raw["regime"] = label(raw["outcome"], raw["lle"], raw["lle_stderr"], raw["lle2"],
+                          chaos_threshold=opts.chaos_threshold, tangents=tangents)
+    raw["steps_per_period"] = N.astype(np.int32)
+    raw["T"] = T
+    return raw
+
+
+def _run_fixed(args, opts: ScanOptions, tangents: int, K: int) -> dict[str, np.ndarray]:
+    """Today's fixed windows: every trajectory runs transient_periods + periods periods; the
+    recurrence test reads the last max(samples, K) samples of the window (at most periods)."""
+    n_rec = min(opts.periods, max(opts.samples, K))
     raw = integrate_groups(
-        coefficient_rows(table), T, table[ROW["x0"]].copy(), table[ROW["v0"]].copy(), N,
+        *args,
         tangents=tangents,
         transient_periods=opts.transient_periods,
         warmup_periods=opts.warmup_periods if tangents else 0,
         periods=opts.periods,
-        samples=opts.samples,
+        samples=n_rec,
         renorm_periods=opts.renorm_periods,
         lle_blocks=opts.lle_blocks,
         accuracy=opts.accuracy,
         max_refinement=opts.max_refinement,
         escape_radius=opts.escape_radius,
     )
+    T = args[1]
     escaped = np.isfinite(raw["escape_time"])
-    regime, period = classify(
-        raw["x"], raw["v"], raw["lle"], escaped,
-        max_period=opts.max_period, periodic_tol=opts.periodic_tol, chaos_threshold=opts.chaos_threshold,
-    )
-    raw["regime"], raw["period"], raw["steps_per_period"] = regime, period, N.astype(np.int32)
+    xs, vs = raw["x"], raw["v"]
+    period = period_of(xs, vs, max_period=opts.max_period, periodic_tol=opts.periodic_tol)
+    period[escaped] = 0
+    outcome = np.full(T.shape, int(Outcome.APERIODIC), dtype=np.int8)
+    outcome[period > 0] = Outcome.PERIODIC
+    outcome[escaped] = Outcome.ESCAPED
+    tail = np.full((T.shape[0], K, 2), np.nan)
+    k = min(K, n_rec)
+    tail[:, K - k:, 0] = xs[:, n_rec - k:]
+    tail[:, K - k:, 1] = vs[:, n_rec - k:]
+    raw["x"] = np.ascontiguousarray(xs[:, n_rec - opts.samples:])
+    raw["v"] = np.ascontiguousarray(vs[:, n_rec - opts.samples:])
+    raw["tail"] = tail
+    raw["outcome"], raw["period"] = outcome, period
     raw["lle_stderr"] = _block_stderr(raw["blocks"], T, opts) if tangents else np.full(T.shape, np.nan)
     raw["lle_stderr"][escaped] = np.nan
-    raw["T"] = T
+    n = T.shape[0]
+    raw["transient_periods"] = np.full(n, opts.transient_periods, dtype=np.int32)
+    raw["window_periods"] = np.where(escaped, 0, opts.periods).astype(np.int32)
+    total = opts.transient_periods + opts.periods
+    with np.errstate(invalid="ignore"):
+        esc_period = np.floor(raw["escape_time"] / T) + 1
+    raw["periods_run"] = np.where(escaped, np.nan_to_num(esc_period), total).astype(np.int64)
     return raw
 
 
@@ -118,7 +159,7 @@ def _check_selection(table: np.ndarray, opts: ScanOptions) -> np.ndarray:
 
 
 #: The outputs of :func:`simulate` the half-step comparison reads (and :func:`half_step` returns).
-CHECK_KEYS = ("regime", "period", "escape_time", "lle", "x", "v")
+CHECK_KEYS = ("regime", "period", "escape_time", "lle", "x", "v", "tail")
 
 
 def _half_step_table(table: np.ndarray, opts: ScanOptions, tangents: int) -> dict[str, np.ndarray]:
@@ -130,7 +171,7 @@ def _half_step_table(table: np.ndarray, opts: ScanOptions, tangents: int) -> dic
 
 def _agreement(coarse: Mapping[str, np.ndarray], fine: Mapping[str, np.ndarray], opts: ScanOptions) -> np.ndarray:
     ok = compare_runs(coarse, fine, 2.0 * fine["step"], lle_tol=opts.check_lle_tol, sample_tol=opts.check_sample_tol,
-                      escape_tol=opts.check_escape_tol)
+                      escape_tol=opts.check_escape_tol, same_times=opts.duration == "fixed")
     return ok.astype(np.int8)
 
 
@@ -179,7 +220,8 @@ def resolution_agreement(coarse: Mapping[str, np.ndarray], fine: Mapping[str, np
 
 
 _PUBLIC = ("x", "v", "lle", "lle2", "lle_stderr", "div_mean", "regime", "period", "escape_time",
-           "resolved", "steps_per_period", "refinement")
+           "resolved", "steps_per_period", "refinement", "outcome", "transient_periods", "window_periods",
+           "periods_run", "tail")
 
 
 def simulate(params: Mapping[str, object] | None = None, options: ScanOptions | Mapping | None = None, *,
@@ -191,15 +233,28 @@ def simulate(params: Mapping[str, object] | None = None, options: ScanOptions | 
     or mapping; ``tangents`` the number of tangent vectors (0: none, 1: largest exponent,
     2: both exponents and the divergence check).
 
+    Duration (``options.duration``): ``adaptive`` (default) runs each trajectory until it has
+    settled and its exponents have converged (:mod:`rayduff_kernels.settle`); ``fixed`` runs
+    ``transient_periods`` + ``periods`` periods. Either way a point's result depends on its own
+    inputs only, bit for bit (not on its batch, its neighbours or their order).
+
     Returns arrays with leading dims ``shape``:
 
     * ``x``, ``v`` — (shape + (samples,)) stroboscopic samples x(nT), v(nT), the last
-      ``samples`` of the ``periods`` after the transient (NaN once escaped);
+      ``samples`` of the averaging window, oldest first (NaN once escaped);
+    * ``tail`` — (shape + (K, 2)) the last K = max(attractor_points, max_period) strobe points
+      (x, v) of the window, oldest first (NaN where the window was shorter): what
+      :mod:`rayduff_kernels.attractors` identifies the attractor from;
     * ``lle``, ``lle2`` — largest and second Lyapunov exponents (1/time; NaN if escaped or
-      not computed); ``lle_stderr`` — standard error of ``lle`` from block means;
-      ``div_mean`` — time average of the divergence da/dv (equals lle + lle2);
-    * ``regime`` (int8, :class:`Regime`), ``period`` (int16, forcing periods; 0 unless
-      periodic), ``escape_time`` (time of leaving the escape radius; NaN if bounded);
+      not computed; for a periodic orbit with adaptive duration its Floquet exponents);
+      ``lle_stderr`` — standard error of ``lle`` from block means; ``div_mean`` — time average
+      of the divergence da/dv (equals lle + lle2);
+    * ``regime`` (int8, :class:`Regime`, rules in :mod:`rayduff_kernels.classify`),
+      ``outcome`` (int8, :class:`Outcome`: how the run ended), ``period`` (int16, forcing
+      periods; 0 unless periodic), ``escape_time`` (time of leaving the escape radius; NaN if
+      bounded);
+    * ``transient_periods``, ``window_periods`` (int32): where the averaging window started and
+      its length, in forcing periods; ``periods_run`` (int64): every period integrated;
     * ``resolved`` (int8): 1 the outcome agrees at half the step, 0 it does not (or the
       accuracy bound could not be met within ``max_refinement``), -1 not checked;
     * ``steps_per_period`` (int32), ``refinement`` (int32: largest step refinement used).

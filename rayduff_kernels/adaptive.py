@@ -1,0 +1,653 @@
+"""Adaptive-duration lockstep integration: each trajectory runs as long as its outcome needs.
+
+A group of trajectories sharing a step count N (as in :mod:`.integrate`) runs in two lockstep
+lane sets of :data:`~.integrate.LANES` lanes:
+
+* the *transient* set integrates the state only (the cheap RK4 loop) and runs the settling
+  tests of :mod:`.settle` after every period;
+* the *averaging* set integrates the state with its tangent vectors: ``warmup_periods`` to
+  align them, then the averaging window, which stops by :mod:`.settle`'s rules.
+
+A trajectory that settles leaves its transient lane for a queue of the averaging set; one whose
+window fails its check goes back to a queue of the transient set. A free lane takes the next
+queued (or not yet started) trajectory, so both sets stay full while work remains. Scheduling:
+a full averaging set steps first; otherwise the transient set steps while it has trajectories;
+the averaging set drains last. Only the order of work depends on the schedule, never a result:
+every lane runs the same vector code on its own coefficients, a trajectory enters a lane at a
+period boundary (where every forcing phase restarts at 0), its tests read only its own samples,
+and the accuracy control (:func:`.integrate._flag_periods`, :func:`.integrate._redo_period`,
+shared with the fixed-window runner) treats each lane alone. So a trajectory's result is the
+same, bit for bit, whatever its lane, its batch or its neighbours.
+
+DESIGN CHOICE: two sets instead of one whose lanes switch tangents on and off. A lockstep loop
+runs one code path for all its lanes, so one set would integrate the tangent vectors of every
+lane whenever one lane needed them: the 2-tangent step costs about 3x the state-only step
+(benchmarks/kernels.py, plain vs lle modes), and transients are the longer part of the work.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from . import _numba_setup  # noqa: F401  (vector width; must run before the first compile)
+from .integrate import (
+    _ESCAPED, _N_LANE_ROWS, FASTMATH, FINE, LANES, R_AL, R_DSUM, R_EB, R_EK1, R_EK2, R_EM, R_F, R_FLAG, R_G, R_H, R_H6,
+    R_HH, R_LAM, R_MV, R_MX, R_T, R_U1, R_U2, R_V, R_W1, R_W2, R_X, _flag_periods, _make_steps, _redo_period,
+    _save_period_start, _steps_plain, _steps_t2,
+)
+from .settle import ks_agree, ks_critical, recurrence, ring_copy, ring_length
+from .types import Outcome
+
+__all__ = ["integrate_adaptive"]
+
+_O_ESC = int(Outcome.ESCAPED)
+_O_PER = int(Outcome.PERIODIC)
+_O_APER = int(Outcome.APERIODIC)
+_O_UNS = int(Outcome.UNSETTLED)
+R_LOG1, R_LOG2 = 21, 22
+
+
+@njit(inline="always")
+def _park(lane, l):
+    # a parked lane rests at 0 with no forcing: it stays exactly 0, finite and cheap
+    for r in range(R_EM, R_F + 1):
+        lane[r, l] = 0.0
+    lane[R_X, l] = 0.0
+    lane[R_V, l] = 0.0
+    lane[R_U1, l] = 1.0
+    lane[R_W1, l] = 0.0
+    lane[R_U2, l] = 0.0
+    lane[R_W2, l] = 1.0
+    lane[R_DSUM, l] = 0.0
+
+
+@njit(inline="always")
+def _load(lane, l, i, co_all, T_all, N, x, v):
+    for k in range(8):
+        lane[R_EM + k, l] = co_all[k, i]
+    lane[R_T, l] = T_all[i]
+    h = T_all[i] / N
+    lane[R_H, l] = h
+    lane[R_HH, l] = 0.5 * h
+    lane[R_H6, l] = h / 6.0
+    lane[R_X, l] = x
+    lane[R_V, l] = v
+    lane[R_U1, l] = 1.0
+    lane[R_W1, l] = 0.0
+    lane[R_U2, l] = 0.0
+    lane[R_W2, l] = 1.0
+    lane[R_DSUM, l] = 0.0
+    lane[R_LOG1, l] = 0.0
+    lane[R_LOG2, l] = 0.0
+
+
+# Lockstep widths: a set whose active lanes fit in NARROW lanes steps only those.
+NARROW = 8
+_plain_w, _, _t2_w = _make_steps(NARROW)
+
+# Integer rows of the transient set's per-lane table
+TI_TRAJ, TI_EL, TI_CNT, TI_NOAP = 0, 1, 2, 3
+_TI_ROWS = 4
+# Integer rows of the averaging set's per-lane table
+AI_TRAJ, AI_EL, AI_CNT, AI_Q, AI_WARM, AI_BC, AI_NB, AI_KIND, AI_PER, AI_MINW, AI_FLOQ, AI_WUSED, AI_CIN = range(13)
+_AI_ROWS = 13
+# Float rows of the averaging set's per-lane table
+AF_BLOG, AF_MEAN, AF_M2, AF_LSC, AF_DS0, AF_S1, AF_S2 = range(7)
+_AF_ROWS = 7
+
+
+@njit(inline="always")
+def _steps(lane, mode, N, ctab, narrow):
+    """One period (N steps) of a set: state only (mode 0) or with both tangent vectors (else),
+    over all LANES lanes or, when ``narrow``, the first NARROW."""
+    x = lane[R_X]
+    v = lane[R_V]
+    mx = lane[R_MX]
+    mv = lane[R_MV]
+    em = lane[R_EM]
+    eb = lane[R_EB]
+    ek1 = lane[R_EK1]
+    ek2 = lane[R_EK2]
+    g = lane[R_G]
+    al = lane[R_AL]
+    lam = lane[R_LAM]
+    F = lane[R_F]
+    hv = lane[R_H]
+    hhv = lane[R_HH]
+    h6v = lane[R_H6]
+    if mode == 0:
+        if narrow:
+            _plain_w(N, ctab, x, v, mx, mv, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
+        else:
+            _steps_plain(N, ctab, x, v, mx, mv, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
+    else:
+        if narrow:
+            _t2_w(N, ctab, x, v, lane[R_U1], lane[R_W1], lane[R_U2], lane[R_W2], lane[R_DSUM], mx, mv, em, eb,
+                  ek1, ek2, g, al, lam, F, hv, hhv, h6v)
+        else:
+            _steps_t2(N, ctab, x, v, lane[R_U1], lane[R_W1], lane[R_U2], lane[R_W2], lane[R_DSUM], mx, mv, em, eb,
+                      ek1, ek2, g, al, lam, F, hv, hhv, h6v)
+
+
+@njit(inline="always")
+def _move(src, dst, lane, ints, flts, rings):
+    """Move lane ``src``'s whole state to the free lane ``dst`` (numbers are copied, not changed)."""
+    for r in range(lane.shape[0]):
+        lane[r, dst] = lane[r, src]
+    for r in range(ints.shape[0]):
+        ints[r, dst] = ints[r, src]
+    for r in range(flts.shape[0]):
+        flts[r, dst] = flts[r, src]
+    for ring in rings:
+        for k in range(ring.shape[1]):
+            ring[dst, k] = ring[src, k]
+    ints[0, src] = -1
+    _park(lane, src)
+
+
+@njit(inline="always")
+def _compact(lane, ints, flts, rings):
+    """Whether the set may step narrow: True when its active lanes (ints[0] >= 0) number at most
+    NARROW, after moving those above NARROW into free lanes below it."""
+    n_act = 0
+    for l in range(LANES):
+        if ints[0, l] >= 0:
+            n_act += 1
+    if n_act > NARROW:
+        return False
+    free = 0
+    for l in range(NARROW, LANES):
+        if ints[0, l] < 0:
+            continue
+        while ints[0, free] >= 0:
+            free += 1
+        _move(l, free, lane, ints, flts, rings)
+    return True
+
+
+@njit(inline="always")
+def _renormalise(lane, l, ntan):
+    """Gram-Schmidt of lane ``l``'s tangent vectors; returns their norms before (n1, n2)."""
+    u1 = lane[R_U1, l]
+    w1 = lane[R_W1, l]
+    n1 = math.sqrt(u1 * u1 + w1 * w1)
+    u1 /= n1
+    w1 /= n1
+    lane[R_U1, l] = u1
+    lane[R_W1, l] = w1
+    n2 = 1.0
+    if ntan > 1:
+        u2 = lane[R_U2, l]
+        w2 = lane[R_W2, l]
+        for _ in range(2):  # Gram-Schmidt twice: exact orthogonality ("twice is enough")
+            dot = u2 * u1 + w2 * w1
+            u2 -= dot * u1
+            w2 -= dot * w1
+        n2 = math.sqrt(u2 * u2 + w2 * w2)
+        lane[R_U2, l] = u2 / n2
+        lane[R_W2, l] = w2 / n2
+    return n1, n2
+
+
+@njit(inline="always")
+def _floquet(u1, w1, u2, w2, logscale, logdet, pT):
+    """Floquet exponents (1/time) of one cycle of duration ``pT`` from its monodromy matrix
+    M = exp(logscale) * [[u1, u2], [w1, w2]] with log det M = ``logdet``: the larger from the
+    eigenvalue of larger modulus (both log|det|/2 for a complex pair), the other from the
+    determinant (exact, however ill-conditioned the columns are)."""
+    tr = u1 + w2
+    det_s = math.exp(logdet - 2.0 * logscale)
+    disc = tr * tr - 4.0 * det_s
+    l1 = 0.5 * logdet
+    if disc >= 0.0:
+        lam = 0.5 * (tr + math.copysign(math.sqrt(disc), tr))
+        if lam != 0.0:
+            l1 = math.log(abs(lam)) + logscale
+    return l1 / pT, (logdet - l1) / pT
+
+
+@njit(cache=True, nogil=True, fastmath=FASTMATH)
+def _run_adaptive_group(
+    idx, co_all, T_all, x0_all, v0_all, N, ntan, n_warm, max_transient, max_window, n_samples, n_tail,
+    W, ks_crit, cycles, max_period, ptol, L, se_target, min_base, renorm, accuracy, max_refine, radius, rb,
+    out_x, out_v, out_tail, out_l1, out_l2, out_div, out_se, out_tesc, out_refine, out_limited,
+    out_outcome, out_period, out_transient, out_window, out_total, work,
+):
+    ng = idx.shape[0]
+    mode = 0 if ntan == 0 else 2  # one tangent vector runs the two-vector loop (fewer loops to compile)
+    ctab = np.empty(2 * N + 1)
+    for j in range(2 * N + 1):
+        ctab[j] = math.cos(math.pi * j / N)
+    fine_tab = np.empty(2 * FINE * N + 1)
+    fine_ready = np.zeros(1, dtype=np.bool_)
+    mask = rb - 1
+    saved = np.empty(7)
+    co = np.empty(8)
+    dummy = np.empty((0, 0, 2))
+    tmp_a = np.empty(W)
+    tmp_b = np.empty(W)
+    tmp_c = np.empty(W)
+    tmp_d = np.empty(W)
+    tmp_e = np.empty(W)
+    tmp_f = np.empty(W)
+    # hand-off between the sets, per trajectory of the group (position in idx)
+    hx = np.zeros(ng)
+    hv = np.zeros(ng)
+    hel = np.zeros(ng, dtype=np.int64)
+    hkind = np.zeros(ng, dtype=np.int64)
+    hper = np.zeros(ng, dtype=np.int64)
+    hnoap = np.zeros(ng, dtype=np.int64)
+    qa = np.empty(max(ng, 1), dtype=np.int64)  # FIFO rings: each trajectory is in at most one place
+    qa_head = 0
+    qa_len = 0
+    qt = np.empty(max(ng, 1), dtype=np.int64)
+    qt_head = 0
+    qt_len = 0
+    next_new = 0
+    # the transient set
+    tl = np.zeros((_N_LANE_ROWS, LANES))
+    ti = np.zeros((_TI_ROWS, LANES), dtype=np.int64)
+    tf = np.zeros((1, LANES))
+    ti[TI_TRAJ, :] = -1
+    t_rx = np.zeros((LANES, rb))
+    t_rv = np.zeros((LANES, rb))
+    t_rings = (t_rx, t_rv)
+    # the averaging set
+    al = np.zeros((_N_LANE_ROWS, LANES))
+    ai = np.zeros((_AI_ROWS, LANES), dtype=np.int64)
+    af = np.zeros((_AF_ROWS, LANES))
+    ai[AI_TRAJ, :] = -1
+    a_rx = np.zeros((LANES, rb))
+    a_rv = np.zeros((LANES, rb))
+    a_fx = np.zeros((LANES, W))
+    a_fv = np.zeros((LANES, W))
+    a_rings = (a_rx, a_rv, a_fx, a_fv)
+    for l in range(LANES):
+        _park(tl, l)
+        _park(al, l)
+    warm_len = n_warm if ntan > 0 else 0
+
+    while True:
+        # ---- fill free lanes (lowest first): the transient set from its queue, then new trajectories
+        for l in range(LANES):
+            if ti[TI_TRAJ, l] >= 0:
+                continue
+            if qt_len > 0:
+                j = qt[qt_head]
+                qt_head = (qt_head + 1) % ng
+                qt_len -= 1
+                xs = hx[j]
+                vs = hv[j]
+                el = hel[j]
+            elif next_new < ng:
+                j = next_new
+                next_new += 1
+                xs = x0_all[idx[j]]
+                vs = v0_all[idx[j]]
+                el = 0
+            else:
+                break
+            _load(tl, l, idx[j], co_all, T_all, N, xs, vs)
+            ti[TI_TRAJ, l] = j
+            ti[TI_EL, l] = el
+            ti[TI_CNT, l] = 0
+            ti[TI_NOAP, l] = hnoap[j]
+        for l in range(LANES):
+            if ai[AI_TRAJ, l] >= 0:
+                continue
+            if qa_len == 0:
+                break
+            j = qa[qa_head]
+            qa_head = (qa_head + 1) % ng
+            qa_len -= 1
+            i = idx[j]
+            _load(al, l, i, co_all, T_all, N, hx[j], hv[j])
+            for r in range(_AI_ROWS):
+                ai[r, l] = 0
+            for r in range(_AF_ROWS):
+                af[r, l] = 0.0
+            ai[AI_TRAJ, l] = j
+            ai[AI_EL, l] = hel[j]
+            ai[AI_KIND, l] = hkind[j]
+            ai[AI_PER, l] = hper[j]
+            floq = hkind[j] == _O_PER and mode == 2
+            ai[AI_FLOQ, l] = 1 if floq else 0
+            ai[AI_WARM, l] = 0 if floq else warm_len
+            ai[AI_WUSED, l] = ai[AI_WARM, l]
+            if hkind[j] == _O_UNS:
+                mw = max_window
+            elif hkind[j] == _O_PER:
+                mw = max(min_base, (2 * cycles + 1) * hper[j])
+            else:
+                mw = max(min_base, 2 * W)
+            ai[AI_MINW, l] = min(mw, max_window)
+            if ai[AI_WARM, l] == 0:
+                out_x[i, :] = np.nan
+                out_v[i, :] = np.nan
+                out_tail[i, :, :] = np.nan
+        nt = 0
+        na = 0
+        for l in range(LANES):
+            if ti[TI_TRAJ, l] >= 0:
+                nt += 1
+            if ai[AI_TRAJ, l] >= 0:
+                na += 1
+        if nt == 0 and na == 0:
+            break
+        step_a = na == LANES or (nt == 0 and na > 0)
+
+        if not step_a:
+            # ---- one period of the transient set
+            narrow = _compact(tl, ti, tf, t_rings)
+            work[1 if narrow else 0] += 1
+            _save_period_start(tl)
+            _steps(tl, 0, N, ctab, narrow)
+            _flag_periods(tl, accuracy, radius)
+            for l in range(LANES):
+                j = ti[TI_TRAJ, l]
+                if j < 0:
+                    continue
+                i = idx[j]
+                escaped = False
+                t_in = 0.0
+                if tl[R_FLAG, l] != 0.0:
+                    status, m, t_in, limited = _redo_period(
+                        tl, l, N, 0, accuracy, max_refine, radius, fine_tab, fine_ready,
+                        dummy, False, 0, 0, 1, saved, co,
+                    )
+                    if m > out_refine[i]:
+                        out_refine[i] = m
+                    if limited:
+                        out_limited[i] = True
+                    escaped = status == _ESCAPED
+                if escaped:
+                    out_tesc[i] = ti[TI_EL, l] * tl[R_T, l] + t_in
+                    out_outcome[i] = _O_ESC
+                    out_total[i] = ti[TI_EL, l] + 1
+                    out_x[i, :] = np.nan
+                    out_v[i, :] = np.nan
+                    out_tail[i, :, :] = np.nan
+                    _park(tl, l)
+                    ti[TI_TRAJ, l] = -1
+                    continue
+                ti[TI_EL, l] += 1
+                pos = ti[TI_CNT, l] & mask
+                t_rx[l, pos] = tl[R_X, l]
+                t_rv[l, pos] = tl[R_V, l]
+                ti[TI_CNT, l] += 1
+                c = ti[TI_CNT, l]
+                kind = 0
+                p = recurrence(t_rx[l], t_rv[l], c, mask, max_period, cycles, ptol, True)
+                if p > 0:
+                    kind = _O_PER
+                elif ti[TI_NOAP, l] == 0 and c >= 2 * W and c % W == 0:
+                    ring_copy(tmp_a, t_rx[l], c - 2 * W, W, mask)
+                    ring_copy(tmp_b, t_rx[l], c - W, W, mask)
+                    ring_copy(tmp_c, t_rv[l], c - 2 * W, W, mask)
+                    ring_copy(tmp_d, t_rv[l], c - W, W, mask)
+                    if ks_agree(tmp_a, tmp_b, tmp_c, tmp_d, W, ks_crit, tmp_e, tmp_f):
+                        kind = _O_APER
+                if kind == 0 and ti[TI_EL, l] >= max_transient:
+                    kind = _O_UNS
+                if kind != 0:
+                    hx[j] = tl[R_X, l]
+                    hv[j] = tl[R_V, l]
+                    hel[j] = ti[TI_EL, l]
+                    hkind[j] = kind
+                    hper[j] = p
+                    qa[(qa_head + qa_len) % ng] = j
+                    qa_len += 1
+                    _park(tl, l)
+                    ti[TI_TRAJ, l] = -1
+            continue
+
+        # ---- one period of the averaging set
+        narrow = _compact(al, ai, af, a_rings)
+        work[3 if narrow else 2] += 1
+        _save_period_start(al)
+        _steps(al, mode, N, ctab, narrow)
+        _flag_periods(al, accuracy, radius)
+        for l in range(LANES):
+            j = ai[AI_TRAJ, l]
+            if j < 0:
+                continue
+            i = idx[j]
+            T = al[R_T, l]
+            escaped = False
+            t_in = 0.0
+            if al[R_FLAG, l] != 0.0:
+                status, m, t_in, limited = _redo_period(
+                    al, l, N, mode, accuracy, max_refine, radius, fine_tab, fine_ready,
+                    dummy, False, 0, 0, 1, saved, co,
+                )
+                if m > out_refine[i]:
+                    out_refine[i] = m
+                if limited:
+                    out_limited[i] = True
+                escaped = status == _ESCAPED
+            if escaped:
+                out_tesc[i] = ai[AI_EL, l] * T + t_in
+                out_outcome[i] = _O_ESC
+                out_total[i] = ai[AI_EL, l] + 1
+                out_x[i, :] = np.nan
+                out_v[i, :] = np.nan
+                out_tail[i, :, :] = np.nan
+                _park(al, l)
+                ai[AI_TRAJ, l] = -1
+                continue
+            ai[AI_EL, l] += 1
+            xn = al[R_X, l]
+            vn = al[R_V, l]
+            pos = ai[AI_CNT, l] & mask
+            a_rx[l, pos] = xn
+            a_rv[l, pos] = vn
+            ai[AI_CNT, l] += 1
+            if ai[AI_WARM, l] > 0:
+                ai[AI_WARM, l] -= 1
+                _renormalise(al, l, mode)
+                if ai[AI_WARM, l] == 0:  # the window starts
+                    al[R_DSUM, l] = 0.0
+                    al[R_LOG1, l] = 0.0
+                    al[R_LOG2, l] = 0.0
+                    out_x[i, :] = np.nan
+                    out_v[i, :] = np.nan
+                    out_tail[i, :, :] = np.nan
+                continue
+            ai[AI_Q, l] += 1
+            q = ai[AI_Q, l]
+            out_x[i, (q - 1) % n_samples] = xn
+            out_v[i, (q - 1) % n_samples] = vn
+            out_tail[i, (q - 1) % n_tail, 0] = xn
+            out_tail[i, (q - 1) % n_tail, 1] = vn
+            if q <= W:
+                a_fx[l, q - 1] = xn
+                a_fv[l, q - 1] = vn
+            last = q >= max_window
+            floq = ai[AI_FLOQ, l] == 1
+            if floq:
+                # DESIGN CHOICE: a periodic orbit's exponents are its Floquet exponents, from the
+                # monodromy matrix of each cycle (tangent vectors reset to the identity at the cycle
+                # start, scaled together each period, log|det| = the integral of the divergence).
+                # Gram-Schmidt averages converge slowly where the multipliers are a complex pair
+                # (a focus of the period map, common at this model's weak damping): at the README
+                # quickstart's F = 2.7 their block standard error was 0.0028 after 300 periods,
+                # lle -0.0009 against the Floquet exponent -0.0014; per-cycle estimates agree
+                # to 1e-9 within a few cycles.
+                sc = max(max(abs(al[R_U1, l]), abs(al[R_W1, l])), max(abs(al[R_U2, l]), abs(al[R_W2, l])))
+                if sc > 0.0 and sc == sc:
+                    al[R_U1, l] /= sc
+                    al[R_W1, l] /= sc
+                    al[R_U2, l] /= sc
+                    al[R_W2, l] /= sc
+                    af[AF_LSC, l] += math.log(sc)
+                ai[AI_CIN, l] += 1
+                block_end = ai[AI_CIN, l] == ai[AI_PER, l]
+                if block_end:
+                    logdet = al[R_DSUM, l] - af[AF_DS0, l]
+                    f1, f2 = _floquet(al[R_U1, l], al[R_W1, l], al[R_U2, l], al[R_W2, l], af[AF_LSC, l], logdet,
+                                      ai[AI_PER, l] * T)
+                    ai[AI_NB, l] += 1
+                    d = f1 - af[AF_MEAN, l]
+                    af[AF_MEAN, l] += d / ai[AI_NB, l]
+                    af[AF_M2, l] += d * (f1 - af[AF_MEAN, l])
+                    af[AF_S1, l] += f1
+                    af[AF_S2, l] += f2
+                    al[R_U1, l] = 1.0
+                    al[R_W1, l] = 0.0
+                    al[R_U2, l] = 0.0
+                    al[R_W2, l] = 1.0
+                    af[AF_LSC, l] = 0.0
+                    af[AF_DS0, l] = al[R_DSUM, l]
+                    ai[AI_CIN, l] = 0
+            else:
+                ai[AI_BC, l] += 1
+                block_end = ai[AI_BC, l] == L
+                if ntan > 0 and (q % renorm == 0 or block_end or last):
+                    n1, n2 = _renormalise(al, l, mode)
+                    lg = math.log(n1)
+                    af[AF_BLOG, l] += lg
+                    al[R_LOG1, l] += lg
+                    al[R_LOG2, l] += math.log(n2)
+                if block_end:
+                    rate = af[AF_BLOG, l] / (L * T)
+                    ai[AI_NB, l] += 1
+                    d = rate - af[AF_MEAN, l]
+                    af[AF_MEAN, l] += d / ai[AI_NB, l]
+                    af[AF_M2, l] += d * (rate - af[AF_MEAN, l])
+                    af[AF_BLOG, l] = 0.0
+                    ai[AI_BC, l] = 0
+            nb = ai[AI_NB, l]
+            se = math.sqrt(af[AF_M2, l] / (nb - 1) / nb) if nb >= 2 else np.nan
+            stop = last
+            if not stop and block_end and q >= ai[AI_MINW, l]:
+                if ntan == 0:
+                    stop = True
+                elif ai[AI_KIND, l] != _O_UNS and se <= se_target:
+                    stop = True
+            if not stop:
+                continue
+            window = q * T
+            if floq:
+                lle = af[AF_S1, l] / nb if nb > 0 else np.nan
+            else:
+                lle = al[R_LOG1, l] / window if ntan > 0 else np.nan
+            kind = ai[AI_KIND, l]
+            accept = True
+            noap = False
+            per = ai[AI_PER, l]
+            c = ai[AI_CNT, l]
+            if kind == _O_PER:
+                per = recurrence(a_rx[l], a_rv[l], c, mask, max_period, cycles, ptol, True)
+                accept = per > 0
+            elif kind == _O_APER:
+                if recurrence(a_rx[l], a_rv[l], c, mask, max_period, cycles, ptol, True) > 0:
+                    accept = False
+                else:
+                    if q >= 2 * W:
+                        ring_copy(tmp_b, a_rx[l], c - W, W, mask)
+                        ring_copy(tmp_d, a_rv[l], c - W, W, mask)
+                        if not ks_agree(a_fx[l], tmp_b, a_fv[l], tmp_d, W, ks_crit, tmp_e, tmp_f):
+                            accept = False
+                    if accept and ntan > 0 and nb >= 2 and lle + 3.0 * se < 0.0:
+                        accept = False
+                        noap = True
+            if not accept and ai[AI_EL, l] < max_transient:
+                hx[j] = xn
+                hv[j] = vn
+                hel[j] = ai[AI_EL, l]
+                if noap:
+                    hnoap[j] = 1
+                qt[(qt_head + qt_len) % ng] = j
+                qt_len += 1
+                _park(al, l)
+                ai[AI_TRAJ, l] = -1
+                continue
+            outcome = kind if accept else _O_UNS
+            out_outcome[i] = outcome
+            out_period[i] = per if outcome == _O_PER else 0
+            out_l1[i] = lle
+            out_se[i] = se if ntan > 0 else np.nan
+            if floq:
+                out_l2[i] = af[AF_S2, l] / nb if nb > 0 and ntan > 1 else np.nan
+            else:
+                out_l2[i] = al[R_LOG2, l] / window if ntan > 1 else np.nan
+            out_div[i] = al[R_DSUM, l] / window if ntan > 1 else np.nan
+            out_transient[i] = ai[AI_EL, l] - q - ai[AI_WUSED, l]
+            out_window[i] = q
+            out_total[i] = ai[AI_EL, l]
+            _park(al, l)
+            ai[AI_TRAJ, l] = -1
+
+
+def _chronological(ring: np.ndarray, window: np.ndarray) -> np.ndarray:
+    """Rows of circular buffers (sample q of the window at position q % length) in time order,
+    oldest first; entries never written (a window shorter than the buffer) stay first, NaN."""
+    n, length = ring.shape[:2]
+    start = np.mod(window, length)
+    cols = (start[:, None] + np.arange(length)[None, :]) % length
+    return np.take_along_axis(ring, cols.reshape(cols.shape + (1,) * (ring.ndim - 2)), axis=1)
+
+
+def integrate_adaptive(
+    coefficients: np.ndarray, T: np.ndarray, x0: np.ndarray, v0: np.ndarray, steps: np.ndarray, *,
+    tangents: int, options, tail: int,
+) -> dict[str, np.ndarray]:
+    """Integrate ``n`` trajectories with adaptive duration (``options``: a ScanOptions).
+
+    ``coefficients`` (8, n), ``T`` (n,), ``x0``, ``v0`` (n,), ``steps`` (n,) as in
+    :func:`.integrate.integrate_groups`; ``tail`` the strobe points kept for attractor
+    identification. Returns per trajectory: ``x``, ``v`` (n, samples) the last samples of the
+    final averaging window, oldest first; ``tail`` (n, tail, 2) its last ``tail`` strobe points
+    (x, v), oldest first (NaN where the window was shorter); ``lle``, ``lle2``, ``div_mean``,
+    ``lle_stderr`` (n,) over the window (1/time); ``escape_time`` (n,); ``refinement`` (int32),
+    ``limited`` (bool); ``outcome`` (int8, :class:`~.types.Outcome`); ``period`` (int16);
+    ``transient_periods``, ``window_periods`` (int32); ``periods_run`` (int64, every period
+    integrated, rejected windows included).
+    """
+    o = options
+    n = T.shape[0]
+    S = int(o.samples)
+    out = {
+        "x": np.full((n, S), np.nan),
+        "v": np.full((n, S), np.nan),
+        "tail": np.full((n, tail, 2), np.nan),
+        "lle": np.full(n, np.nan),
+        "lle2": np.full(n, np.nan),
+        "div_mean": np.full(n, np.nan),
+        "lle_stderr": np.full(n, np.nan),
+        "escape_time": np.full(n, np.nan),
+        "refinement": np.ones(n, dtype=np.int32),
+        "limited": np.zeros(n, dtype=np.bool_),
+        "outcome": np.full(n, _O_UNS, dtype=np.int8),
+        "period": np.zeros(n, dtype=np.int16),
+        "transient_periods": np.zeros(n, dtype=np.int32),
+        "window_periods": np.zeros(n, dtype=np.int32),
+        "periods_run": np.zeros(n, dtype=np.int64),
+    }
+    W = int(o.settle_window)
+    crit = ks_critical(o.settle_alpha / 3.0, W, W)
+    co = np.ascontiguousarray(coefficients, dtype=np.float64)
+    min_base = max(S, 5 * int(o.lle_block_periods))
+    work = np.zeros(4, dtype=np.int64)
+    for N in np.unique(steps):
+        idx = np.flatnonzero(steps == N).astype(np.int64)
+        _run_adaptive_group(
+            idx, co, T, x0, v0, int(N), int(tangents), int(o.warmup_periods), int(o.max_transient_periods),
+            int(o.periods), S, int(tail), W, float(crit), int(o.settle_cycles), int(o.max_period),
+            float(o.periodic_tol), int(o.lle_block_periods), float(o.lle_stderr_target), int(min_base),
+            int(o.renorm_periods), float(o.accuracy), int(o.max_refinement), float(o.escape_radius),
+            ring_length(W, int(o.settle_cycles), int(o.max_period)),
+            out["x"], out["v"], out["tail"], out["lle"], out["lle2"], out["div_mean"], out["lle_stderr"],
+            out["escape_time"], out["refinement"], out["limited"], out["outcome"], out["period"],
+            out["transient_periods"], out["window_periods"], out["periods_run"], work,
+        )
+    w = out["window_periods"].astype(np.int64)
+    out["x"] = _chronological(out["x"], w)
+    out["v"] = _chronological(out["v"], w)
+    out["tail"] = _chronological(out["tail"], w)
+    out["work"] = work
+    return out
+

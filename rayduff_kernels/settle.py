@@ -1,0 +1,206 @@
+"""The settling tests of adaptive duration: when a transient ends and when an averaging window may stop.
+
+Every test reads one trajectory's own stroboscopic samples z_n = (x(nT), v(nT)) (a ring buffer
+per lane) and nothing else, so an outcome never depends on the lane, batch or chunk.
+Options are those of :class:`rayduff_kernels.options.ScanOptions` (defaults in brackets).
+
+Transient (:mod:`rayduff_kernels.adaptive` runs these after every forcing period):
+
+* **Recurrence** (:func:`recurrence`), for p = 1, 2, ..., ``max_period`` [16], smallest first.
+  With r_p(n) = max(|x_n - x_{n-p}|, |v_n - v_{n-p}|) and tol = ``periodic_tol`` [1e-4] *
+  (1 + the largest |x|, |v| of the last p samples), period p is accepted when
+  - R1 = max r_p over the last C*p periods is <= tol (C = ``settle_cycles`` [4] cycles), and
+  - the orbit is within tol of the cycle: R1 <= 1e-6 * tol (round-off level), or the residual
+    shrank against R0, the max over the C*p periods before, and the estimated distance to the
+    cycle, R1 / (1 - (R1/R0)^(1/C)) (a geometric series of the per-cycle contraction), is <= tol.
+    DESIGN CHOICE: the second condition is what a fixed window lacks. At the README
+    quickstart's F = 2.7-2.85 (lle ~ -0.0017, contraction 0.99 per period) the strobe step
+    is 1e-4 while the orbit is still 1e-2 from its cycle (issue 15); a step test alone
+    would settle it 500 periods early, far from the cycle its id is matched on.
+  - Then the smallest divisor d of p whose residual over the last C*d periods is within
+    tol + 2 * (distance estimate) replaces p: a period-1 orbit approached through a multiplier
+    near -1 passes the p = 2 test long before the p = 1 one (its period-2 residual is
+    (1 - mu^2) times smaller), and must still be labelled period 1.
+* **Stationarity** (:func:`ks_agree`), every W = ``settle_window`` [64] periods once 2W samples
+  exist: the last two windows of W samples each agree in distribution when the two-sample
+  Kolmogorov-Smirnov statistic D of x, that of v and that of the radius hypot(x, v) are all
+  <= c(a) * sqrt(2/W), with a = ``settle_alpha``/3 per statistic (Bonferroni: the three have
+  level <= settle_alpha [0.01]) and c(a) = sqrt(-ln(a/2)/2) (the asymptotic critical value,
+  :func:`ks_critical`; 0.31 for W = 64). DESIGN CHOICE: the radius is tested because x and
+  v alone miss a slow growth: at the README quickstart's F = 0.05 from rest (an escape
+  after 727 periods), windows of 64 periods 64 apart give D = 0.16-0.22 in x and v but
+  0.48-0.55 in the radius.
+  Strobe samples are serially correlated, so the nominal level is approximate: on a torus
+  (equidistributed rotation) the test is conservative, it accepts; on chaotic orbits it
+  rejects more often than the level says, which delays settling, never mislabels.
+* **Escape**, checked every period by the integrator.
+* Budget: a trajectory unsettled after ``max_transient_periods`` [5000] periods is averaged
+  and labelled unsettled.
+
+Averaging window (after ``warmup_periods`` [20] periods that align the tangent vectors):
+blocks of L = ``lle_block_periods`` [10] periods; the standard error of the largest exponent
+is the standard deviation of the block means over sqrt(blocks) (batch means, Welford's
+update). At each block end the window stops when it has at least its minimum length
+(max(``samples``, 5 L), and (2C+1) p for period p, 2W for an aperiodic orbit; never more than
+``periods``) and either the standard error is <= ``lle_stderr_target`` [1e-3] (not for
+unsettled orbits) or the window reached ``periods`` [300] periods. It then checks itself:
+
+* a periodic orbit must pass the recurrence test again (its period may shrink to a divisor);
+* an aperiodic orbit must not pass the recurrence test (it became periodic), its first and
+  last W samples must agree by the same KS test (a drift over the window: the slow escapes of
+  the README quickstart grow 20 % per 100 periods), and lle + 3 SE must be >= 0 (an lle
+  significantly below zero means a periodic attractor not yet reached: such an orbit may then
+  settle only by recurrence).
+
+A window that fails its check sends the trajectory back to the transient (its periods count
+towards ``max_transient_periods``); one that fails with the budget spent is unsettled.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = ["ks_critical", "recurrence", "ks_agree", "ks_statistic", "ring_copy", "ring_length"]
+
+#: Residuals at or below this fraction of the tolerance count as converged (round-off level).
+ROUNDOFF_FRACTION = 1e-6
+
+
+def ring_length(settle_window: int, settle_cycles: int, max_period: int) -> int:
+    """Samples a lane keeps: two stationarity windows, or the (2C+1) p_max samples of the
+    recurrence test, rounded up to a power of two (ring positions are ``t & (length - 1)``:
+    an integer division per access cost more than the period's RK4 steps)."""
+    need = max(2 * settle_window, (2 * settle_cycles + 1) * max_period)
+    return 1 << (need - 1).bit_length()
+
+
+def ks_critical(alpha: float, n: int, m: int) -> float:
+    """Asymptotic two-sample Kolmogorov-Smirnov critical value of D at level ``alpha`` for
+    samples of sizes ``n`` and ``m``: sqrt(-ln(alpha/2)/2) * sqrt((n+m)/(n*m))."""
+    return math.sqrt(-0.5 * math.log(alpha / 2.0)) * math.sqrt((n + m) / (n * m))
+
+
+@njit(cache=True)
+def ks_statistic(a, b):
+    """Two-sample Kolmogorov-Smirnov statistic sup |F_a - F_b| (ties handled exactly); sorts copies."""
+    sa = np.sort(a)
+    sb = np.sort(b)
+    na = sa.shape[0]
+    nb = sb.shape[0]
+    i = 0
+    j = 0
+    d = 0.0
+    while i < na and j < nb:
+        t = sa[i] if sa[i] <= sb[j] else sb[j]
+        while i < na and sa[i] <= t:
+            i += 1
+        while j < nb and sb[j] <= t:
+            j += 1
+        diff = abs(i / na - j / nb)
+        if diff > d:
+            d = diff
+    return d
+
+
+@njit(cache=True)
+def ring_copy(out, row, start, w, mask):
+    """``out[:w]`` = the ``w`` samples of ring ``row`` (length ``mask`` + 1, a power of two) from
+    sample index ``start``."""
+    for k in range(w):
+        out[k] = row[(start + k) & mask]
+
+
+@njit(cache=True)
+def ks_agree(ax, bx, av, bv, w, crit, ra, rb_):
+    """Whether samples a and b (``w`` each; x in ``ax``, ``bx``, v in ``av``, ``bv``) agree in
+    distribution: the KS statistics of x, of v and of the radius hypot(x, v) all at most
+    ``crit`` (:func:`ks_critical`). ``ra``, ``rb_``: scratch arrays of at least ``w``."""
+    if ks_statistic(ax[:w], bx[:w]) > crit:
+        return False
+    if ks_statistic(av[:w], bv[:w]) > crit:
+        return False
+    for k in range(w):
+        ra[k] = math.hypot(ax[k], av[k])
+        rb_[k] = math.hypot(bx[k], bv[k])
+    return ks_statistic(ra[:w], rb_[:w]) <= crit
+
+
+@njit(inline="always")
+def _res(rx, rv, t, p, mask):
+    a = abs(rx[t & mask] - rx[(t - p) & mask])
+    b = abs(rv[t & mask] - rv[(t - p) & mask])
+    return a if a > b else b
+
+
+@njit(cache=True)
+def recurrence(rx, rv, cnt, mask, max_period, cycles, ptol, contraction):
+    """The smallest settled period of the ring ``rx``, ``rv`` (``cnt`` samples pushed so far,
+    sample t at position t & ``mask``, the ring's length less one, a power of two), or 0. ``contraction``: also require the distance estimate
+    (see the module docstring); without it a recurrence within tolerance over ``cycles``
+    cycles suffices."""
+    t = cnt - 1
+    # an upper bound of every p's tolerance, for a cheap first filter
+    top = 0.0
+    for k in range(min(max_period, cnt)):
+        ax = abs(rx[(t - k) & mask])
+        av = abs(rv[(t - k) & mask])
+        if ax > top:
+            top = ax
+        if av > top:
+            top = av
+    tol_top = ptol * (1.0 + top)
+    for p in range(1, max_period + 1):
+        lp = cycles * p
+        need = (2 * lp + p) if contraction else (lp + p)
+        if cnt < need or need > mask + 1:
+            break
+        if not (_res(rx, rv, t, p, mask) <= tol_top):  # NaN fails too
+            continue
+        size = 0.0
+        for k in range(p):
+            ax = abs(rx[(t - k) & mask])
+            av = abs(rv[(t - k) & mask])
+            if ax > size:
+                size = ax
+            if av > size:
+                size = av
+        tol = ptol * (1.0 + size)
+        r1 = 0.0
+        for k in range(lp):
+            r = _res(rx, rv, t - k, p, mask)
+            if r > r1:
+                r1 = r
+        if not (r1 <= tol):
+            continue
+        dist = r1
+        if contraction:
+            if r1 <= ROUNDOFF_FRACTION * tol:
+                dist = tol * ROUNDOFF_FRACTION
+            else:
+                r0 = 0.0
+                for k in range(lp, 2 * lp):
+                    r = _res(rx, rv, t - k, p, mask)
+                    if r > r0:
+                        r0 = r
+                if not (r0 > r1):
+                    continue
+                rho = (r1 / r0) ** (1.0 / cycles)
+                dist = r1 / (1.0 - rho)
+                if not (dist <= tol):
+                    continue
+        # the smallest divisor whose points repeat within what this distance allows
+        for d in range(1, p):
+            if p % d != 0:
+                continue
+            rd = 0.0
+            for k in range(cycles * d):
+                r = _res(rx, rv, t - k, d, mask)
+                if r > rd:
+                    rd = r
+            if rd <= tol + 2.0 * dist:
+                return d
+        return p
+    return 0
