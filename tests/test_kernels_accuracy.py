@@ -39,7 +39,9 @@ def test_unforced_linear_damped_exponents_are_minus_eps_mu_over_two():
 
 def test_forced_linear_stroboscopic_amplitude():
     p = _full(eps=1.0, mu=0.2, gamma=1.0, F=1e-3, Omega=1.3, x0=0.0, v0=0.0, **LINEAR)
-    r = rk.simulate(p, {"transient_periods": 300, "periods": 20, "samples": 20, "check": "none"}, tangents=0)
+    # duration fixed: a 1e-3 response needs a transient far below the adaptive settling tolerance
+    r = rk.simulate(p, {"transient_periods": 300, "periods": 20, "samples": 20, "check": "none", "duration": "fixed"},
+                    tangents=0)
     W = p["Omega"]
     amplitude = np.hypot(r["x"], r["v"] / W)  # x(nT) = A cos(phi), v(nT) = A W sin(phi)
     exact = p["F"] / np.sqrt((p["gamma"] - W ** 2) ** 2 + (p["eps"] * p["mu"] * W) ** 2)
@@ -55,7 +57,7 @@ def test_rk4_error_falls_sixteenfold_when_the_step_halves():
     errors = []
     for N in (256, 512):  # the asymptotic regime of this orbit (ratios 12, 13, 14.5, 15.3 from N=32 up)
         r = rk.simulate(p, {"transient_periods": 0, "periods": periods, "samples": 1, "max_step": 10.0,
-                            "min_steps_per_period": N, "check": "none"}, tangents=0)
+                            "min_steps_per_period": N, "check": "none", "duration": "fixed"}, tangents=0)
         assert int(r["steps_per_period"]) == N and int(r["refinement"]) == 1
         errors.append(np.hypot(r["x"][-1] - ref[0], r["v"][-1] - ref[1]))
     assert 14.0 <= errors[0] / errors[1] <= 18.0
@@ -82,7 +84,8 @@ def test_undamped_duffing_energy_drift_is_fourth_order():
 
 def test_stroboscopic_samples_match_an_independent_integrator():
     p = _full(F=0.5, x0=0.3, v0=-0.2)
-    r = rk.simulate(p, {"transient_periods": 0, "periods": 10, "samples": 10, "check": "none"}, tangents=0)
+    r = rk.simulate(p, {"transient_periods": 0, "periods": 10, "samples": 10, "check": "none", "duration": "fixed"},
+                    tangents=0)
     T = 2 * np.pi / p["Omega"]
     ref = solve_ivp(_rhs(p), (0, 10 * T), [p["x0"], p["v0"]], method="DOP853", rtol=1e-12, atol=1e-12,
                     t_eval=T * np.arange(1, 11))

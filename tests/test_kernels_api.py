@@ -57,7 +57,8 @@ def test_shapes_broadcast_and_lambda_is_the_public_name():
 
 
 def test_trajectory_points_include_the_stroboscopic_samples():
-    opts = {"transient_periods": 3, "periods": 5, "samples": 5, "check": "none"}
+    # duration fixed: samples at t = (3 + n) T are compared (adaptive runs end when settled)
+    opts = {"transient_periods": 3, "periods": 5, "samples": 5, "check": "none", "duration": "fixed"}
     tr = rk.trajectory({"F": [0.2, 0.4]}, opts, periods=5, points_per_period=16)
     # trajectory rounds the 315 steps per period (T/max_step) up to 320, a multiple of 16
     sim = rk.simulate({"F": [0.2, 0.4]}, dict(opts, min_steps_per_period=320), tangents=0)
