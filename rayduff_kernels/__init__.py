@@ -2,11 +2,18 @@
 
 The public API is assembled here from each module's ``__all__`` (no I/O, no dask):
 the model (:mod:`.model`), scan options (:mod:`.options`), regime codes (:mod:`.types`),
-grid scans (:func:`simulate`), phase portraits (:func:`trajectory`) and harmonic balance.
+grid scans (:func:`simulate`, adaptive duration by default: :mod:`.settle`), phase portraits
+(:func:`trajectory`), harmonic balance, attractor catalogues and their merge
+(:mod:`.attractors`), basin metrics (:mod:`.basin_metrics`) and final-state sensitivity
+(:mod:`.sensitivity`).
 """
 
 from . import _numba_setup  # noqa: F401  (code-generation settings before any compile)
 from .integrate import LANES
+from .attractors import *  # noqa: F401,F403
+from .attractors import __all__ as _attractors_all
+from .basin_metrics import *  # noqa: F401,F403
+from .basin_metrics import __all__ as _basin_all
 from .harmonic_balance import *  # noqa: F401,F403
 from .harmonic_balance import __all__ as _hb_all
 from .model import *  # noqa: F401,F403
@@ -17,6 +24,8 @@ from .paper_polynomial import *  # noqa: F401,F403
 from .paper_polynomial import __all__ as _paper_all
 from .scan import *  # noqa: F401,F403
 from .scan import __all__ as _scan_all
+from .sensitivity import *  # noqa: F401,F403
+from .sensitivity import __all__ as _sensitivity_all
 from .sweep import *  # noqa: F401,F403
 from .sweep import __all__ as _sweep_all
 from .trajectory import *  # noqa: F401,F403
@@ -29,4 +38,4 @@ from .validation import __all__ as _validation_all
 __version__ = "0.1.0"
 
 __all__ = ["LANES", *_validation_all, *_model_all, *_options_all, *_types_all, *_scan_all, *_trajectory_all, *_hb_all, *_paper_all,
-           *_sweep_all]
+           *_sweep_all, *_attractors_all, *_basin_all, *_sensitivity_all]

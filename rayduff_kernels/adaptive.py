@@ -320,7 +320,8 @@ def _run_adaptive_group(
             if hkind[j] == _O_UNS:
                 mw = max_window
             elif hkind[j] == _O_PER:
-                mw = max(min_base, (2 * cycles + 1) * hper[j])
+                # per-cycle Floquet estimates: 5 of them, and C + 1 cycles for the recurrence recheck
+                mw = max(n_samples, (cycles + 1) * hper[j], 5 * hper[j])
             else:
                 mw = max(min_base, 2 * W)
             ai[AI_MINW, l] = min(mw, max_window)
@@ -380,14 +381,14 @@ def _run_adaptive_group(
                 ti[TI_CNT, l] += 1
                 c = ti[TI_CNT, l]
                 kind = 0
-                p = recurrence(t_rx[l], t_rv[l], c, mask, max_period, cycles, ptol, True)
+                p = recurrence(t_rx, t_rv, l, c, mask, max_period, cycles, ptol, False, True)
                 if p > 0:
                     kind = _O_PER
-                elif ti[TI_NOAP, l] == 0 and c >= 2 * W and c % W == 0:
-                    ring_copy(tmp_a, t_rx[l], c - 2 * W, W, mask)
-                    ring_copy(tmp_b, t_rx[l], c - W, W, mask)
-                    ring_copy(tmp_c, t_rv[l], c - 2 * W, W, mask)
-                    ring_copy(tmp_d, t_rv[l], c - W, W, mask)
+                elif p == 0 and ti[TI_NOAP, l] == 0 and c >= 2 * W and c % W == 0:
+                    ring_copy(tmp_a, t_rx, l, c - 2 * W, W, mask)
+                    ring_copy(tmp_b, t_rx, l, c - W, W, mask)
+                    ring_copy(tmp_c, t_rv, l, c - 2 * W, W, mask)
+                    ring_copy(tmp_d, t_rv, l, c - W, W, mask)
                     if ks_agree(tmp_a, tmp_b, tmp_c, tmp_d, W, ks_crit, tmp_e, tmp_f):
                         kind = _O_APER
                 if kind == 0 and ti[TI_EL, l] >= max_transient:
@@ -397,7 +398,7 @@ def _run_adaptive_group(
                     hv[j] = tl[R_V, l]
                     hel[j] = ti[TI_EL, l]
                     hkind[j] = kind
-                    hper[j] = p
+                    hper[j] = p if p > 0 else 0
                     qa[(qa_head + qa_len) % ng] = j
                     qa_len += 1
                     _park(tl, l)
@@ -522,6 +523,11 @@ def _run_adaptive_group(
             nb = ai[AI_NB, l]
             se = math.sqrt(af[AF_M2, l] / (nb - 1) / nb) if nb >= 2 else np.nan
             stop = last
+            # an aperiodic window whose orbit turned periodic ends at the next block end: its
+            # check would send it back to the transient anyway
+            if (not stop and block_end and ai[AI_KIND, l] == _O_APER
+                    and recurrence(a_rx, a_rv, l, ai[AI_CNT, l], mask, max_period, cycles, ptol, True, False) > 0):
+                stop = True
             if not stop and block_end and q >= ai[AI_MINW, l]:
                 if ntan == 0:
                     stop = True
@@ -540,15 +546,15 @@ def _run_adaptive_group(
             per = ai[AI_PER, l]
             c = ai[AI_CNT, l]
             if kind == _O_PER:
-                per = recurrence(a_rx[l], a_rv[l], c, mask, max_period, cycles, ptol, True)
+                per = recurrence(a_rx, a_rv, l, c, mask, max_period, cycles, ptol, True, False)
                 accept = per > 0
             elif kind == _O_APER:
-                if recurrence(a_rx[l], a_rv[l], c, mask, max_period, cycles, ptol, True) > 0:
+                if recurrence(a_rx, a_rv, l, c, mask, max_period, cycles, ptol, True, False) > 0:
                     accept = False
                 else:
                     if q >= 2 * W:
-                        ring_copy(tmp_b, a_rx[l], c - W, W, mask)
-                        ring_copy(tmp_d, a_rv[l], c - W, W, mask)
+                        ring_copy(tmp_b, a_rx, l, c - W, W, mask)
+                        ring_copy(tmp_d, a_rv, l, c - W, W, mask)
                         if not ks_agree(a_fx[l], tmp_b, a_fv[l], tmp_d, W, ks_crit, tmp_e, tmp_f):
                             accept = False
                     if accept and ntan > 0 and nb >= 2 and lle + 3.0 * se < 0.0:

@@ -6,7 +6,9 @@ Options are those of :class:`rayduff_kernels.options.ScanOptions` (defaults in b
 
 Transient (:mod:`rayduff_kernels.adaptive` runs these after every forcing period):
 
-* **Recurrence** (:func:`recurrence`), for p = 1, 2, ..., ``max_period`` [16], smallest first.
+* **Recurrence** (:func:`recurrence`), for p = 1, 2, ..., ``max_period`` [16], smallest first
+  (the full test runs once per cycle, for the p whose last residual r_p(n) is within
+  tolerance, and not for multiples of a p that failed it).
   With r_p(n) = max(|x_n - x_{n-p}|, |v_n - v_{n-p}|) and tol = ``periodic_tol`` [1e-4] *
   (1 + the largest |x|, |v| of the last p samples), period p is accepted when
   - R1 = max r_p over the last C*p periods is <= tol (C = ``settle_cycles`` [4] cycles), and
@@ -41,8 +43,8 @@ Averaging window (after ``warmup_periods`` [20] periods that align the tangent v
 blocks of L = ``lle_block_periods`` [10] periods; the standard error of the largest exponent
 is the standard deviation of the block means over sqrt(blocks) (batch means, Welford's
 update). At each block end the window stops when it has at least its minimum length
-(max(``samples``, 5 L), and (2C+1) p for period p, 2W for an aperiodic orbit; never more than
-``periods``) and either the standard error is <= ``lle_stderr_target`` [1e-3] (not for
+(max(``samples``, (C+1) p, 5 p) for period p: five per-cycle Floquet estimates; max(``samples``,
+5 L, 2W) for an aperiodic orbit; never more than ``periods``) and either the standard error is <= ``lle_stderr_target`` [1e-3] (not for
 unsettled orbits) or the window reached ``periods`` [300] periods. It then checks itself:
 
 * a periodic orbit must pass the recurrence test again (its period may shrink to a divisor);
@@ -63,7 +65,7 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["ks_critical", "recurrence", "ks_agree", "ks_statistic", "ring_copy", "ring_length"]
+__all__ = ["ks_critical", "recurrence", "ks_agree", "ks_statistic", "ring_copy", "ring_length", "ROUNDOFF_FRACTION"]
 
 #: Residuals at or below this fraction of the tolerance count as converged (round-off level).
 ROUNDOFF_FRACTION = 1e-6
@@ -105,12 +107,12 @@ def ks_statistic(a, b):
     return d
 
 
-@njit(cache=True)
-def ring_copy(out, row, start, w, mask):
-    """``out[:w]`` = the ``w`` samples of ring ``row`` (length ``mask`` + 1, a power of two) from
-    sample index ``start``."""
+@njit(inline="always")
+def ring_copy(out, ring, l, start, w, mask):
+    """``out[:w]`` = the ``w`` samples of lane ``l``'s ring (row ``l`` of ``ring``, length
+    ``mask`` + 1, a power of two) from sample index ``start``."""
     for k in range(w):
-        out[k] = row[(start + k) & mask]
+        out[k] = ring[l, (start + k) & mask]
 
 
 @njit(cache=True)
@@ -129,40 +131,54 @@ def ks_agree(ax, bx, av, bv, w, crit, ra, rb_):
 
 
 @njit(inline="always")
-def _res(rx, rv, t, p, mask):
-    a = abs(rx[t & mask] - rx[(t - p) & mask])
-    b = abs(rv[t & mask] - rv[(t - p) & mask])
+def _res(rx, rv, l, t, p, mask):
+    a = abs(rx[l, t & mask] - rx[l, (t - p) & mask])
+    b = abs(rv[l, t & mask] - rv[l, (t - p) & mask])
     return a if a > b else b
 
 
-@njit(cache=True)
-def recurrence(rx, rv, cnt, mask, max_period, cycles, ptol, contraction):
-    """The smallest settled period of the ring ``rx``, ``rv`` (``cnt`` samples pushed so far,
-    sample t at position t & ``mask``, the ring's length less one, a power of two), or 0. ``contraction``: also require the distance estimate
-    (see the module docstring); without it a recurrence within tolerance over ``cycles``
-    cycles suffices."""
+@njit(inline="always")
+def recurrence(rx, rv, l, cnt, mask, max_period, cycles, ptol, every_period, contraction):
+    """The settled period of lane ``l``'s ring (rows ``l`` of ``rx``, ``rv``; ``cnt`` samples
+    pushed so far, sample t at position t & ``mask``, the ring's length less one, a power of
+    two); -1 when some p's last residual is within tolerance but its full test failed (a
+    recurrence in progress: the stationarity test then waits); 0 otherwise. Only a p whose
+    last residual is within an upper bound of the tolerance gets the full test, and not the
+    multiples of a p that failed it (they converge alike); unless ``every_period``, a full
+    test runs once per cycle (when ``cnt`` is a multiple of p): the per-period cost stays far
+    below the period's RK4 steps (at Fig. 15's 112 steps per period, testing every p every
+    period cost 4x the integration). ``contraction``: require the distance estimate (the
+    transient's test); without it R1 <= tol says the orbit repeats (the window's checks: the
+    contraction estimate of one instant flickers where the multipliers are a complex pair)."""
     t = cnt - 1
     # an upper bound of every p's tolerance, for a cheap first filter
     top = 0.0
     for k in range(min(max_period, cnt)):
-        ax = abs(rx[(t - k) & mask])
-        av = abs(rv[(t - k) & mask])
+        ax = abs(rx[l, (t - k) & mask])
+        av = abs(rv[l, (t - k) & mask])
         if ax > top:
             top = ax
         if av > top:
             top = av
     tol_top = ptol * (1.0 + top)
+    failed = 0  # the smallest p whose full test failed: its multiples converge alike, skipped
+    near = False
     for p in range(1, max_period + 1):
         lp = cycles * p
         need = (2 * lp + p) if contraction else (lp + p)
         if cnt < need or need > mask + 1:
-            break
-        if not (_res(rx, rv, t, p, mask) <= tol_top):  # NaN fails too
+            return 0
+        if failed > 0 and p % failed == 0:
+            continue
+        if not (_res(rx, rv, l, t, p, mask) <= tol_top):  # NaN fails too
+            continue
+        near = True
+        if not every_period and cnt % p != 0:
             continue
         size = 0.0
         for k in range(p):
-            ax = abs(rx[(t - k) & mask])
-            av = abs(rv[(t - k) & mask])
+            ax = abs(rx[l, (t - k) & mask])
+            av = abs(rv[l, (t - k) & mask])
             if ax > size:
                 size = ax
             if av > size:
@@ -170,37 +186,38 @@ def recurrence(rx, rv, cnt, mask, max_period, cycles, ptol, contraction):
         tol = ptol * (1.0 + size)
         r1 = 0.0
         for k in range(lp):
-            r = _res(rx, rv, t - k, p, mask)
+            r = _res(rx, rv, l, t - k, p, mask)
             if r > r1:
                 r1 = r
-        if not (r1 <= tol):
-            continue
-        dist = r1
-        if contraction:
-            if r1 <= ROUNDOFF_FRACTION * tol:
-                dist = tol * ROUNDOFF_FRACTION
-            else:
-                r0 = 0.0
-                for k in range(lp, 2 * lp):
-                    r = _res(rx, rv, t - k, p, mask)
-                    if r > r0:
-                        r0 = r
-                if not (r0 > r1):
-                    continue
+        dist = tol * ROUNDOFF_FRACTION
+        ok = r1 <= tol
+        if not contraction:
+            dist = r1
+        elif ok and r1 > ROUNDOFF_FRACTION * tol:
+            r0 = 0.0
+            for k in range(lp, 2 * lp):
+                r = _res(rx, rv, l, t - k, p, mask)
+                if r > r0:
+                    r0 = r
+            ok = r0 > r1
+            if ok:
                 rho = (r1 / r0) ** (1.0 / cycles)
                 dist = r1 / (1.0 - rho)
-                if not (dist <= tol):
-                    continue
+                ok = dist <= tol
+        if not ok:
+            if failed == 0:
+                failed = p
+            continue
         # the smallest divisor whose points repeat within what this distance allows
         for d in range(1, p):
             if p % d != 0:
                 continue
             rd = 0.0
             for k in range(cycles * d):
-                r = _res(rx, rv, t - k, d, mask)
+                r = _res(rx, rv, l, t - k, d, mask)
                 if r > rd:
                     rd = r
             if rd <= tol + 2.0 * dist:
                 return d
         return p
-    return 0
+    return -1 if near else 0

@@ -1,0 +1,156 @@
+"""Basin metrics from outcome labels: fractions, basin entropy and the uncertainty exponent (pure numpy).
+
+Labels are integers per point: attractor ids (>= 0), with escape (-1) and unsettled (-2) as
+outcomes of their own (:mod:`rayduff_kernels.attractors`); any integers work.
+
+* :func:`basin_fractions`: each outcome's share of the points with its binomial standard error
+  sqrt(f (1 - f) / n) (the points taken as a sample of the region), over all points and over
+  the points not flagged as sensitive.
+* :func:`basin_entropy` (Daza, Wagemakers, Georgeot, Guéry-Odelin, Sanjuán, Sci. Rep. 6,
+  31416, 2016): the grid is cut into boxes of ``box`` x ``box`` points (5 x 5 in the paper;
+  incomplete boxes at the edges are left out); box i has outcome fractions p_ij and entropy
+  S_i = sum_j p_ij ln(1/p_ij) (natural logarithm). S_b = mean of S_i over the N boxes; S_bb =
+  mean over the N_b boxes holding more than one outcome. Conventions checked against the
+  paper: with box side eps, S_b ~ n eps^alpha ln m (alpha the uncertainty exponent), so for a
+  smooth boundary (alpha = 1) S_b -> 0 linearly in eps; S_bb is bounded by ln 2 wherever at
+  most two outcomes meet (each boundary box of a smooth boundary between two basins holds two),
+  which is why S_bb > ln 2 proves a fractal boundary (their "ln 2 criterion", sufficient only).
+  S_bb of a smooth boundary does not tend to 0: it stays near the mean entropy of a box cut by
+  a line (1/2 for a uniform cut position, many points per box).
+* :func:`uncertainty_exponent` (Grebogi, McDonald, Ott, Yorke, Phys. Lett. A 99, 415, 1983):
+  from the fraction f(eps) of perturbed pairs whose outcomes differ, f ~ eps^alpha, alpha
+  fitted by weighted least squares of ln f on ln eps (weights n f / (1 - f), the inverse
+  binomial variance of ln f), over at least two decades of eps; its standard error from the
+  fit's covariance, inflated by sqrt(chi^2 / dof) when the points scatter more than binomially.
+  alpha = D - d: 1 for a smooth boundary in the plane, 1 - ln 2/ln 3 = 0.369 for (Cantor set) x
+  (line). :func:`pair_sampling` draws the pairs for a label function.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+import numpy as np
+
+__all__ = ["basin_fractions", "basin_entropy", "uncertainty_exponent", "pair_sampling"]
+
+
+def basin_fractions(labels: np.ndarray, sensitive: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """Share of each outcome: ``labels`` (any shape, int); ``sensitive`` (same shape, bool or
+    the int8 flag with 1 = sensitive) optional. Returns ``outcome`` (sorted unique labels),
+    ``count``, ``fraction``, ``fraction_stderr`` over all points, ``n``; and with
+    ``sensitive``: ``count_robust``, ``fraction_robust``, ``fraction_robust_stderr`` over the
+    points not flagged, ``n_robust``, and ``sensitive_fraction`` (with its standard error)."""
+    lab = np.asarray(labels).ravel()
+    outcome = np.unique(lab)
+    out = _shares(lab, outcome)
+    if sensitive is not None:
+        flag = np.asarray(sensitive).ravel() == 1
+        r = _shares(lab[~flag], outcome)
+        out.update({f"{k}_robust": v for k, v in r.items() if k != "outcome"})
+        n = lab.size
+        s = float(flag.mean()) if n else math.nan
+        out["sensitive_fraction"] = np.float64(s)
+        out["sensitive_fraction_stderr"] = np.float64(math.sqrt(s * (1 - s) / n) if n else math.nan)
+    return out
+
+
+def _shares(lab: np.ndarray, outcome: np.ndarray) -> dict[str, np.ndarray]:
+    n = lab.size
+    count = np.array([(lab == o).sum() for o in outcome], dtype=np.int64)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        f = count / n if n else np.full(count.shape, np.nan)
+        se = np.sqrt(f * (1 - f) / n) if n else np.full(count.shape, np.nan)
+    return {"outcome": outcome, "count": count, "fraction": f, "fraction_stderr": se, "n": np.int64(n)}
+
+
+def basin_entropy(labels: np.ndarray, box: int = 5) -> dict[str, float]:
+    """Basin entropy S_b and boundary basin entropy S_bb of a 2-D label grid (boxes of
+    ``box`` x ``box`` points). Returns ``S_b``, ``S_bb`` (NaN without boundary boxes),
+    ``n_boxes`` (N), ``n_boundary_boxes`` (N_b) and ``fractal_by_ln2`` (S_bb > ln 2)."""
+    lab = np.asarray(labels)
+    if lab.ndim != 2:
+        raise ValueError("labels: must be a 2-D grid")
+    if not (isinstance(box, (int, np.integer)) and box >= 1):
+        raise ValueError(f"box: must be a positive integer, got {box!r}")
+    nx, ny = lab.shape[0] // box, lab.shape[1] // box
+    if nx == 0 or ny == 0:
+        raise ValueError(f"labels: the grid {lab.shape} holds no box of {box} x {box} points")
+    blocks = lab[: nx * box, : ny * box].reshape(nx, box, ny, box).transpose(0, 2, 1, 3).reshape(nx * ny, box * box)
+    s = np.sort(blocks, axis=1)
+    # run lengths of equal labels within each box: the outcome counts
+    starts = np.ones(s.shape, dtype=bool)
+    starts[:, 1:] = s[:, 1:] != s[:, :-1]
+    n_out = starts.sum(axis=1)
+    idx = np.flatnonzero(starts.ravel())
+    ends = np.r_[idx[1:], s.size]
+    counts = (ends - idx).astype(np.float64)
+    p = counts / (box * box)
+    ent = -p * np.log(p)
+    box_of = np.repeat(np.arange(nx * ny), n_out)
+    S = np.bincount(box_of, weights=ent, minlength=nx * ny)
+    boundary = n_out > 1
+    S_b = float(S.mean())
+    S_bb = float(S[boundary].mean()) if boundary.any() else math.nan
+    return {"S_b": S_b, "S_bb": S_bb, "n_boxes": int(nx * ny), "n_boundary_boxes": int(boundary.sum()),
+            "fractal_by_ln2": bool(S_bb > math.log(2)) if boundary.any() else False}
+
+
+def uncertainty_exponent(eps: np.ndarray, n_uncertain: np.ndarray, n_pairs: np.ndarray) -> dict[str, float]:
+    """alpha and its standard error from f(eps) = n_uncertain / n_pairs at each eps (1-D arrays).
+
+    Points with no uncertain pair (f = 0) or all pairs uncertain carry no information on the
+    log scale and are left out; at least three must remain, spanning >= 2 decades of eps
+    (``ValueError`` otherwise). Returns ``alpha``, ``alpha_stderr``, ``prefactor`` (f at
+    eps = 1 by the fit), ``chi2_dof``, ``decades``, ``points``."""
+    eps = np.asarray(eps, dtype=np.float64)
+    k = np.asarray(n_uncertain, dtype=np.float64)
+    n = np.asarray(n_pairs, dtype=np.float64)
+    if not (eps.shape == k.shape == n.shape and eps.ndim == 1):
+        raise ValueError("eps, n_uncertain, n_pairs: must be 1-D arrays of one length")
+    if np.any(eps <= 0) or not np.all(np.isfinite(eps)):
+        raise ValueError("eps: must be positive and finite")
+    f = k / n
+    use = (k > 0) & (k < n)
+    if use.sum() < 3:
+        raise ValueError(f"n_uncertain: needs at least 3 values of eps with 0 < f < 1, got {int(use.sum())}")
+    x = np.log(eps[use])
+    y = np.log(f[use])
+    w = n[use] * f[use] / (1 - f[use])
+    decades = float((x.max() - x.min()) / math.log(10))
+    if decades < 2 - 1e-9:
+        raise ValueError(f"eps: the fit needs at least two decades of eps, got {decades:.2f}")
+    W = w.sum()
+    xm = (w * x).sum() / W
+    ym = (w * y).sum() / W
+    sxx = (w * (x - xm) ** 2).sum()
+    alpha = (w * (x - xm) * (y - ym)).sum() / sxx
+    b = ym - alpha * xm
+    dof = x.size - 2
+    chi2 = float((w * (y - b - alpha * x) ** 2).sum())
+    scale = max(1.0, chi2 / dof) if dof > 0 else 1.0
+    se = math.sqrt(scale / sxx)
+    return {"alpha": float(alpha), "alpha_stderr": se, "prefactor": float(math.exp(b)),
+            "chi2_dof": chi2 / dof if dof > 0 else math.nan, "decades": decades, "points": int(x.size)}
+
+
+def pair_sampling(label: Callable[[np.ndarray, np.ndarray], np.ndarray], lo: tuple[float, float],
+                  hi: tuple[float, float], eps: np.ndarray, n_pairs: int, seed: int = 0) -> dict[str, np.ndarray]:
+    """Perturbed-pair sampling of a label function ``label(x, y) -> labels`` over the rectangle
+    ``lo`` .. ``hi``: for each eps, ``n_pairs`` uniform random points and twins at distance eps
+    in a uniformly random direction (twins kept inside the rectangle by reflection). Returns
+    ``eps``, ``n_uncertain`` (pairs with different labels) and ``n_pairs``, ready for
+    :func:`uncertainty_exponent`. ``seed`` fixes the draw (numpy's PCG64)."""
+    rng = np.random.default_rng(seed)
+    eps = np.asarray(eps, dtype=np.float64)
+    lo_a, hi_a = np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64)
+    k = np.zeros(eps.size, dtype=np.int64)
+    for i, e in enumerate(eps):
+        p = lo_a + (hi_a - lo_a) * rng.random((n_pairs, 2))
+        th = 2 * math.pi * rng.random(n_pairs)
+        q = p + e * np.stack([np.cos(th), np.sin(th)], axis=1)
+        q = np.where(q < lo_a, 2 * lo_a - q, q)
+        q = np.where(q > hi_a, 2 * hi_a - q, q)
+        k[i] = int((np.asarray(label(p[:, 0], p[:, 1])) != np.asarray(label(q[:, 0], q[:, 1]))).sum())
+    return {"eps": eps, "n_uncertain": k, "n_pairs": np.full(eps.size, n_pairs, dtype=np.int64)}
