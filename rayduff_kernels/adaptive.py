@@ -193,6 +193,17 @@ def _renormalise(lane, l, ntan):
 
 
 @njit(inline="always")
+def _clear(i, out_l1, out_l2, out_div, out_se, out_period, out_transient, out_window):
+    out_l1[i] = np.nan
+    out_l2[i] = np.nan
+    out_div[i] = np.nan
+    out_se[i] = np.nan
+    out_period[i] = 0
+    out_transient[i] = 0
+    out_window[i] = 0
+
+
+@njit(inline="always")
 def _floquet(u1, w1, u2, w2, logscale, logdet, pT):
     """Floquet exponents (1/time) of one cycle of duration ``pT`` from its monodromy matrix
     M = exp(logscale) * [[u1, u2], [w1, w2]] with log det M = ``logdet``: the larger from the
@@ -212,7 +223,7 @@ def _floquet(u1, w1, u2, w2, logscale, logdet, pT):
 @njit(cache=True, nogil=True, fastmath=FASTMATH)
 def _run_adaptive_group(
     idx, co_all, T_all, x0_all, v0_all, N, ntan, n_warm, max_transient, max_window, n_samples, n_tail,
-    W, ks_crit, cycles, max_period, ptol, L, se_target, min_base, renorm, accuracy, max_refine, radius, rb,
+    W, ks_crit, cycles, max_period, ptol, L, se_target, min_base, renorm, accuracy, max_refine, radius, rb, confirm,
     out_x, out_v, out_tail, out_l1, out_l2, out_div, out_se, out_tesc, out_refine, out_limited,
     out_outcome, out_period, out_transient, out_window, out_total, work,
 ):
@@ -240,6 +251,7 @@ def _run_adaptive_group(
     hkind = np.zeros(ng, dtype=np.int64)
     hper = np.zeros(ng, dtype=np.int64)
     hnoap = np.zeros(ng, dtype=np.int64)
+    hconf = np.zeros(ng, dtype=np.int64)  # a chaotic candidate confirming it is no transient
     qa = np.empty(max(ng, 1), dtype=np.int64)  # FIFO rings: each trajectory is in at most one place
     qa_head = 0
     qa_len = 0
@@ -365,6 +377,8 @@ def _run_adaptive_group(
                         out_limited[i] = True
                     escaped = status == _ESCAPED
                 if escaped:
+                    if hconf[j] == 1:  # a chaotic transient after all: its window's numbers go
+                        _clear(i, out_l1, out_l2, out_div, out_se, out_period, out_transient, out_window)
                     out_tesc[i] = ti[TI_EL, l] * tl[R_T, l] + t_in
                     out_outcome[i] = _O_ESC
                     out_total[i] = ti[TI_EL, l] + 1
@@ -391,6 +405,16 @@ def _run_adaptive_group(
                     ring_copy(tmp_d, t_rv, l, c - W, W, mask)
                     if ks_agree(tmp_a, tmp_b, tmp_c, tmp_d, W, ks_crit, tmp_e, tmp_f):
                         kind = _O_APER
+                if hconf[j] == 1:
+                    if kind == _O_PER:
+                        hconf[j] = 0  # it left the chaotic set for a cycle: averaged anew
+                    elif ti[TI_EL, l] >= confirm:
+                        out_total[i] = ti[TI_EL, l]  # confirmed: its window's numbers stand
+                        _park(tl, l)
+                        ti[TI_TRAJ, l] = -1
+                        continue
+                    else:
+                        continue
                 if kind == 0 and ti[TI_EL, l] >= max_transient:
                     kind = _O_UNS
                 if kind != 0:
@@ -586,6 +610,20 @@ def _run_adaptive_group(
             out_total[i] = ai[AI_EL, l]
             _park(al, l)
             ai[AI_TRAJ, l] = -1
+            if outcome == _O_APER and ntan > 0 and nb >= 2 and lle - 3.0 * se > 0.0 and ai[AI_EL, l] < confirm:
+                # DESIGN CHOICE: a positive exponent on a bounded stationary orbit may be a chaotic
+                # transient (../shared/notes/attractors.md). At Fig. 15's parameters all 42 of 1600
+                # points labelled chaotic after 428 periods were: they fell onto the period-4 orbit
+                # or escaped between 464 and 989 periods. So a chaotic candidate keeps running
+                # (state only, in the transient set, no new stationarity test) until
+                # chaos_confirm_periods: an escape or a recurrence replaces its label.
+                hx[j] = xn
+                hv[j] = vn
+                hel[j] = ai[AI_EL, l]
+                hnoap[j] = 1
+                hconf[j] = 1
+                qt[(qt_head + qt_len) % ng] = j
+                qt_len += 1
 
 
 def _chronological(ring: np.ndarray, window: np.ndarray) -> np.ndarray:
@@ -645,7 +683,7 @@ def integrate_adaptive(
             int(o.periods), S, int(tail), W, float(crit), int(o.settle_cycles), int(o.max_period),
             float(o.periodic_tol), int(o.lle_block_periods), float(o.lle_stderr_target), int(min_base),
             int(o.renorm_periods), float(o.accuracy), int(o.max_refinement), float(o.escape_radius),
-            ring_length(W, int(o.settle_cycles), int(o.max_period)),
+            ring_length(W, int(o.settle_cycles), int(o.max_period)), int(o.chaos_confirm_periods),
             out["x"], out["v"], out["tail"], out["lle"], out["lle2"], out["div_mean"], out["lle_stderr"],
             out["escape_time"], out["refinement"], out["limited"], out["outcome"], out["period"],
             out["transient_periods"], out["window_periods"], out["periods_run"], work,

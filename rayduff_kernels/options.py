@@ -80,6 +80,13 @@ class ScanOptions:
         "residual must have shrunk against the cycles before enough to put the orbit within periodic_tol",
         minimum=1, maximum=1000,
     )
+    chaos_confirm_periods: int = _opt(
+        2000,
+        "duration adaptive: an orbit whose largest exponent is significantly positive keeps running (state "
+        "only) until this many forcing periods in all, to tell a chaotic attractor from a chaotic transient; "
+        "an escape or a recurrence meanwhile replaces its label",
+        minimum=0, maximum=10**7,
+    )
     lle_block_periods: int = _opt(
         10,
         "duration adaptive: forcing periods per block of the averaging window; the standard error of the "
@@ -162,8 +169,8 @@ class ScanOptions:
     twin: str = _opt(
         "offset",
         "the twin of the final-state sensitivity test: offset (initial state moved by twin_offset in x0 and "
-        "v0, same step) or half_step (same initial state, half the step)",
-        choices=("offset", "half_step"),
+        "v0, same step), half_step (same initial state, half the step) or both (flagged when either differs)",
+        choices=("offset", "half_step", "both"),
     )
     twin_offset: float = _opt(
         1e-6, "offset added to x0 and to v0 for an offset twin (x and v units)",

@@ -9,7 +9,8 @@ The twin (``options.twin``) is
   ``twin_offset``) [1e-6]. It runs in the same lockstep blocks as the points (same step
   count), so it costs one more trajectory per point;
 * ``half_step``: the same initial state at half the step (twice the steps per period), the
-  test of step dependence itself; it costs two trajectories per point.
+  test of step dependence itself; it costs two trajectories per point;
+* ``both``: the two, flagged when either differs.
 
 DESIGN CHOICE: offset by default. It costs half as much, and at Fig. 15's parameters it flags
 more of the points whose outcome is a sample (measured in benchmarks/settle.py). The half-step
@@ -47,56 +48,64 @@ def _finish(raw: dict, shape: tuple[int, ...], resolved: np.ndarray) -> dict[str
 
 
 def simulate_twins(params: Mapping[str, object] | None = None, options: ScanOptions | Mapping | None = None, *,
-                   tangents: int = 2) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
-    """:func:`rayduff_kernels.simulate` of ``params`` and of each point's twin (``options.twin``),
-    in one kernel call for offset twins. Returns ``(points, twins)``, both with simulate's
-    outputs; the points' results are bit-identical to ``simulate(params, options)`` (lanes are
-    independent), the twins' ``resolved`` is -1 (not checked)."""
+                   tangents: int = 2) -> tuple[dict[str, np.ndarray], list[dict[str, np.ndarray]]]:
+    """:func:`rayduff_kernels.simulate` of ``params`` and of each point's twins
+    (``options.twin``: an offset twin, run in the same kernel call as the points; a half-step
+    twin; or both). Returns ``(points, twins)``: simulate's outputs for the points
+    (bit-identical to ``simulate(params, options)``: lanes are independent) and a list of the
+    twins' (one per kind, offset first; their ``resolved`` is -1, not checked)."""
     tangents = TANGENTS.check(tangents)
     opts = as_options(options)
     shape, table = resolve_fields(params)
     n = table.shape[1]
-    twin = table.copy()
-    if opts.twin == "offset":
-        twin[ROW["x0"]] += opts.twin_offset
-        twin[ROW["v0"]] += opts.twin_offset
-        raw = _run(np.ascontiguousarray(np.concatenate([table, twin], axis=1)), opts, tangents, factor=1)
-        keys = [k for k in _PUBLIC if k != "resolved"] + ["limited"]
+    keys = [k for k in _PUBLIC if k != "resolved"] + ["limited"]
+    twins = []
+    if opts.twin in ("offset", "both"):
+        off = table.copy()
+        off[ROW["x0"]] += opts.twin_offset
+        off[ROW["v0"]] += opts.twin_offset
+        raw = _run(np.ascontiguousarray(np.concatenate([table, off], axis=1)), opts, tangents, factor=1)
         pts = {k: raw[k][:n] for k in keys}
-        tws = {k: raw[k][n:] for k in keys}
+        twins.append({k: raw[k][n:] for k in keys})
     else:
         pts = _run(table, opts, tangents, factor=1)
-        tws = _run(np.ascontiguousarray(twin), opts, tangents, factor=2)
+    if opts.twin in ("half_step", "both"):
+        twins.append(_run(table, opts, tangents, factor=2))
     resolved = np.full(n, -1, dtype=np.int8)
     sel = _check_selection(table, opts)
     if sel.any():
         fine = _half_step_table(np.ascontiguousarray(table[:, sel]), opts, tangents)
         resolved[sel] = _agreement({k: pts[k][sel] for k in CHECK_KEYS}, fine, opts)
     resolved[pts["limited"]] = 0
-    return _finish(pts, shape, resolved), _finish(tws, shape, np.full(n, -1, dtype=np.int8))
+    return _finish(pts, shape, resolved), [_finish(t, shape, np.full(n, -1, dtype=np.int8)) for t in twins]
 
 
-def sensitivity_flags(point_ids: np.ndarray, twin_ids: np.ndarray) -> np.ndarray:
-    """The ``sensitive`` flag (int8, :data:`SENSITIVE_FLAGS`): 1 where a point and its twin have
-    different outcomes (attractor ids, escape -1 or unsettled -2, comparable: from one merged
-    catalogue), else 0."""
-    return (np.asarray(point_ids) != np.asarray(twin_ids)).astype(np.int8)
+def sensitivity_flags(point_ids: np.ndarray, *twin_ids: np.ndarray) -> np.ndarray:
+    """The ``sensitive`` flag (int8, :data:`SENSITIVE_FLAGS`): 1 where a point and any of its
+    twins have different outcomes (attractor ids, escape -1 or unsettled -2, comparable: from
+    one merged catalogue), else 0."""
+    p = np.asarray(point_ids)
+    out = np.zeros(p.shape, dtype=bool)
+    for t in twin_ids:
+        out |= p != np.asarray(t)
+    return out.astype(np.int8)
 
 
 def final_state_sensitivity(params: Mapping[str, object] | None = None, options: ScanOptions | Mapping | None = None,
                             *, tangents: int = 2) -> dict[str, object]:
     """One block's points, their twins, their attractors and the sensitivity flag.
 
-    Returns ``points`` and ``twins`` (simulate's outputs), ``attractor`` and ``twin_attractor``
-    (int64 local ids, the points' shape), ``sensitive`` (int8) and ``catalogue`` (the block's
-    catalogue, points counted, twins' cells included). For a job cut into blocks, merge the
-    catalogues (:func:`rayduff_kernels.attractors.merge`), relabel both id arrays and compare
-    them again: two local attractors of a block may be one globally."""
+    Returns ``points`` and ``twins`` (simulate's outputs; a list, one per twin kind),
+    ``attractor`` and ``twin_attractor`` (int64 local ids, the points' shape; the latter a
+    list), ``sensitive`` (int8) and ``catalogue`` (the block's catalogue, points counted,
+    twins' cells included). For a job cut into blocks, merge the catalogues
+    (:func:`rayduff_kernels.attractors.merge`), relabel the id arrays and compare them again:
+    two local attractors of a block may be one globally."""
     opts = as_options(options)
     pts, tws = simulate_twins(params, opts, tangents=tangents)
-    (ids, tids), cat = identify([pts, tws], opts, counted=[True, False])
-    return {"points": pts, "twins": tws, "attractor": ids, "twin_attractor": tids,
-            "sensitive": sensitivity_flags(ids, tids), "catalogue": cat}
+    ids, cat = identify([pts, *tws], opts, counted=[True] + [False] * len(tws))
+    return {"points": pts, "twins": tws, "attractor": ids[0], "twin_attractor": ids[1:],
+            "sensitive": sensitivity_flags(ids[0], *ids[1:]), "catalogue": cat}
 
 
 def uncertainty_sample(params: Mapping[str, object] | None, options: ScanOptions | Mapping | None,

@@ -54,6 +54,11 @@ unsettled orbits) or the window reached ``periods`` [300] periods. It then check
   significantly below zero means a periodic attractor not yet reached: such an orbit may then
   settle only by recurrence).
 
+Chaos confirmation: an aperiodic orbit whose window ends with lle - 3 SE > 0 (a chaotic or
+weakly chaotic candidate) keeps running, state only, until ``chaos_confirm_periods`` [2000]
+periods in all, its window's numbers kept: an escape (a chaotic transient that leaves) or a
+recurrence (one that falls onto a cycle, then averaged anew) replaces them.
+
 A window that fails its check sends the trajectory back to the transient (its periods count
 towards ``max_transient_periods``); one that fails with the budget spent is unsettled.
 """
