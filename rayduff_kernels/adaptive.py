@@ -38,7 +38,7 @@ from .integrate import (
     R_HH, R_LAM, R_MV, R_MX, R_T, R_U1, R_U2, R_V, R_W1, R_W2, R_X, _flag_periods, _make_steps, _redo_period,
     _save_period_start, _steps_plain, _steps_t2,
 )
-from .settle import ks_agree, ks_critical, recurrence, ring_copy, ring_length
+from .settle import CONTRACTION_RATIO, contracting, ks_agree, ks_critical, recurrence, ring_copy, ring_length
 from .types import Outcome
 
 __all__ = ["integrate_adaptive"]
@@ -193,6 +193,68 @@ def _renormalise(lane, l, ntan):
 
 
 @njit(inline="always")
+def _newton_cycle(cz, cphi, l, p, out_cycle, i, ptol):
+    """The cycle's points by one Newton step of the period map (shooting with the monodromy the
+    tangent vectors give), written to ``out_cycle[i, :p]`` in time order.
+
+    For each divisor d of p, smallest first: e0 = -(I - Phi_d)^-1 (z_d - z_0), and the corrected
+    states z*_k = z_k - Phi_k e0 (k = 1..p; z_k the cycle's strobe states, Phi_k the tangent
+    matrix after k periods). The first d whose corrected states repeat every d periods within
+    ``ptol`` * (1 + size) gives them (``scan`` then reduces the period to d); d = p always does,
+    unless I - Phi_p is singular (a multiplier near 1): then the raw states.
+
+    DESIGN CHOICE: the transient ends once the orbit is within 100 tolerances of its cycle
+    (:mod:`.settle`); the Newton step puts the cycle's points far closer (its error is quadratic
+    in the distance), which is what attractors are matched on, without waiting for a slowly
+    attracting orbit (contraction 0.998 per period on the README example) to get there. The
+    divisors come first because a focus whose rotation is near 1/4 per period repeats after 4
+    periods long before it repeats after 1: the period-4 monodromy is then near the identity
+    (its Newton step ill-conditioned), the period-1 one is not; on the README example two
+    such points were labelled period 4 that a 5000-period run finds period 1."""
+    for d in range(1, p + 1):
+        if p % d != 0:
+            continue
+        m11 = cphi[l, 4 * d]
+        m21 = cphi[l, 4 * d + 1]
+        m12 = cphi[l, 4 * d + 2]
+        m22 = cphi[l, 4 * d + 3]
+        dx = cz[l, 2 * d] - cz[l, 0]
+        dv = cz[l, 2 * d + 1] - cz[l, 1]
+        a = 1.0 - m11
+        b = -m12
+        c = -m21
+        dd = 1.0 - m22
+        det = a * dd - b * c
+        ok = abs(det) > 1e-12 and det == det
+        ex = 0.0
+        ev = 0.0
+        if ok:
+            ex = -(dd * dx - b * dv) / det
+            ev = -(-c * dx + a * dv) / det
+        size = 0.0
+        for k in range(1, p + 1):
+            x = cz[l, 2 * k]
+            v = cz[l, 2 * k + 1]
+            if ok:
+                x -= cphi[l, 4 * k] * ex + cphi[l, 4 * k + 2] * ev
+                v -= cphi[l, 4 * k + 1] * ex + cphi[l, 4 * k + 3] * ev
+            out_cycle[i, k - 1, 0] = x
+            out_cycle[i, k - 1, 1] = v
+            size = max(size, max(abs(x), abs(v)))
+        if d == p:
+            return
+        tol = ptol * (1.0 + size)
+        rep = ok
+        for k in range(d, p):
+            if not (abs(out_cycle[i, k, 0] - out_cycle[i, k - d, 0]) <= tol
+                    and abs(out_cycle[i, k, 1] - out_cycle[i, k - d, 1]) <= tol):
+                rep = False
+                break
+        if rep:
+            return
+
+
+@njit(inline="always")
 def _clear(i, out_l1, out_l2, out_div, out_se, out_period, out_transient, out_window):
     out_l1[i] = np.nan
     out_l2[i] = np.nan
@@ -224,7 +286,7 @@ def _floquet(u1, w1, u2, w2, logscale, logdet, pT):
 def _run_adaptive_group(
     idx, co_all, T_all, x0_all, v0_all, N, ntan, n_warm, max_transient, max_window, n_samples, n_tail,
     W, ks_crit, cycles, max_period, ptol, L, se_target, min_base, renorm, accuracy, max_refine, radius, rb, confirm,
-    out_x, out_v, out_tail, out_l1, out_l2, out_div, out_se, out_tesc, out_refine, out_limited,
+    out_x, out_v, out_tail, out_cycle, out_l1, out_l2, out_div, out_se, out_tesc, out_refine, out_limited,
     out_outcome, out_period, out_transient, out_window, out_total, work,
 ):
     ng = idx.shape[0]
@@ -276,7 +338,10 @@ def _run_adaptive_group(
     a_rv = np.zeros((LANES, rb))
     a_fx = np.zeros((LANES, W))
     a_fv = np.zeros((LANES, W))
-    a_rings = (a_rx, a_rv, a_fx, a_fv)
+    # Floquet mode: the cycle's states (x, v; slot 0 the cycle start) and tangent matrices so far
+    a_cz = np.zeros((LANES, 2 * (max_period + 1)))
+    a_cphi = np.zeros((LANES, 4 * (max_period + 1)))
+    a_rings = (a_rx, a_rv, a_fx, a_fv, a_cz, a_cphi)
     for l in range(LANES):
         _park(tl, l)
         _park(al, l)
@@ -329,18 +394,21 @@ def _run_adaptive_group(
             ai[AI_FLOQ, l] = 1 if floq else 0
             ai[AI_WARM, l] = 0 if floq else warm_len
             ai[AI_WUSED, l] = ai[AI_WARM, l]
+            a_cz[l, 0] = hx[j]
+            a_cz[l, 1] = hv[j]
             if hkind[j] == _O_UNS:
                 mw = max_window
             elif hkind[j] == _O_PER:
                 # per-cycle Floquet estimates: 5 of them, and C + 1 cycles for the recurrence recheck
                 mw = max(n_samples, (cycles + 1) * hper[j], 5 * hper[j])
             else:
-                mw = max(min_base, 2 * W)
+                mw = max(min_base, 4 * W)
             ai[AI_MINW, l] = min(mw, max_window)
             if ai[AI_WARM, l] == 0:
                 out_x[i, :] = np.nan
                 out_v[i, :] = np.nan
                 out_tail[i, :, :] = np.nan
+                out_cycle[i, :, :] = np.nan
         nt = 0
         na = 0
         for l in range(LANES):
@@ -385,6 +453,7 @@ def _run_adaptive_group(
                     out_x[i, :] = np.nan
                     out_v[i, :] = np.nan
                     out_tail[i, :, :] = np.nan
+                    out_cycle[i, :, :] = np.nan
                     _park(tl, l)
                     ti[TI_TRAJ, l] = -1
                     continue
@@ -460,6 +529,7 @@ def _run_adaptive_group(
                 out_x[i, :] = np.nan
                 out_v[i, :] = np.nan
                 out_tail[i, :, :] = np.nan
+                out_cycle[i, :, :] = np.nan
                 _park(al, l)
                 ai[AI_TRAJ, l] = -1
                 continue
@@ -480,6 +550,7 @@ def _run_adaptive_group(
                     out_x[i, :] = np.nan
                     out_v[i, :] = np.nan
                     out_tail[i, :, :] = np.nan
+                    out_cycle[i, :, :] = np.nan
                 continue
             ai[AI_Q, l] += 1
             q = ai[AI_Q, l]
@@ -509,8 +580,17 @@ def _run_adaptive_group(
                     al[R_W2, l] /= sc
                     af[AF_LSC, l] += math.log(sc)
                 ai[AI_CIN, l] += 1
-                block_end = ai[AI_CIN, l] == ai[AI_PER, l]
+                k = ai[AI_CIN, l]
+                es = math.exp(af[AF_LSC, l])
+                a_cz[l, 2 * k] = xn
+                a_cz[l, 2 * k + 1] = vn
+                a_cphi[l, 4 * k] = al[R_U1, l] * es
+                a_cphi[l, 4 * k + 1] = al[R_W1, l] * es
+                a_cphi[l, 4 * k + 2] = al[R_U2, l] * es
+                a_cphi[l, 4 * k + 3] = al[R_W2, l] * es
+                block_end = k == ai[AI_PER, l]
                 if block_end:
+                    _newton_cycle(a_cz, a_cphi, l, k, out_cycle, i, ptol)
                     logdet = al[R_DSUM, l] - af[AF_DS0, l]
                     f1, f2 = _floquet(al[R_U1, l], al[R_W1, l], al[R_U2, l], al[R_W2, l], af[AF_LSC, l], logdet,
                                       ai[AI_PER, l] * T)
@@ -526,6 +606,8 @@ def _run_adaptive_group(
                     al[R_W2, l] = 1.0
                     af[AF_LSC, l] = 0.0
                     af[AF_DS0, l] = al[R_DSUM, l]
+                    a_cz[l, 0] = xn
+                    a_cz[l, 1] = vn
                     ai[AI_CIN, l] = 0
             else:
                 ai[AI_BC, l] += 1
@@ -582,6 +664,15 @@ def _run_adaptive_group(
                         if not ks_agree(a_fx[l], tmp_b, a_fv[l], tmp_d, W, ks_crit, tmp_e, tmp_f):
                             accept = False
                     if accept and ntan > 0 and nb >= 2 and lle + 3.0 * se < 0.0:
+                        accept = False
+                        noap = True
+                    if (accept and q >= 2 * W and not (ntan > 0 and nb >= 2 and lle - 3.0 * se > 0.0)
+                            and contracting(a_fx, a_fv, a_rx, a_rv, l, c, W, mask, max_period, CONTRACTION_RATIO)):
+                        # DESIGN CHOICE: a torus candidate whose recurrence residuals shrink over the
+                        # window is a focus of the period map being approached, not a torus. Its
+                        # Gram-Schmidt exponent converges too slowly to say so (complex multipliers):
+                        # on the README example 43 of 1800 points were labelled quasi-periodic that a
+                        # 5000-period run finds periodic.
                         accept = False
                         noap = True
             if not accept and ai[AI_EL, l] < max_transient:
@@ -658,6 +749,7 @@ def integrate_adaptive(
         "x": np.full((n, S), np.nan),
         "v": np.full((n, S), np.nan),
         "tail": np.full((n, tail, 2), np.nan),
+        "cycle": np.full((n, int(o.max_period), 2), np.nan),
         "lle": np.full(n, np.nan),
         "lle2": np.full(n, np.nan),
         "div_mean": np.full(n, np.nan),
@@ -684,7 +776,7 @@ def integrate_adaptive(
             float(o.periodic_tol), int(o.lle_block_periods), float(o.lle_stderr_target), int(min_base),
             int(o.renorm_periods), float(o.accuracy), int(o.max_refinement), float(o.escape_radius),
             ring_length(W, int(o.settle_cycles), int(o.max_period)), int(o.chaos_confirm_periods),
-            out["x"], out["v"], out["tail"], out["lle"], out["lle2"], out["div_mean"], out["lle_stderr"],
+            out["x"], out["v"], out["tail"], out["cycle"], out["lle"], out["lle2"], out["div_mean"], out["lle_stderr"],
             out["escape_time"], out["refinement"], out["limited"], out["outcome"], out["period"],
             out["transient_periods"], out["window_periods"], out["periods_run"], work,
         )

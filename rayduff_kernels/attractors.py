@@ -8,8 +8,8 @@ Identification (the recurrence idea of Attractors.jl, Datseris & Wagemakers, Cha
 2022, adapted to independent trajectories: ../shared/notes/attractors.md):
 
 * a trajectory occupies cells of a grid over the (x, v) plane of the period map:
-  - a periodic orbit of period p, the cells of its p cycle points on a grid of side
-    ``cycle_tol`` [1e-3] (its *class* is p);
+  - a periodic orbit of period p, the cells of its p cycle points (simulate's ``cycle``) on a
+    grid of side ``cycle_tol`` [1e-3] (its *class* is p);
   - an aperiodic orbit (quasi-periodic or chaotic), the cells of its last
     ``attractor_points`` [64] strobe points on a grid of side ``cell_size`` [0.05] (class 0);
 * two trajectories of one class are on the same attractor when a cell of one is the same
@@ -153,7 +153,8 @@ def identify(results: Sequence[Mapping[str, np.ndarray]] | Mapping[str, np.ndarr
     """The attractors of one block of trajectories, with each trajectory's local attractor id.
 
     ``results``: one or several outputs of :func:`rayduff_kernels.simulate` (each needs
-    ``regime``, ``period``, ``tail``, ``lle``, ``lle2``), e.g. a block's points and their
+    ``regime``, ``period``, ``tail``, ``lle``, ``lle2``; ``cycle`` is used where all have it),
+    e.g. a block's points and their
     sensitivity twins, identified together; ``counted``: which of them count in the basin
     fractions and exponent means (default: only the first). Returns ``(ids, catalogue)``:
     ``ids``, one int64 array per result, its shape, holding the local attractor index (0 ..
@@ -181,7 +182,15 @@ def identify(results: Sequence[Mapping[str, np.ndarray]] | Mapping[str, np.ndarr
     aperiodic = np.isin(regime, _APERIODIC)
     members = np.flatnonzero(periodic | aperiodic)
     cls = np.where(periodic, period, 0)
-    cycles = canonical_cycle(tail, np.where(periodic, period, 0))
+    # a periodic orbit's points: its ``cycle`` output (Newton-corrected), else its tail's last p
+    src = tail.copy()
+    if all("cycle" in r for r in results):
+        cyc = np.concatenate([_flat(r, "cycle", 2) for r in results], axis=0)
+        for p in np.unique(period[periodic]):
+            rows = np.flatnonzero(periodic & (period == p))
+            src[rows] = np.nan
+            src[rows, K - p:] = cyc[rows, :p]
+    cycles = canonical_cycle(src, np.where(periodic, period, 0))
     # each member's points: the cycle (periodic) or the finite tail points (aperiodic)
     pts = np.where(periodic[:, None, None], cycles, tail)[members]
     ok = np.isfinite(pts).all(axis=-1)

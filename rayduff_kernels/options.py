@@ -81,7 +81,7 @@ class ScanOptions:
         minimum=1, maximum=1000,
     )
     chaos_confirm_periods: int = _opt(
-        2000,
+        5000,
         "duration adaptive: an orbit whose largest exponent is significantly positive keeps running (state "
         "only) until this many forcing periods in all, to tell a chaotic attractor from a chaotic transient; "
         "an escape or a recurrence meanwhile replaces its label",
@@ -140,7 +140,8 @@ class ScanOptions:
     periodic_tol: float = _opt(
         1e-4,
         "samples repeat when |x(n+p) - x(n)| and |v(n+p) - v(n)| stay below periodic_tol*(1 + attractor size) "
-        "(duration adaptive: also the estimated distance to the cycle must be below it when the transient ends)",
+        "(duration adaptive: the residual must also shrink, the estimated distance to the cycle below 100 "
+        "times it, when the transient ends)",
         minimum=0.0, maximum=1.0, exclusive_minimum=True,
     )
     chaos_threshold: float = _opt(

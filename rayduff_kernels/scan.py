@@ -73,11 +73,41 @@ def _run(table: np.ndarray, opts: ScanOptions, tangents: int, factor: int) -> di
         raw = integrate_adaptive(*args, tangents=tangents, options=opts, tail=K)
     else:
         raw = _run_fixed(args, opts, tangents, K)
+    raw["cycle"] = _cycles(raw, opts.max_period, opts.periodic_tol)
     raw["regime"] = label(raw["outcome"], raw["lle"], raw["lle_stderr"], raw["lle2"],
                           chaos_threshold=opts.chaos_threshold, tangents=tangents)
     raw["steps_per_period"] = N.astype(np.int32)
     raw["T"] = T
     return raw
+
+
+def _cycles(raw: dict, max_period: int, periodic_tol: float) -> np.ndarray:
+    """(n, max_period, 2): a periodic orbit's p cycle points in time order (the last at the
+    window's last strobe time), NaN beyond p and for the others. The adaptive kernel's Newton-corrected points where it computed them (periodic
+    windows with tangent vectors), otherwise the tail's last p strobe points."""
+    n, K, _ = raw["tail"].shape
+    cyc = raw.get("cycle")
+    cyc = np.full((n, max_period, 2), np.nan) if cyc is None else cyc.copy()
+    per = np.where(raw["outcome"] == Outcome.PERIODIC, raw["period"], 0).astype(np.int64)
+    cyc[per == 0] = np.nan
+    for p in np.unique(per[per > 0]):
+        rows = np.flatnonzero((per == p) & np.isnan(cyc[:, 0, 0]))
+        cyc[rows, :p] = raw["tail"][rows, K - p:]
+    # the smallest divisor with which the cycle's points repeat (a period-1 orbit approached
+    # through a multiplier near -1 settles as period 2 first)
+    for p in np.unique(per[per > 1]):
+        p = int(p)
+        rows = np.flatnonzero(per == p)
+        pts = cyc[rows, :p]
+        tol = periodic_tol * (1.0 + np.nanmax(np.abs(pts), axis=(1, 2)))
+        for d in range(1, p):
+            if p % d:
+                continue
+            hit = np.abs(pts - np.roll(pts, -d, axis=1)).max(axis=(1, 2)) <= tol
+            hit &= raw["period"][rows] == p
+            raw["period"][rows[hit]] = d
+            cyc[rows[hit], d:] = np.nan
+    return cyc
 
 
 def _run_fixed(args, opts: ScanOptions, tangents: int, K: int) -> dict[str, np.ndarray]:
@@ -221,7 +251,7 @@ def resolution_agreement(coarse: Mapping[str, np.ndarray], fine: Mapping[str, np
 
 _PUBLIC = ("x", "v", "lle", "lle2", "lle_stderr", "div_mean", "regime", "period", "escape_time",
            "resolved", "steps_per_period", "refinement", "outcome", "transient_periods", "window_periods",
-           "periods_run", "tail")
+           "periods_run", "tail", "cycle")
 
 
 def simulate(params: Mapping[str, object] | None = None, options: ScanOptions | Mapping | None = None, *,
@@ -244,7 +274,11 @@ def simulate(params: Mapping[str, object] | None = None, options: ScanOptions | 
       ``samples`` of the averaging window, oldest first (NaN once escaped);
     * ``tail`` — (shape + (K, 2)) the last K = max(attractor_points, max_period) strobe points
       (x, v) of the window, oldest first (NaN where the window was shorter): what
-      :mod:`rayduff_kernels.attractors` identifies the attractor from;
+      :mod:`rayduff_kernels.attractors` identifies an aperiodic attractor from;
+    * ``cycle`` — (shape + (max_period, 2)) a periodic orbit's p cycle points in time order
+      (NaN beyond p and for other orbits): with adaptive duration and tangent vectors, the
+      window's last cycle corrected by a Newton step of the period map (its monodromy from the
+      tangent vectors), else the last p strobe points;
     * ``lle``, ``lle2`` — largest and second Lyapunov exponents (1/time; NaN if escaped or
       not computed; for a periodic orbit with adaptive duration its Floquet exponents);
       ``lle_stderr`` — standard error of ``lle`` from block means; ``div_mean`` — time average

@@ -12,15 +12,20 @@ Transient (:mod:`rayduff_kernels.adaptive` runs these after every forcing period
   With r_p(n) = max(|x_n - x_{n-p}|, |v_n - v_{n-p}|) and tol = ``periodic_tol`` [1e-4] *
   (1 + the largest |x|, |v| of the last p samples), period p is accepted when
   - R1 = max r_p over the last C*p periods is <= tol (C = ``settle_cycles`` [4] cycles), and
-  - the orbit is within tol of the cycle: R1 <= 1e-6 * tol (round-off level), or the residual
+  - the orbit converges onto the cycle: R1 <= 1e-6 * tol (round-off level), or the residual
     shrank against R0, the max over the C*p periods before, and the estimated distance to the
-    cycle, R1 / (1 - (R1/R0)^(1/C)) (a geometric series of the per-cycle contraction), is <= tol.
-    DESIGN CHOICE: the second condition is what a fixed window lacks. At the README
-    quickstart's F = 2.7-2.85 (lle ~ -0.0017, contraction 0.99 per period) the strobe step
-    is 1e-4 while the orbit is still 1e-2 from its cycle (issue 15); a step test alone
-    would settle it 500 periods early, far from the cycle its id is matched on.
+    cycle, R1 / (1 - (R1/R0)^(1/C)) (a geometric series of the per-cycle contraction), is
+    <= ``SETTLE_DISTANCE_FACTOR`` [100] * tol.
+    DESIGN CHOICE: a recurrence within tolerance alone is what a fixed window checks, and an
+    orbit still drifting passes it; the contraction makes it a convergence. The orbit need
+    not be *at* its cycle: the averaging window puts the cycle's points there by a Newton
+    step with the tangent vectors' monodromy (:func:`rayduff_kernels.adaptive._newton_cycle`,
+    the ``cycle`` output). Waiting until the distance itself is below tol cost 1000 periods
+    per periodic orbit on the README example (contraction 0.99-0.998 per period), and 11 of
+    its 1800 points ran out of the 5000-period budget.
   - Then the smallest divisor d of p whose residual over the last C*d periods is within
-    tol + 2 * (distance estimate) replaces p: a period-1 orbit approached through a multiplier
+    tol + 2 * min(distance estimate, tol) replaces p (and the window's Newton-corrected cycle
+    is reduced the same way, :func:`rayduff_kernels.scan.tail_length`'s neighbour `_cycles`): a period-1 orbit approached through a multiplier
     near -1 passes the p = 2 test long before the p = 1 one (its period-2 residual is
     (1 - mu^2) times smaller), and must still be labelled period 1.
 * **Stationarity** (:func:`ks_agree`), every W = ``settle_window`` [64] periods once 2W samples
@@ -44,18 +49,22 @@ blocks of L = ``lle_block_periods`` [10] periods; the standard error of the larg
 is the standard deviation of the block means over sqrt(blocks) (batch means, Welford's
 update). At each block end the window stops when it has at least its minimum length
 (max(``samples``, (C+1) p, 5 p) for period p: five per-cycle Floquet estimates; max(``samples``,
-5 L, 2W) for an aperiodic orbit; never more than ``periods``) and either the standard error is <= ``lle_stderr_target`` [1e-3] (not for
+5 L, 4W) for an aperiodic orbit, long enough for the contraction check below to see a slow focus;
+never more than ``periods``) and either the standard error is <= ``lle_stderr_target`` [1e-3] (not for
 unsettled orbits) or the window reached ``periods`` [300] periods. It then checks itself:
 
 * a periodic orbit must pass the recurrence test again (its period may shrink to a divisor);
 * an aperiodic orbit must not pass the recurrence test (it became periodic), its first and
   last W samples must agree by the same KS test (a drift over the window: the slow escapes of
-  the README quickstart grow 20 % per 100 periods), and lle + 3 SE must be >= 0 (an lle
+  the README quickstart grow 20 % per 100 periods), a torus candidate (lle not significantly
+  positive) must not be contracting (:func:`contracting`: for some p <= max_period the largest
+  residual r_p over the last W samples below ``CONTRACTION_RATIO`` [0.9] times that over the
+  first W: a focus being approached), and lle + 3 SE must be >= 0 (an lle
   significantly below zero means a periodic attractor not yet reached: such an orbit may then
   settle only by recurrence).
 
 Chaos confirmation: an aperiodic orbit whose window ends with lle - 3 SE > 0 (a chaotic or
-weakly chaotic candidate) keeps running, state only, until ``chaos_confirm_periods`` [2000]
+weakly chaotic candidate) keeps running, state only, until ``chaos_confirm_periods`` [5000]
 periods in all, its window's numbers kept: an escape (a chaotic transient that leaves) or a
 recurrence (one that falls onto a cycle, then averaged anew) replaces them.
 
@@ -70,10 +79,16 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["ks_critical", "recurrence", "ks_agree", "ks_statistic", "ring_copy", "ring_length", "ROUNDOFF_FRACTION"]
+__all__ = ["ks_critical", "recurrence", "ks_agree", "ks_statistic", "ring_copy", "ring_length", "contracting",
+           "ROUNDOFF_FRACTION", "CONTRACTION_RATIO", "SETTLE_DISTANCE_FACTOR"]
 
+#: The transient ends once the estimated distance to the cycle is at most this many tolerances.
+SETTLE_DISTANCE_FACTOR = 100.0
 #: Residuals at or below this fraction of the tolerance count as converged (round-off level).
 ROUNDOFF_FRACTION = 1e-6
+#: A window's recurrence residuals "shrink" when their maximum over its last W samples is below
+#: this fraction of the maximum over its first W (for some p <= max_period).
+CONTRACTION_RATIO = 0.9
 
 
 def ring_length(settle_window: int, settle_cycles: int, max_period: int) -> int:
@@ -208,7 +223,7 @@ def recurrence(rx, rv, l, cnt, mask, max_period, cycles, ptol, every_period, con
             if ok:
                 rho = (r1 / r0) ** (1.0 / cycles)
                 dist = r1 / (1.0 - rho)
-                ok = dist <= tol
+                ok = dist <= SETTLE_DISTANCE_FACTOR * tol
         if not ok:
             if failed == 0:
                 failed = p
@@ -222,7 +237,32 @@ def recurrence(rx, rv, l, cnt, mask, max_period, cycles, ptol, every_period, con
                 r = _res(rx, rv, l, t - k, d, mask)
                 if r > rd:
                     rd = r
-            if rd <= tol + 2.0 * dist:
+            if rd <= tol + 2.0 * min(dist, tol):
                 return d
         return p
     return -1 if near else 0
+
+
+@njit(inline="always")
+def contracting(fx, fv, rx, rv, l, cnt, w, mask, max_period, ratio):
+    """Whether some p <= ``max_period`` has its largest residual r_p over the last ``w`` samples of
+    lane ``l``'s ring below ``ratio`` times its largest over the window's first ``w`` samples
+    (rows ``l`` of ``fx``, ``fv``): an orbit converging onto a cycle. On a torus r_p is a
+    quasi-periodic function of the phase, its maximum over w samples the same in both."""
+    t = cnt - 1
+    for p in range(1, min(max_period, w - 1) + 1):
+        first = 0.0
+        for k in range(p, w):
+            a = abs(fx[l, k] - fx[l, k - p])
+            b = abs(fv[l, k] - fv[l, k - p])
+            r = a if a > b else b
+            if r > first:
+                first = r
+        last = 0.0
+        for k in range(w - p):
+            r = _res(rx, rv, l, t - k, p, mask)
+            if r > last:
+                last = r
+        if last < ratio * first:
+            return True
+    return False

@@ -156,6 +156,26 @@ def test_a_period_four_orbit_is_labelled_period_four():
     assert abs(r["lle"] - math.log(mu.max()) / (4 * 2 * math.pi / 3)) < 1e-4
 
 
+@pytest.mark.timeout(120)
+def test_a_slow_focus_near_a_quarter_rotation_is_period_one():
+    """README example point F = 0.0508, Omega = 1.338: a period-1 orbit whose multipliers are a
+    complex pair of modulus 0.9987 turning 0.257 per period, so its strobe points nearly repeat
+    after 4 periods long before they converge (a 5000-period fixed window calls it period 4).
+    Newton shooting on DOP853's period map finds the fixed point our cycle sits on."""
+    p = dict(FIG7, F=0.05084745762711865, Omega=1.3379310344827586)
+    r = rk.simulate(p)
+    assert r["regime"] == rk.Regime.PERIODIC and r["period"] == 1
+    z = r["cycle"][0].copy()
+    for _ in range(6):
+        Pz, M = period_map(p, z)
+        z = z - np.linalg.solve(M - np.eye(2), Pz - z)
+    Pz, M = period_map(p, z)
+    mu = np.linalg.eigvals(M)
+    assert np.abs(Pz - z).max() < 1e-12 and np.all(np.abs(mu) < 1)
+    assert abs(abs(np.angle(mu[0])) / (2 * math.pi) - 0.25) < 0.01  # the near-quarter rotation
+    assert np.abs(r["cycle"][0] - z).max() < 1e-6
+
+
 @pytest.mark.timeout(240)
 def test_a_chaotic_orbit_is_chaotic_and_its_lle_agrees_with_a_two_trajectory_estimate():
     """Fig. 1's parameters in the double well (gamma = -1), F = 0.47: bounded chaos. The
