@@ -12,9 +12,14 @@ The twin (``options.twin``) is
   test of step dependence itself; it costs two trajectories per point;
 * ``both``: the two, flagged when either differs.
 
-DESIGN CHOICE: offset by default. It costs half as much, and at Fig. 15's parameters it flags
-more of the points whose outcome is a sample (measured in benchmarks/settle.py). The half-step
-twin stays available for a check of the step alone.
+DESIGN CHOICE: offset by default: it costs half as much, and neither twin catches every point
+whose outcome is a sample. Measured on 40 random points of a fractal double-well basin (gamma
+= -1, mu = 0.25, F = 0.2, Omega = 1.2; DOP853 itself changes 9 of the 40 outcomes between rtol
+1e-12 and 1e-13): offset 1e-6 flagged 15, and 8 of the other 25 disagree with DOP853 at 1e-13;
+half step flagged 18, and 6 of the other 22 disagree; offsets 1e-4 and 1e-3 did no better.
+A single twin is one sample of the outcome's variability: where outcomes are a coin toss
+it flags about half of the points. Basin fractions without flagged points are therefore
+fractions of the points that looked robust, not of robust points.
 
 Flags need attractor ids that are comparable: identify points and twins together
 (:func:`rayduff_kernels.attractors.identify` with both results), merge the job's catalogues,
