@@ -7,10 +7,14 @@ period). The C reference is compiled with ``gcc -O3 -march=native`` and run in t
 invocation; runs alternate (C, rayduff, C, rayduff, ...) and the best of ``--repeat`` is kept
 for each, since this machine is shared and noisy. Ratio = rayduff steps/s / C steps/s.
 
-rayduff is measured twice: with its accuracy control relaxed to RK4's stability limit
+rayduff runs with ``duration = fixed`` (every trajectory the same 100 periods, the C kernel's
+workload) and is measured twice: with its accuracy control relaxed to RK4's stability limit
 (``accuracy=2.5``: exactly the C kernel's work, plus exact escape detection) and with the
 default accuracy control (periods whose h*rate exceeds the threshold are recomputed at a finer step, so
-it does more work per nominal step; steps/s counts nominal steps only).
+it does more work per nominal step; steps/s counts nominal steps only). A last figure per mode,
+``rayduff_adaptive_steps_per_s``, is the adaptive-duration runner on the same trajectories
+(relaxed accuracy, every period it integrated counted, rejected windows included): the
+lockstep efficiency of refilled lanes, not the same workload as the C kernel's.
 
     python benchmarks/kernels.py [--repeat 5] [--ref ../shared/bench/rk4_ref.c]
 """
@@ -51,15 +55,17 @@ def run_reference(exe: Path, mode: str) -> float:
     return json.loads(out)["rk4_steps_per_s"]
 
 
-def run_rayduff(mode: str, accuracy: float) -> float:
+def run_rayduff(mode: str, accuracy: float, duration: str = "fixed") -> float:
     params = dict(FIG7, F=np.linspace(FMIN, FMAX, N_TRAJ))
     options = {"transient_periods": 0, "warmup_periods": 0, "periods": PERIODS, "samples": 1, "max_step": 10.0,
-               "min_steps_per_period": STEPS, "check": "none", "accuracy": accuracy}
+               "min_steps_per_period": STEPS, "check": "none", "accuracy": accuracy, "duration": duration}
     tangents = 0 if mode == "plain" else 1
     t0 = time.perf_counter()
     out = rk.simulate(params, options, tangents=tangents)
     wall = time.perf_counter() - t0
     # rayduff rounds the step count up its ladder (200 -> 224): count the steps it really took
+    if duration == "adaptive":
+        return float(out["periods_run"].sum()) * int(out["steps_per_period"].max()) / wall
     return N_TRAJ * PERIODS * int(out["steps_per_period"].max()) / wall
 
 
@@ -71,16 +77,20 @@ def main() -> None:
     exe = build_reference(args.ref)
     for mode in ("plain", "lle"):
         run_rayduff(mode, 2.5)  # compile or load from the disk cache outside the timing
-        c_best = same_best = ctrl_best = 0.0
+        run_rayduff(mode, 2.5, "adaptive")
+        c_best = same_best = ctrl_best = adapt_best = 0.0
         for _ in range(args.repeat):
             c_best = max(c_best, run_reference(exe, mode))
             same_best = max(same_best, run_rayduff(mode, 2.5))
             ctrl_best = max(ctrl_best, run_rayduff(mode, rk.ScanOptions().accuracy))
+            adapt_best = max(adapt_best, run_rayduff(mode, 2.5, "adaptive"))
         print(json.dumps({
             "mode": mode, "c_steps_per_s": float(f"{c_best:.4e}"),
             "rayduff_steps_per_s": float(f"{same_best:.4e}"), "ratio": round(same_best / c_best, 3),
             "rayduff_default_accuracy_steps_per_s": float(f"{ctrl_best:.4e}"),
             "ratio_default_accuracy": round(ctrl_best / c_best, 3),
+            "rayduff_adaptive_steps_per_s": float(f"{adapt_best:.4e}"),
+            "ratio_adaptive": round(adapt_best / c_best, 3),
         }))
 
 

@@ -10,7 +10,9 @@ exponent lle, and "significantly" means by more than 3 SE:
   :mod:`rayduff_kernels.settle`) or, with fixed windows, when its last max(samples,
   attractor_points) samples repeat p periods later (smallest p <= ``max_period``):
   |x[n+p] - x[n]| and |v[n+p] - v[n]| <= ``periodic_tol`` * (1 + attractor size), the size
-  being the largest |x| or |v| among them;
+  being the largest |x| or |v| among them; unless its lle is significantly positive: a cycle
+  that repels is not an attractor (the orbit sits near a saddle cycle it will leave), so it is
+  unsettled;
 * unsettled when the transient budget ran out (adaptive duration);
 * otherwise (bounded, settled, not periodic):
   - chaotic: lle > ``chaos_threshold`` and lle - 3 SE > 0;
@@ -75,6 +77,9 @@ def label(outcome: np.ndarray, lle: np.ndarray, lle_stderr: np.ndarray, lle2: np
         band = SIGNIFICANCE * lle_stderr
         known = np.isfinite(lle) & np.isfinite(band)
         above = known & (lle - band > 0)
+        # measured: 1 of the 10000 points of the Fig. 15 basin (benchmarks/settle.py) repeated with
+        # period 2 and Floquet exponent +0.025
+        regime[(outcome == Outcome.PERIODIC) & above] = Regime.UNSETTLED
         below = known & (lle + band < 0)
         zero = known & ~above & ~below
         transverse = (lle2 < 0) if tangents >= 2 else np.ones(outcome.shape, dtype=bool)

@@ -20,7 +20,8 @@ class Regime(IntEnum):
         fixed window) ended before the orbit repeated or passed the stationarity test, or its
         exponents contradict every attractor (lle significantly below zero without a
         recurrence: a periodic attractor not yet reached, or one of period > max_period;
-        lle ~ 0 with a non-negative second exponent); or, with no tangent vectors integrated,
+        lle ~ 0 with a non-negative second exponent; a recurrence whose lle is significantly
+        positive: a repelling cycle); or, with no tangent vectors integrated,
         an aperiodic orbit whose exponents are unknown. Never a torus by default.
     WEAKLY_CHAOTIC: bounded and stationary; lle more than 3 standard errors above zero but
         not above ``chaos_threshold`` (a positive exponent too small to call chaos at that

@@ -206,16 +206,16 @@ def test_a_chaotic_orbit_is_chaotic_and_its_lle_agrees_with_a_two_trajectory_est
 
 @pytest.mark.timeout(60)
 def test_labels_follow_the_exponents_rules():
-    """The label table: every settled bounded case gets exactly one label, and a significantly
-    negative lle without a recurrence is never a torus."""
+    """The label table: every settled bounded case gets exactly one label, a significantly
+    negative lle without a recurrence is never a torus, a repelling cycle is no attractor."""
     O, R = rk.Outcome, rk.Regime
-    outcome = np.array([O.APERIODIC] * 6 + [O.PERIODIC, O.ESCAPED, O.UNSETTLED])
-    lle = np.array([0.05, 0.005, 0.0001, -0.005, 0.0, 0.05, -0.1, np.nan, 0.0])
-    se = np.array([0.001, 0.001, 0.001, 0.001, 0.001, 0.02, 1e-9, np.nan, 0.001])
-    lle2 = np.array([-1, -1, -1, -1, 0.001, -1, -0.2, np.nan, -1.0])
+    outcome = np.array([O.APERIODIC] * 6 + [O.PERIODIC, O.ESCAPED, O.UNSETTLED, O.PERIODIC])
+    lle = np.array([0.05, 0.005, 0.0001, -0.005, 0.0, 0.05, -0.1, np.nan, 0.0, 0.025])
+    se = np.array([0.001, 0.001, 0.001, 0.001, 0.001, 0.02, 1e-9, np.nan, 0.001, 1e-8])
+    lle2 = np.array([-1, -1, -1, -1, 0.001, -1, -0.2, np.nan, -1.0, -0.2])
     got = rk.classify.label(outcome, lle, se, lle2, chaos_threshold=0.01, tangents=2)
     want = [R.CHAOTIC, R.WEAKLY_CHAOTIC, R.QUASIPERIODIC, R.UNSETTLED, R.UNSETTLED, R.QUASIPERIODIC,
-            R.PERIODIC, R.ESCAPED, R.UNSETTLED]
+            R.PERIODIC, R.ESCAPED, R.UNSETTLED, R.UNSETTLED]
     np.testing.assert_array_equal(got, want)
 
 
