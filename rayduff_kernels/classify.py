@@ -52,13 +52,17 @@ def period_of(x: np.ndarray, v: np.ndarray, *, max_period: int, periodic_tol: fl
     undecided = np.ones(n, dtype=bool)
     with np.errstate(invalid="ignore"):
         for p in range(1, min(max_period, s - 1) + 1):
-            if not undecided.any():
-                break
-            dx = np.abs(x[:, p:] - x[:, :-p]).max(axis=1)
-            dv = np.abs(v[:, p:] - v[:, :-p]).max(axis=1)
-            hit = undecided & (dx <= tol) & (dv <= tol)
+            # the last pair first: only rows it lets through get the full test (same result;
+            # the full test over every row cost 20 % of a short fixed-window scan)
+            cand = undecided & (np.abs(x[:, -1] - x[:, -1 - p]) <= tol) & (np.abs(v[:, -1] - v[:, -1 - p]) <= tol)
+            if not cand.any():
+                continue
+            idx = np.flatnonzero(cand)
+            dx = np.abs(x[idx, p:] - x[idx, :-p]).max(axis=1)
+            dv = np.abs(v[idx, p:] - v[idx, :-p]).max(axis=1)
+            hit = idx[(dx <= tol[idx]) & (dv <= tol[idx])]
             period[hit] = p
-            undecided &= ~hit
+            undecided[hit] = False
     return period
 
 
