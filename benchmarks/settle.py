@@ -22,6 +22,24 @@ the twin reached another outcome; resolved = 0: the half-step check disagreed; o
 unsettled) and unflagged ones. Twins are computed for both grids, for the split.
 
     nice -n 5 python benchmarks/settle.py [--size 100] [--repeat 1] [--json out.json]
+
+Measured (commit b415706, --size 100 --repeat 1, this shared 2-core machine at load 4-6, so CPU
+time is the figure to trust; wall in brackets):
+
+* README example (1800 points): fixed 1.93 s, adaptive 1.15 s CPU: 0.60x (0.60x wall); with
+  twins 0.96x. Unsettled 1 point (0.06 %). Against 5000 periods: 4 differences, unflagged,
+  all period 1 here and period 4 or 7 there at F = 0.0508, Omega = 1.34-1.40: DOP853 Newton
+  shooting finds attracting period-1 foci (|mu| = 0.9988, rotation 0.26-0.29 per period) within
+  2.4e-8 of our cycle points; the 5000-period window, not yet converged, sees the near-return
+  after 4 or 7 periods. Fixed windows: 109 differences, 94 unflagged (74 quasi-periodic
+  that are periodic, 16 quasi-periodic or weakly chaotic that escape).
+* Fig. 15 basin (10000 points): fixed 49.0 s, adaptive 31.2 s CPU: 0.64x (0.64x wall); with
+  twins 1.20x. Against 5000 periods: 1 difference, flagged (sensitive, and unsettled: a
+  repelling period-2 cycle); fixed windows: 373, 230 unflagged (144 quasi-periodic and 83
+  chaotic that are periodic, 3 chaotic that escape). Sensitive share 26.7 %; one attractor
+  (period 4, fraction 0.657 +- 0.005, lle -0.0184), escape 0.343 (0.711 and 0.289 without the
+  sensitive points); S_b = 0.570, S_bb = 0.576 (396 of 400 boxes on the boundary).
+* Both grids: adaptive/fixed 0.635x CPU, 0.641x wall.
 """
 
 from __future__ import annotations
