@@ -255,6 +255,18 @@ def _newton_cycle(cz, cphi, l, p, out_cycle, i, ptol):
 
 
 @njit(inline="always")
+def _record_escape(i, t_escape, periods, out_tesc, out_outcome, out_total, out_x, out_v, out_tail, out_cycle):
+    """Trajectory ``i`` escaped at time ``t_escape`` during period ``periods``: its outputs say so."""
+    out_tesc[i] = t_escape
+    out_outcome[i] = _O_ESC
+    out_total[i] = periods
+    out_x[i, :] = np.nan
+    out_v[i, :] = np.nan
+    out_tail[i, :, :] = np.nan
+    out_cycle[i, :, :] = np.nan
+
+
+@njit(inline="always")
 def _clear(i, out_l1, out_l2, out_div, out_se, out_period, out_transient, out_window):
     out_l1[i] = np.nan
     out_l2[i] = np.nan
@@ -447,13 +459,8 @@ def _run_adaptive_group(
                 if escaped:
                     if hconf[j] == 1:  # a chaotic transient after all: its window's numbers go
                         _clear(i, out_l1, out_l2, out_div, out_se, out_period, out_transient, out_window)
-                    out_tesc[i] = ti[TI_EL, l] * tl[R_T, l] + t_in
-                    out_outcome[i] = _O_ESC
-                    out_total[i] = ti[TI_EL, l] + 1
-                    out_x[i, :] = np.nan
-                    out_v[i, :] = np.nan
-                    out_tail[i, :, :] = np.nan
-                    out_cycle[i, :, :] = np.nan
+                    _record_escape(i, ti[TI_EL, l] * tl[R_T, l] + t_in, ti[TI_EL, l] + 1, out_tesc, out_outcome,
+                                   out_total, out_x, out_v, out_tail, out_cycle)
                     _park(tl, l)
                     ti[TI_TRAJ, l] = -1
                     continue
@@ -523,13 +530,8 @@ def _run_adaptive_group(
                     out_limited[i] = True
                 escaped = status == _ESCAPED
             if escaped:
-                out_tesc[i] = ai[AI_EL, l] * T + t_in
-                out_outcome[i] = _O_ESC
-                out_total[i] = ai[AI_EL, l] + 1
-                out_x[i, :] = np.nan
-                out_v[i, :] = np.nan
-                out_tail[i, :, :] = np.nan
-                out_cycle[i, :, :] = np.nan
+                _record_escape(i, ai[AI_EL, l] * T + t_in, ai[AI_EL, l] + 1, out_tesc, out_outcome, out_total,
+                               out_x, out_v, out_tail, out_cycle)
                 _park(al, l)
                 ai[AI_TRAJ, l] = -1
                 continue

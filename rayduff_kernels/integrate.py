@@ -74,6 +74,9 @@ def _make_steps(width):
 
     @njit(inline="always", fastmath=FASTMATH)
     def steps_plain(N, ctab, x, v, mx, mv, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v):
+        # UNROLLED RK4: the four stages spelled out for the state and each tangent vector, not a
+        # loop over stages or vectors: LLVM vectorises this body across the lanes only as
+        # straight-line code with every temporary a scalar
         for k in range(N):
             c0 = ctab[2 * k]
             c1 = ctab[2 * k + 1]
@@ -106,6 +109,9 @@ def _make_steps(width):
 
     @njit(inline="always", fastmath=FASTMATH)
     def steps_t1(N, ctab, x, v, u, w, mx, mv, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v):
+        # UNROLLED RK4: the four stages spelled out for the state and each tangent vector, not a
+        # loop over stages or vectors: LLVM vectorises this body across the lanes only as
+        # straight-line code with every temporary a scalar
         for k in range(N):
             c0 = ctab[2 * k]
             c1 = ctab[2 * k + 1]
@@ -159,6 +165,9 @@ def _make_steps(width):
 
     @njit(inline="always", fastmath=FASTMATH)
     def steps_t2(N, ctab, x, v, u1, w1, u2, w2, dsum, mx, mv, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v):
+        # UNROLLED RK4: the four stages spelled out for the state and each tangent vector, not a
+        # loop over stages or vectors: LLVM vectorises this body across the lanes only as
+        # straight-line code with every temporary a scalar
         for k in range(N):
             c0 = ctab[2 * k]
             c1 = ctab[2 * k + 1]
@@ -258,6 +267,8 @@ def _refine_period(s, co, h, N, ntan, accuracy, max_refine, radius, fine_tab, de
     ``limited`` is True when the bound could not be met even at ``max_refine`` and the lane
     did not escape in this period.
     """
+    # UNROLLED RK4: as in the lockstep step loops, stages and tangent vectors spelled out (scalar
+    # code of one lane; a loop over two tangent vectors would cost the tuple of its state in memory)
     em, eb, ek1, ek2, g, al, lam, F = co[0], co[1], co[2], co[3], co[4], co[5], co[6], co[7]
     x, v, p, q, r, sv, ds = s[0], s[1], s[2], s[3], s[4], s[5], s[6]
     m = 1

@@ -223,7 +223,7 @@ def test_marker_is_written_after_every_other_variable(tmp_path, monkeypatch):
 
     spec = ScanSpec.parse("lyapunov", {"axes": {"F": {"start": 0, "stop": 1, "num": 4}},
                                        "options": {"transient_periods": 2, "periods": 4, "check": "none",
-                                                   "warmup_periods": 0}})
+                                                   "warmup_periods": 0, "duration": "fixed"}})
     store = JobStore(str(tmp_path), JOB)
     store.write_template(build_template(spec, JOB))
     monkeypatch.setattr(JobStore, "zarr_store", lambda self, read_only=False: Recording(self.result_path,
