@@ -110,7 +110,7 @@ def test_period_doubling_against_the_split_of_brute_force_strobe_samples():
     below = np.array([0.448, 0.451])
     above = np.linspace(0.4555, 0.4585, 7)
     F = np.r_[below, above]
-    opts = {"transient_periods": 1500, "periods": 64, "samples": 64, "check": "none"}
+    opts = {"transient_periods": 1500, "periods": 64, "samples": 64, "check": "none", "duration": "fixed"}
     out = rk.simulate({**FIG1, "gamma": -1.0, "F": F, "x0": pd.x + 0.01, "v0": pd.v}, opts, tangents=0)
     x = out["x"]
     one = np.max(np.abs(x[:, 1:] - x[:, :-1]), axis=1)   # period-1 test
@@ -297,6 +297,6 @@ def test_gamma_minus_one_restabilises_just_before_its_fold():
     inside, below = first[0.9644], first[0.9641]
     assert np.max(np.abs(inside.multipliers)) < 1 and below.multipliers[0].real < -1
     out = rk.simulate({**inside.params, "F": np.array([0.9644, 0.9641]), "x0": np.array([inside.x, below.x]) + 1e-3,
-                       "v0": np.array([inside.v, below.v])}, {"transient_periods": 600, "check": "none"}, tangents=0)
+                       "v0": np.array([inside.v, below.v])}, {"transient_periods": 600, "check": "none", "duration": "fixed"}, tangents=0)
     assert int(out["period"][0]) == 1 and np.max(np.abs(out["x"][0] - inside.x)) < 1e-8
     assert np.min(np.abs(out["x"][1] - below.x)) > 1e-3

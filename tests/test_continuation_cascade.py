@@ -70,7 +70,7 @@ def test_period_doubling_cascade_seven_doublings_confirmed_by_simulation():
         after = intervals[k] if k < len(intervals) else intervals[-1] / FEIGENBAUM
         Fs = np.array([p.value - 0.25 * before, p.value + 0.25 * after])
         per = 2 * p.period
-        opts = {"transient_periods": 300 * per, "periods": 4 * per, "samples": 4 * per, "check": "none",
+        opts = {"transient_periods": 300 * per, "periods": 4 * per, "samples": 4 * per, "check": "none", "duration": "fixed",
                 "max_period": 4 * per}
         out = rk.simulate({**FIG1, "F": Fs, "x0": p.x + 1e-4, "v0": p.v}, opts, tangents=0)
         x = out["x"]

@@ -27,7 +27,7 @@ pytestmark = pytest.mark.timeout(240)
 # about 25 s of work on two workers, dismissed after a few seconds
 LARGE = {"params": {"x0": 0.5, "v0": 0.0},
          "axes": {"F": {"start": 0.0, "stop": 0.3, "num": 400}, "alpha": {"start": 0.1, "stop": 0.4, "num": 4}},
-         "options": {"chunk_points": 16, "transient_periods": 1000, "periods": 1500}}
+         "options": {"chunk_points": 16, "transient_periods": 1000, "periods": 1500, "duration": "fixed"}}
 SMALL = {"axes": {"F": {"values": [0.5, 1.0]}}, "options": {"transient_periods": 20, "periods": 30}}
 
 

@@ -107,7 +107,7 @@ def test_a_running_kernel_lets_other_python_threads_run():
 
     params = {"eps": 1.0, "mu": 1e-4, "beta": 0.05, "k1": 0.05, "k2": 0.05, "gamma": 1.0, "alpha": 0.3,
               "lambda": 1.0, "x0": 0.5, "v0": 0.0, "Omega": 1.0, "F": np.linspace(0.0, 3.0, 512)}
-    options = {"transient_periods": 300, "periods": 300, "samples": 1, "check": "none"}
+    options = {"transient_periods": 300, "periods": 300, "samples": 1, "check": "none", "duration": "fixed"}
     rk.simulate(dict(params, F=np.zeros(2)), {"transient_periods": 1, "periods": 2, "samples": 1})  # compiled
     stop = threading.Event()
     worst = []

@@ -20,7 +20,7 @@ SHORT = {"axes": {"F": {"start": 0.0, "stop": 1.0, "num": 8}}, "options": {"tran
 # bounded orbits: ~10^7 point-periods, about 20 s of work on one core (a 6144-point map of 600
 # periods takes ~8 s): long enough to wait on, never waited out (dismissed or stopped)
 LONG = {"params": {"x0": 0.5, "v0": 0.0}, "axes": {"F": {"start": 0.0, "stop": 0.3, "num": 256}},
-        "options": {"transient_periods": 20000, "periods": 20000}}
+        "options": {"transient_periods": 20000, "periods": 20000, "duration": "fixed"}}
 
 
 def _stamp(text: str) -> float:

@@ -32,8 +32,8 @@ PREFIX = "scans/v1"
 AWS_ENV = {"AWS_ACCESS_KEY_ID": "testing", "AWS_SECRET_ACCESS_KEY": "testing", "AWS_SESSION_TOKEN": "testing",
            "AWS_DEFAULT_REGION": "us-east-1", "AWS_EC2_METADATA_DISABLED": "true"}
 INPUTS = {"params": {"Omega": 1.1}, "axes": {"F": {"start": 0.0, "stop": 2.0, "num": 10}},
-          "options": {"transient_periods": 20, "periods": 30, "chunk_points": 3}}
-DIRECT_OPTIONS = rk.ScanOptions(transient_periods=20, periods=30, samples=1)
+          "options": {"transient_periods": 20, "periods": 30, "chunk_points": 3, "duration": "fixed"}}
+DIRECT_OPTIONS = rk.ScanOptions(transient_periods=20, periods=30, samples=1, duration="fixed")
 COMPARED = ("lle", "lle2", "lle_stderr", "div_mean", "regime", "period", "escape_time", "resolved")
 
 
