@@ -35,8 +35,9 @@ __all__ = ["check_parts", "compute_check", "fine_for", "pooled"]
 
 
 def pooled(spec) -> bool:
-    """Whether ``spec``'s resolution check runs as check tasks (a simulate-based kind with a check)."""
-    return spec.kind_obj.resolution_check and spec.scan_options.check != "none"
+    """Whether ``spec``'s resolution check runs as check tasks (a simulate-based kind with a
+    check, :meth:`worker.kinds.base.Kind.pools_check`)."""
+    return spec.kind_obj.pools_check(spec) and spec.scan_options.check != "none"
 
 
 def check_parts(spec, shape: tuple[int, ...], part_points: int) -> tuple[np.ndarray, ...]:

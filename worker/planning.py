@@ -25,7 +25,8 @@ import numpy as np
 from rayduff_kernels import steps_per_period
 
 from .checks import check_parts, pooled
-from .chunking import choose_chunks
+from .chunking import choose_chunks, square_chunks
+from .refinement import refined
 from .types import StageTask
 
 __all__ = ["Plan", "plan"]
@@ -56,6 +57,22 @@ class Plan:
     def first_stage(self) -> int:
         """The task number of the first stage task."""
         return self.n_chunks + len(self.checks)
+
+    @property
+    def levels(self) -> tuple[tuple[int, ...], ...]:
+        """The tasks of each progressive level of the job's result (:attr:`StageTask.level`):
+        level 0 the chunk and check tasks, level k the stage tasks of level k; empty for a job
+        whose stage tasks have no levels (its result is only ever whole)."""
+        cached = self.__dict__.get("_levels_cache")
+        if cached is None:
+            numbered = sorted({st.level for st in self.stages if st.level is not None})
+            if numbered and numbered != list(range(1, len(numbered) + 1)):
+                raise ValueError(f"stage task levels must be 1, 2, ..., got {numbered}")
+            cached = tuple([tuple(range(self.first_stage))] + [
+                tuple(self.first_stage + i for i, st in enumerate(self.stages) if st.level == k) for k in numbered
+            ]) if numbered else ()
+            object.__setattr__(self, "_levels_cache", cached)
+        return cached
 
     def is_check(self, task: int) -> bool:
         return self.n_chunks <= task < self.first_stage
@@ -194,7 +211,11 @@ def plan(spec, chunk_points: int | None = None) -> Plan:
     weights = {}
     if step_dim in dims:
         weights[step_dim] = steps_per_period(np.asarray(spec.axes[step_dim], dtype=float), spec.scan_options)
-    cut = Plan(dims, shape, choose_chunks(shape, points, unsplit, kind.align, last), weights=weights)
+    if refined(spec):  # its level tasks read their chunk with a halo: square chunks (square_chunks says why)
+        chunks = square_chunks(shape, points)
+    else:
+        chunks = choose_chunks(shape, points, unsplit, kind.align, last)
+    cut = Plan(dims, shape, chunks, weights=weights)
     if pooled(spec):
         cut = Plan(dims, shape, cut.chunks, check_parts(spec, shape, points), weights)
     stages = tuple(kind.stage_tasks(spec, cut))

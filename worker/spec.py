@@ -22,6 +22,7 @@ from rayduff_kernels.model import DEFAULTS, FIELD_NAMES
 from rayduff_kernels.options import ScanOptions
 from rayduff_kernels.validation import InputError
 
+from . import refinement
 from .axes import axis_length, axis_values, normalize_axis, public_field
 from .chunking import default_chunk_points
 from .kinds import get_kind
@@ -99,8 +100,10 @@ class ScanSpec:
                                        f"{max_points} per job")
         axes = {name: axis_values(name, spec) for name, spec in axes_in.items()}
         options = k.resolve_options(options_in)
-        if options.get("chunk_points") is None:  # its default depends on the grid
-            options["chunk_points"] = default_chunk_points(points)
+        k.check_request(lengths, options)
+        if options.get("chunk_points") is None:  # its default depends on the grid (and on refinement)
+            refining = k.refine_by and options.get(refinement.REFINE.name)
+            options["chunk_points"] = refinement.default_chunk_points(options) if refining else default_chunk_points(points)
         return cls(
             kind=k.name,
             params=params,

@@ -111,10 +111,12 @@ class JobStore:
                 self.zarr_store(), mode="w", compute=False, consolidated=True, zarr_format=3, encoding=encoding
             )
 
-    def mark_finished(self, status: str, message: str | None = None, when: str | None = None) -> None:
+    def mark_finished(self, status: str, message: str | None = None, when: str | None = None,
+                      attrs: Mapping[str, Any] | None = None) -> None:
         """Rewrite the store's global attributes once its job ended: ``job_status`` (``status``:
         ``"successful"`` or ``"failed"``; ``"running"`` since the template), ``job_finished``
-        (ISO time), ``job_message`` (the reason of a failure) and a line of ``history``.
+        (ISO time), ``job_message`` (the reason of a failure), a line of ``history``, and
+        ``attrs`` (what the job's kind adds at its end: a refined map's computed fraction).
 
         The only change to the store's metadata after its template: the root ``zarr.json``,
         which holds the attributes and the consolidated metadata of the arrays, is rewritten
@@ -124,12 +126,12 @@ class JobStore:
 
         when = when or _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
         group = self.open_group("r+")
-        attrs = {JOB_STATUS: status, "job_finished": when}
+        ended = {**dict(attrs or {}), JOB_STATUS: status, "job_finished": when}
         if message:
-            attrs["job_message"] = str(message)
+            ended["job_message"] = str(message)
         history = str(group.attrs.get("history", ""))
-        attrs["history"] = (history + "\n" if history else "") + f"{when} job ended {status}"
-        group.attrs.update(attrs)
+        ended["history"] = (history + "\n" if history else "") + f"{when} job ended {status}"
+        group.attrs.update(ended)
 
     def has_template(self) -> bool:
         return self.fs.exists(f"{self.result_path}/zarr.json")
@@ -172,6 +174,18 @@ class JobStore:
                 list(pool.map(put, first))  # raises the first write's error, if any
         if last in checked:
             put(last)
+
+    def read_region(self, names, sel: tuple[slice, ...]) -> dict[str, np.ndarray]:
+        """The values of the variables ``names`` over the slices ``sel``, as stored (a point
+        never written reads as its fill value), read concurrently as :meth:`write_region` writes."""
+        group = self.open_group("r")
+
+        def get(name: str) -> np.ndarray:
+            return np.asarray(group[name][sel])
+
+        names = list(names)
+        with ThreadPoolExecutor(max_workers=max(1, min(len(names), _WRITE_THREADS))) as pool:
+            return dict(zip(names, pool.map(get, names)))
 
     # ------------------------------------------------------------------ check records
     def _check_path(self, part: int) -> str:

@@ -1,4 +1,4 @@
-"""What a dask worker runs: one task of one job (a chunk, or a check part).
+"""What a dask worker runs: one task of one job (a chunk, a check part, or a stage task of its kind).
 
 :func:`run_chunk` checks whether the task is already done (then it only reports so) or the
 job dismissed, computes the chunk's block with the kernels (stopping at a block boundary if
@@ -21,10 +21,13 @@ import uuid
 from collections import OrderedDict
 from typing import Any, Mapping
 
+import numpy as np
+
 import rayduff_kernels  # noqa: F401  (imported once per worker process)
 
 from . import checks
 from .planning import plan
+from .refinement import COMPUTED
 from .spec import ScanSpec
 from .store import JobStore
 from .template import regions
@@ -108,11 +111,12 @@ def run_chunk(task: ChunkTask) -> dict[str, Any]:
         extra = {}
         if checks.pooled(spec):
             extra["fine"] = _fine_lookup(store, the_plan, chunk)
-        data = spec.kind_obj.compute_block(spec, block, should_stop, **extra)
+        data = spec.kind_obj.compute_chunk(spec, block, should_stop, **extra)
         if data is None or _gone(store, True):
             return {**base, "status": "dismissed"}
         store.write_region(data, regions(spec, block), last=spec.kind_obj.marker)
-        points = int(the_plan_points(block))
+        # a refined map's chunk task computes its coarse lattice only
+        points = int(np.sum(data[COMPUTED] == 1)) if COMPUTED in data else int(the_plan_points(block))
     record = {
         **base,
         "run": uuid.uuid4().hex,

@@ -27,9 +27,13 @@ class StageTask:
     ``depends_on`` (task numbers of the job's plan) is done.
 
     ``name`` says what it is (for records and logs); ``cost`` its relative work (orders the
-    tasks, never a result); ``payload`` what the kind needs to run it (JSON-able)."""
+    tasks, never a result); ``payload`` what the kind needs to run it (JSON-able); ``level``
+    the progressive level of the job's result it belongs to (levels of refinement, 1, 2, ...:
+    once every task of levels up to k is done, the store reads as the map at level k; the
+    chunk and check tasks are level 0), None for a task of no level (a job-level merge)."""
 
     name: str
     depends_on: tuple[int, ...] = ()
     cost: float = 1.0
     payload: Mapping[str, Any] = field(default_factory=dict)
+    level: int | None = None

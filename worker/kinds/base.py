@@ -6,7 +6,10 @@ A kind is a small object (one module each under :mod:`worker.kinds`) that answer
 * which options apply (a subset of :class:`rayduff_kernels.ScanOptions`, with kind-specific
   defaults, plus options of its own, usually a kernel function's keywords renamed),
 * the dataset it produces (grid dimensions, trailing dimensions, variables, coordinates),
-* how one block of the grid is computed with the kernels (:meth:`Kind.compute_block`).
+* how one block of the grid is computed with the kernels (:meth:`Kind.compute_block`),
+* optionally, which variables decide where a 2-D map is refined (:attr:`Kind.refine_by`) and
+  how any set of its points is computed (:meth:`Kind.compute_points`): such a kind offers the
+  option ``refine`` (:mod:`worker.refinement`).
 
 Options are :class:`rayduff_kernels.validation.Option` objects taken from the kernels
 (``ScanOptions.option``, ``HB_OPTIONS``, ...): their bounds, defaults and descriptions are
@@ -24,7 +27,9 @@ from rayduff_kernels.model import FIELD_NAMES, get_field
 from rayduff_kernels.options import ScanOptions
 from rayduff_kernels.validation import InputError, Option
 
+from .. import refinement
 from ..chunking import DEFAULT_CHUNK_MAX, DEFAULT_CHUNK_MIN, DEFAULT_CHUNK_SHARE
+from ..lattice import Decider
 from ..types import Block, ShouldStop, StageTask
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -32,8 +37,8 @@ if TYPE_CHECKING:  # pragma: no cover
 
     from worker.spec import ScanSpec
 
-__all__ = ["Option", "Variable", "Kind", "ShouldStop", "scan_option", "axis_attrs", "CHUNK_OPTION", "FRESH_OPTION",
-           "PRESENTATION_OPTIONS"]
+__all__ = ["Option", "Variable", "Kind", "ShouldStop", "Decider", "scan_option", "axis_attrs", "CHUNK_OPTION",
+           "FRESH_OPTION", "PRESENTATION_OPTIONS"]
 
 
 def scan_option(name: str, default: Any = None) -> Option:
@@ -100,6 +105,13 @@ class Kind:
     resolution_check: bool = False
     #: Tangent vectors the kernels integrate for this kind (0, 1 or 2; simulate-based kinds).
     tangents: int = 0
+    #: The variables whose agreement decides where a refined 2-D map is refined (option
+    #: ``refine``, offered when this is not empty; :mod:`worker.refinement`). Adding one (an
+    #: attractor id) is one more :class:`Decider`.
+    refine_by: tuple[Decider, ...] = ()
+    #: The value an inferred point of a refined map takes in each integer variable that does not
+    #: decide refinement (a flag that only a computation can set, such as the half-step check).
+    refine_inferred: Mapping[str, int] = {}
 
     # ---------------------------------------------------------------- options
     def options(self) -> dict[str, Option]:
@@ -107,7 +119,8 @@ class Kind:
         cached = self.__dict__.get("_options")
         if cached is None:
             cached = {name: scan_option(name, default) for name, default in self.scan_options.items()}
-            for opt in self.extra_options + (CHUNK_OPTION, FRESH_OPTION):
+            refine = refinement.REFINE_OPTIONS if self.refine_by else ()
+            for opt in self.extra_options + refine + (CHUNK_OPTION, FRESH_OPTION):
                 cached[opt.name] = opt
             self.__dict__["_options"] = cached
         return cached
@@ -131,6 +144,12 @@ class Kind:
 
     def adjust_defaults(self, resolved: dict[str, Any], given: Mapping[str, Any]) -> None:
         """Hook: change defaults that depend on other options (in place)."""
+
+    def check_request(self, lengths: Mapping[str, int], options: Mapping[str, Any]) -> None:
+        """Raise :class:`InputError` where the axes (name → number of points) and the resolved
+        options do not go together (a refined map of one axis)."""
+        if self.refine_by:
+            refinement.check_request(lengths, options)
 
     def scan_options_for(self, options: Mapping[str, Any]) -> ScanOptions:
         """The :class:`ScanOptions` the kernels get for these (resolved) options."""
@@ -187,20 +206,49 @@ class Kind:
         Kinds with :attr:`resolution_check` take ``fine``: the lookup of the check tasks' outcomes."""
         raise NotImplementedError
 
+    def compute_points(self, spec: "ScanSpec", indices: np.ndarray, should_stop: ShouldStop):
+        """Compute every variable but ``computed`` at the grid points ``indices`` (flat, C order
+        over the grid), each a 1-D array in their order; None if stopped. Kinds that can refine
+        (:attr:`refine_by`) compute a refined map's points with it."""
+        raise NotImplementedError(f"kind {self.name} computes no single points")
+
+    def compute_chunk(self, spec: "ScanSpec", block: Block, should_stop: ShouldStop, **kw):
+        """What a chunk task computes over ``block``: :meth:`compute_block`, or for a refined
+        map its coarse lattice only (:func:`worker.refinement.coarse_block`)."""
+        if refinement.refined(spec):
+            return refinement.coarse_block(self, spec, block, should_stop)
+        return self.compute_block(spec, block, should_stop, **kw)
+
+    def pools_check(self, spec: "ScanSpec") -> bool:
+        """Whether the job's half-step check runs as check tasks over the whole grid
+        (:mod:`worker.checks`). Not for a refined map: those would check points it never
+        computes; it runs the kernels' own check on the points it computes instead."""
+        return self.resolution_check and not refinement.refined(spec)
+
     # ---------------------------------------------------------------- stage tasks
     def stage_tasks(self, spec: "ScanSpec", plan) -> tuple[StageTask, ...]:
         """Tasks of the kind's own after the job's chunk and check tasks (``plan``: the job's
         :class:`~worker.planning.Plan` without them): a job-level merge of what the chunks
         found, levels of refinement. Each names the tasks it depends on (task numbers: chunks
-        ``0 .. plan.n_chunks - 1``, checks next, then these in their order). None by default."""
-        return ()
+        ``0 .. plan.n_chunks - 1``, checks next, then these in their order). By default the
+        levels of a refined map (:func:`worker.refinement.level_tasks`; none for other jobs): a
+        kind adding tasks of its own appends them to ``super().stage_tasks(spec, plan)``."""
+        return refinement.level_tasks(spec, plan)
 
     def run_stage_task(self, spec: "ScanSpec", task: StageTask, store, should_stop: ShouldStop) -> int | None:
         """Run stage task ``task`` of a job whose store is ``store`` (a
         :class:`~worker.store.JobStore`), once the tasks it depends on are done: read what they
         wrote, write what it computes. Returns the points it computed (for its record), or None
-        if stopped (the job was dismissed)."""
-        raise NotImplementedError(f"kind {self.name} declares no stage tasks")
+        if stopped (the job was dismissed). By default a level of a refined map."""
+        if refinement.is_level_task(task):
+            return refinement.run_level(self, spec, task, store, should_stop)
+        raise NotImplementedError(f"kind {self.name} declares no stage task {task.name!r}")
+
+    # ---------------------------------------------------------------- the job's end
+    def finished_attrs(self, spec: "ScanSpec", store) -> dict[str, Any]:
+        """Attributes the job's store gains when it ends successfully, beside ``job_status``
+        (:meth:`worker.store.JobStore.mark_finished`): by default what a refined map computed."""
+        return refinement.finished_attrs(spec, store)
 
     # ---------------------------------------------------------------- presentation
     def plot(self, ds) -> "Figure":
@@ -210,6 +258,12 @@ class Kind:
         :mod:`worker.kinds.plotting`), never at import, so a worker computing chunks or a
         client that only submits never loads it."""
         raise NotImplementedError(f"kind {self.name} draws no plot")
+
+    def preview(self, spec: "ScanSpec", ds, level: int):
+        """The dataset to plot while the job runs, once its progressive levels up to ``level``
+        are done (:attr:`worker.planning.Plan.levels`), or None: by default a refined map on the
+        lattice of that level (:func:`worker.refinement.level_view`)."""
+        return refinement.level_view(spec, ds, level)
 
     def findings(self, ds) -> tuple[str, list[str]]:
         """What the job's dataset ``ds`` shows, in words (Markdown), and the statements where it

@@ -77,7 +77,8 @@ def _plot_basin(ds: xr.Dataset) -> Figure:
     ydim, xdim = (dims[1], dims[0]) if dims == ["x0", "v0"] else (dims[0], dims[1])
     escaped = P.escaped_mask(ds, (ydim, xdim))
     show_escape = "escape_time" in ds and escaped is not None and bool(escaped.any())
-    ncol = 3 if show_escape else 2
+    refined_map = P.COMPUTED in ds  # a refined map: where it was computed and where inferred, too
+    ncol = 2 + show_escape + refined_map
     fig = P.Figure(figsize=(6 * ncol, 5), layout="constrained")
     left, right = fig.add_subplot(1, ncol, 1), fig.add_subplot(1, ncol, 2)
     xs, ys = P.coord(ds, xdim), P.coord(ds, ydim)
@@ -90,7 +91,8 @@ def _plot_basin(ds: xr.Dataset) -> Figure:
     total = max(int((classes >= 0).sum()), 1)
     handles = [P.Patch(color=c, label=f"{name} ({100.0 * (classes == i).sum() / total:.0f} %)")
                for i, (name, c) in enumerate(BASIN_CLASSES)]
-    left.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=3, fontsize=8, frameon=False)
+    left.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=3, fontsize=8, frameon=False,
+                title="shares of the computed and inferred points" if refined_map else None, title_fontsize=8)
     left.set_xlabel(P.label(xs, xdim))
     left.set_ylabel(P.label(ys, ydim))
     left.set_title("regime", fontsize=9)
@@ -98,5 +100,7 @@ def _plot_basin(ds: xr.Dataset) -> Figure:
     right.set_title(ds["lle"].attrs.get("long_name", "lle"), fontsize=9)
     if show_escape:
         _escape_panel(fig, fig.add_subplot(1, ncol, 3), ds, ydim, xdim)
+    if refined_map:
+        P.known_panel(fig, fig.add_subplot(1, ncol, ncol), ds, ydim, xdim)
     P.title(fig, ds, "Basin of chaoticity", exclude=dims)
     return fig

@@ -8,8 +8,10 @@ import numpy as np
 
 from rayduff_kernels.options import ScanOptions
 
-from .base import Kind
-from .simulation import SUBBLOCK_ALIGN, omega_dim, per_point_variables, simulate_block
+from ..grid import coordinates
+from ..refinement import COMPUTED, COMPUTED_ATTRS, refined
+from .base import Decider, Kind, Variable
+from .simulation import SUBBLOCK_ALIGN, omega_dim, per_point_variables, simulate_block, simulate_points
 
 if TYPE_CHECKING:  # pragma: no cover  (annotations only: matplotlib is imported where a plot is drawn)
     import xarray as xr
@@ -38,15 +40,24 @@ class Lyapunov(Kind):
     align = SUBBLOCK_ALIGN
     resolution_check = True
     tangents = 2
+    #: a refined map (option refine) is refined where these differ
+    refine_by = (Decider("regime"), Decider("period"), Decider("lle", "refine_lle_tol"))
+    #: an inferred point was never checked at half the step
+    refine_inferred = {"resolved": -1}
 
     def step_dim(self, spec):
         return omega_dim(spec)
 
     def variables(self, spec):
-        return per_point_variables(EXPONENT_VARIABLES, tuple(spec.axes))
+        extra = [Variable(COMPUTED, tuple(spec.axes), "int8", COMPUTED_ATTRS)] if refined(spec) else []
+        return per_point_variables(EXPONENT_VARIABLES, tuple(spec.axes)) + extra
 
     def compute_block(self, spec, block, should_stop, fine=None):
         return simulate_block(spec, block, should_stop, tangents=self.tangents, keys=EXPONENT_VARIABLES, fine=fine)
+
+    def compute_points(self, spec, indices, should_stop):
+        return simulate_points(spec, coordinates(spec, indices, spec.shape), len(indices), should_stop,
+                               tangents=self.tangents, keys=EXPONENT_VARIABLES)
 
     def plot(self, ds):
         """1-D: the exponents over the parameter (standard-error band); 2-D: a heat map of the
@@ -59,10 +70,17 @@ class Lyapunov(Kind):
 
         regime = ds["regime"].values
         n = regime.size
-        frac = {k: 100.0 * float(np.sum(np.isin(regime, v))) / n for k, v in
-                (("regular", (1, 2)), ("chaotic", (3,)), ("escaped", (0,)))}
+        frac = regime_shares(regime)
         text = (f"Of {n} initial conditions: regular {frac['regular']:.1f} %, chaotic {frac['chaotic']:.1f} %, "
                 f"escaped {frac['escaped']:.1f} %.")
+        counts = R.known_counts(ds)
+        if counts is not None:  # a refined map: say which points the shares are of
+            alone = regime_shares(regime[np.asarray(ds[R.COMPUTED].values) == 1])
+            text += (f" The shares are of every point of the refined map, {counts['computed']} computed and "
+                     f"{counts['inferred']} inferred from uniform cells"
+                     + (f" ({counts['unknown']} not known yet)" if counts["unknown"] else "")
+                     + f"; of the computed points alone, which crowd along the boundaries: regular "
+                       f"{alone['regular']:.1f} %, chaotic {alone['chaotic']:.1f} %, escaped {alone['escaped']:.1f} %.")
         lle = ds["lle"].values
         if np.isfinite(lle).any():
             text += f" Largest exponent over the grid {np.nanmax(lle):.3g}."
@@ -79,6 +97,14 @@ class Lyapunov(Kind):
             disagree.append("not one chaotic initial condition, where the paper shows a basin of chaoticity")
         return text, disagree
 
+
+
+def regime_shares(regime: np.ndarray) -> dict[str, float]:
+    """Percent of ``regime``'s points (all of them, missing ones included in the count) that are
+    regular (periodic or quasiperiodic), chaotic and escaped."""
+    n = max(1, regime.size)
+    return {k: 100.0 * float(np.sum(np.isin(regime, v))) / n for k, v in
+            (("regular", (1, 2)), ("chaotic", (3,)), ("escaped", (0,)))}
 
 
 def plot_exponents(ds: xr.Dataset) -> Figure:
@@ -110,8 +136,11 @@ def plot_exponents(ds: xr.Dataset) -> Figure:
         P.title(fig, ds, "Lyapunov exponents", exclude=dims)
         return fig
     ydim, xdim = dims[0], dims[1]
-    fig = P.Figure(figsize=(7.5, 5.5), layout="constrained")
-    ax = fig.add_subplot()
+    refined_map = P.COMPUTED in ds  # a refined map: beside it, where it was computed and where inferred
+    fig = P.Figure(figsize=(13.5 if refined_map else 7.5, 5.5), layout="constrained")
+    ax = fig.add_subplot(1, 2 if refined_map else 1, 1)
     P.heatmap(fig, ax, ds, "lle", ydim, xdim)
+    if refined_map:
+        P.known_panel(fig, fig.add_subplot(1, 2, 2), ds, ydim, xdim)
     P.title(fig, ds, "Largest Lyapunov exponent", exclude=dims)
     return fig

@@ -29,9 +29,9 @@ from matplotlib.transforms import blended_transform_factory
 from rayduff_kernels.model import FIELDS, get_field
 from rayduff_kernels.validation import InputError
 
-from .reading import forcing_periods
+from .reading import COMPUTED, forcing_periods, known_counts, known_note
 
-__all__ = ["figure", "render", "label", "LLE_CMAP", "ESCAPED_COLOR", "Figure", "Line2D", "Patch", "ListedColormap",
+__all__ = ["figure", "render", "label", "known_panel", "COMPUTED", "LLE_CMAP", "ESCAPED_COLOR", "Figure", "Line2D", "Patch", "ListedColormap",
            "BoundaryNorm", "LogNorm", "Normalize", "forcing_periods"]
 
 ESCAPED_COLOR = "#d62728"
@@ -88,10 +88,37 @@ def fixed_params_text(ds: xr.Dataset, exclude=()) -> str:
 
 
 def title(fig: Figure, ds: xr.Dataset, what: str, exclude=()) -> None:
+    """The figure's title: what it shows, the job, the fixed parameters; for a refined map how its
+    points are known, and the level shown while its job runs (``ds.attrs["level_note"]``)."""
     params = fixed_params_text(ds, exclude)
     job = ds.attrs.get("job_id")
     head = what + (f"  (job {str(job)[:12]})" if job else "")
-    fig.suptitle(head + ("\n" + params if params else ""), fontsize=9)
+    notes = [n for n in (ds.attrs.get("level_note"), known_note(ds)) if n]
+    fig.suptitle(head + "".join("\n" + n for n in [params, *notes] if n), fontsize=9)
+
+
+#: Colours of a refined map's points by how they are known: computed, inferred (not yet known: blank).
+KNOWN_COLOURS = ("#d9d9d9", "#252525")
+
+
+def known_panel(fig: Figure, ax, ds: xr.Dataset, ydim: str, xdim: str) -> None:
+    """Where a refined map was computed (dark) and where inferred from uniform cells (light);
+    blank where not known yet. Inferred points are never shown as computed."""
+    flags = np.asarray(ds[COMPUTED].transpose(ydim, xdim).values, dtype=float)
+    xs, ys = coord(ds, xdim), coord(ds, ydim)
+    ax.pcolormesh(np.asarray(xs.values), np.asarray(ys.values), np.ma.masked_invalid(flags),
+                  cmap=ListedColormap(list(KNOWN_COLOURS)), norm=BoundaryNorm([-0.5, 0.5, 1.5], 2), shading="nearest")
+    counts = known_counts(ds)
+    total = max(1, sum(counts.values()))
+    handles = [Patch(color=KNOWN_COLOURS[1], label=f"computed ({100.0 * counts['computed'] / total:.1f} %)"),
+               Patch(color=KNOWN_COLOURS[0], label=f"inferred ({100.0 * counts['inferred'] / total:.1f} %)")]
+    if counts["unknown"]:
+        handles.append(Patch(facecolor="white", edgecolor="0.5",
+                             label=f"not known yet ({100.0 * counts['unknown'] / total:.1f} %)"))
+    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=3, fontsize=8, frameon=False)
+    ax.set_xlabel(label(xs, xdim))
+    ax.set_ylabel(label(ys, ydim))
+    ax.set_title("how each point is known", fontsize=9)
 
 
 def escaped_mask(ds: xr.Dataset, dims) -> np.ndarray | None:

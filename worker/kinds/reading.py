@@ -1,4 +1,4 @@
-"""Reading a job's dataset back: forcing periods, runs of a mask along an axis, escape times.
+"""Reading a job's dataset back: forcing periods, runs of a mask along an axis, escape times, how a refined map's points are known.
 
 What the kinds' plots (:mod:`worker.kinds.plotting`) and findings (``Kind.findings``) share;
 numpy and xarray only.
@@ -12,7 +12,9 @@ import numpy as np
 
 from rayduff_kernels.model import forcing_period
 
-__all__ = ["forcing_periods", "runs", "escape_times"]
+from ..refinement import COMPUTED
+
+__all__ = ["forcing_periods", "runs", "escape_times", "COMPUTED", "known_counts", "known_note"]
 
 
 def forcing_periods(ds, times) -> np.ndarray:
@@ -58,3 +60,26 @@ def escape_times(ds) -> str:
         transient = None
     tail = f"; the transient is {transient} periods" if transient is not None else ""
     return f", after {np.min(n):.3g} to {np.max(n):.3g} forcing periods (median {np.median(n):.3g}{tail})"
+
+
+def known_counts(ds) -> dict[str, int] | None:
+    """A refined map's points by how they are known: ``computed``, ``inferred`` (from a uniform
+    cell of the refinement) and ``unknown`` (not yet, while the job runs); None for other maps."""
+    if COMPUTED not in ds:
+        return None
+    flags = np.asarray(ds[COMPUTED].values, dtype=float)  # decoded: the fill value reads NaN
+    return {"computed": int(np.sum(flags == 1)), "inferred": int(np.sum(flags == 0)),
+            "unknown": int(np.sum(np.isnan(flags)))}
+
+
+def known_note(ds) -> str:
+    """"refined map: 12.3 % of 4225 points computed, 87.7 % inferred ..." for a refined map, else ""."""
+    counts = known_counts(ds)
+    if counts is None:
+        return ""
+    total = max(1, sum(counts.values()))
+    text = (f"refined map: {100.0 * counts['computed'] / total:.1f} % of {total} points computed, "
+            f"{100.0 * counts['inferred'] / total:.1f} % inferred from uniform cells")
+    if counts["unknown"]:
+        text += f", {100.0 * counts['unknown'] / total:.1f} % not known yet"
+    return text

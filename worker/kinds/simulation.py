@@ -21,8 +21,8 @@ from ..grid import flat_indices, grid_points, omegas
 from ..types import Block, FineLookup, ShouldStop
 from .base import Variable
 
-__all__ = ["SUBBLOCK_POINTS", "SUBBLOCK_ALIGN", "simulate_block", "per_point_variables", "sample_variables",
-           "omega_dim"]
+__all__ = ["SUBBLOCK_POINTS", "SUBBLOCK_ALIGN", "simulate_block", "simulate_points", "per_point_variables",
+           "sample_variables", "omega_dim"]
 
 #: Points per kernel call: whole lockstep blocks (a partial block pads its lanes, wasting work),
 #: and small enough that a dismissal is honoured within a fraction of a second.
@@ -61,6 +61,39 @@ def omega_dim(spec) -> str | None:
     return "Omega" if "Omega" in spec.axes else None
 
 
+def simulate_points(
+    spec, points: dict[str, np.ndarray], n: int, should_stop: ShouldStop, *, tangents: int, keys: tuple[str, ...],
+    options=None,
+) -> dict[str, np.ndarray] | None:
+    """``simulate`` at ``n`` points whose axis coordinates are ``points`` (axis name → 1-D
+    array), the spec's fixed parameters elsewhere; returns ``keys``, each (n, ...) in the
+    points' order, or None if stopped. ``options``: the kernels' options (default the spec's,
+    its half-step check included)."""
+    options = spec.scan_options if options is None else options
+    # DESIGN CHOICE: points run in lockstep only with points of the same steps per period (a
+    # function of Omega), and a short group pads its lanes; so sub-blocks are cut from the
+    # points ordered by their step count, or a scan over Omega would run mostly padding.
+    Omega = omegas(spec, points, n)
+    order = np.argsort(steps_per_period(Omega, options), kind="stable")
+    parts: dict[str, list[np.ndarray]] = {k: [] for k in keys}
+    for lo in range(0, n, SUBBLOCK_POINTS):
+        if should_stop():
+            return None
+        idx = order[lo:lo + SUBBLOCK_POINTS]
+        params: dict[str, Any] = dict(spec.params)
+        params.update({name: values[idx] for name, values in points.items()})
+        out = rk.simulate(params, options, tangents=tangents)  # looked up per call: tests count the calls
+        for k in keys:
+            parts[k].append(np.asarray(out[k]))
+    flat = {}
+    for k in keys:
+        ordered = np.concatenate(parts[k], axis=0)
+        arr = np.empty_like(ordered)
+        arr[order] = ordered
+        flat[k] = arr
+    return flat
+
+
 def simulate_block(
     spec, block: Block, should_stop: ShouldStop, *, tangents: int, keys: tuple[str, ...],
     fine: FineLookup | None = None,
@@ -74,27 +107,9 @@ def simulate_block(
     wanted = tuple(dict.fromkeys(keys + (CHECK_KEYS if fine is not None else ())))
     shape, points = grid_points(spec, block)
     n = int(np.prod(shape)) if shape else 1
-    # DESIGN CHOICE: points run in lockstep only with points of the same steps per period (a
-    # function of Omega), and a short group pads its lanes; so sub-blocks are cut from the
-    # points ordered by their step count, or a scan over Omega would run mostly padding.
-    Omega = omegas(spec, points, n)
-    order = np.argsort(steps_per_period(Omega, options), kind="stable")
-    parts: dict[str, list[np.ndarray]] = {k: [] for k in wanted}
-    for lo in range(0, n, SUBBLOCK_POINTS):
-        if should_stop():
-            return None
-        idx = order[lo:lo + SUBBLOCK_POINTS]
-        params: dict[str, Any] = dict(spec.params)
-        params.update({name: values[idx] for name, values in points.items()})
-        out = rk.simulate(params, run_options, tangents=tangents)  # looked up per call: tests count the calls
-        for k in wanted:
-            parts[k].append(np.asarray(out[k]))
-    flat = {}
-    for k in wanted:
-        ordered = np.concatenate(parts[k], axis=0)
-        arr = np.empty_like(ordered)
-        arr[order] = ordered
-        flat[k] = arr
+    flat = simulate_points(spec, points, n, should_stop, tangents=tangents, keys=wanted, options=run_options)
+    if flat is None:
+        return None
     if fine is not None:
         hit, outcome = fine(flat_indices(spec, block, tuple(len(a) for a in spec.axes.values())))
         if hit.any():

@@ -1,0 +1,314 @@
+"""Refined maps (option ``refine``, issue 17 must-show 1), in process: every task of a job run in
+plan order with the worker's own task function, the store read back.
+
+* The lattice rules against brute force (which cells are uniform).
+* A kind defined here whose label is a disc in closed form (no kernels): every computed point is
+  the closed form, every inferred point too, no point is computed twice, and the result is the
+  same however the grid is cut into chunks.
+* The Lyapunov map of tests/damping_map.py, whose regime boundary is the straight line
+  mu + k1 = -0.02 (a damping whose sign, shifted by the chaos threshold, decides decay or
+  growth): every computed point equals ``rayduff_kernels.simulate`` at that point bit for bit,
+  every inferred point lies on the side of the line its label says, and the points computed grow
+  like the boundary's length, not the map's area: over 65, 129 and 257 points a side (the coarse
+  lattice 9 x 9 each time) the fitted exponent of computed points against resolution is 1 +- 0.15.
+"""
+
+from __future__ import annotations
+
+import shutil
+import warnings
+
+import numpy as np
+import pytest
+import xarray as xr
+
+import rayduff_kernels as rk
+from rayduff_kernels.validation import InputError
+
+import damping_map as M
+from worker import tasks
+from worker.grid import coordinates
+from worker.kinds import register
+from worker.kinds.base import Decider, Kind, Variable
+from worker.lattice import LevelStep, lattice, point_levels, strides, uniform_cells, window
+from worker.planning import plan
+from worker.refinement import COMPUTED, COMPUTED_ATTRS, refined
+from worker.spec import ScanSpec
+from worker.store import JobStore
+from worker.template import build_template
+
+pytestmark = pytest.mark.timeout(300)
+
+JOB = "0123456789abcdef0123456789abcdef"
+
+
+# ---------------------------------------------------------------------- a kind with a closed-form disc
+CALLS: list[np.ndarray] = []  # the points every compute_points call was given (this process)
+
+
+class Disc(Kind):
+    """label 1 inside the disc x0**2 + v0**2 < 1, else 0; r the distance from the centre."""
+
+    name = "test_disc"
+    title = "disc (refinement tests)"
+    description = "a closed-form label over (x0, v0)"
+    min_axes = max_axes = 2
+    axis_names = ("x0", "v0")
+    marker = "label"
+    refine_by = (Decider("label"),)
+
+    def variables(self, spec):
+        dims = tuple(spec.axes)
+        out = [Variable("label", dims, "int8", {"long_name": "inside the disc"}),
+               Variable("r", dims, "float64", {"long_name": "distance from the centre", "units": "1"})]
+        return out + ([Variable(COMPUTED, dims, "int8", COMPUTED_ATTRS)] if refined(spec) else [])
+
+    def compute_points(self, spec, indices, should_stop):
+        CALLS.append(np.asarray(indices).copy())
+        c = coordinates(spec, indices, spec.shape)
+        r = np.hypot(c["x0"], c["v0"])
+        return {"label": (r < 1.0).astype(np.int8), "r": r}
+
+    def compute_block(self, spec, block, should_stop):
+        raise AssertionError("a refined job computes its chunks through compute_points")
+
+
+@pytest.fixture
+def disc_kind():
+    """The disc kind, in this process's kind registry for the test only (the registry's other
+    users, such as tests/test_worker_store.py's walk over every kind, never see it)."""
+    from worker.kinds import KINDS
+
+    kind = register(Disc())
+    try:
+        yield kind
+    finally:
+        KINDS.pop(kind.name, None)
+
+
+def run_in_process(spec: ScanSpec, root) -> xr.Dataset:
+    """Every task of ``spec``'s job in plan order (what the executor submits, one at a time); the store."""
+    shutil.rmtree(root, ignore_errors=True)
+    store = JobStore(str(root), JOB)
+    store.write_template(build_template(spec, JOB))
+    the_plan = plan(spec)
+    done: set[int] = set()
+    for i in the_plan.order:
+        assert set(the_plan.depends_on(i)) <= done, i  # the order runs every task after its dependencies
+        rec = tasks.run_chunk({"root": str(root), "job_id": JOB, "spec": spec.dumps(), "chunk": i})
+        assert rec["status"] == "done", rec
+        done.add(i)
+    store.mark_finished("successful", attrs=spec.kind_obj.finished_attrs(spec, store))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return xr.open_zarr(store.zarr_store(read_only=True)).load()
+
+
+# ---------------------------------------------------------------------- the lattice rules
+def test_lattices_are_nested_and_end_at_the_last_index():
+    for n in (9, 10, 33, 50):
+        prev = None
+        for s in strides(4):
+            lat = lattice(n, s)
+            assert lat[0] == 0 and lat[-1] == n - 1 and np.all(np.diff(lat) <= s) and np.all(np.diff(lat) > 0)
+            if prev is not None:
+                assert set(prev) <= set(lat)
+            prev = lat
+        assert np.array_equal(prev, np.arange(n))
+        levels = point_levels(n, 4)
+        for k, s in enumerate(strides(4)):  # an index's level is the first lattice that holds it
+            assert set(np.flatnonzero(levels <= k)) == set(lattice(n, s))
+
+
+def test_uniform_cells_agree_with_brute_force():
+    rng = np.random.default_rng(7)
+    regime = rng.integers(0, 2, size=(7, 9)) * (rng.random((7, 9)) < 0.15)
+    lle = rng.normal(0.0, 0.01, size=(7, 9))
+    lle[rng.random((7, 9)) < 0.1] = np.nan
+    tol = 0.02
+    got = uniform_cells({"regime": regime, "lle": lle}, {"regime": 0.0, "lle": tol})
+    assert got.shape == (6, 8)
+    for i in range(6):
+        for j in range(8):
+            rows, cols = slice(max(0, i - 1), i + 3), slice(max(0, j - 1), j + 3)
+            r, e = regime[rows, cols], lle[rows, cols]
+            finite = e[np.isfinite(e)]
+            same_lle = np.isnan(e).all() or (np.isfinite(e).all() and finite.max() - finite.min() <= tol)
+            assert got[i, j] == (r.min() == r.max() and same_lle), (i, j)
+
+
+def test_a_level_infers_only_inside_uniform_cells_and_computes_its_lattice_elsewhere():
+    # one lattice point (stride 4) differs: the 16 cells whose stencils hold it are refined
+    n, s = 33, 4
+    lat = lattice(n, s)
+    values = np.zeros((lat.size, lat.size))
+    values[4, 4] = 1.0  # the point (16, 16)
+    uniform = uniform_cells({"v": values}, {"v": 0.0})
+    step = LevelStep((n, n), ((0, n), (0, n)), s, ((0, n), (0, n)))
+    coarse = np.isin(np.arange(n), lat)
+    unknown = ~(coarse[:, None] & coarse[None, :])
+    compute, infer = step.decide(uniform, unknown)
+    assert not (compute & infer).any() and not (compute & ~unknown).any()
+    refined_cells = ~uniform
+    assert refined_cells.sum() == 16 and refined_cells[2:6, 2:6].all()
+    # the refined cells span indices 8 .. 24: the stride-2 points there not yet known are computed
+    inside = np.zeros((n, n), bool)
+    inside[8:25, 8:25] = True
+    fine = (np.arange(n) % 2 == 0)
+    assert np.array_equal(compute, unknown & inside & fine[:, None] & fine[None, :])
+    assert np.array_equal(infer, unknown & ~inside)  # the others wait for the next level
+
+
+def test_a_window_holds_every_stencil_of_its_block():
+    for n, s, lo, hi in ((100, 8, 40, 60), (100, 8, 0, 10), (100, 8, 90, 100), (37, 4, 30, 37)):
+        w0, w1 = window(lo, hi, n, s)
+        lat = lattice(n, s)
+        for i in range(lo, hi):
+            j = np.searchsorted(lat, i, side="right") - 1  # the lattice point at or below i
+            # the cells holding i (one, or two when i is a lattice point) and one more cell each side
+            below = j - 2 if lat[j] == i else j - 1
+            need = lat[max(0, below)], lat[min(lat.size - 1, j + 2)]
+            assert w0 <= need[0] and need[1] < w1, (n, s, i)
+
+
+# ---------------------------------------------------------------------- requests
+def test_refine_is_offered_by_maps_and_checked():
+    spec = ScanSpec.parse("lyapunov", M.inputs(33, 3))
+    assert refined(spec) and spec.options["refine_lle_tol"] == 0.01
+    assert not refined(ScanSpec.parse("lyapunov", {"axes": {"F": {"start": 0, "stop": 1, "num": 3}}}))
+    with pytest.raises(InputError) as one_axis:
+        ScanSpec.parse("lyapunov", {"axes": {"F": {"start": 0, "stop": 1, "num": 30}}, "options": {"refine": True}})
+    assert one_axis.value.loc == ("options", "refine") and "two axes" in str(one_axis.value)
+    with pytest.raises(InputError) as short:
+        ScanSpec.parse("basin", {"axes": {"x0": {"start": 0, "stop": 1, "num": 8}, "v0": {"start": 0, "stop": 1, "num": 40}},
+                                 "options": {"refine": True}})
+    assert short.value.loc == ("options", "refine_levels") and "axis x0 has 8" in str(short.value)
+    with pytest.raises(InputError) as nowhere:
+        ScanSpec.parse("bifurcation", {"axes": {"F": {"start": 0, "stop": 1, "num": 3}}, "options": {"refine": True}})
+    assert nowhere.value.loc == ("options", "refine")
+
+
+def test_a_refined_plan_is_its_chunks_then_one_task_per_chunk_and_level():
+    spec = ScanSpec.parse("lyapunov", M.inputs(41, 3, chunk_points=100))
+    p = plan(spec)
+    assert not p.checks  # the points computed run the kernels' own check
+    assert p.chunks == (9, 9) and p.n_chunks == 25 and p.n_tasks == 3 * 25
+    assert [len(level) for level in p.levels] == [25, 25, 25]
+    assert p.levels[0] == tuple(range(25)) and p.levels[2] == tuple(range(50, 75))
+    for k in (1, 2):
+        s = strides(3)[k - 1]
+        for c in range(p.n_chunks):
+            task = p.levels[k][c]
+            block = p.block(c)
+            near = set()
+            for other in range(p.n_chunks):  # chunks the window touches, found by brute force
+                ob = p.block(other)
+                if all(window(block[d].start, block[d].stop, n, s)[0] < ob[d].stop
+                       and ob[d].start < window(block[d].start, block[d].stop, n, s)[1]
+                       for d, n in zip(p.dims, p.shape)):
+                    near.add(p.levels[k - 1][other])
+            assert set(p.depends_on(task)) == near, (k, c)
+
+
+# ---------------------------------------------------------------------- the disc
+def disc_inputs(n: int, **options) -> dict:
+    return {"axes": {"x0": {"start": -1.5, "stop": 1.5, "num": n}, "v0": {"start": -1.3, "stop": 1.7, "num": n}},
+            "options": {"refine": True, **options}}
+
+
+def test_the_disc_is_inferred_right_everywhere_and_no_point_is_computed_twice(tmp_path, disc_kind):
+    CALLS.clear()
+    spec = ScanSpec.parse("test_disc", disc_inputs(200, refine_levels=4, chunk_points=900))
+    ds = run_in_process(spec, tmp_path / "a")
+    x0, v0 = np.meshgrid(ds.x0.values, ds.v0.values, indexing="ij")
+    r = np.hypot(x0, v0)
+    flags = ds[COMPUTED].values
+    assert set(np.unique(flags)) == {0.0, 1.0}
+    np.testing.assert_array_equal(ds["label"].values, (r < 1.0).astype(float))  # computed and inferred alike
+    computed = flags == 1
+    np.testing.assert_allclose(ds["r"].values[computed], r[computed], rtol=0, atol=0)
+    # r (not deciding) is interpolated: bilinear error within a coarse cell's size at r's cusp, small elsewhere
+    err = np.abs(ds["r"].values - r)[~computed]
+    assert err.max() < 8 * 3.0 / 199 and np.abs(ds["r"].values - r)[~computed & (r > 0.5)].max() < 0.02
+    every = np.concatenate(CALLS)
+    assert every.size == np.unique(every).size == int(computed.sum())
+    assert set(every) == set(np.flatnonzero(computed))
+    assert computed.sum() < 0.25 * computed.size
+    assert ds.attrs["refine_computed_points"] == int(computed.sum())
+    assert sum(int(c) for c in ds.attrs["refine_computed_by_level"].strip("[]").split(",")) == int(computed.sum())
+    # the same map cut otherwise: the same result, point for point
+    again = run_in_process(ScanSpec.parse("test_disc", disc_inputs(200, refine_levels=4, chunk_points=2500)),
+                           tmp_path / "b")
+    for name in ("label", "r", COMPUTED):
+        np.testing.assert_array_equal(again[name].values, ds[name].values, err_msg=name)
+
+
+# ---------------------------------------------------------------------- must-show 1: a boundary in closed form
+#: (points a side, levels, chunk points): the coarse lattice is 9 x 9 at every resolution
+RESOLUTIONS = ((65, 4, 1024), (129, 5, 2048), (257, 6, 4096))
+
+
+def test_a_straight_boundary_is_refined_along_its_length_and_computed_exactly(tmp_path):
+    counts = []
+    for n, levels, chunk in RESOLUTIONS:
+        # DESIGN CHOICE: the exponent's tolerance is set above its range over this map, so the
+        # regime alone decides: the exponent is linear in mu + k1 here, and at the default 0.01
+        # its gradient would (rightly) refine every cell whose stencil spans more than 0.02 of it
+        spec = ScanSpec.parse("lyapunov", M.inputs(n, levels, chunk_points=chunk, refine_lle_tol=10.0))
+        assert plan(spec).n_chunks >= 4, n  # several chunks: levels read their neighbours' halos
+        ds = run_in_process(spec, tmp_path / str(n))
+        flags = ds[COMPUTED].values
+        assert not np.isnan(flags).any()
+        computed, inferred = flags == 1, flags == 0
+        # every computed point: the kernels at that point, bit for bit
+        ia, ib = np.nonzero(computed)
+        direct = rk.simulate({**M.PARAMS, "mu": ds.mu.values[ia], "k1": ds.k1.values[ib]}, spec.scan_options,
+                             tangents=2)
+        for name in ("lle", "lle2", "lle_stderr", "div_mean", "regime", "period", "escape_time", "resolved"):
+            np.testing.assert_array_equal(ds[name].values[computed], direct[name], err_msg=f"{n} {name}")
+        # every inferred point on the side of the line its label says (chaotic: the growth side)
+        regime = ds["regime"].values
+        growth = M.growth_side(ds)
+        assert np.array_equal(regime[inferred] == 3, growth[inferred]), n
+        assert set(np.unique(regime[inferred])) == {2.0, 3.0}
+        # ... and its exponent the closed form's (bilinear interpolation of a linear function)
+        assert np.abs(ds["lle"].values[inferred] - M.exponent(ds)[inferred]).max() < M.WINDOW_ERROR, n
+        assert (ds["resolved"].values[inferred] == -1).all()  # never checked: not presented as computed
+        assert ds.attrs["refine_computed_points"] == int(computed.sum())
+        assert ds.attrs["refine_computed_fraction"] == pytest.approx(computed.mean())
+        counts.append(int(computed.sum()))
+    slope = np.polyfit(np.log([n for n, _, _ in RESOLUTIONS]), np.log(counts), 1)[0]
+    print(f"computed points {counts} of {[n * n for n, _, _ in RESOLUTIONS]}: exponent {slope:.3f}")
+    assert abs(slope - 1.0) <= 0.15, (counts, slope)
+
+
+# ---------------------------------------------------------------------- presentation
+def _texts(fig) -> str:
+    parts = [fig._suptitle.get_text() if fig._suptitle else ""]
+    for ax in fig.axes:
+        parts.append(ax.get_title())
+        legend = ax.get_legend()
+        if legend is not None:
+            parts += [t.get_text() for t in legend.get_texts()] + [legend.get_title().get_text()]
+    return "\n".join(parts)
+
+
+def test_plots_and_findings_say_which_points_were_inferred(tmp_path):
+    from worker.kinds.plotting import figure
+
+    spec = ScanSpec.parse("lyapunov", M.inputs(33, 3, refine_lle_tol=10.0))
+    ds = run_in_process(spec, tmp_path / "p")
+    n_computed = int((ds[COMPUTED].values == 1).sum())
+    share = 100.0 * n_computed / ds[COMPUTED].size
+    for kind in ("lyapunov", "basin"):
+        fig = figure(ds.assign_attrs(kind=kind))
+        text = _texts(fig)
+        assert "how each point is known" in text and f"computed ({share:.1f} %)" in text, kind
+        assert f"{share:.1f} % of {ds[COMPUTED].size} points computed" in text, kind
+    text, _ = spec.kind_obj.findings(ds)
+    assert f"{n_computed} computed and {ds[COMPUTED].size - n_computed} inferred" in text
+    # while running: the plot of a level done is drawn on its lattice and says so
+    view = spec.kind_obj.preview(spec, ds, 1)
+    assert dict(view.sizes) == {"mu": 9, "k1": 9} and np.array_equal(view.mu.values, ds.mu.values[::4])
+    assert "level 1 of 3: every 4-th point" in _texts(figure(view))
+    assert spec.kind_obj.preview(ScanSpec.parse("lyapunov", {"axes": {"F": {"values": [1.0, 2.0]}}}), ds, 1) is None

@@ -1,0 +1,289 @@
+"""A refined 2-D map (option ``refine``): its options, its levels as tasks, and what each level reads and writes.
+
+A kind offers refinement by naming the variables that decide it
+(:attr:`worker.kinds.base.Kind.refine_by`, :class:`~worker.lattice.Decider`) and computing any
+set of points (:meth:`~worker.kinds.base.Kind.compute_points`). A refined job then runs in
+``refine_levels`` levels (:mod:`worker.lattice` says which points each level computes and
+infers):
+
+* level 0 is the job's chunk tasks, each computing only the coarse lattice points of its block
+  (:func:`coarse_block`);
+* level k >= 1 is one stage task per chunk (:func:`level_tasks`), run once the level k - 1
+  tasks of its own and its neighbouring chunks are done: it reads their results from the store
+  with a halo (:func:`~worker.lattice.window`), computes the points its non-uniform cells need,
+  infers the points of its uniform cells, and writes its own chunk (:func:`run_level`).
+
+Every point of the result is *computed* (exactly as ``rayduff_kernels.simulate`` computes it),
+*inferred* from the uniform cell that holds it (floats, the exponents among them, interpolated
+bilinearly from its corners; integer labels that decide refinement copied, they agree at every
+corner; the kind's :attr:`~worker.kinds.base.Kind.refine_inferred` values for its other
+integers), or, while the job runs, not yet known: every variable then reads as its fill value.
+The variable ``computed`` (CF flags) says which. A known point never changes again, so once
+every task of levels 0..k is done the store holds a complete map on level k's lattice
+(:func:`level_view`).
+
+DESIGN CHOICE: the zarr chunks stay the unit of the job's tasks. A level is a stage task per
+chunk that writes only its own chunk, so no two tasks ever write one zarr chunk (each chunk is
+written by its level-k task after its level-(k-1) task, never at once), the task count is known
+when the job is planned (``refine_levels`` x chunks), and progress, resume and dismissal work as
+for any job. A level starts chunk by chunk as soon as the cells it depends on are done, not
+when the whole previous level is. The stage tasks are returned in level order, so a kind can
+append tasks of its own after them (a job-level merge depending on the last level).
+"""
+
+from __future__ import annotations
+
+import json
+from typing import TYPE_CHECKING, Any, Mapping
+
+import numpy as np
+
+from rayduff_kernels.types import fill_value, flag_attrs
+from rayduff_kernels.validation import InputError, Option
+
+from .grid import flat_indices
+from .lattice import LevelStep, lattice, on_lattice, point_levels, strides, uniform_cells, window
+from .types import Block, ShouldStop, StageTask
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .kinds.base import Kind
+
+__all__ = ["REFINE", "REFINE_LEVELS", "REFINE_LLE_TOL", "REFINE_OPTIONS", "COMPUTED", "COMPUTED_ATTRS", "refined",
+           "check_request", "default_chunk_points", "coarse_block", "level_tasks", "is_level_task", "run_level", "finished_attrs",
+           "level_view", "level_stride"]
+
+REFINE = Option(
+    "refine", "boolean", False,
+    "refine a 2-D map adaptively: compute a coarse lattice first (every 2**(refine_levels-1)-th point along "
+    "each axis), then, level by level, only the points of cells whose corners and neighbours differ in a "
+    "deciding variable (regime, period, or the largest exponent by more than refine_lle_tol), down to the "
+    "requested resolution; the other points are inferred from the uniform cell that holds them, and the "
+    "variable `computed` says which. Each level is written to the store as it completes",
+)
+REFINE_LEVELS = Option(
+    "refine_levels", "integer", 4,
+    "levels of a refined map (option refine): the coarse level takes every 2**(refine_levels-1)-th point "
+    "along each axis (default 4: every 8th), each further level halves the spacing; every axis needs more "
+    "points than that spacing",
+    minimum=2, maximum=12,
+)
+REFINE_LLE_TOL = Option(
+    "refine_lle_tol", "number", 0.01,
+    "a refined map's cell is refined where the largest Lyapunov exponents of its corners and neighbours differ "
+    "by more than this (1/time); by default the half-step check's own tolerance for exponents (check_lle_tol)",
+    minimum=0.0, maximum=100.0,
+)
+#: The options a kind that can refine offers (``Kind.refine_by`` not empty).
+REFINE_OPTIONS = (REFINE, REFINE_LEVELS, REFINE_LLE_TOL)
+
+#: The variable that says how each point of a refined map is known.
+COMPUTED = "computed"
+COMPUTED_ATTRS = {
+    "long_name": "how the point is known (refined map)",
+    **flag_attrs("inferred", "computed"),
+    "comment": "computed: the kernels ran at this point; inferred: it lies in a uniform cell of the refinement "
+               "(every corner and neighbour agree in the deciding variables) and takes the cell's values (its labels, "
+               "equal at every corner, copied; floats interpolated bilinearly from the corners; a flag only a "
+               "computation sets, such as `resolved`, at its not-checked value); missing "
+               "(the fill value): not known yet, the job is still running",
+}
+
+#: Payload key of a level's stage tasks.
+_LEVEL = "refine_level"
+
+
+def refined(spec) -> bool:
+    """Whether ``spec`` asks for a refined map of a kind that can refine."""
+    return bool(spec.kind_obj.refine_by) and bool(spec.options.get(REFINE.name))
+
+
+def check_request(lengths: Mapping[str, int], options: Mapping[str, Any]) -> None:
+    """Refuse a refined request that cannot be refined: not two axes, or an axis no longer
+    than the coarse level's spacing (:class:`InputError` at ``options.refine`` or ``options.refine_levels``)."""
+    if not options.get(REFINE.name):
+        return
+    if len(lengths) != 2:
+        raise InputError(("options", REFINE.name), f"refines maps over two axes; this request has {len(lengths)}")
+    spacing = strides(int(options[REFINE_LEVELS.name]))[0]
+    for name, n in lengths.items():
+        if n <= spacing:
+            raise InputError(("options", REFINE_LEVELS.name),
+                             f"the coarse level takes every {spacing}-th point, so every axis needs more than "
+                             f"{spacing} points; axis {name} has {n} (fewer levels, or more points)")
+
+
+def default_chunk_points(options: Mapping[str, Any]) -> int:
+    """A refined map's chunk size when the request gives none: 64 x S**2 points (S the coarse
+    level's spacing: 4096 at the default 4 levels), so a chunk's coarse lattice is one lockstep
+    block of the kernels (64 lanes).
+
+    DESIGN CHOICE: a level task computes only the points its cells need, scattered, and the
+    kernels run a partial block of 64 lanes at the cost of a whole one: with the unrefined
+    default (at most 1024 points, 16 coarse points at S = 8) every level-0 task ran a block
+    three quarters padding, and every level task paid ~65 ms of store reads and writes (its
+    chunk and halo) for a handful of trajectories (the 257 x 257 map of tests/test_refinement.py:
+    486 tasks, 35 s in one process)."""
+    return 64 * strides(int(options[REFINE_LEVELS.name]))[0] ** 2
+
+
+def level_stride(spec, level: int) -> int:
+    """The lattice spacing of level ``level`` (0: the coarsest) of a refined ``spec``."""
+    return strides(int(spec.options[REFINE_LEVELS.name]))[level]
+
+
+# ---------------------------------------------------------------------- level 0: the chunk tasks
+def _empty(kind: "Kind", spec, shape: tuple[int, ...]) -> dict[str, np.ndarray]:
+    """Arrays of ``shape`` for every variable of the kind, all at their fill value ("not known")."""
+    return {v.name: np.full(shape, fill_value(v.dtype), dtype=v.dtype) for v in kind.variables(spec)}
+
+
+def coarse_block(kind: "Kind", spec, block: Block, should_stop: ShouldStop) -> dict[str, np.ndarray] | None:
+    """Level 0 over ``block``: the points of the coarse lattice computed, the others not known."""
+    shape = spec.shape
+    ranges = [np.arange(block[d].start, block[d].stop) for d in spec.axes]
+    s = level_stride(spec, 0)
+    mask = on_lattice(ranges[0], shape[0], s)[:, None] & on_lattice(ranges[1], shape[1], s)[None, :]
+    out = _empty(kind, spec, mask.shape)
+    return out if _compute_into(kind, spec, block, mask, out, should_stop) else None
+
+
+def _compute_into(kind: "Kind", spec, block: Block, mask: np.ndarray, out: dict[str, np.ndarray],
+                  should_stop: ShouldStop) -> bool:
+    """Compute the points ``mask`` of ``block`` into the block's arrays ``out`` (marked computed);
+    False if stopped."""
+    if not mask.any():
+        return True
+    idx = flat_indices(spec, block, spec.shape).reshape(mask.shape)[mask]
+    values = kind.compute_points(spec, idx, should_stop)
+    if values is None:
+        return False
+    for name, v in values.items():
+        out[name][mask] = v
+    out[COMPUTED][mask] = 1
+    return True
+
+
+# ---------------------------------------------------------------------- levels 1..: stage tasks
+def _ranges(block: Mapping[str, slice], dims) -> tuple[tuple[int, int], ...]:
+    return tuple((int(block[d].start), int(block[d].stop)) for d in dims)
+
+
+def level_tasks(spec, plan) -> tuple[StageTask, ...]:
+    """The stage tasks of a refined ``spec`` (none otherwise): for each level k >= 1 and chunk
+    c, in that order, a task depending on the level k - 1 tasks (level 0: the chunk tasks) of
+    every chunk its window reads. ``plan``: the job's plan without stage tasks."""
+    if not refined(spec):
+        return ()
+    levels = int(spec.options[REFINE_LEVELS.name])
+    dims, shape, n = plan.dims, plan.shape, plan.n_chunks
+    blocks = [_ranges(plan.block(c), dims) for c in range(n)]
+    out = []
+    for k in range(1, levels):
+        s = strides(levels)[k - 1]
+        before = 0 if k == 1 else plan.first_stage + (k - 2) * n
+        for c, ranges in enumerate(blocks):
+            spans = [window(lo, hi, shape[i], s) for i, (lo, hi) in enumerate(ranges)]
+            near = np.meshgrid(*[np.arange(w0 // plan.chunks[i], (w1 - 1) // plan.chunks[i] + 1)
+                                 for i, (w0, w1) in enumerate(spans)], indexing="ij")
+            chunks = np.ravel_multi_index([m.reshape(-1) for m in near], plan.grid)
+            points = int(np.prod([hi - lo for lo, hi in ranges]))
+            out.append(StageTask(
+                f"refinement level {k} of chunk {c}", tuple(int(before + ch) for ch in sorted(chunks)),
+                cost=points / 2 ** k, level=k,
+                payload={_LEVEL: k, "block": {d: list(r) for d, r in zip(dims, ranges)}},
+            ))
+    return tuple(out)
+
+
+def is_level_task(task: StageTask) -> bool:
+    """Whether ``task`` is one of :func:`level_tasks`."""
+    return _LEVEL in task.payload
+
+
+def run_level(kind: "Kind", spec, task: StageTask, store, should_stop: ShouldStop) -> int | None:
+    """Run a level's stage task: read its chunk and window, compute and infer, write its chunk.
+    Returns the points it computed, or None if stopped (the job was dismissed)."""
+    dims = tuple(spec.axes)
+    level = int(task.payload[_LEVEL])
+    target = tuple(tuple(task.payload["block"][d]) for d in dims)
+    shape = spec.shape
+    s = level_stride(spec, level - 1)
+    span = tuple(window(lo, hi, shape[i], s) for i, (lo, hi) in enumerate(target))
+    names = [v.name for v in kind.variables(spec)]
+    win = store.read_region(names, tuple(slice(w0, w1) for w0, w1 in span))
+    step = LevelStep(shape, target, s, span)
+    lattice_values = {name: step.lattice_values(win[name]) for name in names}
+    options = spec.options
+    tolerances = {d.variable: float(options[d.tolerance]) if d.tolerance else 0.0 for d in kind.refine_by}
+    uniform = uniform_cells({d.variable: lattice_values[d.variable] for d in kind.refine_by}, tolerances)
+    out = {name: step.target(win[name]) for name in names}
+    unknown = out[COMPUTED] == fill_value("int8")
+    compute, infer = step.decide(uniform, unknown)
+    block = {d: slice(lo, hi) for d, (lo, hi) in zip(dims, target)}
+    if not _compute_into(kind, spec, block, compute, out, should_stop):
+        return None
+    if infer.any():
+        _infer(kind, spec, step, lattice_values, out, infer)
+    if should_stop():
+        return None
+    region = {name: tuple(slice(lo, hi) for lo, hi in target) for name in names}
+    store.write_region(out, region, last=kind.marker)
+    return int(compute.sum())
+
+
+def _infer(kind: "Kind", spec, step: LevelStep, lattice_values, out, where) -> None:
+    """Fill the points ``where`` from their uniform cells: floats interpolated, integer deciding
+    variables copied (equal at every corner), the kind's fixed values for its other integers."""
+    deciders = {d.variable for d in kind.refine_by}
+    for var in kind.variables(spec):
+        name = var.name
+        if name == COMPUTED:
+            out[name][where] = 0
+        elif name in kind.refine_inferred:
+            out[name][where] = kind.refine_inferred[name]
+        elif np.dtype(var.dtype).kind == "f":  # deciding within a tolerance (the exponent) or not
+            out[name][where] = step.interpolate(lattice_values[name], where)
+        elif name in deciders:  # equal at every corner
+            out[name][where] = step.corner(lattice_values[name], where)
+        else:
+            raise ValueError(f"kind {kind.name}: variable {name} is an integer neither deciding refinement nor "
+                             "given a value for inferred points (Kind.refine_inferred)")
+
+
+# ---------------------------------------------------------------------- the job's end, its views
+def finished_attrs(spec, store) -> dict[str, Any]:
+    """The attributes a refined job's store gains at its end (none for other jobs): how many
+    trajectories were computed and inferred, in all and per level, as counts and as the
+    fraction of the full grid."""
+    if not refined(spec):
+        return {}
+    levels = int(spec.options[REFINE_LEVELS.name])
+    flags = np.asarray(store.open_group("r")[COMPUTED][...])
+    shape = flags.shape
+    level = np.maximum(point_levels(shape[0], levels)[:, None], point_levels(shape[1], levels)[None, :])
+    total = int(np.prod(shape))
+    computed = flags == 1
+    per_level = [int(np.sum(computed & (level == k))) for k in range(levels)]
+    return {
+        "refine_grid_points": total,
+        "refine_computed_points": int(computed.sum()),
+        "refine_inferred_points": int(np.sum(flags == 0)),
+        "refine_computed_fraction": float(computed.sum()) / total,
+        "refine_computed_by_level": json.dumps(per_level),
+        "refine_levels": levels,
+    }
+
+
+def level_view(spec, ds, level: int):
+    """The dataset ``ds`` of a refined job on the lattice of its ``level``-th level (1: the
+    coarse one), which every task of levels up to it has made whole; None for other jobs."""
+    if not refined(spec):
+        return None
+    levels = int(spec.options[REFINE_LEVELS.name])
+    if not 1 <= level <= levels:
+        raise ValueError(f"level: must be 1 .. {levels}, got {level}")
+    s = level_stride(spec, level - 1)
+    view = ds.isel({d: lattice(n, s) for d, n in zip(spec.axes, spec.shape)})
+    view.attrs["level_note"] = (f"level {level} of {levels}: every {s}-th point of the final grid, still running"
+                                if level < levels else f"level {level} of {levels}")
+    return view
