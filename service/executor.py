@@ -12,8 +12,11 @@ thread does everything that changes a job's execution, in order, from a queue of
   a window of a job's tasks is submitted at once (:data:`SUBMIT_WINDOW`), and jobs share the
   cluster round-robin (:func:`task_priority`);
 * ``done``: a task finished (those waiting in a row are handled together); record its chunk
-  in the ledger, fail the job if it raised (after ``settings.chunk_retries`` retries), mark
-  it successful when every chunk is done, submit the job's next tasks.
+  in the ledger (and, for a job whose result comes in levels, the levels done:
+  :mod:`service.levels`), fail the job if it raised (after ``settings.chunk_retries``
+  retries), mark it successful when every chunk is done (its kind's end attributes, such as a
+  refined map's computed fraction, written into its store with ``job_status``), submit the
+  job's next tasks.
 
 Templates are written by a helper process (:class:`TemplateWriter`), and the workers run at a
 lower CPU priority (:class:`LowerPriority`), so the API process stays free to answer.
@@ -34,6 +37,7 @@ from typing import Any
 from service.config import Settings
 from service.dask_settings import apply_embedded_defaults
 from service.ledger import Ledger
+from service.levels import LevelCounter
 from service.template_writer import TemplateWriter
 from service.worker_plugins import KernelWarmup, LowerPriority
 from worker.planning import plan
@@ -88,6 +92,7 @@ class Executor:
         self._templates = TemplateWriter(settings.worker_nice)
         self._unsubmitted: dict[str, tuple[Any, Any]] = {}  # job → (spec, plan) while tasks wait to be submitted
         self._threads = (0, 0.0)  # worker threads the scheduler had, and when it was asked
+        self._levels = LevelCounter()  # the levels done of jobs whose result comes in levels
         self.ready = threading.Event()
 
     # ------------------------------------------------------------------ lifecycle
@@ -320,6 +325,9 @@ class Executor:
             self._fail(job_id, f"could not write the result store under {self.settings.stores}: "
                                f"{type(exc).__name__}: {exc}")
             return
+        level = self._levels.start(job_id, the_plan.levels, self.ledger.chunks_done(job_id))
+        if level is not None and level != job.level:
+            self.ledger.set_level(job_id, level)
         if job.status == "accepted":
             self.ledger.transition(job_id, "running")
         self._submit(job_id, spec, the_plan)
@@ -433,12 +441,15 @@ class Executor:
         fut.release()
         kind = record.get("status")
         if kind == "done":
-            self.ledger.record_chunk(job_id, chunk, record, computed=True)
+            new = self.ledger.record_chunk(job_id, chunk, record, computed=True)
         elif kind == "skipped":
             records = self.store(job_id).chunk_records().get(chunk) or [record]
-            self.ledger.record_chunk(job_id, chunk, records[0], computed=False)
+            new = self.ledger.record_chunk(job_id, chunk, records[0], computed=False)
         else:  # dismissed under our feet: the ledger already says so
             return
+        level = self._levels.done(job_id, chunk) if new else None
+        if level is not None:
+            self.ledger.set_level(job_id, level)
         self._maybe_finish(job_id)
 
     def _maybe_finish(self, job_id: str) -> None:
@@ -448,14 +459,21 @@ class Executor:
                 self._fail(job_id, "every chunk was computed, but the result store could not be marked finished")
                 return
             self.ledger.transition(job_id, "successful", f"done: {job.n_chunks} chunks")
+            self._levels.forget(job_id)
             with self._lock:
                 self._futures.pop(job_id, None)
+
+    def _finished_attrs(self, job_id: str, store: JobStore) -> dict:
+        job = self.ledger.get(job_id)
+        spec = ScanSpec.from_json(job.spec)
+        return dict(spec.kind_obj.finished_attrs(spec, store))
 
     def _fail(self, job_id: str, message: str) -> None:
         job = self.ledger.get(job_id)
         if job is not None and job.status in ACTIVE:
             self._mark_store(job_id, "failed", message)
             self.ledger.transition(job_id, "failed", message)
+        self._levels.forget(job_id)
         self.cancel(job_id)
 
     def _mark_store(self, job_id: str, status: str, message: str | None = None) -> bool:
@@ -464,11 +482,13 @@ class Executor:
         DESIGN CHOICE: before the ledger's transition, so whoever sees the job successful (and
         opens its store) finds the store saying so too; a store that cannot say it (unwritable,
         or never written: a template that failed) is logged, and a job that cannot be marked
-        successful fails rather than serve a store that still reads "running"."""
+        successful fails rather than serve a store that still reads "running". A successful job's
+        store also gains its kind's end attributes (:meth:`worker.kinds.base.Kind.finished_attrs`)."""
         store = self.store(job_id)
         try:
             if store.has_template():
-                store.mark_finished(status, message)
+                attrs = self._finished_attrs(job_id, store) if status == "successful" else {}
+                store.mark_finished(status, message, attrs=attrs)
                 return True
         except Exception:  # noqa: BLE001  (an unwritable store: the caller decides)
             log.exception("job %s: could not mark its store %s", job_id, status)

@@ -77,7 +77,9 @@ CREATE TABLE IF NOT EXISTS jobs (
     updated    TEXT NOT NULL,
     cache_key  TEXT,
     served_from TEXT,
-    presentation TEXT
+    presentation TEXT,
+    level      INTEGER,
+    levels     INTEGER
 );
 CREATE INDEX IF NOT EXISTS jobs_status ON jobs(status);
 CREATE TABLE IF NOT EXISTS chunks (
@@ -93,7 +95,8 @@ CREATE TABLE IF NOT EXISTS chunks (
 #: Columns added to ``jobs`` after its first version: a ledger written before them gains them
 #: (NULL for the jobs already there: such a job is never served from and presents its results
 #: as the default).
-_ADDED_COLUMNS = {"cache_key": "TEXT", "served_from": "TEXT", "presentation": "TEXT"}
+_ADDED_COLUMNS = {"cache_key": "TEXT", "served_from": "TEXT", "presentation": "TEXT", "level": "INTEGER",
+                  "levels": "INTEGER"}
 _INDEXES = "CREATE INDEX IF NOT EXISTS jobs_cache_key ON jobs(cache_key, status);"
 
 
@@ -115,6 +118,10 @@ class Job:
     served_from: str | None = None
     #: How the results are presented: ``{"response": "document"|"raw", "outputs": [ids] | None}``.
     presentation: dict[str, Any] | None = None
+    #: A job whose result is progressive (a refined map): how many of its ``levels`` are done
+    #: (recorded by the executor as each completes); None for other jobs.
+    level: int | None = None
+    levels: int | None = None
 
     @property
     def progress(self) -> int:
@@ -177,18 +184,22 @@ class Ledger:
 
     # ------------------------------------------------------------------ jobs
     def create(self, job_id: str, kind: str, spec: dict[str, Any], n_chunks: int, *, cache_key: str | None = None,
-               presentation: dict[str, Any] | None = None) -> Job:
+               presentation: dict[str, Any] | None = None, levels: int | None = None) -> Job:
+        """Record a new job of ``n_chunks`` tasks; ``levels``: the progressive levels of its
+        result (a refined map; its ``level`` starts at 0), None for a job of none."""
         t = now()
         with self._lock, self._conn() as c:
             c.execute(
-                "INSERT INTO jobs (id, kind, status, spec, n_chunks, created, updated, cache_key, presentation) "
-                "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                (job_id, kind, _FIRST, json.dumps(spec, sort_keys=True), int(n_chunks), t, t, cache_key, _dumps(presentation)),
+                "INSERT INTO jobs (id, kind, status, spec, n_chunks, created, updated, cache_key, presentation, level, "
+                "levels) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                (job_id, kind, _FIRST, json.dumps(spec, sort_keys=True), int(n_chunks), t, t, cache_key, _dumps(presentation),
+                 0 if levels else None, int(levels) if levels else None),
             )
         return self.get(job_id)  # type: ignore[return-value]
 
     def create_served(self, job_id: str, kind: str, spec: dict[str, Any], n_chunks: int, *, cache_key: str,
-                      served_from: str, presentation: dict[str, Any] | None = None) -> Job | None:
+                      served_from: str, presentation: dict[str, Any] | None = None,
+                      levels: int | None = None) -> Job | None:
         """Record a job served from the stored result of ``served_from``: created ``successful``
         (started and finished at its creation), no chunk rows. None, and nothing recorded, if
         ``served_from`` is no longer successful (dismissed meanwhile): checked in the same
@@ -204,10 +215,11 @@ class Ledger:
                 return None
             c.execute(
                 "INSERT INTO jobs (id, kind, status, spec, n_chunks, planned, message, created, started, finished, "
-                "updated, cache_key, served_from, presentation) VALUES (?, ?, 'successful', ?, ?, 1, ?, ?, ?, ?, ?, ?, ?, ?)",
+                "updated, cache_key, served_from, presentation, level, levels) "
+                "VALUES (?, ?, 'successful', ?, ?, 1, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                 (job_id, kind, json.dumps(spec, sort_keys=True), int(n_chunks),
                  f"served from the stored result of job {served_from}", t, t, t, t, cache_key, served_from,
-                 _dumps(presentation)),
+                 _dumps(presentation), int(levels) if levels else None, int(levels) if levels else None),
             )
         for listener in list(self._listeners):
             listener(job_id)
@@ -313,6 +325,12 @@ class Ledger:
         with self._lock, self._conn() as c:
             c.execute("UPDATE jobs SET message = ?, updated = ? WHERE id = ?", (message, now(), job_id))
 
+    def set_level(self, job_id: str, level: int) -> None:
+        """Record that ``level`` of the job's progressive levels are done (a job that has levels)."""
+        with self._lock, self._conn() as c:
+            c.execute("UPDATE jobs SET level = ?, updated = ? WHERE id = ? AND levels IS NOT NULL",
+                      (int(level), now(), job_id))
+
     def set_planned(self, job_id: str) -> None:
         with self._lock, self._conn() as c:
             c.execute("UPDATE jobs SET planned = 1, updated = ? WHERE id = ?", (now(), job_id))
@@ -395,6 +413,7 @@ def _job(row: sqlite3.Row) -> Job:
         message=row["message"], created=row["created"], started=row["started"], finished=row["finished"],
         updated=row["updated"], cache_key=row["cache_key"], served_from=row["served_from"],
         presentation=json.loads(row["presentation"]) if row["presentation"] else None,
+        level=row["level"], levels=row["levels"],
     )
 
 

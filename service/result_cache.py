@@ -148,7 +148,7 @@ def serve_from_cache(ledger: "Ledger", store_of, spec: "ScanSpec", key: str, job
         _discard(target)
         return None
     job = ledger.create_served(job_id, spec.kind, spec.to_json(), _n_tasks(spec), cache_key=key,
-                               served_from=source.id, presentation=presentation)
+                               served_from=source.id, presentation=presentation, levels=source.levels)
     if job is None:  # the old job was dismissed while its store was linked: the copy may lack files
         log.info("job %s: job %s was dismissed while its result was being served; computing it", job_id, source.id)
         _discard(target)

@@ -109,6 +109,10 @@ class StatusInfo(BaseModel):
     chunksDone: int = Field(..., ge=0, description="chunks recorded done (none for a job served from a stored result)")
     servedFrom: Optional[str] = Field(None, description=(
         "the job whose stored result this job was served from (an identical request, same code): nothing was computed"))
+    level: Optional[int] = Field(None, ge=0, description=(
+        "a job whose result comes in levels (a refined map, option refine): how many are done; once level k is, "
+        "its store reads as a complete map on level k's lattice and its plot shows it (0: none yet)"))
+    levels: Optional[int] = Field(None, ge=1, description="a job whose result comes in levels: how many it has")
     links: list[Link] = []
 
 

@@ -4,7 +4,9 @@ A test starts a server whose environment names this file as every worker's prelo
 what to hold (:func:`server_env`); each worker process then wraps
 :func:`worker.tasks.run_chunk` (the function the service submits, found by name when a task
 arrives) so that a chunk task whose number is listed waits, before it computes anything,
-until the ``release`` file exists (or ``timeout`` seconds have passed). A held task leaves the
+until the ``release`` file exists, or its own release file ``{release}.{chunk}`` (so a test can
+release held tasks one by one), or ``timeout`` seconds have passed. A stage task (a level of a
+refined map) is a task number like any other. A held task leaves the
 worker's thread pool while it waits (``distributed.secede``), so the other tasks still run.
 Each hold appends ``"{job_id} {chunk}"`` to ``log``. Nothing of this is in production code.
 """
@@ -64,8 +66,9 @@ def dask_setup(dask_worker) -> None:  # noqa: D401  (the preload hook distribute
                 with open(log, "a") as f:
                     f.write(f"{task['job_id']} {chunk}\n")
                 secede()
+                own = release.with_name(f"{release.name}.{chunk}")
                 deadline = time.monotonic() + timeout
-                while not release.exists() and time.monotonic() < deadline:
+                while not release.exists() and not own.exists() and time.monotonic() < deadline:
                     time.sleep(0.05)
                 rejoin()
         return original(task)

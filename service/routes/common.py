@@ -49,6 +49,9 @@ def status_info(request: Request, job: Job) -> StatusInfo:
         Link(href=href(request, f"jobs/{job.id}"), rel="self", type="application/json", title="status"),
         Link(href=href(request, f"processes/{job.kind}"), rel="process", type="application/json", title=job.kind),
     ]
+    if job.status == "running" and job.levels and job.level:
+        links.append(Link(href=href(request, f"jobs/{job.id}/plot.png"), rel="preview", type="image/png",
+                          title=f"plot of level {job.level} of {job.levels} (still running)"))
     if job.status == "successful":
         links += [
             Link(href=href(request, f"jobs/{job.id}/results"), rel="http://www.opengis.net/def/rel/ogc/1.0/results",
@@ -65,5 +68,6 @@ def status_info(request: Request, job: Job) -> StatusInfo:
     return StatusInfo(
         jobID=job.id, processID=job.kind, status=job.status, message=job.message, progress=job.progress,
         created=job.created, started=job.started, finished=job.finished, updated=job.updated,
-        chunks=job.n_chunks, chunksDone=min(job.chunks_done, job.n_chunks), servedFrom=job.served_from, links=links,
+        chunks=job.n_chunks, chunksDone=min(job.chunks_done, job.n_chunks), servedFrom=job.served_from,
+        level=job.levels if job.levels and job.status == "successful" else job.level, levels=job.levels, links=links,
     )

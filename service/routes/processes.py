@@ -150,8 +150,9 @@ def create_job(request: Request, kind: str, inputs: Any,
     if active >= s.max_queued_jobs:
         raise Problem(429, f"{active} jobs are queued or running, the most this service takes; retry later",
                       type="too-many-jobs", headers={"Retry-After": "10"})
-    job = st.ledger.create(job_id, spec.kind, spec.to_json(), plan(spec).n_tasks, cache_key=key,
-                           presentation=presentation)
+    the_plan = plan(spec)
+    job = st.ledger.create(job_id, spec.kind, spec.to_json(), the_plan.n_tasks, cache_key=key,
+                           presentation=presentation, levels=len(the_plan.levels) or None)
     st.executor.enqueue(job_id)
     return job_id, status_info(request, job)
 

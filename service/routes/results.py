@@ -170,13 +170,29 @@ def netcdf(request: Request, jobID: str) -> FileResponse:
                         background=BackgroundTask(os.unlink, path))
 
 
-@router.get("/jobs/{jobID}/plot.png", summary="a plot of the result (worker.kinds.plotting.render: the kind's own plot)",
+@router.get("/jobs/{jobID}/plot.png", summary=(
+    "a plot of the result (worker.kinds.plotting.render: the kind's own plot); of a running job whose result comes in "
+    "levels (a refined map), the plot of its last level done, titled so"),
             response_class=Response, responses={200: {"content": {"image/png": {}}}, **problem_responses(404, 501)})
 def plot(request: Request, jobID: str) -> Response:
-    _ready(request, jobID)
+    job = get_job(request, jobID)
+    preview = job.status == "running" and bool(job.levels) and bool(job.level)
+    if not preview:
+        _ready(request, jobID)
     try:
         from worker.kinds.plotting import render
     except (ImportError, AttributeError) as exc:
         raise Problem(501, f"plots are not available on this server: {exc}", type="not-implemented") from None
-    png = render(open_dataset(request, jobID))
-    return Response(png, media_type="image/png", headers={"Cache-Control": "max-age=300"})
+    ds = open_dataset(request, jobID)
+    if not preview:
+        png = render(ds)
+        return Response(png, media_type="image/png", headers={"Cache-Control": "max-age=300"})
+    # DESIGN CHOICE: a running refined map is drawn on the lattice of its last level done, which
+    # every task of that level and the coarser ones has made whole (the points of finer levels
+    # already known are left out, so the map is one level's throughout); never cached, it sharpens
+    from worker.spec import ScanSpec
+
+    spec = ScanSpec.from_json(job.spec)
+    png = render(spec.kind_obj.preview(spec, ds, job.level))
+    return Response(png, media_type="image/png", headers={"Cache-Control": "no-store",
+                                                          "Rayduff-Level": f"{job.level}/{job.levels}"})

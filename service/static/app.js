@@ -300,19 +300,33 @@ async function refreshJob(id) {
   if (info.request || info.inputs) $("#job-request").textContent = JSON.stringify(info.request || info.inputs, null, 2);
   const done = TERMINAL.includes(info.status);
   let results = null;
+  // a refined map comes in levels: while it runs, the plot of its last level done (it sharpens)
+  const levels = info.levels || 0, level = info.level || 0;
+  const lvl = $("#job-level");
+  lvl.hidden = !levels;
+  if (levels) lvl.textContent = info.status === "successful" ? `refined map: all ${levels} levels done`
+    : `refined map: level ${level} of ${levels} done` + (level ? " (the plot shows it; it sharpens as levels complete)" : "");
   if (info.status === "successful") {
     try { results = (await api("GET", `/jobs/${id}/results`)).data; } catch (e) { results = null; }
-    const img = $("#job-plot");
-    if (!img.getAttribute("src")) {
-      if (token()) {  // an <img> cannot send the header: fetch the PNG and show it as a blob
-        img.src = "data:,";
-        fetch(`/jobs/${id}/plot.png`, { headers: authHeaders() }).then(r => r.blob()).then(b => { img.src = URL.createObjectURL(b); });
-      } else img.src = `/jobs/${id}/plot.png`;
-    }
-    $("#job-plot-box").hidden = false;
+    showPlot(id, "final");
+  } else if (info.status === "running" && levels && level) {
+    showPlot(id, `level ${level}`, `?level=${level}`);
   }
   renderLinks(info, results);
   return done;
+}
+
+// The job's plot, fetched again only when what it shows changes (`shown`: "final", "level 2", ...).
+function showPlot(id, shown, query) {
+  const img = $("#job-plot");
+  if (img.dataset.shown === shown) return;
+  img.dataset.shown = shown;
+  const url = `/jobs/${id}/plot.png${query || ""}`;  // a level's own URL: never the cached plot of another
+  if (token()) {  // an <img> cannot send the header: fetch the PNG and show it as a blob
+    if (!img.getAttribute("src")) img.src = "data:,";
+    fetch(url, { headers: authHeaders() }).then(r => r.blob()).then(b => { img.src = URL.createObjectURL(b); });
+  } else img.src = url;
+  $("#job-plot-box").hidden = false;
 }
 
 function showJob(id) {
@@ -320,6 +334,8 @@ function showJob(id) {
   $("#home-view").hidden = true; $("#job-view").hidden = false;
   $("#job-id").textContent = id;
   $("#job-plot").removeAttribute("src");
+  delete $("#job-plot").dataset.shown;
+  $("#job-level").hidden = true;
   $("#job-plot-box").hidden = true;
   $("#job-links").replaceChildren();
   $("#job-request").textContent = "";
