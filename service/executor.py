@@ -86,6 +86,7 @@ class Executor:
         self.cluster = None
         self._events: queue.Queue = queue.Queue()
         self._futures: dict[str, dict[int, Any]] = {}
+        self._ranks: dict[str, dict[int, int]] = {}  # job → the rank each of its live tasks was submitted with
         self._keys: dict[str, tuple[str, int]] = {}
         self._lock = threading.RLock()
         self._thread: threading.Thread | None = None
@@ -156,6 +157,7 @@ class Executor:
         """Forget ``job_id``'s futures and its tasks not yet submitted; return the futures."""
         with self._lock:
             self._unsubmitted.pop(job_id, None)
+            self._ranks.pop(job_id, None)
             return list(self._futures.pop(job_id, {}).values())
 
     def _cancel(self, job_id: str, futures: list) -> None:
@@ -391,8 +393,29 @@ class Executor:
                 "job_id": job_id, "spec": spec.dumps()}
         futures = {}
         position = {i: n for n, i in enumerate(i for i in the_plan.order if i not in done)}
+        # DESIGN CHOICE: a rank counts from the job's outstanding tasks (the round-robin between
+        # jobs); in a job whose result comes in levels (a refined map), a task's rank is shifted
+        # so that it never outranks a task of a coarser level submitted earlier and still out.
+        # The scheduler keeps the priority a task was submitted with, and counted afresh the
+        # level tasks submitted later ranked before the coarse level's last chunk: on a 256 x 256
+        # Fig. 7 map (benchmarks/refine.py) that chunk, submitted first with rank 15, started at
+        # 17 s behind level tasks of ranks from 6, and the coarse map, ready at 5 s with the
+        # shift, waited for it. Other jobs are ranked as before.
+        level_of = the_plan.level_of if the_plan.levels else None
+        with self._lock:
+            ranks = self._ranks.setdefault(job_id, {})
+            for gone in [t for t in ranks if t not in live]:
+                del ranks[gone]
+            out = [(level_of(t), ranks[t] - position[t]) for t in live if t in ranks and t in position] \
+                if level_of else []
+
+        def shift(task: int) -> int:  # what keeps ``task`` ranked after the coarser levels' tasks still out
+            return max([d for k, d in out if k < level_of(task)] + [0]) if level_of else 0
+
         for i in missing:
-            rank = position[i]
+            rank = position[i] + shift(i)
+            with self._lock:
+                ranks[i] = rank
             key = task_key(job_id, i)
             fut = self.client.submit(run_chunk, {**base, "chunk": i}, key=key, pure=False,
                                      retries=self.settings.chunk_retries, priority=task_priority(rank))
@@ -462,6 +485,7 @@ class Executor:
             self._levels.forget(job_id)
             with self._lock:
                 self._futures.pop(job_id, None)
+                self._ranks.pop(job_id, None)
 
     def _finished_attrs(self, job_id: str, store: JobStore) -> dict:
         job = self.ledger.get(job_id)

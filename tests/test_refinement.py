@@ -312,3 +312,52 @@ def test_plots_and_findings_say_which_points_were_inferred(tmp_path):
     assert dict(view.sizes) == {"mu": 9, "k1": 9} and np.array_equal(view.mu.values, ds.mu.values[::4])
     assert "level 1 of 3: every 4-th point" in _texts(figure(view))
     assert spec.kind_obj.preview(ScanSpec.parse("lyapunov", {"axes": {"F": {"values": [1.0, 2.0]}}}), ds, 1) is None
+
+
+# ---------------------------------------------------------------------- the executor's ranks and levels
+def test_level_tasks_never_outrank_a_coarser_task_still_out_and_levels_are_recorded(tmp_path):
+    """With a fake dask client (tests/test_load_priority.py's): the coarse level's chunk tasks go
+    out first; once some finish, the level tasks they allow go out ranked after every chunk task
+    still out (dask keeps a task's priority), and the ledger's level counts the levels done."""
+    from test_load_priority import _FakeClient
+
+    from service.config import Settings
+    from service.executor import Executor
+    from service.ledger import Ledger
+
+    settings = Settings.from_env({}, data_dir=str(tmp_path))
+    ledger = Ledger(settings.ledger_path)
+    ex = Executor(settings, ledger)
+    ex.client = _FakeClient()
+    spec = ScanSpec.parse("lyapunov", M.inputs(41, 3, chunk_points=100, refine_lle_tol=10.0))
+    the_plan = plan(spec)
+    job_id = "b" * 32
+    ledger.create(job_id, "lyapunov", spec.to_json(), the_plan.n_tasks, levels=len(the_plan.levels))
+    ledger.transition(job_id, "running")
+    ex.store(job_id).write_template(build_template(spec, job_id))
+    ex._levels.start(job_id, the_plan.levels, ())  # noqa: SLF001  (what starting the job does)
+    ex._submit(job_id, spec, the_plan)  # noqa: SLF001
+    first = list(ex.client.submitted)
+    assert {int(f.key.rsplit("-", 1)[1]) for f in first} == set(the_plan.levels[0])  # level 1 waits for them
+    # every chunk task but the last in the plan's order finishes
+    last = the_plan.order[the_plan.n_chunks - 1]
+    finished = [f for f in first if int(f.key.rsplit("-", 1)[1]) != last]
+    for f in finished:
+        f.status = "finished"
+    ex._tasks_done(finished)  # noqa: SLF001
+    assert ledger.get(job_id).level == 0  # the coarse level is not whole yet
+    later = ex.client.submitted[len(first):]
+    waiting = next(f for f in first if int(f.key.rsplit("-", 1)[1]) == last)
+    assert later and all(int(f.key.rsplit("-", 1)[1]) in the_plan.levels[1] for f in later)
+    assert all(f.priority < waiting.priority for f in later)  # ranked after the chunk still out
+    waiting.status = "finished"
+    ex._tasks_done([waiting])  # noqa: SLF001
+    assert ledger.get(job_id).level == 1  # the coarse level done: its map is whole
+    while ledger.get(job_id).status == "running":
+        out = [f for f in ex.client.submitted if f.status == "pending"]
+        assert out
+        for f in out:
+            f.status = "finished"
+        ex._tasks_done(out)  # noqa: SLF001
+    job = ledger.get(job_id)
+    assert job.status == "successful" and job.level == job.levels == 3

@@ -75,19 +75,32 @@ def choose_chunks(
     return tuple(max(1, c) for c in chunks)
 
 
-def square_chunks(shape: tuple[int, int], points: int) -> tuple[int, int]:
+def square_chunks(shape: tuple[int, int], points: int, narrow: tuple[int, int] | None = None) -> tuple[int, int]:
     """Chunk lengths of a 2-D grid with about ``points`` points per chunk, as square as the
-    grid allows (a dimension shorter than the side is whole), each dimension in equal pieces.
+    grid allows (a dimension shorter than the side is whole), each dimension in equal pieces;
+    with ``narrow = (axis, length)`` that axis is cut in pieces of at most ``length`` and the
+    other takes the rest of the budget.
 
     DESIGN CHOICE: for refined maps (:mod:`worker.refinement`), whose level tasks read their
     chunk with a halo of up to two coarse cells: a task reads every zarr chunk its window
     touches, and thin chunks multiply them. With 3 x 257 chunks (what :func:`choose_chunks`
     cuts a 257 x 257 map into) a level task read ~45 chunks of every variable and the 257 x 257
     map of tests/test_refinement.py took 57 s in 516 tasks; square chunks of the same size touch
-    at most 9 (4 where the halo is shorter than a chunk)."""
-    first = max(1, min(shape[0], math.isqrt(max(1, points))))
-    second = max(1, min(shape[1], points // first))
-    first = max(1, min(shape[0], points // second))
+    at most 9 (4 where the halo is shorter than a chunk). ``narrow`` is for a frequency axis:
+    the kernels run in lockstep only points of one step count (a function of Omega), and a level
+    task computes few points, so each step count its chunk spans is a lockstep block mostly
+    padding. The coarse lattice of a 256 x 256 Fig. 7 map cost 12.3 s computed in its 16 square
+    64 x 64 chunks (44 step-count groups) against 4.2 s in one call (9 groups)."""
+    if narrow is not None:
+        axis, length = narrow
+        cut = [0, 0]
+        cut[axis] = max(1, min(shape[axis], length))
+        cut[1 - axis] = max(1, min(shape[1 - axis], points // cut[axis]))
+        first, second = cut
+    else:
+        first = max(1, min(shape[0], math.isqrt(max(1, points))))
+        second = max(1, min(shape[1], points // first))
+        first = max(1, min(shape[0], points // second))
     out = []
     for n, c in zip(shape, (first, second)):
         pieces = -(-n // c)

@@ -26,7 +26,7 @@ from rayduff_kernels import steps_per_period
 
 from .checks import check_parts, pooled
 from .chunking import choose_chunks, square_chunks
-from .refinement import refined
+from .refinement import level_stride, refined
 from .types import StageTask
 
 __all__ = ["Plan", "plan"]
@@ -73,6 +73,15 @@ class Plan:
             ]) if numbered else ()
             object.__setattr__(self, "_levels_cache", cached)
         return cached
+
+    def level_of(self, task: int) -> int:
+        """The progressive level task ``task`` belongs to (:attr:`levels`; 0 where there are none,
+        and for a stage task of no level: it comes after every level)."""
+        cached = self.__dict__.get("_level_of_cache")
+        if cached is None:
+            cached = {t: k for k, tasks in enumerate(self.levels) for t in tasks}
+            object.__setattr__(self, "_level_of_cache", cached)
+        return cached.get(task, len(self.levels) if self.is_stage(task) else 0)
 
     def is_check(self, task: int) -> bool:
         return self.n_chunks <= task < self.first_stage
@@ -212,7 +221,8 @@ def plan(spec, chunk_points: int | None = None) -> Plan:
     if step_dim in dims:
         weights[step_dim] = steps_per_period(np.asarray(spec.axes[step_dim], dtype=float), spec.scan_options)
     if refined(spec):  # its level tasks read their chunk with a halo: square chunks (square_chunks says why)
-        chunks = square_chunks(shape, points)
+        chunks = square_chunks(shape, points, (dims.index(step_dim), 2 * level_stride(spec, 0))
+                               if step_dim in dims else None)
     else:
         chunks = choose_chunks(shape, points, unsplit, kind.align, last)
     cut = Plan(dims, shape, chunks, weights=weights)

@@ -219,6 +219,8 @@ def run_level(kind: "Kind", spec, task: StageTask, store, should_stop: ShouldSto
     out = {name: step.target(win[name]) for name in names}
     unknown = out[COMPUTED] == fill_value("int8")
     compute, infer = step.decide(uniform, unknown)
+    if not (compute.any() or infer.any()):
+        return 0  # every point of the chunk known already (a uniform region): nothing to write
     block = {d: slice(lo, hi) for d, (lo, hi) in zip(dims, target)}
     if not _compute_into(kind, spec, block, compute, out, should_stop):
         return None
