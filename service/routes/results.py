@@ -169,32 +169,48 @@ def netcdf(request: Request, jobID: str) -> FileResponse:
                         background=BackgroundTask(os.unlink, path))
 
 
-@router.get("/jobs/{jobID}/plot.png", summary="a plot of the result (worker.kinds.plotting.render: the kind's own plot), "
-                                        "optionally with another job's branches or curves over it",
+@router.get("/jobs/{jobID}/plot.png", summary=(
+    "a plot of the result (worker.kinds.plotting.render: the kind's own plot), optionally with another job's branches "
+    "or curves over it; of a running job whose result comes in levels (a refined map), the plot of its last level "
+    "done, titled so"),
             response_class=Response, responses={200: {"content": {"image/png": {}}}, **problem_responses(404, 501)})
 def plot(request: Request, jobID: str, overlay: Annotated[Optional[str], Query(description=(
         "id of a successful job drawn over this plot: a continuation job's branches over an amplitude or "
         "bifurcation plot (same continued parameter as the plot's axis, same fixed parameters), a "
         "bifurcation_curve job's curves over a 2-D lyapunov map of the same plane"))] = None) -> Response:
-    _ready(request, jobID)
+    job = get_job(request, jobID)
+    preview = job.status == "running" and bool(job.levels) and bool(job.level)
+    if not preview:
+        _ready(request, jobID)
     try:
         from worker.kinds.plotting import render
     except (ImportError, AttributeError) as exc:
         raise Problem(501, f"plots are not available on this server: {exc}", type="not-implemented") from None
     over = None
     if overlay is not None:
-        job = get_job_or_none(request, overlay)
-        if job is None:
+        other = get_job_or_none(request, overlay)
+        if other is None:
             raise Problem(404, f"overlay: no job with id {overlay!r}", type="no-such-job", field="overlay")
-        if job.status != "successful":
-            raise Problem(422, f"overlay: job {overlay} is {job.status}; only a successful job's result can be drawn",
+        if other.status != "successful":
+            raise Problem(422, f"overlay: job {overlay} is {other.status}; only a successful job's result can be drawn",
                           type="invalid-input", field="overlay")
         over = open_dataset(request, overlay)
+    ds = open_dataset(request, jobID)
+    headers = {"Cache-Control": "max-age=300"}
+    if preview:
+        # DESIGN CHOICE: a running refined map is drawn on the lattice of its last level done, which
+        # every task of that level and the coarser ones has made whole (the points of finer levels
+        # already known are left out, so the map is one level's throughout); never cached, it sharpens
+        from worker.spec import ScanSpec
+
+        spec = ScanSpec.from_json(job.spec)
+        ds = spec.kind_obj.preview(spec, ds, job.level)
+        headers = {"Cache-Control": "no-store", "Rayduff-Level": f"{job.level}/{job.levels}"}
     try:
-        png = render(open_dataset(request, jobID), overlay=over)
+        png = render(ds, overlay=over)
     except InputError as exc:
         raise from_input_error(exc) from None
-    return Response(png, media_type="image/png", headers={"Cache-Control": "max-age=300"})
+    return Response(png, media_type="image/png", headers=headers)
 
 
 def get_job_or_none(request: Request, job_id: str) -> Job | None:

@@ -64,7 +64,7 @@ class Bifurcation(Kind):
         unstable dashed, bifurcations marked) over the upper frame."""
         return _plot_bifurcation(ds, overlay)
 
-    def findings(self, ds):
+    def findings(self, ds, overlay=None):
         """What the diagram shows, in words: the values that escape, are chaotic or periodic (periods)."""
         from . import reading as R
 

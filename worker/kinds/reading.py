@@ -1,4 +1,5 @@
-"""Reading a job's dataset back: forcing periods, runs of a mask along an axis, escape times, one point's parameters.
+"""Reading a job's dataset back: forcing periods, runs of a mask along an axis, escape times, one point's parameters,
+how a refined map's points are known.
 
 What the kinds' plots (:mod:`worker.kinds.plotting`) and findings (``Kind.findings``) share;
 numpy and xarray only.
@@ -12,7 +13,10 @@ import numpy as np
 
 from rayduff_kernels.model import PARAMETERS, forcing_period
 
-__all__ = ["forcing_periods", "runs", "escape_times", "point_of", "model_params"]
+from ..refinement import COMPUTED
+
+__all__ = ["forcing_periods", "runs", "escape_times", "point_of", "model_params", "COMPUTED", "known_counts",
+           "known_note"]
 
 
 def forcing_periods(ds, times) -> np.ndarray:
@@ -84,3 +88,26 @@ def point_of(ds, index: int, grid_var: str = "regime") -> dict | None:
         return None
     sel = dict(zip(dims, (int(i) for i in np.unravel_index(index, shape))))
     return {"sel": sel, "params": model_params(ds, sel)}
+
+
+def known_counts(ds) -> dict[str, int] | None:
+    """A refined map's points by how they are known: ``computed``, ``inferred`` (from a uniform
+    cell of the refinement) and ``unknown`` (not yet, while the job runs); None for other maps."""
+    if COMPUTED not in ds:
+        return None
+    flags = np.asarray(ds[COMPUTED].values, dtype=float)  # decoded: the fill value reads NaN
+    return {"computed": int(np.sum(flags == 1)), "inferred": int(np.sum(flags == 0)),
+            "unknown": int(np.sum(np.isnan(flags)))}
+
+
+def known_note(ds) -> str:
+    """"refined map: 12.3 % of 4225 points computed, 87.7 % inferred ..." for a refined map, else ""."""
+    counts = known_counts(ds)
+    if counts is None:
+        return ""
+    total = max(1, sum(counts.values()))
+    text = (f"refined map: {100.0 * counts['computed'] / total:.1f} % of {total} points computed, "
+            f"{100.0 * counts['inferred'] / total:.1f} % inferred from uniform cells")
+    if counts["unknown"]:
+        text += f", {100.0 * counts['unknown'] / total:.1f} % not known yet"
+    return text

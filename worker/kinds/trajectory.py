@@ -91,7 +91,7 @@ class Trajectory(Kind):
         """One phase portrait (v against x) per case, the stroboscopic points on top."""
         return _plot_trajectory(ds)
 
-    def findings(self, ds):
+    def findings(self, ds, overlay=None):
         """Each case in words: escaped, a period-p orbit, or not periodic within its stroboscopic points."""
         case_coords = [c for c in ds.coords if ds.coords[c].dims == ("case",) and c != "case"]
         parts, disagree, escaped = [], [], []
