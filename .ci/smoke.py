@@ -22,6 +22,9 @@ import httpx
 import xarray as xr
 
 _SIM = {"transient_periods": 20, "periods": 30, "warmup_periods": 5}
+#: the double-well set (gamma = -1) of the paper's Fig. 1 parameters
+_WELL = {"gamma": -1.0, "alpha": 0.0, "beta": 0.5, "k1": 0.5, "k2": 0.5, "mu": 0.5, "eps": 1.0, "lambda": 1.0,
+         "Omega": 1.0}
 
 #: kind -> a small execution request's inputs (a few points, short runs, more than one chunk)
 EXAMPLES: dict[str, dict] = {
@@ -36,6 +39,15 @@ EXAMPLES: dict[str, dict] = {
                               "sweep_average_periods": 10, "chunk_points": 2}},
     "trajectory": {"params": {"Omega": 1.1}, "axes": {"F": {"values": [0.3, 1.0]}},
                    "options": {"transient_periods": 10, "periods": 3, "points_per_period": 8, "chunk_points": 1}},
+    # the right-hand well's period-1 orbit of the double-well oscillator, followed a short way in F
+    "continuation": {"params": _WELL, "parameter": "F", "range": [0.0, 0.2],
+                     "seeds": [{"from": "state", "x": 1.0, "v": 0.0, "value": 0.0}],
+                     "options": {"max_points": 6, "check": "none"}},
+    # its fold followed in (F, Omega) for a few points from the fold the one-parameter run finds
+    "bifurcation_curve": {"params": _WELL, "parameter": "F", "range": [0.0, 2.0], "bifurcation": "fold",
+                          "second_parameter": "Omega", "second_range": [0.95, 1.05],
+                          "seeds": [{"from": "state", "x": 1.0, "v": 0.0, "value": 0.0}],
+                          "options": {"max_points": 6, "check": "none"}},
 }
 TERMINAL = ("successful", "failed", "dismissed")
 
