@@ -16,7 +16,25 @@ it does more work per nominal step; steps/s counts nominal steps only). A last f
 (relaxed accuracy, every period it integrated counted, rejected windows included): the
 lockstep efficiency of refilled lanes, not the same workload as the C kernel's.
 
-    python benchmarks/kernels.py [--repeat 5] [--ref ../shared/bench/rk4_ref.c]
+Fig. 15 workload (issue 17): the accuracy control at the paper's Fig. 15 parameters (Fig. 9
+set, F = 10, Omega = 3: 112 RK4 steps per period at the default max_step), ``--fig15-points``
+initial states drawn uniformly from its basin window x0, v0 in [-3, 3] (rayduff/paper.py),
+1000 periods each (``duration = fixed``: 700 transient + 300 window; every other option at
+its default, the 10 % half-step check included), both exponents. Runs alternate between
+``step_control = period`` (whole periods recomputed, the control before issue 17) and
+``step``, best of ``--repeat`` CPU times kept for each. Reported:
+
+* CPU time per bounded point: a run over the points bounded under both controls, divided by
+  their number (and the same over the points that escape under both);
+* the agreement of the outcomes: regime labels equal, escape fractions, the exponents of the
+  points bounded under both; and as the scale of what a step change does to these orbits
+  (a chaotic transient escapes at a time no finite step pins down), each control's own
+  half-step check (``check = all``: ``resolved``) and the label agreement on the points
+  resolved under both;
+* the strobe-point error after 1..5 periods against scipy's DOP853 (rtol 1e-12) on the
+  first ``--fig15-ref`` points: the accuracy itself, before chaos amplifies it.
+
+    python benchmarks/kernels.py [--repeat 5] [--ref ../shared/bench/rk4_ref.c] [--only rk4|fig15]
 """
 
 from __future__ import annotations
@@ -39,6 +57,11 @@ import rayduff_kernels as rk
 HERE = Path(__file__).resolve().parent
 DEFAULT_REF = HERE.parent.parent / "shared" / "bench" / "rk4_ref.c"
 N_TRAJ, PERIODS, STEPS, FMIN, FMAX = 1024, 100, 200, 0.0, 3.0
+#: The paper's Fig. 15 basin: the Fig. 9 set at F = 10, Omega = 3.
+FIG15 = {"eps": 1.0, "mu": 1e-4, "beta": 0.5, "k1": 0.5, "k2": 0.5, "gamma": 1.0, "alpha": 0.3, "lambda": 1.0,
+         "Omega": 3.0, "F": 10.0}
+FIG15_OPTIONS = {"duration": "fixed", "transient_periods": 700, "periods": 300}
+CONTROLS = ("period", "step")
 FIG7 = {"eps": 1.0, "mu": 1e-4, "beta": 0.05, "k1": 0.05, "k2": 0.05, "gamma": 1.0, "alpha": 0.3, "lambda": 1.0,
         "Omega": 1.0, "x0": 1.0, "v0": 1.0}
 
@@ -69,11 +92,118 @@ def run_rayduff(mode: str, accuracy: float, duration: str = "fixed") -> float:
     return N_TRAJ * PERIODS * int(out["steps_per_period"].max()) / wall
 
 
+def fig15_sample(n: int, seed: int = 15) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` initial states (x0, v0) uniform in the basin window [-3, 3]^2."""
+    rng = np.random.default_rng(seed)
+    return rng.uniform(-3.0, 3.0, n), rng.uniform(-3.0, 3.0, n)
+
+
+def run_fig15(x0, v0, control: str, **extra) -> tuple[float, dict]:
+    """One Fig. 15 run (both exponents); returns (CPU seconds, outputs)."""
+    opts = dict(FIG15_OPTIONS, step_control=control, **extra)
+    t0 = time.process_time()
+    out = rk.simulate(dict(FIG15, x0=x0, v0=v0), opts, tangents=2)
+    return time.process_time() - t0, out
+
+
+def strobe_errors(x0, v0, control: str, periods: int = 5) -> np.ndarray:
+    """Per point, the largest strobe-point error max(|dx|, |dv|) / (1 + |z|) over periods
+    1..``periods`` against scipy's DOP853 at rtol 1e-12 (NaN where the reference escapes)."""
+    from scipy.integrate import solve_ivp
+
+    p = FIG15
+    T = 2 * np.pi / p["Omega"]
+    out = rk.simulate(dict(p, x0=x0, v0=v0), {"duration": "fixed", "transient_periods": 0, "periods": periods,
+                                             "samples": periods, "check": "none", "step_control": control},
+                      tangents=0)
+
+    def f(t, y):  # the model written out again, independently of the kernels
+        x, v = y
+        c = np.cos(p["Omega"] * t)
+        return [v, p["F"] * c - (p["eps"] * p["mu"] * (1 - v * v) * v + p["eps"] * p["beta"] * v * v
+                                 + p["eps"] * p["k1"] * v * x + p["eps"] * p["k2"] * v * v * x
+                                 + (p["gamma"] + p["alpha"] * c) * x + p["lambda"] * x ** 3)]
+
+    err = np.full(len(x0), np.nan)
+    for i in range(len(x0)):
+        ref = solve_ivp(f, (0, periods * T), [x0[i], v0[i]], method="DOP853", rtol=1e-12, atol=1e-12,
+                        t_eval=T * np.arange(1, periods + 1))
+        if ref.status != 0 or ref.y.shape[1] < periods or np.abs(ref.y).max() > 1e4:
+            continue
+        d = np.maximum(np.abs(out["x"][i] - ref.y[0]), np.abs(out["v"][i] - ref.y[1]))
+        err[i] = np.max(d / (1.0 + np.hypot(ref.y[0], ref.y[1])))
+    return err
+
+
+def fig15_benchmark(n: int, repeat: int, n_ref: int) -> dict:
+    """The Fig. 15 workload under both accuracy controls, side by side (module docstring)."""
+    x0, v0 = fig15_sample(n)
+    run_fig15(x0[:2], v0[:2], "period", transient_periods=1, periods=1, samples=1)  # compile outside the timing
+    run_fig15(x0[:2], v0[:2], "step", transient_periods=1, periods=1, samples=1)
+    full = {c: (np.inf, None) for c in CONTROLS}
+    for _ in range(repeat):
+        for c in CONTROLS:
+            t, out = run_fig15(x0, v0, c)
+            if t < full[c][0]:
+                full[c] = (t, out)
+    outs = {c: full[c][1] for c in CONTROLS}
+    esc = {c: np.isfinite(outs[c]["escape_time"]) for c in CONTROLS}
+    bounded = ~esc["period"] & ~esc["step"]
+    escaped = esc["period"] & esc["step"]
+    per_point = {c: {"bounded": np.inf, "escaped": np.inf} for c in CONTROLS}
+    for _ in range(repeat):
+        for c in CONTROLS:
+            for name, sel in (("bounded", bounded), ("escaped", escaped)):
+                if sel.any():
+                    t, _ = run_fig15(x0[sel], v0[sel], c)
+                    per_point[c][name] = min(per_point[c][name], t / sel.sum())
+    res = {"workload": f"Fig. 15 basin sample, {n} points in [-3, 3]^2, 1000 periods (fixed), default options",
+           "cpu_s_full_sample": {c: round(full[c][0], 3) for c in CONTROLS},
+           "ms_per_bounded_point": {c: round(1e3 * per_point[c]["bounded"], 3) for c in CONTROLS},
+           "ms_per_escaping_point": {c: round(1e3 * per_point[c]["escaped"], 3) for c in CONTROLS},
+           "bounded_speedup": round(per_point["period"]["bounded"] / per_point["step"]["bounded"], 2),
+           "full_sample_speedup": round(full["period"][0] / full["step"][0], 2),
+           "refinement_of_bounded_points": {c: {int(k): int(m) for k, m in zip(*np.unique(
+               outs[c]["refinement"][~esc[c]], return_counts=True))} for c in CONTROLS}}
+    # agreement of the outcomes
+    same = outs["period"]["regime"] == outs["step"]["regime"]
+    res["labels_equal"] = round(float(same.mean()), 4)
+    res["escaped_fraction"] = {c: round(float(esc[c].mean()), 4) for c in CONTROLS}
+    res["escaped_fraction_stderr"] = round(float(np.sqrt(esc["period"].mean() * (1 - esc["period"].mean()) / n)), 4)
+    if bounded.any():
+        res["bounded_in_both"] = int(bounded.sum())
+        res["bounded_in_both_labels_equal"] = round(float(same[bounded].mean()), 4)
+        res["bounded_in_both_max_lle_difference"] = float(f"{np.abs(outs['period']['lle'] - outs['step']['lle'])[bounded].max():.3e}")
+    checked = {c: run_fig15(x0, v0, c, check="all")[1] for c in CONTROLS}
+    resolved = {c: checked[c]["resolved"] == 1 for c in CONTROLS}
+    both = resolved["period"] & resolved["step"]
+    res["resolved_at_half_step"] = {c: round(float(resolved[c].mean()), 4) for c in CONTROLS}
+    res["resolved_in_both"] = int(both.sum())
+    res["resolved_in_both_labels_equal"] = round(float(
+        (checked["period"]["regime"] == checked["step"]["regime"])[both].mean()), 4) if both.any() else None
+    # the accuracy itself: strobe errors over the first periods against DOP853
+    m = min(n, n_ref)
+    errs = {c: strobe_errors(x0[:m], v0[:m], c) for c in CONTROLS}
+    ok = np.isfinite(errs["period"]) & np.isfinite(errs["step"])
+    res["strobe_error_5_periods_vs_dop853"] = {
+        c: {"points": int(ok.sum()), "median": float(f"{np.median(errs[c][ok]):.2e}"),
+            "p90": float(f"{np.quantile(errs[c][ok], 0.9):.2e}"), "max": float(f"{errs[c][ok].max():.2e}")}
+        for c in CONTROLS} if ok.any() else None
+    return res
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--ref", type=Path, default=Path(os.environ.get("RAYDUFF_BENCH_REF", DEFAULT_REF)))
+    parser.add_argument("--only", choices=("rk4", "fig15"), default=None, help="run one part only")
+    parser.add_argument("--fig15-points", type=int, default=500)
+    parser.add_argument("--fig15-ref", type=int, default=100, help="points checked against DOP853")
     args = parser.parse_args()
+    if args.only != "rk4":
+        print(json.dumps(fig15_benchmark(args.fig15_points, args.repeat, args.fig15_ref)))
+    if args.only == "fig15":
+        return
     exe = build_reference(args.ref)
     for mode in ("plain", "lle"):
         run_rayduff(mode, 2.5)  # compile or load from the disk cache outside the timing

@@ -15,8 +15,8 @@ a full averaging set steps first; otherwise the transient set steps while it has
 the averaging set drains last. Only the order of work depends on the schedule, never a result:
 every lane runs the same vector code on its own coefficients, a trajectory enters a lane at a
 period boundary (where every forcing phase restarts at 0), its tests read only its own samples,
-and the accuracy control (:func:`.integrate._flag_periods`, :func:`.integrate._redo_period`,
-shared with the fixed-window runner) treats each lane alone. So a trajectory's result is the
+and the accuracy control (:func:`.integrate._end_piece` after each run of steps, either
+``step_control``, shared with the fixed-window runner) treats each lane alone. So a trajectory's result is the
 same, bit for bit, whatever its lane, its batch or its neighbours.
 
 DESIGN CHOICE: two sets instead of one whose lanes switch tangents on and off. A lockstep loop
@@ -34,9 +34,9 @@ from numba import njit
 
 from . import _numba_setup  # noqa: F401  (vector width; must run before the first compile)
 from .integrate import (
-    _ESCAPED, _N_LANE_ROWS, FASTMATH, FINE, LANES, R_AL, R_DSUM, R_EB, R_EK1, R_EK2, R_EM, R_F, R_FLAG, R_G, R_H, R_H6,
-    R_HH, R_LAM, R_MV, R_MX, R_T, R_U1, R_U2, R_V, R_W1, R_W2, R_X, _flag_periods, _make_steps, _redo_period,
-    _save_period_start, _steps_plain, _steps_t2,
+    _N_LANE_ROWS, FASTMATH, FINE, LANES, R_AL, R_AP, R_DSUM, R_EB, R_EK1, R_EK2, R_EM, R_EX, R_F, R_G, R_H, R_H6,
+    R_HH, R_LAM, R_MV, R_MX, R_T, R_TIN, R_U1, R_U2, R_V, R_W1, R_W2, R_X, _end_piece, _make_steps, _park,
+    _piece_end, _start_piece, _steps_plain, _steps_t2, accuracy_constant,
 )
 from .settle import CONTRACTION_RATIO, contracting, ks_agree, ks_critical, recurrence, ring_copy, ring_length
 from .types import Outcome
@@ -48,20 +48,6 @@ _O_PER = int(Outcome.PERIODIC)
 _O_APER = int(Outcome.APERIODIC)
 _O_UNS = int(Outcome.UNSETTLED)
 R_LOG1, R_LOG2 = 21, 22
-
-
-@njit(inline="always")
-def _park(lane, l):
-    # a parked lane rests at 0 with no forcing: it stays exactly 0, finite and cheap
-    for r in range(R_EM, R_F + 1):
-        lane[r, l] = 0.0
-    lane[R_X, l] = 0.0
-    lane[R_V, l] = 0.0
-    lane[R_U1, l] = 1.0
-    lane[R_W1, l] = 0.0
-    lane[R_U2, l] = 0.0
-    lane[R_W2, l] = 1.0
-    lane[R_DSUM, l] = 0.0
 
 
 @njit(inline="always")
@@ -100,13 +86,15 @@ _AF_ROWS = 7
 
 
 @njit(inline="always")
-def _steps(lane, mode, N, ctab, narrow):
-    """One period (N steps) of a set: state only (mode 0) or with both tangent vectors (else),
-    over all LANES lanes or, when ``narrow``, the first NARROW."""
+def _steps(lane, mode, N, ctab, narrow, K):
+    """N steps of a set: state only (mode 0) or with both tangent vectors (else), over all
+    LANES lanes or, when ``narrow``, the first NARROW."""
     x = lane[R_X]
     v = lane[R_V]
     mx = lane[R_MX]
     mv = lane[R_MV]
+    ap = lane[R_AP]
+    ex = lane[R_EX]
     em = lane[R_EM]
     eb = lane[R_EB]
     ek1 = lane[R_EK1]
@@ -120,16 +108,42 @@ def _steps(lane, mode, N, ctab, narrow):
     h6v = lane[R_H6]
     if mode == 0:
         if narrow:
-            _plain_w(N, ctab, x, v, mx, mv, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
+            _plain_w(N, ctab, x, v, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
         else:
-            _steps_plain(N, ctab, x, v, mx, mv, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
+            _steps_plain(N, ctab, x, v, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
     else:
         if narrow:
-            _t2_w(N, ctab, x, v, lane[R_U1], lane[R_W1], lane[R_U2], lane[R_W2], lane[R_DSUM], mx, mv, em, eb,
-                  ek1, ek2, g, al, lam, F, hv, hhv, h6v)
+            _t2_w(N, ctab, x, v, lane[R_U1], lane[R_W1], lane[R_U2], lane[R_W2], lane[R_DSUM], mx, mv, ap, ex, K,
+                  em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
         else:
-            _steps_t2(N, ctab, x, v, lane[R_U1], lane[R_W1], lane[R_U2], lane[R_W2], lane[R_DSUM], mx, mv, em, eb,
-                      ek1, ek2, g, al, lam, F, hv, hhv, h6v)
+            _steps_t2(N, ctab, x, v, lane[R_U1], lane[R_W1], lane[R_U2], lane[R_W2], lane[R_DSUM], mx, mv, ap, ex,
+                      K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
+
+
+@njit(inline="always")
+def _period(lane, live, mode, N, ctab, narrow, per_step, accuracy, K, max_refine, radius, fine_tab, fine_ready, saved,
+            co, out_refine, out_limited):
+    """One forcing period of a set, in runs of steps, each followed by the accuracy control
+    (:func:`.integrate._end_piece`; ``live[l]`` the output row of lane l's trajectory, -1 none).
+    Afterwards row R_TIN holds the time into the period of each lane's escape (NaN: none)."""
+    for l in range(LANES):
+        lane[R_TIN, l] = np.nan
+    j = 0
+    while j < N:
+        end = _piece_end(j, N, 0, per_step)
+        _start_piece(lane, mode != 0)
+        _steps(lane, mode, end - j, ctab[2 * j: 2 * end + 1], narrow, K)
+        _end_piece(lane, live, ctab[2 * end], N, j, end, mode, per_step, accuracy, K, max_refine, radius, fine_tab,
+                   fine_ready, saved, co, out_refine, out_limited)
+        j = end
+
+
+@njit(inline="always")
+def _live(live, traj_row, idx):
+    """Each lane's output row (-1 for a free lane) from its trajectory's position in ``idx``."""
+    for l in range(LANES):
+        j = traj_row[l]
+        live[l] = idx[j] if j >= 0 else -1
 
 
 @njit(inline="always")
@@ -297,7 +311,8 @@ def _floquet(u1, w1, u2, w2, logscale, logdet, pT):
 @njit(cache=True, nogil=True, fastmath=FASTMATH)
 def _run_adaptive_group(
     idx, co_all, T_all, x0_all, v0_all, N, ntan, n_warm, max_transient, max_window, n_samples, n_tail,
-    W, ks_crit, cycles, max_period, ptol, L, se_target, min_base, renorm, accuracy, max_refine, radius, rb, confirm,
+    W, ks_crit, cycles, max_period, ptol, L, se_target, min_base, renorm, per_step, accuracy, K, max_refine, radius, rb,
+    confirm,
     out_x, out_v, out_tail, out_cycle, out_l1, out_l2, out_div, out_se, out_tesc, out_refine, out_limited,
     out_outcome, out_period, out_transient, out_window, out_total, work,
 ):
@@ -311,7 +326,7 @@ def _run_adaptive_group(
     mask = rb - 1
     saved = np.empty(7)
     co = np.empty(8)
-    dummy = np.empty((0, 0, 2))
+    live = np.full(LANES, -1, dtype=np.int64)
     tmp_a = np.empty(W)
     tmp_b = np.empty(W)
     tmp_c = np.empty(W)
@@ -436,27 +451,16 @@ def _run_adaptive_group(
             # ---- one period of the transient set
             narrow = _compact(tl, ti, tf, t_rings)
             work[1 if narrow else 0] += 1
-            _save_period_start(tl)
-            _steps(tl, 0, N, ctab, narrow)
-            _flag_periods(tl, accuracy, radius)
+            _live(live, ti[TI_TRAJ], idx)
+            _period(tl, live, 0, N, ctab, narrow, per_step, accuracy, K, max_refine, radius, fine_tab, fine_ready,
+                    saved, co, out_refine, out_limited)
             for l in range(LANES):
                 j = ti[TI_TRAJ, l]
                 if j < 0:
                     continue
                 i = idx[j]
-                escaped = False
-                t_in = 0.0
-                if tl[R_FLAG, l] != 0.0:
-                    status, m, t_in, limited = _redo_period(
-                        tl, l, N, 0, accuracy, max_refine, radius, fine_tab, fine_ready,
-                        dummy, False, 0, 0, 1, saved, co,
-                    )
-                    if m > out_refine[i]:
-                        out_refine[i] = m
-                    if limited:
-                        out_limited[i] = True
-                    escaped = status == _ESCAPED
-                if escaped:
+                t_in = tl[R_TIN, l]
+                if t_in == t_in:  # escaped in this period
                     if hconf[j] == 1:  # a chaotic transient after all: its window's numbers go
                         _clear(i, out_l1, out_l2, out_div, out_se, out_period, out_transient, out_window)
                     _record_escape(i, ti[TI_EL, l] * tl[R_T, l] + t_in, ti[TI_EL, l] + 1, out_tesc, out_outcome,
@@ -508,28 +512,17 @@ def _run_adaptive_group(
         # ---- one period of the averaging set
         narrow = _compact(al, ai, af, a_rings)
         work[3 if narrow else 2] += 1
-        _save_period_start(al)
-        _steps(al, mode, N, ctab, narrow)
-        _flag_periods(al, accuracy, radius)
+        _live(live, ai[AI_TRAJ], idx)
+        _period(al, live, mode, N, ctab, narrow, per_step, accuracy, K, max_refine, radius, fine_tab, fine_ready,
+                saved, co, out_refine, out_limited)
         for l in range(LANES):
             j = ai[AI_TRAJ, l]
             if j < 0:
                 continue
             i = idx[j]
             T = al[R_T, l]
-            escaped = False
-            t_in = 0.0
-            if al[R_FLAG, l] != 0.0:
-                status, m, t_in, limited = _redo_period(
-                    al, l, N, mode, accuracy, max_refine, radius, fine_tab, fine_ready,
-                    dummy, False, 0, 0, 1, saved, co,
-                )
-                if m > out_refine[i]:
-                    out_refine[i] = m
-                if limited:
-                    out_limited[i] = True
-                escaped = status == _ESCAPED
-            if escaped:
+            t_in = al[R_TIN, l]
+            if t_in == t_in:  # escaped in this period
                 _record_escape(i, ai[AI_EL, l] * T + t_in, ai[AI_EL, l] + 1, out_tesc, out_outcome, out_total,
                                out_x, out_v, out_tail, out_cycle)
                 _park(al, l)
@@ -776,7 +769,7 @@ def integrate_adaptive(
             idx, co, T, x0, v0, int(N), int(tangents), int(o.warmup_periods), int(o.max_transient_periods),
             int(o.periods), S, int(tail), W, float(crit), int(o.settle_cycles), int(o.max_period),
             float(o.periodic_tol), int(o.lle_block_periods), float(o.lle_stderr_target), int(min_base),
-            int(o.renorm_periods), float(o.accuracy), int(o.max_refinement), float(o.escape_radius),
+            int(o.renorm_periods), o.step_control == "step", float(o.accuracy), accuracy_constant(o.accuracy), int(o.max_refinement), float(o.escape_radius),
             ring_length(W, int(o.settle_cycles), int(o.max_period)), int(o.chaos_confirm_periods),
             out["x"], out["v"], out["tail"], out["cycle"], out["lle"], out["lle2"], out["div_mean"], out["lle_stderr"],
             out["escape_time"], out["refinement"], out["limited"], out["outcome"], out["period"],

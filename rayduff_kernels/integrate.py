@@ -7,16 +7,45 @@ transcendental function, so LLVM vectorises it across lanes:
 * the step is h = T/N with an integer N per forcing period T = 2*pi/Omega, so the forcing
   phases at the RK4 stage times, cos(pi*j/N) for j = 0..2N, repeat every period and are
   the same for every Omega: one table serves every lane of a block;
-* escape, accuracy and non-finite checks run once per period, per lane, outside the loop.
+* escape, accuracy and non-finite checks run after each run of steps (:data:`PIECE` steps, or
+  a whole period), per lane, outside the loop.
 
-Accuracy control. During each period every lane records max|x| and max|v|; from them an
-upper bound of the local rate max(|da/dv|, sqrt|da/dx|) (:func:`rhs.stiffness`). A lane whose
-h*rate exceeded ``accuracy`` in a period, left the escape radius, or became non-finite, has
-that period recomputed alone from the saved start state with the step refined by powers of
-two until the bound holds at every sub-step (:func:`_refine_period`); the stroboscopic grid is
-unchanged. That is how an orbit that passes |v| = 1e4 and comes back (the paper's Fig. 9
-parameters) is followed instead of being turned into a spurious escape or a spurious
-"chaotic" bounded orbit.
+Accuracy control (option ``step_control``), two kinds, one loop (`_run_block`, and
+:mod:`.adaptive` through :func:`_end_piece`):
+
+* ``step`` (the default, issue 17): a period runs as lockstep runs of :data:`PIECE` = 16 steps.
+  Every step carries an error estimate, RK4 against its embedded third-order companion (first
+  same as last: no extra evaluation; :func:`_excess`), and every run a stability guard (h times
+  the rate bound of :func:`rhs.stiffness` over the run at most :data:`GUARD`). A lane whose
+  run failed a step's test or the guard, left the escape radius or became non-finite has that
+  run (not its period) recomputed alone from the run's saved start state
+  (:func:`_refine_piece`), each step split into 1, 2, 4, ... sub-steps as its own estimate
+  needs, so a period with one fast excursion is split only during the excursion. The test
+  (:func:`accuracy_constant`) reads: the step's h*rate, as its estimate measures it, is at
+  most ``accuracy``/8^(1/4); the factor is calibrated so that at the default ``accuracy`` this
+  control is as accurate as the ``period`` control on the Fig. 15 workload
+  (benchmarks/kernels.py).
+* ``period`` (the control before issue 17, kept for comparison): during each period every lane
+  records max|x| and max|v|; from them an upper bound of the local rate max(|da/dv|,
+  sqrt|da/dx|) (:func:`rhs.stiffness`). A lane whose h*rate exceeded ``accuracy`` in a period,
+  left the escape radius, or became non-finite, has the whole period recomputed alone with
+  each step split by powers of two until the bound holds at every sub-step
+  (:func:`_refine_period`).
+
+Either way the stroboscopic grid is unchanged (splits are powers of two of h = T/N), and a
+lane's control decides from its own values only. That is how an orbit that passes |v| = 1e4
+and comes back (the paper's Fig. 9 parameters) is followed instead of being turned into a
+spurious escape or a spurious "chaotic" bounded orbit.
+
+What the outputs mean under either control: ``refinement`` (per trajectory) is the largest
+split of an accepted sub-step anywhere in its run (1: every step passed at the coarse step);
+under ``step`` it says how finely the hardest step was taken, not that whole periods were
+(``period`` split every step of a flagged period as its bound asked, so the same orbit reads
+higher there: 16-32 against 4-8 at Fig. 15). ``limited`` is set where a step failed its test
+even at ``max_refinement``. The half-step resolution check (:mod:`.scan`) halves every step:
+the coarse step (N doubled) and, under ``step``, every refined sub-step too (``accuracy``
+halved with it, so each step's test asks for half its h*rate); under ``period`` only the
+coarse step halves and the bound is unchanged, as before issue 17.
 
 Lane independence. Every lane runs the same vector code (the block length is a compile-time
 constant divisible by the vector width, so there is no scalar remainder); a short block is
@@ -59,7 +88,38 @@ _OK = 0
 _ESCAPED = 1
 
 #: Rows of `_run_block`'s per-lane buffer.
-_N_LANE_ROWS = 33
+_N_LANE_ROWS = 36
+#: Coarse steps per lockstep run: the accuracy control recomputes a flagged lane's run, not its period.
+PIECE = 16
+#: Stability guard of the step test: a (sub-)step with h * rhs.stiffness above this is split.
+GUARD = 1.7
+
+
+@njit(inline="always", fastmath=FASTMATH)
+def _excess(k, h, K, xa, va, ax, av, a1, a4_prev, v4, vn, e_max):
+    """The accuracy test of the step loops, branch-free: ``e_max`` raised to this step's excess.
+
+    The error estimate of a step from y to y' is the difference between RK4 and its embedded
+    third-order companion y + h(k1/6 + k2/3 + k3/3 + k5/6), k5 = f(t + h, y'): E = h/6 (k4 - k5),
+    i.e. E_x = h/6 (v4 - v'), E_v = h/6 (a4 - a5) with (v4, a4) RK4's last stage and a5 = a(y').
+    The step passes when h * max(|v4 - v'|, |a4 - a5|) <= K * max(|x'|, |v'|), K from
+    :func:`accuracy_constant`. The excess is the left side minus the right (> 0: failed).
+
+    a5 is the next step's first stage a1 (first same as last), so step k tests its x part
+    (``v4``, ``vn``, scale ``ax``, ``av`` = |x'|, |v'|) and step k - 1's v part (``a1`` against
+    its ``a4_prev``, scale |x|, |v| of this step's start ``xa``, ``va``, which is its end): no
+    extra evaluation of the equation. The v part of a run's last step is tested after the run
+    (:func:`_flag_pieces`); at k = 0 ``a4_prev`` belongs to another run and is ignored.
+    """
+    sn = ax if ax > av else av
+    d = h * abs(v4 - vn) - K * sn
+    if k > 0:
+        aa = abs(xa)
+        sa = abs(va)
+        sa = aa if aa > sa else sa
+        dv = h * abs(a1 - a4_prev) - K * sa
+        d = dv if dv > d else d
+    return d if d > e_max else e_max
 
 
 def _make_steps(width):
@@ -73,7 +133,7 @@ def _make_steps(width):
     """
 
     @njit(inline="always", fastmath=FASTMATH)
-    def steps_plain(N, ctab, x, v, mx, mv, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v):
+    def steps_plain(N, ctab, x, v, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v):
         # UNROLLED RK4: the four stages spelled out for the state and each tangent vector, not a
         # loop over stages or vectors: LLVM vectorises this body across the lanes only as
         # straight-line code with every temporary a scalar
@@ -105,10 +165,12 @@ def _make_steps(width):
                 av = abs(vn)
                 mx[l] = ax if ax > mx[l] else mx[l]
                 mv[l] = av if av > mv[l] else mv[l]
+                ex[l] = _excess(k, h, K, xa, va, ax, av, a1, ap[l], v4, vn, ex[l])
+                ap[l] = a4
 
 
     @njit(inline="always", fastmath=FASTMATH)
-    def steps_t1(N, ctab, x, v, u, w, mx, mv, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v):
+    def steps_t1(N, ctab, x, v, u, w, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v):
         # UNROLLED RK4: the four stages spelled out for the state and each tangent vector, not a
         # loop over stages or vectors: LLVM vectorises this body across the lanes only as
         # straight-line code with every temporary a scalar
@@ -161,10 +223,13 @@ def _make_steps(width):
                 av = abs(vn)
                 mx[l] = ax if ax > mx[l] else mx[l]
                 mv[l] = av if av > mv[l] else mv[l]
+                ex[l] = _excess(k, h, K, xa, va, ax, av, a1, ap[l], v4, vn, ex[l])
+                ap[l] = a4
 
 
     @njit(inline="always", fastmath=FASTMATH)
-    def steps_t2(N, ctab, x, v, u1, w1, u2, w2, dsum, mx, mv, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v):
+    def steps_t2(N, ctab, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv,
+                 h6v):
         # UNROLLED RK4: the four stages spelled out for the state and each tangent vector, not a
         # loop over stages or vectors: LLVM vectorises this body across the lanes only as
         # straight-line code with every temporary a scalar
@@ -240,6 +305,8 @@ def _make_steps(width):
                 av = abs(vn)
                 mx[l] = ax if ax > mx[l] else mx[l]
                 mv[l] = av if av > mv[l] else mv[l]
+                ex[l] = _excess(k, h, K, xa, va, ax, av, a1, ap[l], v4, vn, ex[l])
+                ap[l] = a4
 
     return steps_plain, steps_t1, steps_t2
 
@@ -248,10 +315,149 @@ _steps_plain, _steps_t1, _steps_t2 = _make_steps(LANES)
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _refine_period(s, co, h, N, ntan, accuracy, max_refine, radius, fine_tab, dense, dense_on, drow, dstart, dstride):
-    """Recompute one period of one lane, each coarse step split as finely as the bound needs.
+def _refine_piece(s, co, h, N, j0, j1, ntan, K, max_refine, radius, fine_tab):
+    """Recompute coarse steps ``j0 .. j1 - 1`` of a period for one lane, each step split as its
+    error estimate needs.
 
-    ``s`` holds the lane's state at the period start: x, v, u1, w1, u2, w2, dsum (updated in
+    ``s`` holds the lane's state at the start of step j0: x, v, u1, w1, u2, w2, dsum (updated in
+    place). ``co`` its 8 coefficients; ``h`` the coarse step; ``N`` coarse steps per period;
+    ``ntan`` tangent vectors (0, 1, 2); ``K`` the accuracy constant; ``fine_tab[q] =
+    cos(pi*q/(FINE*N))`` serves the forcing phases of splits up to m = FINE without a
+    transcendental call.
+
+    A coarse step is taken as m = 1, 2, 4, ... sub-steps of h/m (m a power of two, at most
+    ``max_refine``). A sub-step is accepted when it passes the test of the step loops
+    (:func:`_excess`: h/m * max(|v4 - v'|, |a4 - a5|) <= K * max(|x'|, |v'|)) and the stability
+    guard (h/m times :func:`rhs.stiffness` at its start at most :data:`GUARD`). A failed sub-step
+    is taken again (its first stage is kept) at the split its estimate asks for: the estimate
+    scales with the fourth power of the step, so m grows by the power of two above
+    (excess ratio)^(1/4). After an accepted sub-step m halves where the doubled sub-step would
+    pass with a factor 2 to spare (16 times the estimate) and a sub-step boundary of the coarser
+    split is reached. So only the sub-steps of the excursion are split, each as finely as it
+    needs, and the rest of the run stays at the coarse step.
+
+    Returns (status, largest split of an accepted sub-step, time into the period at escape,
+    limited): ``limited`` is True when a sub-step failed the test even at the largest split and
+    the lane did not escape in this run.
+    """
+    # UNROLLED RK4: as in the lockstep step loops, stages and tangent vectors spelled out (scalar
+    # code of one lane; a loop over two tangent vectors would cost the tuple of its state in memory)
+    em, eb, ek1, ek2, g, al, lam, F = co[0], co[1], co[2], co[3], co[4], co[5], co[6], co[7]
+    x, v, p, q, r, sv, ds = s[0], s[1], s[2], s[3], s[4], s[5], s[6]
+    cap = 1  # splits stay powers of two (the phase tables rely on it), at most max_refine
+    while cap * 2 <= max_refine:
+        cap *= 2
+    m = 1
+    m_used = 1
+    limited = False
+    c0 = fine_tab[2 * j0 * FINE]
+    a1 = acc(x, v, c0, em, eb, ek1, ek2, g, al, lam, F)
+    j = j0
+    while j < j1:
+        # `pos` counts the coarse step's progress in units of h/cap, so the split can change
+        # in the middle of the step (a sub-step boundary at split m is one at 2m)
+        pos = 0
+        while pos < cap:
+            hs = h / m
+            u = cap // m
+            qq = 2 * (j * m + pos // u)  # this sub-step's start phase index at split m
+            if m <= FINE:
+                stride = FINE // m
+                c1 = fine_tab[(qq + 1) * stride]
+                c2 = fine_tab[(qq + 2) * stride]
+            else:
+                nsub = N * m
+                c1 = math.cos(math.pi * (qq + 1) / nsub)
+                c2 = math.cos(math.pi * (qq + 2) / nsub)
+            hh = 0.5 * hs
+            x2 = x + hh * v
+            v2 = v + hh * a1
+            a2 = acc(x2, v2, c1, em, eb, ek1, ek2, g, al, lam, F)
+            x3 = x + hh * v2
+            v3 = v + hh * a2
+            a3 = acc(x3, v3, c1, em, eb, ek1, ek2, g, al, lam, F)
+            x4 = x + hs * v3
+            v4 = v + hs * a3
+            a4 = acc(x4, v4, c2, em, eb, ek1, ek2, g, al, lam, F)
+            h6 = hs / 6.0
+            xn = x + h6 * (v + 2.0 * v2 + 2.0 * v3 + v4)
+            vn = v + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+            a5 = acc(xn, vn, c2, em, eb, ek1, ek2, g, al, lam, F)
+            est = hs * max(abs(v4 - vn), abs(a4 - a5))
+            tol = K * max(abs(xn), abs(vn))
+            sig = hs * stiffness(abs(x), abs(v), em, eb, ek1, ek2, g, al, lam)
+            if not (est <= tol and sig <= GUARD):
+                if m < cap:
+                    # the split the estimate (fourth power of the step) and the guard ask for
+                    need = 2.0 * m
+                    if tol > 0.0 and est == est:
+                        need = max(need, 1.1 * m * math.sqrt(math.sqrt(est / tol)))
+                    if sig == sig:
+                        need = max(need, m * sig / GUARD)
+                    m_next = 2 * m
+                    while m_next < need and m_next < cap:
+                        m_next *= 2
+                    m = m_next
+                    continue
+                limited = True
+            if m > m_used:
+                m_used = m
+            if ntan > 0:
+                jx1 = dadx(x, v, c0, em, eb, ek1, ek2, g, al, lam)
+                d1 = dadv(x, v, em, eb, ek1, ek2)
+                jx2 = dadx(x2, v2, c1, em, eb, ek1, ek2, g, al, lam)
+                d2 = dadv(x2, v2, em, eb, ek1, ek2)
+                jx3 = dadx(x3, v3, c1, em, eb, ek1, ek2, g, al, lam)
+                d3 = dadv(x3, v3, em, eb, ek1, ek2)
+                jx4 = dadx(x4, v4, c2, em, eb, ek1, ek2, g, al, lam)
+                d4 = dadv(x4, v4, em, eb, ek1, ek2)
+                # first tangent vector (p, q)
+                k1u = q
+                k1w = jx1 * p + d1 * q
+                k2u = q + hh * k1w
+                k2w = jx2 * (p + hh * k1u) + d2 * k2u
+                k3u = q + hh * k2w
+                k3w = jx3 * (p + hh * k2u) + d3 * k3u
+                k4u = q + hs * k3w
+                k4w = jx4 * (p + hs * k3u) + d4 * k4u
+                p = p + h6 * (k1u + 2.0 * k2u + 2.0 * k3u + k4u)
+                q = q + h6 * (k1w + 2.0 * k2w + 2.0 * k3w + k4w)
+                if ntan > 1:
+                    k1u = sv
+                    k1w = jx1 * r + d1 * sv
+                    k2u = sv + hh * k1w
+                    k2w = jx2 * (r + hh * k1u) + d2 * k2u
+                    k3u = sv + hh * k2w
+                    k3w = jx3 * (r + hh * k2u) + d3 * k3u
+                    k4u = sv + hs * k3w
+                    k4w = jx4 * (r + hs * k3u) + d4 * k4u
+                    r = r + h6 * (k1u + 2.0 * k2u + 2.0 * k3u + k4u)
+                    sv = sv + h6 * (k1w + 2.0 * k2w + 2.0 * k3w + k4w)
+                    ds += h6 * (d1 + 2.0 * d2 + 2.0 * d3 + d4)
+            x = xn
+            v = vn
+            a1 = a5  # first same as last: the next sub-step starts where this one's k5 was taken
+            c0 = c2
+            if not (abs(x) <= radius and abs(v) <= radius):
+                # DESIGN CHOICE: no step resolves a finite-time blow-up all the way to the escape
+                # radius, and none needs to: `limited` reports only excursions that came back.
+                s[0], s[1], s[2], s[3], s[4], s[5], s[6] = x, v, p, q, r, sv, ds
+                return _ESCAPED, m_used, (j + (pos + u) / cap) * h, False
+            pos += u
+            if m > 1 and pos % (2 * u) == 0 and 16.0 * est <= 0.5 * tol and 2.0 * sig <= GUARD:
+                m //= 2
+        j += 1
+    s[0], s[1], s[2], s[3], s[4], s[5], s[6] = x, v, p, q, r, sv, ds
+    return _OK, m_used, np.nan, limited
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _refine_period(s, co, h, N, j0, j1, ntan, accuracy, max_refine, radius, fine_tab):
+    """Control ``period`` (the control before issue 17): recompute coarse steps ``j0 .. j1 - 1``
+    (the whole period, or up to a dense output point) of one lane, each coarse step split as
+    finely as the rate bound needs.
+
+    ``s`` holds the lane's state at the start of step j0: x, v, u1, w1, u2, w2, dsum (updated in
     place). ``co`` its 8 coefficients; ``h`` the coarse step; ``N`` coarse steps per period;
     ``ntan`` tangent vectors (0, 1, 2); ``fine_tab[q] = cos(pi*q/(FINE*N))`` serves the forcing
     phases of splits up to m = FINE without a transcendental call. Coarse step j is split into
@@ -260,8 +466,7 @@ def _refine_period(s, co, h, N, ntan, accuracy, max_refine, radius, fine_tab, de
     bound), and after each coarse step m halves. So the work follows the excursion: a
     finite-time blow-up from |v| ~ 1e2 to the escape radius costs a few dozen sub-steps, not a
     coarse step at the finest split (restarting the step at the split its last sub-step needed
-    cost ~4000 sub-steps per escape: a tenth of a scan where a few percent of orbits escape). Dense output (if ``dense_on``) is written to
-    ``dense[drow, dstart + j // dstride, :]`` after every ``dstride`` coarse steps.
+    cost ~4000 sub-steps per escape: a tenth of a scan where a few percent of orbits escape).
 
     Returns (status, largest refinement used, time into the period at escape, limited):
     ``limited`` is True when the bound could not be met even at ``max_refine`` and the lane
@@ -277,8 +482,8 @@ def _refine_period(s, co, h, N, ntan, accuracy, max_refine, radius, fine_tab, de
     while cap * 2 <= max_refine:
         cap *= 2
     limited = False
-    j = 0
-    while j < N:
+    j = j0
+    while j < j1:
         # sub-steps of h/m; `pos` counts the coarse step's progress in units of h/cap, so the
         # split can grow in the middle of the step (a sub-step boundary at split m is one at 2m)
         pos = 0
@@ -367,10 +572,6 @@ def _refine_period(s, co, h, N, ntan, accuracy, max_refine, radius, fine_tab, de
                 s[0], s[1], s[2], s[3], s[4], s[5], s[6] = x, v, p, q, r, sv, ds
                 return _ESCAPED, max(m, m_used), (j + (pos + u) / cap) * h, False
             pos += u
-        if dense_on and (j + 1) % dstride == 0:
-            idx = dstart + (j + 1) // dstride - 1
-            dense[drow, idx, 0] = x
-            dense[drow, idx, 1] = v
         j += 1
         if m > 1:
             m //= 2  # try a coarser split on the next step: excursions are brief
@@ -378,21 +579,119 @@ def _refine_period(s, co, h, N, ntan, accuracy, max_refine, radius, fine_tab, de
     return _OK, m_used, np.nan, limited
 
 
-# Rows of a lane buffer (`_run_block` and :mod:`.adaptive` share the layout of rows 0-30).
+# Rows of a lane buffer (`_run_block` and :mod:`.adaptive` share the layout of rows 0-33).
 R_X, R_V, R_U1, R_W1, R_U2, R_W2, R_DSUM, R_MX, R_MV = 0, 1, 2, 3, 4, 5, 6, 7, 8
 R_EM, R_EB, R_EK1, R_EK2, R_G, R_AL, R_LAM, R_F = 9, 10, 11, 12, 13, 14, 15, 16
 R_H, R_HH, R_H6, R_T = 17, 18, 19, 20
 R_SX, R_SV, R_SU1, R_SW1, R_SU2, R_SW2, R_SDS, R_FLAG = 23, 24, 25, 26, 27, 28, 29, 30
+# the last step's a4 (first same as last), the run's largest excess (:func:`_excess`), the
+# time into the period of an escape in this period (NaN: none)
+R_AP, R_EX, R_TIN = 31, 32, 33
+
+
+#: Calibration of the step test (:func:`accuracy_constant`).
+STEP_TEST_FACTOR = 8.0
+
+
+def accuracy_constant(accuracy: float) -> float:
+    """K = accuracy^4 / (12 * STEP_TEST_FACTOR) of the step test
+    h * max(|v4 - v'|, |a4 - a5|) <= K * max(|x'|, |v'|).
+
+    For y' = rate*y the embedded estimate is |E| = |y| (h*rate)^4 / 72 to leading order and the
+    left side is 6|E|, so the test reads: the step's h*rate, as its own error estimate measures
+    it, is at most accuracy / STEP_TEST_FACTOR^(1/4) (accuracy / 1.68).
+
+    CALIBRATION: ``period`` bounds h*rate from above over a whole period, so at one ``accuracy``
+    it is the stricter of the two; with factor 1 the step control's strobe errors on the Fig. 15
+    workload were ~6x the period control's (median after 5 periods against DOP853, 100 points:
+    5.9e-4 against 9.2e-5), with 8 they match (7.7e-5 against 7.6e-5; 90th percentile 1.4e-3
+    against 2.4e-3; 32: 2.0e-4, 128: 5.5e-5). benchmarks/kernels.py measures it again."""
+    return float(accuracy) ** 4 / (12.0 * STEP_TEST_FACTOR)
+
+
+def piece_length(N: int) -> int:
+    """Steps per run of the step loops (:data:`PIECE`, at most the period's N)."""
+    return min(PIECE, int(N))
+
+
+@njit(inline="always")
+def _park(lane, l):
+    # a parked lane rests at 0 with no forcing: it stays exactly 0, finite and cheap
+    for r in range(R_EM, R_F + 1):
+        lane[r, l] = 0.0
+    lane[R_X, l] = 0.0
+    lane[R_V, l] = 0.0
+    lane[R_U1, l] = 1.0
+    lane[R_W1, l] = 0.0
+    lane[R_U2, l] = 0.0
+    lane[R_W2, l] = 1.0
+    lane[R_DSUM, l] = 0.0
 
 
 @njit(inline="always", fastmath=FASTMATH)
-def _flag_periods(lane, accuracy, radius):
-    """Accuracy control, step 1: flag (row R_FLAG = 1) every lane whose last period broke the
+def _start_piece(lane, tan):
+    """Keep every lane's state at the start of a run (rows R_SX..R_SDS; the tangent rows only
+    when ``tan``) and start its extrema and its excess."""
+    for l in range(LANES):
+        lane[R_MX, l] = abs(lane[R_X, l])
+        lane[R_MV, l] = abs(lane[R_V, l])
+        lane[R_EX, l] = -np.inf
+        lane[R_SX, l] = lane[R_X, l]
+        lane[R_SV, l] = lane[R_V, l]
+    if tan:
+        for l in range(LANES):
+            lane[R_SU1, l] = lane[R_U1, l]
+            lane[R_SW1, l] = lane[R_W1, l]
+            lane[R_SU2, l] = lane[R_U2, l]
+            lane[R_SW2, l] = lane[R_W2, l]
+            lane[R_SDS, l] = lane[R_DSUM, l]
+
+
+@njit(inline="always", fastmath=FASTMATH)
+def _flag_pieces(lane, c_end, K, radius):
+    """Accuracy control, step 1: flag (row R_FLAG = 1) every lane whose last run of steps failed
+    the step test (its largest excess, and the v part of its last step, whose a5 is evaluated
+    here at the run's end phase ``c_end``), the stability guard (h * :func:`rhs.stiffness` of the
+    run's max|x|, max|v| above :data:`GUARD`), left the escape radius or became non-finite.
+
+    A branch-free pass over all LANES lanes (vectorised); parked and padding lanes pass.
+    DESIGN CHOICE: the accuracy control is this function and :func:`_end_piece`, shared by the
+    fixed and the adaptive runners, so a change of it is made once."""
+    x = lane[R_X]
+    v = lane[R_V]
+    mx = lane[R_MX]
+    mv = lane[R_MV]
+    hv = lane[R_H]
+    em = lane[R_EM]
+    eb = lane[R_EB]
+    ek1 = lane[R_EK1]
+    ek2 = lane[R_EK2]
+    g = lane[R_G]
+    al = lane[R_AL]
+    lam = lane[R_LAM]
+    F = lane[R_F]
+    ap = lane[R_AP]
+    ex = lane[R_EX]
+    flag = lane[R_FLAG]
+    for l in range(LANES):
+        xl = x[l]
+        vl = v[l]
+        a5 = acc(xl, vl, c_end, em[l], eb[l], ek1[l], ek2[l], g[l], al[l], lam[l], F[l])
+        dv = hv[l] * abs(a5 - ap[l]) - K * max(abs(xl), abs(vl))
+        sig = hv[l] * stiffness(mx[l], mv[l], em[l], eb[l], ek1[l], ek2[l], g[l], al[l], lam[l])
+        # NaN fails every comparison; x - x is NaN for an infinite x too
+        ok = ((ex[l] <= 0.0) & (dv <= 0.0) & (sig <= GUARD) & (mx[l] <= radius) & (mv[l] <= radius)
+              & (xl - xl == 0.0) & (vl - vl == 0.0))
+        flag[l] = 0.0 if ok else 1.0
+
+
+@njit(inline="always", fastmath=FASTMATH)
+def _flag_bound(lane, accuracy, radius):
+    """Control ``period``, step 1: flag (row R_FLAG = 1) every lane whose last run broke the
     accuracy bound h*rate <= ``accuracy``, left the escape radius or became non-finite.
 
     A branch-free pass over all LANES lanes (vectorised); parked and padding lanes pass.
-    DESIGN CHOICE: the accuracy control is these two functions (`_flag_periods`, `_redo_period`),
-    shared by the fixed and the adaptive runners, so a change of it (issue 17) is made once."""
+    """
     x = lane[R_X]
     v = lane[R_V]
     mx = lane[R_MX]
@@ -414,49 +713,68 @@ def _flag_periods(lane, accuracy, radius):
 
 
 @njit(inline="always", fastmath=FASTMATH)
-def _save_period_start(lane):
-    """Keep every lane's state at the period start (rows R_SX..R_SDS) and start its extrema."""
+def _end_piece(lane, live, c_end, N, j0, j1, lane_tan, per_step, accuracy, K, max_refine, radius, fine_tab, fine_ready,
+               saved, co, out_refine, out_limited):
+    """Accuracy control: after the lockstep run of steps ``j0 .. j1 - 1`` of a period, every
+    flagged lane with a trajectory (``live[l]`` >= 0, its output row) has that run recomputed
+    alone from its saved start state: by its error estimate when ``per_step`` (control ``step``:
+    :func:`_flag_pieces`, :func:`_refine_piece`), by the rate bound ``accuracy`` otherwise
+    (control ``period``: :func:`_flag_bound`, :func:`_refine_period`).
+
+    The trajectory's ``out_refine`` rises to the largest split used and ``out_limited`` is set
+    where the test could not be met. A lane that escapes is parked for the rest of the period,
+    ``live[l]`` becomes -1 and row R_TIN holds the time into the period of the escape (the
+    caller records it after the period)."""
+    if per_step:
+        _flag_pieces(lane, c_end, K, radius)
+    else:
+        _flag_bound(lane, accuracy, radius)
     for l in range(LANES):
-        lane[R_MX, l] = abs(lane[R_X, l])
-        lane[R_MV, l] = abs(lane[R_V, l])
-        lane[R_SX, l] = lane[R_X, l]
-        lane[R_SV, l] = lane[R_V, l]
-        lane[R_SU1, l] = lane[R_U1, l]
-        lane[R_SW1, l] = lane[R_W1, l]
-        lane[R_SU2, l] = lane[R_U2, l]
-        lane[R_SW2, l] = lane[R_W2, l]
-        lane[R_SDS, l] = lane[R_DSUM, l]
-
-
-@njit(inline="always", fastmath=FASTMATH)
-def _redo_period(lane, l, N, lane_tan, accuracy, max_refine, radius, fine_tab, fine_ready,
-                 dense, dense_on, drow, dstart, dstride, saved, co):
-    """Accuracy control, step 2: recompute lane ``l``'s last period from its saved start state
-    with the step refined as :func:`_refine_period` needs. On success the lane's state (rows
-    R_X..R_DSUM) is the recomputed one; on escape it is left to the caller (which parks the
-    lane). Returns ``_refine_period``'s (status, refinement used, time into the period, limited)."""
-    for k in range(8):
-        co[k] = lane[R_EM + k, l]
-    for k in range(7):
-        saved[k] = lane[R_SX + k, l]
-    if not fine_ready[0]:  # the refinement table, filled when the group first needs it
-        for j in range(2 * FINE * N + 1):
-            fine_tab[j] = math.cos(math.pi * j / (FINE * N))
-        fine_ready[0] = True
-    status, m, t_in, limited = _refine_period(
-        saved, co, lane[R_H, l], N, lane_tan, accuracy, max_refine, radius, fine_tab,
-        dense, dense_on, drow, dstart, dstride,
-    )
-    if status == _OK:
+        i = live[l]
+        if i < 0 or lane[R_FLAG, l] == 0.0:
+            continue
+        for k in range(8):
+            co[k] = lane[R_EM + k, l]
         for k in range(7):
-            lane[R_X + k, l] = saved[k]
-    return status, m, t_in, limited
+            saved[k] = lane[R_SX + k, l]
+        if not fine_ready[0]:  # the refinement table, filled when the group first needs it
+            for q in range(2 * FINE * N + 1):
+                fine_tab[q] = math.cos(math.pi * q / (FINE * N))
+            fine_ready[0] = True
+        if per_step:
+            status, m, t_in, limited = _refine_piece(saved, co, lane[R_H, l], N, j0, j1, lane_tan, K, max_refine,
+                                                     radius, fine_tab)
+        else:
+            status, m, t_in, limited = _refine_period(saved, co, lane[R_H, l], N, j0, j1, lane_tan, accuracy,
+                                                      max_refine, radius, fine_tab)
+        if m > out_refine[i]:
+            out_refine[i] = m
+        if limited:
+            out_limited[i] = True
+        if status == _ESCAPED:
+            lane[R_TIN, l] = t_in
+            live[l] = -1
+            _park(lane, l)
+        else:
+            for k in range(7 if lane_tan > 0 else 2):  # without tangents only x, v were saved and changed
+                lane[R_X + k, l] = saved[k]
+
+
+@njit(inline="always")
+def _piece_end(j, N, dense_stride, per_step):
+    """Where the run of steps starting at step ``j`` ends: after :data:`PIECE` steps (control
+    ``step``; control ``period``: the whole period), at the period's end, or at the next dense
+    output point (``dense_stride`` > 0)."""
+    end = min(N, (j // PIECE + 1) * PIECE) if per_step else N
+    if dense_stride > 0:
+        end = min(end, (j // dense_stride + 1) * dense_stride)
+    return end
 
 
 @njit(cache=True, fastmath=FASTMATH)
 def _run_block(
     table_idx, co_all, T_all, x0_all, v0_all, N, ntan, n_transient, n_warm, n_periods, n_samples,
-    renorm, n_blocks, accuracy, max_refine, radius, dense_stride,
+    renorm, n_blocks, per_step, accuracy, K, max_refine, radius, dense_stride,
     out_x, out_v, out_l1, out_l2, out_div, out_blk, out_tesc, out_refine, out_limited, out_dense,
     ctab, fine_tab, fine_ready,
 ):
@@ -495,14 +813,19 @@ def _run_block(
     Tv = lane[20]
     log1 = lane[21]
     log2 = lane[22]
-    # rows 23-29: each period's start state (_save_period_start, _redo_period read them there)
-    flag = lane[30]
-    g1 = lane[31]
-    g2 = lane[32]
+    # rows 23-30: each run's start state and flag (_start_piece, _end_piece)
+    ap = lane[R_AP]
+    ex = lane[R_EX]
+    tin = lane[R_TIN]
+    g1 = lane[34]
+    g2 = lane[35]
+    ap[:] = 0.0
     dsum[:] = 0.0
     log1[:] = 0.0
     log2[:] = 0.0
     esc = np.zeros(LANES, dtype=np.bool_)
+    live = np.full(LANES, -1, dtype=np.int64)  # each lane's output row while it runs (padding: -1)
+    live[:count] = table_idx
     saved = np.empty(7)
     co = np.empty(8)
     for l in range(LANES):
@@ -538,62 +861,37 @@ def _run_block(
         if p == n_transient:
             for l in range(LANES):
                 dsum[l] = 0.0
-        # keep the period's start state for lanes that need a refined recomputation
-        _save_period_start(lane)
-        # a period runs in `pieces` runs of `stride` steps: one run, or one per dense output point
-        pieces = dpp if (dense_on and in_window) else 1
-        stride = dense_stride if (dense_on and in_window) else N
-        for piece in range(pieces):
-            sub = ctab[2 * piece * stride: 2 * (piece + 1) * stride + 1]
+        lane_tan = ntan if tan_on else 0
+        ds = dense_stride if (dense_on and in_window) else 0
+        for l in range(LANES):
+            tin[l] = np.nan
+        # the period in runs of steps (PIECE, or up to the next dense point); after each run the
+        # accuracy control recomputes the run of the lanes it flags
+        j = 0
+        while j < N:
+            end = _piece_end(j, N, ds, per_step)
+            _start_piece(lane, tan_on)
+            sub = ctab[2 * j: 2 * end + 1]
             if not tan_on:
-                _steps_plain(stride, sub, x, v, mx, mv, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
+                _steps_plain(end - j, sub, x, v, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
             elif ntan == 1:
-                _steps_t1(stride, sub, x, v, u1, w1, mx, mv, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
+                _steps_t1(end - j, sub, x, v, u1, w1, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv,
+                          h6v)
             else:
-                _steps_t2(stride, sub, x, v, u1, w1, u2, w2, dsum, mx, mv, em, eb, ek1, ek2, g, al, lam,
+                _steps_t2(end - j, sub, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam,
                           F, hv, hhv, h6v)
-            if pieces > 1:
-                row = (p - n_transient) * dpp + piece
+            _end_piece(lane, live, ctab[2 * end], N, j, end, lane_tan, per_step, accuracy, K, max_refine, radius,
+                       fine_tab, fine_ready, saved, co, out_refine, out_limited)
+            if ds > 0 and end % ds == 0:
+                row = (p - n_transient) * dpp + end // ds - 1
                 for l in range(count):
-                    out_dense[table_idx[l], row, 0] = np.nan if esc[l] else x[l]
-                    out_dense[table_idx[l], row, 1] = np.nan if esc[l] else v[l]
-
-        # which lanes need the period recomputed: a branch-free pass over all lanes (vectorised;
-        # parked and padding lanes pass), then the few flagged ones one by one
-        _flag_periods(lane, accuracy, radius)
+                    out_dense[table_idx[l], row, 0] = x[l] if live[l] >= 0 else np.nan
+                    out_dense[table_idx[l], row, 1] = v[l] if live[l] >= 0 else np.nan
+            j = end
         for l in range(count):
-            if flag[l] == 0.0 or esc[l]:
-                continue
-            lane_tan = ntan if tan_on else 0
-            drow = table_idx[l]
-            dstart = (p - n_transient) * dpp
-            status, m, t_in, limited = _redo_period(
-                lane, l, N, lane_tan, accuracy, max_refine, radius, fine_tab, fine_ready,
-                out_dense, dense_on and in_window, drow, dstart, dense_stride, saved, co,
-            )
-            i = table_idx[l]
-            if m > out_refine[i]:
-                out_refine[i] = m
-            if limited:
-                out_limited[i] = True
-            if status == _ESCAPED:
+            if tin[l] == tin[l]:  # escaped in this period (parked by the control)
                 esc[l] = True
-                out_tesc[i] = p * Tv[l] + t_in
-                # park the lane at rest with no forcing: it stays exactly 0, finite and cheap
-                em[l] = 0.0
-                eb[l] = 0.0
-                ek1[l] = 0.0
-                ek2[l] = 0.0
-                g[l] = 0.0
-                al[l] = 0.0
-                lam[l] = 0.0
-                F[l] = 0.0
-                x[l] = 0.0
-                v[l] = 0.0
-                u1[l] = 1.0
-                w1[l] = 0.0
-                u2[l] = 0.0
-                w2[l] = 1.0
+                out_tesc[table_idx[l]] = p * Tv[l] + tin[l]
 
         # tangent renormalisation (Gram-Schmidt) at the end of the warm-up and every `renorm` periods
         if tan_on:
@@ -662,7 +960,7 @@ def _run_block(
 @njit(cache=True, nogil=True)
 def _run_group(
     idx, co_all, T_all, x0_all, v0_all, N, ntan, n_transient, n_warm, n_periods, n_samples,
-    renorm, n_blocks, accuracy, max_refine, radius, dense_stride,
+    renorm, n_blocks, per_step, accuracy, K, max_refine, radius, dense_stride,
     out_x, out_v, out_l1, out_l2, out_div, out_blk, out_tesc, out_refine, out_limited, out_dense,
 ):
     # forcing phase tables, shared by the group's blocks (one N)
@@ -675,7 +973,7 @@ def _run_group(
         stop = min(start + LANES, idx.shape[0])
         _run_block(
             idx[start:stop], co_all, T_all, x0_all, v0_all, N, ntan, n_transient, n_warm, n_periods,
-            n_samples, renorm, n_blocks, accuracy, max_refine, radius, dense_stride,
+            n_samples, renorm, n_blocks, per_step, accuracy, K, max_refine, radius, dense_stride,
             out_x, out_v, out_l1, out_l2, out_div, out_blk, out_tesc, out_refine, out_limited, out_dense,
             ctab, fine_tab, fine_ready,
         )
@@ -698,6 +996,7 @@ def integrate_groups(
     accuracy: float,
     max_refinement: int,
     escape_radius: float,
+    step_control: str = "step",
     dense_points_per_period: int = 0,
 ) -> dict[str, np.ndarray]:
     """Integrate ``n`` trajectories; trajectories sharing a step count N run in lockstep blocks.
@@ -730,8 +1029,8 @@ def integrate_groups(
         stride = int(N) // dpp if dpp else 0
         _run_group(
             idx, co, T, x0, v0, int(N), int(tangents), int(transient_periods), int(warmup_periods),
-            int(periods), int(samples), int(renorm_periods), int(lle_blocks), float(accuracy),
-            int(max_refinement), float(escape_radius), stride,
+            int(periods), int(samples), int(renorm_periods), int(lle_blocks), step_control == "step",
+            float(accuracy), accuracy_constant(accuracy), int(max_refinement), float(escape_radius), stride,
             out["x"], out["v"], out["lle"], out["lle2"], out["div_mean"], out["blocks"],
             out["escape_time"], out["refinement"], out["limited"], dense,
         )

@@ -113,9 +113,19 @@ class ScanOptions(OptionSet):
     )
     accuracy: float = _opt(
         0.3,
-        "largest allowed h*rate, rate = max(|da/dv|, sqrt|da/dx|) bounded over the period; a period that "
-        "exceeds it is recomputed with each step split (powers of two) until it holds (up to max_refinement)",
+        "largest allowed h*rate of a step, rate = max(|da/dv|, sqrt|da/dx|). step_control step: the rate a "
+        "step's embedded error estimate implies (|E| <= (h*rate)^4/72 * max(|x|, |v|)), with h*rate at most "
+        "1.7 by the bound over the step's run; step_control period: the rate bounded over the period. A step "
+        "that exceeds it is split (powers of two, up to max_refinement) until it holds",
         minimum=0.0, maximum=2.5, exclusive_minimum=True,
+    )
+    step_control: str = _opt(
+        "step",
+        "accuracy control: step (each run of 16 RK4 steps is tested with an embedded error estimate, per "
+        "step, and only a run that fails is recomputed, each of its steps split as its estimate needs) or "
+        "period (the control before issue 17: a period whose h*rate bound exceeds `accuracy` anywhere is "
+        "recomputed whole, each step split until the bound holds)",
+        choices=("step", "period"),
     )
     max_refinement: int = _opt(
         4096, "largest factor by which one period's step may be refined", minimum=1, maximum=2**20

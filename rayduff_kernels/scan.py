@@ -61,6 +61,12 @@ def _run(table: np.ndarray, opts: ScanOptions, tangents: int, factor: int) -> di
     Omega = table[ROW["Omega"]]
     T = 2.0 * np.pi / Omega
     N = steps_per_period(Omega, opts) * factor
+    if factor > 1 and opts.step_control == "step":
+        # the resolution check halves every step, refined sub-steps included: the step test
+        # accepts a sub-step whose own h*rate is at most `accuracy`, so the same excursion is
+        # split twice as finely only with `accuracy` divided by the same factor (control
+        # `period` keeps its earlier check: the coarse step halved, the bound unchanged)
+        opts = opts.replace(accuracy=opts.accuracy / factor)
     K = tail_length(opts)
     args = (coefficient_rows(table), T, table[ROW["x0"]].copy(), table[ROW["v0"]].copy(), N)
     if opts.duration == "adaptive":
@@ -120,6 +126,7 @@ def _run_fixed(args, opts: ScanOptions, tangents: int, K: int) -> dict[str, np.n
         accuracy=opts.accuracy,
         max_refinement=opts.max_refinement,
         escape_radius=opts.escape_radius,
+        step_control=opts.step_control,
     )
     T = args[1]
     escaped = np.isfinite(raw["escape_time"])

@@ -51,7 +51,7 @@ def trajectory(params: Mapping[str, object] | None = None, options: ScanOptions 
         tangents=0, transient_periods=opts.transient_periods, warmup_periods=0, periods=periods,
         samples=periods, renorm_periods=1, lle_blocks=2, accuracy=opts.accuracy,
         max_refinement=opts.max_refinement, escape_radius=opts.escape_radius,
-        dense_points_per_period=points_per_period,
+        step_control=opts.step_control, dense_points_per_period=points_per_period,
     )
     K = periods * points_per_period
     t = (opts.transient_periods + (np.arange(1, K + 1) / points_per_period))[None, :] * T[:, None]

@@ -135,8 +135,14 @@ def test_a_forced_self_excited_rayleigh_torus_is_quasiperiodic_with_lle_zero_wit
 @pytest.mark.timeout(120)
 def test_a_period_four_orbit_is_labelled_period_four():
     """Fig. 15's regular attractor: DOP853 from our last strobe point returns after exactly 4
-    periods (and not after 1 or 2), its multipliers inside the unit circle."""
-    r = rk.simulate(dict(FIG15, x0=0.0, v0=0.0))
+    periods (and not after 1 or 2), its multipliers inside the unit circle.
+
+    The start is the attractor's strobe point as DOP853 (rtol 1e-12) reaches it from rest after
+    400 periods, rounded: from rest itself every integrator loses the true orbit within ~25
+    periods of a chaotic transient that lasts 150-430, so whether a run ends on this attractor
+    or escapes there is decided by rounding, not by accuracy (issue 17: the per-step control,
+    as accurate as the period control, escapes from rest at t = 316)."""
+    r = rk.simulate(dict(FIG15, x0=1.6477, v0=-2.4116))
     assert r["regime"] == rk.Regime.PERIODIC and r["period"] == 4
     z = r["tail"][-1].copy()
     size = 1 + np.abs(z).max()

@@ -40,6 +40,7 @@ class Trajectory(Kind):
         "escape_radius": None,
         "accuracy": None,
         "max_refinement": None,
+        "step_control": None,
     }
     fixed_scan_options = {"samples": 1}
     #: the kernel's own keywords (rayduff_kernels.trajectory): bounds and defaults stated there
