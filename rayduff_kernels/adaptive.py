@@ -36,7 +36,7 @@ from . import _numba_setup  # noqa: F401  (vector width; must run before the fir
 from .integrate import (
     _N_LANE_ROWS, FASTMATH, FINE, LANES, R_AL, R_AP, R_DSUM, R_EB, R_EK1, R_EK2, R_EM, R_EX, R_F, R_G, R_H, R_H6,
     R_HH, R_LAM, R_MV, R_MX, R_T, R_TIN, R_U1, R_U2, R_V, R_W1, R_W2, R_X, _end_piece, _make_steps, _park,
-    _piece_end, _start_piece, _steps_plain, _steps_t2, accuracy_constant,
+    PIECE, REDO_SPLIT, REDO_WIDTH, _piece_end, _start_piece, _steps_plain, _steps_t2, accuracy_constant,
 )
 from .settle import CONTRACTION_RATIO, contracting, ks_agree, ks_critical, recurrence, ring_copy, ring_length
 from .types import Outcome
@@ -122,7 +122,7 @@ def _steps(lane, mode, N, ctab, narrow, K):
 
 @njit(inline="always")
 def _period(lane, live, mode, N, ctab, narrow, per_step, accuracy, K, max_refine, radius, fine_tab, fine_ready, saved,
-            co, out_refine, out_limited):
+            co, out_refine, out_limited, nb, flagged, ptab):
     """One forcing period of a set, in runs of steps, each followed by the accuracy control
     (:func:`.integrate._end_piece`; ``live[l]`` the output row of lane l's trajectory, -1 none).
     Afterwards row R_TIN holds the time into the period of each lane's escape (NaN: none)."""
@@ -134,7 +134,7 @@ def _period(lane, live, mode, N, ctab, narrow, per_step, accuracy, K, max_refine
         _start_piece(lane, mode != 0)
         _steps(lane, mode, end - j, ctab[2 * j: 2 * end + 1], narrow, K)
         _end_piece(lane, live, ctab[2 * end], N, j, end, mode, per_step, accuracy, K, max_refine, radius, fine_tab,
-                   fine_ready, saved, co, out_refine, out_limited)
+                   fine_ready, saved, co, out_refine, out_limited, nb, flagged, ptab)
         j = end
 
 
@@ -326,6 +326,9 @@ def _run_adaptive_group(
     mask = rb - 1
     saved = np.empty(7)
     co = np.empty(8)
+    redo_buf = np.zeros((_N_LANE_ROWS, REDO_WIDTH))  # work buffers of the accuracy control (integrate._end_piece)
+    flagged = np.empty(LANES, dtype=np.int64)
+    ptab = np.empty(2 * REDO_SPLIT * PIECE + 1)
     live = np.full(LANES, -1, dtype=np.int64)
     tmp_a = np.empty(W)
     tmp_b = np.empty(W)
@@ -453,7 +456,7 @@ def _run_adaptive_group(
             work[1 if narrow else 0] += 1
             _live(live, ti[TI_TRAJ], idx)
             _period(tl, live, 0, N, ctab, narrow, per_step, accuracy, K, max_refine, radius, fine_tab, fine_ready,
-                    saved, co, out_refine, out_limited)
+                    saved, co, out_refine, out_limited, redo_buf, flagged, ptab)
             for l in range(LANES):
                 j = ti[TI_TRAJ, l]
                 if j < 0:
@@ -514,7 +517,7 @@ def _run_adaptive_group(
         work[3 if narrow else 2] += 1
         _live(live, ai[AI_TRAJ], idx)
         _period(al, live, mode, N, ctab, narrow, per_step, accuracy, K, max_refine, radius, fine_tab, fine_ready,
-                saved, co, out_refine, out_limited)
+                saved, co, out_refine, out_limited, redo_buf, flagged, ptab)
         for l in range(LANES):
             j = ai[AI_TRAJ, l]
             if j < 0:

@@ -18,9 +18,11 @@ Accuracy control (option ``step_control``), two kinds, one loop (`_run_block`, a
   same as last: no extra evaluation; :func:`_excess`), and every run a stability guard (h times
   the rate bound of :func:`rhs.stiffness` over the run at most :data:`GUARD`). A lane whose
   run failed a step's test or the guard, left the escape radius or became non-finite has that
-  run (not its period) recomputed alone from the run's saved start state
-  (:func:`_refine_piece`), each step split into 1, 2, 4, ... sub-steps as its own estimate
-  needs, so a period with one fast excursion is split only during the excursion. The test
+  run (not its period) recomputed from the run's saved start state: first in a narrow
+  lockstep loop with every step of the run split in 2, then in 4 (:func:`_redo_lockstep`, the
+  flagged lanes of a block 8 at a time), and where that still fails, alone, each step split
+  into 1, 2, 4, ... sub-steps as its own estimate needs (:func:`_refine_piece`). So a period
+  with one fast excursion is split only in the runs of the excursion. The test
   (:func:`accuracy_constant`) reads: the step's h*rate, as its estimate measures it, is at
   most ``accuracy``/8^(1/4); the factor is calibrated so that at the default ``accuracy`` this
   control is as accurate as the ``period`` control on the Fig. 15 workload
@@ -39,9 +41,9 @@ spurious escape or a spurious "chaotic" bounded orbit.
 
 What the outputs mean under either control: ``refinement`` (per trajectory) is the largest
 split of an accepted sub-step anywhere in its run (1: every step passed at the coarse step);
-under ``step`` it says how finely the hardest step was taken, not that whole periods were
-(``period`` split every step of a flagged period as its bound asked, so the same orbit reads
-higher there: 16-32 against 4-8 at Fig. 15). ``limited`` is set where a step failed its test
+under ``step`` it says how finely the hardest run of 16 steps was taken, not that whole
+periods were (``period`` split the steps of a flagged period as its bound asked, so the same
+orbit reads higher there: 16-32 against 2-8 at Fig. 15). ``limited`` is set where a step failed its test
 even at ``max_refinement``. The half-step resolution check (:mod:`.scan`) halves every step:
 the coarse step (N doubled) and, under ``step``, every refined sub-step too (``accuracy``
 halved with it, so each step's test asks for half its h*rate); under ``period`` only the
@@ -312,6 +314,13 @@ def _make_steps(width):
 
 
 _steps_plain, _steps_t1, _steps_t2 = _make_steps(LANES)
+
+#: Lockstep width of the recomputation of flagged runs (:func:`_redo_lockstep`).
+REDO_WIDTH = 8
+#: Largest uniform split at which flagged runs are recomputed in lockstep before a lane's run is
+#: recomputed alone (:func:`_refine_piece`).
+REDO_SPLIT = 4
+_redo_plain, _redo_t1, _redo_t2 = _make_steps(REDO_WIDTH)
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -647,42 +656,51 @@ def _start_piece(lane, tan):
             lane[R_SDS, l] = lane[R_DSUM, l]
 
 
-@njit(inline="always", fastmath=FASTMATH)
-def _flag_pieces(lane, c_end, K, radius):
-    """Accuracy control, step 1: flag (row R_FLAG = 1) every lane whose last run of steps failed
-    the step test (its largest excess, and the v part of its last step, whose a5 is evaluated
-    here at the run's end phase ``c_end``), the stability guard (h * :func:`rhs.stiffness` of the
-    run's max|x|, max|v| above :data:`GUARD`), left the escape radius or became non-finite.
+def _make_flag(width):
+    """The step-control flag over ``width`` lanes (a compile-time constant, as the step loops)."""
 
-    A branch-free pass over all LANES lanes (vectorised); parked and padding lanes pass.
-    DESIGN CHOICE: the accuracy control is this function and :func:`_end_piece`, shared by the
-    fixed and the adaptive runners, so a change of it is made once."""
-    x = lane[R_X]
-    v = lane[R_V]
-    mx = lane[R_MX]
-    mv = lane[R_MV]
-    hv = lane[R_H]
-    em = lane[R_EM]
-    eb = lane[R_EB]
-    ek1 = lane[R_EK1]
-    ek2 = lane[R_EK2]
-    g = lane[R_G]
-    al = lane[R_AL]
-    lam = lane[R_LAM]
-    F = lane[R_F]
-    ap = lane[R_AP]
-    ex = lane[R_EX]
-    flag = lane[R_FLAG]
-    for l in range(LANES):
-        xl = x[l]
-        vl = v[l]
-        a5 = acc(xl, vl, c_end, em[l], eb[l], ek1[l], ek2[l], g[l], al[l], lam[l], F[l])
-        dv = hv[l] * abs(a5 - ap[l]) - K * max(abs(xl), abs(vl))
-        sig = hv[l] * stiffness(mx[l], mv[l], em[l], eb[l], ek1[l], ek2[l], g[l], al[l], lam[l])
-        # NaN fails every comparison; x - x is NaN for an infinite x too
-        ok = ((ex[l] <= 0.0) & (dv <= 0.0) & (sig <= GUARD) & (mx[l] <= radius) & (mv[l] <= radius)
-              & (xl - xl == 0.0) & (vl - vl == 0.0))
-        flag[l] = 0.0 if ok else 1.0
+    @njit(inline="always", fastmath=FASTMATH)
+    def flag_pieces(lane, c_end, K, radius):
+        """Accuracy control, step 1: flag (row R_FLAG = 1) every lane whose last run of steps failed
+        the step test (its largest excess, and the v part of its last step, whose a5 is evaluated
+        here at the run's end phase ``c_end``), the stability guard (h * :func:`rhs.stiffness` of the
+        run's max|x|, max|v| above :data:`GUARD`), left the escape radius or became non-finite.
+
+        A branch-free pass over all lanes (vectorised); parked and padding lanes pass.
+        DESIGN CHOICE: the accuracy control is this function and :func:`_end_piece`, shared by the
+        fixed and the adaptive runners, so a change of it is made once."""
+        x = lane[R_X]
+        v = lane[R_V]
+        mx = lane[R_MX]
+        mv = lane[R_MV]
+        hv = lane[R_H]
+        em = lane[R_EM]
+        eb = lane[R_EB]
+        ek1 = lane[R_EK1]
+        ek2 = lane[R_EK2]
+        g = lane[R_G]
+        al = lane[R_AL]
+        lam = lane[R_LAM]
+        F = lane[R_F]
+        ap = lane[R_AP]
+        ex = lane[R_EX]
+        flag = lane[R_FLAG]
+        for l in range(width):
+            xl = x[l]
+            vl = v[l]
+            a5 = acc(xl, vl, c_end, em[l], eb[l], ek1[l], ek2[l], g[l], al[l], lam[l], F[l])
+            dv = hv[l] * abs(a5 - ap[l]) - K * max(abs(xl), abs(vl))
+            sig = hv[l] * stiffness(mx[l], mv[l], em[l], eb[l], ek1[l], ek2[l], g[l], al[l], lam[l])
+            # NaN fails every comparison; x - x is NaN for an infinite x too
+            ok = ((ex[l] <= 0.0) & (dv <= 0.0) & (sig <= GUARD) & (mx[l] <= radius) & (mv[l] <= radius)
+                  & (xl - xl == 0.0) & (vl - vl == 0.0))
+            flag[l] = 0.0 if ok else 1.0
+
+    return flag_pieces
+
+
+_flag_pieces = _make_flag(LANES)
+_flag_redo = _make_flag(REDO_WIDTH)
 
 
 @njit(inline="always", fastmath=FASTMATH)
@@ -713,13 +731,91 @@ def _flag_bound(lane, accuracy, radius):
 
 
 @njit(inline="always", fastmath=FASTMATH)
+def _redo_lockstep(lane, flagged, n_f, nb, ptab, fine_tab, m, j0, j1, lane_tan, K, radius, live, out_refine):
+    """Control ``step``: recompute the run of steps ``j0 .. j1 - 1`` of the ``n_f`` flagged lanes
+    ``flagged[:n_f]`` at the uniform split ``m`` (2 or 4), REDO_WIDTH lanes at a time in the
+    narrow lockstep loops, from each lane's saved start state. A lane whose run passes every
+    step test (:func:`_flag_redo`, at h/m) takes the result; the others stay flagged, in order,
+    in ``flagged``. Returns how many.
+
+    DESIGN CHOICE: flagged lanes tend to come together (the orbits of a basin cross the same
+    fast excursion), and a lane's run recomputed in lockstep costs a fraction of one recomputed
+    alone (scalar code, 16 steps with two tangent vectors). A slot's result does not depend on
+    the other slots (same vector code per slot; a short group is padded with copies of its last
+    lane), so a lane's result is still its own."""
+    n = m * (j1 - j0)
+    stride = FINE // m
+    base = 2 * FINE * j0
+    for q in range(2 * n + 1):
+        ptab[q] = fine_tab[base + q * stride]
+    c_end = ptab[2 * n]
+    x = nb[R_X]
+    v = nb[R_V]
+    mx = nb[R_MX]
+    mv = nb[R_MV]
+    ap = nb[R_AP]
+    ex = nb[R_EX]
+    em = nb[R_EM]
+    eb = nb[R_EB]
+    ek1 = nb[R_EK1]
+    ek2 = nb[R_EK2]
+    g = nb[R_G]
+    al = nb[R_AL]
+    lam = nb[R_LAM]
+    F = nb[R_F]
+    hv = nb[R_H]
+    hhv = nb[R_HH]
+    h6v = nb[R_H6]
+    n_next = 0
+    for g0 in range(0, n_f, REDO_WIDTH):
+        for sl in range(REDO_WIDTH):
+            l = flagged[min(g0 + sl, n_f - 1)]
+            for k in range(7):  # the tangent rows are stale without tangents, and then unused
+                nb[R_X + k, sl] = lane[R_SX + k, l]
+            for k in range(8):
+                nb[R_EM + k, sl] = lane[R_EM + k, l]
+            hs = lane[R_H, l] / m
+            hv[sl] = hs
+            hhv[sl] = 0.5 * hs
+            h6v[sl] = hs / 6.0
+            mx[sl] = abs(x[sl])
+            mv[sl] = abs(v[sl])
+            ex[sl] = -np.inf
+            ap[sl] = 0.0
+        if lane_tan == 0:
+            _redo_plain(n, ptab, x, v, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
+        elif lane_tan == 1:
+            _redo_t1(n, ptab, x, v, nb[R_U1], nb[R_W1], mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv,
+                     h6v)
+        else:
+            _redo_t2(n, ptab, x, v, nb[R_U1], nb[R_W1], nb[R_U2], nb[R_W2], nb[R_DSUM], mx, mv, ap, ex, K, em, eb, ek1,
+                     ek2, g, al, lam, F, hv, hhv, h6v)
+        _flag_redo(nb, c_end, K, radius)
+        for sl in range(min(REDO_WIDTH, n_f - g0)):
+            l = flagged[g0 + sl]
+            if nb[R_FLAG, sl] == 0.0:
+                for k in range(7 if lane_tan > 0 else 2):
+                    lane[R_X + k, l] = nb[R_X + k, sl]
+                i = live[l]
+                if m > out_refine[i]:
+                    out_refine[i] = m
+            else:
+                flagged[n_next] = l  # n_next <= g0 + sl: no entry still to be read is overwritten
+                n_next += 1
+    return n_next
+
+
+@njit(inline="always", fastmath=FASTMATH)
 def _end_piece(lane, live, c_end, N, j0, j1, lane_tan, per_step, accuracy, K, max_refine, radius, fine_tab, fine_ready,
-               saved, co, out_refine, out_limited):
+               saved, co, out_refine, out_limited, nb, flagged, ptab):
     """Accuracy control: after the lockstep run of steps ``j0 .. j1 - 1`` of a period, every
     flagged lane with a trajectory (``live[l]`` >= 0, its output row) has that run recomputed
-    alone from its saved start state: by its error estimate when ``per_step`` (control ``step``:
-    :func:`_flag_pieces`, :func:`_refine_piece`), by the rate bound ``accuracy`` otherwise
-    (control ``period``: :func:`_flag_bound`, :func:`_refine_period`).
+    from its saved start state: by its error estimate when ``per_step`` (control ``step``:
+    :func:`_flag_pieces`; first in lockstep at the uniform splits 2, ..., REDO_SPLIT,
+    :func:`_redo_lockstep`, then alone, :func:`_refine_piece`), by the rate bound ``accuracy``
+    otherwise (control ``period``: :func:`_flag_bound`, :func:`_refine_period`, alone).
+    ``nb``, ``flagged``, ``ptab`` are work buffers ((_N_LANE_ROWS, REDO_WIDTH), (LANES,) int64,
+    (2*REDO_SPLIT*PIECE + 1,)).
 
     The trajectory's ``out_refine`` rises to the largest split used and ``out_limited`` is set
     where the test could not be met. A lane that escapes is parked for the rest of the period,
@@ -729,18 +825,30 @@ def _end_piece(lane, live, c_end, N, j0, j1, lane_tan, per_step, accuracy, K, ma
         _flag_pieces(lane, c_end, K, radius)
     else:
         _flag_bound(lane, accuracy, radius)
+    n_f = 0
     for l in range(LANES):
+        if live[l] >= 0 and lane[R_FLAG, l] != 0.0:
+            flagged[n_f] = l
+            n_f += 1
+    if n_f == 0:
+        return
+    if not fine_ready[0]:  # the refinement table, filled when the group first needs it
+        for q in range(2 * FINE * N + 1):
+            fine_tab[q] = math.cos(math.pi * q / (FINE * N))
+        fine_ready[0] = True
+    if per_step:
+        m = 2
+        while n_f > 0 and m <= REDO_SPLIT and m <= max_refine:
+            n_f = _redo_lockstep(lane, flagged, n_f, nb, ptab, fine_tab, m, j0, j1, lane_tan, K, radius, live,
+                                 out_refine)
+            m *= 2
+    for f in range(n_f):
+        l = flagged[f]
         i = live[l]
-        if i < 0 or lane[R_FLAG, l] == 0.0:
-            continue
         for k in range(8):
             co[k] = lane[R_EM + k, l]
         for k in range(7):
             saved[k] = lane[R_SX + k, l]
-        if not fine_ready[0]:  # the refinement table, filled when the group first needs it
-            for q in range(2 * FINE * N + 1):
-                fine_tab[q] = math.cos(math.pi * q / (FINE * N))
-            fine_ready[0] = True
         if per_step:
             status, m, t_in, limited = _refine_piece(saved, co, lane[R_H, l], N, j0, j1, lane_tan, K, max_refine,
                                                      radius, fine_tab)
@@ -828,6 +936,9 @@ def _run_block(
     live[:count] = table_idx
     saved = np.empty(7)
     co = np.empty(8)
+    nb = np.zeros((_N_LANE_ROWS, REDO_WIDTH))
+    flagged = np.empty(LANES, dtype=np.int64)
+    ptab = np.empty(2 * REDO_SPLIT * PIECE + 1)
     for l in range(LANES):
         i = table_idx[l if l < count else count - 1]
         em[l] = co_all[0, i]
@@ -881,7 +992,7 @@ def _run_block(
                 _steps_t2(end - j, sub, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam,
                           F, hv, hhv, h6v)
             _end_piece(lane, live, ctab[2 * end], N, j, end, lane_tan, per_step, accuracy, K, max_refine, radius,
-                       fine_tab, fine_ready, saved, co, out_refine, out_limited)
+                       fine_tab, fine_ready, saved, co, out_refine, out_limited, nb, flagged, ptab)
             if ds > 0 and end % ds == 0:
                 row = (p - n_transient) * dpp + end // ds - 1
                 for l in range(count):
