@@ -35,6 +35,24 @@ its default, the 10 % half-step check included), both exponents. Runs alternate 
   first ``--fig15-ref`` points: the accuracy itself, before chaos amplifies it.
 
     python benchmarks/kernels.py [--repeat 5] [--ref ../shared/bench/rk4_ref.c] [--only rk4|fig15]
+
+Measured on this project's shared 2-core machine (niced, load average 1.3-2.8;
+``--repeat 3 --fig15-points 1000 --fig15-ref 100``, issue 17's commit):
+
+* Fig. 15: CPU per bounded point (537 of 1000 bounded under period, 426 under both) 8.48 ms
+  period against 1.33 ms step: 6.4x (target 3x); per escaping point 1.39 against 0.89 ms; the
+  whole sample 5.61 s against 1.16 s (4.8x). Refinement of the bounded points: period 16 (345)
+  or 32 (192), step 4 (315) or 8 (222). Outcomes: escaped fraction 0.463 under both (stderr
+  0.016); labels equal on 77.4 % of all points, on 99.1 % of those bounded under both, on
+  99.7 % of the 315 resolved at half step under both (resolved: 40.3 % period, 42.5 % step):
+  the rest are chaotic transients whose escape time no finite step pins down. Strobe error
+  after 5 periods against DOP853 (95 points): median 6.6e-5 period, 2.9e-5 step; 90th
+  percentile 1.6e-3 against 2.5e-4; max 1.5e-2 against 8.3e-3. So the step control is at least
+  as accurate and 6.4x faster per bounded point.
+* RK4 throughput against the C kernel, same run: plain 1.06, lle 1.15 (default accuracy 1.00,
+  1.10; adaptive 0.72, 1.25). The base commit's run, minutes later: 4.1e8 / 2.1e8 steps/s
+  against 4.2e8 / 2.6e8 here (its C reference ran at half the speed of this run's, so only
+  this: no visible cost of the per-step estimate in the lockstep loops).
 """
 
 from __future__ import annotations

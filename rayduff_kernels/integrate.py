@@ -92,8 +92,14 @@ _ESCAPED = 1
 #: Rows of `_run_block`'s per-lane buffer.
 _N_LANE_ROWS = 36
 #: Coarse steps per lockstep run: the accuracy control recomputes a flagged lane's run, not its period.
+#: DESIGN CHOICE: 16 of Fig. 15's 112 steps per period; runs of 8 or 4 cost the same there
+#: (3.25, 3.37 ms against 3.19 ms per bounded point, flagged runs then recomputed alone), since
+#: the steps of an excursion fail together, and each run costs a flag pass.
 PIECE = 16
 #: Stability guard of the step test: a (sub-)step with h * rhs.stiffness above this is split.
+#: DESIGN CHOICE: below RK4's stability limit (2.8 on the real axis) with margin, so that no
+#: step outside RK4's stability region is accepted on its estimate alone; accuracy is the
+#: estimate's to decide.
 GUARD = 1.7
 
 
@@ -611,16 +617,14 @@ def accuracy_constant(accuracy: float) -> float:
     it, is at most accuracy / STEP_TEST_FACTOR^(1/4) (accuracy / 1.68).
 
     CALIBRATION: ``period`` bounds h*rate from above over a whole period, so at one ``accuracy``
-    it is the stricter of the two; with factor 1 the step control's strobe errors on the Fig. 15
-    workload were ~6x the period control's (median after 5 periods against DOP853, 100 points:
-    5.9e-4 against 9.2e-5), with 8 they match (7.7e-5 against 7.6e-5; 90th percentile 1.4e-3
-    against 2.4e-3; 32: 2.0e-4, 128: 5.5e-5). benchmarks/kernels.py measures it again."""
+    it is the stricter of the two. Measured on the Fig. 15 workload (strobe error after 5
+    periods against DOP853, median over 60-100 points) with flagged runs recomputed alone: with
+    factor 1 the step control's errors were ~6x the period control's (5.9e-4 against 9.2e-5);
+    with 8 they matched (7.7e-5 against 7.6e-5; 32: 2.0e-4, 128: 5.5e-5). Recomputing flagged
+    runs at uniform splits first (:func:`_redo_lockstep`) made the step control more accurate
+    still at factor 8 (2.9e-5 against 6.6e-5; 90th percentile 2.5e-4 against 1.6e-3:
+    benchmarks/kernels.py), and the factor was kept: as accurate, not tuned to the edge."""
     return float(accuracy) ** 4 / (12.0 * STEP_TEST_FACTOR)
-
-
-def piece_length(N: int) -> int:
-    """Steps per run of the step loops (:data:`PIECE`, at most the period's N)."""
-    return min(PIECE, int(N))
 
 
 @njit(inline="always")

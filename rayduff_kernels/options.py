@@ -113,18 +113,19 @@ class ScanOptions(OptionSet):
     )
     accuracy: float = _opt(
         0.3,
-        "largest allowed h*rate of a step, rate = max(|da/dv|, sqrt|da/dx|). step_control step: the rate a "
-        "step's embedded error estimate implies (|E| <= (h*rate)^4/72 * max(|x|, |v|)), with h*rate at most "
-        "1.7 by the bound over the step's run; step_control period: the rate bounded over the period. A step "
-        "that exceeds it is split (powers of two, up to max_refinement) until it holds",
+        "accuracy of a step, as its largest allowed h*rate, rate = max(|da/dv|, sqrt|da/dx|). step_control "
+        "step: the step's embedded error estimate must put its h*rate at most accuracy/1.68 (calibrated to "
+        "match step_control period at the default), and the rate bound over its run of steps at most 1.7; "
+        "step_control period: the rate bounded over the whole period at most accuracy. A step that fails is "
+        "split (powers of two, up to max_refinement) until it holds",
         minimum=0.0, maximum=2.5, exclusive_minimum=True,
     )
     step_control: str = _opt(
         "step",
-        "accuracy control: step (each run of 16 RK4 steps is tested with an embedded error estimate, per "
-        "step, and only a run that fails is recomputed, each of its steps split as its estimate needs) or "
-        "period (the control before issue 17: a period whose h*rate bound exceeds `accuracy` anywhere is "
-        "recomputed whole, each step split until the bound holds)",
+        "accuracy control: step (every RK4 step carries an embedded error estimate; a run of 16 steps that "
+        "fails is recomputed, every step split in 2, then 4, then each as its own estimate needs) or period "
+        "(the control before issue 17: a period whose h*rate bound exceeds `accuracy` anywhere is recomputed "
+        "whole, each step split until the bound holds)",
         choices=("step", "period"),
     )
     max_refinement: int = _opt(

@@ -1,6 +1,7 @@
 """Escape detection, lane independence and the half-step resolution check."""
 
 import numpy as np
+import pytest
 from scipy.integrate import solve_ivp
 
 import rayduff_kernels as rk
@@ -65,9 +66,11 @@ def test_resolution_check_flags_a_coarse_step_on_an_orbit_that_escapes():
     assert abs(fine["escape_time"] - truth.t[-1]) < 0.01 * truth.t[-1]
 
 
-def test_excursions_that_return_are_followed_not_cut():
+@pytest.mark.parametrize("control", ["step", "period"])
+def test_excursions_that_return_are_followed_not_cut(control):
     # Fig. 9 parameters: orbits pass |v| = 1000 and come back before the final blow-up. The
-    # accuracy control refines those periods; with it, the escape time agrees with scipy's.
+    # accuracy control refines those steps (step_control step) or periods (period, the control
+    # before issue 17); with either, the escape time agrees with scipy's.
     p = {"alpha": 0.3, "beta": 0.5, "k1": 0.5, "k2": 0.5, "mu": 1e-4, "lambda": 1.0, "gamma": 1.0, "Omega": 3.0,
          "F": 20.0, "x0": 1.0, "v0": 1.0, "eps": 1.0}
 
@@ -82,7 +85,8 @@ def test_excursions_that_return_are_followed_not_cut():
     truth = solve_ivp(rhs, (0, 100 * 2 * np.pi / 3), [1.0, 1.0], method="DOP853", rtol=1e-11, atol=1e-11,
                       events=event, max_step=0.01)
     assert truth.status == 1
-    r = rk.simulate(p, {"transient_periods": 0, "periods": 100, "samples": 2, "check": "all"}, tangents=0)
+    r = rk.simulate(p, {"transient_periods": 0, "periods": 100, "samples": 2, "check": "all", "step_control": control},
+                    tangents=0)
     assert r["regime"] == rk.Regime.ESCAPED
     assert int(r["refinement"]) > 8
     assert abs(r["escape_time"] - truth.t[-1]) < 0.02 * truth.t[-1]
