@@ -25,7 +25,8 @@ its default, the 10 % half-step check included), both exponents. Runs alternate 
 ``step``, best of ``--repeat`` CPU times kept for each. Reported:
 
 * CPU time per bounded point: a run over the points bounded under both controls, divided by
-  their number (and the same over the points that escape under both);
+  their number (and the same over the points that escape under both); and the whole sample's
+  CPU time at every default (``duration = adaptive``);
 * the agreement of the outcomes: regime labels equal, escape fractions, the exponents of the
   points bounded under both; and as the scale of what a step change does to these orbits
   (a chaotic transient escapes at a time no finite step pins down), each control's own
@@ -48,7 +49,10 @@ Measured on this project's shared 2-core machine (niced, load average 1.3-2.8;
   the rest are chaotic transients whose escape time no finite step pins down. Strobe error
   after 5 periods against DOP853 (95 points): median 6.6e-5 period, 2.9e-5 step; 90th
   percentile 1.6e-3 against 2.5e-4; max 1.5e-2 against 8.3e-3. So the step control is at least
-  as accurate and 6.4x faster per bounded point.
+  as accurate and 6.4x faster per bounded point. A second run (``--only fig15``, same
+  options, the machine busier): 9.99 against 1.59 ms per bounded point (6.3x), the whole
+  sample 6.85 against 1.29 s, and at every default (``duration = adaptive``) 3.13 against
+  0.67 s (4.7x); outcome and error figures identical.
 * RK4 throughput against the C kernel, same run: plain 1.06, lle 1.15 (default accuracy 1.00,
   1.10; adaptive 0.72, 1.25). The base commit's run, minutes later: 4.1e8 / 2.1e8 steps/s
   against 4.2e8 / 2.6e8 here (its C reference ran at half the speed of this run's, so only
@@ -175,7 +179,13 @@ def fig15_benchmark(n: int, repeat: int, n_ref: int) -> dict:
                 if sel.any():
                     t, _ = run_fig15(x0[sel], v0[sel], c)
                     per_point[c][name] = min(per_point[c][name], t / sel.sum())
+    # the same sample at every default (duration adaptive): what a user's basin costs
+    adaptive = {c: np.inf for c in CONTROLS}
+    for _ in range(repeat):
+        for c in CONTROLS:
+            adaptive[c] = min(adaptive[c], run_fig15(x0, v0, c, duration="adaptive")[0])
     res = {"workload": f"Fig. 15 basin sample, {n} points in [-3, 3]^2, 1000 periods (fixed), default options",
+           "cpu_s_full_sample_adaptive_defaults": {c: round(adaptive[c], 3) for c in CONTROLS},
            "cpu_s_full_sample": {c: round(full[c][0], 3) for c in CONTROLS},
            "ms_per_bounded_point": {c: round(1e3 * per_point[c]["bounded"], 3) for c in CONTROLS},
            "ms_per_escaping_point": {c: round(1e3 * per_point[c]["escaped"], 3) for c in CONTROLS},
