@@ -6,8 +6,8 @@ plan order with the worker's own task function, the store read back.
   the closed form, every inferred point too, no point is computed twice, and the result is the
   same however the grid is cut into chunks.
 * The Lyapunov map of tests/damping_map.py, whose regime boundary is the straight line
-  mu + k1 = -0.02 (a damping whose sign, shifted by the chaos threshold, decides decay or
-  growth): every computed point equals ``rayduff_kernels.simulate`` at that point bit for bit,
+  mu + k1 = 0 (a damping whose sign decides decay, labelled periodic, or growth, labelled
+  unsettled): every computed point equals ``rayduff_kernels.simulate`` at that point bit for bit,
   every inferred point lies on the side of the line its label says, and the points computed grow
   like the boundary's length, not the map's area: over 65, 129 and 257 points a side (the coarse
   lattice 9 x 9 each time) the fitted exponent of computed points against resolution is 1 +- 0.15.
@@ -266,11 +266,11 @@ def test_a_straight_boundary_is_refined_along_its_length_and_computed_exactly(tm
                              tangents=2)
         for name in ("lle", "lle2", "lle_stderr", "div_mean", "regime", "period", "escape_time", "resolved"):
             np.testing.assert_array_equal(ds[name].values[computed], direct[name], err_msg=f"{n} {name}")
-        # every inferred point on the side of the line its label says (chaotic: the growth side)
+        # every inferred point on the side of the line its label says (unsettled: the growth side)
         regime = ds["regime"].values
         growth = M.growth_side(ds)
-        assert np.array_equal(regime[inferred] == 3, growth[inferred]), n
-        assert set(np.unique(regime[inferred])) == {2.0, 3.0}
+        assert np.array_equal(regime[inferred] == M.GROWTH_LABEL, growth[inferred]), n
+        assert set(np.unique(regime[inferred])) == {M.DECAY_LABEL, M.GROWTH_LABEL}
         # ... and its exponent the closed form's (bilinear interpolation of a linear function)
         assert np.abs(ds["lle"].values[inferred] - M.exponent(ds)[inferred]).max() < M.WINDOW_ERROR, n
         assert (ds["resolved"].values[inferred] == -1).all()  # never checked: not presented as computed

@@ -2,7 +2,7 @@
 
 A server whose workers hold chosen tasks back (tests/hold_chunks.py; a level of a refined map is
 a stage task, a task number like any other) runs the refined Lyapunov map of
-tests/damping_map.py (regime boundary the line mu + k1 = -0.02, known in closed form), holding
+tests/damping_map.py (regime boundary the line mu + k1 = 0, known in closed form), holding
 the level-1 and level-2 tasks of the chunk the boundary crosses in the middle of the map, each
 until the test releases it. At each
 hold, once every task not waiting on a held one is done, the job reports the levels done
@@ -70,7 +70,7 @@ def check_stage(ds: xr.Dataset, raw: xr.Dataset, direct: dict, levels_done: int,
     for name in VARIABLES:  # computed: the kernels, bit for bit
         np.testing.assert_array_equal(ds[name].values[computed], direct[name][computed], err_msg=name)
     regime = ds["regime"].values
-    assert np.array_equal(regime[inferred] == 3, M.growth_side(ds)[inferred])  # the right side of the line
+    assert np.array_equal(regime[inferred] == M.GROWTH_LABEL, M.growth_side(ds)[inferred])  # the right side of the line
     assert np.abs(ds["lle"].values[inferred] - M.exponent(ds)[inferred]).max(initial=0.0) < M.WINDOW_ERROR
     assert (ds["resolved"].values[inferred] == -1).all()
     for name in (*VARIABLES, "computed"):  # not known: missing everywhere, never a value
