@@ -48,6 +48,9 @@ EXAMPLES: dict[str, dict] = {
                           "second_parameter": "Omega", "second_range": [0.95, 1.05],
                           "seeds": [{"from": "state", "x": 1.0, "v": 0.0, "value": 0.0}],
                           "options": {"max_points": 6, "check": "none"}},
+    # attractors reached from a 3 x 3 grid of initial conditions, followed over three values of F
+    "attractors": {"params": _WELL, "axes": {"F": {"start": 0.1, "stop": 0.3, "num": 3}},
+                   "options": {"ic_x0_num": 3, "ic_v0_num": 3, "chunk_points": 2}},
 }
 TERMINAL = ("successful", "failed", "dismissed")
 

@@ -4,8 +4,8 @@ The public API is assembled here from each module's ``__all__`` (no I/O, no dask
 the model (:mod:`.model`), scan options (:mod:`.options`), regime codes (:mod:`.types`),
 grid scans (:func:`simulate`, adaptive duration by default: :mod:`.settle`), phase portraits
 (:func:`trajectory`), harmonic balance, attractor catalogues and their merge
-(:mod:`.attractors`), basin metrics (:mod:`.basin_metrics`) and final-state sensitivity
-(:mod:`.sensitivity`).
+(:mod:`.attractors`), attractors followed along a parameter (:mod:`.tracking`), basin metrics
+(:mod:`.basin_metrics`) and final-state sensitivity (:mod:`.sensitivity`).
 """
 
 from . import _numba_setup  # noqa: F401  (code-generation settings before any compile)
@@ -30,6 +30,8 @@ from .sensitivity import *  # noqa: F401,F403
 from .sensitivity import __all__ as _sensitivity_all
 from .sweep import *  # noqa: F401,F403
 from .sweep import __all__ as _sweep_all
+from .tracking import *  # noqa: F401,F403
+from .tracking import __all__ as _tracking_all
 from .trajectory import *  # noqa: F401,F403
 from .trajectory import __all__ as _trajectory_all
 from .types import *  # noqa: F401,F403
@@ -40,4 +42,5 @@ from .validation import __all__ as _validation_all
 __version__ = "0.1.0"
 
 __all__ = ["LANES", *_validation_all, *_model_all, *_options_all, *_types_all, *_scan_all, *_trajectory_all, *_hb_all, *_paper_all,
-           *_sweep_all, *_attractors_all, *_basin_all, *_sensitivity_all, *_continuation_all]
+           *_sweep_all, *_attractors_all, *_basin_all, *_sensitivity_all, *_continuation_all,
+           *_tracking_all]

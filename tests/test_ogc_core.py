@@ -62,7 +62,8 @@ from service.routes.results import failure_problem
 
 pytestmark = pytest.mark.timeout(300)
 
-KINDS = ("bifurcation", "lyapunov", "basin", "amplitude", "trajectory", "continuation", "bifurcation_curve")
+KINDS = ("bifurcation", "lyapunov", "basin", "amplitude", "trajectory", "continuation", "bifurcation_curve",
+         "attractors")
 HELD_X0, FAILING_X0 = 0.0625, 0.03125  # the fault hook's markers (params.x0)
 SIM = {"transient_periods": 20, "periods": 30}
 F_VALUES = [0.25, 0.75]
@@ -79,6 +80,9 @@ TINY = {  # one small job of each kind (seconds at most on one worker)
     "bifurcation_curve": {"parameter": "F", "range": [0.0, 0.1], "bifurcation": "fold", "second_parameter": "Omega",
                           "second_range": [0.9, 1.1], "seeds": [{"from": "state", "x": 0.0, "v": 0.0, "value": 0.0}],
                           "options": {"max_points": 4, "check": "none"}},
+    "attractors": {"axes": {"F": {"values": [0.5]}},
+                   "options": {"ic_x0_num": 1, "ic_v0_num": 2, "max_transient_periods": 20, "periods": 4,
+                               "warmup_periods": 0, "chaos_confirm_periods": 0}},
 }
 #: The inputs of each process beyond params, axes and options (a continuation's own).
 OWN_INPUTS = {"continuation": {"parameter", "range", "seeds", "values"},

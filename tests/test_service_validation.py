@@ -227,7 +227,7 @@ def test_openapi_and_descriptions(api):
         assert "default" not in opts["chunk_points"] and opts["chunk_points"]["type"] == "integer"
     procs = api.get("/processes").json()["processes"]
     assert [p["id"] for p in procs] == ["bifurcation", "lyapunov", "basin", "amplitude", "trajectory", "continuation",
-                                        "bifurcation_curve"]
+                                        "bifurcation_curve", "attractors"]
     for kind in ("continuation", "bifurcation_curve"):  # one branch per chunk (task) unless asked otherwise
         opts = api.get(f"/processes/{kind}").json()["inputs"]["options"]["schema"]["properties"]
         assert all("default" in o and o.get("description") for o in opts.values())

@@ -20,6 +20,7 @@ import os
 from rayduff_kernels.validation import InputError
 
 from .amplitude import Amplitude
+from .attractors import Attractors
 from .base import Kind
 from .basin import Basin
 from .bifurcation import Bifurcation
@@ -55,7 +56,8 @@ def get_kind(name: str) -> Kind:
         raise InputError(("kind",), f"unknown kind {name!r}; known are {', '.join(KINDS)}") from None
 
 
-for _kind in (Bifurcation(), Lyapunov(), Basin(), Amplitude(), Trajectory(), Continuation(), BifurcationCurve()):
+for _kind in (Bifurcation(), Lyapunov(), Basin(), Amplitude(), Trajectory(), Continuation(), BifurcationCurve(),
+              Attractors()):
     register(_kind)
 
 for _module in filter(None, (m.strip() for m in os.environ.get(KIND_MODULES_ENV, "").split(","))):

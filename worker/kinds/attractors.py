@@ -1,0 +1,512 @@
+"""Attractors followed along a parameter: at each value of one swept parameter, the attractors a set of initial conditions reaches and their basin fractions, each attractor keeping its id from value to value.
+
+The kind ``attractors`` (issue 15, item 6). One axis: any model parameter but x0 and v0.
+
+* **Initial conditions**, the same at every parameter value (coordinates ``x0``, ``v0`` over the
+  dimension ``initial_condition``): option ``initial_conditions`` = ``grid`` (``ic_x0_num`` x
+  ``ic_v0_num`` points, ends included, over [``x0_min``, ``x0_max``] x [``v0_min``, ``v0_max``],
+  x0 varying slowest) or ``random`` (``ic_points`` points uniform over that box, from numpy's
+  ``default_rng(ic_seed)``). At most :data:`MAX_INITIAL_CONDITIONS` of them.
+* **Chunk tasks** (one dask task per block of ``chunk_points`` parameter values; default: enough
+  values for 256 trajectories): every initial condition at every value of the block runs
+  :func:`rayduff_kernels.simulate` (adaptive duration and every scan option as for the lyapunov
+  kind; the kernels' own half-step check on a sample), and each value's trajectories give that
+  value's attractors, :func:`rayduff_kernels.identify` (periodic orbits by their cycle points,
+  aperiodic attractors by the cells their strobe points occupy). A value's result depends on
+  that value's trajectories alone, so it does not depend on the chunking. The task writes the
+  value's catalogue (the ``candidate_*`` variables, canonical order: periods ascending,
+  aperiodic last), the escaped and unsettled fractions, and ``attractors_found`` last (the
+  marker).
+* **The reduce** (the stage task ``follow``, after every chunk task): the catalogues are read
+  back and each value's attractors are matched to the previous value's (in the axis's order) by
+  the Hausdorff distance between their strobe sets, nearest pairs first, within
+  ``match_distance`` (:func:`rayduff_kernels.follow_attractors`). A matched attractor keeps its
+  id; an unmatched one is born (the next id; ids count in order of birth); one left unmatched
+  dies. It writes the variables along ``attractor``.
+
+Options: every :class:`rayduff_kernels.ScanOptions` field but ``samples``, ``twin`` and
+``twin_offset`` (``attractor_points``, ``cell_size``, ``cycle_tol`` and ``max_period`` decide how
+attractors are told apart), and :data:`OPTIONS` below: ``initial_conditions``, ``x0_min``,
+``x0_max``, ``v0_min``, ``v0_max``, ``ic_x0_num``, ``ic_v0_num``, ``ic_points``, ``ic_seed``,
+``max_attractors`` (8), ``match_distance`` (0.25), ``chunk_points``.
+
+Dataset (P: the swept parameter's dimension, named after it; ``attractor`` and ``candidate``
+of length ``max_attractors``; ``strobe`` of length K = max(attractor_points, max_period)):
+
+* written by the chunk tasks, per value: ``attractors_found`` (P) every attractor found there
+  (those beyond ``max_attractors`` not stored: the smallest basins), ``escaped_fraction``,
+  ``unsettled_fraction`` and their ``_stderr`` (P), ``checked_points``, ``disagreeing_points``
+  (P: initial conditions checked at half the step, and those whose outcome disagreed: a
+  fraction that a finer step would change says so here); the value's own catalogue
+  ``candidate_count``, ``candidate_period``, ``candidate_kind``, ``candidate_lle`` (P,
+  candidate), ``candidate_x``, ``candidate_v`` (P, candidate, strobe), ``candidate_id`` (P,
+  initial_condition: the slot each initial condition reaches, or :data:`ESCAPED`,
+  :data:`UNSETTLED`, :data:`NOT_STORED`);
+* written by the reduce, along the followed ids: ``fraction``, ``fraction_stderr`` (P,
+  attractor; binomial sqrt(f (1 - f) / n) over the n initial conditions; 0 where the attractor
+  was not found at that value: none of the sample reached it), ``count``, ``period`` (0:
+  aperiodic), ``attractor_kind`` (regime flags: periodic, quasiperiodic, chaotic,
+  weakly_chaotic), ``lle`` (mean largest exponent), ``match_distance`` (distance to its strobe set
+  at the value before; NaN where born), ``x_strobe``, ``v_strobe`` (P, attractor, strobe: a
+  periodic attractor's cycle points, its smallest first, then missing; an aperiodic one's last
+  strobe points of one trajectory), ``attractor_id`` (P, initial_condition); per attractor
+  ``first_value``, ``last_value`` (where it was found first and last), ``born_after``,
+  ``died_before`` (the values around those: it is born between ``born_after`` and
+  ``first_value``, dies between ``last_value`` and ``died_before``; NaN at the axis's ends);
+  ``attractors_followed`` (): ids given in all (those beyond ``max_attractors`` not stored).
+  Those variables are missing while the job runs, until the reduce has run.
+
+Global attributes (beside every kind's): ``parameter`` (the swept one), ``initial_conditions``
+(how many), ``initial_conditions_sampling`` (grid or random), ``match_distance``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Any, Mapping
+
+import numpy as np
+
+import rayduff_kernels as rk
+from rayduff_kernels.model import FIELD_NAMES, get_field
+from rayduff_kernels.scan import tail_length
+from rayduff_kernels.types import REGIME_FLAGS, Regime, fill_value
+from rayduff_kernels.validation import InputError, Option
+
+from ..types import StageTask
+from .base import CHUNK_OPTION, Kind, Variable, axis_attrs
+from .lyapunov import EXPONENT_OPTIONS
+from .simulation import omega_dim, simulate_points
+
+if TYPE_CHECKING:  # pragma: no cover  (annotations only: matplotlib is imported where a plot is drawn)
+    import xarray as xr
+    from matplotlib.figure import Figure
+
+__all__ = ["Attractors", "OPTIONS", "initial_conditions", "catalogue_block", "follow", "ESCAPED", "UNSETTLED",
+           "NOT_STORED", "MAX_INITIAL_CONDITIONS"]
+
+#: Outcome codes beside the attractor ids (>= 0) of ``candidate_id`` and ``attractor_id``.
+ESCAPED = rk.ESCAPED_ID
+UNSETTLED = rk.UNSETTLED_ID
+NOT_STORED = -3
+_ID_ATTRS = {"flag_values": [NOT_STORED, UNSETTLED, ESCAPED], "flag_meanings": "not_stored unsettled escaped",
+             "comment": "values >= 0 are attractor ids; not_stored: an attractor beyond max_attractors"}
+
+#: Most initial conditions per parameter value.
+MAX_INITIAL_CONDITIONS = 100_000
+
+#: Trajectories a chunk task computes at least, where the request does not set chunk_points.
+#: DESIGN CHOICE: worker.chunking.default_chunk_points measures a task's fixed cost (~20-30 ms)
+#: against 256 trajectories' kernels (~0.35 s); a chunk here holds whole parameter values.
+CHUNK_TRAJECTORIES = 256
+
+_X0, _V0 = get_field("x0").option, get_field("v0").option
+
+OPTIONS = (
+    Option("initial_conditions", "string", "grid",
+           "how the initial conditions (x0, v0), the same at every parameter value, are chosen: grid (ic_x0_num x "
+           "ic_v0_num points, ends included, over [x0_min, x0_max] x [v0_min, v0_max]) or random (ic_points points "
+           "drawn uniformly over that box with numpy's default_rng(ic_seed))", choices=("grid", "random")),
+    _X0.renamed("x0_min", default=-2.0, description="lowest initial displacement x0 (x units)"),
+    _X0.renamed("x0_max", default=2.0, description="highest initial displacement x0 (x units), at least x0_min"),
+    _V0.renamed("v0_min", default=-2.0, description="lowest initial velocity v0 (x units per time)"),
+    _V0.renamed("v0_max", default=2.0, description="highest initial velocity v0 (x units per time), at least v0_min"),
+    Option("ic_x0_num", "integer", 10, "initial_conditions grid: points along x0", minimum=1, maximum=1000),
+    Option("ic_v0_num", "integer", 10, "initial_conditions grid: points along v0", minimum=1, maximum=1000),
+    Option("ic_points", "integer", 100, "initial_conditions random: points drawn", minimum=1,
+           maximum=MAX_INITIAL_CONDITIONS),
+    Option("ic_seed", "integer", 0, "initial_conditions random: seed of numpy's default_rng", minimum=0,
+           maximum=2 ** 32 - 1),
+    Option("max_attractors", "integer", 8,
+           "attractors stored per parameter value (the largest basins; attractors_found counts them all) and "
+           "attractors followed in all (the first born; attractors_followed counts them all)", minimum=1, maximum=256),
+    Option("match_distance", "number", 0.25,
+           "largest Hausdorff distance (x, v units) between an attractor's strobe sets at consecutive parameter "
+           "values for them to be one attractor; choose the parameter's step so that attractors move less than "
+           "this from value to value", minimum=0.0, maximum=1e6, exclusive_minimum=True),
+    CHUNK_OPTION.renamed("chunk_points", default=None, maximum=10 ** 6, description=(
+        "parameter values per chunk (dask task and zarr chunk); changes how the work is split, never the result. "
+        f"Default: enough values for {CHUNK_TRAJECTORIES} trajectories, at least one")),
+)
+
+#: What each chunk task needs of simulate.
+_SIM_KEYS = ("regime", "period", "tail", "cycle", "lle", "lle2", "resolved")
+
+_U = {"units": "1"}
+
+
+def initial_conditions(options: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+    """The initial conditions (x0, v0), each a 1-D float64 array, of resolved ``options``."""
+    lo_x, hi_x, lo_v, hi_v = (float(options[k]) for k in ("x0_min", "x0_max", "v0_min", "v0_max"))
+    if options["initial_conditions"] == "random":
+        rng = np.random.default_rng(int(options["ic_seed"]))
+        n = int(options["ic_points"])
+        return rng.uniform(lo_x, hi_x, n), rng.uniform(lo_v, hi_v, n)
+    x0, v0 = np.meshgrid(np.linspace(lo_x, hi_x, int(options["ic_x0_num"])),
+                         np.linspace(lo_v, hi_v, int(options["ic_v0_num"])), indexing="ij")
+    return x0.ravel(), v0.ravel()
+
+
+def _check_options(resolved: dict[str, Any], given: Mapping[str, Any]) -> None:
+    for lo, hi in (("x0_min", "x0_max"), ("v0_min", "v0_max")):
+        if resolved[hi] < resolved[lo]:
+            raise InputError(("options", hi if hi in given else lo),
+                             f"{hi} ({resolved[hi]}) must be at least {lo} ({resolved[lo]})")
+    if resolved["initial_conditions"] == "grid" and resolved["ic_x0_num"] * resolved["ic_v0_num"] > MAX_INITIAL_CONDITIONS:
+        raise InputError(("options", "ic_v0_num" if "ic_v0_num" in given else "ic_x0_num"),
+                         f"ic_x0_num x ic_v0_num = {resolved['ic_x0_num'] * resolved['ic_v0_num']} initial "
+                         f"conditions, more than {MAX_INITIAL_CONDITIONS}")
+
+
+def _n_initial(options: Mapping[str, Any]) -> int:
+    if options["initial_conditions"] == "random":
+        return int(options["ic_points"])
+    return int(options["ic_x0_num"]) * int(options["ic_v0_num"])
+
+
+def _filled(shape, dtype) -> np.ndarray:
+    return np.full(shape, fill_value(dtype), dtype=dtype)
+
+
+def catalogue_block(results: Mapping[str, np.ndarray], n_values: int, n_initial: int, options,
+                    max_attractors: int) -> dict[str, np.ndarray]:
+    """The chunk-task variables of ``n_values`` parameter values from ``results`` (simulate's
+    outputs :data:`_SIM_KEYS`, value-major: value i's initial conditions are rows i*n_initial
+    .. (i+1)*n_initial - 1). ``options``: the kernels' :class:`rayduff_kernels.ScanOptions`."""
+    M, K = max_attractors, tail_length(options)
+    out = {
+        "attractors_found": _filled(n_values, "int16"),
+        "escaped_fraction": _filled(n_values, "float64"), "escaped_fraction_stderr": _filled(n_values, "float64"),
+        "unsettled_fraction": _filled(n_values, "float64"), "unsettled_fraction_stderr": _filled(n_values, "float64"),
+        "checked_points": _filled(n_values, "int32"), "disagreeing_points": _filled(n_values, "int32"),
+        "candidate_count": _filled((n_values, M), "int32"), "candidate_period": _filled((n_values, M), "int16"),
+        "candidate_kind": _filled((n_values, M), "int8"), "candidate_lle": _filled((n_values, M), "float64"),
+        "candidate_x": _filled((n_values, M, K), "float64"), "candidate_v": _filled((n_values, M, K), "float64"),
+        "candidate_id": _filled((n_values, n_initial), "int16"),
+    }
+    for i in range(n_values):
+        part = {k: np.asarray(results[k])[i * n_initial:(i + 1) * n_initial] for k in _SIM_KEYS}
+        (ids,), cat = rk.identify(part, options)
+        tab = rk.catalogue_table(cat)
+        found = tab["count"].size
+        # the largest basins are stored (ties: canonical order), in canonical order
+        keep = np.sort(np.lexsort((np.arange(found), -tab["count"]))[:M])
+        slot = np.full(found, NOT_STORED, dtype=np.int64)
+        slot[keep] = np.arange(keep.size)
+        k = keep.size
+        local = np.asarray(ids, dtype=np.int64).copy()
+        local[local >= 0] = slot[local[local >= 0]]
+        out["candidate_id"][i] = local
+        out["candidate_count"][i, :k] = tab["count"][keep]
+        out["candidate_period"][i, :k] = tab["period"][keep]
+        out["candidate_kind"][i, :k] = tab["kind"][keep]
+        out["candidate_lle"][i, :k] = tab["lle"][keep]
+        out["candidate_x"][i, :k] = tab["representative"][keep, :, 0]
+        out["candidate_v"][i, :k] = tab["representative"][keep, :, 1]
+        for name, code in (("escaped", ESCAPED), ("unsettled", UNSETTLED)):
+            f = float(np.sum(ids == code)) / n_initial
+            out[f"{name}_fraction"][i] = f
+            out[f"{name}_fraction_stderr"][i] = math.sqrt(f * (1.0 - f) / n_initial)
+        resolved = part["resolved"]
+        out["checked_points"][i] = int(np.sum(resolved >= 0))
+        out["disagreeing_points"][i] = int(np.sum(resolved == 0))
+        out["attractors_found"][i] = found  # the marker: written last (Kind.marker)
+    return out
+
+
+def follow(candidates: Mapping[str, np.ndarray], values: np.ndarray, max_attractors: int,
+           max_distance: float) -> dict[str, np.ndarray]:
+    """The reduce: the variables along ``attractor`` from every value's catalogue (the
+    ``candidate_*`` and ``candidate_id`` arrays of the whole axis, as stored: fill values in
+    empty slots), ``values`` the parameter's values in the axis's order."""
+    count = np.asarray(candidates["candidate_count"])
+    cx, cv = np.asarray(candidates["candidate_x"]), np.asarray(candidates["candidate_v"])
+    n_val, M = count.shape
+    K = cx.shape[2]
+    cid = np.asarray(candidates["candidate_id"])
+    n_initial = cid.shape[1]
+    slots = [np.flatnonzero(count[i] > 0) for i in range(n_val)]  # the stored slots are 0 .. k-1
+    sets = [[np.stack([cx[i, j], cv[i, j]], axis=-1) for j in slots[i]] for i in range(n_val)]
+    ids, distances, n_ids = rk.follow_attractors(sets, max_distance)
+    S = min(n_ids, max_attractors)
+    out = {
+        "fraction": np.full((n_val, M), np.nan), "fraction_stderr": np.full((n_val, M), np.nan),
+        "count": _filled((n_val, M), "int32"), "period": _filled((n_val, M), "int16"),
+        "attractor_kind": _filled((n_val, M), "int8"), "lle": np.full((n_val, M), np.nan),
+        "match_distance": np.full((n_val, M), np.nan),
+        "x_strobe": np.full((n_val, M, K), np.nan), "v_strobe": np.full((n_val, M, K), np.nan),
+        "attractor_id": _filled((n_val, n_initial), "int16"),
+        "first_value": np.full(M, np.nan), "last_value": np.full(M, np.nan),
+        "born_after": np.full(M, np.nan), "died_before": np.full(M, np.nan),
+        "attractors_followed": np.int32(n_ids),
+    }
+    out["fraction"][:, :S] = 0.0  # an attractor not found at a value: none of the sample reached it
+    out["fraction_stderr"][:, :S] = 0.0
+    out["count"][:, :S] = 0
+    present = np.zeros((n_val, max(S, 1)), dtype=bool)
+    for i in range(n_val):
+        track = np.full(M, NOT_STORED, dtype=np.int64)
+        for j, a, d in zip(slots[i], ids[i], distances[i]):
+            if a >= S:
+                continue
+            track[j] = a
+            present[i, a] = True
+            f = float(count[i, j]) / n_initial
+            out["fraction"][i, a] = f
+            out["fraction_stderr"][i, a] = math.sqrt(f * (1.0 - f) / n_initial)
+            out["count"][i, a] = count[i, j]
+            for src, dst in (("candidate_period", "period"), ("candidate_kind", "attractor_kind"),
+                             ("candidate_lle", "lle")):
+                out[dst][i, a] = candidates[src][i, j]
+            out["match_distance"][i, a] = d
+            out["x_strobe"][i, a] = cx[i, j]
+            out["v_strobe"][i, a] = cv[i, j]
+        c = cid[i].astype(np.int64)
+        c[c >= 0] = track[c[c >= 0]]
+        out["attractor_id"][i] = c
+    for a in range(S):
+        where = np.flatnonzero(present[:, a])
+        first, last = int(where[0]), int(where[-1])
+        out["first_value"][a], out["last_value"][a] = values[first], values[last]
+        if first > 0:
+            out["born_after"][a] = values[first - 1]
+        if last < n_val - 1:
+            out["died_before"][a] = values[last + 1]
+    return out
+
+
+class Attractors(Kind):
+    name = "attractors"
+    title = "Attractors followed along a parameter"
+    description = (
+        "For each value of one parameter, the attractors a set of initial conditions (a grid over x0, v0, or seeded "
+        "random points) reaches, with their basin fractions and standard errors, period, kind and strobe points; each "
+        "attractor matched to the previous value's by the distance between their strobe sets, so it keeps its id: "
+        "where attractors are born, die and tip. One task per block of parameter values; the matching is a reduce."
+    )
+    min_axes = max_axes = 1
+    axis_names = tuple(n for n in FIELD_NAMES if n not in ("x0", "v0"))
+    marker = "attractors_found"
+    scan_options = {name: None for name in EXPONENT_OPTIONS if name not in ("twin", "twin_offset")}
+    fixed_scan_options = {"samples": 1}
+    tangents = 2
+    extra_options = OPTIONS
+
+    # ---------------------------------------------------------------- inputs
+    def adjust_defaults(self, resolved, given):
+        _check_options(resolved, given)
+        if "chunk_points" not in given:
+            resolved["chunk_points"] = max(1, -(-CHUNK_TRAJECTORIES // _n_initial(resolved)))
+
+    def check_inputs(self, resolved, params, options):
+        for name in ("x0", "v0"):
+            if name in params:
+                raise InputError(("params", name), "the attractors kind takes its initial conditions from the "
+                                                   "options initial_conditions, x0_min ... v0_max, not from params")
+
+    def varied(self, spec):
+        return tuple(spec.axes) + ("x0", "v0")
+
+    def attrs(self, spec):
+        return {"parameter": self.parameter(spec), "initial_conditions": _n_initial(spec.options),
+                "initial_conditions_sampling": spec.options["initial_conditions"],
+                "match_distance": float(spec.options["match_distance"])}
+
+    @staticmethod
+    def parameter(spec) -> str:
+        return next(iter(spec.axes))
+
+    # ---------------------------------------------------------------- layout
+    def step_dim(self, spec):
+        return omega_dim(spec)
+
+    def trailing_dims(self, spec):
+        M = spec.options["max_attractors"]
+        return {"attractor": M, "candidate": M, "strobe": tail_length(spec.scan_options),
+                "initial_condition": _n_initial(spec.options)}
+
+    def coords(self, spec):
+        out = super().coords(spec)
+        x0, v0 = initial_conditions(spec.options)
+        out["x0"] = (("initial_condition",), x0, axis_attrs("x0"))
+        out["v0"] = (("initial_condition",), v0, axis_attrs("v0"))
+        return out
+
+    def variables(self, spec):
+        p = self.parameter(spec)
+        P, PC, PA, IC = (p,), (p, "candidate"), (p, "attractor"), (p, "initial_condition")
+        fl = "float64"
+        ids = dict(_ID_ATTRS)
+        return [
+            Variable("escaped_fraction", P, fl, {"long_name": "share of the initial conditions that escape", **_U}),
+            Variable("escaped_fraction_stderr", P, fl, {"long_name": "standard error of escaped_fraction", **_U}),
+            Variable("unsettled_fraction", P, fl, {"long_name": "share of the initial conditions not settled", **_U}),
+            Variable("unsettled_fraction_stderr", P, fl, {"long_name": "standard error of unsettled_fraction", **_U}),
+            Variable("checked_points", P, "int32", {"long_name": "initial conditions run again at half the step", **_U}),
+            Variable("disagreeing_points", P, "int32",
+                     {"long_name": "checked initial conditions whose outcome changed at half the step", **_U}),
+            Variable("candidate_count", PC, "int32",
+                     {"long_name": "initial conditions reaching the value's attractor (its own catalogue, canonical "
+                                   "order)", **_U}),
+            Variable("candidate_period", PC, "int16", {"long_name": "period of the value's attractor (0: aperiodic)",
+                                                       **_U}),
+            Variable("candidate_kind", PC, "int8", {"long_name": "kind of the value's attractor", **REGIME_FLAGS}),
+            Variable("candidate_lle", PC, fl, {"long_name": "mean largest Lyapunov exponent on the value's attractor",
+                                               "units": "1"}),
+            Variable("candidate_x", PC + ("strobe",), fl, {"long_name": "strobe points x(nT) of the value's attractor",
+                                                          **_U}),
+            Variable("candidate_v", PC + ("strobe",), fl, {"long_name": "strobe points x'(nT) of the value's attractor",
+                                                          **_U}),
+            Variable("candidate_id", IC, "int16", {"long_name": "the value's attractor each initial condition reaches",
+                                                   **ids}),
+            Variable("fraction", PA, fl, {"long_name": "basin fraction (share of the initial conditions)", **_U}),
+            Variable("fraction_stderr", PA, fl, {"long_name": "standard error of the basin fraction, "
+                                                              "sqrt(f (1 - f) / n)", **_U}),
+            Variable("count", PA, "int32", {"long_name": "initial conditions reaching the attractor", **_U}),
+            Variable("period", PA, "int16", {"long_name": "period in forcing periods (0: aperiodic)", **_U}),
+            Variable("attractor_kind", PA, "int8", {"long_name": "kind of the attractor", **REGIME_FLAGS}),
+            Variable("lle", PA, fl, {"long_name": "mean largest Lyapunov exponent of its trajectories", **_U}),
+            Variable("match_distance", PA, fl, {"long_name": "Hausdorff distance to its strobe set at the value before "
+                                                             "(NaN: born here)", **_U}),
+            Variable("x_strobe", PA + ("strobe",), fl, {"long_name": "strobe points x(nT) on the attractor", **_U}),
+            Variable("v_strobe", PA + ("strobe",), fl, {"long_name": "strobe points x'(nT) on the attractor", **_U}),
+            Variable("attractor_id", IC, "int16", {"long_name": "the attractor each initial condition reaches", **ids}),
+            Variable("first_value", ("attractor",), fl, {"long_name": f"{p} where the attractor is found first", **_U}),
+            Variable("last_value", ("attractor",), fl, {"long_name": f"{p} where the attractor is found last", **_U}),
+            Variable("born_after", ("attractor",), fl,
+                     {"long_name": f"{p} before first_value (the attractor is born between the two; NaN: found at "
+                                   "the axis's first value)", **_U}),
+            Variable("died_before", ("attractor",), fl,
+                     {"long_name": f"{p} after last_value (the attractor dies between the two; NaN: found at the "
+                                   "axis's last value)", **_U}),
+            Variable("attractors_followed", (), "int32", {"long_name": "attractor ids given along the parameter "
+                                                                       "(those beyond max_attractors not stored)", **_U}),
+            Variable("attractors_found", P, "int16", {"long_name": "attractors found at the value", **_U}),
+        ]
+
+    # ---------------------------------------------------------------- computing
+    def compute_block(self, spec, block, should_stop):
+        name = self.parameter(spec)
+        values = np.asarray(spec.axes[name][block[name]], dtype=float)
+        x0, v0 = initial_conditions(spec.options)
+        n_ic, n_val = x0.size, values.size
+        points = {name: np.repeat(values, n_ic), "x0": np.tile(x0, n_val), "v0": np.tile(v0, n_val)}
+        flat = simulate_points(spec, points, n_val * n_ic, should_stop, tangents=self.tangents, keys=_SIM_KEYS)
+        if flat is None:
+            return None
+        return catalogue_block(flat, n_val, n_ic, spec.scan_options, spec.options["max_attractors"])
+
+    def stage_tasks(self, spec, plan):
+        return tuple(super().stage_tasks(spec, plan)) + (
+            StageTask("follow", depends_on=tuple(range(plan.n_chunks)), cost=0.01 * plan.n_chunks),)
+
+    def run_stage_task(self, spec, task, store, should_stop):
+        if task.name != "follow":
+            return super().run_stage_task(spec, task, store, should_stop)
+        group = store.open_group("r")
+        names = ("candidate_count", "candidate_period", "candidate_kind", "candidate_lle", "candidate_x",
+                 "candidate_v", "candidate_id")
+        candidates = {n: np.asarray(group[n][...]) for n in names}
+        name = self.parameter(spec)
+        out = follow(candidates, np.asarray(spec.axes[name], dtype=float), spec.options["max_attractors"],
+                     spec.options["match_distance"])
+        if should_stop():
+            return None
+        store.write_region(out, {k: tuple(slice(0, n) for n in np.shape(a)) for k, a in out.items()})
+        return int(len(spec.axes[name]))
+
+    # ---------------------------------------------------------------- presentation
+    def plot(self, ds, overlay=None):
+        """Top: each attractor's basin fraction against the parameter (a line per attractor, its
+        standard error as a band), the escaped and unsettled fractions dashed; bottom: where each
+        attractor lies, its strobe points x(nT) against the parameter in its colour."""
+        return _plot(ds)
+
+    def findings(self, ds, overlay=None):
+        """Each attractor in words: its kind, where it is found, born and dies, its basin fraction."""
+        return _findings(ds), []
+
+
+def _kind_name(ds, a: int) -> str:
+    """The attractor's kind and period in words, from its most common ones along the parameter."""
+    kinds = np.asarray(ds["attractor_kind"].isel(attractor=a).values, dtype=float)
+    periods = np.asarray(ds["period"].isel(attractor=a).values, dtype=float)
+    ok = np.isfinite(kinds)
+    if not ok.any():
+        return "?"
+    names = REGIME_FLAGS["flag_meanings"].split()
+    pairs = sorted(set(zip(kinds[ok].astype(int), periods[ok].astype(int))))
+    words = [f"period {p}" if k == int(Regime.PERIODIC) else names[k].replace("_", " ") for k, p in pairs]
+    return ", ".join(words)
+
+
+def _followed(ds) -> int:
+    n = np.asarray(ds["attractors_followed"].values, dtype=float)
+    return int(min(ds.sizes["attractor"], n)) if np.isfinite(n) else 0
+
+
+def _plot(ds: xr.Dataset) -> Figure:
+    from . import plotting as P
+
+    p = ds.attrs.get("parameter") or ds["fraction"].dims[0]
+    xs = P.coord(ds, p)
+    xv = np.asarray(xs.values, dtype=float)
+    fig = P.Figure(figsize=(9, 7), layout="constrained")
+    top, bottom = fig.subplots(2, 1, sharex=True, height_ratios=[1.4, 1])
+    for a in range(_followed(ds)):
+        colour = f"C{a % 10}"
+        f = np.asarray(ds["fraction"].isel(attractor=a).values, dtype=float)
+        se = np.asarray(ds["fraction_stderr"].isel(attractor=a).values, dtype=float)
+        top.fill_between(xv, f - se, f + se, color=colour, alpha=0.2, lw=0)
+        top.plot(xv, f, color=colour, marker="o", ms=3, lw=1.3, label=f"attractor {a} ({_kind_name(ds, a)})")
+        xsb = np.asarray(ds["x_strobe"].isel(attractor=a).values, dtype=float)
+        bottom.plot(np.repeat(xv[:, None], xsb.shape[1], axis=1).ravel(), xsb.ravel(), ".", color=colour, ms=2.5)
+    for name, style in (("escaped_fraction", "--"), ("unsettled_fraction", ":")):
+        top.plot(xv, np.asarray(ds[name].values, dtype=float), color="0.35", ls=style, lw=1.1,
+                 label=name.replace("_", " "))
+    top.set_ylim(-0.02, 1.02)
+    top.set_ylabel("basin fraction")
+    top.legend(fontsize=7, loc="best", framealpha=0.85)
+    n = ds.attrs.get("initial_conditions")
+    top.set_title(f"basin fractions of {n} initial conditions (band: ± standard error)", fontsize=9)
+    bottom.set_ylabel(P.label(ds["x_strobe"], "x_strobe"))
+    bottom.set_xlabel(P.label(xs, p))
+    bottom.set_title("where each attractor lies: its strobe points", fontsize=9)
+    P.title(fig, ds, f"Attractors followed in {p}", exclude=(p,))
+    return fig
+
+
+def _findings(ds) -> str:
+    from . import plotting as P
+
+    p = ds.attrs.get("parameter") or ds["fraction"].dims[0]
+    n_ids = _followed(ds)
+    total = int(np.nan_to_num(np.asarray(ds["attractors_followed"].values, dtype=float)))
+    parts = [f"{total} attractor{'s' if total != 1 else ''} followed along {p} from "
+             f"{ds.attrs.get('initial_conditions')} initial conditions"
+             + (f" ({n_ids} stored)" if total > n_ids else "") + "."]
+    for a in range(n_ids):
+        sel = ds.isel(attractor=a)
+        first, last = float(sel["first_value"]), float(sel["last_value"])
+        born, died = float(sel["born_after"]), float(sel["died_before"])
+        f = np.asarray(sel["fraction"].values, dtype=float)
+        on = f > 0
+        text = f"Attractor {a} ({_kind_name(ds, a)}) is found for {p} from {P.fmt(first)} to {P.fmt(last)}"
+        if np.isfinite(born):
+            text += f", born between {P.fmt(born)} and {P.fmt(first)}"
+        if np.isfinite(died):
+            text += f", dies between {P.fmt(last)} and {P.fmt(died)}"
+        if on.any():
+            text += f"; its basin fraction ranges {f[on].min():.3g} to {f[on].max():.3g}"
+        parts.append(text + ".")
+    esc = np.asarray(ds["escaped_fraction"].values, dtype=float)
+    if np.isfinite(esc).any():
+        parts.append(f"Escaped fraction {np.nanmin(esc):.3g} to {np.nanmax(esc):.3g}.")
+    uns = np.asarray(ds["unsettled_fraction"].values, dtype=float)
+    if np.nanmax(uns, initial=0.0) > 0:
+        parts.append(f"Unsettled fraction up to {np.nanmax(uns):.3g}.")
+    bad = np.asarray(ds["disagreeing_points"].values, dtype=float)
+    if np.nansum(bad) > 0:
+        parts.append(f"{int(np.nansum(bad))} of {int(np.nansum(ds['checked_points'].values))} initial conditions "
+                     "checked at half the step changed outcome.")
+    return " ".join(parts)
