@@ -431,7 +431,7 @@ def _kind_name(ds, a: int) -> str:
     """The attractor's kind and period in words, from its most common ones along the parameter."""
     kinds = np.asarray(ds["attractor_kind"].isel(attractor=a).values, dtype=float)
     periods = np.asarray(ds["period"].isel(attractor=a).values, dtype=float)
-    ok = np.isfinite(kinds)
+    ok = np.nan_to_num(np.asarray(ds["fraction"].isel(attractor=a).values, dtype=float)) > 0  # found there
     if not ok.any():
         return "?"
     names = REGIME_FLAGS["flag_meanings"].split()
@@ -460,7 +460,7 @@ def _plot(ds: xr.Dataset) -> Figure:
         top.fill_between(xv, f - se, f + se, color=colour, alpha=0.2, lw=0)
         top.plot(xv, f, color=colour, marker="o", ms=3, lw=1.3, label=f"attractor {a} ({_kind_name(ds, a)})")
         xsb = np.asarray(ds["x_strobe"].isel(attractor=a).values, dtype=float)
-        bottom.plot(np.repeat(xv[:, None], xsb.shape[1], axis=1).ravel(), xsb.ravel(), ".", color=colour, ms=2.5)
+        bottom.plot(np.repeat(xv[:, None], xsb.shape[1], axis=1).ravel(), xsb.ravel(), "o", color=colour, ms=3.5)
     for name, style in (("escaped_fraction", "--"), ("unsettled_fraction", ":")):
         top.plot(xv, np.asarray(ds[name].values, dtype=float), color="0.35", ls=style, lw=1.1,
                  label=name.replace("_", " "))

@@ -1,0 +1,219 @@
+"""The attractors kind: attractors followed along a parameter, born and dying where an independent method says.
+
+The case: the symmetric double well with Rayleigh damping of tests/test_attractors.py (gamma =
+-1, lambda = 1, eps = 1, mu = 0.25, beta = k1 = k2 = alpha = 0, Omega = 1.2), F swept over
+[0.098, 0.134]. Each well holds a small period-1 orbit (grown from its equilibrium at F = 0)
+and, above a fold, a large one; the continuation engine (Newton shooting on the period map,
+pseudo-arclength: another method than the kind's simulations) follows the small orbit's
+branch from F = 0 and finds its two folds: the small orbit dies at F = 0.123652 (the branch
+turns back, unstable) and the large one is born at F = 0.105073 (it turns forward again,
+stable). The kind's attractors must die and be born between the values bracketing those folds,
+and scipy's DOP853 confirms it at the bracketing values: Newton shooting on DOP853's period
+map converges to each attractor's strobe point, with multipliers inside the unit circle, on
+the side where it exists; on the other side, DOP853 started from that point leaves it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import httpx
+import numpy as np
+import pytest
+import xarray as xr
+from scipy.integrate import solve_ivp
+
+import rayduff_kernels as rk
+from rayduff_kernels.continuation import continue_orbit, seed_from_state
+from worker.kinds.attractors import follow
+from worker.planning import plan
+from worker.spec import ScanSpec
+
+pytestmark = pytest.mark.timeout(300)
+
+WELLS = {"eps": 1.0, "mu": 0.25, "beta": 0.0, "k1": 0.0, "k2": 0.0, "gamma": -1.0, "alpha": 0.0, "lambda": 1.0,
+         "Omega": 1.2}
+T = 2 * math.pi / WELLS["Omega"]
+F_VALUES = [round(0.098 + 0.006 * k, 3) for k in range(7)]  # 0.098, 0.104, ..., 0.134
+REQUEST = {"params": WELLS, "axes": {"F": {"values": F_VALUES}},
+           "options": {"x0_min": -1.5, "x0_max": 1.5, "v0_min": -1.5, "v0_max": 1.5, "ic_x0_num": 8, "ic_v0_num": 8}}
+
+
+def _rhs(F):
+    def rhs(t, y):
+        x, v = y[0], y[1]
+        return [v, F * math.cos(1.2 * t) - 0.25 * (1 - v * v) * v + x - x ** 3]
+    return rhs
+
+
+def _var(F):
+    rhs = _rhs(F)
+
+    def var(t, y):
+        x, v = y[0], y[1]
+        M = np.asarray(y[2:]).reshape(2, 2)
+        J = np.array([[0.0, 1.0], [1 - 3 * x * x, -0.25 * (1 - 3 * v * v)]])
+        return np.concatenate([rhs(t, y[:2]), (J @ M).ravel()])
+    return var
+
+
+def dop853_cycle(F, z):
+    """Newton on DOP853's period map from z: the period-1 point and its multipliers."""
+    var = _var(F)
+    for _ in range(10):
+        s = solve_ivp(var, (0, T), np.concatenate([z, np.eye(2).ravel()]), method="DOP853", rtol=1e-11, atol=1e-12)
+        Pz, M = s.y[:2, -1], s.y[2:, -1].reshape(2, 2)
+        z = z - np.linalg.solve(M - np.eye(2), Pz - z)
+    assert np.abs(Pz - z).max() < 1e-8
+    return z, np.linalg.eigvals(M)
+
+
+def dop853_strobe(F, z, periods):
+    """DOP853's strobe point after ``periods`` forcing periods from z (None if it escaped)."""
+    event = lambda t, y: max(abs(y[0]), abs(y[1])) - 1e5  # noqa: E731
+    event.terminal = True
+    s = solve_ivp(_rhs(F), (0, periods * T), z, method="DOP853", rtol=1e-10, atol=1e-12, t_eval=[periods * T],
+                  events=event)
+    return None if s.status == 1 else s.y[:, -1]
+
+
+def compute(spec, chunk_points):
+    """The kind's chunk tasks and its reduce, run directly (no store): the dataset's variables."""
+    the_plan = plan(spec, chunk_points)
+    parts = [spec.kind_obj.compute_block(spec, block, lambda: False) for _, block in the_plan]
+    whole = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+    return the_plan.n_chunks, whole, follow(whole, spec.axes["F"], spec.options["max_attractors"],
+                                            spec.options["match_distance"])
+
+
+@pytest.fixture(scope="module")
+def folds():
+    """The small orbit's branch from the right well's equilibrium at F = 0: its two folds."""
+    seed = seed_from_state({**WELLS, "F": 0.0}, 1.0, 0.0)
+    br = continue_orbit(seed, "F", (0.0, 0.2))
+    found = [b for b in br.bifurcations if b.kind == "fold"]
+    assert len(found) == 2  # measured: 0.1236516683, then 0.1050732541
+    death, birth = found
+    assert death.value > birth.value
+    return death, birth
+
+
+@pytest.fixture(scope="module")
+def direct():
+    spec = ScanSpec.parse("attractors", REQUEST)
+    return spec, compute(spec, spec.options["chunk_points"])
+
+
+def _track_nearest(out, i, point):
+    """The id of the attractor at value index i whose strobe set is nearest to ``point``."""
+    stored = np.flatnonzero(np.nan_to_num(out["fraction"][i], nan=0.0) > 0)
+    d = [rk.strobe_set_distance(np.stack([out["x_strobe"][i, a], out["v_strobe"][i, a]], -1), [point]) for a in stored]
+    return int(stored[int(np.argmin(d))])
+
+
+def test_attractors_die_and_are_born_at_the_folds_confirmed_by_dop853(direct, folds):
+    spec, (n_chunks, chunks, out) = direct
+    F = np.asarray(F_VALUES)
+    death, birth = folds
+    assert n_chunks > 1
+    # four period-1 attractors in all: two small ones from the start, two large ones born later
+    assert int(out["attractors_followed"]) == 4
+    assert np.all(out["period"][np.nan_to_num(out["fraction"], nan=0.0) > 0] == 1)
+    # every value's fractions (and escape, unsettled) account for every initial condition
+    total = np.nansum(out["fraction"], axis=1) + chunks["escaped_fraction"] + chunks["unsettled_fraction"]
+    np.testing.assert_allclose(total, 1.0, rtol=0, atol=1e-12)
+    for fold, dies in ((death, True), (birth, False)):
+        # the value index on the fold's existing side, and the attractor nearest the fold's orbit there
+        k = int(np.searchsorted(F, fold.value))  # F[k-1] < fold < F[k]
+        here, there = (k - 1, k) if dies else (k, k - 1)
+        a = _track_nearest(out, here, (fold.x, fold.v))
+        if dies:
+            assert out["last_value"][a] == F[here] and out["died_before"][a] == F[there]
+            assert out["last_value"][a] < fold.value < out["died_before"][a]
+        else:
+            assert out["first_value"][a] == F[here] and out["born_after"][a] == F[there]
+            assert out["born_after"][a] < fold.value < out["first_value"][a]
+        # the twin in the other well (the model is symmetric under x -> -x, t -> t + T/2) too
+        twin = [b for b in range(4) if b != a and out["x_strobe"][here, b, 0] * out["x_strobe"][here, a, 0] < 0
+                and abs(out["fraction"][here, b] - out["fraction"][here, a]) < 0.2
+                and (out["died_before"][b] == F[there] if dies else out["born_after"][b] == F[there])]
+        assert len(twin) == 1
+        # DOP853: where the kind finds it, a stable period-1 orbit at its strobe point ...
+        rep = np.array([out["x_strobe"][here, a, 0], out["v_strobe"][here, a, 0]])
+        z, mu = dop853_cycle(F[here], rep.copy())
+        assert np.all(np.abs(mu) < 1)
+        assert np.abs(rep - z).max() < 1e-3 * (1 + np.abs(z).max())
+        # ... and across the fold, DOP853 from that point leaves it, for an attractor the kind finds there
+        end = dop853_strobe(F[there], rep, 400)
+        assert end is not None and np.hypot(*(end - rep)) > 0.1
+        landed = _track_nearest(out, there, end)
+        reached = np.array([out["x_strobe"][there, landed, 0], out["v_strobe"][there, landed, 0]])
+        assert np.abs(end - reached).max() < 1e-3 and landed != a
+
+
+def test_ids_do_not_depend_on_the_chunking(direct):
+    spec, (n_chunks, chunks, out) = direct
+    one, chunks1, out1 = compute(spec, len(F_VALUES))
+    assert one == 1 and n_chunks > 1
+    for name in out:
+        np.testing.assert_array_equal(out1[name], out[name], err_msg=name)
+    for name in chunks:
+        np.testing.assert_array_equal(chunks1[name], chunks[name], err_msg=name)
+
+
+def test_matching_by_strobe_set_distance():
+    """Hausdorff distances and the greedy matching, against values worked out by hand."""
+    assert rk.strobe_set_distance([[0.0, 0.0]], [[3.0, 4.0]]) == 5.0
+    # {0, (1, 0)} against {(0.1, 0)}: farthest point of the first from the second is 0.9
+    assert rk.strobe_set_distance([[0.0, 0.0], [1.0, 0.0]], [[0.1, 0.0], [np.nan, np.nan]]) == pytest.approx(0.9)
+    # nearest pairs first: A(0)-a(0.5) at 0.5 is taken before B(1.2)-a at 0.7 and A-b(-0.6) at 0.6,
+    # and B-b at 1.8 is beyond 1.0: b is born, B dies (a sum-optimal assignment, A-b + B-a = 1.3,
+    # would have moved both)
+    match, dist = rk.match_attractors([[[0.0, 0.0]], [[1.2, 0.0]]], [[[0.5, 0.0]], [[-0.6, 0.0]]], 1.0)
+    assert match.tolist() == [0, -1] and dist[0] == pytest.approx(0.5) and np.isnan(dist[1])
+    prev = [[[0.0, 0.0]], [[0.3, 0.0]]]
+    cur = [[[0.1, 0.0]], [[2.0, 0.0]]]
+    ids, _, n = rk.follow_attractors([prev, cur, [[[2.05, 0.0]]]], 0.25)
+    # value 0: ids 0, 1; value 1: 0 kept, the far one born (2), 1 dies; value 2: 2 kept, 0 dies
+    assert [i.tolist() for i in ids] == [[0, 1], [0, 2], [2]] and n == 3
+    with pytest.raises(ValueError, match="max_distance"):
+        rk.match_attractors(prev, cur, -1.0)
+
+
+@pytest.mark.parametrize("change, field", [
+    ({"options": {"x0_min": 1.0, "x0_max": 0.0}}, ("options", "x0_max")),
+    ({"options": {"initial_conditions": "sobol"}}, ("options", "initial_conditions")),
+    ({"options": {"match_distance": 0.0}}, ("options", "match_distance")),
+    ({"options": {"ic_x0_num": 1000, "ic_v0_num": 1000}}, ("options", "ic_v0_num")),
+    ({"params": {**WELLS, "x0": 0.5}}, ("params", "x0")),
+    ({"axes": {"x0": {"values": [0.5]}}}, ("axes", "x0")),
+])
+def test_bad_input_names_the_field(change, field):
+    with pytest.raises(rk.InputError) as err:
+        ScanSpec.parse("attractors", {**REQUEST, **change})
+    assert err.value.loc == field
+
+
+def test_through_a_live_server(live_server, direct):
+    """The same request through a server: the same numbers over HTTP, its plot, its findings."""
+    from conftest import run_job
+    from worker.kinds import KINDS
+
+    spec, (_, chunks, out) = direct
+    r = httpx.post(f"{live_server}/processes/attractors/execution",
+                   json={"inputs": {**REQUEST, "options": {**REQUEST["options"], "v0_max": -2.0}}})
+    assert r.status_code == 422 and r.headers["content-type"].startswith("application/problem+json")
+    assert r.json()["field"] == "inputs.options.v0_max", r.text
+    job = run_job(live_server, "attractors", REQUEST)
+    info = httpx.get(f"{live_server}/jobs/{job}").json()
+    assert info["chunksDone"] == info["chunks"]
+    ds = xr.open_zarr(f"{live_server}/jobs/{job}/zarr", consolidated=True, mask_and_scale=False)
+    assert ds.attrs["kind"] == "attractors" and ds.attrs["parameter"] == "F" and ds.attrs["initial_conditions"] == 64
+    assert ds["fraction"].dims == ("F", "attractor") and ds["x_strobe"].dims == ("F", "attractor", "strobe")
+    for name, value in {**chunks, **out}.items():
+        np.testing.assert_array_equal(ds[name].values, value, err_msg=name)
+    png = httpx.get(f"{live_server}/jobs/{job}/plot.png", timeout=60)
+    assert png.status_code == 200 and png.content[:8] == b"\x89PNG\r\n\x1a\n"
+    text, _ = KINDS["attractors"].findings(xr.open_zarr(f"{live_server}/jobs/{job}/zarr", consolidated=True).load())
+    assert text.startswith("4 attractors followed along F from 64 initial conditions.")
+    assert text.count("dies between 0.122 and 0.128") == 2 and text.count("born between 0.104 and 0.11;") == 2
