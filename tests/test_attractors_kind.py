@@ -217,3 +217,24 @@ def test_through_a_live_server(live_server, direct):
     text, _ = KINDS["attractors"].findings(xr.open_zarr(f"{live_server}/jobs/{job}/zarr", consolidated=True).load())
     assert text.startswith("4 attractors followed along F from 64 initial conditions.")
     assert text.count("dies between 0.122 and 0.128") == 2 and text.count("born between 0.104 and 0.11;") == 2
+
+
+def test_random_initial_conditions_find_the_same_attractors(direct):
+    """Seeded random initial conditions (100 in the same box) reach the attractors the grid finds,
+    at a value with four and one with two, within the cycle cells' side; the same seed draws the
+    same points."""
+    from worker.kinds.attractors import initial_conditions
+
+    _, (_, _, grid_out) = direct
+    request = {**REQUEST, "axes": {"F": {"values": [F_VALUES[3], F_VALUES[5]]}},
+               "options": {**REQUEST["options"], "initial_conditions": "random", "ic_points": 100, "ic_seed": 7}}
+    spec = ScanSpec.parse("attractors", request)
+    x0, v0 = initial_conditions(spec.options)
+    assert x0.size == 100 and np.all((-1.5 <= x0) & (x0 <= 1.5) & (-1.5 <= v0) & (v0 <= 1.5))
+    assert np.array_equal(initial_conditions(spec.options)[0], x0)
+    _, chunks, out = compute(spec, None)
+    assert chunks["attractors_found"].tolist() == [4, 2]
+    for i, g in ((0, 3), (1, 5)):
+        mine = sorted(np.round(out["x_strobe"][i, np.nan_to_num(out["fraction"][i]) > 0, 0], 6).tolist())
+        theirs = sorted(np.round(grid_out["x_strobe"][g, np.nan_to_num(grid_out["fraction"][g]) > 0, 0], 6).tolist())
+        np.testing.assert_allclose(mine, theirs, atol=spec.scan_options.cycle_tol)
