@@ -206,7 +206,9 @@ def test_through_a_live_server(live_server, direct):
     assert r.json()["field"] == "inputs.options.v0_max", r.text
     job = run_job(live_server, "attractors", REQUEST)
     info = httpx.get(f"{live_server}/jobs/{job}").json()
-    assert info["chunksDone"] == info["chunks"]
+    the_plan = plan(spec)
+    assert the_plan.n_tasks == the_plan.n_chunks + 1 == 3  # a task per block of values, then the reduce
+    assert info["chunksDone"] == info["chunks"] == the_plan.n_tasks
     ds = xr.open_zarr(f"{live_server}/jobs/{job}/zarr", consolidated=True, mask_and_scale=False)
     assert ds.attrs["kind"] == "attractors" and ds.attrs["parameter"] == "F" and ds.attrs["initial_conditions"] == 64
     assert ds["fraction"].dims == ("F", "attractor") and ds["x_strobe"].dims == ("F", "attractor", "strobe")

@@ -37,7 +37,8 @@ of length ``max_attractors``; ``strobe`` of length K = max(attractor_points, max
   (those beyond ``max_attractors`` not stored: the smallest basins), ``escaped_fraction``,
   ``unsettled_fraction`` and their ``_stderr`` (P), ``checked_points``, ``disagreeing_points``
   (P: initial conditions checked at half the step, and those whose outcome disagreed: a
-  fraction that a finer step would change says so here); the value's own catalogue
+  fraction that a finer step would change says so here), ``resolved`` (P, initial_condition:
+  each run's check, -1 not checked, 0 disagrees, 1 agrees); the value's own catalogue
   ``candidate_count``, ``candidate_period``, ``candidate_kind``, ``candidate_lle`` (P,
   candidate), ``candidate_x``, ``candidate_v`` (P, candidate, strobe), ``candidate_id`` (P,
   initial_condition: the slot each initial condition reaches, or :data:`ESCAPED`,
@@ -46,7 +47,7 @@ of length ``max_attractors``; ``strobe`` of length K = max(attractor_points, max
   attractor; binomial sqrt(f (1 - f) / n) over the n initial conditions; 0 where the attractor
   was not found at that value: none of the sample reached it), ``count``, ``period`` (0:
   aperiodic), ``attractor_kind`` (regime flags: periodic, quasiperiodic, chaotic,
-  weakly_chaotic), ``lle`` (mean largest exponent), ``match_distance`` (distance to its strobe set
+  weakly_chaotic), ``lle`` (mean largest exponent), ``moved`` (distance to its strobe set
   at the value before; NaN where born), ``x_strobe``, ``v_strobe`` (P, attractor, strobe: a
   periodic attractor's cycle points, its smallest first, then missing; an aperiodic one's last
   strobe points of one trajectory), ``attractor_id`` (P, initial_condition); per attractor
@@ -70,7 +71,7 @@ import numpy as np
 import rayduff_kernels as rk
 from rayduff_kernels.model import FIELD_NAMES, get_field
 from rayduff_kernels.scan import tail_length
-from rayduff_kernels.types import REGIME_FLAGS, Regime, fill_value
+from rayduff_kernels.types import REGIME_FLAGS, RESOLVED_FLAGS, Regime, fill_value
 from rayduff_kernels.validation import InputError, Option
 
 from ..types import StageTask
@@ -183,6 +184,7 @@ def catalogue_block(results: Mapping[str, np.ndarray], n_values: int, n_initial:
         "candidate_kind": _filled((n_values, M), "int8"), "candidate_lle": _filled((n_values, M), "float64"),
         "candidate_x": _filled((n_values, M, K), "float64"), "candidate_v": _filled((n_values, M, K), "float64"),
         "candidate_id": _filled((n_values, n_initial), "int16"),
+        "resolved": _filled((n_values, n_initial), "int8"),
     }
     for i in range(n_values):
         part = {k: np.asarray(results[k])[i * n_initial:(i + 1) * n_initial] for k in _SIM_KEYS}
@@ -208,6 +210,7 @@ def catalogue_block(results: Mapping[str, np.ndarray], n_values: int, n_initial:
             out[f"{name}_fraction"][i] = f
             out[f"{name}_fraction_stderr"][i] = math.sqrt(f * (1.0 - f) / n_initial)
         resolved = part["resolved"]
+        out["resolved"][i] = resolved
         out["checked_points"][i] = int(np.sum(resolved >= 0))
         out["disagreeing_points"][i] = int(np.sum(resolved == 0))
         out["attractors_found"][i] = found  # the marker: written last (Kind.marker)
@@ -233,7 +236,7 @@ def follow(candidates: Mapping[str, np.ndarray], values: np.ndarray, max_attract
         "fraction": np.full((n_val, M), np.nan), "fraction_stderr": np.full((n_val, M), np.nan),
         "count": _filled((n_val, M), "int32"), "period": _filled((n_val, M), "int16"),
         "attractor_kind": _filled((n_val, M), "int8"), "lle": np.full((n_val, M), np.nan),
-        "match_distance": np.full((n_val, M), np.nan),
+        "moved": np.full((n_val, M), np.nan),
         "x_strobe": np.full((n_val, M, K), np.nan), "v_strobe": np.full((n_val, M, K), np.nan),
         "attractor_id": _filled((n_val, n_initial), "int16"),
         "first_value": np.full(M, np.nan), "last_value": np.full(M, np.nan),
@@ -258,7 +261,7 @@ def follow(candidates: Mapping[str, np.ndarray], values: np.ndarray, max_attract
             for src, dst in (("candidate_period", "period"), ("candidate_kind", "attractor_kind"),
                              ("candidate_lle", "lle")):
                 out[dst][i, a] = candidates[src][i, j]
-            out["match_distance"][i, a] = d
+            out["moved"][i, a] = d
             out["x_strobe"][i, a] = cx[i, j]
             out["v_strobe"][i, a] = cv[i, j]
         c = cid[i].astype(np.int64)
@@ -359,6 +362,8 @@ class Attractors(Kind):
                                                           **_U}),
             Variable("candidate_id", IC, "int16", {"long_name": "the value's attractor each initial condition reaches",
                                                    **ids}),
+            Variable("resolved", IC, "int8", {"long_name": "half-step resolution check of the initial condition's run",
+                                              **RESOLVED_FLAGS}),
             Variable("fraction", PA, fl, {"long_name": "basin fraction (share of the initial conditions)", **_U}),
             Variable("fraction_stderr", PA, fl, {"long_name": "standard error of the basin fraction, "
                                                               "sqrt(f (1 - f) / n)", **_U}),
@@ -366,7 +371,7 @@ class Attractors(Kind):
             Variable("period", PA, "int16", {"long_name": "period in forcing periods (0: aperiodic)", **_U}),
             Variable("attractor_kind", PA, "int8", {"long_name": "kind of the attractor", **REGIME_FLAGS}),
             Variable("lle", PA, fl, {"long_name": "mean largest Lyapunov exponent of its trajectories", **_U}),
-            Variable("match_distance", PA, fl, {"long_name": "Hausdorff distance to its strobe set at the value before "
+            Variable("moved", PA, fl, {"long_name": "Hausdorff distance to its strobe set at the value before "
                                                              "(NaN: born here)", **_U}),
             Variable("x_strobe", PA + ("strobe",), fl, {"long_name": "strobe points x(nT) on the attractor", **_U}),
             Variable("v_strobe", PA + ("strobe",), fl, {"long_name": "strobe points x'(nT) on the attractor", **_U}),
