@@ -78,7 +78,8 @@ def match_attractors(previous: Sequence, current: Sequence, max_distance: float)
     return match, dist
 
 
-def follow_attractors(catalogues: Sequence[Sequence], max_distance: float) -> tuple[list[np.ndarray], list[np.ndarray], int]:
+def follow_attractors(catalogues: Sequence[Sequence],
+                      max_distance: float) -> tuple[list[np.ndarray], list[np.ndarray], int]:
     """Ids of attractors followed along a parameter.
 
     ``catalogues``: one entry per parameter value, in the order the parameter is followed, each

@@ -240,3 +240,44 @@ def test_random_initial_conditions_find_the_same_attractors(direct):
         mine = sorted(np.round(out["x_strobe"][i, np.nan_to_num(out["fraction"][i]) > 0, 0], 6).tolist())
         theirs = sorted(np.round(grid_out["x_strobe"][g, np.nan_to_num(grid_out["fraction"][g]) > 0, 0], 6).tolist())
         np.testing.assert_allclose(mine, theirs, atol=spec.scan_options.cycle_tol)
+
+
+FIG1 = {"gamma": -1.0, "alpha": 0.0, "beta": 0.5, "k1": 0.5, "k2": 0.5, "mu": 0.5, "eps": 1.0, "lambda": 1.0,
+        "Omega": 1.0}
+
+
+def _fig1_rhs(F):
+    def rhs(t, y):
+        x, v = y[0], y[1]
+        return [v, F * math.cos(t) - 0.5 * (1 - v * v) * v - 0.5 * v * v - 0.5 * v * x - 0.5 * v * v * x + x - x ** 3]
+    return rhs
+
+
+def test_an_attractor_keeps_its_id_through_period_doublings():
+    """The paper's Fig. 1 set with gamma = -1 (the right well's orbit from F = 0 doubles at F =
+    0.4540826 and 0.4647439: the continuation engine's cascade, tests/test_continuation_cascade.py):
+    the kind follows one attractor through both doublings, its period 1, 1, 2, 2, 4 changing
+    between the values bracketing each doubling. Each period is confirmed by DOP853 from the
+    kind's strobe point: back within 1e-5 after p periods, not after p/2."""
+    from rayduff_kernels.continuation import follow_period_doublings
+
+    cascade = follow_period_doublings(seed_from_state({**FIG1, "F": 0.0}, 1.0, 0.0), "F", (0.0, 1.0), 2)
+    pd1, pd2 = (p.value for p in cascade.points)
+    values = [0.445, 0.450, 0.456, 0.460, 0.466]
+    assert values[1] < pd1 < values[2] and values[3] < pd2 < values[4]
+    spec = ScanSpec.parse("attractors", {"params": FIG1, "axes": {"F": {"values": values}},
+                                         "options": {"ic_x0_num": 8, "ic_v0_num": 8}})
+    _, chunks, out = compute(spec, None)
+    assert int(out["attractors_followed"]) == 1 and chunks["attractors_found"].tolist() == [1] * 5
+    assert out["period"][:, 0].tolist() == [1, 1, 2, 2, 4]
+    assert out["first_value"][0] == values[0] and out["last_value"][0] == values[-1]
+    assert np.all(out["moved"][1:, 0] < spec.options["match_distance"])
+    for i, F in enumerate(values):
+        p = int(out["period"][i, 0])
+        z = np.array([out["x_strobe"][i, 0, 0], out["v_strobe"][i, 0, 0]])
+        T1 = 2 * math.pi
+        s = solve_ivp(_fig1_rhs(F), (0, p * T1), z, method="DOP853", rtol=1e-11, atol=1e-12,
+                      t_eval=[p * T1 / 2, p * T1])
+        assert np.abs(s.y[:, -1] - z).max() < 1e-5, (F, p)
+        if p > 1:
+            assert np.abs(s.y[:, 0] - z).max() > 1e-3, (F, p)

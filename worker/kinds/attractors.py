@@ -153,10 +153,10 @@ def _check_options(resolved: dict[str, Any], given: Mapping[str, Any]) -> None:
         if resolved[hi] < resolved[lo]:
             raise InputError(("options", hi if hi in given else lo),
                              f"{hi} ({resolved[hi]}) must be at least {lo} ({resolved[lo]})")
-    if resolved["initial_conditions"] == "grid" and resolved["ic_x0_num"] * resolved["ic_v0_num"] > MAX_INITIAL_CONDITIONS:
+    n = resolved["ic_x0_num"] * resolved["ic_v0_num"]
+    if resolved["initial_conditions"] == "grid" and n > MAX_INITIAL_CONDITIONS:
         raise InputError(("options", "ic_v0_num" if "ic_v0_num" in given else "ic_x0_num"),
-                         f"ic_x0_num x ic_v0_num = {resolved['ic_x0_num'] * resolved['ic_v0_num']} initial "
-                         f"conditions, more than {MAX_INITIAL_CONDITIONS}")
+                         f"ic_x0_num x ic_v0_num = {n} initial conditions, more than {MAX_INITIAL_CONDITIONS}")
 
 
 def _n_initial(options: Mapping[str, Any]) -> int:
@@ -345,7 +345,8 @@ class Attractors(Kind):
             Variable("escaped_fraction_stderr", P, fl, {"long_name": "standard error of escaped_fraction", **_U}),
             Variable("unsettled_fraction", P, fl, {"long_name": "share of the initial conditions not settled", **_U}),
             Variable("unsettled_fraction_stderr", P, fl, {"long_name": "standard error of unsettled_fraction", **_U}),
-            Variable("checked_points", P, "int32", {"long_name": "initial conditions run again at half the step", **_U}),
+            Variable("checked_points", P, "int32",
+                     {"long_name": "initial conditions run again at half the step", **_U}),
             Variable("disagreeing_points", P, "int32",
                      {"long_name": "checked initial conditions whose outcome changed at half the step", **_U}),
             Variable("candidate_count", PC, "int32",
@@ -384,8 +385,9 @@ class Attractors(Kind):
             Variable("died_before", ("attractor",), fl,
                      {"long_name": f"{p} after last_value (the attractor dies between the two; NaN: found at the "
                                    "axis's last value)", **_U}),
-            Variable("attractors_followed", (), "int32", {"long_name": "attractor ids given along the parameter "
-                                                                       "(those beyond max_attractors not stored)", **_U}),
+            Variable("attractors_followed", (), "int32",
+                     {"long_name": "attractor ids given along the parameter (those beyond max_attractors not stored)",
+                      **_U}),
             Variable("attractors_found", P, "int16", {"long_name": "attractors found at the value", **_U}),
         ]
 
