@@ -281,3 +281,17 @@ def test_an_attractor_keeps_its_id_through_period_doublings():
         assert np.abs(s.y[:, -1] - z).max() < 1e-5, (F, p)
         if p > 1:
             assert np.abs(s.y[:, 0] - z).max() > 1e-3, (F, p)
+
+
+def test_a_tip_is_reported_only_where_the_leader_is_significant():
+    """The largest basin passes from one attractor to another only where each leads by more than
+    2 standard errors of the difference: at n = 100, 0.60 against 0.10 leads, 0.30 against 0.32
+    does not (difference 0.02, its standard error 0.065), 0.10 against 0.70 does."""
+    from worker.kinds.attractors import _tips
+
+    f = np.array([[0.60, 0.10], [0.30, 0.32], [0.10, 0.70]])
+    se = np.sqrt(f * (1 - f) / 100)
+    ds = xr.Dataset({"fraction": (("F", "attractor"), f), "fraction_stderr": (("F", "attractor"), se)},
+                    coords={"F": [0.1, 0.2, 0.3]})
+    assert _tips(ds, "F", 2) == ["from attractor 0 to 1 between 0.1 and 0.3"]
+    assert _tips(ds.isel(F=[0, 1]), "F", 2) == []

@@ -430,7 +430,8 @@ class Attractors(Kind):
         return _plot(ds)
 
     def findings(self, ds, overlay=None):
-        """Each attractor in words: its kind, where it is found, born and dies, its basin fraction."""
+        """Each attractor in words: its kind, where it is found, born and dies, its basin fraction;
+        where the largest basin passes from one attractor to another."""
         return _findings(ds), []
 
 
@@ -506,6 +507,10 @@ def _findings(ds) -> str:
         if on.any():
             text += f"; its basin fraction ranges {f[on].min():.3g} to {f[on].max():.3g}"
         parts.append(text + ".")
+    if n_ids > 1:
+        tips = _tips(ds, p, n_ids)
+        if tips:
+            parts.append("The largest basin passes " + "; ".join(tips) + ".")
     esc = np.asarray(ds["escaped_fraction"].values, dtype=float)
     if np.isfinite(esc).any():
         parts.append(f"Escaped fraction {np.nanmin(esc):.3g} to {np.nanmax(esc):.3g}.")
@@ -517,3 +522,25 @@ def _findings(ds) -> str:
         parts.append(f"{int(np.nansum(bad))} of {int(np.nansum(ds['checked_points'].values))} initial conditions "
                      "checked at half the step changed outcome.")
     return " ".join(parts)
+
+
+def _tips(ds, p: str, n_ids: int) -> list[str]:
+    """Where the largest basin passes from one attractor to another, in words. A value has a
+    leader only where its largest fraction exceeds the second by more than 2 standard errors of
+    their difference (sqrt(se1^2 + se2^2)), so sampling noise between two like basins (the two
+    wells of a symmetric oscillator) is no tip."""
+    from . import plotting as P
+
+    f = np.nan_to_num(np.asarray(ds["fraction"].isel(attractor=slice(0, n_ids)).values, dtype=float))
+    se = np.nan_to_num(np.asarray(ds["fraction_stderr"].isel(attractor=slice(0, n_ids)).values, dtype=float))
+    xv = np.asarray(ds[p].values, dtype=float)
+    out, last = [], None
+    for i in range(f.shape[0]):
+        order = np.argsort(-f[i], kind="stable")
+        a, b = int(order[0]), int(order[1])
+        if f[i, a] - f[i, b] <= 2.0 * math.hypot(se[i, a], se[i, b]):
+            continue
+        if last is not None and last[1] != a:
+            out.append(f"from attractor {last[1]} to {a} between {P.fmt(xv[last[0]])} and {P.fmt(xv[i])}")
+        last = (i, a)
+    return out
