@@ -194,6 +194,16 @@ def test_bad_input_names_the_field(change, field):
     assert err.value.loc == field
 
 
+def test_a_service_limit_counts_trajectories():
+    """A service's points limit counts every initial condition at every value (7 x 64 = 448)."""
+    from worker.spec import LimitExceeded
+
+    assert ScanSpec.parse("attractors", REQUEST, max_points=448).n_points == 7
+    with pytest.raises(LimitExceeded) as err:
+        ScanSpec.parse("attractors", REQUEST, max_points=447)
+    assert err.value.loc == ("options", "ic_v0_num") and "448 trajectories" in str(err.value)
+
+
 def test_through_a_live_server(live_server, direct):
     """The same request through a server: the same numbers over HTTP, its plot, its findings."""
     from conftest import run_job

@@ -110,6 +110,8 @@ class ScanSpec:
         axes = {name: axis_values(name, spec) for name, spec in axes_in.items()}
         options = k.resolve_options(options_in)
         k.check_request(lengths, options)
+        if max_points is not None:
+            k.check_limit(lengths, options, max_points)
         if options.get("chunk_points") is None:  # its default depends on the grid (and on refinement)
             refining = k.refine_by and options.get(refinement.REFINE.name)
             options["chunk_points"] = refinement.default_chunk_points(options) if refining else default_chunk_points(points)

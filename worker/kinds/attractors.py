@@ -301,6 +301,16 @@ class Attractors(Kind):
         if "chunk_points" not in given:
             resolved["chunk_points"] = max(1, -(-CHUNK_TRAJECTORIES // _n_initial(resolved)))
 
+    def check_limit(self, lengths, options, max_points):
+        from ..spec import LimitExceeded  # worker.spec imports the kinds
+
+        n_values, n_ic = math.prod(lengths.values()), _n_initial(options)
+        if n_values * n_ic > max_points:
+            field = "ic_points" if options["initial_conditions"] == "random" else "ic_v0_num"
+            raise LimitExceeded(("options", field), f"{n_values} parameter values x {n_ic} initial conditions = "
+                                                    f"{n_values * n_ic} trajectories, more than this service's limit "
+                                                    f"of {max_points} per job")
+
     def check_inputs(self, resolved, params, options):
         for name in ("x0", "v0"):
             if name in params:

@@ -188,6 +188,12 @@ class Kind:
         if self.refine_by:
             refinement.check_request(lengths, options)
 
+    def check_limit(self, lengths: Mapping[str, int], options: Mapping[str, Any], max_points: int) -> None:
+        """Raise :class:`worker.spec.LimitExceeded` where the job integrates more than
+        ``max_points`` trajectories (a service's limit): nothing by default, the grid's points
+        being checked already; a kind running several trajectories per grid point (the
+        attractors kind: a set of initial conditions per parameter value) counts them here."""
+
     def scan_options_for(self, options: Mapping[str, Any]) -> ScanOptions:
         """The :class:`ScanOptions` the kernels get for these (resolved) options."""
         values = {name: options[name] for name in self.scan_options}
