@@ -28,6 +28,7 @@ from .axes import axis_length, axis_values, normalize_axis, public_field
 from .chunking import default_chunk_points
 from .kinds import get_kind
 from .kinds.base import Kind
+from .types import LimitExceeded
 
 __all__ = ["ScanSpec", "LimitExceeded", "INPUT_KEYS", "input_keys"]
 
@@ -38,10 +39,6 @@ INPUT_KEYS = ("params", "axes", "options")
 def input_keys(kind: Kind) -> tuple[str, ...]:
     """The members a request's ``inputs`` may have for ``kind``: the three, then its own."""
     return INPUT_KEYS + tuple(i.name for i in kind.inputs)
-
-
-class LimitExceeded(InputError):
-    """The request is valid but larger than the service allows (HTTP 413)."""
 
 
 def _check_param(name: str, value: Any) -> float:

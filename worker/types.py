@@ -1,4 +1,4 @@
-"""The small vocabulary the worker's modules speak in: blocks of a grid, stop checks, check lookups, stage tasks."""
+"""The small vocabulary the worker's modules speak in: blocks of a grid, stop checks, check lookups, stage tasks, the limit error."""
 
 from __future__ import annotations
 
@@ -7,7 +7,14 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-__all__ = ["Block", "ShouldStop", "FineLookup", "StageTask"]
+from rayduff_kernels.validation import InputError
+
+__all__ = ["Block", "ShouldStop", "FineLookup", "StageTask", "LimitExceeded"]
+
+
+class LimitExceeded(InputError):
+    """The request is valid but larger than the service allows (HTTP 413)."""
+
 
 #: A rectangular block of a job's grid: grid dimension → the slice of its indices.
 Block = Mapping[str, slice]

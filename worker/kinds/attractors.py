@@ -74,7 +74,7 @@ from rayduff_kernels.scan import tail_length
 from rayduff_kernels.types import REGIME_FLAGS, RESOLVED_FLAGS, Regime, fill_value
 from rayduff_kernels.validation import InputError, Option
 
-from ..types import StageTask
+from ..types import LimitExceeded, StageTask
 from .base import CHUNK_OPTION, Kind, Variable, axis_attrs
 from .lyapunov import EXPONENT_OPTIONS
 from .simulation import omega_dim, simulate_points
@@ -302,8 +302,6 @@ class Attractors(Kind):
             resolved["chunk_points"] = max(1, -(-CHUNK_TRAJECTORIES // _n_initial(resolved)))
 
     def check_limit(self, lengths, options, max_points):
-        from ..spec import LimitExceeded  # worker.spec imports the kinds
-
         n_values, n_ic = math.prod(lengths.values()), _n_initial(options)
         if n_values * n_ic > max_points:
             field = "ic_points" if options["initial_conditions"] == "random" else "ic_v0_num"

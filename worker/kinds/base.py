@@ -189,7 +189,7 @@ class Kind:
             refinement.check_request(lengths, options)
 
     def check_limit(self, lengths: Mapping[str, int], options: Mapping[str, Any], max_points: int) -> None:
-        """Raise :class:`worker.spec.LimitExceeded` where the job integrates more than
+        """Raise :class:`worker.types.LimitExceeded` where the job integrates more than
         ``max_points`` trajectories (a service's limit): nothing by default, the grid's points
         being checked already; a kind running several trajectories per grid point (the
         attractors kind: a set of initial conditions per parameter value) counts them here."""
