@@ -59,6 +59,10 @@ of length ``max_attractors``; ``strobe`` of length K = max(attractor_points, max
 
 Global attributes (beside every kind's): ``parameter`` (the swept one), ``initial_conditions``
 (how many), ``initial_conditions_sampling`` (grid or random), ``match_distance``.
+
+A service's points limit counts trajectories, values x initial conditions (:meth:`Attractors.check_limit`).
+The findings name each attractor's stretch, birth and death, and where the largest basin passes
+from one attractor to another by more than 2 standard errors (a tip).
 """
 
 from __future__ import annotations
