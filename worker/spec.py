@@ -28,6 +28,7 @@ from .axes import axis_length, axis_values, normalize_axis, public_field
 from .chunking import default_chunk_points
 from .kinds import get_kind
 from .kinds.base import Kind
+from .types import LimitExceeded
 
 __all__ = ["ScanSpec", "LimitExceeded", "INPUT_KEYS", "input_keys"]
 
@@ -38,10 +39,6 @@ INPUT_KEYS = ("params", "axes", "options")
 def input_keys(kind: Kind) -> tuple[str, ...]:
     """The members a request's ``inputs`` may have for ``kind``: the three, then its own."""
     return INPUT_KEYS + tuple(i.name for i in kind.inputs)
-
-
-class LimitExceeded(InputError):
-    """The request is valid but larger than the service allows (HTTP 413)."""
 
 
 def _check_param(name: str, value: Any) -> float:
@@ -110,6 +107,8 @@ class ScanSpec:
         axes = {name: axis_values(name, spec) for name, spec in axes_in.items()}
         options = k.resolve_options(options_in)
         k.check_request(lengths, options)
+        if max_points is not None:
+            k.check_limit(lengths, options, max_points)
         if options.get("chunk_points") is None:  # its default depends on the grid (and on refinement)
             refining = k.refine_by and options.get(refinement.REFINE.name)
             options["chunk_points"] = refinement.default_chunk_points(options) if refining else default_chunk_points(points)
