@@ -6,6 +6,8 @@ under it every job has one folder::
     {root}/{job_id}/result.zarr/          the zarr v3 store (consolidated metadata)
     {root}/{job_id}/chunks/{i}/{run}.json one record per completed computation of task i
     {root}/{job_id}/checks/{k}.npz        the half-step outcomes of check part k (worker.checks)
+    {root}/{job_id}/parts/{i}.npz         what chunk task i found for a stage task to read (an
+                                          attractor catalogue, worker.job_attractors), not a result
     {root}/{job_id}/dismissed             present once the job was dismissed
 
 The template (:meth:`JobStore.write_template`) writes metadata and coordinates only; every
@@ -31,11 +33,12 @@ import numpy as np
 import zarr
 from zarr.storage import FsspecStore, LocalStore
 
-__all__ = ["JobStore", "valid_store_key", "RESULT", "CHUNKS", "CHECKS", "DISMISSED", "JOB_STATUS", "RUNNING"]
+__all__ = ["JobStore", "valid_store_key", "RESULT", "CHUNKS", "CHECKS", "PARTS", "DISMISSED", "JOB_STATUS", "RUNNING"]
 
 RESULT = "result.zarr"
 CHUNKS = "chunks"
 CHECKS = "checks"
+PARTS = "parts"
 DISMISSED = "dismissed"
 
 #: The store's global attribute that says whether it is a finished result: :data:`RUNNING` from
@@ -198,22 +201,41 @@ class JobStore:
     def _check_path(self, part: int) -> str:
         return f"{self.path}/{CHECKS}/{int(part)}.npz"
 
-    def write_check(self, part: int, arrays: Mapping[str, np.ndarray]) -> None:
-        """Store the half-step outcomes of check part ``part`` (one file, written whole)."""
+    def _write_npz(self, folder: str, path: str, arrays: Mapping[str, np.ndarray]) -> None:
         import io
 
         buf = io.BytesIO()
         np.savez(buf, **{k: np.asarray(v) for k, v in arrays.items()})
         if self.local:
-            self.fs.makedirs(f"{self.path}/{CHECKS}", exist_ok=True)
-        self.fs.pipe_file(self._check_path(part), buf.getvalue())
+            self.fs.makedirs(f"{self.path}/{folder}", exist_ok=True)
+        self.fs.pipe_file(path, buf.getvalue())
+
+    def _read_npz(self, path: str) -> dict[str, np.ndarray]:
+        import io
+
+        with np.load(io.BytesIO(self.fs.cat_file(path)), allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+
+    def write_check(self, part: int, arrays: Mapping[str, np.ndarray]) -> None:
+        """Store the half-step outcomes of check part ``part`` (one file, written whole)."""
+        self._write_npz(CHECKS, self._check_path(part), arrays)
 
     def read_check(self, part: int) -> dict[str, np.ndarray]:
         """The arrays :meth:`write_check` stored; ``FileNotFoundError`` if there are none."""
-        import io
+        return self._read_npz(self._check_path(part))
 
-        with np.load(io.BytesIO(self.fs.cat_file(self._check_path(part))), allow_pickle=False) as z:
-            return {k: z[k] for k in z.files}
+    # ------------------------------------------------------------------ chunk parts (for stage tasks)
+    def _part_path(self, chunk: int) -> str:
+        return f"{self.path}/{PARTS}/{int(chunk)}.npz"
+
+    def write_part(self, chunk: int, arrays: Mapping[str, np.ndarray]) -> None:
+        """Store what chunk task ``chunk`` found for a stage task to read (one file, written
+        whole, before the chunk's region and record: a chunk recorded done has its part)."""
+        self._write_npz(PARTS, self._part_path(chunk), arrays)
+
+    def read_part(self, chunk: int) -> dict[str, np.ndarray]:
+        """The arrays :meth:`write_part` stored; ``FileNotFoundError`` if there are none."""
+        return self._read_npz(self._part_path(chunk))
 
     # ------------------------------------------------------------------ chunk records
     def _chunk_dir(self, chunk: int) -> str:
@@ -255,7 +277,7 @@ class JobStore:
             return False
 
     def remove_chunk_records(self) -> None:
-        for base in (f"{self.path}/{CHUNKS}", f"{self.path}/{CHECKS}"):
+        for base in (f"{self.path}/{CHUNKS}", f"{self.path}/{CHECKS}", f"{self.path}/{PARTS}"):
             if self.fs.exists(base):
                 self.fs.rm(base, recursive=True)
 
@@ -275,7 +297,7 @@ class JobStore:
         return self.fs.exists(f"{self.path}/{DISMISSED}")
 
     def remove_result(self) -> None:
-        for p in (self.result_path, f"{self.path}/{CHUNKS}", f"{self.path}/{CHECKS}"):
+        for p in (self.result_path, f"{self.path}/{CHUNKS}", f"{self.path}/{CHECKS}", f"{self.path}/{PARTS}"):
             if self.fs.exists(p):
                 self.fs.rm(p, recursive=True)
 

@@ -31,6 +31,7 @@ from .refinement import COMPUTED
 from .spec import ScanSpec
 from .store import JobStore
 from .template import regions
+from .types import CHUNK_PART
 
 __all__ = ["run_chunk", "spec_of", "ChunkTask", "warm_kernels", "STOP_CHECK_SECONDS"]
 
@@ -116,6 +117,9 @@ def run_chunk(task: ChunkTask) -> dict[str, Any]:
         data = spec.kind_obj.compute_chunk(spec, block, should_stop, **extra)
         if data is None or _gone(store, True):
             return {**base, "status": "dismissed"}
+        part = data.pop(CHUNK_PART, None)
+        if part is not None:  # what a stage task reads: stored before the region (so a recorded chunk has it)
+            store.write_part(chunk, part)
         store.write_region(data, regions(spec, block), last=spec.kind_obj.marker)
         # a refined map's chunk task computes its coarse lattice only
         points = int(np.sum(data[COMPUTED] == 1)) if COMPUTED in data else int(the_plan_points(block))

@@ -7,7 +7,7 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-__all__ = ["Block", "ShouldStop", "FineLookup", "StageTask"]
+__all__ = ["Block", "ShouldStop", "FineLookup", "StageTask", "CHUNK_PART"]
 
 #: A rectangular block of a job's grid: grid dimension → the slice of its indices.
 Block = Mapping[str, slice]
@@ -18,6 +18,12 @@ ShouldStop = Callable[[], bool]
 #: Looks up the half-step outcomes of a block's checked points (:mod:`worker.checks`):
 #: flat point indices → (checked mask, half-step outcomes of the checked ones).
 FineLookup = Callable[[np.ndarray], tuple[np.ndarray, dict]]
+
+#: The key under which a kind's ``compute_chunk`` may return, beside its variables, a dict of
+#: numpy arrays that is no variable of the dataset: what the chunk found for a stage task to read
+#: (an attractor catalogue). The chunk task stores it (:meth:`worker.store.JobStore.write_part`)
+#: before its region.
+CHUNK_PART = "__part__"
 
 
 @dataclass(frozen=True)

@@ -8,8 +8,10 @@ import numpy as np
 
 from rayduff_kernels.options import ScanOptions
 
+from .. import job_attractors as JA
 from ..grid import coordinates
 from ..refinement import COMPUTED, COMPUTED_ATTRS, refined
+from ..types import CHUNK_PART
 from .base import Decider, Kind, Variable
 from .simulation import SUBBLOCK_ALIGN, omega_dim, per_point_variables, simulate_block, simulate_points
 
@@ -45,15 +47,48 @@ class Lyapunov(Kind):
     #: an inferred point was never checked at half the step
     refine_inferred = {"resolved": -1}
 
+    #: a map over x0 and v0 labels every point by its attractor (:mod:`worker.job_attractors`)
+    extra_options = JA.OPTIONS
+
     def step_dim(self, spec):
         return omega_dim(spec)
 
     def variables(self, spec):
         extra = [Variable(COMPUTED, tuple(spec.axes), "int8", COMPUTED_ATTRS)] if refined(spec) else []
+        if JA.labels_attractors(spec):
+            extra += [Variable(*v) for v in JA.variables(spec)]
         return per_point_variables(EXPONENT_VARIABLES, tuple(spec.axes)) + extra
 
+    def trailing_dims(self, spec):
+        return JA.trailing_dims(spec) if JA.labels_attractors(spec) else {}
+
+    def coords(self, spec):
+        out = super().coords(spec)
+        if JA.labels_attractors(spec):
+            out.update(JA.coords(spec))
+        return out
+
     def compute_block(self, spec, block, should_stop, fine=None):
-        return simulate_block(spec, block, should_stop, tangents=self.tangents, keys=EXPONENT_VARIABLES, fine=fine)
+        if not JA.labels_attractors(spec):
+            return simulate_block(spec, block, should_stop, tangents=self.tangents, keys=EXPONENT_VARIABLES,
+                                  fine=fine)
+        # the points, their sensitivity twins, and the chunk's attractors (merged by the stage task)
+        data = simulate_block(spec, block, should_stop, tangents=self.tangents, fine=fine,
+                              keys=EXPONENT_VARIABLES + ("tail", "cycle"), twin_keys=JA.twin_keys(spec))
+        if data is None:
+            return None
+        out = {k: data[k] for k in EXPONENT_VARIABLES}
+        out[CHUNK_PART] = JA.chunk_part(spec, data)
+        return out
+
+    def stage_tasks(self, spec, plan):
+        own = (JA.merge_task(spec, plan),) if JA.labels_attractors(spec) else ()
+        return tuple(super().stage_tasks(spec, plan)) + own
+
+    def run_stage_task(self, spec, task, store, should_stop):
+        if task.name == JA.MERGE_TASK:
+            return JA.run_merge(spec, task, store, should_stop)
+        return super().run_stage_task(spec, task, store, should_stop)
 
     def compute_points(self, spec, indices, should_stop):
         return simulate_points(spec, coordinates(spec, indices, spec.shape), len(indices), should_stop,

@@ -18,6 +18,7 @@ from rayduff_kernels import CHECK_KEYS, LANES, resolution_agreement, steps_per_p
 from rayduff_kernels.types import REGIME_FLAGS, RESOLVED_FLAGS
 
 from ..grid import flat_indices, grid_points, omegas
+from ..job_attractors import is_twin_key, twin_key
 from ..types import Block, FineLookup, ShouldStop
 from .base import Variable
 
@@ -63,30 +64,39 @@ def omega_dim(spec) -> str | None:
 
 def simulate_points(
     spec, points: dict[str, np.ndarray], n: int, should_stop: ShouldStop, *, tangents: int, keys: tuple[str, ...],
-    options=None,
+    options=None, twin_keys: tuple[str, ...] = (),
 ) -> dict[str, np.ndarray] | None:
     """``simulate`` at ``n`` points whose axis coordinates are ``points`` (axis name → 1-D
     array), the spec's fixed parameters elsewhere; returns ``keys``, each (n, ...) in the
     points' order, or None if stopped. ``options``: the kernels' options (default the spec's,
-    its half-step check included)."""
+    its half-step check included). With ``twin_keys`` every point also runs its final-state
+    sensitivity twins (``rayduff_kernels.simulate_twins``, ``options.twin``; the points' own
+    outputs bit-identical to ``simulate``'s), returned as
+    :func:`worker.job_attractors.twin_key` (i, key)."""
     options = spec.scan_options if options is None else options
     # DESIGN CHOICE: points run in lockstep only with points of the same steps per period (a
     # function of Omega), and a short group pads its lanes; so sub-blocks are cut from the
     # points ordered by their step count, or a scan over Omega would run mostly padding.
     Omega = omegas(spec, points, n)
     order = np.argsort(steps_per_period(Omega, options), kind="stable")
-    parts: dict[str, list[np.ndarray]] = {k: [] for k in keys}
+    twins = _twin_count(options) if twin_keys else 0
+    names = tuple(keys) + tuple(twin_key(i, k) for i in range(twins) for k in twin_keys)
+    parts: dict[str, list[np.ndarray]] = {k: [] for k in names}
     for lo in range(0, n, SUBBLOCK_POINTS):
         if should_stop():
             return None
         idx = order[lo:lo + SUBBLOCK_POINTS]
         params: dict[str, Any] = dict(spec.params)
         params.update({name: values[idx] for name, values in points.items()})
-        out = rk.simulate(params, options, tangents=tangents)  # looked up per call: tests count the calls
-        for k in keys:
+        if twins:
+            out, twin_out = rk.simulate_twins(params, options, tangents=tangents)
+            out = dict(out, **{twin_key(i, k): t[k] for i, t in enumerate(twin_out) for k in twin_keys})
+        else:
+            out = rk.simulate(params, options, tangents=tangents)  # looked up per call: tests count the calls
+        for k in names:
             parts[k].append(np.asarray(out[k]))
     flat = {}
-    for k in keys:
+    for k in names:
         ordered = np.concatenate(parts[k], axis=0)
         arr = np.empty_like(ordered)
         arr[order] = ordered
@@ -94,20 +104,27 @@ def simulate_points(
     return flat
 
 
+def _twin_count(options) -> int:
+    """Twins per point of ``options.twin``: offset or half_step one, both two."""
+    return 2 if options.twin == "both" else 1
+
+
 def simulate_block(
     spec, block: Block, should_stop: ShouldStop, *, tangents: int, keys: tuple[str, ...],
-    fine: FineLookup | None = None,
+    fine: FineLookup | None = None, twin_keys: tuple[str, ...] = (),
 ) -> dict[str, np.ndarray] | None:
     """``simulate`` over the block's points; returns ``keys`` reshaped to the block (+ trailing dims).
 
     With ``fine`` (a job whose check runs as check tasks, :mod:`worker.checks`) the kernels run
-    without their own check and ``resolved`` comes from comparing with the check tasks' outcomes."""
+    without their own check and ``resolved`` comes from comparing with the check tasks' outcomes.
+    ``twin_keys``: the points' sensitivity twins run too (:func:`simulate_points`)."""
     options = spec.scan_options
     run_options = replace(options, check="none") if fine is not None else options
     wanted = tuple(dict.fromkeys(keys + (CHECK_KEYS if fine is not None else ())))
     shape, points = grid_points(spec, block)
     n = int(np.prod(shape)) if shape else 1
-    flat = simulate_points(spec, points, n, should_stop, tangents=tangents, keys=wanted, options=run_options)
+    flat = simulate_points(spec, points, n, should_stop, tangents=tangents, keys=wanted, options=run_options,
+                           twin_keys=twin_keys)
     if flat is None:
         return None
     if fine is not None:
@@ -116,4 +133,5 @@ def simulate_block(
             ok = resolution_agreement({k: flat[k][hit] for k in CHECK_KEYS}, outcome, options)
             res = flat["resolved"]
             res[hit] = np.where(res[hit] == 0, 0, ok)  # 0 where the accuracy bound was not met stays 0
-    return {k: flat[k].reshape(shape + flat[k].shape[1:]) for k in keys}
+    out = tuple(keys) + tuple(k for k in flat if is_twin_key(k))
+    return {k: flat[k].reshape(shape + flat[k].shape[1:]) for k in out}

@@ -1,0 +1,328 @@
+"""A job's attractors: each chunk's catalogue, the job-level merge that gives global ids, the catalogue and basin metrics it stores.
+
+Maps over the initial conditions (x0, v0) (the basin kind; a lyapunov map over x0 and v0), not
+refined, label every point by the attractor it reaches (issue 15, items 3 to 5):
+
+* each chunk task runs its points, and by default each point's final-state sensitivity twin
+  (option ``sensitivity``; the twin is the kernels' ``twin`` option, an offset of
+  ``twin_offset`` in x0 and v0 by default), identifies the attractors of its points and twins
+  together (:func:`rayduff_kernels.attractors.identify`) and stores its catalogue and local ids
+  beside the chunk (:meth:`worker.store.JobStore.write_part`);
+* one stage task, once every chunk is done, merges the catalogues
+  (:func:`rayduff_kernels.attractors.merge`: global ids in canonical order, periodic attractors
+  by period then smallest occupied cell, aperiodic ones last; the result depends only on the
+  union of the job's trajectories, never on the chunking, the workers or a rerun), relabels the
+  local ids, and writes the per-point ``attractor`` and ``sensitive`` variables, the catalogue
+  along the ``attractor_id`` dimension (its coordinate: the ids ``attractor`` holds) and the basin
+  metrics (:func:`variables` lists them all).
+
+Until that stage task is done the variables it writes read as missing (their fill value), while
+the chunks' own variables (``regime`` ...) are already there.
+
+The uncertainty exponent (Grebogi et al. 1983) is fitted to the fraction f(eps) of pairs of
+points whose outcomes differ (:func:`rayduff_kernels.basin_metrics.uncertainty_exponent`), from
+the same runs: each point and its offset twin (eps = twin_offset * sqrt(2), direction (1, 1)),
+and pairs of grid points k = 1, 2, 4, ... steps apart along the grid's diagonal (eps = k times
+the diagonal of one grid cell; the axes' mean spacing where a grid is not uniform).
+DESIGN CHOICE: grid pairs rather than more trajectories: one offset gives one eps, the fit needs
+two decades, and the grid's points are already computed. Pairs overlap (a point is in several),
+so the binomial weights overstate the information; the fit's standard error is inflated by its
+chi^2 where the points scatter more than binomially. Where fewer than three separations have
+0 < f < 1 over two decades (a smooth boundary on a coarse grid: no twin differs) the exponent
+is NaN.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+import rayduff_kernels as rk
+from rayduff_kernels.scan import tail_length
+from rayduff_kernels.types import REGIME_FLAGS, SENSITIVE_FLAGS, fill_value
+from rayduff_kernels.validation import Option
+
+from .refinement import refined
+from .types import ShouldStop, StageTask
+
+__all__ = ["SENSITIVITY", "MAX_ATTRACTORS", "ENTROPY_BOX", "OPTIONS", "MERGE_TASK", "ATTRACTOR", "ATTRACTOR_DIM", "SENSITIVE",
+           "labels_attractors", "twin_keys", "twin_key", "is_twin_key", "trailing_dims", "variables", "coords", "chunk_part", "merge_task",
+           "run_merge", "separations"]
+
+SENSITIVITY = Option(
+    "sensitivity", "boolean", True,
+    "maps over x0 and v0: every point also runs its final-state sensitivity twin (option twin: by default "
+    "the initial state moved by twin_offset in x0 and v0) and is flagged `sensitive` where the twin reaches "
+    "another attractor or escapes; false: no twins (half the work), `sensitive` reads not_checked",
+)
+MAX_ATTRACTORS = Option(
+    "max_attractors", "integer", 32,
+    "maps over x0 and v0: length of the `attractor` dimension of the catalogue (attractors beyond it, in "
+    "canonical order, keep their ids but no catalogue entry; `attractors_found` says how many there are)",
+    minimum=1, maximum=4096,
+)
+#: The options of a kind that labels attractors.
+OPTIONS = (SENSITIVITY, MAX_ATTRACTORS)
+
+#: Box side (grid points) of the basin entropy (Daza et al. 2016 use 5 x 5).
+ENTROPY_BOX = 5
+
+#: The stage task's name.
+MERGE_TASK = "attractors"
+ATTRACTOR = "attractor"
+#: The catalogue's dimension: its coordinate is the id that ``attractor`` holds.
+#: DESIGN CHOICE: not ``attractor``: xarray makes a variable named like a dimension a coordinate
+#: (a 2-D one here), so the per-point ids would leave the data variables.
+ATTRACTOR_DIM = "attractor_id"
+SENSITIVE = "sensitive"
+#: Simulate's outputs the identification needs (beside the stored variables).
+_IDENTIFY_KEYS = ("regime", "period", "tail", "cycle", "lle", "lle2")
+_CAT = "cat_"
+
+_AXES = frozenset({"x0", "v0"})
+
+
+def labels_attractors(spec) -> bool:
+    """Whether ``spec``'s points get attractor ids: a map over x0 and v0, not refined (a refined
+    map's inferred points have no trajectory to identify)."""
+    return set(spec.axes) == _AXES and not refined(spec)
+
+
+def twin_keys(spec) -> tuple[str, ...]:
+    """The twins' outputs a chunk keeps (none with ``sensitivity`` off)."""
+    return _IDENTIFY_KEYS if spec.options.get(SENSITIVITY.name, True) else ()
+
+
+def separations(spec) -> np.ndarray:
+    """The grid separations k (diagonal steps) of the uncertainty pairs: 1, 2, 4, ... up to half
+    the shorter axis."""
+    n = min(len(v) for v in spec.axes.values())
+    ks, k = [], 1
+    while 2 * k <= n:
+        ks.append(k)
+        k *= 2
+    return np.asarray(ks, dtype=np.int64)
+
+
+def trailing_dims(spec) -> dict[str, int]:
+    return {ATTRACTOR_DIM: int(spec.options[MAX_ATTRACTORS.name]), "attractor_point": tail_length(spec.scan_options),
+            "separation": 1 + separations(spec).size}
+
+
+def coords(spec) -> dict[str, tuple]:
+    n = int(spec.options[MAX_ATTRACTORS.name])
+    return {ATTRACTOR_DIM: ((ATTRACTOR_DIM,), np.arange(n, dtype=np.int32),
+                        {"long_name": "attractor id (canonical order: periodic by period, then position; "
+                                      "aperiodic last)", "units": "1"}),
+            "separation": (("separation",), np.arange(1 + separations(spec).size, dtype=np.int32),
+                           {"long_name": "uncertainty pair set: 0 the points and their offset twins, then grid "
+                                         "pairs k = 1, 2, 4, ... diagonal steps apart", "units": "1"})}
+
+
+def twin_key(i: int, key: str) -> str:
+    """The name under which output ``key`` of a point's ``i``-th sensitivity twin is returned."""
+    return f"twin{i}_{key}"
+
+
+def is_twin_key(name: str) -> bool:
+    return name.startswith("twin") and "_" in name and name[4:name.index("_")].isdigit()
+
+
+def variables(spec) -> list[tuple[str, tuple[str, ...], str, dict]]:
+    """What the merge stage task writes (the chunks write none of it): (name, dims, dtype, attrs)
+    of each variable, for :class:`worker.kinds.base.Variable`."""
+    grid = tuple(spec.axes)
+    cat = (ATTRACTOR_DIM,)
+    one = {"units": "1"}
+
+    def f(name, dims, long_name, dtype="float64", **attrs):
+        return (name, dims, dtype, {"long_name": long_name, **one, **attrs})
+
+    frac = "share of the grid's points reaching it, with its binomial standard error sqrt(f (1 - f) / n)"
+    robust = "among the points not flagged sensitive (their outcome looked robust under the twin)"
+    out = [
+        f(ATTRACTOR, grid, "attractor reached (catalogue index; -1 escaped, -2 unsettled)", "int32",
+          comment="written by the job's merge stage once every chunk is done: ids agree across chunks, "
+                  "workers and reruns"),
+        (SENSITIVE, grid, "int8", {"long_name": "final-state sensitivity: the twin reached another outcome",
+                                   **SENSITIVE_FLAGS}),
+        ("attractor_kind", cat, "int8", {"long_name": "attractor kind (periodic, or the most common regime of an "
+                                                      "aperiodic attractor's points)", **REGIME_FLAGS}),
+        f("attractor_period", cat, "period in forcing periods (0 aperiodic)", "int16"),
+        f("attractor_x", cat + ("attractor_point",), "representative strobe points x(nT) (a cycle, its "
+          "lexicographically smallest point first; an aperiodic attractor's last strobe points; NaN padded)"),
+        f("attractor_v", cat + ("attractor_point",), "representative strobe points x'(nT)"),
+        f("attractor_lle", cat, "mean largest Lyapunov exponent of its points"),
+        f("attractor_lle2", cat, "mean second Lyapunov exponent of its points"),
+        f("attractor_count", cat, "grid points reaching it", "int64"),
+        f("attractor_fraction", cat, "basin fraction: " + frac),
+        f("attractor_fraction_stderr", cat, "standard error of the basin fraction"),
+        f("attractor_fraction_robust", cat, "basin fraction " + robust),
+        f("attractor_fraction_robust_stderr", cat, "standard error of the robust basin fraction"),
+        f("attractors_found", (), "attractors found (the catalogue holds at most max_attractors)", "int32"),
+    ]
+    for name, what in (("escaped", "escaping"), ("unsettled", "unsettled at max_transient_periods")):
+        out += [f(f"{name}_fraction", (), f"share of the points {what}"),
+                f(f"{name}_fraction_stderr", (), f"standard error of the {name} share"),
+                f(f"{name}_fraction_robust", (), f"share of the points {what}, " + robust),
+                f(f"{name}_fraction_robust_stderr", (), f"standard error of the robust {name} share")]
+    out += [
+        f("sensitive_fraction", (), "share of the points flagged sensitive"),
+        f("sensitive_fraction_stderr", (), "standard error of the sensitive share"),
+        f("basin_entropy", (), f"basin entropy S_b (Daza et al. 2016; boxes of {ENTROPY_BOX} x {ENTROPY_BOX} "
+          "points, natural log; escape and unsettled are outcomes)"),
+        f("boundary_basin_entropy", (), "boundary basin entropy S_bb (mean over boxes holding more than one "
+          "outcome; above ln 2 proves a fractal boundary)"),
+        f("uncertainty_exponent", (), "uncertainty exponent alpha (Grebogi et al. 1983): f(eps) ~ eps^alpha, "
+          "fitted over the separations (NaN where fewer than 3 over two decades have 0 < f < 1)"),
+        f("uncertainty_exponent_stderr", (), "standard error of the uncertainty exponent"),
+        f("uncertainty_eps", ("separation",), "distance eps of each pair set (x, v units)"),
+        f("uncertainty_pairs", ("separation",), "pairs in each set", "int64"),
+        f("uncertainty_differ", ("separation",), "pairs whose two outcomes differ", "int64"),
+    ]
+    return out
+
+
+def chunk_part(spec, data: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """A chunk's attractors from its simulate outputs ``data`` (the points' keys and their twins'
+    under ``twin{i}_key``): local ids of points and twins (flat, C order over the block) and the
+    block's catalogue (``cat_`` + :data:`rayduff_kernels.attractors.CATALOGUE_KEYS`)."""
+    opts = spec.scan_options
+    results = [{k: data[k] for k in _IDENTIFY_KEYS}]
+    i = 0
+    while twin_key(i, "regime") in data:
+        results.append({k: data[twin_key(i, k)] for k in _IDENTIFY_KEYS})
+        i += 1
+    ids, cat = rk.identify(results, opts, counted=[True] + [False] * (len(results) - 1))
+    part = {"ids": ids[0].ravel().astype(np.int64)}
+    part.update({f"twin{j}_ids": t.ravel().astype(np.int64) for j, t in enumerate(ids[1:])})
+    part.update({_CAT + k: v for k, v in cat.items()})
+    return part
+
+
+def merge_task(spec, plan) -> StageTask:
+    """The job-level merge: after every chunk task; its payload, the grid and its chunk lengths."""
+    return StageTask(MERGE_TASK, depends_on=tuple(range(plan.n_chunks)), cost=0.01 * math.prod(plan.shape),
+                     payload={"shape": list(plan.shape), "chunks": list(plan.chunks)})
+
+
+def _blocks(shape, chunks):
+    """Each chunk's slices, in the plan's numbering (C order over the chunk grid)."""
+    grid = [-(-n // c) for n, c in zip(shape, chunks)]
+    for multi in np.ndindex(*grid):
+        yield tuple(slice(i * c, min(n, (i + 1) * c)) for i, c, n in zip(multi, chunks, shape))
+
+
+def _offset_twin(spec) -> int | None:
+    """Which twin is the offset one (None for half_step twins only)."""
+    return {"offset": 0, "both": 0}.get(spec.scan_options.twin)
+
+
+def run_merge(spec, task: StageTask, store, should_stop: ShouldStop) -> int | None:
+    """Read every chunk's part, merge, write the per-point ids and flags, the catalogue and the
+    metrics. Returns the grid's points, or None if stopped."""
+    shape = tuple(task.payload["shape"])
+    blocks = list(_blocks(shape, tuple(task.payload["chunks"])))
+    parts = []
+    for c in range(len(blocks)):
+        if should_stop():
+            return None
+        parts.append(store.read_part(c))
+    cats = [{k[len(_CAT):]: v for k, v in p.items() if k.startswith(_CAT)} for p in parts]
+    merged, maps = rk.merge(cats)
+    ids = np.empty(shape, dtype=np.int64)
+    twins = [np.empty(shape, dtype=np.int64) for k in parts[0] if k.startswith("twin")]
+    for sel, p, m in zip(blocks, parts, maps):
+        bshape = tuple(s.stop - s.start for s in sel)
+        ids[sel] = rk.relabel(p["ids"], m).reshape(bshape)
+        for j, t in enumerate(twins):
+            t[sel] = rk.relabel(p[f"twin{j}_ids"], m).reshape(bshape)
+    sensitive = rk.sensitivity_flags(ids, *twins) if twins else np.full(shape, -1, dtype=np.int8)
+    values = _catalogue_values(spec, merged, ids, sensitive if twins else None)
+    values.update(_metrics(spec, ids, twins, sensitive if twins else None))
+    if should_stop():
+        return None
+    group = store.open_group("r+")
+    for name, v in values.items():
+        group[name][...] = np.asarray(v).astype(group[name].dtype, copy=False)
+    group[SENSITIVE][...] = sensitive
+    group[ATTRACTOR][...] = ids.astype(np.int32)  # last: where it is present, the catalogue is written
+    return int(ids.size)
+
+
+def _catalogue_values(spec, merged, ids, sensitive) -> dict[str, Any]:
+    tab = rk.catalogue_table(merged)
+    n_max = int(spec.options[MAX_ATTRACTORS.name])
+    K = tail_length(spec.scan_options)
+    found = int(tab["count"].size)
+    m = min(found, n_max)
+    fr = rk.basin_fractions(ids, sensitive)
+    row = {int(o): i for i, o in enumerate(fr["outcome"])}
+
+    def pad(a, dtype, fill):
+        out = np.full((n_max,) + np.shape(a)[1:], fill, dtype=dtype)
+        out[:m] = np.asarray(a)[:m]
+        return out
+
+    def share(key, a):
+        """``basin_fractions``' ``key`` of outcome ``a`` (0 where no point reaches it)."""
+        return float(fr[key][row[a]]) if a in row else 0.0
+
+    rep = np.asarray(tab["representative"])[:, :K] if found else np.zeros((0, K, 2))
+    out = {
+        "attractor_kind": pad(tab["kind"], np.int8, fill_value("int8")),
+        "attractor_period": pad(tab["period"], np.int16, fill_value("int16")),
+        "attractor_x": pad(rep[..., 0], np.float64, np.nan),
+        "attractor_v": pad(rep[..., 1], np.float64, np.nan),
+        "attractor_lle": pad(tab["lle"], np.float64, np.nan),
+        "attractor_lle2": pad(tab["lle2"], np.float64, np.nan),
+        "attractor_count": pad(tab["count"], np.int64, fill_value("int64")),
+        "attractor_fraction": pad(tab["fraction"], np.float64, np.nan),
+        "attractor_fraction_stderr": pad(tab["fraction_stderr"], np.float64, np.nan),
+        "attractors_found": np.int32(found),
+    }
+    robust = [share("fraction_robust", a) for a in range(m)] if sensitive is not None else [math.nan] * m
+    robust_se = [share("fraction_stderr_robust", a) for a in range(m)] if sensitive is not None else [math.nan] * m
+    out["attractor_fraction_robust"] = pad(robust, np.float64, np.nan)
+    out["attractor_fraction_robust_stderr"] = pad(robust_se, np.float64, np.nan)
+    for name, a in (("escaped", rk.ESCAPED_ID), ("unsettled", rk.UNSETTLED_ID)):
+        for suffix in ("", "_stderr"):
+            out[f"{name}_fraction{suffix}"] = share(f"fraction{suffix}", a)
+            out[f"{name}_fraction_robust{suffix}"] = share(f"fraction{suffix}_robust", a) if sensitive is not None \
+                else math.nan
+    out["sensitive_fraction"] = float(fr["sensitive_fraction"]) if sensitive is not None else math.nan
+    out["sensitive_fraction_stderr"] = float(fr["sensitive_fraction_stderr"]) if sensitive is not None else math.nan
+    return out
+
+
+def _metrics(spec, ids, twins, sensitive) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    try:
+        ent = rk.basin_entropy(ids, ENTROPY_BOX)
+        out["basin_entropy"], out["boundary_basin_entropy"] = ent["S_b"], ent["S_bb"]
+    except ValueError:  # a grid smaller than one box
+        out["basin_entropy"] = out["boundary_basin_entropy"] = math.nan
+    ks = separations(spec)
+    x = [np.asarray(v, dtype=np.float64) for v in spec.axes.values()]
+    cell = math.hypot(*[(a[-1] - a[0]) / (a.size - 1) for a in x])
+    eps = np.full(1 + ks.size, np.nan)
+    pairs = np.zeros(1 + ks.size, dtype=np.int64)
+    differ = np.zeros(1 + ks.size, dtype=np.int64)
+    j = _offset_twin(spec)
+    if twins and j is not None:
+        eps[0] = spec.scan_options.twin_offset * math.sqrt(2.0)
+        pairs[0] = ids.size
+        differ[0] = int((twins[j] != ids).sum())
+    for i, k in enumerate(ks, start=1):
+        a, b = ids[:-k, :-k], ids[k:, k:]
+        eps[i], pairs[i], differ[i] = k * cell, a.size, int((a != b).sum())
+    use = pairs > 0
+    try:
+        fit = rk.uncertainty_exponent(eps[use], differ[use], pairs[use])
+        out["uncertainty_exponent"], out["uncertainty_exponent_stderr"] = fit["alpha"], fit["alpha_stderr"]
+    except ValueError:
+        out["uncertainty_exponent"] = out["uncertainty_exponent_stderr"] = math.nan
+    out.update(uncertainty_eps=eps, uncertainty_pairs=pairs, uncertainty_differ=differ)
+    return out
