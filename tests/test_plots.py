@@ -372,3 +372,74 @@ def test_labels_fall_back_to_names():
     assert plots.label(da) == "q"
     da.attrs.update(long_name="thing", units="s")
     assert plots.label(da) == "thing [s]"
+
+
+def make_labelled_basin(n=15, m=12):
+    """A basin with an attractor catalogue as the merge stage writes it: A0 (period 1) on the
+    left, A1 (period 2) on the right, the first row escaped, three points flagged sensitive."""
+    ds = make_basin(n, m)
+    ids = np.where(np.arange(n)[:, None] < n // 2, 0, 1) * np.ones((1, m), dtype=np.int32)
+    ids[0, :] = -1
+    sensitive = np.zeros((n, m), np.int8)
+    sensitive[[3, 7, 9], [2, 5, 8]] = 1
+    grid = ("x0", "v0")
+    cat = ("attractor_id",)
+    f = np.array([np.mean(ids == a) for a in (0, 1, 2, 3)])
+    f[2:] = np.nan  # padded entries
+    robust = np.array([np.mean(ids[sensitive == 0] == a) for a in (0, 1)] + [np.nan] * 2)
+    ds = ds.assign({
+        "attractor": (grid, ids, {"long_name": "attractor reached"}),
+        "sensitive": (grid, sensitive, {"long_name": "final-state sensitivity"}),
+        "attractor_kind": (cat, np.array([1, 1, -128, -128], np.int8)),
+        "attractor_period": (cat, np.array([1, 2, -1, -1], np.int16)),
+        "attractor_x": (cat + ("attractor_point",), np.array([[-1.0, np.nan], [0.5, 0.7], [np.nan] * 2, [np.nan] * 2])),
+        "attractor_v": (cat + ("attractor_point",), np.array([[0.2, np.nan], [0.1, -0.1], [np.nan] * 2, [np.nan] * 2])),
+        "attractor_lle": (cat, np.array([-0.05, -0.02, np.nan, np.nan])),
+        "attractor_fraction": (cat, f),
+        "attractor_fraction_stderr": (cat, np.sqrt(f * (1 - f) / ids.size)),
+        "attractor_fraction_robust": (cat, robust),
+        "attractor_fraction_robust_stderr": (cat, np.sqrt(robust * (1 - robust) / (ids.size - 3))),
+        "attractors_found": ((), np.int32(2)),
+        "escaped_fraction": ((), np.mean(ids == -1)), "escaped_fraction_stderr": ((), 0.01),
+        "unsettled_fraction": ((), 0.0), "unsettled_fraction_stderr": ((), 0.0),
+        "sensitive_fraction": ((), 3 / ids.size), "sensitive_fraction_stderr": ((), 0.01),
+        "basin_entropy": ((), 0.1), "boundary_basin_entropy": ((), 0.5),
+        "uncertainty_exponent": ((), np.nan), "uncertainty_exponent_stderr": ((), np.nan),
+    })
+    ds["regime"].values[ids == -1] = 0
+    return ds
+
+
+def test_basin_coloured_by_attractor_with_the_catalogues_legend_and_sensitive_points():
+    from worker.kinds import get_kind
+
+    ds = make_labelled_basin()
+    fig = plots.figure(ds)
+    axes = data_axes(fig)
+    left = axes[0]
+    assert len(axes) == 4  # attractors, regime classes, exponent, escape time
+    check_basin_figure(type("F", (), {"axes": [a for a in fig.axes if a is not left]})(), ds)
+    ids = ds["attractor"].values
+    texts = [t.get_text() for t in left.get_legend().get_texts()]
+    n = ids.size
+    for a, name in ((0, "A0: period 1"), (1, "A1: period 2")):
+        f = np.mean(ids == a)
+        want = f"{name}, {100 * f:.1f} ± {100 * np.sqrt(f * (1 - f) / n):.1f} %"
+        assert want in texts, texts
+    assert any(t.startswith("escaped") for t in texts) and any(t.startswith("sensitive") for t in texts)
+    # one colour per class on the map: each attractor's cells its own colour
+    mesh = left.collections[0]
+    cols = mesh.cmap(mesh.norm(np.ma.getdata(mesh.get_array()).reshape(-1)))
+    flat_ids = ids.T.ravel()  # pcolormesh over (v0, x0)
+    for a in (0, 1, -1):
+        assert len({tuple(c) for c in cols[flat_ids == a]}) == 1
+    assert len({tuple(cols[flat_ids == a][0]) for a in (0, 1, -1)}) == 3
+    # the sensitive points, exactly
+    dots = [ln for ln in left.get_lines() if ln.get_marker() == "."]
+    assert len(dots) == 1
+    xs, ys = ds["x0"].values, ds["v0"].values
+    got = sorted(zip(dots[0].get_xdata(), dots[0].get_ydata()))
+    assert got == sorted((xs[i], ys[j]) for i, j in zip(*np.nonzero(ds["sensitive"].values == 1)))
+    text, _ = get_kind("basin").findings(ds)
+    assert "The basin holds 2 bounded attractors" in text and "A1: period 2" in text
+    check_png(plots.render(ds))

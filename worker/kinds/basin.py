@@ -32,7 +32,8 @@ class Basin(Lyapunov):
     }
 
     def plot(self, ds):
-        """The initial-condition plane in three classes (regular, chaotic, escaped) beside the
+        """The basins of the job's attractors (its catalogue's legend, sensitive points marked),
+        the initial-condition plane in three classes (regular, chaotic, escaped) beside the
         largest exponent's heat map, and when orbits escape, how soon."""
         return _plot_basin(ds)
 
@@ -70,6 +71,7 @@ def _escape_panel(fig: Figure, ax, ds: xr.Dataset, ydim: str, xdim: str) -> None
 def _plot_basin(ds: xr.Dataset) -> Figure:
     """Regime classes over the initial conditions beside the largest exponent."""
     from . import plotting as P
+    from . import reading as R
 
     dims = list(ds["lle"].dims)
     if len(dims) != 2:
@@ -78,9 +80,12 @@ def _plot_basin(ds: xr.Dataset) -> Figure:
     escaped = P.escaped_mask(ds, (ydim, xdim))
     show_escape = "escape_time" in ds and escaped is not None and bool(escaped.any())
     refined_map = P.COMPUTED in ds  # a refined map: where it was computed and where inferred, too
-    ncol = 2 + show_escape + refined_map
-    fig = P.Figure(figsize=(6 * ncol, 5), layout="constrained")
-    left, right = fig.add_subplot(1, ncol, 1), fig.add_subplot(1, ncol, 2)
+    labelled = R.attractors(ds) is not None  # the basins of each attractor, from the job's catalogue
+    ncol = 2 + show_escape + refined_map + labelled
+    fig = P.Figure(figsize=(6 * ncol, 5.5 if labelled else 5), layout="constrained")
+    if labelled:
+        P.attractor_panel(fig, fig.add_subplot(1, ncol, 1), ds, ydim, xdim)
+    left, right = fig.add_subplot(1, ncol, 1 + labelled), fig.add_subplot(1, ncol, 2 + labelled)
     xs, ys = P.coord(ds, xdim), P.coord(ds, ydim)
     classes = basin_classes(ds, (ydim, xdim))
     colours = [c for _, c in BASIN_CLASSES]
@@ -99,7 +104,7 @@ def _plot_basin(ds: xr.Dataset) -> Figure:
     P.heatmap(fig, right, ds, "lle", ydim, xdim)
     right.set_title(ds["lle"].attrs.get("long_name", "lle"), fontsize=9)
     if show_escape:
-        _escape_panel(fig, fig.add_subplot(1, ncol, 3), ds, ydim, xdim)
+        _escape_panel(fig, fig.add_subplot(1, ncol, 3 + labelled), ds, ydim, xdim)
     if refined_map:
         P.known_panel(fig, fig.add_subplot(1, ncol, ncol), ds, ydim, xdim)
     P.title(fig, ds, "Basin of chaoticity", exclude=dims)

@@ -137,6 +137,7 @@ class Lyapunov(Kind):
         lle = ds["lle"].values
         if np.isfinite(lle).any():
             text += f" Largest exponent over the grid {np.nanmax(lle):.3g}."
+        text += attractor_findings(ds)
         disagree = []
         if frac["escaped"] > 0:
             when = R.escape_times(ds)
@@ -150,6 +151,44 @@ class Lyapunov(Kind):
             disagree.append("not one chaotic initial condition, where the paper shows a basin of chaoticity")
         return text, disagree
 
+
+
+def attractor_findings(ds: xr.Dataset) -> str:
+    """What a map over x0, v0 says of its attractors (none where it has no catalogue): how many
+    the basin holds, each with its basin fraction (with and without the sensitive points), the
+    escaped and sensitive shares, and the basin metrics."""
+    from . import reading as R
+
+    cat = R.attractors(ds)
+    if cat is None:
+        return ""
+    n = cat["found"]
+    parts = []
+    for e in cat["entries"]:
+        where = f"through ({e['x']:.3g}, {e['v']:.3g})"
+        robust = (f", {R.share_text(e['robust'], e['robust_stderr'])} of the points not flagged sensitive"
+                  if np.isfinite(e["robust"]) else "")
+        lle = f", mean largest exponent {e['lle']:.3g}" if np.isfinite(e["lle"]) else ""
+        parts.append(f"{R.attractor_name(e)} {where}: basin {R.share_text(e['fraction'], e['stderr'])}{robust}{lle}")
+    text = (f" The basin holds {n} bounded attractor{'s' if n != 1 else ''}"
+            + (f" ({len(cat['entries'])} catalogued)" if len(cat["entries"]) < n else "")
+            + (": " + "; ".join(parts) if parts else "") + ".")
+    text += f" Escaped: {R.share_text(*cat['escaped'])}"
+    if np.isfinite(cat["escaped_robust"][0]):
+        text += f" ({R.share_text(*cat['escaped_robust'])} of the points not flagged)"
+    if cat["unsettled"][0] > 0:
+        text += f"; unsettled: {R.share_text(*cat['unsettled'])}"
+    text += "."
+    if np.isfinite(cat["sensitive"][0]):
+        text += (f" Final-state sensitive (their twin reached another outcome): {R.share_text(*cat['sensitive'])} "
+                 "of the points; their labels are samples, not facts.")
+    if np.isfinite(cat["S_b"]):
+        bb = f"{cat['S_bb']:.3f}" if np.isfinite(cat["S_bb"]) else "n/a (no boundary box)"
+        text += f" Basin entropy S_b = {cat['S_b']:.3f}, boundary basin entropy S_bb = {bb}"
+        text += " (above ln 2: the boundary is fractal)." if np.isfinite(cat["S_bb"]) and cat["S_bb"] > np.log(2) else "."
+    if np.isfinite(cat["alpha"]):
+        text += f" Uncertainty exponent {cat['alpha']:.2f} ± {cat['alpha_stderr']:.2f}."
+    return text
 
 
 def regime_shares(regime: np.ndarray) -> dict[str, float]:
@@ -188,12 +227,18 @@ def plot_exponents(ds: xr.Dataset) -> Figure:
         ax.legend(fontsize=7, loc="best")
         P.title(fig, ds, "Lyapunov exponents", exclude=dims)
         return fig
+    from . import reading as R
+
     ydim, xdim = dims[0], dims[1]
     refined_map = P.COMPUTED in ds  # a refined map: beside it, where it was computed and where inferred
-    fig = P.Figure(figsize=(13.5 if refined_map else 7.5, 5.5), layout="constrained")
-    ax = fig.add_subplot(1, 2 if refined_map else 1, 1)
+    labelled = R.attractors(ds) is not None  # a map over x0, v0: beside it, the basins of its attractors
+    ncol = 1 + refined_map + labelled
+    fig = P.Figure(figsize=(7.5 + 6 * (ncol - 1), 5.5), layout="constrained")
+    ax = fig.add_subplot(1, ncol, 1)
     P.heatmap(fig, ax, ds, "lle", ydim, xdim)
+    if labelled:
+        P.attractor_panel(fig, fig.add_subplot(1, ncol, 2), ds, ydim, xdim)
     if refined_map:
-        P.known_panel(fig, fig.add_subplot(1, 2, 2), ds, ydim, xdim)
+        P.known_panel(fig, fig.add_subplot(1, ncol, ncol), ds, ydim, xdim)
     P.title(fig, ds, "Largest Lyapunov exponent", exclude=dims)
     return fig

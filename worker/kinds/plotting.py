@@ -31,11 +31,11 @@ from matplotlib.transforms import blended_transform_factory
 from rayduff_kernels.model import FIELDS, get_field
 from rayduff_kernels.validation import InputError
 
-from .reading import COMPUTED, forcing_periods, known_counts, known_note
+from .reading import COMPUTED, attractor_name, attractors, forcing_periods, known_counts, known_note, share_text
 
 __all__ = ["figure", "render", "label", "known_panel", "COMPUTED", "LLE_CMAP", "ESCAPED_COLOR", "Figure", "Line2D",
            "Patch", "ListedColormap", "BoundaryNorm", "LogNorm", "Normalize", "forcing_periods", "draw_branches",
-           "draw_curves", "bifurcation_legend", "overlay_legend", "add_legend"]
+           "draw_curves", "bifurcation_legend", "overlay_legend", "add_legend", "attractor_panel", "ATTRACTOR_COLOURS"]
 
 ESCAPED_COLOR = "#d62728"
 LLE_CMAP = "RdBu_r"
@@ -122,6 +122,55 @@ def known_panel(fig: Figure, ax, ds: xr.Dataset, ydim: str, xdim: str) -> None:
     ax.set_xlabel(label(xs, xdim))
     ax.set_ylabel(label(ys, ydim))
     ax.set_title("how each point is known", fontsize=9)
+
+
+#: Colours of a basin's attractors (in catalogue order; the rest share OTHER_COLOUR), escape, unsettled.
+ATTRACTOR_COLOURS = ("#1f77b4", "#2ca02c", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22", "#7f7f7f",
+                     "#aec7e8", "#98df8a")
+OTHER_COLOUR, ESCAPE_COLOUR, UNSETTLED_COLOUR = "#c7c7c7", "#fdae6b", "#ffffff"
+
+
+def attractor_panel(fig: Figure, ax, ds: xr.Dataset, ydim: str, xdim: str) -> None:
+    """A basin coloured by the attractor each initial condition reaches (a colour per catalogued
+    attractor, escape and unsettled their own), with a legend drawn from the catalogue (each
+    attractor's kind, period and basin fraction with its standard error) and the points flagged
+    sensitive marked (black dots: their twin reached another outcome)."""
+    cat = attractors(ds)
+    ids = np.asarray(ds["attractor"].transpose(ydim, xdim).values, dtype=float)
+    shown = min(len(cat["entries"]), len(ATTRACTOR_COLOURS))
+    # classes: 0..shown-1 attractors, shown: other attractors, shown+1 escaped, shown+2 unsettled
+    cls = np.where(ids >= shown, shown, ids)
+    cls = np.where(ids == -1, shown + 1, np.where(ids == -2, shown + 2, cls))
+    cls = np.where(np.isfinite(ids), cls, np.nan)
+    colours = list(ATTRACTOR_COLOURS[:shown]) + [OTHER_COLOUR, ESCAPE_COLOUR, UNSETTLED_COLOUR]
+    xs, ys = coord(ds, xdim), coord(ds, ydim)
+    ax.pcolormesh(np.asarray(xs.values), np.asarray(ys.values), np.ma.masked_invalid(cls),
+                  cmap=ListedColormap(colours), norm=BoundaryNorm(np.arange(len(colours) + 1) - 0.5, len(colours)),
+                  shading="nearest")
+    handles = [Patch(color=ATTRACTOR_COLOURS[e["id"]], label=f"{attractor_name(e)}, {share_text(e['fraction'], e['stderr'])}")
+               for e in cat["entries"][:shown]]
+    if cat["found"] > shown:
+        rest = sum(e["fraction"] for e in cat["entries"][shown:])
+        handles.append(Patch(color=OTHER_COLOUR, label=f"{cat['found'] - shown} more attractors"
+                             + (f", {100 * rest:.1f} %" if len(cat["entries"]) == cat["found"] else "")))
+    handles.append(Patch(color=ESCAPE_COLOUR, label=f"escaped, {share_text(*cat['escaped'])}"))
+    if cat["unsettled"][0] > 0:
+        handles.append(Patch(facecolor=UNSETTLED_COLOUR, edgecolor="0.5", label=f"unsettled, {share_text(*cat['unsettled'])}"))
+    if "sensitive" in ds:
+        flag = np.asarray(ds["sensitive"].transpose(ydim, xdim).values, dtype=float) == 1
+        if flag.any():
+            X, Y = np.meshgrid(np.asarray(xs.values), np.asarray(ys.values))
+            ax.plot(X[flag], Y[flag], linestyle="none", marker=".", markersize=2.5, color="k")
+        if np.isfinite(cat["sensitive"][0]):
+            handles.append(Line2D([], [], linestyle="none", marker=".", color="k",
+                                  label=f"sensitive (twin differs), {share_text(*cat['sensitive'])}"))
+    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2, fontsize=7, frameon=False)
+    ax.set_xlabel(label(xs, xdim))
+    ax.set_ylabel(label(ys, ydim))
+    metrics = f"S_b = {cat['S_b']:.3f}, S_bb = {cat['S_bb']:.3f}" if np.isfinite(cat["S_b"]) else ""
+    if np.isfinite(cat["alpha"]):
+        metrics += f", uncertainty exponent {cat['alpha']:.3f} ± {cat['alpha_stderr']:.3f}"
+    ax.set_title(f"attractors ({cat['found']})" + (f"; {metrics}" if metrics else ""), fontsize=9)
 
 
 def escaped_mask(ds: xr.Dataset, dims) -> np.ndarray | None:

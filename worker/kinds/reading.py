@@ -1,5 +1,5 @@
 """Reading a job's dataset back: forcing periods, runs of a mask along an axis, escape times, one point's parameters,
-how a refined map's points are known.
+how a refined map's points are known, a basin's attractor catalogue.
 
 What the kinds' plots (:mod:`worker.kinds.plotting`) and findings (``Kind.findings``) share;
 numpy and xarray only.
@@ -16,7 +16,7 @@ from rayduff_kernels.model import PARAMETERS, forcing_period
 from ..refinement import COMPUTED
 
 __all__ = ["forcing_periods", "runs", "escape_times", "point_of", "model_params", "COMPUTED", "known_counts",
-           "known_note"]
+           "known_note", "attractors", "attractor_name", "share_text"]
 
 
 def forcing_periods(ds, times) -> np.ndarray:
@@ -111,3 +111,55 @@ def known_note(ds) -> str:
     if counts["unknown"]:
         text += f", {100.0 * counts['unknown'] / total:.1f} % not known yet"
     return text
+
+
+def _scalar(ds, name) -> float:
+    return float(np.asarray(ds[name].values, dtype=float)) if name in ds else float("nan")
+
+
+def attractors(ds) -> dict | None:
+    """A basin's attractor catalogue (:mod:`worker.job_attractors`) as plain numbers, or None
+    where the dataset has none (or its merge has not run yet): ``entries``, one dict per
+    catalogued attractor (``id``, ``kind`` (regime name), ``period``, ``fraction``, ``stderr``,
+    ``robust``, ``robust_stderr``, ``lle``, ``x``, ``v`` (its first representative point)),
+    ``found`` (may exceed the entries), and the shares (fraction, standard error) of
+    ``escaped``, ``unsettled``, ``sensitive``, with ``escaped_robust``, ``unsettled_robust``;
+    ``S_b``, ``S_bb``, ``alpha``, ``alpha_stderr``."""
+    if "attractor" not in ds or "attractors_found" not in ds:
+        return None
+    found = _scalar(ds, "attractors_found")
+    if not np.isfinite(found):
+        return None
+    from rayduff_kernels.types import Regime
+
+    found = int(found)
+    names = {int(r): r.name.lower() for r in Regime}
+    n = min(found, ds.sizes["attractor_id"])
+    col = {k: np.asarray(ds[f"attractor_{k}"].values, dtype=float)[:n] for k in
+           ("kind", "period", "fraction", "fraction_stderr", "fraction_robust", "fraction_robust_stderr", "lle")}
+    entries = [{"id": a, "kind": names.get(int(col["kind"][a]), "?"), "period": int(col["period"][a]),
+                "fraction": col["fraction"][a], "stderr": col["fraction_stderr"][a],
+                "robust": col["fraction_robust"][a], "robust_stderr": col["fraction_robust_stderr"][a],
+                "lle": col["lle"][a], "x": float(np.asarray(ds["attractor_x"].values)[a, 0]),
+                "v": float(np.asarray(ds["attractor_v"].values)[a, 0])} for a in range(n)]
+    out = {"entries": entries, "found": found}
+    for k in ("escaped", "unsettled", "sensitive"):
+        out[k] = (_scalar(ds, f"{k}_fraction"), _scalar(ds, f"{k}_fraction_stderr"))
+    for k in ("escaped", "unsettled"):
+        out[f"{k}_robust"] = (_scalar(ds, f"{k}_fraction_robust"), _scalar(ds, f"{k}_fraction_robust_stderr"))
+    out.update(S_b=_scalar(ds, "basin_entropy"), S_bb=_scalar(ds, "boundary_basin_entropy"),
+               alpha=_scalar(ds, "uncertainty_exponent"), alpha_stderr=_scalar(ds, "uncertainty_exponent_stderr"))
+    return out
+
+
+def attractor_name(entry: dict) -> str:
+    """"A0: period 1" / "A2: chaotic" for a catalogue entry of :func:`attractors`."""
+    what = f"period {entry['period']}" if entry["period"] > 0 else entry["kind"].replace("_", " ")
+    return f"A{entry['id']}: {what}"
+
+
+def share_text(f: float, se: float) -> str:
+    """A share and its standard error in percent, "48.2 ± 1.1 %"."""
+    if not np.isfinite(f):
+        return "n/a"
+    return f"{100 * f:.1f} ± {100 * se:.1f} %"
