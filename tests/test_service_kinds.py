@@ -107,7 +107,11 @@ def test_basin_default_axes_and_given(live_server):
               "options": {**SIM, "chunk_points": 6, "check": "all"}}
     job_id = run_job(live_server, "basin", inputs)
     ds = open_http(live_server, job_id)
-    assert ds.sizes == {"x0": 5, "v0": 4}
+    assert {d: ds.sizes[d] for d in ("x0", "v0")} == {"x0": 5, "v0": 4}
+    # the attractor catalogue's dimensions beside the grid's (worker/job_attractors.py)
+    assert set(ds.sizes) == {"x0", "v0", "attractor_id", "attractor_point", "separation"}
+    assert ds.attractor.dims == ("x0", "v0") and ds.attractor_kind.dims == ("attractor_id",)
+    np.testing.assert_array_equal(ds.attractor.values == -1, ds.regime.values == 0)  # escape keeps its own id
     check_common(ds, job_id, "basin", inputs, ["x0", "v0"])
     check_flags(ds)
     direct = rk.simulate({**inputs["params"], **grid(inputs["axes"])},
