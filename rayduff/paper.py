@@ -199,9 +199,12 @@ def panels() -> list[Panel]:
             "200 points per period; (x0, v0) = (1, 1).",
             quick_options={"transient_periods": 20, "periods": 5, "points_per_period": 40}))
     # Figs. 13-15: basins
-    basin_chosen = ("Grid x0, v0 in [-3, 3] x [-3, 3], 81 x 81 (window and resolution unstated); 300 transient "
-                    "and 300 averaging periods per point; regular = periodic or quasiperiodic, chaotic = largest "
-                    "exponent above 0.01, escaped = |x| or |v| above 1e5.")
+    basin_chosen = ("Grid x0, v0 in [-3, 3] x [-3, 3], 81 x 81 (window and resolution unstated); each point runs "
+                    "until its outcome has settled (adaptive durations, at most 5000 transient and 300 averaging "
+                    "periods); regular = periodic or quasiperiodic, chaotic = largest exponent above 0.01 and 3 "
+                    "standard errors above 0, escaped = |x| or |v| above 1e5. Every point is labelled by the "
+                    "attractor it reaches (ids from the job's merged catalogue) and runs a twin from (x0 + 1e-6, "
+                    "v0 + 1e-6): a point whose twin reaches another outcome is flagged sensitive.")
     grid = {"x0": _rng(-3.0, 3.0, 81), "v0": _rng(-3.0, 3.0, 81)}
     qgrid = {"x0": _rng(-3.0, 3.0, 7), "v0": _rng(-3.0, 3.0, 7)}
     for panel, F in (("a", 5.0), ("b", 10.0), ("c", 15.0)):

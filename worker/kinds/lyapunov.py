@@ -181,7 +181,7 @@ def attractor_findings(ds: xr.Dataset) -> str:
     text += "."
     if np.isfinite(cat["sensitive"][0]):
         text += (f" Final-state sensitive (their twin reached another outcome): {R.share_text(*cat['sensitive'])} "
-                 "of the points; their labels are samples, not facts.")
+                 "of the points" + ("; their labels are samples, not facts." if cat["sensitive"][0] > 0 else "."))
     if np.isfinite(cat["S_b"]):
         bb = f"{cat['S_bb']:.3f}" if np.isfinite(cat["S_bb"]) else "n/a (no boundary box)"
         text += f" Basin entropy S_b = {cat['S_b']:.3f}, boundary basin entropy S_bb = {bb}"
