@@ -57,10 +57,15 @@ def escape_times(ds) -> str:
     if not n.size:
         return ""
     try:
-        transient = json.loads(ds.attrs.get("options", "{}")).get("transient_periods")
+        options = json.loads(ds.attrs.get("options", "{}"))
     except (TypeError, ValueError):
-        transient = None
-    tail = f"; the transient is {transient} periods" if transient is not None else ""
+        options = {}
+    if options.get("duration", "fixed") == "adaptive":  # the transient ends when the orbit settles
+        longest = options.get("max_transient_periods")
+        tail = f"; each transient runs until its orbit settles, at most {longest} periods" if longest else ""
+    else:
+        transient = options.get("transient_periods")
+        tail = f"; the transient is {transient} periods" if transient is not None else ""
     return f", after {np.min(n):.3g} to {np.max(n):.3g} forcing periods (median {np.median(n):.3g}{tail})"
 
 
@@ -162,4 +167,6 @@ def share_text(f: float, se: float) -> str:
     """A share and its standard error in percent, "48.2 ± 1.1 %"."""
     if not np.isfinite(f):
         return "n/a"
+    if 0 < f < 1e-3:  # a handful of points: not "0.0 %"
+        return f"{100 * f:.2g} ± {100 * se:.2g} %"
     return f"{100 * f:.1f} ± {100 * se:.1f} %"
