@@ -225,8 +225,20 @@ def check_lyapunov_figure(fig, ds):
         assert any(len(ln.get_xdata()) == ds.sizes[dim] for ln in ax.get_lines())
 
 
+def check_attractor_panel(ax, ds):
+    """The basins by attractor: titled with the count, a legend entry per catalogued attractor."""
+    found = int(ds["attractors_found"])
+    assert ax.get_title().startswith(f"attractors ({found})")
+    names = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert len([n for n in names if n.startswith("A")]) == min(found, len(plots.ATTRACTOR_COLOURS))
+    assert any(n.startswith("escaped") for n in names)
+
+
 def check_basin_figure(fig, ds):
     axes = data_axes(fig)
+    if "attractors_found" in ds:  # a labelled basin: its attractors first
+        check_attractor_panel(axes[0], ds)
+        axes = axes[1:]
     escaped = bool((ds["regime"].values == 0).any())
     assert len(axes) == (3 if escaped else 2), "classes beside the exponent (and the escape time if any escaped)"
     left, right = axes[:2]
@@ -418,7 +430,7 @@ def test_basin_coloured_by_attractor_with_the_catalogues_legend_and_sensitive_po
     axes = data_axes(fig)
     left = axes[0]
     assert len(axes) == 4  # attractors, regime classes, exponent, escape time
-    check_basin_figure(type("F", (), {"axes": [a for a in fig.axes if a is not left]})(), ds)
+    check_basin_figure(fig, ds)
     ids = ds["attractor"].values
     texts = [t.get_text() for t in left.get_legend().get_texts()]
     n = ids.size
