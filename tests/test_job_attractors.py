@@ -102,3 +102,21 @@ def test_a_lyapunov_map_over_v0_x0_gets_the_basins_ids_and_twins_can_be_off(basi
     # a lyapunov map over other parameters carries none of it
     other = ScanSpec.parse("lyapunov", {"axes": {"F": {"values": [0.1, 0.2]}, "x0": {"values": [0.0, 1.0]}}})
     assert "attractor" not in {v.name for v in other.kind_obj.variables(other)}
+
+
+def test_both_twins_a_short_catalogue_and_the_lyapunov_maps_plot(basin, tmp_path):
+    from worker.kinds import plotting as plots
+
+    both = run(tmp_path / "c", "basin", {"x0": X0, "v0": V0}, {"twin": "both", "max_attractors": 1})
+    # the offset twin is the same run as the default's; a point is flagged when either twin differs
+    flagged, flagged_offset = both["sensitive"].values == 1, basin["sensitive"].values == 1
+    assert (flagged >= flagged_offset).all() and flagged.sum() > flagged_offset.sum()
+    assert int(both["uncertainty_differ"][0]) == int(flagged_offset.sum())  # the pair set of the offset twins
+    # one catalogue entry for two attractors: both keep their ids, the count says two
+    assert both.sizes["attractor_id"] == 1 and int(both["attractors_found"]) == 2
+    np.testing.assert_array_equal(both["attractor"].values, basin["attractor"].values)
+    assert float(both["attractor_fraction"][0]) == pytest.approx(np.mean(both["attractor"].values == 0))
+    # a lyapunov map over x0, v0 draws its attractors beside its exponent
+    lya = run(tmp_path / "d", "lyapunov", {"x0": X0, "v0": V0}, {"sensitivity": False})
+    titles = [ax.get_title() for ax in plots.figure(lya).axes]
+    assert any(t.startswith("attractors (2)") for t in titles), titles
