@@ -1,4 +1,4 @@
-"""A job's attractors: each chunk's catalogue, the job-level merge that gives global ids, the catalogue and basin metrics it stores.
+"""A job's attractors: each chunk's catalogue, the job-level merge giving global ids, the catalogue and metrics stored.
 
 Maps over the initial conditions (x0, v0) (the basin kind; a lyapunov map over x0 and v0), not
 refined, label every point by the attractor it reaches (issue 15, items 3 to 5):
@@ -47,9 +47,9 @@ from rayduff_kernels.validation import Option
 from .refinement import refined
 from .types import ShouldStop, StageTask
 
-__all__ = ["SENSITIVITY", "MAX_ATTRACTORS", "ENTROPY_BOX", "OPTIONS", "MERGE_TASK", "ATTRACTOR", "ATTRACTOR_DIM", "SENSITIVE",
-           "labels_attractors", "twin_keys", "twin_key", "is_twin_key", "trailing_dims", "variables", "coords", "chunk_part", "merge_task",
-           "run_merge", "separations"]
+__all__ = ["SENSITIVITY", "MAX_ATTRACTORS", "ENTROPY_BOX", "OPTIONS", "MERGE_TASK", "ATTRACTOR", "ATTRACTOR_DIM",
+           "SENSITIVE", "labels_attractors", "twin_keys", "twin_key", "is_twin_key", "trailing_dims", "variables",
+           "coords", "chunk_part", "merge_task", "run_merge", "separations"]
 
 SENSITIVITY = Option(
     "sensitivity", "boolean", True,

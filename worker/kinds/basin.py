@@ -22,7 +22,10 @@ class Basin(Lyapunov):
     title = "Basins of attraction and chaoticity"
     description = (
         "The lyapunov variables (exponents, regime, period, escape) over a grid of initial conditions "
-        "x0, v0 at fixed parameters."
+        "x0, v0 at fixed parameters; each point labelled by the attractor it reaches (`attractor`, ids the "
+        "same whatever the chunking), flagged where its final-state sensitivity twin reaches another outcome "
+        "(`sensitive`), with the catalogue of attractors (kind, period, strobe points, exponents, basin "
+        "fraction and its standard error), basin entropy and the uncertainty exponent."
     )
     min_axes, max_axes = 2, 2
     axis_names = ("x0", "v0")
