@@ -9,7 +9,7 @@ import numpy as np
 
 from rayduff_kernels.validation import InputError
 
-__all__ = ["Block", "ShouldStop", "FineLookup", "StageTask", "LimitExceeded"]
+__all__ = ["Block", "ShouldStop", "FineLookup", "StageTask", "LimitExceeded", "CHUNK_PART"]
 
 
 class LimitExceeded(InputError):
@@ -25,6 +25,12 @@ ShouldStop = Callable[[], bool]
 #: Looks up the half-step outcomes of a block's checked points (:mod:`worker.checks`):
 #: flat point indices → (checked mask, half-step outcomes of the checked ones).
 FineLookup = Callable[[np.ndarray], tuple[np.ndarray, dict]]
+
+#: The key under which a kind's ``compute_chunk`` may return, beside its variables, a dict of
+#: numpy arrays that is no variable of the dataset: what the chunk found for a stage task to read
+#: (an attractor catalogue). The chunk task stores it (:meth:`worker.store.JobStore.write_part`)
+#: before its region.
+CHUNK_PART = "__part__"
 
 
 @dataclass(frozen=True)
