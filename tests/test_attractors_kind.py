@@ -106,8 +106,8 @@ def direct():
 
 def _track_nearest(out, i, point):
     """The id of the attractor at value index i whose strobe set is nearest to ``point``."""
-    stored = np.flatnonzero(np.nan_to_num(out["fraction"][i], nan=0.0) > 0)
-    d = [rk.strobe_set_distance(np.stack([out["x_strobe"][i, a], out["v_strobe"][i, a]], -1), [point]) for a in stored]
+    stored = np.flatnonzero(np.nan_to_num(out["attractor_fraction"][i], nan=0.0) > 0)
+    d = [rk.strobe_set_distance(np.stack([out["attractor_x"][i, a], out["attractor_v"][i, a]], -1), [point]) for a in stored]
     return int(stored[int(np.argmin(d))])
 
 
@@ -118,9 +118,9 @@ def test_attractors_die_and_are_born_at_the_folds_confirmed_by_dop853(direct, fo
     assert n_chunks > 1
     # four period-1 attractors in all: two small ones from the start, two large ones born later
     assert int(out["attractors_followed"]) == 4
-    assert np.all(out["period"][np.nan_to_num(out["fraction"], nan=0.0) > 0] == 1)
+    assert np.all(out["attractor_period"][np.nan_to_num(out["attractor_fraction"], nan=0.0) > 0] == 1)
     # every value's fractions (and escape, unsettled) account for every initial condition
-    total = np.nansum(out["fraction"], axis=1) + chunks["escaped_fraction"] + chunks["unsettled_fraction"]
+    total = np.nansum(out["attractor_fraction"], axis=1) + chunks["escaped_fraction"] + chunks["unsettled_fraction"]
     np.testing.assert_allclose(total, 1.0, rtol=0, atol=1e-12)
     for fold, dies in ((death, True), (birth, False)):
         # the value index on the fold's existing side, and the attractor nearest the fold's orbit there
@@ -134,12 +134,12 @@ def test_attractors_die_and_are_born_at_the_folds_confirmed_by_dop853(direct, fo
             assert out["first_value"][a] == F[here] and out["born_after"][a] == F[there]
             assert out["born_after"][a] < fold.value < out["first_value"][a]
         # the twin in the other well (the model is symmetric under x -> -x, t -> t + T/2) too
-        twin = [b for b in range(4) if b != a and out["x_strobe"][here, b, 0] * out["x_strobe"][here, a, 0] < 0
-                and abs(out["fraction"][here, b] - out["fraction"][here, a]) < 0.2
+        twin = [b for b in range(4) if b != a and out["attractor_x"][here, b, 0] * out["attractor_x"][here, a, 0] < 0
+                and abs(out["attractor_fraction"][here, b] - out["attractor_fraction"][here, a]) < 0.2
                 and (out["died_before"][b] == F[there] if dies else out["born_after"][b] == F[there])]
         assert len(twin) == 1
         # DOP853: where the kind finds it, a stable period-1 orbit at its strobe point ...
-        rep = np.array([out["x_strobe"][here, a, 0], out["v_strobe"][here, a, 0]])
+        rep = np.array([out["attractor_x"][here, a, 0], out["attractor_v"][here, a, 0]])
         z, mu = dop853_cycle(F[here], rep.copy())
         assert np.all(np.abs(mu) < 1)
         assert np.abs(rep - z).max() < 1e-3 * (1 + np.abs(z).max())
@@ -147,7 +147,7 @@ def test_attractors_die_and_are_born_at_the_folds_confirmed_by_dop853(direct, fo
         end = dop853_strobe(F[there], rep, 400)
         assert end is not None and np.hypot(*(end - rep)) > 0.1
         landed = _track_nearest(out, there, end)
-        reached = np.array([out["x_strobe"][there, landed, 0], out["v_strobe"][there, landed, 0]])
+        reached = np.array([out["attractor_x"][there, landed, 0], out["attractor_v"][there, landed, 0]])
         assert np.abs(end - reached).max() < 1e-3 and landed != a
 
 
@@ -221,7 +221,7 @@ def test_through_a_live_server(live_server, direct):
     assert info["chunksDone"] == info["chunks"] == the_plan.n_tasks
     ds = xr.open_zarr(f"{live_server}/jobs/{job}/zarr", consolidated=True, mask_and_scale=False)
     assert ds.attrs["kind"] == "attractors" and ds.attrs["parameter"] == "F" and ds.attrs["initial_conditions"] == 64
-    assert ds["fraction"].dims == ("F", "attractor") and ds["x_strobe"].dims == ("F", "attractor", "strobe")
+    assert ds["attractor_fraction"].dims == ("F", "attractor_id") and ds["attractor_x"].dims == ("F", "attractor_id", "attractor_point")
     for name, value in {**chunks, **out}.items():
         np.testing.assert_array_equal(ds[name].values, value, err_msg=name)
     png = httpx.get(f"{live_server}/jobs/{job}/plot.png", timeout=60)
@@ -247,8 +247,8 @@ def test_random_initial_conditions_find_the_same_attractors(direct):
     _, chunks, out = compute(spec, None)
     assert chunks["attractors_found"].tolist() == [4, 2]
     for i, g in ((0, 3), (1, 5)):
-        mine = sorted(np.round(out["x_strobe"][i, np.nan_to_num(out["fraction"][i]) > 0, 0], 6).tolist())
-        theirs = sorted(np.round(grid_out["x_strobe"][g, np.nan_to_num(grid_out["fraction"][g]) > 0, 0], 6).tolist())
+        mine = sorted(np.round(out["attractor_x"][i, np.nan_to_num(out["attractor_fraction"][i]) > 0, 0], 6).tolist())
+        theirs = sorted(np.round(grid_out["attractor_x"][g, np.nan_to_num(grid_out["attractor_fraction"][g]) > 0, 0], 6).tolist())
         np.testing.assert_allclose(mine, theirs, atol=spec.scan_options.cycle_tol)
 
 
@@ -279,12 +279,12 @@ def test_an_attractor_keeps_its_id_through_period_doublings():
                                          "options": {"ic_x0_num": 8, "ic_v0_num": 8}})
     _, chunks, out = compute(spec, None)
     assert int(out["attractors_followed"]) == 1 and chunks["attractors_found"].tolist() == [1] * 5
-    assert out["period"][:, 0].tolist() == [1, 1, 2, 2, 4]
+    assert out["attractor_period"][:, 0].tolist() == [1, 1, 2, 2, 4]
     assert out["first_value"][0] == values[0] and out["last_value"][0] == values[-1]
-    assert np.all(out["moved"][1:, 0] < spec.options["match_distance"])
+    assert np.all(out["attractor_moved"][1:, 0] < spec.options["match_distance"])
     for i, F in enumerate(values):
-        p = int(out["period"][i, 0])
-        z = np.array([out["x_strobe"][i, 0, 0], out["v_strobe"][i, 0, 0]])
+        p = int(out["attractor_period"][i, 0])
+        z = np.array([out["attractor_x"][i, 0, 0], out["attractor_v"][i, 0, 0]])
         T1 = 2 * math.pi
         s = solve_ivp(_fig1_rhs(F), (0, p * T1), z, method="DOP853", rtol=1e-11, atol=1e-12,
                       t_eval=[p * T1 / 2, p * T1])
@@ -301,7 +301,7 @@ def test_a_tip_is_reported_only_where_the_leader_is_significant():
 
     f = np.array([[0.60, 0.10], [0.30, 0.32], [0.10, 0.70]])
     se = np.sqrt(f * (1 - f) / 100)
-    ds = xr.Dataset({"fraction": (("F", "attractor"), f), "fraction_stderr": (("F", "attractor"), se)},
+    ds = xr.Dataset({"attractor_fraction": (("F", "attractor_id"), f), "attractor_fraction_stderr": (("F", "attractor_id"), se)},
                     coords={"F": [0.1, 0.2, 0.3]})
     assert _tips(ds, "F", 2) == ["from attractor 0 to 1 between 0.1 and 0.3"]
     assert _tips(ds.isel(F=[0, 1]), "F", 2) == []

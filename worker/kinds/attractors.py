@@ -30,8 +30,12 @@ attractors are told apart), and :data:`OPTIONS` below: ``initial_conditions``, `
 ``x0_max``, ``v0_min``, ``v0_max``, ``ic_x0_num``, ``ic_v0_num``, ``ic_points``, ``ic_seed``,
 ``max_attractors`` (8), ``match_distance`` (0.25), ``chunk_points``.
 
-Dataset (P: the swept parameter's dimension, named after it; ``attractor`` and ``candidate``
-of length ``max_attractors``; ``strobe`` of length K = max(attractor_points, max_period)):
+Dataset (P: the swept parameter's dimension, named after it; ``attractor_id`` and ``candidate``
+of length ``max_attractors``; ``attractor_point`` of length K = max(attractor_points,
+max_period)). DESIGN CHOICE: the names are the basin kind's (worker/job_attractors.py): the
+per-trajectory id is ``attractor`` and the catalogue runs along ``attractor_id``, its variables
+prefixed ``attractor_`` (xarray cannot hold a data variable named like a dimension), so a
+researcher reads one vocabulary in both kinds.
 
 * written by the chunk tasks, per value: ``attractors_found`` (P) every attractor found there
   (those beyond ``max_attractors`` not stored: the smallest basins), ``escaped_fraction``,
@@ -40,22 +44,24 @@ of length ``max_attractors``; ``strobe`` of length K = max(attractor_points, max
   fraction that a finer step would change says so here), ``resolved`` (P, initial_condition:
   each run's check, -1 not checked, 0 disagrees, 1 agrees); the value's own catalogue
   ``candidate_count``, ``candidate_period``, ``candidate_kind``, ``candidate_lle`` (P,
-  candidate), ``candidate_x``, ``candidate_v`` (P, candidate, strobe), ``candidate_id`` (P,
-  initial_condition: the slot each initial condition reaches, or :data:`ESCAPED`,
-  :data:`UNSETTLED`, :data:`NOT_STORED`);
-* written by the reduce, along the followed ids: ``fraction``, ``fraction_stderr`` (P,
-  attractor; binomial sqrt(f (1 - f) / n) over the n initial conditions; 0 where the attractor
-  was not found at that value: none of the sample reached it), ``count``, ``period`` (0:
-  aperiodic), ``attractor_kind`` (regime flags: periodic, quasiperiodic, chaotic,
-  weakly_chaotic), ``lle`` (mean largest exponent), ``moved`` (distance to its strobe set
-  at the value before; NaN where born), ``x_strobe``, ``v_strobe`` (P, attractor, strobe: a
-  periodic attractor's cycle points, its smallest first, then missing; an aperiodic one's last
-  strobe points of one trajectory), ``attractor_id`` (P, initial_condition); per attractor
-  ``first_value``, ``last_value`` (where it was found first and last), ``born_after``,
-  ``died_before`` (the values around those: it is born between ``born_after`` and
-  ``first_value``, dies between ``last_value`` and ``died_before``; NaN at the axis's ends);
-  ``attractors_followed`` (): ids given in all (those beyond ``max_attractors`` not stored).
-  Those variables are missing while the job runs, until the reduce has run.
+  candidate), ``candidate_x``, ``candidate_v`` (P, candidate, attractor_point),
+  ``candidate_id`` (P, initial_condition: the slot each initial condition reaches, or
+  :data:`ESCAPED`, :data:`UNSETTLED`, :data:`NOT_STORED`);
+* written by the reduce, along the followed ids: ``attractor_fraction``,
+  ``attractor_fraction_stderr`` (P, attractor_id; binomial sqrt(f (1 - f) / n) over the n
+  initial conditions; 0 where the attractor was not found at that value: none of the sample
+  reached it), ``attractor_count``, ``attractor_period`` (0: aperiodic), ``attractor_kind``
+  (regime flags: periodic, quasiperiodic, chaotic, weakly_chaotic), ``attractor_lle`` (mean
+  largest exponent), ``attractor_moved`` (distance to its strobe set at the value before; NaN
+  where born), ``attractor_x``, ``attractor_v`` (P, attractor_id, attractor_point: a periodic
+  attractor's cycle points, its smallest first, then missing; an aperiodic one's last strobe
+  points of one trajectory), ``attractor`` (P, initial_condition: the followed id each initial
+  condition reaches); per attractor ``first_value``, ``last_value`` (where it was found first
+  and last), ``born_after``, ``died_before`` (the values around those: it is born between
+  ``born_after`` and ``first_value``, dies between ``last_value`` and ``died_before``; NaN at
+  the axis's ends); ``attractors_followed`` (): ids given in all (those beyond
+  ``max_attractors`` not stored). Those variables are missing while the job runs, until the
+  reduce has run.
 
 Global attributes (beside every kind's): ``parameter`` (the swept one), ``initial_conditions``
 (how many), ``initial_conditions_sampling`` (grid or random), ``match_distance``.
@@ -90,7 +96,7 @@ if TYPE_CHECKING:  # pragma: no cover  (annotations only: matplotlib is imported
 __all__ = ["Attractors", "OPTIONS", "initial_conditions", "catalogue_block", "follow", "ESCAPED", "UNSETTLED",
            "NOT_STORED", "MAX_INITIAL_CONDITIONS"]
 
-#: Outcome codes beside the attractor ids (>= 0) of ``candidate_id`` and ``attractor_id``.
+#: Outcome codes beside the attractor ids (>= 0) of ``candidate_id`` and ``attractor``.
 ESCAPED = rk.ESCAPED_ID
 UNSETTLED = rk.UNSETTLED_ID
 NOT_STORED = -3
@@ -237,19 +243,19 @@ def follow(candidates: Mapping[str, np.ndarray], values: np.ndarray, max_attract
     ids, distances, n_ids = rk.follow_attractors(sets, max_distance)
     S = min(n_ids, max_attractors)
     out = {
-        "fraction": np.full((n_val, M), np.nan), "fraction_stderr": np.full((n_val, M), np.nan),
-        "count": _filled((n_val, M), "int32"), "period": _filled((n_val, M), "int16"),
-        "attractor_kind": _filled((n_val, M), "int8"), "lle": np.full((n_val, M), np.nan),
-        "moved": np.full((n_val, M), np.nan),
-        "x_strobe": np.full((n_val, M, K), np.nan), "v_strobe": np.full((n_val, M, K), np.nan),
-        "attractor_id": _filled((n_val, n_initial), "int16"),
+        "attractor_fraction": np.full((n_val, M), np.nan), "attractor_fraction_stderr": np.full((n_val, M), np.nan),
+        "attractor_count": _filled((n_val, M), "int32"), "attractor_period": _filled((n_val, M), "int16"),
+        "attractor_kind": _filled((n_val, M), "int8"), "attractor_lle": np.full((n_val, M), np.nan),
+        "attractor_moved": np.full((n_val, M), np.nan),
+        "attractor_x": np.full((n_val, M, K), np.nan), "attractor_v": np.full((n_val, M, K), np.nan),
+        "attractor": _filled((n_val, n_initial), "int16"),
         "first_value": np.full(M, np.nan), "last_value": np.full(M, np.nan),
         "born_after": np.full(M, np.nan), "died_before": np.full(M, np.nan),
         "attractors_followed": np.int32(n_ids),
     }
-    out["fraction"][:, :S] = 0.0  # an attractor not found at a value: none of the sample reached it
-    out["fraction_stderr"][:, :S] = 0.0
-    out["count"][:, :S] = 0
+    out["attractor_fraction"][:, :S] = 0.0  # an attractor not found at a value: none of the sample reached it
+    out["attractor_fraction_stderr"][:, :S] = 0.0
+    out["attractor_count"][:, :S] = 0
     present = np.zeros((n_val, max(S, 1)), dtype=bool)
     for i in range(n_val):
         track = np.full(M, NOT_STORED, dtype=np.int64)
@@ -259,18 +265,18 @@ def follow(candidates: Mapping[str, np.ndarray], values: np.ndarray, max_attract
             track[j] = a
             present[i, a] = True
             f = float(count[i, j]) / n_initial
-            out["fraction"][i, a] = f
-            out["fraction_stderr"][i, a] = math.sqrt(f * (1.0 - f) / n_initial)
-            out["count"][i, a] = count[i, j]
-            for src, dst in (("candidate_period", "period"), ("candidate_kind", "attractor_kind"),
-                             ("candidate_lle", "lle")):
+            out["attractor_fraction"][i, a] = f
+            out["attractor_fraction_stderr"][i, a] = math.sqrt(f * (1.0 - f) / n_initial)
+            out["attractor_count"][i, a] = count[i, j]
+            for src, dst in (("candidate_period", "attractor_period"), ("candidate_kind", "attractor_kind"),
+                             ("candidate_lle", "attractor_lle")):
                 out[dst][i, a] = candidates[src][i, j]
-            out["moved"][i, a] = d
-            out["x_strobe"][i, a] = cx[i, j]
-            out["v_strobe"][i, a] = cv[i, j]
+            out["attractor_moved"][i, a] = d
+            out["attractor_x"][i, a] = cx[i, j]
+            out["attractor_v"][i, a] = cv[i, j]
         c = cid[i].astype(np.int64)
         c[c >= 0] = track[c[c >= 0]]
-        out["attractor_id"][i] = c
+        out["attractor"][i] = c
     for a in range(S):
         where = np.flatnonzero(present[:, a])
         first, last = int(where[0]), int(where[-1])
@@ -337,7 +343,7 @@ class Attractors(Kind):
 
     def trailing_dims(self, spec):
         M = spec.options["max_attractors"]
-        return {"attractor": M, "candidate": M, "strobe": tail_length(spec.scan_options),
+        return {"attractor_id": M, "candidate": M, "attractor_point": tail_length(spec.scan_options),
                 "initial_condition": _n_initial(spec.options)}
 
     def coords(self, spec):
@@ -349,7 +355,7 @@ class Attractors(Kind):
 
     def variables(self, spec):
         p = self.parameter(spec)
-        P, PC, PA, IC = (p,), (p, "candidate"), (p, "attractor"), (p, "initial_condition")
+        P, PC, PA, IC = (p,), (p, "candidate"), (p, "attractor_id"), (p, "initial_condition")
         fl = "float64"
         ids = dict(_ID_ATTRS)
         return [
@@ -369,32 +375,32 @@ class Attractors(Kind):
             Variable("candidate_kind", PC, "int8", {"long_name": "kind of the value's attractor", **REGIME_FLAGS}),
             Variable("candidate_lle", PC, fl, {"long_name": "mean largest Lyapunov exponent on the value's attractor",
                                                "units": "1"}),
-            Variable("candidate_x", PC + ("strobe",), fl, {"long_name": "strobe points x(nT) of the value's attractor",
+            Variable("candidate_x", PC + ("attractor_point",), fl, {"long_name": "strobe points x(nT) of the value's attractor",
                                                           **_U}),
-            Variable("candidate_v", PC + ("strobe",), fl, {"long_name": "strobe points x'(nT) of the value's attractor",
+            Variable("candidate_v", PC + ("attractor_point",), fl, {"long_name": "strobe points x'(nT) of the value's attractor",
                                                           **_U}),
             Variable("candidate_id", IC, "int16", {"long_name": "the value's attractor each initial condition reaches",
                                                    **ids}),
             Variable("resolved", IC, "int8", {"long_name": "half-step resolution check of the initial condition's run",
                                               **RESOLVED_FLAGS}),
-            Variable("fraction", PA, fl, {"long_name": "basin fraction (share of the initial conditions)", **_U}),
-            Variable("fraction_stderr", PA, fl, {"long_name": "standard error of the basin fraction, "
+            Variable("attractor_fraction", PA, fl, {"long_name": "basin fraction (share of the initial conditions)", **_U}),
+            Variable("attractor_fraction_stderr", PA, fl, {"long_name": "standard error of the basin fraction, "
                                                               "sqrt(f (1 - f) / n)", **_U}),
-            Variable("count", PA, "int32", {"long_name": "initial conditions reaching the attractor", **_U}),
-            Variable("period", PA, "int16", {"long_name": "period in forcing periods (0: aperiodic)", **_U}),
+            Variable("attractor_count", PA, "int32", {"long_name": "initial conditions reaching the attractor", **_U}),
+            Variable("attractor_period", PA, "int16", {"long_name": "period in forcing periods (0: aperiodic)", **_U}),
             Variable("attractor_kind", PA, "int8", {"long_name": "kind of the attractor", **REGIME_FLAGS}),
-            Variable("lle", PA, fl, {"long_name": "mean largest Lyapunov exponent of its trajectories", **_U}),
-            Variable("moved", PA, fl, {"long_name": "Hausdorff distance to its strobe set at the value before "
+            Variable("attractor_lle", PA, fl, {"long_name": "mean largest Lyapunov exponent of its trajectories", **_U}),
+            Variable("attractor_moved", PA, fl, {"long_name": "Hausdorff distance to its strobe set at the value before "
                                                              "(NaN: born here)", **_U}),
-            Variable("x_strobe", PA + ("strobe",), fl, {"long_name": "strobe points x(nT) on the attractor", **_U}),
-            Variable("v_strobe", PA + ("strobe",), fl, {"long_name": "strobe points x'(nT) on the attractor", **_U}),
-            Variable("attractor_id", IC, "int16", {"long_name": "the attractor each initial condition reaches", **ids}),
-            Variable("first_value", ("attractor",), fl, {"long_name": f"{p} where the attractor is found first", **_U}),
-            Variable("last_value", ("attractor",), fl, {"long_name": f"{p} where the attractor is found last", **_U}),
-            Variable("born_after", ("attractor",), fl,
+            Variable("attractor_x", PA + ("attractor_point",), fl, {"long_name": "strobe points x(nT) on the attractor", **_U}),
+            Variable("attractor_v", PA + ("attractor_point",), fl, {"long_name": "strobe points x'(nT) on the attractor", **_U}),
+            Variable("attractor", IC, "int16", {"long_name": "the attractor each initial condition reaches", **ids}),
+            Variable("first_value", ("attractor_id",), fl, {"long_name": f"{p} where the attractor is found first", **_U}),
+            Variable("last_value", ("attractor_id",), fl, {"long_name": f"{p} where the attractor is found last", **_U}),
+            Variable("born_after", ("attractor_id",), fl,
                      {"long_name": f"{p} before first_value (the attractor is born between the two; NaN: found at "
                                    "the axis's first value)", **_U}),
-            Variable("died_before", ("attractor",), fl,
+            Variable("died_before", ("attractor_id",), fl,
                      {"long_name": f"{p} after last_value (the attractor dies between the two; NaN: found at the "
                                    "axis's last value)", **_U}),
             Variable("attractors_followed", (), "int32",
@@ -449,9 +455,9 @@ class Attractors(Kind):
 
 def _kind_name(ds, a: int) -> str:
     """The attractor's kind and period in words, from its most common ones along the parameter."""
-    kinds = np.asarray(ds["attractor_kind"].isel(attractor=a).values, dtype=float)
-    periods = np.asarray(ds["period"].isel(attractor=a).values, dtype=float)
-    ok = np.nan_to_num(np.asarray(ds["fraction"].isel(attractor=a).values, dtype=float)) > 0  # found there
+    kinds = np.asarray(ds["attractor_kind"].isel(attractor_id=a).values, dtype=float)
+    periods = np.asarray(ds["attractor_period"].isel(attractor_id=a).values, dtype=float)
+    ok = np.nan_to_num(np.asarray(ds["attractor_fraction"].isel(attractor_id=a).values, dtype=float)) > 0  # found there
     if not ok.any():
         return "?"
     names = REGIME_FLAGS["flag_meanings"].split()
@@ -462,24 +468,24 @@ def _kind_name(ds, a: int) -> str:
 
 def _followed(ds) -> int:
     n = np.asarray(ds["attractors_followed"].values, dtype=float)
-    return int(min(ds.sizes["attractor"], n)) if np.isfinite(n) else 0
+    return int(min(ds.sizes["attractor_id"], n)) if np.isfinite(n) else 0
 
 
 def _plot(ds: xr.Dataset) -> Figure:
     from . import plotting as P
 
-    p = ds.attrs.get("parameter") or ds["fraction"].dims[0]
+    p = ds.attrs.get("parameter") or ds["attractor_fraction"].dims[0]
     xs = P.coord(ds, p)
     xv = np.asarray(xs.values, dtype=float)
     fig = P.Figure(figsize=(9, 7), layout="constrained")
     top, bottom = fig.subplots(2, 1, sharex=True, height_ratios=[1.4, 1])
     for a in range(_followed(ds)):
         colour = f"C{a % 10}"
-        f = np.asarray(ds["fraction"].isel(attractor=a).values, dtype=float)
-        se = np.asarray(ds["fraction_stderr"].isel(attractor=a).values, dtype=float)
+        f = np.asarray(ds["attractor_fraction"].isel(attractor_id=a).values, dtype=float)
+        se = np.asarray(ds["attractor_fraction_stderr"].isel(attractor_id=a).values, dtype=float)
         top.fill_between(xv, f - se, f + se, color=colour, alpha=0.2, lw=0)
         top.plot(xv, f, color=colour, marker="o", ms=3, lw=1.3, label=f"attractor {a} ({_kind_name(ds, a)})")
-        xsb = np.asarray(ds["x_strobe"].isel(attractor=a).values, dtype=float)
+        xsb = np.asarray(ds["attractor_x"].isel(attractor_id=a).values, dtype=float)
         bottom.plot(np.repeat(xv[:, None], xsb.shape[1], axis=1).ravel(), xsb.ravel(), "o", color=colour, ms=3.5)
     for name, style in (("escaped_fraction", "--"), ("unsettled_fraction", ":")):
         top.plot(xv, np.asarray(ds[name].values, dtype=float), color="0.35", ls=style, lw=1.1,
@@ -489,7 +495,7 @@ def _plot(ds: xr.Dataset) -> Figure:
     top.legend(fontsize=7, loc="best", framealpha=0.85)
     n = ds.attrs.get("initial_conditions")
     top.set_title(f"basin fractions of {n} initial conditions (band: ± standard error)", fontsize=9)
-    bottom.set_ylabel(P.label(ds["x_strobe"], "x_strobe"))
+    bottom.set_ylabel(P.label(ds["attractor_x"], "attractor_x"))
     bottom.set_xlabel(P.label(xs, p))
     bottom.set_title("where each attractor lies: its strobe points", fontsize=9)
     P.title(fig, ds, f"Attractors followed in {p}", exclude=(p,))
@@ -499,17 +505,17 @@ def _plot(ds: xr.Dataset) -> Figure:
 def _findings(ds) -> str:
     from . import plotting as P
 
-    p = ds.attrs.get("parameter") or ds["fraction"].dims[0]
+    p = ds.attrs.get("parameter") or ds["attractor_fraction"].dims[0]
     n_ids = _followed(ds)
     total = int(np.nan_to_num(np.asarray(ds["attractors_followed"].values, dtype=float)))
     parts = [f"{total} attractor{'s' if total != 1 else ''} followed along {p} from "
              f"{ds.attrs.get('initial_conditions')} initial conditions"
              + (f" ({n_ids} stored)" if total > n_ids else "") + "."]
     for a in range(n_ids):
-        sel = ds.isel(attractor=a)
+        sel = ds.isel(attractor_id=a)
         first, last = float(sel["first_value"]), float(sel["last_value"])
         born, died = float(sel["born_after"]), float(sel["died_before"])
-        f = np.asarray(sel["fraction"].values, dtype=float)
+        f = np.asarray(sel["attractor_fraction"].values, dtype=float)
         on = f > 0
         text = f"Attractor {a} ({_kind_name(ds, a)}) is found for {p} from {P.fmt(first)} to {P.fmt(last)}"
         if np.isfinite(born):
@@ -543,8 +549,8 @@ def _tips(ds, p: str, n_ids: int) -> list[str]:
     wells of a symmetric oscillator) is no tip."""
     from . import plotting as P
 
-    f = np.nan_to_num(np.asarray(ds["fraction"].isel(attractor=slice(0, n_ids)).values, dtype=float))
-    se = np.nan_to_num(np.asarray(ds["fraction_stderr"].isel(attractor=slice(0, n_ids)).values, dtype=float))
+    f = np.nan_to_num(np.asarray(ds["attractor_fraction"].isel(attractor_id=slice(0, n_ids)).values, dtype=float))
+    se = np.nan_to_num(np.asarray(ds["attractor_fraction_stderr"].isel(attractor_id=slice(0, n_ids)).values, dtype=float))
     xv = np.asarray(ds[p].values, dtype=float)
     out, last = [], None
     for i in range(f.shape[0]):
