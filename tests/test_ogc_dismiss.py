@@ -14,9 +14,10 @@ from ogc_schemas import EXC, validate
 
 pytestmark = pytest.mark.timeout(240)
 
-# seconds of work on the session's two workers: still running when it is dismissed
+# seconds of work on the session's two workers (fixed windows: adaptive ones end settled orbits in
+# tens of periods): still running when it is dismissed
 LONGER = {"params": {"x0": 0.7}, "axes": {"F": {"start": 0.0, "stop": 2.0, "num": 64}},
-          "options": {"transient_periods": 2000, "periods": 2000, "chunk_points": 8}}
+          "options": {"transient_periods": 2000, "periods": 2000, "chunk_points": 8, "duration": "fixed"}}
 TINY = {"params": {"x0": 0.7}, "axes": {"F": {"values": [0.5]}},
         "options": {"transient_periods": 2, "periods": 4, "warmup_periods": 0}}
 
