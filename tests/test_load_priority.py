@@ -32,9 +32,10 @@ from worker.template import build_template
 pytestmark = pytest.mark.timeout(240)
 
 SMALL = {"axes": {"F": {"values": [0.5, 1.0]}}, "options": {"transient_periods": 20, "periods": 30}}
-# 64 chunks of 16 points x 1600 periods: far longer on one worker than a one-chunk job takes
+# 64 chunks of 16 points x 1600 periods (fixed windows: adaptive ones end settled orbits early):
+# far longer on one worker than a one-chunk job takes
 MANY = {"axes": {"F": {"start": 0.0, "stop": 2.0, "num": 256}, "alpha": {"start": 0.1, "stop": 0.4, "num": 4}},
-        "options": {"chunk_points": 16, "transient_periods": 800, "periods": 800}}
+        "options": {"chunk_points": 16, "transient_periods": 800, "periods": 800, "duration": "fixed"}}
 
 
 def thread_nices(pid: int) -> dict[int, int]:

@@ -176,10 +176,10 @@ def test_zarr_route_stays_inside_the_store(api, live_server, live_server_process
 
 
 def test_running_job_results_not_ready_then_dismissed(api, live_server, live_server_process):
-    # big enough to be running for a while: 4000 points of 600 periods
+    # big enough to be running for a while: 4000 points of 600 periods (fixed windows)
     job_id = submit(live_server, "lyapunov", {"axes": {"F": {"start": 0, "stop": 2, "num": 400},
                                                        "alpha": {"start": 0, "stop": 1, "num": 10}},
-                                              "options": {"chunk_points": 20}})
+                                              "options": {"chunk_points": 20, "duration": "fixed"}})
     wait_job(live_server, job_id, until=("running",))
     body = problem(api.get(f"/jobs/{job_id}/results"), 404)
     assert body["type"] == OGC + "result-not-ready"
