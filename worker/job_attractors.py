@@ -40,16 +40,19 @@ from typing import Any
 import numpy as np
 
 import rayduff_kernels as rk
+from rayduff_kernels.classify import canonical_cycle
 from rayduff_kernels.scan import tail_length
-from rayduff_kernels.types import REGIME_FLAGS, SENSITIVE_FLAGS, fill_value
+from rayduff_kernels.types import REGIME_FLAGS, SENSITIVE_FLAGS, Regime, fill_value
 from rayduff_kernels.validation import Option
 
-from .refinement import refined
-from .types import ShouldStop, StageTask
+from .lattice import Decider
+from .refinement import COMPUTED, REFINE_LEVELS, is_level_task, part_index, refined
+from .types import CHUNK_PART, ShouldStop, StageTask
 
 __all__ = ["SENSITIVITY", "MAX_ATTRACTORS", "ENTROPY_BOX", "OPTIONS", "MERGE_TASK", "ATTRACTOR", "ATTRACTOR_DIM",
-           "SENSITIVE", "labels_attractors", "twin_keys", "twin_key", "is_twin_key", "trailing_dims", "variables",
-           "coords", "chunk_part", "merge_task", "run_merge", "separations"]
+           "SENSITIVE", "SOURCE", "CYCLE_X", "CYCLE_V", "APERIODIC", "labels_attractors", "twin_keys", "twin_key",
+           "is_twin_key", "trailing_dims", "variables", "point_variables", "deciders", "coords", "chunk_part",
+           "points_values", "merge_task", "run_merge", "separations", "IDENTIFY_KEYS"]
 
 SENSITIVITY = Option(
     "sensitivity", "boolean", True,
@@ -77,17 +80,64 @@ ATTRACTOR = "attractor"
 #: (a 2-D one here), so the per-point ids would leave the data variables.
 ATTRACTOR_DIM = "attractor_id"
 SENSITIVE = "sensitive"
+#: A refined map's per-point key of its own cycle (decides refinement): the cycle's
+#: lexicographically smallest strobe point, as the catalogue's canonical order reads it.
+CYCLE_X, CYCLE_V = "cycle_x", "cycle_v"
+#: A refined map: the flat index of the computed point whose attractor a point shares.
+SOURCE = "attractor_source"
+#: The regimes of aperiodic orbits: a refined map refines every cell whose stencil holds one.
+APERIODIC = (int(Regime.QUASIPERIODIC), int(Regime.CHAOTIC), int(Regime.WEAKLY_CHAOTIC))
 #: Simulate's outputs the identification needs (beside the stored variables).
-_IDENTIFY_KEYS = ("regime", "period", "tail", "cycle", "lle", "lle2")
+IDENTIFY_KEYS = _IDENTIFY_KEYS = ("regime", "period", "tail", "cycle", "lle", "lle2")
 _CAT = "cat_"
 
 _AXES = frozenset({"x0", "v0"})
 
 
 def labels_attractors(spec) -> bool:
-    """Whether ``spec``'s points get attractor ids: a map over x0 and v0, not refined (a refined
-    map's inferred points have no trajectory to identify)."""
-    return set(spec.axes) == _AXES and not refined(spec)
+    """Whether ``spec``'s points get attractor ids: a map over x0 and v0, refined or not (a
+    refined map's inferred points take the id of their uniform cell's points)."""
+    return set(spec.axes) == _AXES
+
+
+def deciders(spec, base: tuple[Decider, ...]) -> tuple[Decider, ...]:
+    """What decides a refined map over x0, v0: the kind's ``base`` deciders (regime, period,
+    exponent), with every stencil holding an aperiodic regime refined, and the point's cycle
+    key (:data:`CYCLE_X`, :data:`CYCLE_V`) within half of ``cycle_tol``.
+
+    Why this makes inferred ids right: a cell is uniform only where all 16 points of its stencil
+    are escaped, or all unsettled, or all periodic of one period with their canonical cycle
+    points within cycle_tol / 2 of each other in x and in v. Such points' cycle points lie in the
+    same or neighbouring cells of side cycle_tol, which :func:`rayduff_kernels.attractors.merge`
+    always joins: they reach one attractor, whatever the other points of the job. (Half, not the
+    whole tolerance: at exactly cycle_tol apart the quotients' rounding could put the cells two
+    apart.) An aperiodic orbit's attractor is a connected component of many orbits' occupied
+    cells, which no single point's key can name independently of the chunking (two points on one
+    chaotic attractor occupy different cells): a cell with one in its stencil is refined down to
+    the requested resolution, so every aperiodic point is computed."""
+    out = []
+    for d in base:
+        out.append(Decider(d.variable, d.tolerance, d.scale, tuple(d.never) + APERIODIC) if d.variable == "regime"
+                   else d)
+    return tuple(out) + (Decider(CYCLE_X, "cycle_tol", 0.5), Decider(CYCLE_V, "cycle_tol", 0.5))
+
+
+def point_variables(spec) -> list[tuple[str, tuple[str, ...], str, dict]]:
+    """What a refined map's level tasks write beside the kind's per-point variables (none for a
+    map not refined): each point's cycle key and the computed point whose attractor it shares."""
+    if not refined(spec):
+        return []
+    grid = tuple(spec.axes)
+    key = ("the key of the point's own periodic orbit, which decides refinement: its lexicographically smallest "
+           "strobe point (NaN unless periodic; inferred points: interpolated from their cell's corners, which "
+           "agree within cycle_tol / 2)")
+    return [
+        (CYCLE_X, grid, "float64", {"long_name": "cycle key x(nT) " + key, "units": "1"}),
+        (CYCLE_V, grid, "float64", {"long_name": "cycle key x'(nT)", "units": "1"}),
+        (SOURCE, grid, "int64", {"long_name": "the computed point whose attractor this point shares (flat index, C "
+                                              "order over the grid): itself where computed, a corner of its "
+                                              "uniform cell (or that corner's own) where inferred", "units": "1"}),
+    ]
 
 
 def twin_keys(spec) -> tuple[str, ...]:
@@ -182,7 +232,36 @@ def variables(spec) -> list[tuple[str, tuple[str, ...], str, dict]]:
         f("uncertainty_pairs", ("separation",), "pairs in each set", "int64"),
         f("uncertainty_differ", ("separation",), "pairs whose two outcomes differ", "int64"),
     ]
-    return out
+    return _say_points(spec, out)
+
+
+#: A refined map's metrics over its computed points alone (the others are over every point,
+#: computed and inferred): what needs a trajectory (twins, exponents) or a twin's verdict.
+_COMPUTED_ONLY = frozenset({"attractor_lle", "attractor_lle2", "attractor_fraction_robust",
+                            "attractor_fraction_robust_stderr", "escaped_fraction_robust",
+                            "escaped_fraction_robust_stderr", "unsettled_fraction_robust",
+                            "unsettled_fraction_robust_stderr", "sensitive_fraction", "sensitive_fraction_stderr"})
+_PAIRS = frozenset({"uncertainty_eps", "uncertainty_pairs", "uncertainty_differ", "uncertainty_exponent",
+                    "uncertainty_exponent_stderr"})
+
+
+def _say_points(spec, out):
+    """A refined map's variables say which points they are of (an attribute ``points``)."""
+    if not refined(spec):
+        return out
+    said = []
+    for name, dims, dtype, attrs in out:
+        if name in _COMPUTED_ONLY:
+            which = "computed points only (inferred points have no trajectory and no twin)"
+        elif name in _PAIRS:
+            which = ("set 0: the computed points and their twins; the grid pairs: every point, computed and "
+                     "inferred")
+        elif name == SENSITIVE:
+            which = "computed points (inferred points read not_checked: they have no twin)"
+        else:
+            which = "every point of the grid, computed and inferred (computed keeps a computed point's id)"
+        said.append((name, dims, dtype, {**attrs, "points": which}))
+    return said
 
 
 def chunk_part(spec, data: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -202,10 +281,38 @@ def chunk_part(spec, data: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     return part
 
 
+def points_values(spec, data: dict[str, np.ndarray], indices: np.ndarray) -> dict[str, np.ndarray]:
+    """A refined map's computed points (``data``: simulate's outputs at the flat grid points
+    ``indices``, 1-D in their order, with their twins'): their cycle keys, their own index as
+    the point whose attractor they share, and their part (:func:`chunk_part` plus ``index``)."""
+    regime = np.asarray(data["regime"]).astype(np.int64)
+    period = np.asarray(data["period"]).astype(np.int64)
+    cyc = np.asarray(data["cycle"], dtype=np.float64)
+    K = cyc.shape[1]
+    periodic = (regime == int(Regime.PERIODIC)) & (period > 0) & (period <= K)
+    # the points identify() reads: each periodic orbit's p cycle points, last in a NaN row
+    src = np.full(cyc.shape, np.nan)
+    for p in np.unique(period[periodic]):
+        rows = np.flatnonzero(periodic & (period == p))
+        src[rows, K - p:] = cyc[rows, :p]
+    first = canonical_cycle(src, np.where(periodic, period, 0))[:, 0]
+    part = chunk_part(spec, data)
+    part["index"] = np.asarray(indices, dtype=np.int64)
+    return {CYCLE_X: first[:, 0], CYCLE_V: first[:, 1], SOURCE: np.asarray(indices, dtype=np.int64),
+            CHUNK_PART: part}
+
+
 def merge_task(spec, plan) -> StageTask:
-    """The job-level merge: after every chunk task; its payload, the grid and its chunk lengths."""
-    return StageTask(MERGE_TASK, depends_on=tuple(range(plan.n_chunks)), cost=0.01 * math.prod(plan.shape),
-                     payload={"shape": list(plan.shape), "chunks": list(plan.chunks)})
+    """The job-level merge: after every chunk task (a refined map: after its last level); its
+    payload, the grid and its chunk lengths (a refined map: the number of level parts)."""
+    payload = {"shape": list(plan.shape), "chunks": list(plan.chunks)}
+    depends = tuple(range(plan.n_chunks))
+    if refined(spec):
+        levels = int(spec.options[REFINE_LEVELS.name])
+        last = plan.first_stage + (levels - 2) * plan.n_chunks  # the level tasks come first, in level order
+        depends = tuple(range(last, last + plan.n_chunks))
+        payload["parts"] = part_index(levels, 0, plan.n_chunks)
+    return StageTask(MERGE_TASK, depends_on=depends, cost=0.01 * math.prod(plan.shape), payload=payload)
 
 
 def _blocks(shape, chunks):
@@ -224,24 +331,15 @@ def run_merge(spec, task: StageTask, store, should_stop: ShouldStop) -> int | No
     """Read every chunk's part, merge, write the per-point ids and flags, the catalogue and the
     metrics. Returns the grid's points, or None if stopped."""
     shape = tuple(task.payload["shape"])
-    blocks = list(_blocks(shape, tuple(task.payload["chunks"])))
-    parts = []
-    for c in range(len(blocks)):
-        if should_stop():
-            return None
-        parts.append(store.read_part(c))
-    cats = [{k[len(_CAT):]: v for k, v in p.items() if k.startswith(_CAT)} for p in parts]
-    merged, maps = rk.merge(cats)
-    ids = np.empty(shape, dtype=np.int64)
-    twins = [np.empty(shape, dtype=np.int64) for k in parts[0] if k.startswith("twin")]
-    for sel, p, m in zip(blocks, parts, maps):
-        bshape = tuple(s.stop - s.start for s in sel)
-        ids[sel] = rk.relabel(p["ids"], m).reshape(bshape)
-        for j, t in enumerate(twins):
-            t[sel] = rk.relabel(p[f"twin{j}_ids"], m).reshape(bshape)
-    sensitive = rk.sensitivity_flags(ids, *twins) if twins else np.full(shape, -1, dtype=np.int8)
-    values = _catalogue_values(spec, merged, ids, sensitive if twins else None)
-    values.update(_metrics(spec, ids, twins, sensitive if twins else None))
+    got = _refined_ids(spec, task, store, should_stop) if refined(spec) else _chunk_ids(task, store, should_stop)
+    if got is None:
+        return None
+    merged, ids, twins, checked = got
+    sensitive = np.full(shape, -1, dtype=np.int8)
+    if twins:
+        sensitive[checked] = rk.sensitivity_flags(ids[checked], *(t[checked] for t in twins))
+    values = _catalogue_values(spec, merged, ids, sensitive if twins else None, checked)
+    values.update(_metrics(spec, ids, twins, checked))
     if should_stop():
         return None
     group = store.open_group("r+")
@@ -252,14 +350,95 @@ def run_merge(spec, task: StageTask, store, should_stop: ShouldStop) -> int | No
     return int(ids.size)
 
 
-def _catalogue_values(spec, merged, ids, sensitive) -> dict[str, Any]:
+def _merged(parts):
+    cats = [{k[len(_CAT):]: v for k, v in p.items() if k.startswith(_CAT)} for p in parts]
+    return rk.merge(cats)
+
+
+def _chunk_ids(task, store, should_stop):
+    """A map not refined: every chunk's part (one per chunk task), merged; (catalogue, ids,
+    twins' ids, the points checked: all)."""
+    shape = tuple(task.payload["shape"])
+    blocks = list(_blocks(shape, tuple(task.payload["chunks"])))
+    parts = []
+    for c in range(len(blocks)):
+        if should_stop():
+            return None
+        parts.append(store.read_part(c))
+    merged, maps = _merged(parts)
+    ids = np.empty(shape, dtype=np.int64)
+    twins = [np.empty(shape, dtype=np.int64) for k in parts[0] if k.startswith("twin")]
+    for sel, p, m in zip(blocks, parts, maps):
+        bshape = tuple(s.stop - s.start for s in sel)
+        ids[sel] = rk.relabel(p["ids"], m).reshape(bshape)
+        for j, t in enumerate(twins):
+            t[sel] = rk.relabel(p[f"twin{j}_ids"], m).reshape(bshape)
+    return merged, ids, twins, np.ones(shape, dtype=bool)
+
+
+#: Not an id: a point no part has labelled (a refined map's inferred points, before their source's).
+_UNLABELLED = np.iinfo(np.int64).min
+
+
+def _refined_ids(spec, task, store, should_stop):
+    """A refined map: the parts of every level task that computed points (each point in exactly
+    one), merged; the computed points get their global ids, each inferred point the id of the
+    computed point it shares its attractor with (:data:`SOURCE`, a corner of its uniform cell).
+    (catalogue, ids, twins' ids, the computed points)."""
+    shape = tuple(task.payload["shape"])
+    parts = []
+    for i in range(int(task.payload["parts"])):  # a level task that computed nothing wrote none
+        if should_stop():
+            return None
+        try:
+            parts.append(store.read_part(i))
+        except FileNotFoundError:
+            continue
+    merged, maps = _merged(parts)
+    n = math.prod(shape)
+    ids = np.full(n, _UNLABELLED, dtype=np.int64)
+    n_twins = sum(1 for k in parts[0] if k.startswith("twin")) if parts else 0
+    twins = [np.full(n, _UNLABELLED, dtype=np.int64) for _ in range(n_twins)]
+    for p, m in zip(parts, maps):
+        if (ids[p["index"]] != _UNLABELLED).any():
+            raise RuntimeError("a point of a refined map was computed by two level tasks")
+        ids[p["index"]] = rk.relabel(p["ids"], m)
+        for j, t in enumerate(twins):
+            t[p["index"]] = rk.relabel(p[f"twin{j}_ids"], m)
+    group = store.open_group("r")
+    computed = np.asarray(group[COMPUTED][...]).ravel() == 1
+    source = np.asarray(group[SOURCE][...]).ravel()
+    if not np.array_equal(ids != _UNLABELLED, computed):
+        raise RuntimeError("the level tasks' parts do not label exactly the computed points of the refined map")
+    inferred = ~computed
+    if not computed[source[inferred]].all():
+        raise RuntimeError("an inferred point's source is not a computed point")
+    ids[inferred] = ids[source[inferred]]
+    return merged, ids.reshape(shape), [t.reshape(shape) for t in twins], computed.reshape(shape)
+
+
+def _catalogue_values(spec, merged, ids, sensitive, checked) -> dict[str, Any]:
+    """The catalogue and the shares. ``checked``: the points with a trajectory (all, or a refined
+    map's computed points): the catalogue's exponent means, the robust shares and the sensitive
+    share are of them; the fractions are of every point (a refined map's inferred ones too)."""
     tab = rk.catalogue_table(merged)
     n_max = int(spec.options[MAX_ATTRACTORS.name])
     K = tail_length(spec.scan_options)
     found = int(tab["count"].size)
     m = min(found, n_max)
-    fr = rk.basin_fractions(ids, sensitive)
+    fr = rk.basin_fractions(ids[checked], None if sensitive is None else sensitive[checked])
     row = {int(o): i for i, o in enumerate(fr["outcome"])}
+    every = fr
+    if not checked.all():  # a refined map: the catalogue counted its computed points; count them all
+        every = rk.basin_fractions(ids)
+        at = {int(o): i for i, o in enumerate(every["outcome"])}
+        pick = np.array([at.get(a, -1) for a in range(found)], dtype=np.int64)
+        hit = pick >= 0
+        for key in ("count", "fraction", "fraction_stderr"):
+            col = np.zeros(found, dtype=np.asarray(every[key]).dtype)
+            col[hit] = np.asarray(every[key])[pick[hit]]
+            tab[key] = col
+    row_all = {int(o): i for i, o in enumerate(every["outcome"])}
 
     def pad(a, dtype, fill):
         out = np.full((n_max,) + np.shape(a)[1:], fill, dtype=dtype)
@@ -289,7 +468,7 @@ def _catalogue_values(spec, merged, ids, sensitive) -> dict[str, Any]:
     out["attractor_fraction_robust_stderr"] = pad(robust_se, np.float64, np.nan)
     for name, a in (("escaped", rk.ESCAPED_ID), ("unsettled", rk.UNSETTLED_ID)):
         for suffix in ("", "_stderr"):
-            out[f"{name}_fraction{suffix}"] = share(f"fraction{suffix}", a)
+            out[f"{name}_fraction{suffix}"] = float(every[f"fraction{suffix}"][row_all[a]]) if a in row_all else 0.0
             out[f"{name}_fraction_robust{suffix}"] = share(f"fraction{suffix}_robust", a) if sensitive is not None \
                 else math.nan
     out["sensitive_fraction"] = float(fr["sensitive_fraction"]) if sensitive is not None else math.nan
@@ -297,7 +476,9 @@ def _catalogue_values(spec, merged, ids, sensitive) -> dict[str, Any]:
     return out
 
 
-def _metrics(spec, ids, twins, sensitive) -> dict[str, Any]:
+def _metrics(spec, ids, twins, checked) -> dict[str, Any]:
+    """Basin entropies and the uncertainty pairs over every point; the twins' pair set over the
+    ``checked`` points (those with a trajectory and a twin)."""
     out: dict[str, Any] = {}
     try:
         ent = rk.basin_entropy(ids, ENTROPY_BOX)
@@ -313,8 +494,8 @@ def _metrics(spec, ids, twins, sensitive) -> dict[str, Any]:
     j = _offset_twin(spec)
     if twins and j is not None:
         eps[0] = spec.scan_options.twin_offset * math.sqrt(2.0)
-        pairs[0] = ids.size
-        differ[0] = int((twins[j] != ids).sum())
+        pairs[0] = int(checked.sum())
+        differ[0] = int((twins[j] != ids)[checked].sum())
     for i, k in enumerate(ks, start=1):
         a, b = ids[:-k, :-k], ids[k:, k:]
         eps[i], pairs[i], differ[i] = k * cell, a.size, int((a != b).sum())

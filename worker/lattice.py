@@ -41,10 +41,14 @@ __all__ = ["Decider", "strides", "lattice", "on_lattice", "point_levels", "windo
 @dataclass(frozen=True)
 class Decider:
     """A variable that decides refinement: neighbouring points differ when its values are not
-    equal, or (``tolerance``: the name of the option holding it) differ by more than that."""
+    equal, or (``tolerance``: the name of the option holding it, times ``scale``) differ by more
+    than that. A stencil holding any of the values ``never`` is never uniform (values whose
+    points cannot be compared from single points: an aperiodic orbit's attractor)."""
 
     variable: str
     tolerance: str | None = None
+    scale: float = 1.0
+    never: tuple[float, ...] = ()
 
 
 def strides(levels: int) -> tuple[int, ...]:
@@ -80,13 +84,15 @@ def window(lo: int, hi: int, n: int, stride: int) -> tuple[int, int]:
     return max(0, lo - 2 * stride), min(n, hi + 2 * stride)
 
 
-def uniform_cells(values: Mapping[str, np.ndarray], tolerances: Mapping[str, float]) -> np.ndarray:
+def uniform_cells(values: Mapping[str, np.ndarray], tolerances: Mapping[str, float],
+                  never: Mapping[str, tuple[float, ...]] | None = None) -> np.ndarray:
     """Which cells of a lattice are uniform: ``values`` maps each deciding variable to its
     values at the lattice points, shape (na, nb) (na, nb >= 2); ``tolerances`` its tolerance
     (0: must be equal). Returns bool (na - 1, nb - 1): cell (i, j), between lattice points i, i+1
     and j, j+1, is uniform when its stencil, lattice points i-1 .. i+2 x j-1 .. j+2 clipped at
     the edges, agrees in every variable: the largest and smallest value differ by at most the
-    tolerance, and a missing value (NaN: an escaped orbit's exponent) agrees only with missing."""
+    tolerance, and a missing value (NaN: an escaped orbit's exponent) agrees only with missing;
+    ``never`` (optional) maps a variable to values that make every stencil holding one non-uniform."""
     out = None
     for name, vals in values.items():
         a = np.asarray(vals, dtype=np.float64)
@@ -99,6 +105,9 @@ def uniform_cells(values: Mapping[str, np.ndarray], tolerances: Mapping[str, flo
         filled = np.where(missing, 0.0, stencils)
         spread = filled.max(axis=(-2, -1)) - filled.min(axis=(-2, -1))
         ok = all_missing | (none_missing & (spread <= float(tolerances.get(name, 0.0))))
+        banned = tuple((never or {}).get(name, ()))
+        if banned:
+            ok &= ~np.isin(stencils, banned).any(axis=(-2, -1))
         out = ok if out is None else out & ok
     if out is None:
         raise ValueError("uniform_cells: no deciding variable")

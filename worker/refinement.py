@@ -43,14 +43,14 @@ from rayduff_kernels.validation import InputError, Option
 
 from .grid import flat_indices
 from .lattice import LevelStep, lattice, on_lattice, point_levels, strides, uniform_cells, window
-from .types import Block, ShouldStop, StageTask
+from .types import CHUNK_PART, Block, ShouldStop, StageTask
 
 if TYPE_CHECKING:  # pragma: no cover
     from .kinds.base import Kind
 
 __all__ = ["REFINE", "REFINE_LEVELS", "REFINE_LLE_TOL", "REFINE_OPTIONS", "COMPUTED", "COMPUTED_ATTRS", "refined",
            "check_request", "default_chunk_points", "coarse_block", "level_tasks", "is_level_task", "run_level", "finished_attrs",
-           "level_view", "level_stride"]
+           "level_view", "level_stride", "part_index"]
 
 REFINE = Option(
     "refine", "boolean", False,
@@ -133,34 +133,49 @@ def level_stride(spec, level: int) -> int:
 
 # ---------------------------------------------------------------------- level 0: the chunk tasks
 def _empty(kind: "Kind", spec, shape: tuple[int, ...]) -> dict[str, np.ndarray]:
-    """Arrays of ``shape`` for every variable of the kind, all at their fill value ("not known")."""
-    return {v.name: np.full(shape, fill_value(v.dtype), dtype=v.dtype) for v in kind.variables(spec)}
+    """Arrays of ``shape`` for every level variable of the kind, all at their fill value ("not known")."""
+    return {v.name: np.full(shape, fill_value(v.dtype), dtype=v.dtype) for v in kind.level_variables(spec)}
+
+
+def part_index(level: int, chunk: int, n_chunks: int) -> int:
+    """The part (:meth:`worker.store.JobStore.write_part`) under which the level ``level`` task
+    of chunk ``chunk`` stores what its computed points found: ``level * n_chunks + chunk`` (the
+    chunk task's own number at level 0)."""
+    return int(level) * int(n_chunks) + int(chunk)
 
 
 def coarse_block(kind: "Kind", spec, block: Block, should_stop: ShouldStop) -> dict[str, np.ndarray] | None:
-    """Level 0 over ``block``: the points of the coarse lattice computed, the others not known."""
+    """Level 0 over ``block``: the points of the coarse lattice computed, the others not known
+    (with the points' part under :data:`~worker.types.CHUNK_PART` where the kind returns one)."""
     shape = spec.shape
     ranges = [np.arange(block[d].start, block[d].stop) for d in spec.axes]
     s = level_stride(spec, 0)
     mask = on_lattice(ranges[0], shape[0], s)[:, None] & on_lattice(ranges[1], shape[1], s)[None, :]
     out = _empty(kind, spec, mask.shape)
-    return out if _compute_into(kind, spec, block, mask, out, should_stop) else None
+    done = _compute_into(kind, spec, block, mask, out, should_stop)
+    if done is False:
+        return None
+    if done is not True:
+        out[CHUNK_PART] = done
+    return out
 
 
 def _compute_into(kind: "Kind", spec, block: Block, mask: np.ndarray, out: dict[str, np.ndarray],
-                  should_stop: ShouldStop) -> bool:
-    """Compute the points ``mask`` of ``block`` into the block's arrays ``out`` (marked computed);
-    False if stopped."""
+                  should_stop: ShouldStop):
+    """Compute the points ``mask`` of ``block`` into the block's arrays ``out`` (marked computed).
+    Returns False if stopped, else the part the kind returned for the points (a dict), or True
+    where it returned none."""
     if not mask.any():
         return True
     idx = flat_indices(spec, block, spec.shape).reshape(mask.shape)[mask]
     values = kind.compute_points(spec, idx, should_stop)
     if values is None:
         return False
+    part = values.pop(CHUNK_PART, None)
     for name, v in values.items():
         out[name][mask] = v
     out[COMPUTED][mask] = 1
-    return True
+    return True if part is None else part
 
 
 # ---------------------------------------------------------------------- levels 1..: stage tasks
@@ -190,7 +205,8 @@ def level_tasks(spec, plan) -> tuple[StageTask, ...]:
             out.append(StageTask(
                 f"refinement level {k} of chunk {c}", tuple(int(before + ch) for ch in sorted(chunks)),
                 cost=points / 2 ** k, level=k,
-                payload={_LEVEL: k, "block": {d: list(r) for d, r in zip(dims, ranges)}},
+                payload={_LEVEL: k, "block": {d: list(r) for d, r in zip(dims, ranges)},
+                         "part": part_index(k, c, n)},
             ))
     return tuple(out)
 
@@ -209,25 +225,30 @@ def run_level(kind: "Kind", spec, task: StageTask, store, should_stop: ShouldSto
     shape = spec.shape
     s = level_stride(spec, level - 1)
     span = tuple(window(lo, hi, shape[i], s) for i, (lo, hi) in enumerate(target))
-    names = [v.name for v in kind.variables(spec)]
+    names = [v.name for v in kind.level_variables(spec)]
     win = store.read_region(names, tuple(slice(w0, w1) for w0, w1 in span))
     step = LevelStep(shape, target, s, span)
     lattice_values = {name: step.lattice_values(win[name]) for name in names}
     options = spec.options
-    tolerances = {d.variable: float(options[d.tolerance]) if d.tolerance else 0.0 for d in kind.refine_by}
-    uniform = uniform_cells({d.variable: lattice_values[d.variable] for d in kind.refine_by}, tolerances)
+    deciders = kind.refine_deciders(spec)
+    tolerances = {d.variable: float(options[d.tolerance]) * d.scale if d.tolerance else 0.0 for d in deciders}
+    uniform = uniform_cells({d.variable: lattice_values[d.variable] for d in deciders}, tolerances,
+                            {d.variable: d.never for d in deciders if d.never})
     out = {name: step.target(win[name]) for name in names}
     unknown = out[COMPUTED] == fill_value("int8")
     compute, infer = step.decide(uniform, unknown)
     if not (compute.any() or infer.any()):
         return 0  # every point of the chunk known already (a uniform region): nothing to write
     block = {d: slice(lo, hi) for d, (lo, hi) in zip(dims, target)}
-    if not _compute_into(kind, spec, block, compute, out, should_stop):
+    done = _compute_into(kind, spec, block, compute, out, should_stop)
+    if done is False:
         return None
     if infer.any():
         _infer(kind, spec, step, lattice_values, out, infer)
     if should_stop():
         return None
+    if done is not True:  # what the computed points found, for a later stage task: before the region
+        store.write_part(int(task.payload["part"]), done)
     region = {name: tuple(slice(lo, hi) for lo, hi in target) for name in names}
     store.write_region(out, region, last=kind.marker)
     return int(compute.sum())
@@ -235,9 +256,10 @@ def run_level(kind: "Kind", spec, task: StageTask, store, should_stop: ShouldSto
 
 def _infer(kind: "Kind", spec, step: LevelStep, lattice_values, out, where) -> None:
     """Fill the points ``where`` from their uniform cells: floats interpolated, integer deciding
-    variables copied (equal at every corner), the kind's fixed values for its other integers."""
-    deciders = {d.variable for d in kind.refine_by}
-    for var in kind.variables(spec):
+    variables copied (equal at every corner), the kind's fixed values for its other integers, and
+    its :attr:`~worker.kinds.base.Kind.refine_from_corner` integers copied from the lower corner."""
+    deciders = {d.variable for d in kind.refine_deciders(spec)}
+    for var in kind.level_variables(spec):
         name = var.name
         if name == COMPUTED:
             out[name][where] = 0
@@ -245,7 +267,7 @@ def _infer(kind: "Kind", spec, step: LevelStep, lattice_values, out, where) -> N
             out[name][where] = kind.refine_inferred[name]
         elif np.dtype(var.dtype).kind == "f":  # deciding within a tolerance (the exponent) or not
             out[name][where] = step.interpolate(lattice_values[name], where)
-        elif name in deciders:  # equal at every corner
+        elif name in deciders or name in kind.refine_from_corner:  # equal at every corner, or any serves
             out[name][where] = step.corner(lattice_values[name], where)
         else:
             raise ValueError(f"kind {kind.name}: variable {name} is an integer neither deciding refinement nor "

@@ -148,6 +148,10 @@ class Kind:
     #: The value an inferred point of a refined map takes in each integer variable that does not
     #: decide refinement (a flag that only a computation can set, such as the half-step check).
     refine_inferred: Mapping[str, int] = {}
+    #: Integer variables that an inferred point copies from its cell's lower corner although they
+    #: differ between corners (any corner's value serves: which computed point's attractor a
+    #: point shares, :mod:`worker.job_attractors`).
+    refine_from_corner: tuple[str, ...] = ()
 
     # ---------------------------------------------------------------- options
     def options(self) -> dict[str, Option]:
@@ -270,10 +274,22 @@ class Kind:
         raise NotImplementedError
 
     def compute_points(self, spec: "ScanSpec", indices: np.ndarray, should_stop: ShouldStop):
-        """Compute every variable but ``computed`` at the grid points ``indices`` (flat, C order
-        over the grid), each a 1-D array in their order; None if stopped. Kinds that can refine
-        (:attr:`refine_by`) compute a refined map's points with it."""
+        """Compute every level variable (:meth:`level_variables`) but ``computed`` at the grid
+        points ``indices`` (flat, C order over the grid), each a 1-D array in their order; None if
+        stopped. Kinds that can refine (:attr:`refine_by`) compute a refined map's points with it.
+        It may add, under :data:`worker.types.CHUNK_PART`, what the points found for a stage task
+        (an attractor catalogue): the level task stores it as its part."""
         raise NotImplementedError(f"kind {self.name} computes no single points")
+
+    def refine_deciders(self, spec: "ScanSpec") -> tuple[Decider, ...]:
+        """The variables that decide where ``spec``'s refined map is refined: :attr:`refine_by`
+        by default (a kind may add some for some maps: the attractor keys of a map over x0, v0)."""
+        return tuple(self.refine_by)
+
+    def level_variables(self, spec: "ScanSpec") -> list[Variable]:
+        """The variables a refined map's level tasks compute and infer over the grid (every
+        variable by default; not those a later stage task writes, such as attractor ids)."""
+        return self.variables(spec)
 
     def compute_chunk(self, spec: "ScanSpec", block: Block, should_stop: ShouldStop, **kw):
         """What a chunk task computes over ``block``: :meth:`compute_block`, or for a refined

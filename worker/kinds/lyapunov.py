@@ -46,6 +46,8 @@ class Lyapunov(Kind):
     refine_by = (Decider("regime"), Decider("period"), Decider("lle", "refine_lle_tol"))
     #: an inferred point was never checked at half the step
     refine_inferred = {"resolved": -1}
+    #: a refined map over x0, v0: an inferred point shares its cell's corner's attractor
+    refine_from_corner = (JA.SOURCE,)
 
     #: a map over x0 and v0 labels every point by its attractor (:mod:`worker.job_attractors`)
     extra_options = JA.OPTIONS
@@ -54,10 +56,22 @@ class Lyapunov(Kind):
         return omega_dim(spec)
 
     def variables(self, spec):
+        return self.level_variables(spec) + ([Variable(*v) for v in JA.variables(spec)]
+                                             if JA.labels_attractors(spec) else [])
+
+    def level_variables(self, spec):
+        """The per-point variables (a refined map's `computed`; its cycle keys and sources over
+        x0, v0), not those the attractors' merge writes."""
         extra = [Variable(COMPUTED, tuple(spec.axes), "int8", COMPUTED_ATTRS)] if refined(spec) else []
         if JA.labels_attractors(spec):
-            extra += [Variable(*v) for v in JA.variables(spec)]
+            extra += [Variable(*v) for v in JA.point_variables(spec)]
         return per_point_variables(EXPONENT_VARIABLES, tuple(spec.axes)) + extra
+
+    def refine_deciders(self, spec):
+        """Regime, period, exponent; over x0, v0 also each point's cycle key, and every cell near
+        an aperiodic orbit refined (:func:`worker.job_attractors.deciders` says why)."""
+        base = tuple(self.refine_by)
+        return JA.deciders(spec, base) if JA.labels_attractors(spec) else base
 
     def trailing_dims(self, spec):
         return JA.trailing_dims(spec) if JA.labels_attractors(spec) else {}
@@ -91,8 +105,16 @@ class Lyapunov(Kind):
         return super().run_stage_task(spec, task, store, should_stop)
 
     def compute_points(self, spec, indices, should_stop):
-        return simulate_points(spec, coordinates(spec, indices, spec.shape), len(indices), should_stop,
-                               tangents=self.tangents, keys=EXPONENT_VARIABLES)
+        points = coordinates(spec, indices, spec.shape)
+        if not JA.labels_attractors(spec):
+            return simulate_points(spec, points, len(indices), should_stop, tangents=self.tangents,
+                                   keys=EXPONENT_VARIABLES)
+        # a refined map over x0, v0: the points with their twins, their cycle keys and their part
+        data = simulate_points(spec, points, len(indices), should_stop, tangents=self.tangents,
+                               keys=EXPONENT_VARIABLES + ("tail", "cycle"), twin_keys=JA.twin_keys(spec))
+        if data is None:
+            return None
+        return {**{k: data[k] for k in EXPONENT_VARIABLES}, **JA.points_values(spec, data, indices)}
 
     #: a bifurcation_curve job's curves drawn over a 2-D map of the same plane
     overlay_kinds = ("bifurcation_curve",)
