@@ -210,6 +210,13 @@ def attractor_findings(ds: xr.Dataset) -> str:
         text += " (above ln 2: the boundary is fractal)." if np.isfinite(cat["S_bb"]) and cat["S_bb"] > np.log(2) else "."
     if np.isfinite(cat["alpha"]):
         text += f" Uncertainty exponent {cat['alpha']:.2f} ± {cat['alpha_stderr']:.2f}."
+    counts = R.known_counts(ds)
+    if counts is not None:  # a refined map: which points each number is of
+        text += (f" Refined map: the basin fractions, escaped and unsettled shares, basin entropies and grid pairs "
+                 f"are of every point ({counts['computed']} computed, {counts['inferred']} inferred, each inferred "
+                 f"point taking the attractor of its uniform cell's points); the mean exponents, the fractions of "
+                 f"points not flagged, the sensitive share and the twins' pairs are of the {counts['computed']} "
+                 "computed points alone (inferred points have no trajectory and no twin).")
     return text
 
 
