@@ -1,7 +1,7 @@
 """A job's attractors: each chunk's catalogue, the job-level merge giving global ids, the catalogue and metrics stored.
 
-Maps over the initial conditions (x0, v0) (the basin kind; a lyapunov map over x0 and v0), not
-refined, label every point by the attractor it reaches (issue 15, items 3 to 5):
+Maps over the initial conditions (x0, v0) (the basin kind; a lyapunov map over x0 and v0)
+label every point by the attractor it reaches (issue 15, items 3 to 5):
 
 * each chunk task runs its points, and by default each point's final-state sensitivity twin
   (option ``sensitivity``; the twin is the kernels' ``twin`` option, an offset of
@@ -18,6 +18,24 @@ refined, label every point by the attractor it reaches (issue 15, items 3 to 5):
 
 Until that stage task is done the variables it writes read as missing (their fill value), while
 the chunks' own variables (``regime`` ...) are already there.
+
+A refined map (option ``refine``, :mod:`worker.refinement`; issue 17 item 1) labels its points too:
+
+* each computed point carries a key of its own cycle, independent of the chunk (``cycle_x``,
+  ``cycle_v``: its canonical cycle's first point, the one the catalogue's canonical order reads),
+  and the keys decide refinement beside regime, period and exponent (:func:`deciders` says why an
+  inferred point's attractor is then its corners'); a stencil holding an aperiodic orbit is
+  never uniform, as no single point's key names an aperiodic attractor;
+* every level task (level 0: the chunk task) runs its computed points with their twins and stores
+  their catalogue part (with their flat indices) under part ``level * n_chunks + chunk``;
+* the merge stage task runs after the last level: the computed points get their global ids, each
+  inferred point the id of the computed point named in its ``attractor_source`` (a corner of its
+  uniform cell, or that corner's source);
+* sensitivity twins run for computed points only: inferred points read ``sensitive`` not_checked.
+  Counts, fractions, escaped and unsettled shares, basin entropies and the grid pairs are of every
+  point; the catalogue's kinds, cycles and mean exponents, the robust fractions, the sensitive share
+  and the twins' pair set of the computed points alone. Each variable says which in its ``points``
+  attribute.
 
 The uncertainty exponent (Grebogi et al. 1983) is fitted to the fraction f(eps) of pairs of
 points whose outcomes differ (:func:`rayduff_kernels.basin_metrics.uncertainty_exponent`), from
@@ -235,33 +253,33 @@ def variables(spec) -> list[tuple[str, tuple[str, ...], str, dict]]:
     return _say_points(spec, out)
 
 
-#: A refined map's metrics over its computed points alone (the others are over every point,
-#: computed and inferred): what needs a trajectory (twins, exponents) or a twin's verdict.
-_COMPUTED_ONLY = frozenset({"attractor_lle", "attractor_lle2", "attractor_fraction_robust",
-                            "attractor_fraction_robust_stderr", "escaped_fraction_robust",
+#: A refined map's variables by the points they are of (the rest: every point of the grid,
+#: computed and inferred: counts, fractions, escaped and unsettled shares, basin entropies).
+_COMPUTED_ONLY = frozenset({"attractor_fraction_robust", "attractor_fraction_robust_stderr", "escaped_fraction_robust",
                             "escaped_fraction_robust_stderr", "unsettled_fraction_robust",
                             "unsettled_fraction_robust_stderr", "sensitive_fraction", "sensitive_fraction_stderr"})
+_IDENTIFIED = frozenset({"attractor_kind", "attractor_period", "attractor_x", "attractor_v", "attractor_lle",
+                         "attractor_lle2", "attractors_found"})
 _PAIRS = frozenset({"uncertainty_eps", "uncertainty_pairs", "uncertainty_differ", "uncertainty_exponent",
                     "uncertainty_exponent_stderr"})
+_POINTS = {
+    ATTRACTOR: "every point: a computed point's own attractor; an inferred point's, that of its uniform cell's "
+               "points (attractor_source names one)",
+    SENSITIVE: "computed points (inferred points read not_checked: they have no twin)",
+    **{name: "computed points only (inferred points have no twin)" for name in _COMPUTED_ONLY},
+    **{name: "identified from the computed points and their twins (inferred points have no trajectory)"
+       for name in _IDENTIFIED},
+    **{name: "set 0: the computed points and their twins; the grid pairs: every point, computed and inferred"
+       for name in _PAIRS},
+}
 
 
 def _say_points(spec, out):
     """A refined map's variables say which points they are of (an attribute ``points``)."""
     if not refined(spec):
         return out
-    said = []
-    for name, dims, dtype, attrs in out:
-        if name in _COMPUTED_ONLY:
-            which = "computed points only (inferred points have no trajectory and no twin)"
-        elif name in _PAIRS:
-            which = ("set 0: the computed points and their twins; the grid pairs: every point, computed and "
-                     "inferred")
-        elif name == SENSITIVE:
-            which = "computed points (inferred points read not_checked: they have no twin)"
-        else:
-            which = "every point of the grid, computed and inferred (computed keeps a computed point's id)"
-        said.append((name, dims, dtype, {**attrs, "points": which}))
-    return said
+    every = "every point of the grid, computed and inferred"
+    return [(name, dims, dtype, {**attrs, "points": _POINTS.get(name, every)}) for name, dims, dtype, attrs in out]
 
 
 def chunk_part(spec, data: dict[str, np.ndarray]) -> dict[str, np.ndarray]:

@@ -22,6 +22,12 @@ The variable ``computed`` (CF flags) says which. A known point never changes aga
 every task of levels 0..k is done the store holds a complete map on level k's lattice
 (:func:`level_view`).
 
+A kind may also return, for the points a task computes, a part for a later stage task
+(:data:`~worker.types.CHUNK_PART` from :meth:`~worker.kinds.base.Kind.compute_points`): the task
+stores it as part :func:`part_index` (level x chunks + chunk) before its region. A map over x0,
+v0 stores its computed points' attractor catalogue so, and its merge stage task, after the last
+level, gives every point its attractor id (:mod:`worker.job_attractors`).
+
 DESIGN CHOICE: the zarr chunks stay the unit of the job's tasks. A level is a stage task per
 chunk that writes only its own chunk, so no two tasks ever write one zarr chunk (each chunk is
 written by its level-k task after its level-(k-1) task, never at once), the task count is known
@@ -56,7 +62,8 @@ REFINE = Option(
     "refine", "boolean", False,
     "refine a 2-D map adaptively: compute a coarse lattice first (every 2**(refine_levels-1)-th point along "
     "each axis), then, level by level, only the points of cells whose corners and neighbours differ in a "
-    "deciding variable (regime, period, or the largest exponent by more than refine_lle_tol), down to the "
+    "deciding variable (regime, period, or the largest exponent by more than refine_lle_tol; over x0, v0 also "
+    "the point's own cycle, within cycle_tol / 2, and wherever an aperiodic orbit is near), down to the "
     "requested resolution; the other points are inferred from the uniform cell that holds them, and the "
     "variable `computed` says which. Each level is written to the store as it completes",
 )
