@@ -164,3 +164,24 @@ def test_fractions_with_standard_errors(jobs):
     robust = ids[sensitive == 0]
     for a in range(found):
         assert float(ds["attractor_fraction_robust"].values[a]) == pytest.approx(float(np.mean(robust == a)))
+
+
+def test_a_refined_basin_through_the_service_gets_the_same_ids(jobs, live_server):
+    """The same basin refined (3 levels, 4 chunks: 12 level tasks, then the merge, on 2 workers):
+    every point's id equals the unrefined job's, computed or inferred; computed points keep their
+    per-point variables and flags, inferred ones read not_checked."""
+    _, _, a = jobs["2 workers, 64"]
+    job = run_job(live_server, "basin", {"params": WELLS, "axes": AXES, "options": {
+        "refine": True, "refine_levels": 3, "chunk_points": 100}}, timeout=480)
+    info = httpx.get(f"{live_server}/jobs/{job}").json()
+    assert info["status"] == "successful" and info["level"] == info["levels"] == 3, info
+    ds = open_http(live_server, job)
+    computed, inferred = ds["computed"].values == 1, ds["computed"].values == 0
+    assert (computed | inferred).all() and inferred.any()
+    np.testing.assert_array_equal(ds["attractor"].values, a["attractor"].values)
+    np.testing.assert_array_equal(ds["sensitive"].values[computed], a["sensitive"].values[computed])
+    assert (ds["sensitive"].values[inferred] == -1).all()
+    for name in PER_POINT:
+        np.testing.assert_array_equal(ds[name].values[computed], a[name].values[computed], err_msg=name)
+    assert int(ds["attractors_found"]) == int(a["attractors_found"])
+    np.testing.assert_array_equal(ds["attractor_count"].values, a["attractor_count"].values)
