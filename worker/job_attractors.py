@@ -31,7 +31,8 @@ A refined map (option ``refine``, :mod:`worker.refinement`; issue 17 item 1) lab
 * the merge stage task runs after the last level: the computed points get their global ids, each
   inferred point the id of the computed point named in its ``attractor_source`` (a corner of its
   uniform cell, or that corner's source);
-* sensitivity twins run for computed points only: inferred points read ``sensitive`` not_checked.
+* sensitivity twins run for computed points only: inferred points read ``sensitive`` not_checked;
+  twins do not decide refinement (their flag compares global ids, which only the merge has).
   Counts, fractions, escaped and unsettled shares, basin entropies and the grid pairs are of every
   point; the catalogue's kinds, cycles and mean exponents, the robust fractions, the sensitive share
   and the twins' pair set of the computed points alone. Each variable says which in its ``points``
