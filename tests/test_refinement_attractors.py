@@ -167,3 +167,43 @@ def test_a_stencil_holding_a_never_value_is_never_uniform():
             assert got[i, j] == (not (stencil == 3).any()), (i, j)
     # an all-chaotic stencil agrees in regime, and is refined all the same
     assert not uniform_cells({"regime": np.full((4, 4), 3.0)}, {}, {"regime": (3,)}).any()
+
+
+#: Fig. 1's parameters in the double well at F = 0.47 (tests/test_settle.py: bounded chaos), with escape.
+CHAOS = {"eps": 1.0, "alpha": 0.0, "beta": 0.5, "k1": 0.5, "k2": 0.5, "mu": 0.5, "lambda": 1.0, "Omega": 1.0,
+         "gamma": -1.0, "F": 0.47}
+
+
+def test_a_chaotic_attractor_is_computed_wherever_it_is_reached(tmp_path):
+    """A chaotic attractor beside escape (33 x 33, 3 levels, twins off to halve the work): its
+    points' exponents agree within refine_lle_tol, so regime, period and exponent call some coarse
+    cells inside its basin uniform, but no single point's key can name an aperiodic attractor:
+    every chaotic point is computed, and every id, computed or inferred, equals the direct
+    computation's (the whole grid simulated and identified at once)."""
+    n = 33
+    axes = {"x0": {"start": -1.5, "stop": 1.5, "num": n}, "v0": {"start": -1.0, "stop": 1.0, "num": n}}
+    x0, v0 = np.meshgrid(np.linspace(-1.5, 1.5, n), np.linspace(-1.0, 1.0, n), indexing="ij")
+    opts = rk.ScanOptions(samples=1)
+    pts = rk.simulate(dict(CHAOS, x0=x0, v0=v0), opts)
+    want = rk.identify(pts, opts)[0][0]
+    chaotic = pts["regime"] == rk.Regime.CHAOTIC
+    assert chaotic.mean() > 0.3 and set(np.unique(want)) >= {-1, 0}
+    lat = lattice(n, strides(3)[0])
+    pick = np.ix_(lat, lat)
+    base = uniform_cells({"regime": pts["regime"][pick], "period": pts["period"][pick], "lle": pts["lle"][pick]},
+                         {"lle": 0.01})
+    inside = base & (pts["regime"][pick][:-1, :-1] == rk.Regime.CHAOTIC)
+    assert inside.any()  # the deciders of other maps would infer these cells
+    root = tmp_path / "chaos"
+    spec = ScanSpec.parse("basin", {"params": CHAOS, "axes": axes, "options": {
+        "refine": True, "refine_levels": 3, "chunk_points": 300, "sensitivity": False}})
+    store = JobStore(str(root), "j")
+    store.write_template(build_template(spec, "j"))
+    for task in plan(spec).order:
+        assert tasks.run_chunk({"root": str(root), "job_id": "j", "spec": spec.dumps(), "chunk": task})["status"] == "done"
+    ds = store.open_dataset().load()
+    computed = ds["computed"].values == 1
+    assert computed[chaotic].all() and not computed.all()
+    np.testing.assert_array_equal(ds["attractor"].values, want)
+    for i, j in zip(*np.nonzero(inside)):
+        assert computed[lat[i]:lat[i + 1] + 1, lat[j]:lat[j + 1] + 1].all(), (i, j)
