@@ -65,13 +65,13 @@ from rayduff_kernels.types import REGIME_FLAGS, SENSITIVE_FLAGS, Regime, fill_va
 from rayduff_kernels.validation import Option
 
 from .lattice import Decider
-from .refinement import COMPUTED, REFINE_LEVELS, is_level_task, part_index, refined
+from .refinement import COMPUTED, REFINE_LEVELS, part_index, refined
 from .types import CHUNK_PART, ShouldStop, StageTask
 
 __all__ = ["SENSITIVITY", "MAX_ATTRACTORS", "ENTROPY_BOX", "OPTIONS", "MERGE_TASK", "ATTRACTOR", "ATTRACTOR_DIM",
            "SENSITIVE", "SOURCE", "CYCLE_X", "CYCLE_V", "APERIODIC", "labels_attractors", "twin_keys", "twin_key",
            "is_twin_key", "trailing_dims", "variables", "point_variables", "deciders", "coords", "chunk_part",
-           "points_values", "merge_task", "run_merge", "separations", "IDENTIFY_KEYS"]
+           "points_values", "merge_task", "run_merge", "separations"]
 
 SENSITIVITY = Option(
     "sensitivity", "boolean", True,
@@ -107,7 +107,7 @@ SOURCE = "attractor_source"
 #: The regimes of aperiodic orbits: a refined map refines every cell whose stencil holds one.
 APERIODIC = (int(Regime.QUASIPERIODIC), int(Regime.CHAOTIC), int(Regime.WEAKLY_CHAOTIC))
 #: Simulate's outputs the identification needs (beside the stored variables).
-IDENTIFY_KEYS = _IDENTIFY_KEYS = ("regime", "period", "tail", "cycle", "lle", "lle2")
+_IDENTIFY_KEYS = ("regime", "period", "tail", "cycle", "lle", "lle2")
 _CAT = "cat_"
 
 _AXES = frozenset({"x0", "v0"})
