@@ -43,7 +43,10 @@ Measured on this project's shared 2-core machine (2 workers, niced, default opti
   47570 by level: about 4x per halving, an area-filling boundary at these scales), full grid 478 s,
   refined 498 s (ratio 1.04), 92 of the 1531 inferred labels wrong (6.0 %; all of them were the
   sample). At 512 x 512 the same ~4x per level means ~98 % computed again and a ratio near 1, in
-  about 4 x 16 min; not run.
+  about 4 x 16 min; not run. (Measured before refined basins got attractor ids: they now run
+  each computed point's sensitivity twin, as the full grid does, and refine by the points' cycle
+  keys too; the basin figures, with the inferred attractor ids against the full grid's
+  (``wrong_inferred_attractor_all``), are not re-measured.)
 """
 
 from __future__ import annotations
@@ -158,7 +161,18 @@ def compare(name: str, kind: str, inputs: dict, full: dict, refined: dict, sampl
         "inferred_lle_abs_error": {"median": float(np.nanmedian(lle_err)) if np.isfinite(lle_err).any() else None,
                                    "p99": float(np.nanpercentile(lle_err, 99)) if np.isfinite(lle_err).any() else None,
                                    "max": float(np.nanmax(lle_err)) if np.isfinite(lle_err).any() else None},
+        **attractor_figures(a, b, inferred),
     }
+
+
+def attractor_figures(full, refined, inferred) -> dict:
+    """A basin's inferred attractor ids against the full grid's (none for maps without ids)."""
+    if "attractor" not in full or "attractor" not in refined:
+        return {}
+    wrong = refined["attractor"].values[inferred] != full["attractor"].values[inferred]
+    return {"attractors_found": [int(full["attractors_found"]), int(refined["attractors_found"])],
+            "wrong_inferred_attractor_all": int(wrong.sum()),
+            "wrong_inferred_attractor_fraction_all": float(wrong.mean()) if wrong.size else 0.0}
 
 
 def main() -> None:
