@@ -18,32 +18,17 @@ from scipy.integrate import solve_ivp
 
 import rayduff_kernels as rk
 
-WELLS = {"eps": 1.0, "mu": 0.25, "beta": 0.0, "k1": 0.0, "k2": 0.0, "gamma": -1.0, "alpha": 0.0, "lambda": 1.0,
-         "Omega": 1.2, "F": 0.1}
-T = 2 * math.pi / WELLS["Omega"]
+import double_well_dop853 as dw
+
+WELLS = {**dw.WELLS, "F": 0.1}
+T = dw.T
+rhs = dw.rhs(WELLS["F"])  # DOP853's reference vector field
 
 
-def rhs(t, y):
-    x, v = y[0], y[1]
-    c = math.cos(1.2 * t)
-    return [v, 0.1 * c - (0.25 * (1 - v * v) * v - x + x ** 3)]
 
 
-def var(t, y):
-    x, v = y[0], y[1]
-    M = np.asarray(y[2:]).reshape(2, 2)
-    J = np.array([[0.0, 1.0], [1 - 3 * x * x, -0.25 * (1 - 3 * v * v)]])
-    return np.concatenate([rhs(t, y[:2]), (J @ M).ravel()])
 
 
-def cycle_point(z):
-    """Newton on DOP853's period map from z: the fixed point and its multipliers."""
-    for _ in range(8):
-        s = solve_ivp(var, (0, T), np.concatenate([z, np.eye(2).ravel()]), method="DOP853", rtol=1e-12, atol=1e-13)
-        Pz, M = s.y[:2, -1], s.y[2:, -1].reshape(2, 2)
-        z = z - np.linalg.solve(M - np.eye(2), Pz - z)
-    assert np.abs(Pz - z).max() < 1e-8
-    return z, np.linalg.eigvals(M)
 
 
 def grid(n, shift=0.0):
@@ -76,7 +61,7 @@ def test_two_coexisting_attractors_confirmed_by_dop853(basin, sensitive):
     fixed = []
     for a in range(2):
         rep = tab["representative"][a, 0]
-        z, mu = cycle_point(rep.copy())
+        z, mu = dw.cycle_point(WELLS["F"], rep, iterations=8)
         assert np.all(np.abs(mu) < 1)  # attracting
         assert np.abs(rep - z).max() < rk.ScanOptions().check_sample_tol * (1 + np.abs(z).max())
         # the model is symmetric under (x, t) -> (-x, t + T/2): both wells' cycles have one multiplier set

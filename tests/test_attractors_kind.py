@@ -29,50 +29,28 @@ from worker.kinds.attractors import follow
 from worker.planning import plan
 from worker.spec import ScanSpec
 
+import double_well_dop853 as dw
+
 pytestmark = pytest.mark.timeout(300)
 
-WELLS = {"eps": 1.0, "mu": 0.25, "beta": 0.0, "k1": 0.0, "k2": 0.0, "gamma": -1.0, "alpha": 0.0, "lambda": 1.0,
-         "Omega": 1.2}
-T = 2 * math.pi / WELLS["Omega"]
+WELLS = dw.WELLS
+T = dw.T
 F_VALUES = [round(0.098 + 0.006 * k, 3) for k in range(7)]  # 0.098, 0.104, ..., 0.134
 REQUEST = {"params": WELLS, "axes": {"F": {"values": F_VALUES}},
            "options": {"x0_min": -1.5, "x0_max": 1.5, "v0_min": -1.5, "v0_max": 1.5, "ic_x0_num": 8, "ic_v0_num": 8}}
 
 
-def _rhs(F):
-    def rhs(t, y):
-        x, v = y[0], y[1]
-        return [v, F * math.cos(1.2 * t) - 0.25 * (1 - v * v) * v + x - x ** 3]
-    return rhs
 
 
-def _var(F):
-    rhs = _rhs(F)
-
-    def var(t, y):
-        x, v = y[0], y[1]
-        M = np.asarray(y[2:]).reshape(2, 2)
-        J = np.array([[0.0, 1.0], [1 - 3 * x * x, -0.25 * (1 - 3 * v * v)]])
-        return np.concatenate([rhs(t, y[:2]), (J @ M).ravel()])
-    return var
 
 
-def dop853_cycle(F, z):
-    """Newton on DOP853's period map from z: the period-1 point and its multipliers."""
-    var = _var(F)
-    for _ in range(10):
-        s = solve_ivp(var, (0, T), np.concatenate([z, np.eye(2).ravel()]), method="DOP853", rtol=1e-11, atol=1e-12)
-        Pz, M = s.y[:2, -1], s.y[2:, -1].reshape(2, 2)
-        z = z - np.linalg.solve(M - np.eye(2), Pz - z)
-    assert np.abs(Pz - z).max() < 1e-8
-    return z, np.linalg.eigvals(M)
 
 
 def dop853_strobe(F, z, periods):
     """DOP853's strobe point after ``periods`` forcing periods from z (None if it escaped)."""
     event = lambda t, y: max(abs(y[0]), abs(y[1])) - 1e5  # noqa: E731
     event.terminal = True
-    s = solve_ivp(_rhs(F), (0, periods * T), z, method="DOP853", rtol=1e-10, atol=1e-12, t_eval=[periods * T],
+    s = solve_ivp(dw.rhs(F), (0, periods * T), z, method="DOP853", rtol=1e-10, atol=1e-12, t_eval=[periods * T],
                   events=event)
     return None if s.status == 1 else s.y[:, -1]
 
@@ -140,7 +118,7 @@ def test_attractors_die_and_are_born_at_the_folds_confirmed_by_dop853(direct, fo
         assert len(twin) == 1
         # DOP853: where the kind finds it, a stable period-1 orbit at its strobe point ...
         rep = np.array([out["attractor_x"][here, a, 0], out["attractor_v"][here, a, 0]])
-        z, mu = dop853_cycle(F[here], rep.copy())
+        z, mu = dw.cycle_point(F[here], rep, rtol=1e-11, atol=1e-12)
         assert np.all(np.abs(mu) < 1)
         assert np.abs(rep - z).max() < 1e-3 * (1 + np.abs(z).max())
         # ... and across the fold, DOP853 from that point leaves it, for an attractor the kind finds there

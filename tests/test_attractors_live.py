@@ -24,13 +24,14 @@ from scipy.integrate import solve_ivp
 
 import rayduff_kernels as rk
 
+import double_well_dop853 as dw
 from conftest import run_job
 
 pytestmark = pytest.mark.timeout(600)
 
-WELLS = {"eps": 1.0, "mu": 0.25, "beta": 0.0, "k1": 0.0, "k2": 0.0, "gamma": -1.0, "alpha": 0.0, "lambda": 1.0,
-         "Omega": 1.2, "F": 0.1}
-T = 2 * math.pi / WELLS["Omega"]
+WELLS = {**dw.WELLS, "F": 0.1}
+T = dw.T
+rhs = dw.rhs(WELLS["F"])  # DOP853's reference vector field
 AXES = {"x0": {"start": -1.5, "stop": 1.5, "num": 20}, "v0": {"start": -0.8, "stop": 0.8, "num": 20}}
 PER_POINT = ("lle", "lle2", "lle_stderr", "div_mean", "regime", "period", "escape_time", "resolved")
 CATALOGUE = ("attractor_kind", "attractor_period", "attractor_x", "attractor_v", "attractor_lle", "attractor_lle2",
@@ -39,26 +40,10 @@ CATALOGUE = ("attractor_kind", "attractor_period", "attractor_x", "attractor_v",
              "basin_entropy", "boundary_basin_entropy", "uncertainty_differ")
 
 
-def rhs(t, y):
-    x, v = y[0], y[1]
-    return [v, 0.1 * math.cos(1.2 * t) - (0.25 * (1 - v * v) * v - x + x ** 3)]
 
 
-def var(t, y):
-    x, v = y[0], y[1]
-    M = np.asarray(y[2:]).reshape(2, 2)
-    J = np.array([[0.0, 1.0], [1 - 3 * x * x, -0.25 * (1 - 3 * v * v)]])
-    return np.concatenate([rhs(t, y[:2]), (J @ M).ravel()])
 
 
-def cycle_point(z):
-    """Newton on DOP853's period map from z: the fixed point and its Floquet multipliers."""
-    for _ in range(8):
-        s = solve_ivp(var, (0, T), np.concatenate([z, np.eye(2).ravel()]), method="DOP853", rtol=1e-12, atol=1e-13)
-        Pz, M = s.y[:2, -1], s.y[2:, -1].reshape(2, 2)
-        z = z - np.linalg.solve(M - np.eye(2), Pz - z)
-    assert np.abs(Pz - z).max() < 1e-8
-    return z, np.linalg.eigvals(M)
 
 
 def open_http(url, job_id):
@@ -117,7 +102,7 @@ def test_two_coexisting_attractors_confirmed_by_dop853(jobs):
     tol = rk.ScanOptions().check_sample_tol
     for a in range(found):
         rep = np.array([ds["attractor_x"].values[a, 0], ds["attractor_v"].values[a, 0]])
-        z, mu = cycle_point(rep.copy())
+        z, mu = dw.cycle_point(WELLS["F"], rep, iterations=8)
         assert np.all(np.abs(mu) < 1)  # attracting
         assert np.abs(rep - z).max() < tol * (1 + np.abs(z).max())
         assert abs(float(ds["attractor_lle"].values[a]) - math.log(np.abs(mu).max()) / T) < 1e-4
