@@ -1,4 +1,4 @@
-"""The small vocabulary the worker's modules speak in: blocks of a grid, stop checks, check lookups, stage tasks."""
+"""The small vocabulary the worker's modules speak in: blocks of a grid, stop checks, check lookups, stage tasks, the limit error."""
 
 from __future__ import annotations
 
@@ -7,7 +7,14 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-__all__ = ["Block", "ShouldStop", "FineLookup", "StageTask"]
+from rayduff_kernels.validation import InputError
+
+__all__ = ["Block", "ShouldStop", "FineLookup", "StageTask", "LimitExceeded", "CHUNK_PART"]
+
+
+class LimitExceeded(InputError):
+    """The request is valid but larger than the service allows (HTTP 413)."""
+
 
 #: A rectangular block of a job's grid: grid dimension → the slice of its indices.
 Block = Mapping[str, slice]
@@ -18,6 +25,12 @@ ShouldStop = Callable[[], bool]
 #: Looks up the half-step outcomes of a block's checked points (:mod:`worker.checks`):
 #: flat point indices → (checked mask, half-step outcomes of the checked ones).
 FineLookup = Callable[[np.ndarray], tuple[np.ndarray, dict]]
+
+#: The key under which a kind's ``compute_chunk`` may return, beside its variables, a dict of
+#: numpy arrays that is no variable of the dataset: what the chunk found for a stage task to read
+#: (an attractor catalogue). The chunk task stores it (:meth:`worker.store.JobStore.write_part`)
+#: before its region.
+CHUNK_PART = "__part__"
 
 
 @dataclass(frozen=True)
