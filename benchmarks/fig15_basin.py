@@ -13,7 +13,9 @@ Measured on this project's shared 2-core machine (niced, issue 17's commit), 512
 
 * step_control step (default): successful in 272 s (358 tasks); regimes: escaped 33.94 %,
   periodic 66.05 %, unsettled 0.01 %; half-step check: 26116 points checked, 16104 agree,
-  10012 do not (the chaotic transients' escape times).
+  10012 do not (the chaotic transients' escape times). After the merge of main's attractor
+  ids in basin jobs (359 tasks: the chunks, check tasks and the attractor merge): 306 s, load
+  average 1.4-3.5, the same regime fractions and check counts.
 * step_control period (the control before issue 17), run right after with ``--limit 300``:
   151 of the 358 tasks done at 300 s (42 %; 68 at 100 s, where step had ~180), dismissed. The
   machine's load average was 4-6 during this run (other work) and 1.3-2.8 just before the step
