@@ -660,6 +660,13 @@ def _start_piece(lane, tan):
             lane[R_SDS, l] = lane[R_DSUM, l]
 
 
+@njit(inline="always")
+def _coefficient_rows(lane):
+    """The model's coefficient rows of a lane set (views, each of shape (LANES,)): eps*mu, eps*beta,
+    eps*k1, eps*k2, gamma, alpha, lambda, in the order :func:`rhs.stiffness` takes them."""
+    return lane[R_EM], lane[R_EB], lane[R_EK1], lane[R_EK2], lane[R_G], lane[R_AL], lane[R_LAM]
+
+
 def _make_flag(width):
     """The step-control flag over ``width`` lanes (a compile-time constant, as the step loops)."""
 
@@ -678,13 +685,7 @@ def _make_flag(width):
         mx = lane[R_MX]
         mv = lane[R_MV]
         hv = lane[R_H]
-        em = lane[R_EM]
-        eb = lane[R_EB]
-        ek1 = lane[R_EK1]
-        ek2 = lane[R_EK2]
-        g = lane[R_G]
-        al = lane[R_AL]
-        lam = lane[R_LAM]
+        em, eb, ek1, ek2, g, al, lam = _coefficient_rows(lane)
         F = lane[R_F]
         ap = lane[R_AP]
         ex = lane[R_EX]
@@ -719,13 +720,7 @@ def _flag_bound(lane, accuracy, radius):
     mx = lane[R_MX]
     mv = lane[R_MV]
     hv = lane[R_H]
-    em = lane[R_EM]
-    eb = lane[R_EB]
-    ek1 = lane[R_EK1]
-    ek2 = lane[R_EK2]
-    g = lane[R_G]
-    al = lane[R_AL]
-    lam = lane[R_LAM]
+    em, eb, ek1, ek2, g, al, lam = _coefficient_rows(lane)
     flag = lane[R_FLAG]
     for l in range(LANES):
         sig = hv[l] * stiffness(mx[l], mv[l], em[l], eb[l], ek1[l], ek2[l], g[l], al[l], lam[l])
