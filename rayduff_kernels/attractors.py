@@ -44,7 +44,8 @@ from .classify import canonical_cycle
 from .options import ScanOptions
 from .types import Regime
 
-__all__ = ["ESCAPED_ID", "UNSETTLED_ID", "identify", "merge", "relabel", "catalogue_table", "CATALOGUE_KEYS"]
+__all__ = ["ESCAPED_ID", "UNSETTLED_ID", "identify", "merge", "relabel", "catalogue_table", "CATALOGUE_KEYS",
+           "periodic_cycles"]
 
 #: Attractor id of an escaped trajectory.
 ESCAPED_ID = -1
@@ -147,6 +148,32 @@ def _flat(result: Mapping[str, np.ndarray], key: str, trailing: int) -> np.ndarr
     return a.reshape((-1,) + a.shape[a.ndim - trailing:]) if trailing else a.reshape(-1)
 
 
+def _periodic(regime: np.ndarray, period: np.ndarray, K: int) -> np.ndarray:
+    """Which trajectories are periodic with a period their K strobe points hold."""
+    return (regime == int(Regime.PERIODIC)) & (period > 0) & (period <= K)
+
+
+def periodic_cycles(regime: np.ndarray, period: np.ndarray, tail: np.ndarray,
+                    cycle: np.ndarray | None = None) -> np.ndarray:
+    """Each periodic trajectory's cycle points as :func:`identify` reads them, phase-canonical
+    (:func:`rayduff_kernels.classify.canonical_cycle`: the lexicographically smallest point
+    first). ``regime``, ``period`` (n,); ``tail``, ``cycle`` (n, K, 2) (simulate's outputs,
+    flat): a periodic orbit's points are its ``cycle`` output (Newton-corrected) where given,
+    else its tail's last p. Returns (n, K, 2), NaN beyond p and for rows not periodic."""
+    regime = np.asarray(regime).astype(np.int64)
+    period = np.asarray(period).astype(np.int64)
+    src = np.array(tail, dtype=np.float64)
+    K = src.shape[1]
+    periodic = _periodic(regime, period, K)
+    if cycle is not None:
+        cyc = np.asarray(cycle, dtype=np.float64)
+        for p in np.unique(period[periodic]):
+            rows = np.flatnonzero(periodic & (period == p))
+            src[rows] = np.nan
+            src[rows, K - p:] = cyc[rows, :p]
+    return canonical_cycle(src, np.where(periodic, period, 0))
+
+
 def identify(results: Sequence[Mapping[str, np.ndarray]] | Mapping[str, np.ndarray],
              options: ScanOptions | Mapping | None = None, *,
              counted: Sequence[bool] | None = None) -> tuple[list[np.ndarray], dict[str, np.ndarray]]:
@@ -178,19 +205,13 @@ def identify(results: Sequence[Mapping[str, np.ndarray]] | Mapping[str, np.ndarr
     lle2 = np.concatenate([_flat(r, "lle2", 0) for r in results])
     weight = np.concatenate([np.full(int(np.prod(s, dtype=np.int64)), bool(c)) for s, c in zip(shapes, counted)])
     n, K, _ = tail.shape
-    periodic = (regime == int(Regime.PERIODIC)) & (period > 0) & (period <= K)
+    periodic = _periodic(regime, period, K)
     aperiodic = np.isin(regime, _APERIODIC)
     members = np.flatnonzero(periodic | aperiodic)
     cls = np.where(periodic, period, 0)
-    # a periodic orbit's points: its ``cycle`` output (Newton-corrected), else its tail's last p
-    src = tail.copy()
-    if all("cycle" in r for r in results):
-        cyc = np.concatenate([_flat(r, "cycle", 2) for r in results], axis=0)
-        for p in np.unique(period[periodic]):
-            rows = np.flatnonzero(periodic & (period == p))
-            src[rows] = np.nan
-            src[rows, K - p:] = cyc[rows, :p]
-    cycles = canonical_cycle(src, np.where(periodic, period, 0))
+    cyc = np.concatenate([_flat(r, "cycle", 2) for r in results], axis=0) if all("cycle" in r for r in results) \
+        else None
+    cycles = periodic_cycles(regime, period, tail, cyc)
     # each member's points: the cycle (periodic) or the finite tail points (aperiodic)
     pts = np.where(periodic[:, None, None], cycles, tail)[members]
     ok = np.isfinite(pts).all(axis=-1)

@@ -59,7 +59,6 @@ from typing import Any
 import numpy as np
 
 import rayduff_kernels as rk
-from rayduff_kernels.classify import canonical_cycle
 from rayduff_kernels.scan import tail_length
 from rayduff_kernels.types import REGIME_FLAGS, SENSITIVE_FLAGS, Regime, fill_value
 from rayduff_kernels.validation import Option
@@ -304,17 +303,7 @@ def points_values(spec, data: dict[str, np.ndarray], indices: np.ndarray) -> dic
     """A refined map's computed points (``data``: simulate's outputs at the flat grid points
     ``indices``, 1-D in their order, with their twins'): their cycle keys, their own index as
     the point whose attractor they share, and their part (:func:`chunk_part` plus ``index``)."""
-    regime = np.asarray(data["regime"]).astype(np.int64)
-    period = np.asarray(data["period"]).astype(np.int64)
-    cyc = np.asarray(data["cycle"], dtype=np.float64)
-    K = cyc.shape[1]
-    periodic = (regime == int(Regime.PERIODIC)) & (period > 0) & (period <= K)
-    # the points identify() reads: each periodic orbit's p cycle points, last in a NaN row
-    src = np.full(cyc.shape, np.nan)
-    for p in np.unique(period[periodic]):
-        rows = np.flatnonzero(periodic & (period == p))
-        src[rows, K - p:] = cyc[rows, :p]
-    first = canonical_cycle(src, np.where(periodic, period, 0))[:, 0]
+    first = rk.periodic_cycles(data["regime"], data["period"], data["tail"], data["cycle"])[:, 0]
     part = chunk_part(spec, data)
     part["index"] = np.asarray(indices, dtype=np.int64)
     return {CYCLE_X: first[:, 0], CYCLE_V: first[:, 1], SOURCE: np.asarray(indices, dtype=np.int64),
