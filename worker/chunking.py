@@ -4,13 +4,29 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["choose_chunks", "square_chunks", "default_chunk_points", "DEFAULT_CHUNK_SHARE", "DEFAULT_CHUNK_MIN", "DEFAULT_CHUNK_MAX"]
+__all__ = ["choose_chunks", "square_chunks", "default_chunk_points", "chunk_grid", "chunk_slices", "DEFAULT_CHUNK_SHARE",
+           "DEFAULT_CHUNK_MIN", "DEFAULT_CHUNK_MAX"]
 
 #: A job's default chunk size (``options.chunk_points`` not given): 1/DEFAULT_CHUNK_SHARE of its
 #: grid points, within [DEFAULT_CHUNK_MIN, DEFAULT_CHUNK_MAX] (:func:`default_chunk_points`).
 DEFAULT_CHUNK_SHARE = 8
 DEFAULT_CHUNK_MIN = 256
 DEFAULT_CHUNK_MAX = 1024
+
+
+def chunk_grid(shape: tuple[int, ...], chunks: tuple[int, ...]) -> tuple[int, ...]:
+    """Number of chunks along each dimension of a grid of lengths ``shape`` cut in ``chunks``."""
+    return tuple(-(-n // c) for n, c in zip(shape, chunks))
+
+
+def chunk_slices(shape: tuple[int, ...], chunks: tuple[int, ...], index: int) -> tuple[slice, ...]:
+    """The slices, one per dimension, of chunk ``index`` (C order over :func:`chunk_grid`): the
+    numbering of a job's chunk tasks (:meth:`worker.planning.Plan.block`)."""
+    out = []
+    for n, c, g in zip(reversed(shape), reversed(chunks), reversed(chunk_grid(shape, chunks))):
+        index, j = divmod(index, g)
+        out.append(slice(j * c, min(n, (j + 1) * c)))
+    return tuple(reversed(out))
 
 
 def default_chunk_points(points: int) -> int:

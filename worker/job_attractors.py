@@ -63,6 +63,7 @@ from rayduff_kernels.scan import tail_length
 from rayduff_kernels.types import REGIME_FLAGS, SENSITIVE_FLAGS, Regime, fill_value
 from rayduff_kernels.validation import Option
 
+from .chunking import chunk_grid, chunk_slices
 from .lattice import Decider
 from .refinement import COMPUTED, REFINE_LEVELS, part_index, refined
 from .types import CHUNK_PART, ShouldStop, StageTask
@@ -323,13 +324,6 @@ def merge_task(spec, plan) -> StageTask:
     return StageTask(MERGE_TASK, depends_on=depends, cost=0.01 * math.prod(plan.shape), payload=payload)
 
 
-def _blocks(shape, chunks):
-    """Each chunk's slices, in the plan's numbering (C order over the chunk grid)."""
-    grid = [-(-n // c) for n, c in zip(shape, chunks)]
-    for multi in np.ndindex(*grid):
-        yield tuple(slice(i * c, min(n, (i + 1) * c)) for i, c, n in zip(multi, chunks, shape))
-
-
 def _offset_twin(spec) -> int | None:
     """Which twin is the offset one (None for half_step twins only)."""
     return {"offset": 0, "both": 0}.get(spec.scan_options.twin)
@@ -367,7 +361,8 @@ def _chunk_ids(task, store, should_stop):
     """A map not refined: every chunk's part (one per chunk task), merged; (catalogue, ids,
     twins' ids, the points checked: all)."""
     shape = tuple(task.payload["shape"])
-    blocks = list(_blocks(shape, tuple(task.payload["chunks"])))
+    chunks = tuple(task.payload["chunks"])
+    blocks = [chunk_slices(shape, chunks, c) for c in range(math.prod(chunk_grid(shape, chunks)))]
     parts = []
     for c in range(len(blocks)):
         if should_stop():

@@ -25,7 +25,7 @@ import numpy as np
 from rayduff_kernels import steps_per_period
 
 from .checks import check_parts, pooled
-from .chunking import choose_chunks, square_chunks
+from .chunking import choose_chunks, chunk_grid, chunk_slices, square_chunks
 from .refinement import level_stride, refined
 from .types import StageTask
 
@@ -172,7 +172,7 @@ class Plan:
     @property
     def grid(self) -> tuple[int, ...]:
         """Number of chunks along each dimension."""
-        return tuple(-(-n // c) for n, c in zip(self.shape, self.chunks))
+        return chunk_grid(self.shape, self.chunks)
 
     @property
     def n_chunks(self) -> int:
@@ -182,11 +182,7 @@ class Plan:
         """Grid dimension → slice of chunk ``index`` (C order over :attr:`grid`)."""
         if not 0 <= index < self.n_chunks:
             raise IndexError(f"chunk {index} outside 0..{self.n_chunks - 1}")
-        out = {}
-        for dim, n, c, g in zip(reversed(self.dims), reversed(self.shape), reversed(self.chunks), reversed(self.grid)):
-            index, j = divmod(index, g)
-            out[dim] = slice(j * c, min(n, (j + 1) * c))
-        return {d: out[d] for d in self.dims}
+        return dict(zip(self.dims, chunk_slices(self.shape, self.chunks, index)))
 
     def __iter__(self) -> Iterator[tuple[int, dict[str, slice]]]:
         for i in range(self.n_chunks):
