@@ -40,6 +40,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
+from .basin_metrics import binomial_share
 from .classify import canonical_cycle
 from .options import ScanOptions
 from .types import Regime
@@ -420,9 +421,7 @@ def catalogue_table(catalogue: Mapping[str, np.ndarray]) -> dict[str, np.ndarray
     period = catalogue["period"]
     rc = catalogue["regime_counts"]
     kind = np.where(period > 0, int(Regime.PERIODIC), np.argmax(rc, axis=1)).astype(np.int8)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        f = count / n if n else np.full(count.shape, np.nan)
-        se = np.sqrt(f * (1 - f) / n) if n else np.full(count.shape, np.nan)
+    f, se = binomial_share(count, n)
     return {
         "kind": kind, "period": period.astype(np.int16), "representative": catalogue["representative"],
         "lle": _dequantise(catalogue["lle_sum"], catalogue["lle_count"]),

@@ -33,7 +33,7 @@ from typing import Callable
 
 import numpy as np
 
-__all__ = ["basin_fractions", "basin_entropy", "uncertainty_exponent", "pair_sampling"]
+__all__ = ["basin_fractions", "binomial_share", "basin_entropy", "uncertainty_exponent", "pair_sampling"]
 
 
 def basin_fractions(labels: np.ndarray, sensitive: np.ndarray | None = None) -> dict[str, np.ndarray]:
@@ -49,19 +49,27 @@ def basin_fractions(labels: np.ndarray, sensitive: np.ndarray | None = None) -> 
         flag = np.asarray(sensitive).ravel() == 1
         r = _shares(lab[~flag], outcome)
         out.update({f"{k}_robust": v for k, v in r.items() if k != "outcome"})
-        n = lab.size
-        s = float(flag.mean()) if n else math.nan
-        out["sensitive_fraction"] = np.float64(s)
-        out["sensitive_fraction_stderr"] = np.float64(math.sqrt(s * (1 - s) / n) if n else math.nan)
+        s, se = binomial_share(int(flag.sum()), lab.size)
+        out["sensitive_fraction"], out["sensitive_fraction_stderr"] = np.float64(s), np.float64(se)
     return out
+
+
+def binomial_share(count, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The share f = ``count`` / ``n`` (a count or an array of them, of ``n`` points) and its
+    binomial standard error sqrt(f (1 - f) / n), the points taken as a sample; both NaN where
+    ``n`` is 0. Returns float64 arrays of ``count``'s shape (0-d for a number)."""
+    count = np.asarray(count)
+    n = int(n)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        f = count / n if n else np.full(count.shape, np.nan)
+        se = np.sqrt(f * (1 - f) / n) if n else np.full(count.shape, np.nan)
+    return f, se
 
 
 def _shares(lab: np.ndarray, outcome: np.ndarray) -> dict[str, np.ndarray]:
     n = lab.size
     count = np.array([(lab == o).sum() for o in outcome], dtype=np.int64)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        f = count / n if n else np.full(count.shape, np.nan)
-        se = np.sqrt(f * (1 - f) / n) if n else np.full(count.shape, np.nan)
+    f, se = binomial_share(count, n)
     return {"outcome": outcome, "count": count, "fraction": f, "fraction_stderr": se, "n": np.int64(n)}
 
 

@@ -216,9 +216,8 @@ def catalogue_block(results: Mapping[str, np.ndarray], n_values: int, n_initial:
         out["candidate_x"][i, :k] = tab["representative"][keep, :, 0]
         out["candidate_v"][i, :k] = tab["representative"][keep, :, 1]
         for name, code in (("escaped", ESCAPED), ("unsettled", UNSETTLED)):
-            f = float(np.sum(ids == code)) / n_initial
-            out[f"{name}_fraction"][i] = f
-            out[f"{name}_fraction_stderr"][i] = math.sqrt(f * (1.0 - f) / n_initial)
+            out[f"{name}_fraction"][i], out[f"{name}_fraction_stderr"][i] = rk.binomial_share(np.sum(ids == code),
+                                                                                             n_initial)
         resolved = part["resolved"]
         out["resolved"][i] = resolved
         out["checked_points"][i] = int(np.sum(resolved >= 0))
@@ -264,9 +263,8 @@ def follow(candidates: Mapping[str, np.ndarray], values: np.ndarray, max_attract
                 continue
             track[j] = a
             present[i, a] = True
-            f = float(count[i, j]) / n_initial
-            out["attractor_fraction"][i, a] = f
-            out["attractor_fraction_stderr"][i, a] = math.sqrt(f * (1.0 - f) / n_initial)
+            out["attractor_fraction"][i, a], out["attractor_fraction_stderr"][i, a] = rk.binomial_share(count[i, j],
+                                                                                                     n_initial)
             out["attractor_count"][i, a] = count[i, j]
             for src, dst in (("candidate_period", "attractor_period"), ("candidate_kind", "attractor_kind"),
                              ("candidate_lle", "attractor_lle")):
