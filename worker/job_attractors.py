@@ -344,11 +344,9 @@ def run_merge(spec, task: StageTask, store, should_stop: ShouldStop) -> int | No
     values.update(_metrics(spec, ids, twins, checked))
     if should_stop():
         return None
-    group = store.open_group("r+")
-    for name, v in values.items():
-        group[name][...] = np.asarray(v).astype(group[name].dtype, copy=False)
-    group[SENSITIVE][...] = sensitive
-    group[ATTRACTOR][...] = ids.astype(np.int32)  # last: where it is present, the catalogue is written
+    values[SENSITIVE] = sensitive
+    values[ATTRACTOR] = ids.astype(np.int32)
+    store.write_whole(values, last=ATTRACTOR)  # last: where it is present, the catalogue is written
     return int(ids.size)
 
 
@@ -408,9 +406,9 @@ def _refined_ids(spec, task, store, should_stop):
         ids[p["index"]] = rk.relabel(p["ids"], m)
         for j, t in enumerate(twins):
             t[p["index"]] = rk.relabel(p[f"twin{j}_ids"], m)
-    group = store.open_group("r")
-    computed = np.asarray(group[COMPUTED][...]).ravel() == 1
-    source = np.asarray(group[SOURCE][...]).ravel()
+    stored = store.read_whole((COMPUTED, SOURCE))
+    computed = stored[COMPUTED].ravel() == 1
+    source = stored[SOURCE].ravel()
     if not np.array_equal(ids != _UNLABELLED, computed):
         raise RuntimeError("the level tasks' parts do not label exactly the computed points of the refined map")
     inferred = ~computed

@@ -197,6 +197,15 @@ class JobStore:
         with ThreadPoolExecutor(max_workers=max(1, min(len(names), _WRITE_THREADS))) as pool:
             return dict(zip(names, pool.map(get, names)))
 
+    def read_whole(self, names) -> dict[str, np.ndarray]:
+        """The variables ``names`` whole, as stored (:meth:`read_region` over all of each)."""
+        return self.read_region(names, (...,))
+
+    def write_whole(self, arrays: Mapping[str, np.ndarray], last: str | None = None) -> None:
+        """Write each array as its variable's whole value, ``last`` after every other one
+        (:meth:`write_region`): what a stage task writing job-level results (a reduce) writes."""
+        self.write_region(arrays, {k: tuple(slice(0, n) for n in np.shape(a)) for k, a in arrays.items()}, last=last)
+
     # ------------------------------------------------------------------ check records
     def _check_path(self, part: int) -> str:
         return f"{self.path}/{CHECKS}/{int(part)}.npz"

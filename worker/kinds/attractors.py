@@ -426,16 +426,14 @@ class Attractors(Kind):
     def run_stage_task(self, spec, task, store, should_stop):
         if task.name != "follow":
             return super().run_stage_task(spec, task, store, should_stop)
-        group = store.open_group("r")
-        names = ("candidate_count", "candidate_period", "candidate_kind", "candidate_lle", "candidate_x",
-                 "candidate_v", "candidate_id")
-        candidates = {n: np.asarray(group[n][...]) for n in names}
+        candidates = store.read_whole(("candidate_count", "candidate_period", "candidate_kind", "candidate_lle",
+                                        "candidate_x", "candidate_v", "candidate_id"))
         name = self.parameter(spec)
         out = follow(candidates, np.asarray(spec.axes[name], dtype=float), spec.options["max_attractors"],
                      spec.options["match_distance"])
         if should_stop():
             return None
-        store.write_region(out, {k: tuple(slice(0, n) for n in np.shape(a)) for k, a in out.items()})
+        store.write_whole(out)
         return int(len(spec.axes[name]))
 
     # ---------------------------------------------------------------- presentation
