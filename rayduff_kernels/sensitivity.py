@@ -43,13 +43,19 @@ from .rhs import ROW
 from .scan import TANGENTS, _agreement, _check_selection, _half_step_table, _PUBLIC, _run, as_options, CHECK_KEYS
 from .types import SENSITIVE_FLAGS
 
-__all__ = ["simulate_twins", "sensitivity_flags", "final_state_sensitivity", "uncertainty_sample"]
+__all__ = ["simulate_twins", "twin_kinds", "sensitivity_flags", "final_state_sensitivity", "uncertainty_sample"]
 
 
 def _finish(raw: dict, shape: tuple[int, ...], resolved: np.ndarray) -> dict[str, np.ndarray]:
     raw = dict(raw)
     raw["resolved"] = resolved
     return {k: raw[k].reshape(shape + raw[k].shape[1:]) for k in _PUBLIC}
+
+
+def twin_kinds(twin: str) -> tuple[str, ...]:
+    """The twins each point runs for option ``twin`` (offset, half_step or both), in the order
+    :func:`simulate_twins` returns them: the offset twin first."""
+    return {"offset": ("offset",), "half_step": ("half_step",), "both": ("offset", "half_step")}[twin]
 
 
 def simulate_twins(params: Mapping[str, object] | None = None, options: ScanOptions | Mapping | None = None, *,
@@ -65,7 +71,8 @@ def simulate_twins(params: Mapping[str, object] | None = None, options: ScanOpti
     n = table.shape[1]
     keys = [k for k in _PUBLIC if k != "resolved"] + ["limited"]
     twins = []
-    if opts.twin in ("offset", "both"):
+    kinds = twin_kinds(opts.twin)
+    if "offset" in kinds:
         off = table.copy()
         off[ROW["x0"]] += opts.twin_offset
         off[ROW["v0"]] += opts.twin_offset
@@ -74,7 +81,7 @@ def simulate_twins(params: Mapping[str, object] | None = None, options: ScanOpti
         twins.append({k: raw[k][n:] for k in keys})
     else:
         pts = _run(table, opts, tangents, factor=1)
-    if opts.twin in ("half_step", "both"):
+    if "half_step" in kinds:
         twins.append(_run(table, opts, tangents, factor=2))
     resolved = np.full(n, -1, dtype=np.int8)
     sel = _check_selection(table, opts)

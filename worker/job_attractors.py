@@ -326,7 +326,8 @@ def merge_task(spec, plan) -> StageTask:
 
 def _offset_twin(spec) -> int | None:
     """Which twin is the offset one (None for half_step twins only)."""
-    return {"offset": 0, "both": 0}.get(spec.scan_options.twin)
+    kinds = rk.twin_kinds(spec.scan_options.twin)
+    return kinds.index("offset") if "offset" in kinds else None
 
 
 def run_merge(spec, task: StageTask, store, should_stop: ShouldStop) -> int | None:

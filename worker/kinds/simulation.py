@@ -79,7 +79,7 @@ def simulate_points(
     # points ordered by their step count, or a scan over Omega would run mostly padding.
     Omega = omegas(spec, points, n)
     order = np.argsort(steps_per_period(Omega, options), kind="stable")
-    twins = _twin_count(options) if twin_keys else 0
+    twins = len(rk.twin_kinds(options.twin)) if twin_keys else 0
     names = tuple(keys) + tuple(twin_key(i, k) for i in range(twins) for k in twin_keys)
     parts: dict[str, list[np.ndarray]] = {k: [] for k in names}
     for lo in range(0, n, SUBBLOCK_POINTS):
@@ -102,11 +102,6 @@ def simulate_points(
         arr[order] = ordered
         flat[k] = arr
     return flat
-
-
-def _twin_count(options) -> int:
-    """Twins per point of ``options.twin``: offset or half_step one, both two."""
-    return 2 if options.twin == "both" else 1
 
 
 def simulate_block(
