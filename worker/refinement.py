@@ -159,30 +159,30 @@ def coarse_block(kind: "Kind", spec, block: Block, should_stop: ShouldStop) -> d
     s = level_stride(spec, 0)
     mask = on_lattice(ranges[0], shape[0], s)[:, None] & on_lattice(ranges[1], shape[1], s)[None, :]
     out = _empty(kind, spec, mask.shape)
-    done = _compute_into(kind, spec, block, mask, out, should_stop)
-    if done is False:
+    part = _compute_into(kind, spec, block, mask, out, should_stop)
+    if part is None:
         return None
-    if done is not True:
-        out[CHUNK_PART] = done
+    if part:
+        out[CHUNK_PART] = part
     return out
 
 
 def _compute_into(kind: "Kind", spec, block: Block, mask: np.ndarray, out: dict[str, np.ndarray],
-                  should_stop: ShouldStop):
+                  should_stop: ShouldStop) -> dict[str, np.ndarray] | None:
     """Compute the points ``mask`` of ``block`` into the block's arrays ``out`` (marked computed).
-    Returns False if stopped, else the part the kind returned for the points (a dict), or True
-    where it returned none."""
+    Returns None if stopped, else the part the kind returned for the points (empty where it
+    returned none or no point was computed)."""
     if not mask.any():
-        return True
+        return {}
     idx = flat_indices(spec, block, spec.shape).reshape(mask.shape)[mask]
     values = kind.compute_points(spec, idx, should_stop)
     if values is None:
-        return False
-    part = values.pop(CHUNK_PART, None)
+        return None
+    part = values.pop(CHUNK_PART, {})
     for name, v in values.items():
         out[name][mask] = v
     out[COMPUTED][mask] = 1
-    return True if part is None else part
+    return part
 
 
 # ---------------------------------------------------------------------- levels 1..: stage tasks
@@ -247,15 +247,15 @@ def run_level(kind: "Kind", spec, task: StageTask, store, should_stop: ShouldSto
     if not (compute.any() or infer.any()):
         return 0  # every point of the chunk known already (a uniform region): nothing to write
     block = {d: slice(lo, hi) for d, (lo, hi) in zip(dims, target)}
-    done = _compute_into(kind, spec, block, compute, out, should_stop)
-    if done is False:
+    part = _compute_into(kind, spec, block, compute, out, should_stop)
+    if part is None:
         return None
     if infer.any():
         _infer(kind, spec, step, lattice_values, out, infer)
     if should_stop():
         return None
-    if done is not True:  # what the computed points found, for a later stage task: before the region
-        store.write_part(int(task.payload["part"]), done)
+    if part:  # what the computed points found, for a later stage task: before the region
+        store.write_part(int(task.payload["part"]), part)
     region = {name: tuple(slice(lo, hi) for lo, hi in target) for name in names}
     store.write_region(out, region, last=kind.marker)
     return int(compute.sum())
