@@ -43,7 +43,7 @@ from scipy.sparse.csgraph import connected_components
 from .basin_metrics import binomial_share
 from .classify import canonical_cycle
 from .options import ScanOptions
-from .types import Regime
+from .types import APERIODIC_REGIMES, Regime
 
 __all__ = ["ESCAPED_ID", "UNSETTLED_ID", "identify", "merge", "relabel", "catalogue_table", "CATALOGUE_KEYS",
            "periodic_cycles"]
@@ -64,7 +64,6 @@ _QMAX = float(1 << 23)
 CATALOGUE_KEYS = ("period", "key", "count", "regime_counts", "lle_sum", "lle2_sum", "lle_count", "lle2_count",
                   "representative", "rep_key", "cell_key", "cell_attractor", "n_points", "n_escaped", "n_unsettled")
 
-_APERIODIC = (int(Regime.QUASIPERIODIC), int(Regime.CHAOTIC), int(Regime.WEAKLY_CHAOTIC))
 _N_REGIMES = len(Regime)
 
 
@@ -207,7 +206,7 @@ def identify(results: Sequence[Mapping[str, np.ndarray]] | Mapping[str, np.ndarr
     weight = np.concatenate([np.full(int(np.prod(s, dtype=np.int64)), bool(c)) for s, c in zip(shapes, counted)])
     n, K, _ = tail.shape
     periodic = _periodic(regime, period, K)
-    aperiodic = np.isin(regime, _APERIODIC)
+    aperiodic = np.isin(regime, APERIODIC_REGIMES)
     members = np.flatnonzero(periodic | aperiodic)
     cls = np.where(periodic, period, 0)
     cyc = np.concatenate([_flat(r, "cycle", 2) for r in results], axis=0) if all("cycle" in r for r in results) \

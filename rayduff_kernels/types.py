@@ -8,7 +8,7 @@ from enum import IntEnum
 import numpy as np
 
 __all__ = ["Regime", "Outcome", "REGIME_FLAGS", "RESOLVED_FLAGS", "OUTCOME_FLAGS", "SENSITIVE_FLAGS",
-           "FILL_VALUES", "fill_value", "flag_attrs", "MAX_PERIOD"]
+           "FILL_VALUES", "fill_value", "flag_attrs", "MAX_PERIOD", "APERIODIC_REGIMES"]
 
 
 class Regime(IntEnum):
@@ -38,6 +38,11 @@ class Regime(IntEnum):
     CHAOTIC = 3
     UNSETTLED = 4
     WEAKLY_CHAOTIC = 5
+
+
+#: The regimes of a bounded, settled orbit that does not repeat: those of an aperiodic attractor
+#: (:func:`rayduff_kernels.attractors.identify` joins them by the cells their strobe points occupy).
+APERIODIC_REGIMES = (int(Regime.QUASIPERIODIC), int(Regime.CHAOTIC), int(Regime.WEAKLY_CHAOTIC))
 
 
 class Outcome(IntEnum):

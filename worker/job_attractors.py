@@ -54,13 +54,14 @@ is NaN.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
 import rayduff_kernels as rk
 from rayduff_kernels.scan import tail_length
-from rayduff_kernels.types import REGIME_FLAGS, SENSITIVE_FLAGS, Regime, fill_value
+from rayduff_kernels.types import APERIODIC_REGIMES, REGIME_FLAGS, SENSITIVE_FLAGS, fill_value
 from rayduff_kernels.validation import Option
 
 from .chunking import chunk_grid, chunk_slices
@@ -69,7 +70,7 @@ from .refinement import COMPUTED, REFINE_LEVELS, part_index, refined
 from .types import CHUNK_PART, ShouldStop, StageTask
 
 __all__ = ["SENSITIVITY", "MAX_ATTRACTORS", "ENTROPY_BOX", "OPTIONS", "MERGE_TASK", "ATTRACTOR", "ATTRACTOR_DIM",
-           "SENSITIVE", "SOURCE", "CYCLE_X", "CYCLE_V", "APERIODIC", "labels_attractors", "twin_keys", "twin_key",
+           "SENSITIVE", "SOURCE", "CYCLE_X", "CYCLE_V", "labels_attractors", "twin_keys", "twin_key",
            "is_twin_key", "trailing_dims", "variables", "point_variables", "deciders", "coords", "chunk_part",
            "points_values", "merge_task", "run_merge", "separations"]
 
@@ -104,8 +105,6 @@ SENSITIVE = "sensitive"
 CYCLE_X, CYCLE_V = "cycle_x", "cycle_v"
 #: A refined map: the flat index of the computed point whose attractor a point shares.
 SOURCE = "attractor_source"
-#: The regimes of aperiodic orbits: a refined map refines every cell whose stencil holds one.
-APERIODIC = (int(Regime.QUASIPERIODIC), int(Regime.CHAOTIC), int(Regime.WEAKLY_CHAOTIC))
 #: Simulate's outputs the identification needs (beside the stored variables).
 _IDENTIFY_KEYS = ("regime", "period", "tail", "cycle", "lle", "lle2")
 _CAT = "cat_"
@@ -134,11 +133,8 @@ def deciders(spec, base: tuple[Decider, ...]) -> tuple[Decider, ...]:
     cells, which no single point's key can name independently of the chunking (two points on one
     chaotic attractor occupy different cells): a cell with one in its stencil is refined down to
     the requested resolution, so every aperiodic point is computed."""
-    out = []
-    for d in base:
-        out.append(Decider(d.variable, d.tolerance, d.scale, tuple(d.never) + APERIODIC) if d.variable == "regime"
-                   else d)
-    return tuple(out) + (Decider(CYCLE_X, "cycle_tol", 0.5), Decider(CYCLE_V, "cycle_tol", 0.5))
+    out = tuple(replace(d, never=tuple(d.never) + APERIODIC_REGIMES) if d.variable == "regime" else d for d in base)
+    return out + (Decider(CYCLE_X, "cycle_tol", 0.5), Decider(CYCLE_V, "cycle_tol", 0.5))
 
 
 def point_variables(spec) -> list[tuple[str, tuple[str, ...], str, dict]]:
