@@ -426,51 +426,47 @@ def _catalogue_values(spec, merged, ids, sensitive, checked) -> dict[str, Any]:
     m = min(found, n_max)
     fr = rk.basin_fractions(ids[checked], None if sensitive is None else sensitive[checked])
     row = {int(o): i for i, o in enumerate(fr["outcome"])}
-    every = fr
-    if not checked.all():  # a refined map: the catalogue counted its computed points; count them all
-        every = rk.basin_fractions(ids)
-        at = {int(o): i for i, o in enumerate(every["outcome"])}
-        pick = np.array([at.get(a, -1) for a in range(found)], dtype=np.int64)
-        hit = pick >= 0
-        for key in ("count", "fraction", "fraction_stderr"):
-            col = np.zeros(found, dtype=np.asarray(every[key]).dtype)
-            col[hit] = np.asarray(every[key])[pick[hit]]
-            tab[key] = col
+    # the counts and fractions are of every point (a refined map's catalogue counted its computed ones)
+    every = fr if checked.all() else rk.basin_fractions(ids)
     row_all = {int(o): i for i, o in enumerate(every["outcome"])}
 
-    def pad(a, dtype, fill):
-        out = np.full((n_max,) + np.shape(a)[1:], fill, dtype=dtype)
+    def pad(a, dtype):
+        out = np.full((n_max,) + np.shape(a)[1:], fill_value(dtype), dtype=dtype)
         out[:m] = np.asarray(a)[:m]
         return out
 
+    def of_every(key, a):
+        """``basin_fractions``' ``key`` of outcome ``a`` over every point (0 where none reaches it)."""
+        return every[key][row_all[a]] if a in row_all else 0
+
     def share(key, a):
-        """``basin_fractions``' ``key`` of outcome ``a`` (0 where no point reaches it)."""
+        """``basin_fractions``' ``key`` of outcome ``a`` over the checked points (0 where none
+        reaches it; NaN without twins)."""
+        if sensitive is None:
+            return math.nan
         return float(fr[key][row[a]]) if a in row else 0.0
 
     rep = np.asarray(tab["representative"])[:, :K] if found else np.zeros((0, K, 2))
     out = {
-        "attractor_kind": pad(tab["kind"], np.int8, fill_value("int8")),
-        "attractor_period": pad(tab["period"], np.int16, fill_value("int16")),
-        "attractor_x": pad(rep[..., 0], np.float64, np.nan),
-        "attractor_v": pad(rep[..., 1], np.float64, np.nan),
-        "attractor_lle": pad(tab["lle"], np.float64, np.nan),
-        "attractor_lle2": pad(tab["lle2"], np.float64, np.nan),
-        "attractor_count": pad(tab["count"], np.int64, fill_value("int64")),
-        "attractor_fraction": pad(tab["fraction"], np.float64, np.nan),
-        "attractor_fraction_stderr": pad(tab["fraction_stderr"], np.float64, np.nan),
+        "attractor_kind": pad(tab["kind"], np.int8),
+        "attractor_period": pad(tab["period"], np.int16),
+        "attractor_x": pad(rep[..., 0], np.float64),
+        "attractor_v": pad(rep[..., 1], np.float64),
+        "attractor_lle": pad(tab["lle"], np.float64),
+        "attractor_lle2": pad(tab["lle2"], np.float64),
+        "attractor_count": pad([of_every("count", a) for a in range(m)], np.int64),
+        "attractor_fraction": pad([of_every("fraction", a) for a in range(m)], np.float64),
+        "attractor_fraction_stderr": pad([of_every("fraction_stderr", a) for a in range(m)], np.float64),
+        "attractor_fraction_robust": pad([share("fraction_robust", a) for a in range(m)], np.float64),
+        "attractor_fraction_robust_stderr": pad([share("fraction_stderr_robust", a) for a in range(m)], np.float64),
         "attractors_found": np.int32(found),
     }
-    robust = [share("fraction_robust", a) for a in range(m)] if sensitive is not None else [math.nan] * m
-    robust_se = [share("fraction_stderr_robust", a) for a in range(m)] if sensitive is not None else [math.nan] * m
-    out["attractor_fraction_robust"] = pad(robust, np.float64, np.nan)
-    out["attractor_fraction_robust_stderr"] = pad(robust_se, np.float64, np.nan)
     for name, a in (("escaped", rk.ESCAPED_ID), ("unsettled", rk.UNSETTLED_ID)):
         for suffix in ("", "_stderr"):
-            out[f"{name}_fraction{suffix}"] = float(every[f"fraction{suffix}"][row_all[a]]) if a in row_all else 0.0
-            out[f"{name}_fraction_robust{suffix}"] = share(f"fraction{suffix}_robust", a) if sensitive is not None \
-                else math.nan
-    out["sensitive_fraction"] = float(fr["sensitive_fraction"]) if sensitive is not None else math.nan
-    out["sensitive_fraction_stderr"] = float(fr["sensitive_fraction_stderr"]) if sensitive is not None else math.nan
+            out[f"{name}_fraction{suffix}"] = float(of_every(f"fraction{suffix}", a))
+            out[f"{name}_fraction_robust{suffix}"] = share(f"fraction{suffix}_robust", a)
+    for key in ("sensitive_fraction", "sensitive_fraction_stderr"):
+        out[key] = float(fr[key]) if sensitive is not None else math.nan
     return out
 
 
