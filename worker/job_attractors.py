@@ -71,7 +71,7 @@ from .types import CHUNK_PART, ShouldStop, StageTask
 
 __all__ = ["SENSITIVITY", "MAX_ATTRACTORS", "ENTROPY_BOX", "OPTIONS", "MERGE_TASK", "ATTRACTOR", "ATTRACTOR_DIM",
            "SENSITIVE", "SOURCE", "CYCLE_X", "CYCLE_V", "labels_attractors", "twin_keys", "twin_key",
-           "is_twin_key", "trailing_dims", "variables", "point_variables", "deciders", "coords", "chunk_part",
+           "trailing_dims", "variables", "point_variables", "deciders", "coords", "chunk_part",
            "points_values", "merge_task", "run_merge", "separations"]
 
 SENSITIVITY = Option(
@@ -189,10 +189,6 @@ def coords(spec) -> dict[str, tuple]:
 def twin_key(i: int, key: str) -> str:
     """The name under which output ``key`` of a point's ``i``-th sensitivity twin is returned."""
     return f"twin{i}_{key}"
-
-
-def is_twin_key(name: str) -> bool:
-    return name.startswith("twin") and "_" in name and name[4:name.index("_")].isdigit()
 
 
 def variables(spec) -> list[tuple[str, tuple[str, ...], str, dict]]:

@@ -18,7 +18,7 @@ from rayduff_kernels import CHECK_KEYS, LANES, resolution_agreement, steps_per_p
 from rayduff_kernels.types import REGIME_FLAGS, RESOLVED_FLAGS
 
 from ..grid import flat_indices, grid_points, omegas
-from ..job_attractors import is_twin_key, twin_key
+from ..job_attractors import twin_key
 from ..types import Block, FineLookup, ShouldStop
 from .base import Variable
 
@@ -79,8 +79,7 @@ def simulate_points(
     # points ordered by their step count, or a scan over Omega would run mostly padding.
     Omega = omegas(spec, points, n)
     order = np.argsort(steps_per_period(Omega, options), kind="stable")
-    twins = len(rk.twin_kinds(options.twin)) if twin_keys else 0
-    names = tuple(keys) + tuple(twin_key(i, k) for i in range(twins) for k in twin_keys)
+    names = tuple(keys) + _twin_names(options, twin_keys)
     parts: dict[str, list[np.ndarray]] = {k: [] for k in names}
     for lo in range(0, n, SUBBLOCK_POINTS):
         if should_stop():
@@ -88,7 +87,7 @@ def simulate_points(
         idx = order[lo:lo + SUBBLOCK_POINTS]
         params: dict[str, Any] = dict(spec.params)
         params.update({name: values[idx] for name, values in points.items()})
-        if twins:
+        if twin_keys:
             out, twin_out = rk.simulate_twins(params, options, tangents=tangents)
             out = dict(out, **{twin_key(i, k): t[k] for i, t in enumerate(twin_out) for k in twin_keys})
         else:
@@ -102,6 +101,11 @@ def simulate_points(
         arr[order] = ordered
         flat[k] = arr
     return flat
+
+
+def _twin_names(options, twin_keys: tuple[str, ...]) -> tuple[str, ...]:
+    """The names :func:`simulate_points` returns the twins' ``twin_keys`` under (none without)."""
+    return tuple(twin_key(i, k) for i in range(len(rk.twin_kinds(options.twin))) for k in twin_keys)
 
 
 def simulate_block(
@@ -128,5 +132,5 @@ def simulate_block(
             ok = resolution_agreement({k: flat[k][hit] for k in CHECK_KEYS}, outcome, options)
             res = flat["resolved"]
             res[hit] = np.where(res[hit] == 0, 0, ok)  # 0 where the accuracy bound was not met stays 0
-    out = tuple(keys) + tuple(k for k in flat if is_twin_key(k))
+    out = tuple(keys) + _twin_names(options, twin_keys)
     return {k: flat[k].reshape(shape + flat[k].shape[1:]) for k in out}
