@@ -81,7 +81,7 @@ import numpy as np
 import rayduff_kernels as rk
 from rayduff_kernels.model import FIELD_NAMES, get_field
 from rayduff_kernels.scan import tail_length
-from rayduff_kernels.types import REGIME_FLAGS, RESOLVED_FLAGS, Regime, fill_value
+from rayduff_kernels.types import REGIME_FLAGS, RESOLVED_FLAGS, fill_value
 from rayduff_kernels.validation import InputError, Option
 
 from ..types import LimitExceeded, StageTask
@@ -456,10 +456,11 @@ def _kind_name(ds, a: int) -> str:
     ok = np.nan_to_num(np.asarray(ds["attractor_fraction"].isel(attractor_id=a).values, dtype=float)) > 0  # found there
     if not ok.any():
         return "?"
+    from . import reading as R
+
     names = REGIME_FLAGS["flag_meanings"].split()
     pairs = sorted(set(zip(kinds[ok].astype(int), periods[ok].astype(int))))
-    words = [f"period {p}" if k == int(Regime.PERIODIC) else names[k].replace("_", " ") for k, p in pairs]
-    return ", ".join(words)
+    return ", ".join(R.kind_words(names[k], p) for k, p in pairs)
 
 
 def _followed(ds) -> int:

@@ -16,7 +16,7 @@ from rayduff_kernels.model import PARAMETERS, forcing_period
 from ..refinement import COMPUTED
 
 __all__ = ["forcing_periods", "runs", "escape_times", "point_of", "model_params", "COMPUTED", "known_counts",
-           "known_note", "attractors", "attractor_name", "share_text"]
+           "known_note", "attractors", "attractor_name", "kind_words", "share_text"]
 
 
 def forcing_periods(ds, times) -> np.ndarray:
@@ -157,10 +157,15 @@ def attractors(ds) -> dict | None:
     return out
 
 
+def kind_words(kind: str, period: int) -> str:
+    """An attractor's kind (its regime's flag meaning, "weakly_chaotic") and period (0:
+    aperiodic) in words: "period 2", "weakly chaotic"."""
+    return f"period {period}" if period > 0 else kind.replace("_", " ")
+
+
 def attractor_name(entry: dict) -> str:
     """"A0: period 1" / "A2: chaotic" for a catalogue entry of :func:`attractors`."""
-    what = f"period {entry['period']}" if entry["period"] > 0 else entry["kind"].replace("_", " ")
-    return f"A{entry['id']}: {what}"
+    return f"A{entry['id']}: {kind_words(entry['kind'], entry['period'])}"
 
 
 def share_text(f: float, se: float) -> str:
