@@ -66,7 +66,7 @@ from rayduff_kernels.validation import Option
 
 from .chunking import chunk_grid, chunk_slices
 from .lattice import Decider
-from .refinement import COMPUTED, REFINE_LEVELS, part_index, refined
+from .refinement import COMPUTED, REFINE_LEVELS, level_task, part_index, refined
 from .types import CHUNK_PART, ShouldStop, StageTask
 
 __all__ = ["SENSITIVITY", "MAX_ATTRACTORS", "ENTROPY_BOX", "OPTIONS", "MERGE_TASK", "ATTRACTOR", "ATTRACTOR_DIM",
@@ -310,8 +310,7 @@ def merge_task(spec, plan) -> StageTask:
     depends = tuple(range(plan.n_chunks))
     if refined(spec):
         levels = int(spec.options[REFINE_LEVELS.name])
-        last = plan.first_stage + (levels - 2) * plan.n_chunks  # the level tasks come first, in level order
-        depends = tuple(range(last, last + plan.n_chunks))
+        depends = tuple(level_task(plan, levels - 1, c) for c in range(plan.n_chunks))
         payload["parts"] = part_index(levels, 0, plan.n_chunks)
     return StageTask(MERGE_TASK, depends_on=depends, cost=0.01 * math.prod(plan.shape), payload=payload)
 

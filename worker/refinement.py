@@ -55,8 +55,8 @@ if TYPE_CHECKING:  # pragma: no cover
     from .kinds.base import Kind
 
 __all__ = ["REFINE", "REFINE_LEVELS", "REFINE_LLE_TOL", "REFINE_OPTIONS", "COMPUTED", "COMPUTED_ATTRS", "refined",
-           "check_request", "default_chunk_points", "coarse_block", "level_tasks", "is_level_task", "run_level", "finished_attrs",
-           "level_view", "level_stride", "part_index"]
+           "check_request", "default_chunk_points", "coarse_block", "level_tasks", "level_task", "is_level_task",
+           "run_level", "finished_attrs", "level_view", "level_stride", "part_index"]
 
 REFINE = Option(
     "refine", "boolean", False,
@@ -190,6 +190,13 @@ def _ranges(block: Mapping[str, slice], dims) -> tuple[tuple[int, int], ...]:
     return tuple((int(block[d].start), int(block[d].stop)) for d in dims)
 
 
+def level_task(plan, level: int, chunk: int) -> int:
+    """The task number of chunk ``chunk``'s level ``level`` task in ``plan`` (level 0: its chunk
+    task): the level tasks are the plan's first stage tasks, level by level, chunk by chunk
+    (:func:`level_tasks`)."""
+    return int(chunk) if level == 0 else plan.first_stage + (int(level) - 1) * plan.n_chunks + int(chunk)
+
+
 def level_tasks(spec, plan) -> tuple[StageTask, ...]:
     """The stage tasks of a refined ``spec`` (none otherwise): for each level k >= 1 and chunk
     c, in that order, a task depending on the level k - 1 tasks (level 0: the chunk tasks) of
@@ -202,7 +209,6 @@ def level_tasks(spec, plan) -> tuple[StageTask, ...]:
     out = []
     for k in range(1, levels):
         s = strides(levels)[k - 1]
-        before = 0 if k == 1 else plan.first_stage + (k - 2) * n
         for c, ranges in enumerate(blocks):
             spans = [window(lo, hi, shape[i], s) for i, (lo, hi) in enumerate(ranges)]
             near = np.meshgrid(*[np.arange(w0 // plan.chunks[i], (w1 - 1) // plan.chunks[i] + 1)
@@ -210,7 +216,7 @@ def level_tasks(spec, plan) -> tuple[StageTask, ...]:
             chunks = np.ravel_multi_index([m.reshape(-1) for m in near], plan.grid)
             points = int(np.prod([hi - lo for lo, hi in ranges]))
             out.append(StageTask(
-                f"refinement level {k} of chunk {c}", tuple(int(before + ch) for ch in sorted(chunks)),
+                f"refinement level {k} of chunk {c}", tuple(level_task(plan, k - 1, ch) for ch in sorted(chunks)),
                 cost=points / 2 ** k, level=k,
                 payload={_LEVEL: k, "block": {d: list(r) for d, r in zip(dims, ranges)},
                          "part": part_index(k, c, n)},
