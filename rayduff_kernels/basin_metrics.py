@@ -40,7 +40,7 @@ def basin_fractions(labels: np.ndarray, sensitive: np.ndarray | None = None) -> 
     """Share of each outcome: ``labels`` (any shape, int); ``sensitive`` (same shape, bool or
     the int8 flag with 1 = sensitive) optional. Returns ``outcome`` (sorted unique labels),
     ``count``, ``fraction``, ``fraction_stderr`` over all points, ``n``; and with
-    ``sensitive``: ``count_robust``, ``fraction_robust``, ``fraction_robust_stderr`` over the
+    ``sensitive``: ``count_robust``, ``fraction_robust``, ``fraction_stderr_robust`` over the
     points not flagged, ``n_robust``, and ``sensitive_fraction`` (with its standard error)."""
     lab = np.asarray(labels).ravel()
     outcome = np.unique(lab)

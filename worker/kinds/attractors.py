@@ -450,7 +450,8 @@ class Attractors(Kind):
 
 
 def _kind_name(ds, a: int) -> str:
-    """The attractor's kind and period in words, from its most common ones along the parameter."""
+    """The attractor's kinds and periods in words: each distinct (kind, period) it has where it is
+    found along the parameter, in code order."""
     kinds = np.asarray(ds["attractor_kind"].isel(attractor_id=a).values, dtype=float)
     periods = np.asarray(ds["attractor_period"].isel(attractor_id=a).values, dtype=float)
     ok = np.nan_to_num(np.asarray(ds["attractor_fraction"].isel(attractor_id=a).values, dtype=float)) > 0  # found there
