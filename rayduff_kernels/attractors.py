@@ -40,11 +40,13 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
+from .basin_metrics import binomial_share
 from .classify import canonical_cycle
 from .options import ScanOptions
-from .types import Regime
+from .types import APERIODIC_REGIMES, Regime
 
-__all__ = ["ESCAPED_ID", "UNSETTLED_ID", "identify", "merge", "relabel", "catalogue_table", "CATALOGUE_KEYS"]
+__all__ = ["ESCAPED_ID", "UNSETTLED_ID", "identify", "merge", "relabel", "catalogue_table", "CATALOGUE_KEYS",
+           "periodic_cycles"]
 
 #: Attractor id of an escaped trajectory.
 ESCAPED_ID = -1
@@ -62,7 +64,6 @@ _QMAX = float(1 << 23)
 CATALOGUE_KEYS = ("period", "key", "count", "regime_counts", "lle_sum", "lle2_sum", "lle_count", "lle2_count",
                   "representative", "rep_key", "cell_key", "cell_attractor", "n_points", "n_escaped", "n_unsettled")
 
-_APERIODIC = (int(Regime.QUASIPERIODIC), int(Regime.CHAOTIC), int(Regime.WEAKLY_CHAOTIC))
 _N_REGIMES = len(Regime)
 
 
@@ -147,6 +148,32 @@ def _flat(result: Mapping[str, np.ndarray], key: str, trailing: int) -> np.ndarr
     return a.reshape((-1,) + a.shape[a.ndim - trailing:]) if trailing else a.reshape(-1)
 
 
+def _periodic(regime: np.ndarray, period: np.ndarray, K: int) -> np.ndarray:
+    """Which trajectories are periodic with a period their K strobe points hold."""
+    return (regime == int(Regime.PERIODIC)) & (period > 0) & (period <= K)
+
+
+def periodic_cycles(regime: np.ndarray, period: np.ndarray, tail: np.ndarray,
+                    cycle: np.ndarray | None = None) -> np.ndarray:
+    """Each periodic trajectory's cycle points as :func:`identify` reads them, phase-canonical
+    (:func:`rayduff_kernels.classify.canonical_cycle`: the lexicographically smallest point
+    first). ``regime``, ``period`` (n,); ``tail``, ``cycle`` (n, K, 2) (simulate's outputs,
+    flat): a periodic orbit's points are its ``cycle`` output (Newton-corrected) where given,
+    else its tail's last p. Returns (n, K, 2), NaN beyond p and for rows not periodic."""
+    regime = np.asarray(regime).astype(np.int64)
+    period = np.asarray(period).astype(np.int64)
+    src = np.array(tail, dtype=np.float64)
+    K = src.shape[1]
+    periodic = _periodic(regime, period, K)
+    if cycle is not None:
+        cyc = np.asarray(cycle, dtype=np.float64)
+        for p in np.unique(period[periodic]):
+            rows = np.flatnonzero(periodic & (period == p))
+            src[rows] = np.nan
+            src[rows, K - p:] = cyc[rows, :p]
+    return canonical_cycle(src, np.where(periodic, period, 0))
+
+
 def identify(results: Sequence[Mapping[str, np.ndarray]] | Mapping[str, np.ndarray],
              options: ScanOptions | Mapping | None = None, *,
              counted: Sequence[bool] | None = None) -> tuple[list[np.ndarray], dict[str, np.ndarray]]:
@@ -178,19 +205,13 @@ def identify(results: Sequence[Mapping[str, np.ndarray]] | Mapping[str, np.ndarr
     lle2 = np.concatenate([_flat(r, "lle2", 0) for r in results])
     weight = np.concatenate([np.full(int(np.prod(s, dtype=np.int64)), bool(c)) for s, c in zip(shapes, counted)])
     n, K, _ = tail.shape
-    periodic = (regime == int(Regime.PERIODIC)) & (period > 0) & (period <= K)
-    aperiodic = np.isin(regime, _APERIODIC)
+    periodic = _periodic(regime, period, K)
+    aperiodic = np.isin(regime, APERIODIC_REGIMES)
     members = np.flatnonzero(periodic | aperiodic)
     cls = np.where(periodic, period, 0)
-    # a periodic orbit's points: its ``cycle`` output (Newton-corrected), else its tail's last p
-    src = tail.copy()
-    if all("cycle" in r for r in results):
-        cyc = np.concatenate([_flat(r, "cycle", 2) for r in results], axis=0)
-        for p in np.unique(period[periodic]):
-            rows = np.flatnonzero(periodic & (period == p))
-            src[rows] = np.nan
-            src[rows, K - p:] = cyc[rows, :p]
-    cycles = canonical_cycle(src, np.where(periodic, period, 0))
+    cyc = np.concatenate([_flat(r, "cycle", 2) for r in results], axis=0) if all("cycle" in r for r in results) \
+        else None
+    cycles = periodic_cycles(regime, period, tail, cyc)
     # each member's points: the cycle (periodic) or the finite tail points (aperiodic)
     pts = np.where(periodic[:, None, None], cycles, tail)[members]
     ok = np.isfinite(pts).all(axis=-1)
@@ -399,9 +420,7 @@ def catalogue_table(catalogue: Mapping[str, np.ndarray]) -> dict[str, np.ndarray
     period = catalogue["period"]
     rc = catalogue["regime_counts"]
     kind = np.where(period > 0, int(Regime.PERIODIC), np.argmax(rc, axis=1)).astype(np.int8)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        f = count / n if n else np.full(count.shape, np.nan)
-        se = np.sqrt(f * (1 - f) / n) if n else np.full(count.shape, np.nan)
+    f, se = binomial_share(count, n)
     return {
         "kind": kind, "period": period.astype(np.int16), "representative": catalogue["representative"],
         "lle": _dequantise(catalogue["lle_sum"], catalogue["lle_count"]),

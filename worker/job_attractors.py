@@ -54,23 +54,24 @@ is NaN.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
 import rayduff_kernels as rk
-from rayduff_kernels.classify import canonical_cycle
 from rayduff_kernels.scan import tail_length
-from rayduff_kernels.types import REGIME_FLAGS, SENSITIVE_FLAGS, Regime, fill_value
+from rayduff_kernels.types import APERIODIC_REGIMES, REGIME_FLAGS, SENSITIVE_FLAGS, fill_value
 from rayduff_kernels.validation import Option
 
+from .chunking import chunk_grid, chunk_slices
 from .lattice import Decider
-from .refinement import COMPUTED, REFINE_LEVELS, part_index, refined
+from .refinement import COMPUTED, REFINE_LEVELS, level_task, part_index, refined
 from .types import CHUNK_PART, ShouldStop, StageTask
 
 __all__ = ["SENSITIVITY", "MAX_ATTRACTORS", "ENTROPY_BOX", "OPTIONS", "MERGE_TASK", "ATTRACTOR", "ATTRACTOR_DIM",
-           "SENSITIVE", "SOURCE", "CYCLE_X", "CYCLE_V", "APERIODIC", "labels_attractors", "twin_keys", "twin_key",
-           "is_twin_key", "trailing_dims", "variables", "point_variables", "deciders", "coords", "chunk_part",
+           "SENSITIVE", "SOURCE", "CYCLE_X", "CYCLE_V", "labels_attractors", "twin_keys", "twin_key",
+           "trailing_dims", "variables", "point_variables", "deciders", "coords", "chunk_part",
            "points_values", "merge_task", "run_merge", "separations"]
 
 SENSITIVITY = Option(
@@ -104,8 +105,6 @@ SENSITIVE = "sensitive"
 CYCLE_X, CYCLE_V = "cycle_x", "cycle_v"
 #: A refined map: the flat index of the computed point whose attractor a point shares.
 SOURCE = "attractor_source"
-#: The regimes of aperiodic orbits: a refined map refines every cell whose stencil holds one.
-APERIODIC = (int(Regime.QUASIPERIODIC), int(Regime.CHAOTIC), int(Regime.WEAKLY_CHAOTIC))
 #: Simulate's outputs the identification needs (beside the stored variables).
 _IDENTIFY_KEYS = ("regime", "period", "tail", "cycle", "lle", "lle2")
 _CAT = "cat_"
@@ -134,11 +133,8 @@ def deciders(spec, base: tuple[Decider, ...]) -> tuple[Decider, ...]:
     cells, which no single point's key can name independently of the chunking (two points on one
     chaotic attractor occupy different cells): a cell with one in its stencil is refined down to
     the requested resolution, so every aperiodic point is computed."""
-    out = []
-    for d in base:
-        out.append(Decider(d.variable, d.tolerance, d.scale, tuple(d.never) + APERIODIC) if d.variable == "regime"
-                   else d)
-    return tuple(out) + (Decider(CYCLE_X, "cycle_tol", 0.5), Decider(CYCLE_V, "cycle_tol", 0.5))
+    out = tuple(replace(d, never=tuple(d.never) + APERIODIC_REGIMES) if d.variable == "regime" else d for d in base)
+    return out + (Decider(CYCLE_X, "cycle_tol", 0.5), Decider(CYCLE_V, "cycle_tol", 0.5))
 
 
 def point_variables(spec) -> list[tuple[str, tuple[str, ...], str, dict]]:
@@ -193,10 +189,6 @@ def coords(spec) -> dict[str, tuple]:
 def twin_key(i: int, key: str) -> str:
     """The name under which output ``key`` of a point's ``i``-th sensitivity twin is returned."""
     return f"twin{i}_{key}"
-
-
-def is_twin_key(name: str) -> bool:
-    return name.startswith("twin") and "_" in name and name[4:name.index("_")].isdigit()
 
 
 def variables(spec) -> list[tuple[str, tuple[str, ...], str, dict]]:
@@ -304,17 +296,7 @@ def points_values(spec, data: dict[str, np.ndarray], indices: np.ndarray) -> dic
     """A refined map's computed points (``data``: simulate's outputs at the flat grid points
     ``indices``, 1-D in their order, with their twins'): their cycle keys, their own index as
     the point whose attractor they share, and their part (:func:`chunk_part` plus ``index``)."""
-    regime = np.asarray(data["regime"]).astype(np.int64)
-    period = np.asarray(data["period"]).astype(np.int64)
-    cyc = np.asarray(data["cycle"], dtype=np.float64)
-    K = cyc.shape[1]
-    periodic = (regime == int(Regime.PERIODIC)) & (period > 0) & (period <= K)
-    # the points identify() reads: each periodic orbit's p cycle points, last in a NaN row
-    src = np.full(cyc.shape, np.nan)
-    for p in np.unique(period[periodic]):
-        rows = np.flatnonzero(periodic & (period == p))
-        src[rows, K - p:] = cyc[rows, :p]
-    first = canonical_cycle(src, np.where(periodic, period, 0))[:, 0]
+    first = rk.periodic_cycles(data["regime"], data["period"], data["tail"], data["cycle"])[:, 0]
     part = chunk_part(spec, data)
     part["index"] = np.asarray(indices, dtype=np.int64)
     return {CYCLE_X: first[:, 0], CYCLE_V: first[:, 1], SOURCE: np.asarray(indices, dtype=np.int64),
@@ -328,22 +310,15 @@ def merge_task(spec, plan) -> StageTask:
     depends = tuple(range(plan.n_chunks))
     if refined(spec):
         levels = int(spec.options[REFINE_LEVELS.name])
-        last = plan.first_stage + (levels - 2) * plan.n_chunks  # the level tasks come first, in level order
-        depends = tuple(range(last, last + plan.n_chunks))
+        depends = tuple(level_task(plan, levels - 1, c) for c in range(plan.n_chunks))
         payload["parts"] = part_index(levels, 0, plan.n_chunks)
     return StageTask(MERGE_TASK, depends_on=depends, cost=0.01 * math.prod(plan.shape), payload=payload)
 
 
-def _blocks(shape, chunks):
-    """Each chunk's slices, in the plan's numbering (C order over the chunk grid)."""
-    grid = [-(-n // c) for n, c in zip(shape, chunks)]
-    for multi in np.ndindex(*grid):
-        yield tuple(slice(i * c, min(n, (i + 1) * c)) for i, c, n in zip(multi, chunks, shape))
-
-
 def _offset_twin(spec) -> int | None:
     """Which twin is the offset one (None for half_step twins only)."""
-    return {"offset": 0, "both": 0}.get(spec.scan_options.twin)
+    kinds = rk.twin_kinds(spec.scan_options.twin)
+    return kinds.index("offset") if "offset" in kinds else None
 
 
 def run_merge(spec, task: StageTask, store, should_stop: ShouldStop) -> int | None:
@@ -361,11 +336,9 @@ def run_merge(spec, task: StageTask, store, should_stop: ShouldStop) -> int | No
     values.update(_metrics(spec, ids, twins, checked))
     if should_stop():
         return None
-    group = store.open_group("r+")
-    for name, v in values.items():
-        group[name][...] = np.asarray(v).astype(group[name].dtype, copy=False)
-    group[SENSITIVE][...] = sensitive
-    group[ATTRACTOR][...] = ids.astype(np.int32)  # last: where it is present, the catalogue is written
+    values[SENSITIVE] = sensitive
+    values[ATTRACTOR] = ids.astype(np.int32)
+    store.write_whole(values, last=ATTRACTOR)  # last: where it is present, the catalogue is written
     return int(ids.size)
 
 
@@ -378,7 +351,8 @@ def _chunk_ids(task, store, should_stop):
     """A map not refined: every chunk's part (one per chunk task), merged; (catalogue, ids,
     twins' ids, the points checked: all)."""
     shape = tuple(task.payload["shape"])
-    blocks = list(_blocks(shape, tuple(task.payload["chunks"])))
+    chunks = tuple(task.payload["chunks"])
+    blocks = [chunk_slices(shape, chunks, c) for c in range(math.prod(chunk_grid(shape, chunks)))]
     parts = []
     for c in range(len(blocks)):
         if should_stop():
@@ -424,9 +398,9 @@ def _refined_ids(spec, task, store, should_stop):
         ids[p["index"]] = rk.relabel(p["ids"], m)
         for j, t in enumerate(twins):
             t[p["index"]] = rk.relabel(p[f"twin{j}_ids"], m)
-    group = store.open_group("r")
-    computed = np.asarray(group[COMPUTED][...]).ravel() == 1
-    source = np.asarray(group[SOURCE][...]).ravel()
+    stored = store.read_whole((COMPUTED, SOURCE))
+    computed = stored[COMPUTED].ravel() == 1
+    source = stored[SOURCE].ravel()
     if not np.array_equal(ids != _UNLABELLED, computed):
         raise RuntimeError("the level tasks' parts do not label exactly the computed points of the refined map")
     inferred = ~computed
@@ -447,51 +421,47 @@ def _catalogue_values(spec, merged, ids, sensitive, checked) -> dict[str, Any]:
     m = min(found, n_max)
     fr = rk.basin_fractions(ids[checked], None if sensitive is None else sensitive[checked])
     row = {int(o): i for i, o in enumerate(fr["outcome"])}
-    every = fr
-    if not checked.all():  # a refined map: the catalogue counted its computed points; count them all
-        every = rk.basin_fractions(ids)
-        at = {int(o): i for i, o in enumerate(every["outcome"])}
-        pick = np.array([at.get(a, -1) for a in range(found)], dtype=np.int64)
-        hit = pick >= 0
-        for key in ("count", "fraction", "fraction_stderr"):
-            col = np.zeros(found, dtype=np.asarray(every[key]).dtype)
-            col[hit] = np.asarray(every[key])[pick[hit]]
-            tab[key] = col
+    # the counts and fractions are of every point (a refined map's catalogue counted its computed ones)
+    every = fr if checked.all() else rk.basin_fractions(ids)
     row_all = {int(o): i for i, o in enumerate(every["outcome"])}
 
-    def pad(a, dtype, fill):
-        out = np.full((n_max,) + np.shape(a)[1:], fill, dtype=dtype)
+    def pad(a, dtype):
+        out = np.full((n_max,) + np.shape(a)[1:], fill_value(dtype), dtype=dtype)
         out[:m] = np.asarray(a)[:m]
         return out
 
+    def of_every(key, a):
+        """``basin_fractions``' ``key`` of outcome ``a`` over every point (0 where none reaches it)."""
+        return every[key][row_all[a]] if a in row_all else 0
+
     def share(key, a):
-        """``basin_fractions``' ``key`` of outcome ``a`` (0 where no point reaches it)."""
+        """``basin_fractions``' ``key`` of outcome ``a`` over the checked points (0 where none
+        reaches it; NaN without twins)."""
+        if sensitive is None:
+            return math.nan
         return float(fr[key][row[a]]) if a in row else 0.0
 
     rep = np.asarray(tab["representative"])[:, :K] if found else np.zeros((0, K, 2))
     out = {
-        "attractor_kind": pad(tab["kind"], np.int8, fill_value("int8")),
-        "attractor_period": pad(tab["period"], np.int16, fill_value("int16")),
-        "attractor_x": pad(rep[..., 0], np.float64, np.nan),
-        "attractor_v": pad(rep[..., 1], np.float64, np.nan),
-        "attractor_lle": pad(tab["lle"], np.float64, np.nan),
-        "attractor_lle2": pad(tab["lle2"], np.float64, np.nan),
-        "attractor_count": pad(tab["count"], np.int64, fill_value("int64")),
-        "attractor_fraction": pad(tab["fraction"], np.float64, np.nan),
-        "attractor_fraction_stderr": pad(tab["fraction_stderr"], np.float64, np.nan),
+        "attractor_kind": pad(tab["kind"], np.int8),
+        "attractor_period": pad(tab["period"], np.int16),
+        "attractor_x": pad(rep[..., 0], np.float64),
+        "attractor_v": pad(rep[..., 1], np.float64),
+        "attractor_lle": pad(tab["lle"], np.float64),
+        "attractor_lle2": pad(tab["lle2"], np.float64),
+        "attractor_count": pad([of_every("count", a) for a in range(m)], np.int64),
+        "attractor_fraction": pad([of_every("fraction", a) for a in range(m)], np.float64),
+        "attractor_fraction_stderr": pad([of_every("fraction_stderr", a) for a in range(m)], np.float64),
+        "attractor_fraction_robust": pad([share("fraction_robust", a) for a in range(m)], np.float64),
+        "attractor_fraction_robust_stderr": pad([share("fraction_stderr_robust", a) for a in range(m)], np.float64),
         "attractors_found": np.int32(found),
     }
-    robust = [share("fraction_robust", a) for a in range(m)] if sensitive is not None else [math.nan] * m
-    robust_se = [share("fraction_stderr_robust", a) for a in range(m)] if sensitive is not None else [math.nan] * m
-    out["attractor_fraction_robust"] = pad(robust, np.float64, np.nan)
-    out["attractor_fraction_robust_stderr"] = pad(robust_se, np.float64, np.nan)
     for name, a in (("escaped", rk.ESCAPED_ID), ("unsettled", rk.UNSETTLED_ID)):
         for suffix in ("", "_stderr"):
-            out[f"{name}_fraction{suffix}"] = float(every[f"fraction{suffix}"][row_all[a]]) if a in row_all else 0.0
-            out[f"{name}_fraction_robust{suffix}"] = share(f"fraction{suffix}_robust", a) if sensitive is not None \
-                else math.nan
-    out["sensitive_fraction"] = float(fr["sensitive_fraction"]) if sensitive is not None else math.nan
-    out["sensitive_fraction_stderr"] = float(fr["sensitive_fraction_stderr"]) if sensitive is not None else math.nan
+            out[f"{name}_fraction{suffix}"] = float(of_every(f"fraction{suffix}", a))
+            out[f"{name}_fraction_robust{suffix}"] = share(f"fraction{suffix}_robust", a)
+    for key in ("sensitive_fraction", "sensitive_fraction_stderr"):
+        out[key] = float(fr[key]) if sensitive is not None else math.nan
     return out
 
 

@@ -55,8 +55,8 @@ if TYPE_CHECKING:  # pragma: no cover
     from .kinds.base import Kind
 
 __all__ = ["REFINE", "REFINE_LEVELS", "REFINE_LLE_TOL", "REFINE_OPTIONS", "COMPUTED", "COMPUTED_ATTRS", "refined",
-           "check_request", "default_chunk_points", "coarse_block", "level_tasks", "is_level_task", "run_level", "finished_attrs",
-           "level_view", "level_stride", "part_index"]
+           "check_request", "default_chunk_points", "coarse_block", "level_tasks", "level_task", "is_level_task",
+           "run_level", "finished_attrs", "level_view", "level_stride", "part_index"]
 
 REFINE = Option(
     "refine", "boolean", False,
@@ -159,35 +159,42 @@ def coarse_block(kind: "Kind", spec, block: Block, should_stop: ShouldStop) -> d
     s = level_stride(spec, 0)
     mask = on_lattice(ranges[0], shape[0], s)[:, None] & on_lattice(ranges[1], shape[1], s)[None, :]
     out = _empty(kind, spec, mask.shape)
-    done = _compute_into(kind, spec, block, mask, out, should_stop)
-    if done is False:
+    part = _compute_into(kind, spec, block, mask, out, should_stop)
+    if part is None:
         return None
-    if done is not True:
-        out[CHUNK_PART] = done
+    if part:
+        out[CHUNK_PART] = part
     return out
 
 
 def _compute_into(kind: "Kind", spec, block: Block, mask: np.ndarray, out: dict[str, np.ndarray],
-                  should_stop: ShouldStop):
+                  should_stop: ShouldStop) -> dict[str, np.ndarray] | None:
     """Compute the points ``mask`` of ``block`` into the block's arrays ``out`` (marked computed).
-    Returns False if stopped, else the part the kind returned for the points (a dict), or True
-    where it returned none."""
+    Returns None if stopped, else the part the kind returned for the points (empty where it
+    returned none or no point was computed)."""
     if not mask.any():
-        return True
+        return {}
     idx = flat_indices(spec, block, spec.shape).reshape(mask.shape)[mask]
     values = kind.compute_points(spec, idx, should_stop)
     if values is None:
-        return False
-    part = values.pop(CHUNK_PART, None)
+        return None
+    part = values.pop(CHUNK_PART, {})
     for name, v in values.items():
         out[name][mask] = v
     out[COMPUTED][mask] = 1
-    return True if part is None else part
+    return part
 
 
 # ---------------------------------------------------------------------- levels 1..: stage tasks
 def _ranges(block: Mapping[str, slice], dims) -> tuple[tuple[int, int], ...]:
     return tuple((int(block[d].start), int(block[d].stop)) for d in dims)
+
+
+def level_task(plan, level: int, chunk: int) -> int:
+    """The task number of chunk ``chunk``'s level ``level`` task in ``plan`` (level 0: its chunk
+    task): the level tasks are the plan's first stage tasks, level by level, chunk by chunk
+    (:func:`level_tasks`)."""
+    return int(chunk) if level == 0 else plan.first_stage + (int(level) - 1) * plan.n_chunks + int(chunk)
 
 
 def level_tasks(spec, plan) -> tuple[StageTask, ...]:
@@ -202,7 +209,6 @@ def level_tasks(spec, plan) -> tuple[StageTask, ...]:
     out = []
     for k in range(1, levels):
         s = strides(levels)[k - 1]
-        before = 0 if k == 1 else plan.first_stage + (k - 2) * n
         for c, ranges in enumerate(blocks):
             spans = [window(lo, hi, shape[i], s) for i, (lo, hi) in enumerate(ranges)]
             near = np.meshgrid(*[np.arange(w0 // plan.chunks[i], (w1 - 1) // plan.chunks[i] + 1)
@@ -210,7 +216,7 @@ def level_tasks(spec, plan) -> tuple[StageTask, ...]:
             chunks = np.ravel_multi_index([m.reshape(-1) for m in near], plan.grid)
             points = int(np.prod([hi - lo for lo, hi in ranges]))
             out.append(StageTask(
-                f"refinement level {k} of chunk {c}", tuple(int(before + ch) for ch in sorted(chunks)),
+                f"refinement level {k} of chunk {c}", tuple(level_task(plan, k - 1, ch) for ch in sorted(chunks)),
                 cost=points / 2 ** k, level=k,
                 payload={_LEVEL: k, "block": {d: list(r) for d, r in zip(dims, ranges)},
                          "part": part_index(k, c, n)},
@@ -247,15 +253,15 @@ def run_level(kind: "Kind", spec, task: StageTask, store, should_stop: ShouldSto
     if not (compute.any() or infer.any()):
         return 0  # every point of the chunk known already (a uniform region): nothing to write
     block = {d: slice(lo, hi) for d, (lo, hi) in zip(dims, target)}
-    done = _compute_into(kind, spec, block, compute, out, should_stop)
-    if done is False:
+    part = _compute_into(kind, spec, block, compute, out, should_stop)
+    if part is None:
         return None
     if infer.any():
         _infer(kind, spec, step, lattice_values, out, infer)
     if should_stop():
         return None
-    if done is not True:  # what the computed points found, for a later stage task: before the region
-        store.write_part(int(task.payload["part"]), done)
+    if part:  # what the computed points found, for a later stage task: before the region
+        store.write_part(int(task.payload["part"]), part)
     region = {name: tuple(slice(lo, hi) for lo, hi in target) for name in names}
     store.write_region(out, region, last=kind.marker)
     return int(compute.sum())

@@ -81,7 +81,7 @@ import numpy as np
 import rayduff_kernels as rk
 from rayduff_kernels.model import FIELD_NAMES, get_field
 from rayduff_kernels.scan import tail_length
-from rayduff_kernels.types import REGIME_FLAGS, RESOLVED_FLAGS, Regime, fill_value
+from rayduff_kernels.types import REGIME_FLAGS, RESOLVED_FLAGS, fill_value
 from rayduff_kernels.validation import InputError, Option
 
 from ..types import LimitExceeded, StageTask
@@ -216,9 +216,8 @@ def catalogue_block(results: Mapping[str, np.ndarray], n_values: int, n_initial:
         out["candidate_x"][i, :k] = tab["representative"][keep, :, 0]
         out["candidate_v"][i, :k] = tab["representative"][keep, :, 1]
         for name, code in (("escaped", ESCAPED), ("unsettled", UNSETTLED)):
-            f = float(np.sum(ids == code)) / n_initial
-            out[f"{name}_fraction"][i] = f
-            out[f"{name}_fraction_stderr"][i] = math.sqrt(f * (1.0 - f) / n_initial)
+            out[f"{name}_fraction"][i], out[f"{name}_fraction_stderr"][i] = rk.binomial_share(np.sum(ids == code),
+                                                                                             n_initial)
         resolved = part["resolved"]
         out["resolved"][i] = resolved
         out["checked_points"][i] = int(np.sum(resolved >= 0))
@@ -264,9 +263,8 @@ def follow(candidates: Mapping[str, np.ndarray], values: np.ndarray, max_attract
                 continue
             track[j] = a
             present[i, a] = True
-            f = float(count[i, j]) / n_initial
-            out["attractor_fraction"][i, a] = f
-            out["attractor_fraction_stderr"][i, a] = math.sqrt(f * (1.0 - f) / n_initial)
+            out["attractor_fraction"][i, a], out["attractor_fraction_stderr"][i, a] = rk.binomial_share(count[i, j],
+                                                                                                     n_initial)
             out["attractor_count"][i, a] = count[i, j]
             for src, dst in (("candidate_period", "attractor_period"), ("candidate_kind", "attractor_kind"),
                              ("candidate_lle", "attractor_lle")):
@@ -428,16 +426,14 @@ class Attractors(Kind):
     def run_stage_task(self, spec, task, store, should_stop):
         if task.name != "follow":
             return super().run_stage_task(spec, task, store, should_stop)
-        group = store.open_group("r")
-        names = ("candidate_count", "candidate_period", "candidate_kind", "candidate_lle", "candidate_x",
-                 "candidate_v", "candidate_id")
-        candidates = {n: np.asarray(group[n][...]) for n in names}
+        candidates = store.read_whole(("candidate_count", "candidate_period", "candidate_kind", "candidate_lle",
+                                        "candidate_x", "candidate_v", "candidate_id"))
         name = self.parameter(spec)
         out = follow(candidates, np.asarray(spec.axes[name], dtype=float), spec.options["max_attractors"],
                      spec.options["match_distance"])
         if should_stop():
             return None
-        store.write_region(out, {k: tuple(slice(0, n) for n in np.shape(a)) for k, a in out.items()})
+        store.write_whole(out)
         return int(len(spec.axes[name]))
 
     # ---------------------------------------------------------------- presentation
@@ -454,16 +450,18 @@ class Attractors(Kind):
 
 
 def _kind_name(ds, a: int) -> str:
-    """The attractor's kind and period in words, from its most common ones along the parameter."""
+    """The attractor's kinds and periods in words: each distinct (kind, period) it has where it is
+    found along the parameter, in code order."""
     kinds = np.asarray(ds["attractor_kind"].isel(attractor_id=a).values, dtype=float)
     periods = np.asarray(ds["attractor_period"].isel(attractor_id=a).values, dtype=float)
     ok = np.nan_to_num(np.asarray(ds["attractor_fraction"].isel(attractor_id=a).values, dtype=float)) > 0  # found there
     if not ok.any():
         return "?"
+    from . import reading as R
+
     names = REGIME_FLAGS["flag_meanings"].split()
     pairs = sorted(set(zip(kinds[ok].astype(int), periods[ok].astype(int))))
-    words = [f"period {p}" if k == int(Regime.PERIODIC) else names[k].replace("_", " ") for k, p in pairs]
-    return ", ".join(words)
+    return ", ".join(R.kind_words(names[k], p) for k, p in pairs)
 
 
 def _followed(ds) -> int:
