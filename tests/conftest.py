@@ -34,6 +34,28 @@ REPO = Path(__file__).resolve().parent.parent
 TERMINAL = ("successful", "failed", "dismissed")
 
 
+def pytest_sessionstart(session) -> None:
+    """Compile the kernels (or load them from numba's cache) once, before any test's timeout runs.
+
+    DESIGN CHOICE: on a fresh checkout numba compiles the lockstep runners at their first call,
+    145 s on this 2-core machine for the adaptive runner with per-step control (37 s before it),
+    and that call would fall inside whichever test comes first, under its timeout (measured:
+    three test_attractors tests failed their 120 s fixture timeout so). Compiled here, the cache
+    in rayduff_kernels/__pycache__ serves this process and every server and worker the tests
+    start. One tiny call per runner the tests use: adaptive and fixed windows (with the
+    half-step check), the sensitivity twins, and the dense trajectory.
+    """
+    import numpy as np
+
+    import rayduff_kernels as rk
+
+    one = {"F": np.array([0.5]), "x0": 0.1}
+    rk.simulate(one, rk.ScanOptions(max_transient_periods=20, periods=4, samples=1, check="all"))
+    rk.simulate(one, rk.ScanOptions(duration="fixed", transient_periods=1, periods=2, samples=1, check="all"))
+    rk.final_state_sensitivity(one, rk.ScanOptions(duration="fixed", transient_periods=1, periods=2, samples=1))
+    rk.trajectory(one, periods=1, points_per_period=4)
+
+
 def free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind(("127.0.0.1", 0))
