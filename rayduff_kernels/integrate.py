@@ -661,10 +661,12 @@ def _start_piece(lane, tan):
 
 
 @njit(inline="always")
-def _coefficient_rows(lane):
-    """The model's coefficient rows of a lane set (views, each of shape (LANES,)): eps*mu, eps*beta,
-    eps*k1, eps*k2, gamma, alpha, lambda, in the order :func:`rhs.stiffness` takes them."""
-    return lane[R_EM], lane[R_EB], lane[R_EK1], lane[R_EK2], lane[R_G], lane[R_AL], lane[R_LAM]
+def _control_rows(lane):
+    """The rows of a lane set that both accuracy controls read (views, each of shape (LANES,)):
+    x, v, the run's max|x| and max|v|, the step h, then the model's coefficients eps*mu,
+    eps*beta, eps*k1, eps*k2, gamma, alpha, lambda in the order :func:`rhs.stiffness` takes them."""
+    return (lane[R_X], lane[R_V], lane[R_MX], lane[R_MV], lane[R_H],
+            lane[R_EM], lane[R_EB], lane[R_EK1], lane[R_EK2], lane[R_G], lane[R_AL], lane[R_LAM])
 
 
 def _make_flag(width):
@@ -680,12 +682,7 @@ def _make_flag(width):
         A branch-free pass over all lanes (vectorised); parked and padding lanes pass.
         DESIGN CHOICE: the accuracy control is this function and :func:`_end_piece`, shared by the
         fixed and the adaptive runners, so a change of it is made once."""
-        x = lane[R_X]
-        v = lane[R_V]
-        mx = lane[R_MX]
-        mv = lane[R_MV]
-        hv = lane[R_H]
-        em, eb, ek1, ek2, g, al, lam = _coefficient_rows(lane)
+        x, v, mx, mv, hv, em, eb, ek1, ek2, g, al, lam = _control_rows(lane)
         F = lane[R_F]
         ap = lane[R_AP]
         ex = lane[R_EX]
@@ -715,12 +712,7 @@ def _flag_bound(lane, accuracy, radius):
 
     A branch-free pass over all LANES lanes (vectorised); parked and padding lanes pass.
     """
-    x = lane[R_X]
-    v = lane[R_V]
-    mx = lane[R_MX]
-    mv = lane[R_MV]
-    hv = lane[R_H]
-    em, eb, ek1, ek2, g, al, lam = _coefficient_rows(lane)
+    x, v, mx, mv, hv, em, eb, ek1, ek2, g, al, lam = _control_rows(lane)
     flag = lane[R_FLAG]
     for l in range(LANES):
         sig = hv[l] * stiffness(mx[l], mv[l], em[l], eb[l], ek1[l], ek2[l], g[l], al[l], lam[l])
