@@ -49,7 +49,11 @@ RUN pip install --no-deps --no-build-isolation . \
 USER rayduff
 # The service imports (a missing runtime dependency fails the build here, not at start-up), and the
 # kernels compile once into numba's on-disk cache, so no container compiles them per chunk.
-RUN python3 -c "import service.app; from worker.tasks import warm_kernels; warm_kernels()"
+# DESIGN CHOICE: run from /, not from the source folder: numba's cache is keyed by the source
+# file's path, and the containers' processes import the installed copy in site-packages; warmed
+# from /opt/rayduff (on sys.path as the working directory) the cache missed, and every worker
+# compiled for 2.5 min at start-up before the API answered (the container test's 120 s ran out).
+RUN cd / && python3 -c "import service.app; from worker.tasks import warm_kernels; warm_kernels()"
 
 VOLUME ["/data"]
 EXPOSE 8000 8786
