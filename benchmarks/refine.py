@@ -42,11 +42,14 @@ Measured on this project's shared 2-core machine (2 workers, niced, default opti
 * ``--maps basin --basin-n 256 --basin-periods 300``: 97.7 % computed (1089 / 3120 / 12226 /
   47570 by level: about 4x per halving, an area-filling boundary at these scales), full grid 478 s,
   refined 498 s (ratio 1.04), 92 of the 1531 inferred labels wrong (6.0 %; all of them were the
-  sample). At 512 x 512 the same ~4x per level means ~98 % computed again and a ratio near 1, in
-  about 4 x 16 min; not run. (Measured before refined basins got attractor ids: they now run
-  each computed point's sensitivity twin, as the full grid does, and refine by the points' cycle
-  keys too; the basin figures, with the inferred attractor ids against the full grid's
-  (``wrong_inferred_attractor_all``), are not re-measured.)
+  sample; measured before refined basins got attractor ids and per-step accuracy control).
+* ``--maps basin --basin-n 512 --sample 2000`` (commit 5c99249: attractor ids, cycle keys,
+  twins, per-step control): 94.4 % computed (4225 / 12202 / 47340 / 183686 by level), full grid
+  417 s, refined 345 s (ratio 0.83; the full grid shared the machine with a CI run for most of
+  its time, so the ratio is rough), levels ready at 11, 40, 118, 345 s; computed points equal the
+  full grid's; 1563 of the 14691 inferred labels wrong (10.6 %; 206 of a 2000-point direct
+  sample, 10.3 %), the same points' attractor ids (one attractor found in both); full grid
+  regimes escaped 88967, periodic 173155, unsettled 22.
 """
 
 from __future__ import annotations
