@@ -13,6 +13,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import rayduff_kernels as rk
+import scipy_model
 
 CANTOR_ALPHA = 1 - math.log(2) / math.log(3)
 
@@ -109,11 +110,7 @@ FIG15 = {"eps": 1.0, "mu": 1e-4, "beta": 0.5, "k1": 0.5, "k2": 0.5, "gamma": 1.0
 
 
 def _dop853_escapes(x0, v0, rtol, periods=300):
-    def rhs(t, y):
-        x, v = y
-        c = math.cos(3 * t)
-        return [v, 10 * c - (1e-4 * (1 - v * v) * v + 0.5 * v * v + 0.5 * v * x + 0.5 * v * v * x
-                             + (1 + 0.3 * c) * x + x ** 3)]
+    rhs = scipy_model.rhs(FIG15)
 
     event = lambda t, y: max(abs(y[0]), abs(y[1])) - 1e5  # noqa: E731
     event.terminal = True

@@ -5,6 +5,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import rayduff_kernels as rk
+import scipy_model
 
 QUADRATIC_BLOWUP = {"eps": 1.0, "mu": 0.0, "beta": 1.0, "k1": 0.0, "k2": 0.0, "gamma": 0.0, "alpha": 0.0,
                     "lambda": 0.0, "F": 0.0, "Omega": 1.0, "x0": 0.0}
@@ -74,11 +75,7 @@ def test_excursions_that_return_are_followed_not_cut(control):
     p = {"alpha": 0.3, "beta": 0.5, "k1": 0.5, "k2": 0.5, "mu": 1e-4, "lambda": 1.0, "gamma": 1.0, "Omega": 3.0,
          "F": 20.0, "x0": 1.0, "v0": 1.0, "eps": 1.0}
 
-    def rhs(t, y):
-        x, v = y
-        c = np.cos(3.0 * t)
-        return [v, 20.0 * c - (1e-4 * (1 - v * v) * v + 0.5 * v * v + 0.5 * v * x + 0.5 * v * v * x
-                               + (1.0 + 0.3 * c) * x + x ** 3)]
+    rhs = scipy_model.rhs(p)
 
     event = lambda t, y: max(abs(y[0]), abs(y[1])) - 1e5  # noqa: E731
     event.terminal = True

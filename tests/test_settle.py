@@ -12,6 +12,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import rayduff_kernels as rk
+from scipy_model import rhs, variational
 
 #: The paper's Fig. 7 set, from rest: the README quickstart.
 FIG7 = {"eps": 1.0, "mu": 1e-4, "beta": 0.05, "k1": 0.05, "k2": 0.05, "gamma": 1.0, "alpha": 0.3, "lambda": 1.0,
@@ -19,35 +20,6 @@ FIG7 = {"eps": 1.0, "mu": 1e-4, "beta": 0.05, "k1": 0.05, "k2": 0.05, "gamma": 1
 #: Fig. 9 set with F = 10, Omega = 3: the Fig. 15 basin's parameters.
 FIG15 = {"eps": 1.0, "mu": 1e-4, "beta": 0.5, "k1": 0.5, "k2": 0.5, "gamma": 1.0, "alpha": 0.3, "lambda": 1.0,
          "Omega": 3.0, "F": 10.0}
-
-
-def rhs(p):
-    """The model written out for scipy, independently of the kernels."""
-    eps, mu, beta, k1, k2 = p["eps"], p["mu"], p["beta"], p["k1"], p["k2"]
-    gamma, alpha, lam, F, W = p["gamma"], p["alpha"], p["lambda"], p["F"], p["Omega"]
-
-    def f(t, y):
-        x, v = y[0], y[1]
-        c = math.cos(W * t)
-        return [v, F * c - (eps * mu * (1 - v * v) * v + eps * beta * v * v + eps * k1 * v * x
-                            + eps * k2 * v * v * x + (gamma + alpha * c) * x + lam * x ** 3)]
-    return f
-
-
-def variational(p):
-    eps, mu, beta, k1, k2 = p["eps"], p["mu"], p["beta"], p["k1"], p["k2"]
-    gamma, alpha, lam, W = p["gamma"], p["alpha"], p["lambda"], p["Omega"]
-    f = rhs(p)
-
-    def g(t, y):
-        x, v = y[0], y[1]
-        c = math.cos(W * t)
-        ax = -(eps * k1 * v + eps * k2 * v * v + gamma + alpha * c + 3 * lam * x * x)
-        av = -(eps * mu * (1 - 3 * v * v) + 2 * eps * beta * v + eps * k1 * x + 2 * eps * k2 * v * x)
-        M = np.asarray(y[2:]).reshape(2, 2)
-        J = np.array([[0.0, 1.0], [ax, av]])
-        return np.concatenate([f(t, y[:2]), (J @ M).ravel()])
-    return g
 
 
 def period_map(p, z, periods=1, rtol=1e-12):
