@@ -158,6 +158,20 @@ def _res(rx, rv, l, t, p, mask):
 
 
 @njit(inline="always")
+def _size(rx, rv, l, t, n, mask):
+    """The largest |x| or |v| among the last ``n`` samples of lane ``l``'s ring, up to index ``t``."""
+    size = 0.0
+    for k in range(n):
+        ax = abs(rx[l, (t - k) & mask])
+        av = abs(rv[l, (t - k) & mask])
+        if ax > size:
+            size = ax
+        if av > size:
+            size = av
+    return size
+
+
+@njit(inline="always")
 def recurrence(rx, rv, l, cnt, mask, max_period, cycles, ptol, every_period, contraction):
     """The settled period of lane ``l``'s ring (rows ``l`` of ``rx``, ``rv``; ``cnt`` samples
     pushed so far, sample t at position t & ``mask``, the ring's length less one, a power of
@@ -172,15 +186,7 @@ def recurrence(rx, rv, l, cnt, mask, max_period, cycles, ptol, every_period, con
     contraction estimate of one instant flickers where the multipliers are a complex pair)."""
     t = cnt - 1
     # an upper bound of every p's tolerance, for a cheap first filter
-    top = 0.0
-    for k in range(min(max_period, cnt)):
-        ax = abs(rx[l, (t - k) & mask])
-        av = abs(rv[l, (t - k) & mask])
-        if ax > top:
-            top = ax
-        if av > top:
-            top = av
-    tol_top = ptol * (1.0 + top)
+    tol_top = ptol * (1.0 + _size(rx, rv, l, t, min(max_period, cnt), mask))
     failed = 0  # the smallest p whose full test failed: its multiples converge alike, skipped
     near = False
     for p in range(1, max_period + 1):
@@ -195,15 +201,7 @@ def recurrence(rx, rv, l, cnt, mask, max_period, cycles, ptol, every_period, con
         near = True
         if not every_period and cnt % p != 0:
             continue
-        size = 0.0
-        for k in range(p):
-            ax = abs(rx[l, (t - k) & mask])
-            av = abs(rv[l, (t - k) & mask])
-            if ax > size:
-                size = ax
-            if av > size:
-                size = av
-        tol = ptol * (1.0 + size)
+        tol = ptol * (1.0 + _size(rx, rv, l, t, p, mask))
         r1 = 0.0
         for k in range(lp):
             r = _res(rx, rv, l, t - k, p, mask)
