@@ -1,5 +1,16 @@
 """Shared machinery of the service benchmarks: a `rayduff serve` on loopback, submit, wait.
 
+Every job a benchmark submits is computed, never served from the result cache
+(service/result_cache.py): :func:`submit` is the one place that POSTs an execution request, it
+sets the option ``fresh`` on every request, and it raises :class:`ServedFromCache` if the job it
+created was served from a stored result all the same; :func:`wait` checks the job's final
+statusInfo again (:func:`check_computed`), and benchmarks that follow a job themselves call
+:func:`check_computed` on its last statusInfo. A benchmark that repeats a request (a round of
+``scaling.py --repeat``, ``load.py``'s 200 equal small jobs) would otherwise time a lookup: a
+request equal to a successful job's is created ``successful`` at once, ``servedFrom`` naming that
+job, with no chunk of its own. tests/test_benchmarks_fresh.py checks both, against a live server,
+and that no benchmark POSTs past :func:`submit`.
+
 Everything binds 127.0.0.1; request loops are bounded in count and time by their callers.
 """
 
@@ -84,18 +95,51 @@ class Server:
         self.stop()
 
 
-def submit(client: httpx.Client, kind: str, inputs: dict) -> str:
+class ServedFromCache(RuntimeError):
+    """A job a benchmark times was served from the result cache: it computed nothing."""
+
+
+def with_fresh(inputs: dict) -> dict:
+    """``inputs`` (not modified) with the option ``fresh`` set: computed even when a stored result
+    of the same request exists (the option every kind has, worker.kinds.base.FRESH_OPTION)."""
+    return {**inputs, "options": {**inputs.get("options", {}), "fresh": True}}
+
+
+def check_computed(info: dict) -> dict:
+    """``info`` (a job's statusInfo) if the job was computed; :class:`ServedFromCache` if it was
+    served from a stored result: it names the job it was served from (``servedFrom``, and a
+    ``via`` link), or it ended successful without a chunk of its own (``chunksDone`` below
+    ``chunks``: a served job records none, a computed one records every chunk before it is
+    successful)."""
+    via = [link.get("href") for link in info.get("links", []) if link.get("rel") == "via"]
+    hollow = info.get("status") == "successful" and info.get("chunksDone", 0) < info.get("chunks", 0)
+    if info.get("servedFrom") or via or hollow:
+        raise ServedFromCache(f"job {info.get('jobID')} was served from the result cache (servedFrom "
+                              f"{info.get('servedFrom')!r}, via {via}, {info.get('chunksDone')} of "
+                              f"{info.get('chunks')} chunks its own): the benchmark timed no computation")
+    return info
+
+
+def _post(client: httpx.Client, kind: str, inputs: dict) -> dict:
+    """POST ``inputs`` as they are; the new job's statusInfo. Only :func:`submit` calls it (and
+    the test that shows what a request without ``fresh`` gets)."""
     r = client.post(f"/processes/{kind}/execution", json={"inputs": inputs})
     r.raise_for_status()
-    return r.json()["jobID"]
+    return r.json()
+
+
+def submit(client: httpx.Client, kind: str, inputs: dict) -> str:
+    """Submit ``inputs`` with ``fresh`` set (:func:`with_fresh`); the new job's id, once its
+    creation response shows it is to be computed (:func:`check_computed`)."""
+    return check_computed(_post(client, kind, with_fresh(inputs)))["jobID"]
 
 
 def wait(client: httpx.Client, job: str, timeout: float = 3600) -> dict:
-    """The job's statusInfo once it has ended: each request held by the server until then
-    (``?wait=``, 20 s at a time; ``client``'s timeout must be longer)."""
+    """The job's statusInfo once it has ended, checked with :func:`check_computed`: each request
+    held by the server until then (``?wait=``, 20 s at a time; ``client``'s timeout must be longer)."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         info = client.get(f"/jobs/{job}", params={"wait": 20}).json()
         if info["status"] in TERMINAL:
-            return info
+            return check_computed(info)
     raise TimeoutError(job)

@@ -3,7 +3,8 @@
 One `rayduff serve --workers 2` on loopback (benchmarks/_harness.py), a warm-up job, then one
 ``basin`` job at the paper's Fig. 15 parameters (the Fig. 9 set, F = 10, Omega = 3) over x0, v0
 in [-``--half``, ``--half``] (2: benchmarks/refine.py's window), ``--n`` points a side, every
-option at its default (``fresh``: no result cache) except ``--step-control``. The job's status is
+option at its default except ``--step-control`` (and ``fresh``, which benchmarks/_harness.py sets
+on every job: computed, never served from the result cache; checked). The job's status is
 printed as it runs; a job still running after ``--limit`` seconds is dismissed (its chunks done
 so far printed), so the two controls can be compared within a bounded time.
 
@@ -36,7 +37,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # this checkout, not an installed copy
 
-from _harness import Server, TERMINAL, submit  # noqa: E402
+from _harness import Server, TERMINAL, check_computed, submit  # noqa: E402
 
 FIG15 = {"eps": 1.0, "mu": 1e-4, "beta": 0.5, "k1": 0.5, "k2": 0.5, "gamma": 1.0, "alpha": 0.3, "lambda": 1.0,
          "Omega": 3.0, "F": 10.0}
@@ -52,11 +53,11 @@ def main() -> None:
     args = ap.parse_args()
     axis = {"start": -args.half, "stop": args.half, "num": args.n}
     inputs = {"params": FIG15, "axes": {"x0": axis, "v0": axis},
-              "options": {"fresh": True, "step_control": args.step_control}}
+              "options": {"step_control": args.step_control}}
     with Server(2, ["--max-points", str(max(1_000_000, args.n ** 2))]) as srv, \
             httpx.Client(base_url=srv.url, timeout=60) as c:
         warm = submit(c, "lyapunov", {"params": {"x0": 0.5}, "axes": {"F": {"values": [0.5, 1.0]}},
-                                      "options": {"transient_periods": 2, "periods": 2, "fresh": True}})
+                                      "options": {"transient_periods": 2, "periods": 2}})
         while c.get(f"/jobs/{warm}", params={"wait": 5}).json()["status"] not in TERMINAL:
             pass
         t0 = time.perf_counter()
@@ -67,6 +68,7 @@ def main() -> None:
             print(json.dumps({"seconds": round(elapsed, 1), "status": info["status"],
                               "tasks_done": info.get("chunksDone"), "tasks": info.get("chunks")}), flush=True)
             if info["status"] in TERMINAL:
+                check_computed(info)
                 break
             if elapsed > args.limit:
                 c.delete(f"/jobs/{job}")

@@ -12,6 +12,13 @@ cluster was idle for part of the measurement and the figures flatter the service
 ``large_job_running_at_end`` is false and a warning goes to stderr; give --large-omega more.
 The load average before and after tells whether something else shared the machine.
 
+Every job is computed: the small jobs are one request repeated, which the result cache would
+otherwise serve at once from the first one's result after it succeeded (no worker time, a
+turnaround of one request). benchmarks/_harness.py's :func:`submit` asks for ``fresh`` and raises
+:class:`ServedFromCache` for a job created from a stored result, and each small job's last
+statusInfo is checked too; a job served from the cache ends the run with that error (after the
+large job is dismissed), not as one more counted error.
+
     python benchmarks/load.py [--jobs 200 --clients 20 --deadline 600] [--server-arg=--worker-nice=0]
 """
 
@@ -28,7 +35,7 @@ import time
 import httpx
 import numpy as np
 
-from _harness import TERMINAL, Server, submit
+from _harness import TERMINAL, ServedFromCache, Server, check_computed, submit
 
 SMALL = {"params": {"x0": 0.5, "v0": 0.0}, "axes": {"F": {"start": 0.1, "stop": 0.5, "num": 4}},
          "options": {"transient_periods": 5, "periods": 10}}
@@ -71,6 +78,7 @@ def main() -> None:
     queued: list[float] = []
     computing: list[float] = []
     errors: list[str] = []
+    served: list[ServedFromCache] = []  # jobs served from the result cache: the run is void
     done = [0]
     lock = threading.Lock()
     counter = iter(range(args.jobs))
@@ -117,6 +125,7 @@ def main() -> None:
                             info = r.json()
                             status = info["status"]
                             if status in TERMINAL:
+                                check_computed(info)
                                 with lock:
                                     if status == "successful":
                                         done[0] += 1
@@ -132,6 +141,10 @@ def main() -> None:
                         else:
                             with lock:
                                 errors.append(f"{job}: not finished by the deadline")
+                    except ServedFromCache as exc:  # not an error of the service's: the measurement's
+                        with lock:
+                            served.append(exc)
+                        return
                     except Exception as exc:  # noqa: BLE001 - counted and reported
                         with lock:
                             errors.append(repr(exc))
@@ -152,6 +165,8 @@ def main() -> None:
         with httpx.Client(base_url=srv.url, timeout=30) as c:
             big_status = c.get(f"/jobs/{big}").json()
             c.delete(f"/jobs/{big}")
+    if served:
+        raise ServedFromCache(f"{len(served)} small jobs were served from the result cache; the first: {served[0]}")
     early = [x for x, at in zip(status_lat, status_at) if at - t0_perf < 10.0]
     later = [x for x, at in zip(status_lat, status_at) if at - t0_perf >= 10.0]
     finished_at = big_seen["finished_at"]

@@ -1,7 +1,8 @@
 """Refined maps against full grids, through the service: what refinement saves, and what it gets wrong.
 
 Two maps (issue 17 must-show 3), each run twice on one server (2 workers) in one run: the full
-grid, then the same request with ``refine: true`` (both ``fresh``: no result cache):
+grid, then the same request with ``refine: true`` (both computed: benchmarks/_harness.py asks
+for ``fresh`` and raises if a job was served from the result cache):
 
 * ``lyapunov``: exponents over (F, Omega) at the paper's Fig. 7 set (eps = 1, mu = 1e-4,
   beta = k1 = k2 = 0.05, gamma = 1, alpha = 0.3, lambda = 1) from (x0, v0) = (0, 0), F in
@@ -68,7 +69,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # this checkout
 
 import rayduff_kernels as rk
 
-from _harness import Server, submit
+from _harness import Server, check_computed, submit
 
 FIG7 = {"eps": 1.0, "mu": 1e-4, "beta": 0.05, "k1": 0.05, "k2": 0.05, "gamma": 1.0, "alpha": 0.3, "lambda": 1.0}
 FIG15 = {**FIG7, "beta": 0.5, "k1": 0.5, "k2": 0.5, "Omega": 3.0, "F": 10.0}
@@ -110,6 +111,7 @@ def run_job(srv: Server, kind: str, inputs: dict, timeout: float) -> dict:
                 raise TimeoutError(job)
         elapsed = time.perf_counter() - t0
         assert info["status"] == "successful", info
+        check_computed(info)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         ds = xr.open_zarr(f"{srv.url}/jobs/{job}/zarr").load()
@@ -197,14 +199,12 @@ def main() -> None:
     biggest = max([args.n ** 2 if "lyapunov" in args.maps else 0, args.basin_n ** 2 if "basin" in args.maps else 0])
     with Server(args.workers, ["--max-points", str(max(1_000_000, biggest))]) as srv:
         warm = {"params": {"x0": 0.5}, "axes": {"F": {"values": [0.5, 1.0]}},
-                "options": {"transient_periods": 2, "periods": 2, "fresh": True}}
+                "options": {"transient_periods": 2, "periods": 2}}
         run_job(srv, "lyapunov", warm, 600)  # the workers' kernels loaded before timing
         for name in args.maps:
             kind, inputs = reqs[name]
-            full_inputs = {**inputs, "options": {**inputs["options"], "fresh": True}}
-            refined_inputs = {**inputs, "options": {**inputs["options"], "fresh": True, "refine": True,
-                                                    "refine_levels": args.levels}}
-            full = run_job(srv, kind, full_inputs, args.timeout)
+            refined_inputs = {**inputs, "options": {**inputs["options"], "refine": True, "refine_levels": args.levels}}
+            full = run_job(srv, kind, inputs, args.timeout)
             refined = run_job(srv, kind, refined_inputs, args.timeout)
             out = compare(name, kind, refined_inputs, full, refined, args.sample, args.seed)
             print(json.dumps(out), flush=True)

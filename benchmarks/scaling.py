@@ -1,24 +1,46 @@
 """The same Lyapunov map through the service with 1 and with 2 workers, and the kernels called
-directly in one process on the same grid.
+directly in one process and in two, on the same grid.
 
 The map: exponents over F x Omega at the paper's Fig. 7 parameters from (x0, v0) = (0.5, 0),
 with the service's default options (300 transient + 300 recorded periods, max_step 0.02, the
 half-step check on a 10 % sample): 128 x 48 = 6144 trajectories, ~2e5 RK4 steps each where
-they stay bounded. Options are the same for all three runs, so the results must be equal bit
-for bit (checked and reported).
+they stay bounded. Options are the same for all runs, so the results must be equal bit for bit
+(checked and reported).
 
-Reports the wall time of each (service: from the POST until the job reports successful, to a
-status request the server holds until the job ends, ``GET /jobs/{id}?wait=``), the speed-up
-from 1 to 2 workers (target >= 1.8) and the service's overhead against the direct kernel call
-(target <= 10 %), with the service's default chunking. For scale it also times the grid's two
-halves run directly in two (warm) processes at once: the speed-up two cores give the bare
-kernels on this machine at that time, for scale. Loopback only; the kernels are loaded
-from the numba disk cache before timing (a warm-up job on each server, a warm-up call in each
-process), so compile time is not counted. Both servers are up for the whole run and the runs of
-a round follow each other at once (order reversed every other round); the idle server's CPU
-during each service run is reported (``idle_server_cores``: the most, in cores). With
-``--repeat`` each run is repeated and the best time kept; since this shared machine's speed
-drifts, the median over rounds of each round's own ratios is reported too, with every time.
+Every service job is computed: the rounds of ``--repeat`` submit the same request again, which
+the service's result cache would answer at once from the first round's stored result (its job
+created ``successful``, ``servedFrom`` naming the first, nothing computed). benchmarks/_harness.py
+asks for ``fresh`` on every job and raises if one was served from the cache all the same (checked
+at its creation and at its end). Runs before that harness timed cache look-ups from the second
+round on: ``--repeat 3`` reported an overhead of -99.5 % and a speed-up of 1.06; those figures
+measured nothing and are void.
+
+Reports the wall time of each run (service: from the POST until the job reports successful, to
+a status request the server holds until the job ends, ``GET /jobs/{id}?wait=``; direct: the
+kernel call), with the service's default chunking, and three ratios:
+
+* ``speedup_2_over_1``: the service with 1 worker over the service with 2 (the issue's target is
+  1.8);
+* ``machine_ceiling_2_over_1``: the same map run directly in one process over its two halves
+  (alternate F values) run directly in two warm processes at once, the slower half's time: the
+  speed-up two busy cores give the bare kernels on this machine at that time, the ceiling the
+  service's 2 workers are measured against (on the shared 2-vCPU machine these figures come
+  from it was 1.59, below the 1.8 target: a core there runs slower while its neighbour is busy);
+  ``speedup_of_ceiling`` is the first over the second (1: the service's two workers scale as
+  well as two bare processes do; the service balances its chunks as they finish where the pair
+  splits the grid once, so it can come out slightly above 1);
+* ``overhead_1_worker_vs_direct``: the service with 1 worker over the direct call in one process,
+  minus 1 (target <= 10 %): the same computation (the same options, the half-step check
+  included, the results compared bit for bit) on one core each, so what is left is the
+  service's own cost (planning, the queue, the store, the check's separate tasks).
+
+Loopback only; the kernels are loaded from the numba disk cache before timing (a warm-up job on
+each server, a warm-up call in each process), so compile time is not counted. Both servers are
+up for the whole run and the runs of a round follow each other at once, in the order pair,
+direct, 1 worker, 2 workers (reversed every other round), so each ratio compares neighbours; the idle server's CPU during each service run is reported (``idle_server_cores``:
+the most, in cores). With ``--repeat`` each run is repeated and the best time kept; since this
+shared machine's speed drifts, the median over rounds of each round's own ratios is reported
+too, with every time.
 On Linux it also reports the hypervisor's steal share during each kind of run (``steal`` of
 ``psutil.cpu_times``: time the host gave other guests while this machine's CPUs wanted to run): on a
 shared virtual machine, part of what two busy cores can lose and one does not. It is only part:
@@ -71,7 +93,7 @@ def _warm(_) -> None:
 
 def run_direct_pair(pool, F, Omega, options) -> float:
     """The grid's two halves in two processes at once: what two cores give the bare kernels
-    here, for scale (the time of the slower half)."""
+    here, the machine's two-process ceiling (the time of the slower half)."""
     # alternate F values: two halves of about equal work
     return max(pool.map(_half, [(F[0::2], Omega, options), (F[1::2], Omega, options)]))
 
@@ -111,6 +133,9 @@ def cpu_seconds(srv: Server) -> float:
 
 
 def run_service(srv: Server, inputs: dict) -> tuple[float, dict, "object"]:
+    """One job of ``inputs`` on ``srv``, computed (``fresh``; :func:`_harness.submit` and
+    :func:`_harness.wait` raise if it was served from the result cache): its wall time, final
+    statusInfo and dataset."""
     import xarray as xr
 
     with httpx.Client(base_url=srv.url, timeout=30) as c:
@@ -149,8 +174,9 @@ def main() -> None:
     # DESIGN CHOICE: both servers run through the whole benchmark and the runs of a round follow
     # each other without a pause, in an order reversed every other round. This machine's speed
     # moves by 20-30 % within tens of seconds, so the ratios of one round compare runs seconds
-    # apart, not the 10-20 s a server's start put between them. The two ratios with targets
-    # compare neighbours (direct | 1 worker | 2 workers); the pair, for scale only, comes last.
+    # apart, not the 10-20 s a server's start put between them. Each of the three ratios
+    # compares neighbours (pair | direct | 1 worker | 2 workers): the ceiling the speed-up is set
+    # against is measured beside the direct run, as the speed-up's two runs are beside each other.
     # The idle server's CPU meanwhile is measured and reported (heartbeats: ~0.02 of a core)
     ctx = multiprocessing.get_context("spawn")
     with ctx.Pool(2) as pool, Server(1) as one, Server(2) as two:
@@ -162,7 +188,7 @@ def main() -> None:
                                                "options": {"transient_periods": 1, "periods": 2}}))
         for rnd in range(args.repeat):
             results = {}
-            order = ["direct", 1, 2, "pair"]
+            order = ["pair", "direct", 1, 2]
             for what in order if rnd % 2 == 0 else order[::-1]:
                 j0 = _cpu_times()
                 if what == "direct":
@@ -183,14 +209,19 @@ def main() -> None:
     # this shared machine moves a round's times together more than it moves their ratios
     rounds = [{"speedup": times[1][i] / times[2][i], "ceiling": times["direct"][i] / times["pair"][i],
                "overhead": times[1][i] / times["direct"][i] - 1} for i in range(args.repeat)]
+    for r in rounds:
+        r["speedup_of_ceiling"] = r["speedup"] / r["ceiling"]
+    speedup, ceiling = best[1] / best[2], best["direct"] / best["pair"]
     print(json.dumps({
         "grid": [args.nf, args.nomega], "points": args.nf * args.nomega, "periods": 2 * args.periods,
         "tasks": info[1]["chunks"], "repeat": args.repeat,
+        "service_jobs_computed": True,  # each one checked (fresh, not served from the result cache)
         "direct_s": round(best["direct"], 2), "service_1_worker_s": round(best[1], 2),
         "service_2_workers_s": round(best[2], 2),
-        "speedup_2_over_1": round(best[1] / best[2], 3),
+        "speedup_2_over_1": round(speedup, 3),
         "direct_two_processes_s": round(best["pair"], 2),
-        "machine_ceiling_2_over_1": round(best["direct"] / best["pair"], 3),
+        "machine_ceiling_2_over_1": round(ceiling, 3),
+        "speedup_of_ceiling": round(speedup / ceiling, 3),
         "overhead_1_worker_vs_direct": round(best[1] / best["direct"] - 1, 3),
         "median_of_rounds": {k: round(float(np.median([r[k] for r in rounds])), 3) for k in rounds[0]},
         "times_s": {str(k): [round(x, 2) for x in v] for k, v in times.items()},
