@@ -34,9 +34,8 @@ from numba import njit
 
 from . import _numba_setup  # noqa: F401  (vector width; must run before the first compile)
 from .integrate import (
-    _N_LANE_ROWS, FASTMATH, FINE, LANES, R_AL, R_AP, R_DSUM, R_EB, R_EK1, R_EK2, R_EM, R_EX, R_F, R_G, R_H, R_H6,
-    R_HH, R_LAM, R_MV, R_MX, R_T, R_TIN, R_U1, R_U2, R_V, R_W1, R_W2, R_X, _end_piece, _make_steps, _park,
-    PIECE, REDO_SPLIT, REDO_WIDTH, _piece_end, _start_piece, _steps_plain, _steps_t2, accuracy_constant,
+    _N_LANE_ROWS, FASTMATH, FINE, LANES, NARROW, PIECE, R_EM, R_H, R_H6, R_HH, R_T, R_TIN, R_U1, R_U2, R_V, R_W1,
+    R_W2, R_X, R_DSUM, REDO_SPLIT, _park, accuracy_constant, run_period,
 )
 from .settle import CONTRACTION_RATIO, contracting, ks_agree, ks_critical, recurrence, ring_copy, ring_length
 from .types import Outcome
@@ -50,7 +49,7 @@ _O_UNS = int(Outcome.UNSETTLED)
 R_LOG1, R_LOG2 = 21, 22
 
 
-@njit(inline="always")
+@njit
 def _load(lane, l, i, co_all, T_all, N, x, v):
     for k in range(8):
         lane[R_EM + k, l] = co_all[k, i]
@@ -70,10 +69,6 @@ def _load(lane, l, i, co_all, T_all, N, x, v):
     lane[R_LOG2, l] = 0.0
 
 
-# Lockstep widths: a set whose active lanes fit in NARROW lanes steps only those.
-NARROW = 8
-_plain_w, _, _t2_w = _make_steps(NARROW)
-
 # Integer rows of the transient set's per-lane table
 TI_TRAJ, TI_EL, TI_CNT, TI_NOAP = 0, 1, 2, 3
 _TI_ROWS = 4
@@ -85,60 +80,7 @@ AF_BLOG, AF_MEAN, AF_M2, AF_LSC, AF_DS0, AF_S1, AF_S2 = range(7)
 _AF_ROWS = 7
 
 
-@njit(inline="always")
-def _steps(lane, mode, N, ctab, narrow, K):
-    """N steps of a set: state only (mode 0) or with both tangent vectors (else), over all
-    LANES lanes or, when ``narrow``, the first NARROW."""
-    x = lane[R_X]
-    v = lane[R_V]
-    mx = lane[R_MX]
-    mv = lane[R_MV]
-    ap = lane[R_AP]
-    ex = lane[R_EX]
-    em = lane[R_EM]
-    eb = lane[R_EB]
-    ek1 = lane[R_EK1]
-    ek2 = lane[R_EK2]
-    g = lane[R_G]
-    al = lane[R_AL]
-    lam = lane[R_LAM]
-    F = lane[R_F]
-    hv = lane[R_H]
-    hhv = lane[R_HH]
-    h6v = lane[R_H6]
-    if mode == 0:
-        if narrow:
-            _plain_w(N, ctab, x, v, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
-        else:
-            _steps_plain(N, ctab, x, v, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
-    else:
-        if narrow:
-            _t2_w(N, ctab, x, v, lane[R_U1], lane[R_W1], lane[R_U2], lane[R_W2], lane[R_DSUM], mx, mv, ap, ex, K,
-                  em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
-        else:
-            _steps_t2(N, ctab, x, v, lane[R_U1], lane[R_W1], lane[R_U2], lane[R_W2], lane[R_DSUM], mx, mv, ap, ex,
-                      K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
-
-
-@njit(inline="always")
-def _period(lane, live, mode, N, ctab, narrow, per_step, accuracy, K, max_refine, radius, fine_tab, fine_ready, saved,
-            co, out_refine, out_limited, nb, flagged, ptab):
-    """One forcing period of a set, in runs of steps, each followed by the accuracy control
-    (:func:`.integrate._end_piece`; ``live[l]`` the output row of lane l's trajectory, -1 none).
-    Afterwards row R_TIN holds the time into the period of each lane's escape (NaN: none)."""
-    for l in range(LANES):
-        lane[R_TIN, l] = np.nan
-    j = 0
-    while j < N:
-        end = _piece_end(j, N, 0, per_step)
-        _start_piece(lane, mode != 0)
-        _steps(lane, mode, end - j, ctab[2 * j: 2 * end + 1], narrow, K)
-        _end_piece(lane, live, ctab[2 * end], N, j, end, mode, per_step, accuracy, K, max_refine, radius, fine_tab,
-                   fine_ready, saved, co, out_refine, out_limited, nb, flagged, ptab)
-        j = end
-
-
-@njit(inline="always")
+@njit
 def _live(live, traj_row, idx):
     """Each lane's output row (-1 for a free lane) from its trajectory's position in ``idx``."""
     for l in range(LANES):
@@ -146,7 +88,7 @@ def _live(live, traj_row, idx):
         live[l] = idx[j] if j >= 0 else -1
 
 
-@njit(inline="always")
+@njit
 def _move(src, dst, lane, ints, flts, rings):
     """Move lane ``src``'s whole state to the free lane ``dst`` (numbers are copied, not changed)."""
     for r in range(lane.shape[0]):
@@ -162,7 +104,7 @@ def _move(src, dst, lane, ints, flts, rings):
     _park(lane, src)
 
 
-@njit(inline="always")
+@njit
 def _compact(lane, ints, flts, rings):
     """Whether the set may step narrow: True when its active lanes (ints[0] >= 0) number at most
     NARROW, after moving those above NARROW into free lanes below it."""
@@ -182,7 +124,7 @@ def _compact(lane, ints, flts, rings):
     return True
 
 
-@njit(inline="always")
+@njit
 def _renormalise(lane, l, ntan):
     """Gram-Schmidt of lane ``l``'s tangent vectors; returns their norms before (n1, n2)."""
     u1 = lane[R_U1, l]
@@ -206,7 +148,7 @@ def _renormalise(lane, l, ntan):
     return n1, n2
 
 
-@njit(inline="always")
+@njit
 def _newton_cycle(cz, cphi, l, p, out_cycle, i, ptol):
     """The cycle's points by one Newton step of the period map (shooting with the monodromy the
     tangent vectors give), written to ``out_cycle[i, :p]`` in time order.
@@ -268,7 +210,7 @@ def _newton_cycle(cz, cphi, l, p, out_cycle, i, ptol):
             return
 
 
-@njit(inline="always")
+@njit
 def _record_escape(i, t_escape, periods, out_tesc, out_outcome, out_total, out_x, out_v, out_tail, out_cycle):
     """Trajectory ``i`` escaped at time ``t_escape`` during period ``periods``: its outputs say so."""
     out_tesc[i] = t_escape
@@ -280,7 +222,7 @@ def _record_escape(i, t_escape, periods, out_tesc, out_outcome, out_total, out_x
     out_cycle[i, :, :] = np.nan
 
 
-@njit(inline="always")
+@njit
 def _clear(i, out_l1, out_l2, out_div, out_se, out_period, out_transient, out_window):
     out_l1[i] = np.nan
     out_l2[i] = np.nan
@@ -291,7 +233,7 @@ def _clear(i, out_l1, out_l2, out_div, out_se, out_period, out_transient, out_wi
     out_window[i] = 0
 
 
-@njit(inline="always")
+@njit
 def _floquet(u1, w1, u2, w2, logscale, logdet, pT):
     """Floquet exponents (1/time) of one cycle of duration ``pT`` from its monodromy matrix
     M = exp(logscale) * [[u1, u2], [w1, w2]] with log det M = ``logdet``: the larger from the
@@ -326,10 +268,15 @@ def _run_adaptive_group(
     mask = rb - 1
     saved = np.empty(7)
     co = np.empty(8)
-    redo_buf = np.zeros((_N_LANE_ROWS, REDO_WIDTH))  # work buffers of the accuracy control (integrate._end_piece)
     flagged = np.empty(LANES, dtype=np.int64)
-    ptab = np.empty(2 * REDO_SPLIT * PIECE + 1)
+    ptab = np.empty(2 * REDO_SPLIT * PIECE + 1)  # work buffers of the accuracy control (integrate._end_piece)
     live = np.full(LANES, -1, dtype=np.int64)
+    no_dense_idx = np.empty(0, dtype=np.int64)  # run_period's dense output, unused here
+    no_dense = np.empty((0, 0, 2))
+    # DESIGN CHOICE: integers passed to compiled callees as np.int64, not as literals: a literal
+    # argument (0) makes numba compile a specialisation of the callee for its literal type
+    # beside the int64 one (run_period twice: tens of seconds of a fresh start, issue 20)
+    zero = np.int64(0)
     tmp_a = np.empty(W)
     tmp_b = np.empty(W)
     tmp_c = np.empty(W)
@@ -455,8 +402,8 @@ def _run_adaptive_group(
             narrow = _compact(tl, ti, tf, t_rings)
             work[1 if narrow else 0] += 1
             _live(live, ti[TI_TRAJ], idx)
-            _period(tl, live, 0, N, ctab, narrow, per_step, accuracy, K, max_refine, radius, fine_tab, fine_ready,
-                    saved, co, out_refine, out_limited, redo_buf, flagged, ptab)
+            run_period(tl, live, zero, narrow, N, ctab, per_step, accuracy, K, max_refine, radius, fine_tab,
+                       fine_ready, saved, co, out_refine, out_limited, flagged, ptab, zero, no_dense_idx, zero, no_dense)
             for l in range(LANES):
                 j = ti[TI_TRAJ, l]
                 if j < 0:
@@ -516,8 +463,8 @@ def _run_adaptive_group(
         narrow = _compact(al, ai, af, a_rings)
         work[3 if narrow else 2] += 1
         _live(live, ai[AI_TRAJ], idx)
-        _period(al, live, mode, N, ctab, narrow, per_step, accuracy, K, max_refine, radius, fine_tab, fine_ready,
-                saved, co, out_refine, out_limited, redo_buf, flagged, ptab)
+        run_period(al, live, mode, narrow, N, ctab, per_step, accuracy, K, max_refine, radius, fine_tab, fine_ready,
+                   saved, co, out_refine, out_limited, flagged, ptab, zero, no_dense_idx, zero, no_dense)
         for l in range(LANES):
             j = ai[AI_TRAJ, l]
             if j < 0:

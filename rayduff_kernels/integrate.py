@@ -103,7 +103,7 @@ PIECE = 16
 GUARD = 1.7
 
 
-@njit(inline="always", fastmath=FASTMATH)
+@njit(fastmath=FASTMATH)
 def _excess(k, h, K, xa, va, ax, av, a1, a4_prev, v4, vn, e_max):
     """The accuracy test of the step loops, branch-free: ``e_max`` raised to this step's excess.
 
@@ -627,7 +627,7 @@ def accuracy_constant(accuracy: float) -> float:
     return float(accuracy) ** 4 / (12.0 * STEP_TEST_FACTOR)
 
 
-@njit(inline="always")
+@njit
 def _park(lane, l):
     # a parked lane rests at 0 with no forcing: it stays exactly 0, finite and cheap
     for r in range(R_EM, R_F + 1):
@@ -721,108 +721,136 @@ def _flag_bound(lane, accuracy, radius):
         flag[l] = 0.0 if ok else 1.0
 
 
-@njit(inline="always", fastmath=FASTMATH)
-def _redo_lockstep(lane, flagged, n_f, nb, ptab, fine_tab, m, j0, j1, lane_tan, K, radius, live, out_refine):
-    """Control ``step``: recompute the run of steps ``j0 .. j1 - 1`` of the ``n_f`` flagged lanes
-    ``flagged[:n_f]`` at the uniform split ``m`` (2 or 4), REDO_WIDTH lanes at a time in the
-    narrow lockstep loops, from each lane's saved start state. A lane whose run passes every
-    step test (:func:`_flag_redo`, at h/m) takes the result; the others stay flagged, in order,
-    in ``flagged``. Returns how many.
+def _make_redo(lane_tan):
+    """:func:`_redo_lockstep` for one tangent count ``lane_tan`` (0, 1, 2; a compile-time constant)."""
 
-    DESIGN CHOICE: flagged lanes tend to come together (the orbits of a basin cross the same
-    fast excursion), and a lane's run recomputed in lockstep costs a fraction of one recomputed
-    alone (scalar code, 16 steps with two tangent vectors). A slot's result does not depend on
-    the other slots (same vector code per slot; a short group is padded with copies of its last
-    lane), so a lane's result is still its own."""
-    n = m * (j1 - j0)
-    stride = FINE // m
-    base = 2 * FINE * j0
-    for q in range(2 * n + 1):
-        ptab[q] = fine_tab[base + q * stride]
-    c_end = ptab[2 * n]
-    x = nb[R_X]
-    v = nb[R_V]
-    mx = nb[R_MX]
-    mv = nb[R_MV]
-    ap = nb[R_AP]
-    ex = nb[R_EX]
-    em = nb[R_EM]
-    eb = nb[R_EB]
-    ek1 = nb[R_EK1]
-    ek2 = nb[R_EK2]
-    g = nb[R_G]
-    al = nb[R_AL]
-    lam = nb[R_LAM]
-    F = nb[R_F]
-    hv = nb[R_H]
-    hhv = nb[R_HH]
-    h6v = nb[R_H6]
-    n_next = 0
-    for g0 in range(0, n_f, REDO_WIDTH):
-        for sl in range(REDO_WIDTH):
-            l = flagged[min(g0 + sl, n_f - 1)]
-            for k in range(7):  # the tangent rows are stale without tangents, and then unused
-                nb[R_X + k, sl] = lane[R_SX + k, l]
-            for k in range(8):
-                nb[R_EM + k, sl] = lane[R_EM + k, l]
-            hs = lane[R_H, l] / m
-            hv[sl] = hs
-            hhv[sl] = 0.5 * hs
-            h6v[sl] = hs / 6.0
-            mx[sl] = abs(x[sl])
-            mv[sl] = abs(v[sl])
-            ex[sl] = -np.inf
-            ap[sl] = 0.0
-        if lane_tan == 0:
-            _redo_plain(n, ptab, x, v, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
-        elif lane_tan == 1:
-            _redo_t1(n, ptab, x, v, nb[R_U1], nb[R_W1], mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv,
-                     h6v)
-        else:
-            _redo_t2(n, ptab, x, v, nb[R_U1], nb[R_W1], nb[R_U2], nb[R_W2], nb[R_DSUM], mx, mv, ap, ex, K, em, eb, ek1,
-                     ek2, g, al, lam, F, hv, hhv, h6v)
-        _flag_redo(nb, c_end, K, radius)
-        for sl in range(min(REDO_WIDTH, n_f - g0)):
-            l = flagged[g0 + sl]
-            if nb[R_FLAG, sl] == 0.0:
-                for k in range(7 if lane_tan > 0 else 2):
-                    lane[R_X + k, l] = nb[R_X + k, sl]
-                i = live[l]
-                if m > out_refine[i]:
-                    out_refine[i] = m
+    @njit(fastmath=FASTMATH)
+    def redo_lockstep(lane, flagged, n_f, ptab, fine_tab, m, j0, j1, K, radius, live, out_refine):
+        """Control ``step``: recompute the run of steps ``j0 .. j1 - 1`` of the ``n_f`` flagged lanes
+        ``flagged[:n_f]`` at the uniform split ``m`` (2 or 4), REDO_WIDTH lanes at a time in the
+        narrow lockstep loops, from each lane's saved start state. A lane whose run passes every
+        step test (:func:`_flag_redo`, at h/m) takes the result; the others stay flagged, in order,
+        in ``flagged``. Returns how many.
+
+        DESIGN CHOICE: flagged lanes tend to come together (the orbits of a basin cross the same
+        fast excursion), and a lane's run recomputed in lockstep costs a fraction of one recomputed
+        alone (scalar code, 16 steps with two tangent vectors). A slot's result does not depend on
+        the other slots (same vector code per slot; a short group is padded with copies of its last
+        lane), so a lane's result is still its own."""
+        # DESIGN CHOICE: the narrow buffer is local (LLVM proves its rows apart, as for the wide
+        # loops: see run_period), and each tangent count is its own small compiled function: one
+        # function holding all three narrow loops took 18 s of a fresh compile (issue 20)
+        nb = np.zeros((_N_LANE_ROWS, REDO_WIDTH))
+        n = m * (j1 - j0)
+        stride = FINE // m
+        base = 2 * FINE * j0
+        for q in range(2 * n + 1):
+            ptab[q] = fine_tab[base + q * stride]
+        c_end = ptab[2 * n]
+        x = nb[R_X]
+        v = nb[R_V]
+        mx = nb[R_MX]
+        mv = nb[R_MV]
+        ap = nb[R_AP]
+        ex = nb[R_EX]
+        em = nb[R_EM]
+        eb = nb[R_EB]
+        ek1 = nb[R_EK1]
+        ek2 = nb[R_EK2]
+        g = nb[R_G]
+        al = nb[R_AL]
+        lam = nb[R_LAM]
+        F = nb[R_F]
+        hv = nb[R_H]
+        hhv = nb[R_HH]
+        h6v = nb[R_H6]
+        n_next = 0
+        for g0 in range(0, n_f, REDO_WIDTH):
+            for sl in range(REDO_WIDTH):
+                l = flagged[min(g0 + sl, n_f - 1)]
+                for k in range(7):  # the tangent rows are stale without tangents, and then unused
+                    nb[R_X + k, sl] = lane[R_SX + k, l]
+                for k in range(8):
+                    nb[R_EM + k, sl] = lane[R_EM + k, l]
+                hs = lane[R_H, l] / m
+                hv[sl] = hs
+                hhv[sl] = 0.5 * hs
+                h6v[sl] = hs / 6.0
+                mx[sl] = abs(x[sl])
+                mv[sl] = abs(v[sl])
+                ex[sl] = -np.inf
+                ap[sl] = 0.0
+            if lane_tan == 0:
+                _redo_plain(n, ptab, x, v, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
+            elif lane_tan == 1:
+                _redo_t1(n, ptab, x, v, nb[R_U1], nb[R_W1], mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv,
+                         h6v)
             else:
-                flagged[n_next] = l  # n_next <= g0 + sl: no entry still to be read is overwritten
-                n_next += 1
-    return n_next
+                _redo_t2(n, ptab, x, v, nb[R_U1], nb[R_W1], nb[R_U2], nb[R_W2], nb[R_DSUM], mx, mv, ap, ex, K, em, eb, ek1,
+                         ek2, g, al, lam, F, hv, hhv, h6v)
+            _flag_redo(nb, c_end, K, radius)
+            for sl in range(min(REDO_WIDTH, n_f - g0)):
+                l = flagged[g0 + sl]
+                if nb[R_FLAG, sl] == 0.0:
+                    for k in range(7 if lane_tan > 0 else 2):
+                        lane[R_X + k, l] = nb[R_X + k, sl]
+                    i = live[l]
+                    if m > out_refine[i]:
+                        out_refine[i] = m
+                else:
+                    flagged[n_next] = l  # n_next <= g0 + sl: no entry still to be read is overwritten
+                    n_next += 1
+        return n_next
+
+    return redo_lockstep
+
+
+_redo_plain_lockstep, _redo_t1_lockstep, _redo_t2_lockstep = _make_redo(0), _make_redo(1), _make_redo(2)
 
 
 @njit(inline="always", fastmath=FASTMATH)
 def _end_piece(lane, live, c_end, N, j0, j1, lane_tan, per_step, accuracy, K, max_refine, radius, fine_tab, fine_ready,
-               saved, co, out_refine, out_limited, nb, flagged, ptab):
-    """Accuracy control: after the lockstep run of steps ``j0 .. j1 - 1`` of a period, every
-    flagged lane with a trajectory (``live[l]`` >= 0, its output row) has that run recomputed
-    from its saved start state: by its error estimate when ``per_step`` (control ``step``:
-    :func:`_flag_pieces`; first in lockstep at the uniform splits 2, ..., REDO_SPLIT,
-    :func:`_redo_lockstep`, then alone, :func:`_refine_piece`), by the rate bound ``accuracy``
-    otherwise (control ``period``: :func:`_flag_bound`, :func:`_refine_period`, alone).
-    ``nb``, ``flagged``, ``ptab`` are work buffers ((_N_LANE_ROWS, REDO_WIDTH), (LANES,) int64,
-    (2*REDO_SPLIT*PIECE + 1,)).
+               saved, co, out_refine, out_limited, flagged, ptab):
+    """Accuracy control: after the lockstep run of steps ``j0 .. j1 - 1`` of a period, flag the
+    lanes whose run failed (by its error estimate when ``per_step``, control ``step``:
+    :func:`_flag_pieces`; by the rate bound ``accuracy`` otherwise, control ``period``:
+    :func:`_flag_bound`), and have every flagged lane with a trajectory (``live[l]`` >= 0, its
+    output row) recomputed by :func:`_recompute_flagged`. ``flagged``, ``ptab``, ``saved``,
+    ``co`` are work buffers ((LANES,) int64, (2*REDO_SPLIT*PIECE + 1,), (7,), (8,)).
+
+    DESIGN CHOICE: only the flag pass and the count are inlined into the runners (the pass runs
+    after every run of steps and vectorises over the runner's own lane buffer); the recomputation,
+    rare on most trajectories, is one compiled function shared by every runner. Inlined, its
+    three narrow step loops were copied into each runner at each call site, and numba's IR
+    inlining made those copies most of the runners' compile time (issue 20)."""
+    if per_step:
+        _flag_pieces(lane, c_end, K, radius)
+    else:
+        _flag_bound(lane, accuracy, radius)
+    # DESIGN CHOICE: np.int64(0), not 0: a literal 0 would make numba compile the callee below
+    # twice, once for the literal's type (Literal[int](0)) and once for int64 (issue 20)
+    n_f = np.int64(0)
+    for l in range(LANES):
+        if live[l] >= 0 and lane[R_FLAG, l] != 0.0:
+            flagged[n_f] = l
+            n_f += 1
+    if n_f > 0:
+        _recompute_flagged(lane, live, flagged, n_f, N, j0, j1, lane_tan, per_step, accuracy, K, max_refine, radius,
+                           fine_tab, fine_ready, saved, co, out_refine, out_limited, ptab)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _recompute_flagged(lane, live, flagged, n_f, N, j0, j1, lane_tan, per_step, accuracy, K, max_refine, radius,
+                       fine_tab, fine_ready, saved, co, out_refine, out_limited, ptab):
+    """Recompute the run ``j0 .. j1 - 1`` of the ``n_f`` flagged lanes ``flagged[:n_f]`` from their
+    saved start states: under control ``step`` (``per_step``) first in lockstep at the uniform
+    splits 2, ..., REDO_SPLIT (:func:`_redo_lockstep`), then alone (:func:`_refine_piece`); under
+    control ``period`` alone (:func:`_refine_period`).
 
     The trajectory's ``out_refine`` rises to the largest split used and ``out_limited`` is set
     where the test could not be met. A lane that escapes is parked for the rest of the period,
     ``live[l]`` becomes -1 and row R_TIN holds the time into the period of the escape (the
     caller records it after the period)."""
-    if per_step:
-        _flag_pieces(lane, c_end, K, radius)
-    else:
-        _flag_bound(lane, accuracy, radius)
-    n_f = 0
-    for l in range(LANES):
-        if live[l] >= 0 and lane[R_FLAG, l] != 0.0:
-            flagged[n_f] = l
-            n_f += 1
-    if n_f == 0:
-        return
     if not fine_ready[0]:  # the refinement table, filled when the group first needs it
         for q in range(2 * FINE * N + 1):
             fine_tab[q] = math.cos(math.pi * q / (FINE * N))
@@ -830,8 +858,12 @@ def _end_piece(lane, live, c_end, N, j0, j1, lane_tan, per_step, accuracy, K, ma
     if per_step:
         m = 2
         while n_f > 0 and m <= REDO_SPLIT and m <= max_refine:
-            n_f = _redo_lockstep(lane, flagged, n_f, nb, ptab, fine_tab, m, j0, j1, lane_tan, K, radius, live,
-                                 out_refine)
+            if lane_tan == 0:
+                n_f = _redo_plain_lockstep(lane, flagged, n_f, ptab, fine_tab, m, j0, j1, K, radius, live, out_refine)
+            elif lane_tan == 1:
+                n_f = _redo_t1_lockstep(lane, flagged, n_f, ptab, fine_tab, m, j0, j1, K, radius, live, out_refine)
+            else:
+                n_f = _redo_t2_lockstep(lane, flagged, n_f, ptab, fine_tab, m, j0, j1, K, radius, live, out_refine)
             m *= 2
     for f in range(n_f):
         l = flagged[f]
@@ -859,7 +891,7 @@ def _end_piece(lane, live, c_end, N, j0, j1, lane_tan, per_step, accuracy, K, ma
                 lane[R_X + k, l] = saved[k]
 
 
-@njit(inline="always")
+@njit
 def _piece_end(j, N, dense_stride, per_step):
     """Where the run of steps starting at step ``j`` ends: after :data:`PIECE` steps (control
     ``step``; control ``period``: the whole period), at the period's end, or at the next dense
@@ -868,6 +900,93 @@ def _piece_end(j, N, dense_stride, per_step):
     if dense_stride > 0:
         end = min(end, (j // dense_stride + 1) * dense_stride)
     return end
+
+
+#: Lockstep width of a set with few active lanes (:mod:`.adaptive` steps only its first NARROW).
+NARROW = 8
+_narrow_plain, _, _narrow_t2 = _make_steps(NARROW)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def run_period(lane_set, live, mode, narrow, N, ctab, per_step, accuracy, K, max_refine, radius, fine_tab, fine_ready,
+               saved, co, out_refine, out_limited, flagged, ptab, dense_stride, dense_idx, dense_row, out_dense):
+    """One forcing period of a lane set (``lane_set``, (_N_LANE_ROWS, LANES)), in runs of steps,
+    each followed by the accuracy control (:func:`_end_piece`; ``live[l]`` the output row of
+    lane l's trajectory, -1 none). ``mode`` 0: state only, 1: one tangent vector, 2: two and
+    the divergence; ``narrow``: step only the first :data:`NARROW` lanes (modes 0 and 2).
+    Afterwards row R_TIN holds the time into the period of each lane's escape (NaN: none).
+
+    Dense output (``dense_stride`` > 0): after every ``dense_stride`` steps, x and v of the
+    set's lanes ``l < len(dense_idx)`` go to ``out_dense[dense_idx[l], dense_row + k]`` (NaN for
+    a lane that escaped), k counting the points of this period.
+
+    DESIGN CHOICE: one compiled function for every runner's periods (the fixed-window runner
+    and both sets of the adaptive one), not an inline function: the step loops are then
+    compiled once, not copied into each call site of each runner by numba's IR inlining, which
+    was most of the runners' compile time (issue 20: a fresh checkout compiled for minutes). The
+    set is copied into a local buffer first (2304 numbers, <1 % of a period's work), because a
+    local allocation with constant shape is what lets LLVM prove the lane rows apart and
+    vectorise the step loops without runtime overlap checks."""
+    lane = np.empty((_N_LANE_ROWS, LANES))
+    for r in range(_N_LANE_ROWS):
+        for l in range(LANES):
+            lane[r, l] = lane_set[r, l]
+    x = lane[R_X]
+    v = lane[R_V]
+    u1 = lane[R_U1]
+    w1 = lane[R_W1]
+    u2 = lane[R_U2]
+    w2 = lane[R_W2]
+    dsum = lane[R_DSUM]
+    mx = lane[R_MX]
+    mv = lane[R_MV]
+    ap = lane[R_AP]
+    ex = lane[R_EX]
+    em = lane[R_EM]
+    eb = lane[R_EB]
+    ek1 = lane[R_EK1]
+    ek2 = lane[R_EK2]
+    g = lane[R_G]
+    al = lane[R_AL]
+    lam = lane[R_LAM]
+    F = lane[R_F]
+    hv = lane[R_H]
+    hhv = lane[R_HH]
+    h6v = lane[R_H6]
+    tin = lane[R_TIN]
+    for l in range(LANES):
+        tin[l] = np.nan
+    count = dense_idx.shape[0]
+    j = np.int64(0)  # not a literal 0: see _end_piece
+    while j < N:
+        end = _piece_end(j, N, dense_stride, per_step)
+        _start_piece(lane, mode != 0)
+        n = end - j
+        sub = ctab[2 * j: 2 * end + 1]
+        if mode == 0:
+            if narrow:
+                _narrow_plain(n, sub, x, v, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
+            else:
+                _steps_plain(n, sub, x, v, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
+        elif mode == 1:
+            _steps_t1(n, sub, x, v, u1, w1, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
+        elif narrow:
+            _narrow_t2(n, sub, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv,
+                       hhv, h6v)
+        else:
+            _steps_t2(n, sub, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv,
+                      hhv, h6v)
+        _end_piece(lane, live, ctab[2 * end], N, j, end, mode, per_step, accuracy, K, max_refine, radius, fine_tab,
+                   fine_ready, saved, co, out_refine, out_limited, flagged, ptab)
+        if dense_stride > 0 and end % dense_stride == 0:
+            row = dense_row + end // dense_stride - 1
+            for l in range(count):
+                out_dense[dense_idx[l], row, 0] = x[l] if live[l] >= 0 else np.nan
+                out_dense[dense_idx[l], row, 1] = v[l] if live[l] >= 0 else np.nan
+        j = end
+    for r in range(_N_LANE_ROWS):
+        for l in range(LANES):
+            lane_set[r, l] = lane[r, l]
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -896,8 +1015,6 @@ def _run_block(
     u2 = lane[4]
     w2 = lane[5]
     dsum = lane[6]
-    mx = lane[7]
-    mv = lane[8]
     em = lane[9]
     eb = lane[10]
     ek1 = lane[11]
@@ -912,9 +1029,8 @@ def _run_block(
     Tv = lane[20]
     log1 = lane[21]
     log2 = lane[22]
-    # rows 23-30: each run's start state and flag (_start_piece, _end_piece)
+    # rows 7-8 and 23-33: each run's extrema, start state, flag and excess (run_period)
     ap = lane[R_AP]
-    ex = lane[R_EX]
     tin = lane[R_TIN]
     g1 = lane[34]
     g2 = lane[35]
@@ -927,7 +1043,6 @@ def _run_block(
     live[:count] = table_idx
     saved = np.empty(7)
     co = np.empty(8)
-    nb = np.zeros((_N_LANE_ROWS, REDO_WIDTH))
     flagged = np.empty(LANES, dtype=np.int64)
     ptab = np.empty(2 * REDO_SPLIT * PIECE + 1)
     for l in range(LANES):
@@ -956,6 +1071,7 @@ def _run_block(
     first_sample = n_periods - n_samples
     dense_on = out_dense.shape[0] > 0
     dpp = N // dense_stride if dense_on else 0  # dense points per period
+    wide = np.bool_(False)  # run_period's `narrow`; not the literal False: see _end_piece
 
     for p in range(n_total):
         tan_on = ntan > 0 and p >= p_tan
@@ -965,31 +1081,11 @@ def _run_block(
                 dsum[l] = 0.0
         lane_tan = ntan if tan_on else 0
         ds = dense_stride if (dense_on and in_window) else 0
-        for l in range(LANES):
-            tin[l] = np.nan
         # the period in runs of steps (PIECE, or up to the next dense point); after each run the
         # accuracy control recomputes the run of the lanes it flags
-        j = 0
-        while j < N:
-            end = _piece_end(j, N, ds, per_step)
-            _start_piece(lane, tan_on)
-            sub = ctab[2 * j: 2 * end + 1]
-            if not tan_on:
-                _steps_plain(end - j, sub, x, v, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
-            elif ntan == 1:
-                _steps_t1(end - j, sub, x, v, u1, w1, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv,
-                          h6v)
-            else:
-                _steps_t2(end - j, sub, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam,
-                          F, hv, hhv, h6v)
-            _end_piece(lane, live, ctab[2 * end], N, j, end, lane_tan, per_step, accuracy, K, max_refine, radius,
-                       fine_tab, fine_ready, saved, co, out_refine, out_limited, nb, flagged, ptab)
-            if ds > 0 and end % ds == 0:
-                row = (p - n_transient) * dpp + end // ds - 1
-                for l in range(count):
-                    out_dense[table_idx[l], row, 0] = x[l] if live[l] >= 0 else np.nan
-                    out_dense[table_idx[l], row, 1] = v[l] if live[l] >= 0 else np.nan
-            j = end
+        run_period(lane, live, lane_tan, wide, N, ctab, per_step, accuracy, K, max_refine, radius, fine_tab,
+                   fine_ready, saved, co, out_refine, out_limited, flagged, ptab, ds, table_idx,
+                   (p - n_transient) * dpp, out_dense)
         for l in range(count):
             if tin[l] == tin[l]:  # escaped in this period (parked by the control)
                 esc[l] = True

@@ -1,4 +1,4 @@
-"""The right-hand side of the model and its Jacobian, as numba inline functions.
+"""The right-hand side of the model and its Jacobian, as small numba functions.
 
 The state is (x, v) with v = x'. The equation of :mod:`rayduff_kernels.model` is written as
 v' = a(x, v, t). Every kernel calls these functions; none spells the equation again.
@@ -24,26 +24,26 @@ ROW = {name: i for i, name in enumerate(FIELD_NAMES)}
 N_COEFFS = 8  # em, eb, ek1, ek2, g, al, lam, F
 
 
-@njit(inline="always")
+@njit
 def acc(x, v, c, em, eb, ek1, ek2, g, al, lam, F):
     """a(x, v, t) = x'' from the model, with c = cos(Omega*t)."""
     v2 = v * v
     return c * (F - al * x) - x * (g + lam * x * x + ek1 * v + ek2 * v2) - v * (em * (1.0 - v2) + eb * v)
 
 
-@njit(inline="always")
+@njit
 def dadx(x, v, c, em, eb, ek1, ek2, g, al, lam):
     """∂a/∂x."""
     return -(ek1 * v + ek2 * v * v + g + al * c + 3.0 * lam * x * x)
 
 
-@njit(inline="always")
+@njit
 def dadv(x, v, em, eb, ek1, ek2):
     """∂a/∂v, which is also the divergence of the flow (x, v) -> (v, a)."""
     return -(em * (1.0 - 3.0 * v * v) + 2.0 * eb * v + ek1 * x + 2.0 * ek2 * v * x)
 
 
-@njit(inline="always")
+@njit
 def stiffness(ax, av, em, eb, ek1, ek2, g, al, lam):
     """An upper bound of the local rate max(|∂a/∂v|, sqrt|∂a/∂x|) for |x| <= ax, |v| <= av.
 

@@ -127,7 +127,7 @@ def ks_statistic(a, b):
     return d
 
 
-@njit(inline="always")
+@njit
 def ring_copy(out, ring, l, start, w, mask):
     """``out[:w]`` = the ``w`` samples of lane ``l``'s ring (row ``l`` of ``ring``, length
     ``mask`` + 1, a power of two) from sample index ``start``."""
@@ -150,14 +150,14 @@ def ks_agree(ax, bx, av, bv, w, crit, ra, rb_):
     return ks_statistic(ra[:w], rb_[:w]) <= crit
 
 
-@njit(inline="always")
+@njit
 def _res(rx, rv, l, t, p, mask):
     a = abs(rx[l, t & mask] - rx[l, (t - p) & mask])
     b = abs(rv[l, t & mask] - rv[l, (t - p) & mask])
     return a if a > b else b
 
 
-@njit(inline="always")
+@njit
 def _size(rx, rv, l, t, n, mask):
     """The largest |x| or |v| among the last ``n`` samples of lane ``l``'s ring, up to index ``t``."""
     size = 0.0
@@ -171,7 +171,7 @@ def _size(rx, rv, l, t, n, mask):
     return size
 
 
-@njit(inline="always")
+@njit
 def recurrence(rx, rv, l, cnt, mask, max_period, cycles, ptol, every_period, contraction):
     """The settled period of lane ``l``'s ring (rows ``l`` of ``rx``, ``rv``; ``cnt`` samples
     pushed so far, sample t at position t & ``mask``, the ring's length less one, a power of
@@ -241,7 +241,7 @@ def recurrence(rx, rv, l, cnt, mask, max_period, cycles, ptol, every_period, con
     return -1 if near else 0
 
 
-@njit(inline="always")
+@njit
 def contracting(fx, fv, rx, rv, l, cnt, w, mask, max_period, ratio):
     """Whether some p <= ``max_period`` has its largest residual r_p over the last ``w`` samples of
     lane ``l``'s ring below ``ratio`` times its largest over the window's first ``w`` samples

@@ -46,13 +46,13 @@ def forcing_table(n_steps):
     return tab
 
 
-@njit(inline="always")
+@njit
 def _bounded(x, v, radius):
     # False for NaN as well: comparisons with NaN are False.
     return abs(x) <= radius and abs(v) <= radius
 
 
-@njit(inline="always")
+@njit
 def _rk4(x, v, h, c0, ch, c1, em, eb, ek1, ek2, g, al, lam, F):
     """One RK4 step of (x, v)' = (v, a) from stage forcings c0 (t), ch (t + h/2), c1 (t + h)."""
     h2 = 0.5 * h
@@ -222,7 +222,7 @@ def period_samples(x, v, coeffs, Omega, n_steps, radius):
 N_DIRECTION = 9
 
 
-@njit(inline="always")
+@njit
 def _dacc_dcoeffs(x, v, c, d):
     """Sum over the coefficients of (da/dcoeff_i) * d[i], a being linear in every coefficient."""
     v2 = v * v
