@@ -4,11 +4,14 @@
 # (defaults 8786, 8787 and 8000), the workers bind no fixed port (dask picks free ones, so replicas
 # never collide) and reach the scheduler at 127.0.0.1.
 # docker-compose 1.29 (Debian's) refuses a published port under host networking, and an override
-# can only add ports: run the merged configuration without the API's `ports`:
-#   export RAYDUFF_TOKEN=...
+# can only add ports: run the merged configuration without the API's `ports` (the token from .env,
+# as README.md's "In containers" writes it, or from the environment; `config` writes it into hostnet.yml,
+# so keep that file to yourself too):
 #   docker-compose -f docker-compose.yml -f docker-compose.hostnet.yml config | python3 -c 'import sys, yaml;
 #     d = yaml.safe_load(sys.stdin); d["services"]["api"].pop("ports"); yaml.safe_dump(d, sys.stdout)' > hostnet.yml
 #   docker-compose -p rayduff -f hostnet.yml up -d
+# tests/test_readme_container.py runs README.md's commands on such a file (COMPOSE_FILE), its token
+# left as docker-compose.yml's ${RAYDUFF_TOKEN:?...}, so that the README's .env supplies it.
 
 services:
   scheduler:

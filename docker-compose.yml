@@ -1,8 +1,13 @@
 # rayduff on a dask cluster: one scheduler, worker replicas and the API, all from one image,
 # sharing one volume mounted at /data in every container (ledger and result stores).
-#   RAYDUFF_TOKEN=... docker-compose up -d --build      then   curl http://127.0.0.1:8000/health
-# The API needs a bearer token (RAYDUFF_TOKEN, at least 8 characters) for everything but /health,
-# and is published on the host's loopback only: RAYDUFF_PUBLISH=0.0.0.0 publishes it on every
+# README.md's "In containers" says how to run it (tests/test_readme_container.py runs that as written):
+#   (umask 077 && echo "RAYDUFF_TOKEN=$RAYDUFF_TOKEN" > .env)      once: docker-compose reads .env for
+#   docker-compose up -d --build                                    every command (ps, logs, down too)
+#   curl http://127.0.0.1:8000/health
+# The API needs a bearer token (RAYDUFF_TOKEN: at least 8 characters, no spaces) for everything but
+# /health: compose refuses the stack without one, and the API refuses one that breaks the rule (it
+# exits with status 2 and one line in `docker-compose logs api`). It is published on the host's
+# loopback only, port RAYDUFF_API_PORT (default 8000): RAYDUFF_PUBLISH=0.0.0.0 publishes it on every
 # interface. More workers: RAYDUFF_WORKERS=4 (or `docker-compose up --scale worker=4`).
 # Without an image registry, build on a base made from Debian's packages (.ci/base-image):
 #   RAYDUFF_BASE_IMAGE=rayduff-base:bookworm ...
@@ -51,9 +56,16 @@ services:
     <<: *rayduff
     command: ["rayduff", "serve", "--host", "0.0.0.0", "--port", "8000", "--scheduler", "tcp://scheduler:8786", "--data-dir", "/data"]
     environment:
-      RAYDUFF_TOKEN: ${RAYDUFF_TOKEN:?set RAYDUFF_TOKEN, the bearer token the API requires (at least 8 characters)}
+      RAYDUFF_TOKEN: ${RAYDUFF_TOKEN:?set RAYDUFF_TOKEN (in .env or the environment), the bearer token the API requires (at least 8 characters, no spaces)}
     ports:
-      - "${RAYDUFF_PUBLISH:-127.0.0.1}:8000:8000"
+      - "${RAYDUFF_PUBLISH:-127.0.0.1}:${RAYDUFF_API_PORT:-8000}:8000"
+    # DESIGN CHOICE: not restarted by Docker. A setting the API refuses (a token too short) makes
+    # `rayduff serve` exit with status 2 and one line; restarted, it would say so again every few
+    # seconds for ever, and no restart policy tells that exit from a crash. So the API stops:
+    # `docker-compose ps` shows it exited (Exit 2), `docker-compose logs api` says why. The cost:
+    # after a crash or a reboot too, `docker-compose up -d` starts it again. The scheduler and the
+    # workers keep `unless-stopped`.
+    restart: "no"
     depends_on:
       scheduler:
         condition: service_healthy

@@ -29,6 +29,19 @@ function el(tag, attrs, ...children) {
 function token() { try { return localStorage.getItem("rayduff-token") || ""; } catch (e) { return ""; } }
 function authHeaders() { const t = token(); return t ? { Authorization: `Bearer ${t}` } : {}; }
 
+// Whether this server wants a token at all, asked once: a request without credentials is refused
+// (401) by a protected server. The page cannot tell from its own requests, which may carry the
+// sign-in cookie (HttpOnly, so invisible to scripts).
+let protectedServer = null;
+function isProtected() {
+  if (token()) return Promise.resolve(true);
+  if (protectedServer === null) {
+    protectedServer = fetch("/", { method: "HEAD", credentials: "omit", cache: "no-store" })
+      .then(r => r.status === 401, () => false);
+  }
+  return protectedServer;
+}
+
 async function api(method, path, body, retried) {
   const opts = { method, headers: { Accept: "application/json", ...authHeaders() } };
   if (body !== undefined) { opts.body = JSON.stringify(body); opts.headers["Content-Type"] = "application/json"; }
@@ -329,6 +342,16 @@ function showPlot(id, shown, query) {
   $("#job-plot-box").hidden = false;
 }
 
+// Python that opens a job's store with xarray over HTTP; a protected server's store wants the
+// bearer token too, sent by fsspec as a header (the token itself is not written into the page).
+function zarrSnippet(store, needsToken) {
+  if (!needsToken) return `import xarray as xr\n\nds = xr.open_zarr("${store}")\nprint(ds)`;
+  return "import os\n\nimport xarray as xr\n\n"
+    + "# the server's bearer token, e.g. from the environment\n"
+    + 'headers = {"Authorization": "Bearer " + os.environ["RAYDUFF_TOKEN"]}\n'
+    + `ds = xr.open_zarr("${store}", storage_options={"headers": headers})\nprint(ds)`;
+}
+
 function showJob(id) {
   state.current = id;
   $("#home-view").hidden = true; $("#job-view").hidden = false;
@@ -340,7 +363,8 @@ function showJob(id) {
   $("#job-links").replaceChildren();
   $("#job-request").textContent = "";
   const store = new URL(`/jobs/${id}/zarr`, location.href).href;
-  $("#job-snippet").textContent = `import xarray as xr\n\nds = xr.open_zarr("${store}")\nprint(ds)`;
+  $("#job-snippet").textContent = zarrSnippet(store, false);
+  isProtected().then(p => { if (p && state.current === id) $("#job-snippet").textContent = zarrSnippet(store, true); });
   $("#job-cancel").onclick = () => cancel(id);
   clearTimeout(state.jobTimer);
   const tick = async () => {
