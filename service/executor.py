@@ -36,6 +36,7 @@ from typing import Any
 
 from service.config import Settings
 from service.dask_settings import apply_embedded_defaults
+from service.kernel_warmup import WarmupWatch
 from service.ledger import Ledger
 from service.levels import LevelCounter
 from service.template_writer import TemplateWriter
@@ -95,6 +96,7 @@ class Executor:
         self._threads = (0, 0.0)  # worker threads the scheduler had, and when it was asked
         self._levels = LevelCounter()  # the levels done of jobs whose result comes in levels
         self.ready = threading.Event()
+        self.warmup: WarmupWatch | None = None  # the workers' kernel warm-up, once the cluster is there
 
     # ------------------------------------------------------------------ lifecycle
     def start(self) -> None:
@@ -119,9 +121,11 @@ class Executor:
             except Exception:  # noqa: BLE001  (priority is an optimisation only)
                 log.warning("worker priority plugin not registered", exc_info=True)
         try:
-            self.client.register_plugin(KernelWarmup())
+            self.client.register_plugin(KernelWarmup())  # returns at once: each worker warms in a thread
         except Exception:  # noqa: BLE001  (warm-up is an optimisation only)
             log.warning("kernel warm-up plugin not registered", exc_info=True)
+        self.warmup = WarmupWatch(self.client)
+        self.warmup.follow()
         self._templates.start()
         self._thread = threading.Thread(target=self._loop, name="rayduff-executor", daemon=True)
         self._thread.start()
@@ -131,6 +135,8 @@ class Executor:
         self.ready.set()
 
     def stop(self) -> None:
+        if self.warmup is not None:
+            self.warmup.stop()
         self._events.put(("stop", None))
         if self._thread is not None:
             self._thread.join(timeout=10)
@@ -218,6 +224,10 @@ class Executor:
         if self.client.status != "running":  # reconnecting to a restarted scheduler: answer now, not then
             raise ConnectionError(f"not connected to the dask scheduler (client {self.client.status})")
         return dict(self.client.nthreads(callback_timeout=5))
+
+    def kernels(self) -> dict[str, dict]:
+        """Worker address → its kernel warm-up (:mod:`worker.warmup`; {} before the cluster is up)."""
+        return self.warmup.snapshot() if self.warmup is not None else {}
 
     def scheduler_address(self) -> str | None:
         try:

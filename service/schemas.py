@@ -165,6 +165,12 @@ class Health(BaseModel):
     workers: int
     worker_addresses: list[str] = []
     jobs_active: int
+    kernels: Literal["ready", "warming", "failed", "unknown"] = Field(
+        "unknown", description="the workers' compiled kernels: warming while a worker compiles (or loads) them; "
+        "a job submitted meanwhile is accepted and runs once its kernels are there")
+    warmup: dict[str, dict] = Field(
+        default_factory=dict, description="per worker address: state, the stage under way (stage, done of total), "
+        "each finished stage's seconds and whether it was compiled or loaded from numba's cache")
     detail: Optional[str] = None
 
 

@@ -1,4 +1,4 @@
-"""The service's dask worker plugins: every worker at a lower CPU priority, and its kernels loaded at start.
+"""The service's dask worker plugins: every worker at a lower CPU priority, and its kernels warmed at start.
 
 Plugins (not LocalCluster options), so they reach the workers of an external scheduler too (the
 compose topology), and workers that join or restart later.
@@ -10,9 +10,9 @@ import os
 
 from distributed.diagnostics.plugin import WorkerPlugin
 
-from worker.tasks import warm_kernels
+from worker.warmup import Warmup
 
-__all__ = ["lower_priority", "LowerPriority", "KernelWarmup"]
+__all__ = ["lower_priority", "LowerPriority", "KernelWarmup", "warmup_state"]
 
 
 def lower_priority(nice: int) -> int:
@@ -59,12 +59,27 @@ class LowerPriority(WorkerPlugin):
 
 
 class KernelWarmup(WorkerPlugin):
-    """Imports and warms the kernels once, when each worker starts."""
+    """Starts the warm-up of each worker's kernels (:mod:`worker.warmup`) when the worker starts,
+    in a thread beside it; :func:`warmup_state` reads how far it is.
+
+    DESIGN CHOICE: setup returns at once. Compiling here, as before, held every worker (and so
+    ``register_plugin``, the service's start and ``/health``) for the whole compile: 157 s on a
+    fresh checkout with 2 cores (issue 20). A task that arrives meanwhile waits only for the
+    kernel it needs (numba's compiler lock), and the service says that the kernels are warming."""
 
     name = "rayduff-kernel-warmup"
 
+    def __init__(self):
+        self.warmup: Warmup | None = None
+
     def setup(self, worker):  # noqa: D401
-        try:
-            warm_kernels()
-        except Exception:  # noqa: BLE001  (never keep a worker from starting; the first task will tell)
-            pass
+        self.warmup = Warmup().start()
+
+
+def warmup_state(dask_worker) -> dict:
+    """This worker's warm-up as :meth:`worker.warmup.Warmup.snapshot` (``state`` ``unknown``
+    where the plugin is not installed); run on each worker by ``Client.run``."""
+    plugin = dask_worker.plugins.get(KernelWarmup.name)
+    if plugin is None or plugin.warmup is None:
+        return {"state": "unknown", "stage": None, "done": 0, "total": 0, "finished": [], "error": None}
+    return plugin.warmup.snapshot()

@@ -7,8 +7,9 @@ A check task (:mod:`worker.checks`) writes its check record instead of a region.
 It returns a small JSON-able record that the service puts in its ledger.
 
 The kernels are imported once per worker process (module import; numba's on-disk cache
-means they are not recompiled either); :func:`warm_kernels` loads them (the service's worker
-plugin calls it when a worker starts).
+means they are not recompiled either); :func:`warm_kernels` compiles or loads them all, here and
+now (the image build calls it; the service's worker plugin runs :mod:`worker.warmup` beside
+each worker instead, so that a worker joins its cluster at once).
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ from .spec import ScanSpec
 from .store import JobStore
 from .template import regions
 from .types import CHUNK_PART
+from .warmup import warm_all
 
 __all__ = ["run_chunk", "spec_of", "ChunkTask", "warm_kernels", "STOP_CHECK_SECONDS"]
 
@@ -181,8 +183,5 @@ def the_plan_points(block: Mapping[str, slice]) -> int:
 
 
 def warm_kernels() -> None:
-    """Load the compiled kernels (from numba's cache) with one tiny simulation."""
-    from rayduff_kernels import simulate
-    from rayduff_kernels.options import ScanOptions
-
-    simulate({}, ScanOptions(transient_periods=0, periods=2, samples=1, check="none"), tangents=2)
+    """Compile (or load from numba's cache) every runner, here and now (:func:`worker.warmup.warm_all`)."""
+    warm_all()

@@ -7,6 +7,7 @@ Every setting is a flag here and a ``RAYDUFF_*`` environment variable (flag wins
 from __future__ import annotations
 
 import logging
+import sys
 
 HELP = "run the scan service (HTTP API + dask workers)"
 
@@ -30,7 +31,13 @@ def run(args) -> int:
     from service.config import Settings
 
     overrides = {name: getattr(args, name) for name in Settings.describe()}
-    settings = Settings.from_env(**overrides)
+    try:
+        settings = Settings.from_env(**overrides)
+    except ValueError as exc:
+        # one line, no traceback, exit status 2 (a usage error): a container whose setting is
+        # wrong says why once and stops, instead of restarting into the same traceback
+        print(f"rayduff serve: {exc}", file=sys.stderr)
+        return 2
     logging.basicConfig(level=settings.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     log = logging.getLogger("rayduff.service")
     loopback = settings.host in ("127.0.0.1", "localhost", "::1")

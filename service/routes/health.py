@@ -1,10 +1,15 @@
-"""``GET /health``: the service, its ledger and the dask workers it sees."""
+"""``GET /health``: the service, its ledger, the dask workers it sees and their kernels.
+
+It answers as soon as the API is up: while the workers compile their kernels (a fresh
+checkout) it says ``"kernels": "warming"`` with each worker's stage, and ``status`` stays
+``ok``: a job submitted meanwhile is accepted and runs once its kernels are there."""
 
 from __future__ import annotations
 
 from fastapi import APIRouter, Request
 from fastapi.responses import JSONResponse
 
+from service.kernel_warmup import overall
 from service.schemas import Health
 
 from .common import state
@@ -31,12 +36,21 @@ def health(request: Request):
     except Exception as exc:  # noqa: BLE001
         workers = {}
         detail.append(f"dask: {exc}")
+    try:
+        warmup = st.executor.kernels() if workers else {}
+    except Exception as exc:  # noqa: BLE001
+        warmup = {}
+        detail.append(f"kernels: {exc}")
+    kernels = overall(warmup)
+    if kernels == "failed":
+        detail.append("kernel warm-up failed: " + "; ".join(
+            f"{w}: {s['error']}" for w, s in sorted(warmup.items()) if s["state"] == "failed"))
     ok = ledger_ok and bool(workers) and st.executor.ready.is_set()
     if not workers:
         detail.append("no dask workers")
     body = Health(
         status="ok" if ok else "degraded", version=VERSION, ledger="ok" if ledger_ok else "error",
         scheduler=st.executor.scheduler_address(), workers=len(workers), worker_addresses=sorted(workers),
-        jobs_active=active, detail="; ".join(detail) or None,
+        jobs_active=active, kernels=kernels, warmup=warmup, detail="; ".join(detail) or None,
     )
     return JSONResponse(body.model_dump(), status_code=200 if ok else 503)
