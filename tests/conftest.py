@@ -38,7 +38,7 @@ def pytest_sessionstart(session) -> None:
     """Compile the kernels (or load them from numba's cache) once, before any test's timeout runs.
 
     DESIGN CHOICE: on a fresh checkout numba compiles the lockstep runners at their first call,
-    145 s on this 2-core machine for the adaptive runner with per-step control (37 s before it),
+    about 45 s of CPU on this 2-core machine for the adaptive runner (145 s before issue 20),
     and that call would fall inside whichever test comes first, under its timeout (measured:
     three test_attractors tests failed their 120 s fixture timeout so). Compiled here, the cache
     in rayduff_kernels/__pycache__ serves this process and every server and worker the tests
