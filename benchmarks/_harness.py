@@ -55,7 +55,9 @@ class Server:
         self.proc = subprocess.Popen(cmd, cwd=REPO, stdout=self.log, stderr=subprocess.STDOUT,
                                      stdin=subprocess.DEVNULL, start_new_session=True)
         self.url = f"http://127.0.0.1:{self.port}"
-        deadline = time.monotonic() + 180
+        # /health answers while the workers still compile their kernels (worker/warmup.py): a
+        # benchmark waits until they are ready, so that no timed job includes a compile
+        deadline = time.monotonic() + 900
         while time.monotonic() < deadline:
             if self.proc.poll() is not None:
                 self.log.close()
@@ -63,8 +65,14 @@ class Server:
                 self._remove()
                 raise RuntimeError(text)
             try:
-                if httpx.get(self.url + "/health", timeout=2).status_code == 200:
-                    return
+                r = httpx.get(self.url + "/health", timeout=5)
+                if r.status_code == 200:
+                    kernels = r.json().get("kernels")
+                    if kernels == "ready":
+                        return
+                    if kernels == "failed":
+                        self.stop()
+                        raise RuntimeError(f"kernel warm-up failed: {r.json().get('detail')}")
             except httpx.HTTPError:
                 pass
             time.sleep(0.2)
