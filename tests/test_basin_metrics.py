@@ -121,14 +121,18 @@ def _dop853_escapes(x0, v0, rtol, periods=300):
 @pytest.mark.timeout(240)
 def test_a_point_whose_outcome_is_a_sample_is_flagged_sensitive():
     """Fig. 15's parameters, 0.02 from the issue's item-5 point: our offset twin escapes while the
-    point stays bounded, and DOP853 itself gives the point two outcomes at rtol 1e-11 (escape at
-    t = 264) and 1e-12 (bounded 300 periods): its outcome is a sample. A point of the period-4
+    point stays bounded, and DOP853 itself gives the point both outcomes (escape, bounded 300
+    periods) over rtol 1e-9 .. 1e-13: its outcome is a sample. A point of the period-4
     basin, (2, 1.5), is not flagged, and DOP853 keeps it bounded at both tolerances."""
     pts = {"x0": np.array([-0.5548051817850326, 2.0]), "v0": np.array([-2.891216742336852, 1.5])}
     res = rk.final_state_sensitivity(dict(FIG15, **pts))
     assert res["sensitive"].tolist() == [1, 0]
     assert res["attractor"][0] >= 0 and res["twin_attractor"][0][0] == rk.ESCAPED_ID
-    assert _dop853_escapes(pts["x0"][0], pts["v0"][0], 1e-11) != _dop853_escapes(pts["x0"][0], pts["v0"][0], 1e-12)
+    # which tolerance gives which outcome is itself a sample: it moved with scipy's release (with
+    # 1.17.1 the point escapes at 1e-10 and 1e-13, not at 1e-11 where this test first saw it
+    # escape); both outcomes occur over five tolerances
+    outcomes = {_dop853_escapes(pts["x0"][0], pts["v0"][0], rtol) for rtol in (1e-9, 1e-10, 1e-11, 1e-12, 1e-13)}
+    assert outcomes == {True, False}
     assert not _dop853_escapes(2.0, 1.5, 1e-11) and not _dop853_escapes(2.0, 1.5, 1e-12)
     # the points' results are simulate's, bit for bit: the twins ran beside them
     alone = rk.simulate(dict(FIG15, **pts))
