@@ -250,15 +250,28 @@ def _floquet(u1, w1, u2, w2, logscale, logdet, pT):
     return l1 / pT, (logdet - l1) / pT
 
 
+@njit
+def _on_target(tgt, tgt_p, i, x, v, tol):
+    """Whether the state (x, v) is within ``tol`` in x and in v of one of trajectory ``i``'s
+    ``tgt_p[i]`` target points ``tgt[i, :p]`` (False where it has none)."""
+    for k in range(tgt_p[i]):
+        if abs(x - tgt[i, k, 0]) < tol and abs(v - tgt[i, k, 1]) < tol:
+            return True
+    return False
+
+
 @njit(cache=True, nogil=True, fastmath=FASTMATH)
 def _run_adaptive_group(
     idx, co_all, T_all, x0_all, v0_all, N, ntan, n_warm, max_transient, max_window, n_samples, n_tail,
     W, ks_crit, cycles, max_period, ptol, L, se_target, min_base, renorm, per_step, accuracy, K, max_refine, radius, rb,
-    confirm,
+    confirm, tgt, tgt_p, tgt_tol, tgt_far,
     out_x, out_v, out_tail, out_cycle, out_l1, out_l2, out_div, out_se, out_tesc, out_refine, out_limited,
-    out_outcome, out_period, out_transient, out_window, out_total, work,
+    out_outcome, out_period, out_transient, out_window, out_total, out_stop, work,
 ):
     ng = idx.shape[0]
+    # targets (sensitivity twins): a trajectory whose strobe state comes within tgt_tol of one of
+    # its target cycle's points stops there (out_stop = the periods run); none where tgt_p is empty
+    targets = tgt_p.shape[0] > 0
     mode = 0 if ntan == 0 else 2  # one tangent vector runs the two-vector loop (fewer loops to compile)
     ctab = np.empty(2 * N + 1)
     for j in range(2 * N + 1):
@@ -339,6 +352,12 @@ def _run_adaptive_group(
             elif next_new < ng:
                 j = next_new
                 next_new += 1
+                if targets and tgt_p[idx[j]] > 0:
+                    # a twin with a target settles by recurrence only (no stationarity test): its
+                    # aperiodic window would tell no more than an unsettled label (the point is
+                    # periodic: either flags it), and on Fig. 15 such windows were foci being
+                    # approached, their 256 periods with tangents most of the twins' cost
+                    hnoap[j] = 1
                 xs = x0_all[idx[j]]
                 vs = v0_all[idx[j]]
                 el = 0
@@ -419,6 +438,13 @@ def _run_adaptive_group(
                     ti[TI_TRAJ, l] = -1
                     continue
                 ti[TI_EL, l] += 1
+                if targets and _on_target(tgt, tgt_p, i, tl[R_X, l], tl[R_V, l], tgt_tol):
+                    out_stop[i] = ti[TI_EL, l]
+                    out_outcome[i] = _O_PER
+                    out_total[i] = ti[TI_EL, l]
+                    _park(tl, l)
+                    ti[TI_TRAJ, l] = -1
+                    continue
                 pos = ti[TI_CNT, l] & mask
                 t_rx[l, pos] = tl[R_X, l]
                 t_rv[l, pos] = tl[R_V, l]
@@ -447,6 +473,16 @@ def _run_adaptive_group(
                         continue
                 if kind == 0 and ti[TI_EL, l] >= max_transient:
                     kind = _O_UNS
+                if (kind == _O_PER and targets and p == tgt_p[i]
+                        and _on_target(tgt, tgt_p, i, tl[R_X, l], tl[R_V, l], tgt_far[i])):
+                    # settled, by the test that ends a point's transient, on a cycle of its
+                    # target's period, within the distance that test allows of the target
+                    out_stop[i] = ti[TI_EL, l]
+                    out_outcome[i] = _O_PER
+                    out_total[i] = ti[TI_EL, l]
+                    _park(tl, l)
+                    ti[TI_TRAJ, l] = -1
+                    continue
                 if kind != 0:
                     hx[j] = tl[R_X, l]
                     hv[j] = tl[R_V, l]
@@ -481,6 +517,13 @@ def _run_adaptive_group(
             ai[AI_EL, l] += 1
             xn = al[R_X, l]
             vn = al[R_V, l]
+            if targets and _on_target(tgt, tgt_p, i, xn, vn, tgt_tol):
+                out_stop[i] = ai[AI_EL, l]
+                out_outcome[i] = _O_PER
+                out_total[i] = ai[AI_EL, l]
+                _park(al, l)
+                ai[AI_TRAJ, l] = -1
+                continue
             pos = ai[AI_CNT, l] & mask
             a_rx[l, pos] = xn
             a_rv[l, pos] = vn
@@ -673,7 +716,7 @@ def _chronological(ring: np.ndarray, window: np.ndarray) -> np.ndarray:
 
 def integrate_adaptive(
     coefficients: np.ndarray, T: np.ndarray, x0: np.ndarray, v0: np.ndarray, steps: np.ndarray, *,
-    tangents: int, options, tail: int,
+    tangents: int, options, tail: int, targets: tuple | None = None,
 ) -> dict[str, np.ndarray]:
     """Integrate ``n`` trajectories with adaptive duration (``options``: a ScanOptions).
 
@@ -686,6 +729,16 @@ def integrate_adaptive(
     ``limited`` (bool); ``outcome`` (int8, :class:`~.types.Outcome`); ``period`` (int16);
     ``transient_periods``, ``window_periods`` (int32); ``periods_run`` (int64, every period
     integrated, rejected windows included).
+
+    ``targets`` (sensitivity twins, :func:`rayduff_kernels.sensitivity.simulate_twins`):
+    ``(cycle, period, tol, far)``, ``cycle`` (n, max_period, 2) and ``period`` (n,) each
+    trajectory's target cycle points (period 0: none), ``tol`` a distance in x and in v,
+    ``far`` (n,) another. A trajectory with a target settles by recurrence only (no
+    stationarity test); one whose strobe state comes within ``tol`` of one of its target's
+    points, after any period of its transient or its window, or within ``far`` when it settles
+    by recurrence with its target's period, stops there: ``stopped`` (n,) is the periods it ran
+    (0 where it did not stop), its ``outcome`` periodic, its ``periods_run`` that count, its
+    other outputs unset (the caller gives it its target's). Without targets ``stopped`` is all 0.
     """
     o = options
     n = T.shape[0]
@@ -713,6 +766,19 @@ def integrate_adaptive(
     co = np.ascontiguousarray(coefficients, dtype=np.float64)
     min_base = max(S, 5 * int(o.lle_block_periods))
     work = np.zeros(4, dtype=np.int64)
+    out["stopped"] = np.zeros(n, dtype=np.int64)
+    if targets is None:
+        tgt = np.zeros((0, 1, 2))
+        tgt_p = np.zeros(0, dtype=np.int64)
+        tgt_tol = 0.0
+        tgt_far = np.zeros(0)
+    else:
+        tgt = np.ascontiguousarray(targets[0], dtype=np.float64)
+        tgt_p = np.ascontiguousarray(targets[1], dtype=np.int64)
+        tgt_tol = float(targets[2])
+        tgt_far = np.ascontiguousarray(targets[3], dtype=np.float64)
+        if tgt.shape[0] != n or tgt_p.shape != (n,) or tgt.shape[1] < int(tgt_p.max(initial=0)):
+            raise ValueError("targets: cycle (n, >= period, 2) and period (n,) for the n trajectories")
     for N in np.unique(steps):
         idx = np.flatnonzero(steps == N).astype(np.int64)
         _run_adaptive_group(
@@ -720,10 +786,11 @@ def integrate_adaptive(
             int(o.periods), S, int(tail), W, float(crit), int(o.settle_cycles), int(o.max_period),
             float(o.periodic_tol), int(o.lle_block_periods), float(o.lle_stderr_target), int(min_base),
             int(o.renorm_periods), o.step_control == "step", float(o.accuracy), accuracy_constant(o.accuracy), int(o.max_refinement), float(o.escape_radius),
-            ring_length(W, int(o.settle_cycles), int(o.max_period)), int(o.chaos_confirm_periods),
+            ring_length(W, int(o.settle_cycles), int(o.max_period)), int(o.chaos_confirm_periods), tgt, tgt_p, tgt_tol,
+            tgt_far,
             out["x"], out["v"], out["tail"], out["cycle"], out["lle"], out["lle2"], out["div_mean"], out["lle_stderr"],
             out["escape_time"], out["refinement"], out["limited"], out["outcome"], out["period"],
-            out["transient_periods"], out["window_periods"], out["periods_run"], work,
+            out["transient_periods"], out["window_periods"], out["periods_run"], out["stopped"], work,
         )
     w = out["window_periods"].astype(np.int64)
     out["x"] = _chronological(out["x"], w)

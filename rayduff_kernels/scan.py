@@ -57,7 +57,7 @@ def tail_length(opts: ScanOptions) -> int:
     return max(opts.attractor_points, opts.max_period)
 
 
-def _run(table: np.ndarray, opts: ScanOptions, tangents: int, factor: int) -> dict[str, np.ndarray]:
+def _run(table: np.ndarray, opts: ScanOptions, tangents: int, factor: int, targets=None) -> dict[str, np.ndarray]:
     Omega = table[ROW["Omega"]]
     T = 2.0 * np.pi / Omega
     N = steps_per_period(Omega, opts) * factor
@@ -70,9 +70,10 @@ def _run(table: np.ndarray, opts: ScanOptions, tangents: int, factor: int) -> di
     K = tail_length(opts)
     args = (coefficient_rows(table), T, table[ROW["x0"]].copy(), table[ROW["v0"]].copy(), N)
     if opts.duration == "adaptive":
-        raw = integrate_adaptive(*args, tangents=tangents, options=opts, tail=K)
-    else:
+        raw = integrate_adaptive(*args, tangents=tangents, options=opts, tail=K, targets=targets)
+    else:  # fixed windows have no early stop: every trajectory runs them in full
         raw = _run_fixed(args, opts, tangents, K)
+        raw["stopped"] = np.zeros(table.shape[1], dtype=np.int64)
     raw["cycle"] = _cycles(raw, opts.max_period, opts.periodic_tol)
     raw["regime"] = label(raw["outcome"], raw["lle"], raw["lle_stderr"], raw["lle2"],
                           chaos_threshold=opts.chaos_threshold, tangents=tangents)

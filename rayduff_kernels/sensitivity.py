@@ -6,8 +6,9 @@ integrator's included (issue 15, item 5; ../shared/notes/attractors.md). A point
 The twin (``options.twin``) is
 
 * ``offset`` [default]: the same step, initial state (x0 + ``twin_offset``, v0 +
-  ``twin_offset``) [1e-6]. It runs in the same lockstep blocks as the points (same step
-  count), so it costs one more trajectory per point;
+  ``twin_offset``) [1e-6]. It runs after the points, with their outcomes as targets: a twin
+  that reaches its periodic point's cycle stops there (:func:`simulate_twins`), so it costs
+  less than one more trajectory per point;
 * ``half_step``: the same initial state at half the step (twice the steps per period), the
   test of step dependence itself; it costs two trajectories per point;
 * ``both``: the two, flagged when either differs.
@@ -40,8 +41,13 @@ from .attractors import identify
 from .model import resolve_fields
 from .options import ScanOptions
 from .rhs import ROW
-from .scan import TANGENTS, _agreement, _check_selection, _half_step_table, _PUBLIC, _run, as_options, CHECK_KEYS
-from .types import SENSITIVE_FLAGS
+from .scan import TANGENTS, _agreement, _check_selection, _half_step_table, _PUBLIC, _run, as_options, CHECK_KEYS, \
+    tail_length
+from .settle import SETTLE_DISTANCE_FACTOR
+from .types import SENSITIVE_FLAGS, Regime
+
+#: The settle stop's distance in units of the settle test's own (SETTLE_DISTANCE_FACTOR tolerances).
+SETTLE_STOP = 1.0
 
 __all__ = ["simulate_twins", "twin_kinds", "sensitivity_flags", "final_state_sensitivity", "uncertainty_sample"]
 
@@ -59,37 +65,93 @@ def twin_kinds(twin: str) -> tuple[str, ...]:
 
 
 def simulate_twins(params: Mapping[str, object] | None = None, options: ScanOptions | Mapping | None = None, *,
-                   tangents: int = 2) -> tuple[dict[str, np.ndarray], list[dict[str, np.ndarray]]]:
+                   tangents: int = 2, stop: bool = True) -> tuple[dict[str, np.ndarray], list[dict[str, np.ndarray]]]:
     """:func:`rayduff_kernels.simulate` of ``params`` and of each point's twins
-    (``options.twin``: an offset twin, run in the same kernel call as the points; a half-step
-    twin; or both). Returns ``(points, twins)``: simulate's outputs for the points
-    (bit-identical to ``simulate(params, options)``: lanes are independent) and a list of the
-    twins' (one per kind, offset first; their ``resolved`` is -1, not checked)."""
+    (``options.twin``: an offset twin; a half-step twin; or both). Returns ``(points, twins)``:
+    simulate's outputs for the points (bit-identical to ``simulate(params, options)``: the
+    points run first, alone, as simulate runs them) and a list of the twins' (one per kind,
+    offset first; their ``resolved`` is -1, not checked; ``stopped`` (bool) below).
+
+    Early stop (``stop``, default; duration adaptive only): the twins run after the points,
+    each with its point's outcome as target. A twin of a periodic point (the points
+    :func:`rayduff_kernels.attractors.identify` puts in a cycle's cells) stops as soon as its
+    strobe state is within ``cycle_tol`` in x and in v of a point of its point's cycle (after
+    any period of its transient or window; or when it settles by recurrence on a cycle of that
+    period within the settle distance, 100 ``periodic_tol`` (1 + size), of it): both are then
+    in touching cells of one attractor, the answer identify would give. A stopped twin's
+    outputs are its point's (:data:`POINT_OUTCOME_KEYS`), so it gets its point's id and is not
+    sensitive; ``periods_run`` is its own. Such a twin also settles by recurrence only (no
+    stationarity test, like a point whose window found a focus): a twin that never reaches a
+    cycle is unsettled after ``max_transient_periods`` instead of aperiodic; either way it
+    differs from its periodic point (flagged). Twins of other points (escaped, aperiodic,
+    unsettled) run as before. ``stop=False``: every twin runs in full (the earlier behaviour)."""
     tangents = TANGENTS.check(tangents)
     opts = as_options(options)
     shape, table = resolve_fields(params)
     n = table.shape[1]
-    keys = [k for k in _PUBLIC if k != "resolved"] + ["limited"]
+    pts = _run(table, opts, tangents, factor=1)
+    targets = _targets(pts, opts) if stop else None
     twins = []
-    kinds = twin_kinds(opts.twin)
-    if "offset" in kinds:
-        off = table.copy()
-        off[ROW["x0"]] += opts.twin_offset
-        off[ROW["v0"]] += opts.twin_offset
-        raw = _run(np.ascontiguousarray(np.concatenate([table, off], axis=1)), opts, tangents, factor=1)
-        pts = {k: raw[k][:n] for k in keys}
-        twins.append({k: raw[k][n:] for k in keys})
-    else:
-        pts = _run(table, opts, tangents, factor=1)
-    if "half_step" in kinds:
-        twins.append(_run(table, opts, tangents, factor=2))
+    for kind in twin_kinds(opts.twin):
+        if kind == "offset":
+            off = table.copy()
+            off[ROW["x0"]] += opts.twin_offset
+            off[ROW["v0"]] += opts.twin_offset
+            tw = _run(np.ascontiguousarray(off), opts, tangents, factor=1, targets=targets)
+        else:
+            tw = _run(table, opts, tangents, factor=2, targets=targets)
+        twins.append(_take_point_outcome(tw, pts))
     resolved = np.full(n, -1, dtype=np.int8)
     sel = _check_selection(table, opts)
     if sel.any():
         fine = _half_step_table(np.ascontiguousarray(table[:, sel]), opts, tangents)
         resolved[sel] = _agreement({k: pts[k][sel] for k in CHECK_KEYS}, fine, opts)
     resolved[pts["limited"]] = 0
-    return _finish(pts, shape, resolved), [_finish(t, shape, np.full(n, -1, dtype=np.int8)) for t in twins]
+    out = [_finish(t, shape, np.full(n, -1, dtype=np.int8)) for t in twins]
+    for o, t in zip(out, twins):
+        o["stopped"] = (t["stopped"] > 0).reshape(shape)
+    return _finish(pts, shape, resolved), out
+
+
+#: A stopped twin's outputs that are its point's (what :func:`rayduff_kernels.attractors.identify`
+#: and the flags read, and the rest of the outcome); the others (``periods_run``, ``refinement``,
+#: ``steps_per_period``, ``limited``) are the twin's own, ``transient_periods`` its periods run
+#: and ``window_periods`` 0 (it averaged nothing).
+POINT_OUTCOME_KEYS = ("x", "v", "tail", "cycle", "lle", "lle2", "lle_stderr", "div_mean", "regime", "period",
+                      "escape_time", "outcome")
+
+
+def _targets(pts: Mapping[str, np.ndarray], opts: ScanOptions) -> tuple[np.ndarray, np.ndarray, float]:
+    """The twins' targets (:func:`rayduff_kernels.adaptive.integrate_adaptive`): each periodic
+    point's cycle (the points identify puts in a cycle's cells: regime periodic, 0 < period <=
+    K, finite cycle points), within ``cycle_tol``; none for the other points."""
+    K = tail_length(opts)
+    cyc = np.ascontiguousarray(pts["cycle"], dtype=np.float64)
+    per = np.asarray(pts["period"]).astype(np.int64)
+    ok = (pts["regime"] == int(Regime.PERIODIC)) & (per > 0) & (per <= min(K, cyc.shape[1]))
+    p = np.where(ok, per, 0)
+    finite = np.isfinite(cyc).all(axis=-1)
+    ok &= np.array([finite[i, :p[i]].all() for i in range(p.size)], dtype=bool) if p.size else ok
+    p = np.where(ok, per, 0).astype(np.int64)
+    size = np.nanmax(np.abs(np.where(np.arange(cyc.shape[1])[None, :, None] < p[:, None, None], cyc, 0.0)), axis=(1, 2)) \
+        if p.size else np.zeros(0)
+    far = np.where(ok, SETTLE_STOP * SETTLE_DISTANCE_FACTOR * opts.periodic_tol * (1.0 + size), 0.0)
+    return cyc, p, float(opts.cycle_tol), far
+
+
+def _take_point_outcome(tw: dict, pts: Mapping[str, np.ndarray]) -> dict:
+    """A twin run's outputs, where it stopped at its point's cycle given the point's outcome
+    (:data:`POINT_OUTCOME_KEYS`)."""
+    hit = tw["stopped"] > 0
+    if hit.any():
+        for k in POINT_OUTCOME_KEYS:
+            tw[k] = tw[k].copy()
+            tw[k][hit] = pts[k][hit]
+        tw["transient_periods"] = tw["transient_periods"].copy()
+        tw["transient_periods"][hit] = tw["periods_run"][hit]
+        tw["window_periods"] = tw["window_periods"].copy()
+        tw["window_periods"][hit] = 0
+    return tw
 
 
 def sensitivity_flags(point_ids: np.ndarray, *twin_ids: np.ndarray) -> np.ndarray:
@@ -104,7 +166,7 @@ def sensitivity_flags(point_ids: np.ndarray, *twin_ids: np.ndarray) -> np.ndarra
 
 
 def final_state_sensitivity(params: Mapping[str, object] | None = None, options: ScanOptions | Mapping | None = None,
-                            *, tangents: int = 2) -> dict[str, object]:
+                            *, tangents: int = 2, stop: bool = True) -> dict[str, object]:
     """One block's points, their twins, their attractors and the sensitivity flag.
 
     Returns ``points`` and ``twins`` (simulate's outputs; a list, one per twin kind),
@@ -114,7 +176,7 @@ def final_state_sensitivity(params: Mapping[str, object] | None = None, options:
     (:func:`rayduff_kernels.attractors.merge`), relabel the id arrays and compare them again:
     two local attractors of a block may be one globally."""
     opts = as_options(options)
-    pts, tws = simulate_twins(params, opts, tangents=tangents)
+    pts, tws = simulate_twins(params, opts, tangents=tangents, stop=stop)
     ids, cat = identify([pts, *tws], opts, counted=[True] + [False] * len(tws))
     return {"points": pts, "twins": tws, "attractor": ids[0], "twin_attractor": ids[1:],
             "sensitive": sensitivity_flags(ids[0], *ids[1:]), "catalogue": cat}
