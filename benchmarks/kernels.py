@@ -57,6 +57,18 @@ Measured on this project's shared 2-core machine (niced, load average 1.3-2.8;
   1.10; adaptive 0.72, 1.25). The base commit's run, minutes later: 4.1e8 / 2.1e8 steps/s
   against 4.2e8 / 2.6e8 here (its C reference ran at half the speed of this run's, so only
   this: no visible cost of the per-step estimate in the lockstep loops).
+
+Issue 20 (compile time cut 5x: one compiled ``run_period`` shared by the runners), side by side
+with the commit before it (57865a3), C reference alternating, best of 3 each (/tmp scripts
+running this file's ``run_rayduff``): plain 0.572 / 0.560 and lle 0.779 / 0.722 relaxed, plain
+0.569 / 0.566 and lle 0.713 / 0.741 at default accuracy (before / after): the same within noise,
+and outputs bit-identical on Fig. 15 and Fig. 7 samples. Fig. 15 step control, 300 points, CPU
+s: 0.83 before, 0.87 after (period control 2.74 / 2.90). The target of issue 20, >= 1.0 against
+C, is not met: a micro-benchmark of the plain step loop alone (64 lanes, 224 steps, 200
+periods) gives 115 Msteps/s as it is, 169 without the per-step error estimate, 264 without the
+estimate and the run's max|x|, max|v| (C: about 230 here); runs of up to 128 steps between
+checks (every lane's numbers unchanged) gained nothing measurable, so the cost is the per-step
+work in the loop, not the checks between runs.
 """
 
 from __future__ import annotations

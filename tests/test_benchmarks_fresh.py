@@ -21,7 +21,7 @@ import httpx
 import pytest
 
 from conftest import REPO
-from service.ledger import Ledger
+from ledger_rows import chunk_rows
 
 pytestmark = pytest.mark.timeout(300)
 
@@ -35,14 +35,6 @@ def tiny(x0: float) -> dict:
     request no other test makes, so the first one is computed."""
     return {"params": {"x0": x0}, "axes": {"F": {"values": [0.5, 1.0]}},
             "options": {"duration": "fixed", "transient_periods": 2, "periods": 4}}
-
-
-def chunk_rows(data_dir, job_id: str) -> list[dict]:
-    ledger = Ledger(data_dir / "ledger.sqlite")
-    try:
-        return ledger.chunk_rows(job_id)
-    finally:
-        ledger.close()
 
 
 def assert_computed(data_dir, info: dict) -> None:

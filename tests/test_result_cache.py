@@ -28,6 +28,7 @@ import xarray as xr
 
 import rayduff_kernels as rk
 from conftest import REPO, ServerProcess, wait_job
+from ledger_rows import chunk_rows
 from service.ledger import Ledger
 from worker.store import JobStore
 
@@ -85,14 +86,6 @@ def assert_kernels(ds: xr.Dataset, ref: dict) -> None:
         np.testing.assert_array_equal(ds[name].values, ref[name], err_msg=name)
 
 
-def ledger_rows(data_dir, job_id: str) -> list[dict]:
-    ledger = Ledger(data_dir / "ledger.sqlite")
-    try:
-        return ledger.chunk_rows(job_id)
-    finally:
-        ledger.close()
-
-
 def files(data_dir, job_id: str) -> dict[str, os.stat_result]:
     base = data_dir / "jobs" / job_id
     return {str(p.relative_to(base)): p.stat() for p in base.rglob("*") if p.is_file()}
@@ -101,7 +94,7 @@ def files(data_dir, job_id: str) -> dict[str, os.stat_result]:
 def test_served_at_once_identical_and_computing_nothing(server):
     url, data = server.url, server.data_dir
     first = computed(url, INPUTS)
-    rows = ledger_rows(data, first)
+    rows = chunk_rows(data, first)
     assert len(rows) == httpx.get(f"{url}/jobs/{first}").json()["chunks"] and all(r["computations"] == 1 for r in rows)
 
     info = post(url, INPUTS)  # the same request
@@ -110,8 +103,8 @@ def test_served_at_once_identical_and_computing_nothing(server):
     assert info["status"] == "successful" and info["progress"] == 100 and info["servedFrom"] == first, info
     assert any(link["rel"] == "via" and link["href"].endswith(f"/jobs/{first}") for link in info["links"])
     # nothing computed for it: no chunk row of its own, the first job's rows as they were
-    assert ledger_rows(data, second) == []
-    assert ledger_rows(data, first) == rows
+    assert chunk_rows(data, second) == []
+    assert chunk_rows(data, first) == rows
     # its store is the first one's files (hard links: the same inodes), but for its own root metadata
     mine, theirs = files(data, second), files(data, first)
     assert set(mine) == set(theirs)
@@ -172,9 +165,9 @@ def test_fresh_computes_anew(server):
     inputs = at(0.75)
     first = computed(url, inputs)
     fresh = computed(url, {**inputs, "options": {**inputs["options"], "fresh": True}})
-    rows = ledger_rows(data, fresh)
+    rows = chunk_rows(data, fresh)
     assert rows and all(r["computations"] == 1 for r in rows)
-    assert {r["record"]["run"] for r in rows}.isdisjoint({r["record"]["run"] for r in ledger_rows(data, first)})
+    assert {r["record"]["run"] for r in rows}.isdisjoint({r["record"]["run"] for r in chunk_rows(data, first)})
     assert_kernels(read(url, fresh), direct(x0=0.75))
     # fresh is not part of the key: the next plain request is served, from the newest result
     served = post(url, inputs)
@@ -217,7 +210,7 @@ def test_a_changed_code_hash_misses(tmp_path):
     patched = PatchedServer(data, workers=1, extra_code=extra).start()
     try:
         again = computed(patched.url, inputs)  # other code: computed again, all of it
-        rows = ledger_rows(data, again)
+        rows = chunk_rows(data, again)
         assert rows and all(r["computations"] == 1 for r in rows)
         assert_kernels(read(patched.url, again), direct(x0=0.125))
         (extra / "tweak.py").write_text("STEP_FACTOR = 1.0\n")  # hashed once per process: no effect until restarted
