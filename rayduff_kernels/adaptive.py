@@ -260,6 +260,18 @@ def _on_target(tgt, tgt_p, i, x, v, tol):
     return False
 
 
+@njit
+def _stop_at_target(i, periods, lane, ints, l, out_stop, out_outcome, out_total):
+    """Trajectory ``i`` (in lane ``l`` of a set: its state ``lane``, its integer rows ``ints``,
+    row 0 the trajectory) reached its target after ``periods`` periods: it stops, periodic, and
+    its lane is freed (the caller gives it its target's outputs)."""
+    out_stop[i] = periods
+    out_outcome[i] = _O_PER
+    out_total[i] = periods
+    _park(lane, l)
+    ints[0, l] = -1
+
+
 @njit(cache=True, nogil=True, fastmath=FASTMATH)
 def _run_adaptive_group(
     idx, co_all, T_all, x0_all, v0_all, N, ntan, n_warm, max_transient, max_window, n_samples, n_tail,
@@ -439,11 +451,7 @@ def _run_adaptive_group(
                     continue
                 ti[TI_EL, l] += 1
                 if targets and _on_target(tgt, tgt_p, i, tl[R_X, l], tl[R_V, l], tgt_tol):
-                    out_stop[i] = ti[TI_EL, l]
-                    out_outcome[i] = _O_PER
-                    out_total[i] = ti[TI_EL, l]
-                    _park(tl, l)
-                    ti[TI_TRAJ, l] = -1
+                    _stop_at_target(i, ti[TI_EL, l], tl, ti, l, out_stop, out_outcome, out_total)
                     continue
                 pos = ti[TI_CNT, l] & mask
                 t_rx[l, pos] = tl[R_X, l]
@@ -477,11 +485,7 @@ def _run_adaptive_group(
                         and _on_target(tgt, tgt_p, i, tl[R_X, l], tl[R_V, l], tgt_far[i])):
                     # settled, by the test that ends a point's transient, on a cycle of its
                     # target's period, within the distance that test allows of the target
-                    out_stop[i] = ti[TI_EL, l]
-                    out_outcome[i] = _O_PER
-                    out_total[i] = ti[TI_EL, l]
-                    _park(tl, l)
-                    ti[TI_TRAJ, l] = -1
+                    _stop_at_target(i, ti[TI_EL, l], tl, ti, l, out_stop, out_outcome, out_total)
                     continue
                 if kind != 0:
                     hx[j] = tl[R_X, l]
@@ -518,11 +522,7 @@ def _run_adaptive_group(
             xn = al[R_X, l]
             vn = al[R_V, l]
             if targets and _on_target(tgt, tgt_p, i, xn, vn, tgt_tol):
-                out_stop[i] = ai[AI_EL, l]
-                out_outcome[i] = _O_PER
-                out_total[i] = ai[AI_EL, l]
-                _park(al, l)
-                ai[AI_TRAJ, l] = -1
+                _stop_at_target(i, ai[AI_EL, l], al, ai, l, out_stop, out_outcome, out_total)
                 continue
             pos = ai[AI_CNT, l] & mask
             a_rx[l, pos] = xn
