@@ -11,8 +11,8 @@ Steps, each timed:
 3. the README's serve command (``rayduff serve``) in the clone, on a free loopback port, with an
    empty data folder and an empty ``NUMBA_CACHE_DIR`` (a clone has no compiled kernels beside its
    sources either): seconds from the start until ``/health`` answers 200, and what it says then;
-4. the README quickstart's request (the Quickstart section's first ``curl -X POST`` to
-   ``/processes/KIND/execution``, its ``-d`` body), submitted as soon as ``/health`` answers
+4. the README quickstart's request (the Quickstart section's first ``curl -X POST`` to a
+   process KIND, its ``-d`` body), submitted as soon as ``/health`` answers
    (with ``fresh``: benchmarks/_harness.py): seconds from the start until it is successful;
    and when ``/health`` first says ``"kernels": "ready"``.
 
@@ -52,9 +52,9 @@ def readme_commands(readme: str) -> tuple[str, str]:
 
 
 def quickstart_request(readme: str) -> tuple[str, dict]:
-    """(kind, inputs) of the Quickstart section's first ``curl -X POST .../processes/KIND/execution -d '...'``."""
+    """(kind, inputs) of the Quickstart section's first ``curl -X POST .../processes/KIND/... -d '...'``."""
     section = readme.split("## Quickstart", 1)[1]
-    m = re.search(r"/processes/(\w+)/execution.*?-d '(\{.*?\})'", section, flags=re.S)
+    m = re.search(r"/processes/(\w+)/\w+.*?-d '(\{.*?\})'", section, flags=re.S)
     if m is None:
         raise SystemExit("README.md: no curl POST with a -d body in the Quickstart section")
     return m.group(1), json.loads(m.group(2))["inputs"]

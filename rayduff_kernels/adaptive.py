@@ -261,6 +261,20 @@ def _on_target(tgt, tgt_p, i, x, v, tol):
 
 
 @njit
+def _step_set(lane, ints, flts, rings, live, idx, mode, work, w, N, ctab, per_step, accuracy, K, max_refine, radius,
+              fine_tab, fine_ready, saved, co, out_refine, out_limited, flagged, ptab, no_dense_idx, no_dense):
+    """One period of a lane set (``lane``, its integer rows ``ints``, float rows ``flts``, rings),
+    over NARROW lanes where its active lanes fit (:func:`_compact`), counted in ``work[w]`` (all
+    lanes) or ``work[w + 1]`` (narrow); ``live`` is filled with each lane's output row first."""
+    narrow = _compact(lane, ints, flts, rings)
+    work[w + 1 if narrow else w] += 1
+    _live(live, ints[0], idx)
+    zero = np.int64(0)  # no dense output; np.int64, not a literal 0 (integrate._end_piece)
+    run_period(lane, live, mode, narrow, N, ctab, per_step, accuracy, K, max_refine, radius, fine_tab, fine_ready,
+               saved, co, out_refine, out_limited, flagged, ptab, zero, no_dense_idx, zero, no_dense)
+
+
+@njit
 def _stop_at_target(i, periods, lane, ints, l, out_stop, out_outcome, out_total):
     """Trajectory ``i`` (in lane ``l`` of a set: its state ``lane``, its integer rows ``ints``,
     row 0 the trajectory) reached its target after ``periods`` periods: it stops, periodic, and
@@ -430,11 +444,8 @@ def _run_adaptive_group(
 
         if not step_a:
             # ---- one period of the transient set
-            narrow = _compact(tl, ti, tf, t_rings)
-            work[1 if narrow else 0] += 1
-            _live(live, ti[TI_TRAJ], idx)
-            run_period(tl, live, zero, narrow, N, ctab, per_step, accuracy, K, max_refine, radius, fine_tab,
-                       fine_ready, saved, co, out_refine, out_limited, flagged, ptab, zero, no_dense_idx, zero, no_dense)
+            _step_set(tl, ti, tf, t_rings, live, idx, zero, work, 0, N, ctab, per_step, accuracy, K, max_refine, radius,
+                      fine_tab, fine_ready, saved, co, out_refine, out_limited, flagged, ptab, no_dense_idx, no_dense)
             for l in range(LANES):
                 j = ti[TI_TRAJ, l]
                 if j < 0:
@@ -500,17 +511,14 @@ def _run_adaptive_group(
             continue
 
         # ---- one period of the averaging set
-        narrow = _compact(al, ai, af, a_rings)
-        work[3 if narrow else 2] += 1
-        _live(live, ai[AI_TRAJ], idx)
-        run_period(al, live, mode, narrow, N, ctab, per_step, accuracy, K, max_refine, radius, fine_tab, fine_ready,
-                   saved, co, out_refine, out_limited, flagged, ptab, zero, no_dense_idx, zero, no_dense)
+        _step_set(al, ai, af, a_rings, live, idx, mode, work, 2, N, ctab, per_step, accuracy, K, max_refine, radius,
+                  fine_tab, fine_ready, saved, co, out_refine, out_limited, flagged, ptab, no_dense_idx, no_dense)
         for l in range(LANES):
             j = ai[AI_TRAJ, l]
             if j < 0:
                 continue
-            i = idx[j]
             T = al[R_T, l]
+            i = idx[j]
             t_in = al[R_TIN, l]
             if t_in == t_in:  # escaped in this period
                 _record_escape(i, ai[AI_EL, l] * T + t_in, ai[AI_EL, l] + 1, out_tesc, out_outcome, out_total,
