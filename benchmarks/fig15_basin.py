@@ -21,6 +21,10 @@ Measured on this project's shared 2-core machine (niced, issue 17's commit), 512
   151 of the 358 tasks done at 300 s (42 %; 68 at 100 s, where step had ~180), dismissed. The
   machine's load average was 4-6 during this run (other work) and 1.3-2.8 just before the step
   run, so the ratio is rough; the kernels' side-by-side figures are in benchmarks/kernels.py.
+* Issue 20 (twins stopped at their point's cycle, kernels compiled in a shared run_period),
+  ``--n 512 --half 3`` (issue 20's window, [-3, 3]^2), load average about 1: successful in
+  300 s (360 tasks); escaped 45.91 %, periodic 54.08 %, unsettled 0.01 %; half-step check
+  26272 points, 17670 agree. Issue 20's goal, 90 s, is not met.
 """
 
 from __future__ import annotations
