@@ -14,7 +14,7 @@ from scipy.integrate import solve_ivp
 import rayduff_kernels as rk
 from scipy_model import rhs, variational
 
-#: The paper's Fig. 7 set, from rest: the README quickstart.
+#: The paper's Fig. 7 set, from rest (the README quickstart before issue 20).
 FIG7 = {"eps": 1.0, "mu": 1e-4, "beta": 0.05, "k1": 0.05, "k2": 0.05, "gamma": 1.0, "alpha": 0.3, "lambda": 1.0,
         "Omega": 1.0, "x0": 0.0, "v0": 0.0}
 #: Fig. 9 set with F = 10, Omega = 3: the Fig. 15 basin's parameters.
