@@ -121,22 +121,20 @@ POINT_OUTCOME_KEYS = ("x", "v", "tail", "cycle", "lle", "lle2", "lle_stderr", "d
                       "escape_time", "outcome")
 
 
-def _targets(pts: Mapping[str, np.ndarray], opts: ScanOptions) -> tuple[np.ndarray, np.ndarray, float]:
+def _targets(pts: Mapping[str, np.ndarray], opts: ScanOptions) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
     """The twins' targets (:func:`rayduff_kernels.adaptive.integrate_adaptive`): each periodic
     point's cycle (the points identify puts in a cycle's cells: regime periodic, 0 < period <=
-    K, finite cycle points), within ``cycle_tol``; none for the other points."""
+    K, finite cycle points), within ``cycle_tol``, and its settle distance; none for the others."""
     K = tail_length(opts)
     cyc = np.ascontiguousarray(pts["cycle"], dtype=np.float64)
     per = np.asarray(pts["period"]).astype(np.int64)
     ok = (pts["regime"] == int(Regime.PERIODIC)) & (per > 0) & (per <= min(K, cyc.shape[1]))
-    p = np.where(ok, per, 0)
-    finite = np.isfinite(cyc).all(axis=-1)
-    ok &= np.array([finite[i, :p[i]].all() for i in range(p.size)], dtype=bool) if p.size else ok
-    p = np.where(ok, per, 0).astype(np.int64)
-    size = np.nanmax(np.abs(np.where(np.arange(cyc.shape[1])[None, :, None] < p[:, None, None], cyc, 0.0)), axis=(1, 2)) \
-        if p.size else np.zeros(0)
+    own = np.arange(cyc.shape[1])[None, :] < np.where(ok, per, 0)[:, None]  # (n, max_period): the cycle's points
+    ok &= (np.isfinite(cyc).all(axis=-1) | ~own).all(axis=1)
+    own &= ok[:, None]
+    size = np.abs(np.where(own[..., None], cyc, 0.0)).max(axis=(1, 2), initial=0.0)
     far = np.where(ok, SETTLE_STOP * SETTLE_DISTANCE_FACTOR * opts.periodic_tol * (1.0 + size), 0.0)
-    return cyc, p, float(opts.cycle_tol), far
+    return cyc, np.where(ok, per, 0), float(opts.cycle_tol), far
 
 
 def _take_point_outcome(tw: dict, pts: Mapping[str, np.ndarray]) -> dict:
