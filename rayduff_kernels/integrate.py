@@ -104,7 +104,22 @@ GUARD = 1.7
 
 
 @njit(fastmath=FASTMATH)
-def _excess(k, h, K, xa, va, ax, av, a1, a4_prev, v4, vn, e_max):
+def _raise_to(a, m):
+    """max(a, m) as the step loops keep a running maximum m (loaded from its row) and store it back.
+
+    DESIGN CHOICE: ``m + 0.0``, not ``m``: LLVM turns "store a where a > m, else store back the m
+    just loaded" into a conditional store, which the vectoriser emits as a masked store
+    (vmaskmovpd); AMD's Zen cores run those microcoded, and they cost the plain step loop a third
+    of its speed (issue 20, micro-benchmark: 182 -> 229 Msteps/s for the max|x|, max|v| tracking
+    alone). With the sum the store is unconditional. It changes no value the control reads: the
+    running maxima are >= 0 (or -inf for the excess, or NaN), and a -0.0 turned +0.0 is only ever
+    compared with 0.
+    """
+    return a if a > m else m + 0.0
+
+
+@njit(fastmath=FASTMATH)
+def _excess(h, K, xa, va, ax, av, a1, a4_prev, v4, vn, e_max):
     """The accuracy test of the step loops, branch-free: ``e_max`` raised to this step's excess.
 
     The error estimate of a step from y to y' is the difference between RK4 and its embedded
@@ -117,17 +132,20 @@ def _excess(k, h, K, xa, va, ax, av, a1, a4_prev, v4, vn, e_max):
     (``v4``, ``vn``, scale ``ax``, ``av`` = |x'|, |v'|) and step k - 1's v part (``a1`` against
     its ``a4_prev``, scale |x|, |v| of this step's start ``xa``, ``va``, which is its end): no
     extra evaluation of the equation. The v part of a run's last step is tested after the run
-    (:func:`_flag_pieces`); at k = 0 ``a4_prev`` belongs to another run and is ignored.
+    (:func:`_flag_pieces`). At a run's first step ``a4_prev`` is NaN (:func:`_start_piece`), so
+    its v part, which belongs to the run before, drops out of the maximum (NaN > d is false).
+
+    DESIGN CHOICE: the NaN rather than a test of the step's index: the test was a branch in the
+    vectorised loop (issue 20: with :func:`_raise_to`, 148 -> 188 Msteps/s for the whole control).
     """
     sn = ax if ax > av else av
     d = h * abs(v4 - vn) - K * sn
-    if k > 0:
-        aa = abs(xa)
-        sa = abs(va)
-        sa = aa if aa > sa else sa
-        dv = h * abs(a1 - a4_prev) - K * sa
-        d = dv if dv > d else d
-    return d if d > e_max else e_max
+    aa = abs(xa)
+    sa = abs(va)
+    sa = aa if aa > sa else sa
+    dv = h * abs(a1 - a4_prev) - K * sa
+    d = dv if dv > d else d
+    return _raise_to(d, e_max)
 
 
 def _make_steps(width):
@@ -171,9 +189,9 @@ def _make_steps(width):
                 v[l] = vn
                 ax = abs(xn)
                 av = abs(vn)
-                mx[l] = ax if ax > mx[l] else mx[l]
-                mv[l] = av if av > mv[l] else mv[l]
-                ex[l] = _excess(k, h, K, xa, va, ax, av, a1, ap[l], v4, vn, ex[l])
+                mx[l] = _raise_to(ax, mx[l])
+                mv[l] = _raise_to(av, mv[l])
+                ex[l] = _excess(h, K, xa, va, ax, av, a1, ap[l], v4, vn, ex[l])
                 ap[l] = a4
 
 
@@ -229,9 +247,9 @@ def _make_steps(width):
                 w[l] = wa + h6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
                 ax = abs(xn)
                 av = abs(vn)
-                mx[l] = ax if ax > mx[l] else mx[l]
-                mv[l] = av if av > mv[l] else mv[l]
-                ex[l] = _excess(k, h, K, xa, va, ax, av, a1, ap[l], v4, vn, ex[l])
+                mx[l] = _raise_to(ax, mx[l])
+                mv[l] = _raise_to(av, mv[l])
+                ex[l] = _excess(h, K, xa, va, ax, av, a1, ap[l], v4, vn, ex[l])
                 ap[l] = a4
 
 
@@ -311,9 +329,9 @@ def _make_steps(width):
                 dsum[l] += h6 * (d1 + 2.0 * d2 + 2.0 * d3 + d4)
                 ax = abs(xn)
                 av = abs(vn)
-                mx[l] = ax if ax > mx[l] else mx[l]
-                mv[l] = av if av > mv[l] else mv[l]
-                ex[l] = _excess(k, h, K, xa, va, ax, av, a1, ap[l], v4, vn, ex[l])
+                mx[l] = _raise_to(ax, mx[l])
+                mv[l] = _raise_to(av, mv[l])
+                ex[l] = _excess(h, K, xa, va, ax, av, a1, ap[l], v4, vn, ex[l])
                 ap[l] = a4
 
     return steps_plain, steps_t1, steps_t2
@@ -644,11 +662,12 @@ def _park(lane, l):
 @njit(inline="always", fastmath=FASTMATH)
 def _start_piece(lane, tan):
     """Keep every lane's state at the start of a run (rows R_SX..R_SDS; the tangent rows only
-    when ``tan``) and start its extrema and its excess."""
+    when ``tan``) and start its extrema, its excess and its previous step's last stage (none)."""
     for l in range(LANES):
         lane[R_MX, l] = abs(lane[R_X, l])
         lane[R_MV, l] = abs(lane[R_V, l])
         lane[R_EX, l] = -np.inf
+        lane[R_AP, l] = np.nan  # no previous step in this run: see _excess
         lane[R_SX, l] = lane[R_X, l]
         lane[R_SV, l] = lane[R_V, l]
     if tan:
@@ -779,7 +798,7 @@ def _make_redo(lane_tan):
                 mx[sl] = abs(x[sl])
                 mv[sl] = abs(v[sl])
                 ex[sl] = -np.inf
-                ap[sl] = 0.0
+                ap[sl] = np.nan  # no previous step in this run: see _excess
             if lane_tan == 0:
                 _redo_plain(n, ptab, x, v, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
             elif lane_tan == 1:
