@@ -9,7 +9,7 @@ grid scans (:func:`simulate`, adaptive duration by default: :mod:`.settle`), pha
 """
 
 from . import _numba_setup  # noqa: F401  (code-generation settings before any compile)
-from .integrate import LANES
+from .lanes import LANES
 from .attractors import *  # noqa: F401,F403
 from .attractors import __all__ as _attractors_all
 from .basin_metrics import *  # noqa: F401,F403

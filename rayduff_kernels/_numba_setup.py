@@ -1,5 +1,7 @@
 """Numba code-generation settings the kernels rely on; imported before anything compiles.
 
+The fast-math flags every kernel compiles with (:data:`FASTMATH`), and the vector width.
+
 DESIGN CHOICE: LLVM tunes recent Intel server cores (Skylake-SP through Emerald Rapids) with
 "prefer-256-bit", so it vectorises with 4-wide AVX2 registers even where AVX-512 exists; gcc
 -O3 -march=native uses 8-wide registers there. The lockstep RK4 loop is pure arithmetic on
@@ -13,7 +15,12 @@ from __future__ import annotations
 
 import os
 
-__all__: list[str] = []
+__all__ = ["FASTMATH"]
+
+#: The fast-math flags of every kernel.
+#: DESIGN CHOICE: ``{"contract"}`` lets LLVM fuse multiply-adds (as gcc -O3 does for the C
+#: reference) but allows no reassociation, so results stay deterministic.
+FASTMATH = {"contract"}
 
 
 def _configure() -> None:

@@ -11,9 +11,9 @@ from typing import Mapping
 
 import numpy as np
 
-from .adaptive import integrate_adaptive
+from .adaptive_runner import integrate_adaptive
 from .classify import compare_runs, label, period_of
-from .integrate import integrate_groups
+from .fixed_runner import integrate_groups
 from .model import resolve_fields
 from .options import ScanOptions
 from .rhs import ROW, coefficient_rows

@@ -21,7 +21,7 @@ as the state, so the returned monodromy matrix is the exact Jacobian of the disc
 period map; Newton on the period map (shooting) then converges quadratically.
 
 The compiled entry points release the GIL (``nogil=True``), as the batch kernel's does
-(:mod:`rayduff_kernels.integrate` says why).
+(:mod:`rayduff_kernels.fixed_runner` says why).
 """
 
 from __future__ import annotations

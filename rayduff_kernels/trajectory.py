@@ -6,7 +6,7 @@ from typing import Mapping
 
 import numpy as np
 
-from .integrate import integrate_groups
+from .fixed_runner import integrate_groups
 from .model import resolve_fields
 from .options import ScanOptions
 from .rhs import ROW, coefficient_rows

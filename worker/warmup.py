@@ -26,7 +26,7 @@ import numpy as np
 from numba.core.registry import CPUDispatcher
 
 import rayduff_kernels as rk
-from rayduff_kernels import adaptive, integrate, settle, single
+from rayduff_kernels import adaptive_runner, fixed_runner, period_runner, settle, single, step_control
 
 __all__ = ["STAGES", "Warmup", "WarmupState", "warm_all"]
 
@@ -36,7 +36,7 @@ _ONE = {"F": np.array([0.5]), "x0": 0.1}
 
 
 def _adaptive() -> None:
-    # both tangent counts the kinds use run the two-vector loop (adaptive.py), with the check
+    # both tangent counts the kinds use run the two-vector loop (adaptive_runner.py), with the check
     rk.simulate(_ONE, rk.ScanOptions(max_transient_periods=20, periods=4, samples=1, check="all"), tangents=2)
 
 
@@ -58,7 +58,7 @@ STAGES: tuple[tuple[str, Callable[[], None]], ...] = (
 )
 
 #: The modules whose cached dispatchers count a stage as compiled or loaded.
-_KERNEL_MODULES = (adaptive, integrate, settle, single)
+_KERNEL_MODULES = (adaptive_runner, fixed_runner, period_runner, step_control, settle, single)
 
 
 def _cache_misses() -> int:

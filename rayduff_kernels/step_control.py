@@ -1,17 +1,8 @@
-"""Lockstep RK4 integration of many trajectories: the hot loop of every scan.
+"""Accuracy control of the lockstep runs (option ``step_control``): which runs of steps failed,
+and their recomputation at a finer step.
 
-Trajectories advance in blocks of :data:`LANES` lanes, structure of arrays, each lane with its
-own coefficients, step and initial state. The step loop over lanes has no branch and no
-transcendental function, so LLVM vectorises it across lanes:
-
-* the step is h = T/N with an integer N per forcing period T = 2*pi/Omega, so the forcing
-  phases at the RK4 stage times, cos(pi*j/N) for j = 0..2N, repeat every period and are
-  the same for every Omega: one table serves every lane of a block;
-* escape, accuracy and non-finite checks run after each run of steps (:data:`PIECE` steps, or
-  a whole period), per lane, outside the loop.
-
-Accuracy control (option ``step_control``), two kinds, one loop (`_run_block`, and
-:mod:`.adaptive` through :func:`_end_piece`):
+Two kinds, one loop (:func:`.period_runner.run_period`, shared by both runners, through
+:func:`end_piece`):
 
 * ``step`` (the default, issue 17): a period runs as lockstep runs of :data:`PIECE` = 16 steps.
   Every step carries an error estimate, RK4 against its embedded third-order companion (first
@@ -48,23 +39,6 @@ even at ``max_refinement``. The half-step resolution check (:mod:`.scan`) halves
 the coarse step (N doubled) and, under ``step``, every refined sub-step too (``accuracy``
 halved with it, so each step's test asks for half its h*rate); under ``period`` only the
 coarse step halves and the bound is unchanged, as before issue 17.
-
-Lane independence. Every lane runs the same vector code (the block length is a compile-time
-constant divisible by the vector width, so there is no scalar remainder); a short block is
-padded with copies of its last trajectory. A trajectory's result therefore does not depend on
-its batch or its neighbours, bit for bit.
-
-DESIGN CHOICE: ``fastmath={"contract"}`` lets LLVM fuse multiply-adds (as gcc -O3 does for the
-C reference) but allows no reassociation, so results stay deterministic.
-
-DESIGN CHOICE: the entry point (`_run_group`) releases the GIL (``nogil=True``; it touches no
-Python object). Compiled code never hands the GIL over on its own, so a dask worker whose
-compute thread held it for a whole step group (up to a second) could not answer its scheduler
-or a client meanwhile: the service's fetch of a finished task's record waited 0.1-0.5 s for
-the worker's *next* kernel call to return, and a chunk whose check tasks were done started
-that much later while a worker sat idle (benchmarks/scaling.py timelines; record fetch
-0.16-0.52 s before, 5-16 ms after). It also lets callers run kernels in threads in parallel.
-See https://numba.readthedocs.io/en/stable/user/jit.html#nogil
 """
 
 from __future__ import annotations
@@ -74,14 +48,17 @@ import math
 import numpy as np
 from numba import njit
 
-from . import _numba_setup  # noqa: F401  (vector width; must run before the first compile)
+from ._numba_setup import FASTMATH
+from .lanes import (
+    LANES, N_LANE_ROWS, R_AP, R_EM, R_EX, R_F, R_FLAG, R_H, R_H6, R_HH, R_MV, R_MX, R_SDS, R_SU1, R_SU2, R_SV,
+    R_SW1, R_SW2, R_SX, R_TIN, R_U1, R_U2, R_V, R_W1, R_W2, R_X, R_DSUM, R_EB, R_EK1, R_EK2, R_G, R_AL, R_LAM, park,
+)
 from .rhs import acc, dadv, dadx, stiffness
+from .step_loops import make_steps
 
-__all__ = ["LANES", "integrate_groups"]
+__all__ = ["FINE", "PIECE", "GUARD", "REDO_WIDTH", "REDO_SPLIT", "STEP_TEST_FACTOR", "accuracy_constant",
+           "start_piece", "end_piece"]
 
-#: Trajectories per lockstep block.
-LANES = 64
-FASTMATH = {"contract"}
 #: Finest step split whose forcing phases come from a table (see `_refine_period`).
 FINE = 8
 
@@ -89,8 +66,6 @@ FINE = 8
 _OK = 0
 _ESCAPED = 1
 
-#: Rows of `_run_block`'s per-lane buffer.
-_N_LANE_ROWS = 36
 #: Coarse steps per lockstep run: the accuracy control recomputes a flagged lane's run, not its period.
 #: DESIGN CHOICE: 16 of Fig. 15's 112 steps per period; runs of 8 or 4 cost the same there
 #: (3.25, 3.37 ms against 3.19 ms per bounded point, flagged runs then recomputed alone), since
@@ -102,249 +77,12 @@ PIECE = 16
 #: estimate's to decide.
 GUARD = 1.7
 
-
-@njit(fastmath=FASTMATH)
-def _raise_to(a, m):
-    """max(a, m) as the step loops keep a running maximum m (loaded from its row) and store it back.
-
-    DESIGN CHOICE: ``m + 0.0``, not ``m``: LLVM turns "store a where a > m, else store back the m
-    just loaded" into a conditional store, which the vectoriser emits as a masked store
-    (vmaskmovpd); AMD's Zen cores run those microcoded, and they cost the plain step loop a third
-    of its speed (issue 20, micro-benchmark: 182 -> 229 Msteps/s for the max|x|, max|v| tracking
-    alone). With the sum the store is unconditional. It changes no value the control reads: the
-    running maxima are >= 0 (or -inf for the excess, or NaN), and a -0.0 turned +0.0 is only ever
-    compared with 0.
-    """
-    return a if a > m else m + 0.0
-
-
-@njit(fastmath=FASTMATH)
-def _excess(h, K, xa, va, ax, av, a1, a4_prev, v4, vn, e_max):
-    """The accuracy test of the step loops, branch-free: ``e_max`` raised to this step's excess.
-
-    The error estimate of a step from y to y' is the difference between RK4 and its embedded
-    third-order companion y + h(k1/6 + k2/3 + k3/3 + k5/6), k5 = f(t + h, y'): E = h/6 (k4 - k5),
-    i.e. E_x = h/6 (v4 - v'), E_v = h/6 (a4 - a5) with (v4, a4) RK4's last stage and a5 = a(y').
-    The step passes when h * max(|v4 - v'|, |a4 - a5|) <= K * max(|x'|, |v'|), K from
-    :func:`accuracy_constant`. The excess is the left side minus the right (> 0: failed).
-
-    a5 is the next step's first stage a1 (first same as last), so step k tests its x part
-    (``v4``, ``vn``, scale ``ax``, ``av`` = |x'|, |v'|) and step k - 1's v part (``a1`` against
-    its ``a4_prev``, scale |x|, |v| of this step's start ``xa``, ``va``, which is its end): no
-    extra evaluation of the equation. The v part of a run's last step is tested after the run
-    (:func:`_flag_pieces`). At a run's first step ``a4_prev`` is NaN (:func:`_start_piece`), so
-    its v part, which belongs to the run before, drops out of the maximum (NaN > d is false).
-
-    DESIGN CHOICE: the NaN rather than a test of the step's index: the test was a branch in the
-    vectorised loop (issue 20: with :func:`_raise_to`, 148 -> 188 Msteps/s for the whole control).
-    """
-    sn = ax if ax > av else av
-    d = h * abs(v4 - vn) - K * sn
-    aa = abs(xa)
-    sa = abs(va)
-    sa = aa if aa > sa else sa
-    dv = h * abs(a1 - a4_prev) - K * sa
-    d = dv if dv > d else d
-    return _raise_to(d, e_max)
-
-
-def _make_steps(width):
-    """The RK4 step loops over ``width`` lanes (a compile-time constant: the loops vectorise
-    with no scalar remainder when ``width`` is a multiple of the vector width): state only
-    (`steps_plain`), with one tangent vector (`steps_t1`), with two and the divergence
-    (`steps_t2`). Each advances N steps from the phase table ``ctab``.
-
-    DESIGN CHOICE: a factory, so the adaptive runner can step a set narrowed to its active
-    lanes (:mod:`.adaptive`) with the very code of the full-width loops.
-    """
-
-    @njit(inline="always", fastmath=FASTMATH)
-    def steps_plain(N, ctab, x, v, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v):
-        # UNROLLED RK4: the four stages spelled out for the state and each tangent vector, not a
-        # loop over stages or vectors: LLVM vectorises this body across the lanes only as
-        # straight-line code with every temporary a scalar
-        for k in range(N):
-            c0 = ctab[2 * k]
-            c1 = ctab[2 * k + 1]
-            c2 = ctab[2 * k + 2]
-            for l in range(width):
-                xa = x[l]
-                va = v[l]
-                h = hv[l]
-                hh = hhv[l]
-                h6 = h6v[l]
-                a1 = acc(xa, va, c0, em[l], eb[l], ek1[l], ek2[l], g[l], al[l], lam[l], F[l])
-                x2 = xa + hh * va
-                v2 = va + hh * a1
-                a2 = acc(x2, v2, c1, em[l], eb[l], ek1[l], ek2[l], g[l], al[l], lam[l], F[l])
-                x3 = xa + hh * v2
-                v3 = va + hh * a2
-                a3 = acc(x3, v3, c1, em[l], eb[l], ek1[l], ek2[l], g[l], al[l], lam[l], F[l])
-                x4 = xa + h * v3
-                v4 = va + h * a3
-                a4 = acc(x4, v4, c2, em[l], eb[l], ek1[l], ek2[l], g[l], al[l], lam[l], F[l])
-                xn = xa + h6 * (va + 2.0 * v2 + 2.0 * v3 + v4)
-                vn = va + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-                x[l] = xn
-                v[l] = vn
-                ax = abs(xn)
-                av = abs(vn)
-                mx[l] = _raise_to(ax, mx[l])
-                mv[l] = _raise_to(av, mv[l])
-                ex[l] = _excess(h, K, xa, va, ax, av, a1, ap[l], v4, vn, ex[l])
-                ap[l] = a4
-
-
-    @njit(inline="always", fastmath=FASTMATH)
-    def steps_t1(N, ctab, x, v, u, w, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v):
-        # UNROLLED RK4: the four stages spelled out for the state and each tangent vector, not a
-        # loop over stages or vectors: LLVM vectorises this body across the lanes only as
-        # straight-line code with every temporary a scalar
-        for k in range(N):
-            c0 = ctab[2 * k]
-            c1 = ctab[2 * k + 1]
-            c2 = ctab[2 * k + 2]
-            for l in range(width):
-                xa = x[l]
-                va = v[l]
-                ua = u[l]
-                wa = w[l]
-                h = hv[l]
-                hh = hhv[l]
-                h6 = h6v[l]
-                e_m = em[l]
-                e_b = eb[l]
-                e_1 = ek1[l]
-                e_2 = ek2[l]
-                gl = g[l]
-                all_ = al[l]
-                lm = lam[l]
-                a1 = acc(xa, va, c0, e_m, e_b, e_1, e_2, gl, all_, lm, F[l])
-                b1 = dadx(xa, va, c0, e_m, e_b, e_1, e_2, gl, all_, lm) * ua + dadv(xa, va, e_m, e_b, e_1, e_2) * wa
-                x2 = xa + hh * va
-                v2 = va + hh * a1
-                u2 = ua + hh * wa
-                w2 = wa + hh * b1
-                a2 = acc(x2, v2, c1, e_m, e_b, e_1, e_2, gl, all_, lm, F[l])
-                b2 = dadx(x2, v2, c1, e_m, e_b, e_1, e_2, gl, all_, lm) * u2 + dadv(x2, v2, e_m, e_b, e_1, e_2) * w2
-                x3 = xa + hh * v2
-                v3 = va + hh * a2
-                u3 = ua + hh * w2
-                w3 = wa + hh * b2
-                a3 = acc(x3, v3, c1, e_m, e_b, e_1, e_2, gl, all_, lm, F[l])
-                b3 = dadx(x3, v3, c1, e_m, e_b, e_1, e_2, gl, all_, lm) * u3 + dadv(x3, v3, e_m, e_b, e_1, e_2) * w3
-                x4 = xa + h * v3
-                v4 = va + h * a3
-                u4 = ua + h * w3
-                w4 = wa + h * b3
-                a4 = acc(x4, v4, c2, e_m, e_b, e_1, e_2, gl, all_, lm, F[l])
-                b4 = dadx(x4, v4, c2, e_m, e_b, e_1, e_2, gl, all_, lm) * u4 + dadv(x4, v4, e_m, e_b, e_1, e_2) * w4
-                xn = xa + h6 * (va + 2.0 * v2 + 2.0 * v3 + v4)
-                vn = va + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-                x[l] = xn
-                v[l] = vn
-                u[l] = ua + h6 * (wa + 2.0 * w2 + 2.0 * w3 + w4)
-                w[l] = wa + h6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
-                ax = abs(xn)
-                av = abs(vn)
-                mx[l] = _raise_to(ax, mx[l])
-                mv[l] = _raise_to(av, mv[l])
-                ex[l] = _excess(h, K, xa, va, ax, av, a1, ap[l], v4, vn, ex[l])
-                ap[l] = a4
-
-
-    @njit(inline="always", fastmath=FASTMATH)
-    def steps_t2(N, ctab, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv,
-                 h6v):
-        # UNROLLED RK4: the four stages spelled out for the state and each tangent vector, not a
-        # loop over stages or vectors: LLVM vectorises this body across the lanes only as
-        # straight-line code with every temporary a scalar
-        for k in range(N):
-            c0 = ctab[2 * k]
-            c1 = ctab[2 * k + 1]
-            c2 = ctab[2 * k + 2]
-            for l in range(width):
-                xa = x[l]
-                va = v[l]
-                pa = u1[l]
-                qa = w1[l]
-                ra = u2[l]
-                sa = w2[l]
-                h = hv[l]
-                hh = hhv[l]
-                h6 = h6v[l]
-                e_m = em[l]
-                e_b = eb[l]
-                e_1 = ek1[l]
-                e_2 = ek2[l]
-                gl = g[l]
-                all_ = al[l]
-                lm = lam[l]
-                a1 = acc(xa, va, c0, e_m, e_b, e_1, e_2, gl, all_, lm, F[l])
-                jx = dadx(xa, va, c0, e_m, e_b, e_1, e_2, gl, all_, lm)
-                d1 = dadv(xa, va, e_m, e_b, e_1, e_2)
-                q1 = jx * pa + d1 * qa
-                s1 = jx * ra + d1 * sa
-                x2 = xa + hh * va
-                v2 = va + hh * a1
-                p2 = pa + hh * qa
-                q2_ = qa + hh * q1
-                r2 = ra + hh * sa
-                s2_ = sa + hh * s1
-                a2 = acc(x2, v2, c1, e_m, e_b, e_1, e_2, gl, all_, lm, F[l])
-                jx = dadx(x2, v2, c1, e_m, e_b, e_1, e_2, gl, all_, lm)
-                d2 = dadv(x2, v2, e_m, e_b, e_1, e_2)
-                q2 = jx * p2 + d2 * q2_
-                s2 = jx * r2 + d2 * s2_
-                x3 = xa + hh * v2
-                v3 = va + hh * a2
-                p3 = pa + hh * q2_
-                q3_ = qa + hh * q2
-                r3 = ra + hh * s2_
-                s3_ = sa + hh * s2
-                a3 = acc(x3, v3, c1, e_m, e_b, e_1, e_2, gl, all_, lm, F[l])
-                jx = dadx(x3, v3, c1, e_m, e_b, e_1, e_2, gl, all_, lm)
-                d3 = dadv(x3, v3, e_m, e_b, e_1, e_2)
-                q3 = jx * p3 + d3 * q3_
-                s3 = jx * r3 + d3 * s3_
-                x4 = xa + h * v3
-                v4 = va + h * a3
-                p4 = pa + h * q3_
-                q4_ = qa + h * q3
-                r4 = ra + h * s3_
-                s4_ = sa + h * s3
-                a4 = acc(x4, v4, c2, e_m, e_b, e_1, e_2, gl, all_, lm, F[l])
-                jx = dadx(x4, v4, c2, e_m, e_b, e_1, e_2, gl, all_, lm)
-                d4 = dadv(x4, v4, e_m, e_b, e_1, e_2)
-                q4 = jx * p4 + d4 * q4_
-                s4 = jx * r4 + d4 * s4_
-                xn = xa + h6 * (va + 2.0 * v2 + 2.0 * v3 + v4)
-                vn = va + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-                x[l] = xn
-                v[l] = vn
-                u1[l] = pa + h6 * (qa + 2.0 * q2_ + 2.0 * q3_ + q4_)
-                w1[l] = qa + h6 * (q1 + 2.0 * q2 + 2.0 * q3 + q4)
-                u2[l] = ra + h6 * (sa + 2.0 * s2_ + 2.0 * s3_ + s4_)
-                w2[l] = sa + h6 * (s1 + 2.0 * s2 + 2.0 * s3 + s4)
-                dsum[l] += h6 * (d1 + 2.0 * d2 + 2.0 * d3 + d4)
-                ax = abs(xn)
-                av = abs(vn)
-                mx[l] = _raise_to(ax, mx[l])
-                mv[l] = _raise_to(av, mv[l])
-                ex[l] = _excess(h, K, xa, va, ax, av, a1, ap[l], v4, vn, ex[l])
-                ap[l] = a4
-
-    return steps_plain, steps_t1, steps_t2
-
-
-_steps_plain, _steps_t1, _steps_t2 = _make_steps(LANES)
-
 #: Lockstep width of the recomputation of flagged runs (:func:`_redo_lockstep`).
 REDO_WIDTH = 8
 #: Largest uniform split at which flagged runs are recomputed in lockstep before a lane's run is
 #: recomputed alone (:func:`_refine_piece`).
 REDO_SPLIT = 4
-_redo_plain, _redo_t1, _redo_t2 = _make_steps(REDO_WIDTH)
+_redo_plain, _redo_t1, _redo_t2 = make_steps(REDO_WIDTH)
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -612,15 +350,6 @@ def _refine_period(s, co, h, N, j0, j1, ntan, accuracy, max_refine, radius, fine
     return _OK, m_used, np.nan, limited
 
 
-# Rows of a lane buffer (`_run_block` and :mod:`.adaptive` share the layout of rows 0-33).
-R_X, R_V, R_U1, R_W1, R_U2, R_W2, R_DSUM, R_MX, R_MV = 0, 1, 2, 3, 4, 5, 6, 7, 8
-R_EM, R_EB, R_EK1, R_EK2, R_G, R_AL, R_LAM, R_F = 9, 10, 11, 12, 13, 14, 15, 16
-R_H, R_HH, R_H6, R_T = 17, 18, 19, 20
-R_SX, R_SV, R_SU1, R_SW1, R_SU2, R_SW2, R_SDS, R_FLAG = 23, 24, 25, 26, 27, 28, 29, 30
-# the last step's a4 (first same as last), the run's largest excess (:func:`_excess`), the
-# time into the period of an escape in this period (NaN: none)
-R_AP, R_EX, R_TIN = 31, 32, 33
-
 
 #: Calibration of the step test (:func:`accuracy_constant`).
 STEP_TEST_FACTOR = 8.0
@@ -645,22 +374,9 @@ def accuracy_constant(accuracy: float) -> float:
     return float(accuracy) ** 4 / (12.0 * STEP_TEST_FACTOR)
 
 
-@njit
-def _park(lane, l):
-    # a parked lane rests at 0 with no forcing: it stays exactly 0, finite and cheap
-    for r in range(R_EM, R_F + 1):
-        lane[r, l] = 0.0
-    lane[R_X, l] = 0.0
-    lane[R_V, l] = 0.0
-    lane[R_U1, l] = 1.0
-    lane[R_W1, l] = 0.0
-    lane[R_U2, l] = 0.0
-    lane[R_W2, l] = 1.0
-    lane[R_DSUM, l] = 0.0
-
 
 @njit(inline="always", fastmath=FASTMATH)
-def _start_piece(lane, tan):
+def start_piece(lane, tan):
     """Keep every lane's state at the start of a run (rows R_SX..R_SDS; the tangent rows only
     when ``tan``) and start its extrema, its excess and its previous step's last stage (none)."""
     for l in range(LANES):
@@ -699,7 +415,7 @@ def _make_flag(width):
         run's max|x|, max|v| above :data:`GUARD`), left the escape radius or became non-finite.
 
         A branch-free pass over all lanes (vectorised); parked and padding lanes pass.
-        DESIGN CHOICE: the accuracy control is this function and :func:`_end_piece`, shared by the
+        DESIGN CHOICE: the accuracy control is this function and :func:`end_piece`, shared by the
         fixed and the adaptive runners, so a change of it is made once."""
         x, v, mx, mv, hv, em, eb, ek1, ek2, g, al, lam = _control_rows(lane)
         F = lane[R_F]
@@ -759,7 +475,7 @@ def _make_redo(lane_tan):
         # DESIGN CHOICE: the narrow buffer is local (LLVM proves its rows apart, as for the wide
         # loops: see run_period), and each tangent count is its own small compiled function: one
         # function holding all three narrow loops took 18 s of a fresh compile (issue 20)
-        nb = np.zeros((_N_LANE_ROWS, REDO_WIDTH))
+        nb = np.zeros((N_LANE_ROWS, REDO_WIDTH))
         n = m * (j1 - j0)
         stride = FINE // m
         base = 2 * FINE * j0
@@ -828,7 +544,7 @@ _redo_plain_lockstep, _redo_t1_lockstep, _redo_t2_lockstep = _make_redo(0), _mak
 
 
 @njit(inline="always", fastmath=FASTMATH)
-def _end_piece(lane, live, c_end, N, j0, j1, lane_tan, per_step, accuracy, K, max_refine, radius, fine_tab, fine_ready,
+def end_piece(lane, live, c_end, N, j0, j1, lane_tan, per_step, accuracy, K, max_refine, radius, fine_tab, fine_ready,
                saved, co, out_refine, out_limited, flagged, ptab):
     """Accuracy control: after the lockstep run of steps ``j0 .. j1 - 1`` of a period, flag the
     lanes whose run failed (by its error estimate when ``per_step``, control ``step``:
@@ -904,353 +620,8 @@ def _recompute_flagged(lane, live, flagged, n_f, N, j0, j1, lane_tan, per_step, 
         if status == _ESCAPED:
             lane[R_TIN, l] = t_in
             live[l] = -1
-            _park(lane, l)
+            park(lane, l)
         else:
             for k in range(7 if lane_tan > 0 else 2):  # without tangents only x, v were saved and changed
                 lane[R_X + k, l] = saved[k]
 
-
-@njit
-def _piece_end(j, N, dense_stride, per_step):
-    """Where the run of steps starting at step ``j`` ends: after :data:`PIECE` steps (control
-    ``step``; control ``period``: the whole period), at the period's end, or at the next dense
-    output point (``dense_stride`` > 0)."""
-    end = min(N, (j // PIECE + 1) * PIECE) if per_step else N
-    if dense_stride > 0:
-        end = min(end, (j // dense_stride + 1) * dense_stride)
-    return end
-
-
-#: Lockstep width of a set with few active lanes (:mod:`.adaptive` steps only its first NARROW).
-NARROW = 8
-_narrow_plain, _, _narrow_t2 = _make_steps(NARROW)
-
-
-@njit(cache=True, fastmath=FASTMATH)
-def run_period(lane_set, live, mode, narrow, N, ctab, per_step, accuracy, K, max_refine, radius, fine_tab, fine_ready,
-               saved, co, out_refine, out_limited, flagged, ptab, dense_stride, dense_idx, dense_row, out_dense):
-    """One forcing period of a lane set (``lane_set``, (_N_LANE_ROWS, LANES)), in runs of steps,
-    each followed by the accuracy control (:func:`_end_piece`; ``live[l]`` the output row of
-    lane l's trajectory, -1 none). ``mode`` 0: state only, 1: one tangent vector, 2: two and
-    the divergence; ``narrow``: step only the first :data:`NARROW` lanes (modes 0 and 2).
-    Afterwards row R_TIN holds the time into the period of each lane's escape (NaN: none).
-
-    Dense output (``dense_stride`` > 0): after every ``dense_stride`` steps, x and v of the
-    set's lanes ``l < len(dense_idx)`` go to ``out_dense[dense_idx[l], dense_row + k]`` (NaN for
-    a lane that escaped), k counting the points of this period.
-
-    DESIGN CHOICE: one compiled function for every runner's periods (the fixed-window runner
-    and both sets of the adaptive one), not an inline function: the step loops are then
-    compiled once, not copied into each call site of each runner by numba's IR inlining, which
-    was most of the runners' compile time (issue 20: a fresh checkout compiled for minutes). The
-    set is copied into a local buffer first (2304 numbers, <1 % of a period's work), because a
-    local allocation with constant shape is what lets LLVM prove the lane rows apart and
-    vectorise the step loops without runtime overlap checks."""
-    lane = np.empty((_N_LANE_ROWS, LANES))
-    for r in range(_N_LANE_ROWS):
-        for l in range(LANES):
-            lane[r, l] = lane_set[r, l]
-    x = lane[R_X]
-    v = lane[R_V]
-    u1 = lane[R_U1]
-    w1 = lane[R_W1]
-    u2 = lane[R_U2]
-    w2 = lane[R_W2]
-    dsum = lane[R_DSUM]
-    mx = lane[R_MX]
-    mv = lane[R_MV]
-    ap = lane[R_AP]
-    ex = lane[R_EX]
-    em = lane[R_EM]
-    eb = lane[R_EB]
-    ek1 = lane[R_EK1]
-    ek2 = lane[R_EK2]
-    g = lane[R_G]
-    al = lane[R_AL]
-    lam = lane[R_LAM]
-    F = lane[R_F]
-    hv = lane[R_H]
-    hhv = lane[R_HH]
-    h6v = lane[R_H6]
-    tin = lane[R_TIN]
-    for l in range(LANES):
-        tin[l] = np.nan
-    count = dense_idx.shape[0]
-    j = np.int64(0)  # not a literal 0: see _end_piece
-    while j < N:
-        end = _piece_end(j, N, dense_stride, per_step)
-        _start_piece(lane, mode != 0)
-        n = end - j
-        sub = ctab[2 * j: 2 * end + 1]
-        if mode == 0:
-            if narrow:
-                _narrow_plain(n, sub, x, v, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
-            else:
-                _steps_plain(n, sub, x, v, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
-        elif mode == 1:
-            _steps_t1(n, sub, x, v, u1, w1, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
-        elif narrow:
-            _narrow_t2(n, sub, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv,
-                       hhv, h6v)
-        else:
-            _steps_t2(n, sub, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv,
-                      hhv, h6v)
-        _end_piece(lane, live, ctab[2 * end], N, j, end, mode, per_step, accuracy, K, max_refine, radius, fine_tab,
-                   fine_ready, saved, co, out_refine, out_limited, flagged, ptab)
-        if dense_stride > 0 and end % dense_stride == 0:
-            row = dense_row + end // dense_stride - 1
-            for l in range(count):
-                out_dense[dense_idx[l], row, 0] = x[l] if live[l] >= 0 else np.nan
-                out_dense[dense_idx[l], row, 1] = v[l] if live[l] >= 0 else np.nan
-        j = end
-    for r in range(_N_LANE_ROWS):
-        for l in range(LANES):
-            lane_set[r, l] = lane[r, l]
-
-
-@njit(cache=True, fastmath=FASTMATH)
-def _run_block(
-    table_idx, co_all, T_all, x0_all, v0_all, N, ntan, n_transient, n_warm, n_periods, n_samples,
-    renorm, n_blocks, per_step, accuracy, K, max_refine, radius, dense_stride,
-    out_x, out_v, out_l1, out_l2, out_div, out_blk, out_tesc, out_refine, out_limited, out_dense,
-    ctab, fine_tab, fine_ready,
-):
-    """Integrate one block of up to LANES trajectories (indices ``table_idx``) through all phases.
-
-    ``ctab[j] = cos(pi*j/N)``, j = 0..2N, is the group's phase table; ``fine_tab`` (2*FINE*N + 1
-    entries, for `_refine_period`) is filled on first use, when ``fine_ready[0]`` is False:
-    most blocks never refine, and its cosines cost several percent of a short run.
-    """
-    count = table_idx.shape[0]
-    # DESIGN CHOICE: every per-lane array is a row of one local buffer. LLVM then sees one
-    # allocation with rows at constant offsets and proves the step loops free of aliasing; as
-    # 21 separate allocations it needed runtime overlap checks, gave up on the 2-tangent loop
-    # (left scalar: 5-7x slower) and paid the checks on every step of the others.
-    lane = np.empty((_N_LANE_ROWS, LANES))
-    x = lane[0]
-    v = lane[1]
-    u1 = lane[2]
-    w1 = lane[3]
-    u2 = lane[4]
-    w2 = lane[5]
-    dsum = lane[6]
-    em = lane[9]
-    eb = lane[10]
-    ek1 = lane[11]
-    ek2 = lane[12]
-    g = lane[13]
-    al = lane[14]
-    lam = lane[15]
-    F = lane[16]
-    hv = lane[17]
-    hhv = lane[18]
-    h6v = lane[19]
-    Tv = lane[20]
-    log1 = lane[21]
-    log2 = lane[22]
-    # rows 7-8 and 23-33: each run's extrema, start state, flag and excess (run_period)
-    ap = lane[R_AP]
-    tin = lane[R_TIN]
-    g1 = lane[34]
-    g2 = lane[35]
-    ap[:] = 0.0
-    dsum[:] = 0.0
-    log1[:] = 0.0
-    log2[:] = 0.0
-    esc = np.zeros(LANES, dtype=np.bool_)
-    live = np.full(LANES, -1, dtype=np.int64)  # each lane's output row while it runs (padding: -1)
-    live[:count] = table_idx
-    saved = np.empty(7)
-    co = np.empty(8)
-    flagged = np.empty(LANES, dtype=np.int64)
-    ptab = np.empty(2 * REDO_SPLIT * PIECE + 1)
-    for l in range(LANES):
-        i = table_idx[l if l < count else count - 1]
-        em[l] = co_all[0, i]
-        eb[l] = co_all[1, i]
-        ek1[l] = co_all[2, i]
-        ek2[l] = co_all[3, i]
-        g[l] = co_all[4, i]
-        al[l] = co_all[5, i]
-        lam[l] = co_all[6, i]
-        F[l] = co_all[7, i]
-        Tv[l] = T_all[i]
-        hv[l] = T_all[i] / N
-        hhv[l] = 0.5 * hv[l]
-        h6v[l] = hv[l] / 6.0
-        x[l] = x0_all[i]
-        v[l] = v0_all[i]
-        u1[l] = 1.0
-        w1[l] = 0.0
-        u2[l] = 0.0
-        w2[l] = 1.0
-
-    n_total = n_transient + n_periods
-    p_tan = n_transient - n_warm if n_transient > n_warm else 0
-    first_sample = n_periods - n_samples
-    dense_on = out_dense.shape[0] > 0
-    dpp = N // dense_stride if dense_on else 0  # dense points per period
-    wide = np.bool_(False)  # run_period's `narrow`; not the literal False: see _end_piece
-
-    for p in range(n_total):
-        tan_on = ntan > 0 and p >= p_tan
-        in_window = p >= n_transient
-        if p == n_transient:
-            for l in range(LANES):
-                dsum[l] = 0.0
-        lane_tan = ntan if tan_on else 0
-        ds = dense_stride if (dense_on and in_window) else 0
-        # the period in runs of steps (PIECE, or up to the next dense point); after each run the
-        # accuracy control recomputes the run of the lanes it flags
-        run_period(lane, live, lane_tan, wide, N, ctab, per_step, accuracy, K, max_refine, radius, fine_tab,
-                   fine_ready, saved, co, out_refine, out_limited, flagged, ptab, ds, table_idx,
-                   (p - n_transient) * dpp, out_dense)
-        for l in range(count):
-            if tin[l] == tin[l]:  # escaped in this period (parked by the control)
-                esc[l] = True
-                out_tesc[table_idx[l]] = p * Tv[l] + tin[l]
-
-        # tangent renormalisation (Gram-Schmidt) at the end of the warm-up and every `renorm` periods
-        if tan_on:
-            q_end = p + 1 - n_transient  # periods of the window completed
-            if q_end <= 0:  # warm-up: renormalise too, or the two vectors collapse onto one direction
-                do_norm = (p + 1 - p_tan) % renorm == 0 or q_end == 0
-            else:
-                do_norm = q_end % renorm == 0 or p + 1 == n_total
-            if do_norm:
-                b = 0
-                if q_end > 0:
-                    b = ((q_end - 1) * n_blocks) // n_periods
-                # branch-free over all lanes (vectorised); a parked lane holds (1, 0), (0, 1):
-                # its norms are exactly 1 and add log(1) = 0
-                for l in range(LANES):
-                    n1 = math.sqrt(u1[l] * u1[l] + w1[l] * w1[l])
-                    u1[l] /= n1
-                    w1[l] /= n1
-                    g1[l] = n1
-                    if ntan > 1:
-                        for _ in range(2):  # Gram-Schmidt twice: exact orthogonality ("twice is enough")
-                            dot = u2[l] * u1[l] + w2[l] * w1[l]
-                            u2[l] -= dot * u1[l]
-                            w2[l] -= dot * w1[l]
-                        n2 = math.sqrt(u2[l] * u2[l] + w2[l] * w2[l])
-                        u2[l] /= n2
-                        w2[l] /= n2
-                        g2[l] = n2
-                if q_end > 0:
-                    for l in range(count):
-                        lg = math.log(g1[l])
-                        log1[l] += lg
-                        out_blk[table_idx[l], b] += lg
-                        if ntan > 1:
-                            log2[l] += math.log(g2[l])
-
-        if in_window:
-            q = p - n_transient
-            if q >= first_sample:
-                for l in range(count):
-                    i = table_idx[l]
-                    if esc[l]:
-                        out_x[i, q - first_sample] = np.nan
-                        out_v[i, q - first_sample] = np.nan
-                    else:
-                        out_x[i, q - first_sample] = x[l]
-                        out_v[i, q - first_sample] = v[l]
-
-    for l in range(count):
-        i = table_idx[l]
-        if esc[l] or ntan == 0:
-            out_l1[i] = np.nan
-            out_l2[i] = np.nan
-            out_div[i] = np.nan
-            continue
-        window = n_periods * Tv[l]
-        out_l1[i] = log1[l] / window
-        if ntan > 1:
-            out_l2[i] = log2[l] / window
-            out_div[i] = dsum[l] / window
-        else:
-            out_l2[i] = np.nan
-            out_div[i] = np.nan
-
-
-@njit(cache=True, nogil=True)
-def _run_group(
-    idx, co_all, T_all, x0_all, v0_all, N, ntan, n_transient, n_warm, n_periods, n_samples,
-    renorm, n_blocks, per_step, accuracy, K, max_refine, radius, dense_stride,
-    out_x, out_v, out_l1, out_l2, out_div, out_blk, out_tesc, out_refine, out_limited, out_dense,
-):
-    # forcing phase tables, shared by the group's blocks (one N)
-    ctab = np.empty(2 * N + 1)
-    for j in range(2 * N + 1):
-        ctab[j] = math.cos(math.pi * j / N)
-    fine_tab = np.empty(2 * FINE * N + 1)
-    fine_ready = np.zeros(1, dtype=np.bool_)
-    for start in range(0, idx.shape[0], LANES):
-        stop = min(start + LANES, idx.shape[0])
-        _run_block(
-            idx[start:stop], co_all, T_all, x0_all, v0_all, N, ntan, n_transient, n_warm, n_periods,
-            n_samples, renorm, n_blocks, per_step, accuracy, K, max_refine, radius, dense_stride,
-            out_x, out_v, out_l1, out_l2, out_div, out_blk, out_tesc, out_refine, out_limited, out_dense,
-            ctab, fine_tab, fine_ready,
-        )
-
-
-def integrate_groups(
-    coefficients: np.ndarray,
-    T: np.ndarray,
-    x0: np.ndarray,
-    v0: np.ndarray,
-    steps: np.ndarray,
-    *,
-    tangents: int,
-    transient_periods: int,
-    warmup_periods: int,
-    periods: int,
-    samples: int,
-    renorm_periods: int,
-    lle_blocks: int,
-    accuracy: float,
-    max_refinement: int,
-    escape_radius: float,
-    step_control: str = "step",
-    dense_points_per_period: int = 0,
-) -> dict[str, np.ndarray]:
-    """Integrate ``n`` trajectories; trajectories sharing a step count N run in lockstep blocks.
-
-    ``coefficients`` (8, n) from :func:`rhs.coefficient_rows`; ``T`` (n,) forcing periods;
-    ``x0``, ``v0`` (n,) initial state; ``steps`` (n,) RK4 steps per period (int). Returns raw
-    per-trajectory arrays: ``x``, ``v`` (n, samples); ``lle``, ``lle2``, ``div_mean`` (n,)
-    in 1/time; ``blocks`` (n, lle_blocks) summed log growth per block; ``escape_time`` (n,)
-    (NaN when bounded); ``refinement`` (n,) largest step refinement used (1: none);
-    ``limited`` (n,) accuracy bound not met even at ``max_refinement``; and, when
-    ``dense_points_per_period`` > 0, ``dense`` (n, periods*dense_points_per_period, 2).
-    """
-    n = T.shape[0]
-    out = {
-        "x": np.full((n, samples), np.nan),
-        "v": np.full((n, samples), np.nan),
-        "lle": np.full(n, np.nan),
-        "lle2": np.full(n, np.nan),
-        "div_mean": np.full(n, np.nan),
-        "blocks": np.zeros((n, lle_blocks)),
-        "escape_time": np.full(n, np.nan),
-        "refinement": np.ones(n, dtype=np.int32),
-        "limited": np.zeros(n, dtype=np.bool_),
-    }
-    dpp = int(dense_points_per_period)
-    dense = np.full((n if dpp else 0, periods * dpp, 2), np.nan)
-    co = np.ascontiguousarray(coefficients, dtype=np.float64)
-    for N in np.unique(steps):
-        idx = np.flatnonzero(steps == N).astype(np.int64)
-        stride = int(N) // dpp if dpp else 0
-        _run_group(
-            idx, co, T, x0, v0, int(N), int(tangents), int(transient_periods), int(warmup_periods),
-            int(periods), int(samples), int(renorm_periods), int(lle_blocks), step_control == "step",
-            float(accuracy), accuracy_constant(accuracy), int(max_refinement), float(escape_radius), stride,
-            out["x"], out["v"], out["lle"], out["lle2"], out["div_mean"], out["blocks"],
-            out["escape_time"], out["refinement"], out["limited"], dense,
-        )
-    if dpp:
-        out["dense"] = dense
-    return out

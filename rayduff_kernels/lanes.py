@@ -1,0 +1,53 @@
+"""The lane set: the buffer in which trajectories advance in lockstep, and its row layout.
+
+A lane set is one float64 array of shape (:data:`N_LANE_ROWS`, :data:`LANES`): column l is one
+trajectory's lane, each row one per-lane quantity (state, tangent vectors, the model's
+coefficients, the step, the accuracy control's scratch). Both runners (:mod:`.fixed_runner`,
+:mod:`.adaptive_runner`) and the period loop (:mod:`.period_runner`) speak in these rows.
+
+DESIGN CHOICE: every per-lane array is a row of one buffer, not an array of its own. LLVM then
+sees one allocation with rows at constant offsets and proves the step loops free of aliasing;
+as 21 separate allocations it needed runtime overlap checks, gave up on the 2-tangent loop
+(left scalar: 5-7x slower) and paid the checks on every step of the others.
+
+Lane independence. Every lane runs the same vector code (the set's width is a compile-time
+constant divisible by the vector width, so there is no scalar remainder); a short block is
+padded with copies of its last trajectory. A trajectory's result therefore does not depend on
+its batch or its neighbours, bit for bit.
+"""
+
+from __future__ import annotations
+
+from numba import njit
+
+__all__ = ["LANES", "N_LANE_ROWS", "R_X", "R_V", "R_U1", "R_W1", "R_U2", "R_W2", "R_DSUM", "R_MX", "R_MV", "R_EM",
+           "R_EB", "R_EK1", "R_EK2", "R_G", "R_AL", "R_LAM", "R_F", "R_H", "R_HH", "R_H6", "R_T", "R_SX", "R_SV",
+           "R_SU1", "R_SW1", "R_SU2", "R_SW2", "R_SDS", "R_FLAG", "R_AP", "R_EX", "R_TIN", "park"]
+
+#: Trajectories per lockstep lane set.
+LANES = 64
+#: Rows of a lane set (rows 21, 22, 34, 35 are the runners' own: log sums, Gram-Schmidt scratch).
+N_LANE_ROWS = 36
+
+# Rows of a lane set (both runners share the layout of rows 0-33).
+R_X, R_V, R_U1, R_W1, R_U2, R_W2, R_DSUM, R_MX, R_MV = 0, 1, 2, 3, 4, 5, 6, 7, 8
+R_EM, R_EB, R_EK1, R_EK2, R_G, R_AL, R_LAM, R_F = 9, 10, 11, 12, 13, 14, 15, 16
+R_H, R_HH, R_H6, R_T = 17, 18, 19, 20
+R_SX, R_SV, R_SU1, R_SW1, R_SU2, R_SW2, R_SDS, R_FLAG = 23, 24, 25, 26, 27, 28, 29, 30
+# the last step's a4 (first same as last), the run's largest excess (:func:`.step_loops._excess`), the
+# time into the period of an escape in this period (NaN: none)
+R_AP, R_EX, R_TIN = 31, 32, 33
+
+
+@njit
+def park(lane, l):
+    # a parked lane rests at 0 with no forcing: it stays exactly 0, finite and cheap
+    for r in range(R_EM, R_F + 1):
+        lane[r, l] = 0.0
+    lane[R_X, l] = 0.0
+    lane[R_V, l] = 0.0
+    lane[R_U1, l] = 1.0
+    lane[R_W1, l] = 0.0
+    lane[R_U2, l] = 0.0
+    lane[R_W2, l] = 1.0
+    lane[R_DSUM, l] = 0.0

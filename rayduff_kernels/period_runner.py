@@ -1,0 +1,121 @@
+"""One forcing period of a lane set: the step loops in runs, each run checked by the accuracy control.
+
+Both runners (:mod:`.fixed_runner`, :mod:`.adaptive_runner`) advance their lane sets a period
+at a time through :func:`run_period`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from ._numba_setup import FASTMATH
+from .lanes import (
+    LANES, N_LANE_ROWS, R_AL, R_AP, R_DSUM, R_EB, R_EK1, R_EK2, R_EM, R_EX, R_F, R_G, R_H, R_H6, R_HH, R_LAM, R_MV,
+    R_MX, R_TIN, R_U1, R_U2, R_V, R_W1, R_W2, R_X,
+)
+from .step_control import PIECE, end_piece, start_piece
+from .step_loops import make_steps
+
+__all__ = ["NARROW", "run_period"]
+
+_steps_plain, _steps_t1, _steps_t2 = make_steps(LANES)
+
+
+@njit
+def _piece_end(j, N, dense_stride, per_step):
+    """Where the run of steps starting at step ``j`` ends: after :data:`PIECE` steps (control
+    ``step``; control ``period``: the whole period), at the period's end, or at the next dense
+    output point (``dense_stride`` > 0)."""
+    end = min(N, (j // PIECE + 1) * PIECE) if per_step else N
+    if dense_stride > 0:
+        end = min(end, (j // dense_stride + 1) * dense_stride)
+    return end
+
+
+#: Lockstep width of a set with few active lanes (:mod:`.adaptive_runner` steps only its first NARROW).
+NARROW = 8
+_narrow_plain, _, _narrow_t2 = make_steps(NARROW)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def run_period(lane_set, live, mode, narrow, N, ctab, per_step, accuracy, K, max_refine, radius, fine_tab, fine_ready,
+               saved, co, out_refine, out_limited, flagged, ptab, dense_stride, dense_idx, dense_row, out_dense):
+    """One forcing period of a lane set (``lane_set``, (N_LANE_ROWS, LANES)), in runs of steps,
+    each followed by the accuracy control (:func:`end_piece`; ``live[l]`` the output row of
+    lane l's trajectory, -1 none). ``mode`` 0: state only, 1: one tangent vector, 2: two and
+    the divergence; ``narrow``: step only the first :data:`NARROW` lanes (modes 0 and 2).
+    Afterwards row R_TIN holds the time into the period of each lane's escape (NaN: none).
+
+    Dense output (``dense_stride`` > 0): after every ``dense_stride`` steps, x and v of the
+    set's lanes ``l < len(dense_idx)`` go to ``out_dense[dense_idx[l], dense_row + k]`` (NaN for
+    a lane that escaped), k counting the points of this period.
+
+    DESIGN CHOICE: one compiled function for every runner's periods (the fixed-window runner
+    and both sets of the adaptive one), not an inline function: the step loops are then
+    compiled once, not copied into each call site of each runner by numba's IR inlining, which
+    was most of the runners' compile time (issue 20: a fresh checkout compiled for minutes). The
+    set is copied into a local buffer first (2304 numbers, <1 % of a period's work), because a
+    local allocation with constant shape is what lets LLVM prove the lane rows apart and
+    vectorise the step loops without runtime overlap checks."""
+    lane = np.empty((N_LANE_ROWS, LANES))
+    for r in range(N_LANE_ROWS):
+        for l in range(LANES):
+            lane[r, l] = lane_set[r, l]
+    x = lane[R_X]
+    v = lane[R_V]
+    u1 = lane[R_U1]
+    w1 = lane[R_W1]
+    u2 = lane[R_U2]
+    w2 = lane[R_W2]
+    dsum = lane[R_DSUM]
+    mx = lane[R_MX]
+    mv = lane[R_MV]
+    ap = lane[R_AP]
+    ex = lane[R_EX]
+    em = lane[R_EM]
+    eb = lane[R_EB]
+    ek1 = lane[R_EK1]
+    ek2 = lane[R_EK2]
+    g = lane[R_G]
+    al = lane[R_AL]
+    lam = lane[R_LAM]
+    F = lane[R_F]
+    hv = lane[R_H]
+    hhv = lane[R_HH]
+    h6v = lane[R_H6]
+    tin = lane[R_TIN]
+    for l in range(LANES):
+        tin[l] = np.nan
+    count = dense_idx.shape[0]
+    j = np.int64(0)  # not a literal 0: see _end_piece
+    while j < N:
+        end = _piece_end(j, N, dense_stride, per_step)
+        start_piece(lane, mode != 0)
+        n = end - j
+        sub = ctab[2 * j: 2 * end + 1]
+        if mode == 0:
+            if narrow:
+                _narrow_plain(n, sub, x, v, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
+            else:
+                _steps_plain(n, sub, x, v, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
+        elif mode == 1:
+            _steps_t1(n, sub, x, v, u1, w1, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
+        elif narrow:
+            _narrow_t2(n, sub, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv,
+                       hhv, h6v)
+        else:
+            _steps_t2(n, sub, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv,
+                      hhv, h6v)
+        end_piece(lane, live, ctab[2 * end], N, j, end, mode, per_step, accuracy, K, max_refine, radius, fine_tab,
+                   fine_ready, saved, co, out_refine, out_limited, flagged, ptab)
+        if dense_stride > 0 and end % dense_stride == 0:
+            row = dense_row + end // dense_stride - 1
+            for l in range(count):
+                out_dense[dense_idx[l], row, 0] = x[l] if live[l] >= 0 else np.nan
+                out_dense[dense_idx[l], row, 1] = v[l] if live[l] >= 0 else np.nan
+        j = end
+    for r in range(N_LANE_ROWS):
+        for l in range(LANES):
+            lane_set[r, l] = lane[r, l]
+

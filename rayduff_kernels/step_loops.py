@@ -1,0 +1,257 @@
+"""The lockstep RK4 step loops: N steps of every lane of a set, each step with its error estimate.
+
+The step is h = T/N with an integer N per forcing period T = 2*pi/Omega, so the forcing phases
+at the RK4 stage times, cos(pi*j/N) for j = 0..2N, repeat every period and are the same for
+every Omega: one table serves every lane of a set. The loop over lanes has no branch and no
+transcendental function, so LLVM vectorises it across lanes; escape, accuracy and non-finite
+checks run after each run of steps, per lane, outside the loop (:mod:`.step_control`).
+
+Each step keeps what the accuracy control reads after the run: the run's max|x| and max|v|
+(the stability guard), the step's embedded error estimate as its excess over the test
+(:func:`_excess`), and its last stage (first same as last: the next step's test).
+"""
+
+from __future__ import annotations
+
+from numba import njit
+
+from ._numba_setup import FASTMATH
+from .rhs import acc, dadv, dadx
+
+__all__ = ["make_steps"]
+
+
+@njit(fastmath=FASTMATH)
+def _raise_to(a, m):
+    """max(a, m) as the step loops keep a running maximum m (loaded from its row) and store it back.
+
+    DESIGN CHOICE: ``m + 0.0``, not ``m``: LLVM turns "store a where a > m, else store back the m
+    just loaded" into a conditional store, which the vectoriser emits as a masked store
+    (vmaskmovpd); AMD's Zen cores run those microcoded, and they cost the plain step loop a third
+    of its speed (issue 20, micro-benchmark: 182 -> 229 Msteps/s for the max|x|, max|v| tracking
+    alone). With the sum the store is unconditional. It changes no value the control reads: the
+    running maxima are >= 0 (or -inf for the excess, or NaN), and a -0.0 turned +0.0 is only ever
+    compared with 0.
+    """
+    return a if a > m else m + 0.0
+
+
+@njit(fastmath=FASTMATH)
+def _excess(h, K, xa, va, ax, av, a1, a4_prev, v4, vn, e_max):
+    """The accuracy test of the step loops, branch-free: ``e_max`` raised to this step's excess.
+
+    The error estimate of a step from y to y' is the difference between RK4 and its embedded
+    third-order companion y + h(k1/6 + k2/3 + k3/3 + k5/6), k5 = f(t + h, y'): E = h/6 (k4 - k5),
+    i.e. E_x = h/6 (v4 - v'), E_v = h/6 (a4 - a5) with (v4, a4) RK4's last stage and a5 = a(y').
+    The step passes when h * max(|v4 - v'|, |a4 - a5|) <= K * max(|x'|, |v'|), K from
+    :func:`.step_control.accuracy_constant`. The excess is the left side minus the right (> 0: failed).
+
+    a5 is the next step's first stage a1 (first same as last), so step k tests its x part
+    (``v4``, ``vn``, scale ``ax``, ``av`` = |x'|, |v'|) and step k - 1's v part (``a1`` against
+    its ``a4_prev``, scale |x|, |v| of this step's start ``xa``, ``va``, which is its end): no
+    extra evaluation of the equation. The v part of a run's last step is tested after the run
+    (:func:`.step_control._flag_pieces`). At a run's first step ``a4_prev`` is NaN (:func:`.step_control.start_piece`), so
+    its v part, which belongs to the run before, drops out of the maximum (NaN > d is false).
+
+    DESIGN CHOICE: the NaN rather than a test of the step's index: the test was a branch in the
+    vectorised loop (issue 20: with :func:`_raise_to`, 148 -> 188 Msteps/s for the whole control).
+    """
+    sn = ax if ax > av else av
+    d = h * abs(v4 - vn) - K * sn
+    aa = abs(xa)
+    sa = abs(va)
+    sa = aa if aa > sa else sa
+    dv = h * abs(a1 - a4_prev) - K * sa
+    d = dv if dv > d else d
+    return _raise_to(d, e_max)
+
+
+def make_steps(width):
+    """The RK4 step loops over ``width`` lanes (a compile-time constant: the loops vectorise
+    with no scalar remainder when ``width`` is a multiple of the vector width): state only
+    (`steps_plain`), with one tangent vector (`steps_t1`), with two and the divergence
+    (`steps_t2`). Each advances N steps from the phase table ``ctab``.
+
+    DESIGN CHOICE: a factory, so the adaptive runner can step a set narrowed to its active
+    lanes (:mod:`.adaptive_runner`) with the very code of the full-width loops.
+    """
+
+    @njit(inline="always", fastmath=FASTMATH)
+    def steps_plain(N, ctab, x, v, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v):
+        # UNROLLED RK4: the four stages spelled out for the state and each tangent vector, not a
+        # loop over stages or vectors: LLVM vectorises this body across the lanes only as
+        # straight-line code with every temporary a scalar
+        for k in range(N):
+            c0 = ctab[2 * k]
+            c1 = ctab[2 * k + 1]
+            c2 = ctab[2 * k + 2]
+            for l in range(width):
+                xa = x[l]
+                va = v[l]
+                h = hv[l]
+                hh = hhv[l]
+                h6 = h6v[l]
+                a1 = acc(xa, va, c0, em[l], eb[l], ek1[l], ek2[l], g[l], al[l], lam[l], F[l])
+                x2 = xa + hh * va
+                v2 = va + hh * a1
+                a2 = acc(x2, v2, c1, em[l], eb[l], ek1[l], ek2[l], g[l], al[l], lam[l], F[l])
+                x3 = xa + hh * v2
+                v3 = va + hh * a2
+                a3 = acc(x3, v3, c1, em[l], eb[l], ek1[l], ek2[l], g[l], al[l], lam[l], F[l])
+                x4 = xa + h * v3
+                v4 = va + h * a3
+                a4 = acc(x4, v4, c2, em[l], eb[l], ek1[l], ek2[l], g[l], al[l], lam[l], F[l])
+                xn = xa + h6 * (va + 2.0 * v2 + 2.0 * v3 + v4)
+                vn = va + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+                x[l] = xn
+                v[l] = vn
+                ax = abs(xn)
+                av = abs(vn)
+                mx[l] = _raise_to(ax, mx[l])
+                mv[l] = _raise_to(av, mv[l])
+                ex[l] = _excess(h, K, xa, va, ax, av, a1, ap[l], v4, vn, ex[l])
+                ap[l] = a4
+
+
+    @njit(inline="always", fastmath=FASTMATH)
+    def steps_t1(N, ctab, x, v, u, w, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v):
+        # UNROLLED RK4: the four stages spelled out for the state and each tangent vector, not a
+        # loop over stages or vectors: LLVM vectorises this body across the lanes only as
+        # straight-line code with every temporary a scalar
+        for k in range(N):
+            c0 = ctab[2 * k]
+            c1 = ctab[2 * k + 1]
+            c2 = ctab[2 * k + 2]
+            for l in range(width):
+                xa = x[l]
+                va = v[l]
+                ua = u[l]
+                wa = w[l]
+                h = hv[l]
+                hh = hhv[l]
+                h6 = h6v[l]
+                e_m = em[l]
+                e_b = eb[l]
+                e_1 = ek1[l]
+                e_2 = ek2[l]
+                gl = g[l]
+                all_ = al[l]
+                lm = lam[l]
+                a1 = acc(xa, va, c0, e_m, e_b, e_1, e_2, gl, all_, lm, F[l])
+                b1 = dadx(xa, va, c0, e_m, e_b, e_1, e_2, gl, all_, lm) * ua + dadv(xa, va, e_m, e_b, e_1, e_2) * wa
+                x2 = xa + hh * va
+                v2 = va + hh * a1
+                u2 = ua + hh * wa
+                w2 = wa + hh * b1
+                a2 = acc(x2, v2, c1, e_m, e_b, e_1, e_2, gl, all_, lm, F[l])
+                b2 = dadx(x2, v2, c1, e_m, e_b, e_1, e_2, gl, all_, lm) * u2 + dadv(x2, v2, e_m, e_b, e_1, e_2) * w2
+                x3 = xa + hh * v2
+                v3 = va + hh * a2
+                u3 = ua + hh * w2
+                w3 = wa + hh * b2
+                a3 = acc(x3, v3, c1, e_m, e_b, e_1, e_2, gl, all_, lm, F[l])
+                b3 = dadx(x3, v3, c1, e_m, e_b, e_1, e_2, gl, all_, lm) * u3 + dadv(x3, v3, e_m, e_b, e_1, e_2) * w3
+                x4 = xa + h * v3
+                v4 = va + h * a3
+                u4 = ua + h * w3
+                w4 = wa + h * b3
+                a4 = acc(x4, v4, c2, e_m, e_b, e_1, e_2, gl, all_, lm, F[l])
+                b4 = dadx(x4, v4, c2, e_m, e_b, e_1, e_2, gl, all_, lm) * u4 + dadv(x4, v4, e_m, e_b, e_1, e_2) * w4
+                xn = xa + h6 * (va + 2.0 * v2 + 2.0 * v3 + v4)
+                vn = va + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+                x[l] = xn
+                v[l] = vn
+                u[l] = ua + h6 * (wa + 2.0 * w2 + 2.0 * w3 + w4)
+                w[l] = wa + h6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+                ax = abs(xn)
+                av = abs(vn)
+                mx[l] = _raise_to(ax, mx[l])
+                mv[l] = _raise_to(av, mv[l])
+                ex[l] = _excess(h, K, xa, va, ax, av, a1, ap[l], v4, vn, ex[l])
+                ap[l] = a4
+
+
+    @njit(inline="always", fastmath=FASTMATH)
+    def steps_t2(N, ctab, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv,
+                 h6v):
+        # UNROLLED RK4: the four stages spelled out for the state and each tangent vector, not a
+        # loop over stages or vectors: LLVM vectorises this body across the lanes only as
+        # straight-line code with every temporary a scalar
+        for k in range(N):
+            c0 = ctab[2 * k]
+            c1 = ctab[2 * k + 1]
+            c2 = ctab[2 * k + 2]
+            for l in range(width):
+                xa = x[l]
+                va = v[l]
+                pa = u1[l]
+                qa = w1[l]
+                ra = u2[l]
+                sa = w2[l]
+                h = hv[l]
+                hh = hhv[l]
+                h6 = h6v[l]
+                e_m = em[l]
+                e_b = eb[l]
+                e_1 = ek1[l]
+                e_2 = ek2[l]
+                gl = g[l]
+                all_ = al[l]
+                lm = lam[l]
+                a1 = acc(xa, va, c0, e_m, e_b, e_1, e_2, gl, all_, lm, F[l])
+                jx = dadx(xa, va, c0, e_m, e_b, e_1, e_2, gl, all_, lm)
+                d1 = dadv(xa, va, e_m, e_b, e_1, e_2)
+                q1 = jx * pa + d1 * qa
+                s1 = jx * ra + d1 * sa
+                x2 = xa + hh * va
+                v2 = va + hh * a1
+                p2 = pa + hh * qa
+                q2_ = qa + hh * q1
+                r2 = ra + hh * sa
+                s2_ = sa + hh * s1
+                a2 = acc(x2, v2, c1, e_m, e_b, e_1, e_2, gl, all_, lm, F[l])
+                jx = dadx(x2, v2, c1, e_m, e_b, e_1, e_2, gl, all_, lm)
+                d2 = dadv(x2, v2, e_m, e_b, e_1, e_2)
+                q2 = jx * p2 + d2 * q2_
+                s2 = jx * r2 + d2 * s2_
+                x3 = xa + hh * v2
+                v3 = va + hh * a2
+                p3 = pa + hh * q2_
+                q3_ = qa + hh * q2
+                r3 = ra + hh * s2_
+                s3_ = sa + hh * s2
+                a3 = acc(x3, v3, c1, e_m, e_b, e_1, e_2, gl, all_, lm, F[l])
+                jx = dadx(x3, v3, c1, e_m, e_b, e_1, e_2, gl, all_, lm)
+                d3 = dadv(x3, v3, e_m, e_b, e_1, e_2)
+                q3 = jx * p3 + d3 * q3_
+                s3 = jx * r3 + d3 * s3_
+                x4 = xa + h * v3
+                v4 = va + h * a3
+                p4 = pa + h * q3_
+                q4_ = qa + h * q3
+                r4 = ra + h * s3_
+                s4_ = sa + h * s3
+                a4 = acc(x4, v4, c2, e_m, e_b, e_1, e_2, gl, all_, lm, F[l])
+                jx = dadx(x4, v4, c2, e_m, e_b, e_1, e_2, gl, all_, lm)
+                d4 = dadv(x4, v4, e_m, e_b, e_1, e_2)
+                q4 = jx * p4 + d4 * q4_
+                s4 = jx * r4 + d4 * s4_
+                xn = xa + h6 * (va + 2.0 * v2 + 2.0 * v3 + v4)
+                vn = va + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+                x[l] = xn
+                v[l] = vn
+                u1[l] = pa + h6 * (qa + 2.0 * q2_ + 2.0 * q3_ + q4_)
+                w1[l] = qa + h6 * (q1 + 2.0 * q2 + 2.0 * q3 + q4)
+                u2[l] = ra + h6 * (sa + 2.0 * s2_ + 2.0 * s3_ + s4_)
+                w2[l] = sa + h6 * (s1 + 2.0 * s2 + 2.0 * s3 + s4)
+                dsum[l] += h6 * (d1 + 2.0 * d2 + 2.0 * d3 + d4)
+                ax = abs(xn)
+                av = abs(vn)
+                mx[l] = _raise_to(ax, mx[l])
+                mv[l] = _raise_to(av, mv[l])
+                ex[l] = _excess(h, K, xa, va, ax, av, a1, ap[l], v4, vn, ex[l])
+                ap[l] = a4
+
+    return steps_plain, steps_t1, steps_t2
+
+
