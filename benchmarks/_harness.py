@@ -109,7 +109,7 @@ class ServedFromCache(RuntimeError):
 
 def with_fresh(inputs: dict) -> dict:
     """``inputs`` (not modified) with the option ``fresh`` set: computed even when a stored result
-    of the same request exists (the option every kind has, worker.kinds.base.FRESH_OPTION)."""
+    of the same request exists (the option every kind has, worker.kind_support.base.FRESH_OPTION)."""
     return {**inputs, "options": {**inputs.get("options", {}), "fresh": True}}
 
 

@@ -369,7 +369,7 @@ def _collect(o: Outcome, job, out: Path, over=None) -> None:
     png = out / f"{o.panel.key}.png"
     # the kinds' own code (imported here, not with the package: it loads the kernels)
     from worker.kinds import get_kind
-    from worker.kinds.plotting import render
+    from worker.kind_support.plotting import render
 
     ds = job.dataset().load()
     overlay = over.dataset().load() if over is not None else None

@@ -517,7 +517,7 @@ class Executor:
         opens its store) finds the store saying so too; a store that cannot say it (unwritable,
         or never written: a template that failed) is logged, and a job that cannot be marked
         successful fails rather than serve a store that still reads "running". A successful job's
-        store also gains its kind's end attributes (:meth:`worker.kinds.base.Kind.finished_attrs`)."""
+        store also gains its kind's end attributes (:meth:`worker.kind_support.base.Kind.finished_attrs`)."""
         store = self.store(job_id)
         try:
             if store.has_template():

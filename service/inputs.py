@@ -1,7 +1,7 @@
 """The inputs of an execute request: their three forms unwrapped for the one validator, and their JSON schema.
 
 OGC API - Processes 1.0 (7.11.2) lets each input (``params``, ``axes``, ``options``, and a kind's
-own, :class:`worker.kinds.base.KindInput`) be given
+own, :class:`worker.kind_support.base.KindInput`) be given
 as the object itself, as a qualified value ``{"value": object, "mediaType": "application/json"}``
 (/req/core/process-execute-input-inline-object) or by reference ``{"href": URL}``
 (/req/core/process-execute-inputs). :func:`unwrap` turns every input into the object itself
@@ -25,7 +25,7 @@ from typing import Any, Callable, Literal, Mapping
 from rayduff_kernels.model import FIELDS
 from rayduff_kernels.validation import InputError
 from worker.axes import AXIS_SCHEMA
-from worker.kinds.base import Kind
+from worker.kind_support.base import Kind
 from worker.spec import INPUT_KEYS, input_keys
 
 __all__ = ["InputForm", "form_of", "unwrap", "locate", "params_schema", "options_schema", "axes_schema",

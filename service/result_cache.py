@@ -8,7 +8,7 @@ hard links on a local data root, a copy on an fsspec one) with its own root meta
 ``job_id``, ``served_from`` naming the old job). The two jobs share no state the service keeps:
 dismissing either removes only its own links or copy.
 
-The option ``fresh`` (every kind has it, :data:`worker.kinds.base.FRESH_OPTION`) asks for a new
+The option ``fresh`` (every kind has it, :data:`worker.kind_support.base.FRESH_OPTION`) asks for a new
 computation; it is not part of the key, so a fresh result serves the requests after it.
 
 DESIGN CHOICE: the key holds the code hash, so any edit of ``rayduff_kernels`` or ``worker``
@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from worker.kinds.base import PRESENTATION_OPTIONS
+from worker.kind_support.base import PRESENTATION_OPTIONS
 
 if TYPE_CHECKING:  # pragma: no cover
     from service.ledger import Job, Ledger

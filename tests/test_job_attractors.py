@@ -105,7 +105,7 @@ def test_a_lyapunov_map_over_v0_x0_gets_the_basins_ids_and_twins_can_be_off(basi
 
 
 def test_both_twins_a_short_catalogue_and_the_lyapunov_maps_plot(basin, tmp_path):
-    from worker.kinds import plotting as plots
+    from worker.kind_support import plotting as plots
 
     both = run(tmp_path / "c", "basin", {"x0": X0, "v0": V0}, {"twin": "both", "max_attractors": 1})
     # the offset twin is the same run as the default's; a point is flagged when either twin differs

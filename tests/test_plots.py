@@ -15,7 +15,7 @@ import pytest
 import xarray as xr
 from matplotlib.colors import ListedColormap
 
-from worker.kinds import plotting as plots
+from worker.kind_support import plotting as plots
 
 REGIME = {"flag_values": [0, 1, 2, 3], "flag_meanings": "escaped periodic quasiperiodic chaotic"}
 RESOLVED = {"flag_values": [-1, 0, 1], "flag_meanings": "not_checked disagrees agrees"}

@@ -29,7 +29,7 @@ import damping_map as M
 from worker import tasks
 from worker.grid import coordinates
 from worker.kinds import register
-from worker.kinds.base import Decider, Kind, Variable
+from worker.kind_support.base import Decider, Kind, Variable
 from worker.lattice import LevelStep, lattice, point_levels, strides, uniform_cells, window
 from worker.planning import plan
 from worker.refinement import COMPUTED, COMPUTED_ATTRS, refined
@@ -294,7 +294,7 @@ def _texts(fig) -> str:
 
 
 def test_plots_and_findings_say_which_points_were_inferred(tmp_path):
-    from worker.kinds.plotting import figure
+    from worker.kind_support.plotting import figure
 
     spec = ScanSpec.parse("lyapunov", M.inputs(33, 3, refine_lle_tol=10.0))
     ds = run_in_process(spec, tmp_path / "p")

@@ -20,7 +20,7 @@ import pytest
 import xarray as xr
 
 from rayduff_kernels.model import FIELD_NAMES
-from worker.kinds.base import Kind, Option, Variable
+from worker.kind_support.base import Kind, Option, Variable
 from worker.types import StageTask
 
 pytestmark = pytest.mark.timeout(300)
@@ -61,7 +61,7 @@ class LinearResponse(Kind):
         return {"A": np.broadcast_to(A, (int(np.prod(shape)),)).reshape(shape)}  # A_max: the stage task's
 
     def plot(self, ds):
-        from worker.kinds import plotting as P
+        from worker.kind_support import plotting as P
 
         fig = P.Figure(figsize=(6, 4), layout="constrained")
         ax = fig.add_subplot()

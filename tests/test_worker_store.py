@@ -66,7 +66,7 @@ def test_dismissed_job_writes_nothing(tmp_path):
 
 
 def test_stops_at_block_boundary(tmp_path, monkeypatch):
-    from worker.kinds import simulation
+    from worker.kind_support import simulation
 
     n = 4 * simulation.SUBBLOCK_POINTS
     spec = ScanSpec.parse("lyapunov", {"axes": {"F": {"start": 0, "stop": 1, "num": n}},

@@ -28,7 +28,7 @@ import numpy as np
 from rayduff_kernels import LANES, CHECK_KEYS, check_selection, half_step, steps_per_period
 
 from .grid import coordinates, omegas, point_params, slabs
-from .kinds.simulation import SUBBLOCK_POINTS
+from .kind_support.simulation import SUBBLOCK_POINTS
 from .types import ShouldStop
 
 __all__ = ["check_parts", "compute_check", "fine_for", "pooled"]
@@ -36,7 +36,7 @@ __all__ = ["check_parts", "compute_check", "fine_for", "pooled"]
 
 def pooled(spec) -> bool:
     """Whether ``spec``'s resolution check runs as check tasks (a simulate-based kind with a
-    check, :meth:`worker.kinds.base.Kind.pools_check`)."""
+    check, :meth:`worker.kind_support.base.Kind.pools_check`)."""
     return spec.kind_obj.pools_check(spec) and spec.scan_options.check != "none"
 
 

@@ -7,7 +7,7 @@ one. Chunks are numbered in C order over the chunk grid.
 
 A job's tasks are its chunks (task ``i < n_chunks`` computes chunk ``i``), then its check
 tasks (task ``n_chunks + k`` runs check part ``k``, :mod:`worker.checks`), then its kind's own
-stage tasks (:class:`~worker.types.StageTask`, :meth:`worker.kinds.base.Kind.stage_tasks`: a
+stage tasks (:class:`~worker.types.StageTask`, :meth:`worker.kind_support.base.Kind.stage_tasks`: a
 job-level merge, levels of refinement). A task runs once the tasks it depends on are done
 (:meth:`Plan.depends_on`: a chunk task on the check tasks of its points, a stage task on what
 it names). :attr:`Plan.order` is the order to run them in: longest first, dependencies first.

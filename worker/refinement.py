@@ -1,8 +1,8 @@
 """A refined 2-D map (option ``refine``): its options, its levels as tasks, and what each level reads and writes.
 
 A kind offers refinement by naming the variables that decide it
-(:attr:`worker.kinds.base.Kind.refine_by`, :class:`~worker.lattice.Decider`) and computing any
-set of points (:meth:`~worker.kinds.base.Kind.compute_points`). A refined job then runs in
+(:attr:`worker.kind_support.base.Kind.refine_by`, :class:`~worker.lattice.Decider`) and computing any
+set of points (:meth:`~worker.kind_support.base.Kind.compute_points`). A refined job then runs in
 ``refine_levels`` levels (:mod:`worker.lattice` says which points each level computes and
 infers):
 
@@ -16,17 +16,17 @@ infers):
 Every point of the result is *computed* (exactly as ``rayduff_kernels.simulate`` computes it),
 *inferred* from the uniform cell that holds it (floats, the exponents among them, interpolated
 bilinearly from its corners; integer labels that decide refinement copied, they agree at every
-corner; the kind's :attr:`~worker.kinds.base.Kind.refine_inferred` values for its other
+corner; the kind's :attr:`~worker.kind_support.base.Kind.refine_inferred` values for its other
 integers), or, while the job runs, not yet known: every variable then reads as its fill value.
 The variable ``computed`` (CF flags) says which. A known point never changes again, so once
 every task of levels 0..k is done the store holds a complete map on level k's lattice
 (:func:`level_view`).
 
 A kind may also return, for the points a task computes, a part for a later stage task
-(:data:`~worker.types.CHUNK_PART` from :meth:`~worker.kinds.base.Kind.compute_points`): the task
+(:data:`~worker.types.CHUNK_PART` from :meth:`~worker.kind_support.base.Kind.compute_points`): the task
 stores it as part :func:`part_index` (level x chunks + chunk) before its region. A map over x0,
 v0 stores its computed points' attractor catalogue so, and its merge stage task, after the last
-level, gives every point its attractor id (:mod:`worker.job_attractors`).
+level, gives every point its attractor id (:mod:`worker.kind_support.job_attractors`).
 
 DESIGN CHOICE: the zarr chunks stay the unit of the job's tasks. A level is a stage task per
 chunk that writes only its own chunk, so no two tasks ever write one zarr chunk (each chunk is
@@ -52,7 +52,7 @@ from .lattice import LevelStep, lattice, on_lattice, point_levels, strides, unif
 from .types import CHUNK_PART, Block, ShouldStop, StageTask
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .kinds.base import Kind
+    from .kind_support.base import Kind
 
 __all__ = ["REFINE", "REFINE_LEVELS", "REFINE_LLE_TOL", "REFINE_OPTIONS", "COMPUTED", "COMPUTED_ATTRS", "refined",
            "check_request", "default_chunk_points", "coarse_block", "level_tasks", "level_task", "is_level_task",
@@ -270,7 +270,7 @@ def run_level(kind: "Kind", spec, task: StageTask, store, should_stop: ShouldSto
 def _infer(kind: "Kind", spec, step: LevelStep, lattice_values, out, where) -> None:
     """Fill the points ``where`` from their uniform cells: floats interpolated, integer deciding
     variables copied (equal at every corner), the kind's fixed values for its other integers, and
-    its :attr:`~worker.kinds.base.Kind.refine_from_corner` integers copied from the lower corner."""
+    its :attr:`~worker.kind_support.base.Kind.refine_from_corner` integers copied from the lower corner."""
     deciders = {d.variable for d in kind.refine_deciders(spec)}
     for var in kind.level_variables(spec):
         name = var.name

@@ -5,7 +5,7 @@ and either returns a spec or raises :class:`~rayduff_kernels.validation.InputErr
 at the offending member, relative to ``inputs`` (``("axes", "F", "num")``, rendered
 ``"axes.F.num: must be >= 1"``); an unknown member of ``inputs`` itself is located at
 ``("inputs", NAME)``. A kind may take inputs of its own beside the three
-(:class:`~worker.kinds.base.KindInput`, e.g. a continuation's ``seeds``), checked here too. A spec goes
+(:class:`~worker.kind_support.base.KindInput`, e.g. a continuation's ``seeds``), checked here too. A spec goes
 to the ledger and to every task as :meth:`to_json` and comes back with :meth:`from_json`;
 the axis arrays are rebuilt from their specification, so they are the same everywhere.
 """
@@ -27,7 +27,7 @@ from . import refinement
 from .axes import axis_length, axis_values, normalize_axis, public_field
 from .chunking import default_chunk_points
 from .kinds import get_kind
-from .kinds.base import Kind
+from .kind_support.base import Kind
 from .types import LimitExceeded
 
 __all__ = ["ScanSpec", "LimitExceeded", "INPUT_KEYS", "input_keys"]

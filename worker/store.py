@@ -7,7 +7,7 @@ under it every job has one folder::
     {root}/{job_id}/chunks/{i}/{run}.json one record per completed computation of task i
     {root}/{job_id}/checks/{k}.npz        the half-step outcomes of check part k (worker.checks)
     {root}/{job_id}/parts/{i}.npz         what chunk task i found for a stage task to read (an
-                                          attractor catalogue, worker.job_attractors), not a result
+                                          attractor catalogue, worker.kind_support.job_attractors), not a result
     {root}/{job_id}/dismissed             present once the job was dismissed
 
 The template (:meth:`JobStore.write_template`) writes metadata and coordinates only; every

@@ -36,7 +36,7 @@ CHUNK_PART = "__part__"
 @dataclass(frozen=True)
 class StageTask:
     """A task of a kind's own, after its job's chunk and check tasks (a job-level merge, a level
-    of refinement): run by :meth:`worker.kinds.base.Kind.run_stage_task` once every task in
+    of refinement): run by :meth:`worker.kind_support.base.Kind.run_stage_task` once every task in
     ``depends_on`` (task numbers of the job's plan) is done.
 
     ``name`` says what it is (for records and logs); ``cost`` its relative work (orders the

@@ -163,7 +163,7 @@ def create_job(request: Request, kind: str, inputs: Any,
 
 def _finished_job(request: Request, loc: tuple, job_id: Any):
     """The dataset of the successful job ``job_id`` that an input names (at ``loc``), for
-    :meth:`worker.kinds.base.Kind.check_references`; an :class:`InputError` at ``loc`` if there
+    :meth:`worker.kind_support.base.Kind.check_references`; an :class:`InputError` at ``loc`` if there
     is no such job or it has not (yet) succeeded."""
     st = state(request)
     job = st.ledger.get(job_id) if isinstance(job_id, str) else None

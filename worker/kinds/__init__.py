@@ -2,7 +2,7 @@
 
 The built-in kinds are registered here. More kinds come from modules named in the
 environment variable ``RAYDUFF_KIND_MODULES`` (comma-separated importable module names), each
-defining :class:`~worker.kinds.base.Kind` subclasses and calling :func:`register`, or
+defining :class:`~worker.kind_support.base.Kind` subclasses and calling :func:`register`, or
 exposing them in a module attribute ``KINDS`` (a sequence of instances). The variable is read
 when this package is first imported, in the service and in every dask worker process (they
 inherit the service's environment, or get it from whoever starts them), so a kind defined in
@@ -21,7 +21,7 @@ from rayduff_kernels.validation import InputError
 
 from .amplitude import Amplitude
 from .attractors import Attractors
-from .base import Kind
+from ..kind_support.base import Kind
 from .basin import Basin
 from .bifurcation import Bifurcation
 from .bifurcation_curve import BifurcationCurve

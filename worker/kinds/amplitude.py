@@ -17,7 +17,7 @@ from rayduff_kernels.paper_polynomial import MAX_ROOTS
 from rayduff_kernels.sweep import SWEEP_OPTIONS
 from rayduff_kernels.types import fill_value, flag_attrs
 
-from .base import Kind, Option, Variable
+from ..kind_support.base import Kind, Option, Variable
 
 if TYPE_CHECKING:  # pragma: no cover  (annotations only: matplotlib is imported where a plot is drawn)
     import xarray as xr
@@ -166,7 +166,7 @@ class Amplitude(Kind):
         return text, disagree
 
     def _findings(self, ds):
-        from . import reading as R
+        from ..kind_support import reading as R
 
         dims = _dims(ds)
         main = dims[0]
@@ -294,9 +294,9 @@ def compare_true_orbits(ds, overlay) -> tuple[str, list[str]]:
     solution it was seeded from (else the one nearest its first point), in numbers: the range
     of the parameter over which each exists and is stable. Harmonic balance's ranges are grid
     values (its fold lies before the next one); the true orbit's ends are located points
-    (folds, bifurcations: :func:`worker.kinds.branches.stable_intervals`)."""
-    from . import branches as B
-    from . import reading as R
+    (folds, bifurcations: :func:`worker.kind_support.branches.stable_intervals`)."""
+    from ..kind_support import branches as B
+    from ..kind_support import reading as R
 
     dims = _dims(ds)
     main, family = dims[0], (dims[1] if len(dims) > 1 else None)
@@ -379,7 +379,7 @@ def compare_true_orbits(ds, overlay) -> tuple[str, list[str]]:
 def _plot_amplitude(ds: xr.Dataset, overlay: xr.Dataset | None = None) -> Figure:
     """Amplitude against the axis, per family value: HB branches, sweeps, paper polynomial, and
     ``overlay``'s true orbits."""
-    from . import plotting as P
+    from ..kind_support import plotting as P
 
     dims = _dims(ds)
     main = dims[0]
@@ -428,7 +428,7 @@ def _plot_amplitude(ds: xr.Dataset, overlay: xr.Dataset | None = None) -> Figure
         if family:
             fam_handles.append(P.Line2D([], [], color=colour, lw=2, label=f"{P.math_name(family)} = {P.fmt(fv)}"))
     if overlay is not None:
-        from . import branches as B
+        from ..kind_support import branches as B
 
         views = B.fitting(ds, B.branches(overlay))
         by_index = {v.index: v for v in views}

@@ -85,9 +85,9 @@ from rayduff_kernels.types import REGIME_FLAGS, RESOLVED_FLAGS, fill_value
 from rayduff_kernels.validation import InputError, Option
 
 from ..types import LimitExceeded, StageTask
-from .base import CHUNK_OPTION, Kind, Variable, axis_attrs
+from ..kind_support.base import CHUNK_OPTION, Kind, Variable, axis_attrs
 from .lyapunov import EXPONENT_OPTIONS
-from .simulation import omega_dim, simulate_points
+from ..kind_support.simulation import omega_dim, simulate_points
 
 if TYPE_CHECKING:  # pragma: no cover  (annotations only: matplotlib is imported where a plot is drawn)
     import xarray as xr
@@ -457,7 +457,7 @@ def _kind_name(ds, a: int) -> str:
     ok = np.nan_to_num(np.asarray(ds["attractor_fraction"].isel(attractor_id=a).values, dtype=float)) > 0  # found there
     if not ok.any():
         return "?"
-    from . import reading as R
+    from ..kind_support import reading as R
 
     names = REGIME_FLAGS["flag_meanings"].split()
     pairs = sorted(set(zip(kinds[ok].astype(int), periods[ok].astype(int))))
@@ -470,7 +470,7 @@ def _followed(ds) -> int:
 
 
 def _plot(ds: xr.Dataset) -> Figure:
-    from . import plotting as P
+    from ..kind_support import plotting as P
 
     p = ds.attrs.get("parameter") or ds["attractor_fraction"].dims[0]
     xs = P.coord(ds, p)
@@ -501,7 +501,7 @@ def _plot(ds: xr.Dataset) -> Figure:
 
 
 def _findings(ds) -> str:
-    from . import plotting as P
+    from ..kind_support import plotting as P
 
     p = ds.attrs.get("parameter") or ds["attractor_fraction"].dims[0]
     n_ids = _followed(ds)
@@ -545,7 +545,7 @@ def _tips(ds, p: str, n_ids: int) -> list[str]:
     leader only where its largest fraction exceeds the second by more than 2 standard errors of
     their difference (sqrt(se1^2 + se2^2)), so sampling noise between two like basins (the two
     wells of a symmetric oscillator) is no tip."""
-    from . import plotting as P
+    from ..kind_support import plotting as P
 
     f = np.nan_to_num(np.asarray(ds["attractor_fraction"].isel(attractor_id=slice(0, n_ids)).values, dtype=float))
     se = np.nan_to_num(np.asarray(ds["attractor_fraction_stderr"].isel(attractor_id=slice(0, n_ids)).values, dtype=float))

@@ -53,7 +53,7 @@ def basin_classes(ds: xr.Dataset, dims) -> np.ndarray:
 
 def _escape_panel(fig: Figure, ax, ds: xr.Dataset, ydim: str, xdim: str) -> None:
     """When orbits escape: how soon, in forcing periods (log colour scale; bounded cells blank)."""
-    from . import plotting as P
+    from ..kind_support import plotting as P
 
     periods = P.forcing_periods(ds, ds["escape_time"].transpose(ydim, xdim))
     finite = periods[np.isfinite(periods) & (periods > 0)]
@@ -73,8 +73,8 @@ def _escape_panel(fig: Figure, ax, ds: xr.Dataset, ydim: str, xdim: str) -> None
 
 def _plot_basin(ds: xr.Dataset) -> Figure:
     """Regime classes over the initial conditions beside the largest exponent."""
-    from . import plotting as P
-    from . import reading as R
+    from ..kind_support import plotting as P
+    from ..kind_support import reading as R
 
     dims = list(ds["lle"].dims)
     if len(dims) != 2:

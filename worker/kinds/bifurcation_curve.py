@@ -1,6 +1,6 @@
 """Two-parameter bifurcation curves (codim 2): a fold, period doubling or Neimark-Sacker point of each seed's branch followed through a second parameter; one dask task per curve.
 
-Inputs: those of :mod:`worker.kinds.orbits` (``parameter``, ``range``, ``seeds``), the
+Inputs: those of :mod:`worker.kind_support.orbits` (``parameter``, ``range``, ``seeds``), the
 bifurcation to follow (``bifurcation``; option ``occurrence``: which one of that kind along the
 seed's branch), and the second parameter with its range (``second_parameter``,
 ``second_range``). Each curve: the seed's branch by
@@ -25,8 +25,8 @@ from rayduff_kernels.model import get_field
 from rayduff_kernels.types import RESOLVED_FLAGS, fill_value, flag_attrs
 from rayduff_kernels.validation import InputError, Option
 
-from .base import Variable
-from .orbits import (STOP_REASONS, OrbitKind, choice_option, flags, located_variables, option_input, pack_located, pad,
+from ..kind_support.base import Variable
+from ..kind_support.orbits import (STOP_REASONS, OrbitKind, choice_option, flags, located_variables, option_input, pack_located, pad,
                      parameter_input, range_input, values_input)
 
 if TYPE_CHECKING:  # pragma: no cover  (annotations only: matplotlib is imported where a plot is drawn)
@@ -188,7 +188,7 @@ class BifurcationCurve(OrbitKind):
 
     def findings(self, ds, overlay=None):
         """Each curve in words: where it was found, the extent it covers, how each side ended."""
-        from . import branches as B
+        from ..kind_support import branches as B
 
         first, second = B.continued_of(ds)
         kind = B.LONG.get(ds.attrs.get("bifurcation_kind"), "bifurcation")
@@ -218,8 +218,8 @@ def _attrs_of(name: str) -> dict:
 
 
 def _plot_curves(ds: xr.Dataset) -> Figure:
-    from . import branches as B
-    from . import plotting as P
+    from ..kind_support import branches as B
+    from ..kind_support import plotting as P
 
     first, second = B.continued_of(ds)
     fig = P.Figure(figsize=(7.5, 5.5), layout="constrained")

@@ -1,6 +1,6 @@
 """Continuation: branches of periodic orbits followed in one parameter through their folds, with their bifurcations located and labelled; one dask task per branch.
 
-Inputs (:mod:`worker.kinds.orbits`): ``parameter``, ``range``, ``seeds`` (one branch each) and
+Inputs (:mod:`worker.kind_support.orbits`): ``parameter``, ``range``, ``seeds`` (one branch each) and
 the engine's options (:class:`rayduff_kernels.continuation.ContinuationOptions`, offered as
 they are). Each branch is :func:`rayduff_kernels.continuation.continue_orbit` from its seed.
 
@@ -20,8 +20,8 @@ from rayduff_kernels.continuation import BIFURCATION_KINDS
 from rayduff_kernels.model import get_field
 from rayduff_kernels.types import RESOLVED_FLAGS, fill_value, flag_attrs
 
-from .base import Variable
-from .orbits import STOP_REASONS, OrbitKind, flags, located_variables, pack_located, pad, values_input
+from ..kind_support.base import Variable
+from ..kind_support.orbits import STOP_REASONS, OrbitKind, flags, located_variables, pack_located, pad, values_input
 
 if TYPE_CHECKING:  # pragma: no cover  (annotations only: matplotlib is imported where a plot is drawn)
     import xarray as xr
@@ -204,15 +204,15 @@ class Continuation(OrbitKind):
     def findings(self, ds, overlay=None):
         """Each branch in words: where it exists and is stable, its bifurcations with their
         parameter values and multipliers, why it ended, its resolution check."""
-        from . import branches as B
+        from ..kind_support import branches as B
 
         parts = [B.describe_branch(b, B.family_of(ds)) for b in B.branches(ds)]
         return " ".join(parts), []
 
 
 def _plot_continuation(ds: xr.Dataset) -> Figure:
-    from . import branches as B
-    from . import plotting as P
+    from ..kind_support import branches as B
+    from ..kind_support import plotting as P
 
     name = ds.attrs["parameter"]
     views = B.branches(ds)

@@ -8,12 +8,12 @@ import numpy as np
 
 from rayduff_kernels.options import ScanOptions
 
-from .. import job_attractors as JA
+from ..kind_support import job_attractors as JA
 from ..grid import coordinates
 from ..refinement import COMPUTED, COMPUTED_ATTRS, refined
 from ..types import CHUNK_PART
-from .base import Decider, Kind, Variable
-from .simulation import SUBBLOCK_ALIGN, omega_dim, per_point_variables, simulate_block, simulate_points
+from ..kind_support.base import Decider, Kind, Variable
+from ..kind_support.simulation import SUBBLOCK_ALIGN, omega_dim, per_point_variables, simulate_block, simulate_points
 
 if TYPE_CHECKING:  # pragma: no cover  (annotations only: matplotlib is imported where a plot is drawn)
     import xarray as xr
@@ -49,7 +49,7 @@ class Lyapunov(Kind):
     #: a refined map over x0, v0: an inferred point shares its cell's corner's attractor
     refine_from_corner = (JA.SOURCE,)
 
-    #: a map over x0 and v0 labels every point by its attractor (:mod:`worker.job_attractors`)
+    #: a map over x0 and v0 labels every point by its attractor (:mod:`worker.kind_support.job_attractors`)
     extra_options = JA.OPTIONS
 
     def step_dim(self, spec):
@@ -69,7 +69,7 @@ class Lyapunov(Kind):
 
     def refine_deciders(self, spec):
         """Regime, period, exponent; over x0, v0 also each point's cycle key, and every cell near
-        an aperiodic orbit refined (:func:`worker.job_attractors.deciders` says why)."""
+        an aperiodic orbit refined (:func:`worker.kind_support.job_attractors.deciders` says why)."""
         base = tuple(self.refine_by)
         return JA.deciders(spec, base) if JA.labels_attractors(spec) else base
 
@@ -125,11 +125,11 @@ class Lyapunov(Kind):
     def plot(self, ds, overlay=None):
         """1-D: the exponents over the parameter (standard-error band); 2-D: a heat map of the
         largest in a diverging colour map centred at zero, escaped cells grey; ``overlay``: a
-        bifurcation_curve job's curves over the map (:func:`worker.kinds.plotting.draw_curves`)."""
+        bifurcation_curve job's curves over the map (:func:`worker.kind_support.plotting.draw_curves`)."""
         fig = plot_exponents(ds)
         if overlay is not None:
-            from . import branches as B
-            from . import plotting as P
+            from ..kind_support import branches as B
+            from ..kind_support import plotting as P
 
             ydim, xdim = ds["lle"].dims
             ax = fig.axes[0]
@@ -141,7 +141,7 @@ class Lyapunov(Kind):
 
     def findings(self, ds, overlay=None):
         """What the map shows, in words: the shares that are regular, chaotic and escaped, and when they escape."""
-        from . import reading as R
+        from ..kind_support import reading as R
 
         regime = ds["regime"].values
         n = regime.size
@@ -179,7 +179,7 @@ def attractor_findings(ds: xr.Dataset) -> str:
     """What a map over x0, v0 says of its attractors (none where it has no catalogue): how many
     the basin holds, each with its basin fraction (with and without the sensitive points), the
     escaped and sensitive shares, and the basin metrics."""
-    from . import reading as R
+    from ..kind_support import reading as R
 
     cat = R.attractors(ds)
     if cat is None:
@@ -230,7 +230,7 @@ def regime_shares(regime: np.ndarray) -> dict[str, float]:
 
 def plot_exponents(ds: xr.Dataset) -> Figure:
     """1-D: exponents over the parameter; 2-D: heat map of the largest, centred at zero."""
-    from . import plotting as P
+    from ..kind_support import plotting as P
 
     dims = list(ds["lle"].dims)
     if len(dims) == 1:
@@ -256,7 +256,7 @@ def plot_exponents(ds: xr.Dataset) -> Figure:
         ax.legend(fontsize=7, loc="best")
         P.title(fig, ds, "Lyapunov exponents", exclude=dims)
         return fig
-    from . import reading as R
+    from ..kind_support import reading as R
 
     ydim, xdim = dims[0], dims[1]
     refined_map = P.COMPUTED in ds  # a refined map: beside it, where it was computed and where inferred

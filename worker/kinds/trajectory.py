@@ -13,7 +13,7 @@ import numpy as np
 
 from rayduff_kernels.trajectory import TRAJECTORY_OPTIONS
 
-from .base import Kind, Variable, axis_attrs
+from ..kind_support.base import Kind, Variable, axis_attrs
 
 if TYPE_CHECKING:  # pragma: no cover  (annotations only: matplotlib is imported where a plot is drawn)
     import xarray as xr
@@ -121,7 +121,7 @@ class Trajectory(Kind):
 
 def _plot_trajectory(ds: xr.Dataset) -> Figure:
     """Phase portraits (v against x), one per case, stroboscopic points on top."""
-    from . import plotting as P
+    from ..kind_support import plotting as P
 
     ncase = ds.sizes.get("case", 1)
     ncol = min(ncase, 4) or 1

@@ -1,11 +1,11 @@
 """What the kinds' plots share: labels from CF attributes, heat maps, escape marks, titles, PNG output.
 
-A kind draws its own figure (:meth:`worker.kinds.base.Kind.plot`, in the kind's module) from
+A kind draws its own figure (:meth:`worker.kind_support.base.Kind.plot`, in the kind's module) from
 its job's dataset alone, with the helpers here; :func:`figure` and :func:`render` choose the
 kind from ``ds.attrs["kind"]`` through the registry (:mod:`worker.kinds`), so the server's
 ``plot.png`` route and the user package draw with the same code, an overlay too (another job's
 branches or bifurcation curves over the plot, :func:`draw_branches`, :func:`draw_curves`, checked
-by :func:`worker.kinds.branches.check_overlay`). Headless matplotlib (Agg):
+by :func:`worker.kind_support.branches.check_overlay`). Headless matplotlib (Agg):
 every figure is a bare :class:`~matplotlib.figure.Figure`, no pyplot, so rendering is
 thread-safe inside the server.
 
@@ -265,7 +265,7 @@ def _with_next(mask: np.ndarray) -> np.ndarray:
 
 
 def draw_branches(ax, views, y: str, colour_of, *, label_points: bool = False, style: str = "own") -> None:
-    """Branches (:func:`worker.kinds.branches.branches`) on ``ax`` against their parameter:
+    """Branches (:func:`worker.kind_support.branches.branches`) on ``ax`` against their parameter:
     ``y`` = "amplitude" ((max - min)/2 over the period) or "x" (every strobe point x(kT));
     stable solid, unstable dashed, in ``colour_of(branch index)``; their bifurcations marked
     (and labelled with ``label_points``)."""
@@ -294,7 +294,7 @@ def draw_branches(ax, views, y: str, colour_of, *, label_points: bool = False, s
 
 
 def draw_curves(ax, views, x: str, y: str, colour="k", *, label_points: bool = True) -> None:
-    """Bifurcation curves (:func:`worker.kinds.branches.curves`) in the (``x``, ``y``)
+    """Bifurcation curves (:func:`worker.kind_support.branches.curves`) in the (``x``, ``y``)
     parameter plane: where the condition holds solid (a white halo, to stand out on a map),
     past it dashed; the point each curve started from (a star) and its end points marked."""
     from matplotlib import patheffects

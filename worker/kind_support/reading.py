@@ -1,7 +1,7 @@
 """Reading a job's dataset back: forcing periods, runs of a mask along an axis, escape times, one point's parameters,
 how a refined map's points are known, a basin's attractor catalogue.
 
-What the kinds' plots (:mod:`worker.kinds.plotting`) and findings (``Kind.findings``) share;
+What the kinds' plots (:mod:`worker.kind_support.plotting`) and findings (``Kind.findings``) share;
 numpy and xarray only.
 """
 
@@ -123,7 +123,7 @@ def _scalar(ds, name) -> float:
 
 
 def attractors(ds) -> dict | None:
-    """A basin's attractor catalogue (:mod:`worker.job_attractors`) as plain numbers, or None
+    """A basin's attractor catalogue (:mod:`worker.kind_support.job_attractors`) as plain numbers, or None
     where the dataset has none (or its merge has not run yet): ``entries``, one dict per
     catalogued attractor (``id``, ``kind`` (regime name), ``period``, ``fraction``, ``stderr``,
     ``robust``, ``robust_stderr``, ``lle``, ``x``, ``v`` (its first representative point)),

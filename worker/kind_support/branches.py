@@ -1,6 +1,6 @@
 """Reading a continuation or bifurcation-curve dataset back: each branch's points, stable stretches and bifurcations, each curve's points and end points, and whether such a job fits over another job's plot.
 
-What the plots (:func:`worker.kinds.plotting.draw_branches`, ``draw_curves``), the findings
+What the plots (:func:`worker.kind_support.plotting.draw_branches`, ``draw_curves``), the findings
 and the overlays share; numpy and xarray only. Missing values (a branch's padding, a running
 job's unwritten chunk) read as NaN and are dropped here.
 """

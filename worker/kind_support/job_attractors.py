@@ -64,10 +64,10 @@ from rayduff_kernels.scan import tail_length
 from rayduff_kernels.types import APERIODIC_REGIMES, REGIME_FLAGS, SENSITIVE_FLAGS, fill_value
 from rayduff_kernels.validation import Option
 
-from .chunking import chunk_grid, chunk_slices
-from .lattice import Decider
-from .refinement import COMPUTED, REFINE_LEVELS, level_task, part_index, refined
-from .types import CHUNK_PART, ShouldStop, StageTask
+from ..chunking import chunk_grid, chunk_slices
+from ..lattice import Decider
+from ..refinement import COMPUTED, REFINE_LEVELS, level_task, part_index, refined
+from ..types import CHUNK_PART, ShouldStop, StageTask
 
 __all__ = ["SENSITIVITY", "MAX_ATTRACTORS", "ENTROPY_BOX", "OPTIONS", "MERGE_TASK", "ATTRACTOR", "ATTRACTOR_DIM",
            "SENSITIVE", "SOURCE", "CYCLE_X", "CYCLE_V", "labels_attractors", "twin_keys", "twin_key",
@@ -193,7 +193,7 @@ def twin_key(i: int, key: str) -> str:
 
 def variables(spec) -> list[tuple[str, tuple[str, ...], str, dict]]:
     """What the merge stage task writes (the chunks write none of it): (name, dims, dtype, attrs)
-    of each variable, for :class:`worker.kinds.base.Variable`."""
+    of each variable, for :class:`worker.kind_support.base.Variable`."""
     grid = tuple(spec.axes)
     cat = (ATTRACTOR_DIM,)
     one = {"units": "1"}

@@ -18,7 +18,7 @@ from rayduff_kernels import CHECK_KEYS, LANES, resolution_agreement, steps_per_p
 from rayduff_kernels.types import REGIME_FLAGS, RESOLVED_FLAGS
 
 from ..grid import flat_indices, grid_points, omegas
-from ..job_attractors import twin_key
+from .job_attractors import twin_key
 from ..types import Block, FineLookup, ShouldStop
 from .base import Variable
 
@@ -72,7 +72,7 @@ def simulate_points(
     its half-step check included). With ``twin_keys`` every point also runs its final-state
     sensitivity twins (``rayduff_kernels.simulate_twins``, ``options.twin``; the points' own
     outputs bit-identical to ``simulate``'s), returned as
-    :func:`worker.job_attractors.twin_key` (i, key)."""
+    :func:`worker.kind_support.job_attractors.twin_key` (i, key)."""
     options = spec.scan_options if options is None else options
     # DESIGN CHOICE: points run in lockstep only with points of the same steps per period (a
     # function of Omega), and a short group pads its lanes; so sub-blocks are cut from the

@@ -150,7 +150,7 @@ class Kind:
     refine_inferred: Mapping[str, int] = {}
     #: Integer variables that an inferred point copies from its cell's lower corner although they
     #: differ between corners (any corner's value serves: which computed point's attractor a
-    #: point shares, :mod:`worker.job_attractors`).
+    #: point shares, :mod:`worker.kind_support.job_attractors`).
     refine_from_corner: tuple[str, ...] = ()
 
     # ---------------------------------------------------------------- options
@@ -336,7 +336,7 @@ class Kind:
         where the kind takes one.
 
         DESIGN CHOICE: matplotlib is imported inside the kinds' ``plot`` methods (through
-        :mod:`worker.kinds.plotting`), never at import, so a worker computing chunks or a
+        :mod:`worker.kind_support.plotting`), never at import, so a worker computing chunks or a
         client that only submits never loads it."""
         raise NotImplementedError(f"kind {self.name} draws no plot")
 
@@ -354,7 +354,7 @@ class Kind:
 
     def overlay_axes(self, ds) -> tuple[str, ...]:
         """The parameters along the plot's axes that an overlay must vary (its continued
-        parameters, in any order; :func:`worker.kinds.branches.check_overlay`); none by default."""
+        parameters, in any order; :func:`worker.kind_support.branches.check_overlay`); none by default."""
         return ()
 
 
