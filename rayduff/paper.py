@@ -368,8 +368,8 @@ def run(client: Client, out: str | os.PathLike, *, quick: bool = False, only: li
 def _collect(o: Outcome, job, out: Path, over=None) -> None:
     png = out / f"{o.panel.key}.png"
     # the kinds' own code (imported here, not with the package: it loads the kernels)
-    from worker.kinds import get_kind
-    from worker.kind_support.plotting import render
+    from worker.registry import get_kind
+    from worker.figures import render
 
     ds = job.dataset().load()
     overlay = over.dataset().load() if over is not None else None

@@ -15,7 +15,7 @@ from pydantic import BaseModel, ConfigDict, Field, create_model
 
 from service.inputs import inputs_schema
 from service.outputs import OUTPUTS
-from worker.kinds import KINDS
+from worker.registry import KINDS
 from worker.status import JobStatus
 
 __all__ = [

@@ -185,7 +185,7 @@ def test_a_service_limit_counts_trajectories():
 def test_through_a_live_server(live_server, direct):
     """The same request through a server: the same numbers over HTTP, its plot, its findings."""
     from conftest import run_job
-    from worker.kinds import KINDS
+    from worker.registry import KINDS
 
     spec, (_, chunks, out) = direct
     r = httpx.post(f"{live_server}/processes/attractors/execution",

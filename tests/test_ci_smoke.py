@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from worker.kinds import KINDS
+from worker.registry import KINDS
 from worker.spec import ScanSpec
 
 _SMOKE = Path(__file__).resolve().parents[1] / ".ci" / "smoke.py"

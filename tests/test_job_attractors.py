@@ -105,7 +105,7 @@ def test_a_lyapunov_map_over_v0_x0_gets_the_basins_ids_and_twins_can_be_off(basi
 
 
 def test_both_twins_a_short_catalogue_and_the_lyapunov_maps_plot(basin, tmp_path):
-    from worker.kind_support import plotting as plots
+    from worker.figures import figure
 
     both = run(tmp_path / "c", "basin", {"x0": X0, "v0": V0}, {"twin": "both", "max_attractors": 1})
     # the offset twin is the same run as the default's; a point is flagged when either twin differs
@@ -118,5 +118,5 @@ def test_both_twins_a_short_catalogue_and_the_lyapunov_maps_plot(basin, tmp_path
     assert float(both["attractor_fraction"][0]) == pytest.approx(np.mean(both["attractor"].values == 0))
     # a lyapunov map over x0, v0 draws its attractors beside its exponent
     lya = run(tmp_path / "d", "lyapunov", {"x0": X0, "v0": V0}, {"sensitivity": False})
-    titles = [ax.get_title() for ax in plots.figure(lya).axes]
+    titles = [ax.get_title() for ax in figure(lya).axes]
     assert any(t.startswith("attractors (2)") for t in titles), titles

@@ -16,6 +16,7 @@ import xarray as xr
 from matplotlib.colors import ListedColormap
 
 from worker.kind_support import plotting as plots
+from worker.figures import figure, render
 
 REGIME = {"flag_values": [0, 1, 2, 3], "flag_meanings": "escaped periodic quasiperiodic chaotic"}
 RESOLVED = {"flag_values": [-1, 0, 1], "flag_meanings": "not_checked disagrees agrees"}
@@ -309,9 +310,9 @@ CHECKS = {
 
 def check_plot(ds):
     """Figure structure and rendered PNG for ``ds`` (any kind)."""
-    fig = plots.figure(ds)
+    fig = figure(ds)
     CHECKS[ds.attrs["kind"]](fig, ds)
-    return check_png(plots.render(ds))
+    return check_png(render(ds))
 
 
 # ----------------------------------------------------------------------------- tests
@@ -333,7 +334,7 @@ def test_amplitude_without_family():
 
 def test_bifurcation_escaped_marked_not_missing():
     ds = make_bifurcation()
-    fig = plots.figure(ds)
+    fig = figure(ds)
     top, bottom = data_axes(fig)
     esc = [ln for ln in top.get_lines() if ln.get_label().startswith("escaped")]
     assert esc, "escaped values must appear on the plot"
@@ -350,14 +351,14 @@ def test_amplitude_flags_as_a_running_store_reads_them():
     missing = {"gamma": 1}  # the second curve's chunk: not computed yet
     for name in ds.data_vars:
         ds[name][missing] = np.nan
-    fig = plots.figure(ds)
+    fig = figure(ds)
     check_amplitude_figure(fig, ds)
     texts = [t.get_text() for a in data_axes(fig) for leg in [a.get_legend()] if leg for t in leg.get_texts()]
     texts += [t.get_text() for a in data_axes(fig) for c in a.get_children() if type(c).__name__ == "Legend"
               for t in c.get_texts()]
     n_down = int(np.sum(ds["sweep_down_escaped"].isel(gamma=0).values == 1))
     assert n_down > 0 and f"sweep escaped (down {n_down})" in texts, texts
-    check_png(plots.render(ds))
+    check_png(render(ds))
 
 
 def test_all_escaped_and_all_nan_do_not_crash():
@@ -365,18 +366,18 @@ def test_all_escaped_and_all_nan_do_not_crash():
     ds["regime"][:] = 0
     ds["x"][:] = np.nan
     ds["lle"][:] = np.nan
-    check_png(plots.render(ds))
+    check_png(render(ds))
     b = make_basin()
     b["regime"][:] = 0
     b["lle"][:] = np.nan
-    plots.render(b)
+    render(b)
 
 
 def test_unknown_kind():
     ds = make_basin()
     ds.attrs["kind"] = "nope"
     with pytest.raises(ValueError, match="'kind'"):
-        plots.render(ds)
+        render(ds)
 
 
 def test_labels_fall_back_to_names():
@@ -423,10 +424,10 @@ def make_labelled_basin(n=15, m=12):
 
 
 def test_basin_coloured_by_attractor_with_the_catalogues_legend_and_sensitive_points():
-    from worker.kinds import get_kind
+    from worker.registry import get_kind
 
     ds = make_labelled_basin()
-    fig = plots.figure(ds)
+    fig = figure(ds)
     axes = data_axes(fig)
     left = axes[0]
     assert len(axes) == 4  # attractors, regime classes, exponent, escape time
@@ -454,4 +455,4 @@ def test_basin_coloured_by_attractor_with_the_catalogues_legend_and_sensitive_po
     assert got == sorted((xs[i], ys[j]) for i, j in zip(*np.nonzero(ds["sensitive"].values == 1)))
     text, _ = get_kind("basin").findings(ds)
     assert "The basin holds 2 bounded attractors" in text and "A1: period 2" in text
-    check_png(plots.render(ds))
+    check_png(render(ds))

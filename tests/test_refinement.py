@@ -28,7 +28,7 @@ from rayduff_kernels.validation import InputError
 import damping_map as M
 from worker import tasks
 from worker.grid import coordinates
-from worker.kinds import register
+from worker.registry import register
 from worker.kind_support.base import Decider, Kind, Variable
 from worker.lattice import LevelStep, lattice, point_levels, strides, uniform_cells, window
 from worker.planning import plan
@@ -77,7 +77,7 @@ class Disc(Kind):
 def disc_kind():
     """The disc kind, in this process's kind registry for the test only (the registry's other
     users, such as tests/test_worker_store.py's walk over every kind, never see it)."""
-    from worker.kinds import KINDS
+    from worker.registry import KINDS
 
     kind = register(Disc())
     try:
@@ -294,7 +294,7 @@ def _texts(fig) -> str:
 
 
 def test_plots_and_findings_say_which_points_were_inferred(tmp_path):
-    from worker.kind_support.plotting import figure
+    from worker.figures import figure
 
     spec = ScanSpec.parse("lyapunov", M.inputs(33, 3, refine_lle_tol=10.0))
     ds = run_in_process(spec, tmp_path / "p")

@@ -138,7 +138,7 @@ def test_metrics_say_which_points_they_are_of(refined, direct):
 
 
 def test_the_same_as_the_unrefined_job_and_whatever_the_chunking(refined, tmp_path):
-    from worker.kind_support.plotting import figure
+    from worker.figures import figure
 
     _, ds = refined
     computed = ds["computed"].values == 1

@@ -272,7 +272,7 @@ def test_overlays_are_drawn_and_refused(live_server, tmp_path, capsys):
     assert args.func(args) != 0
     assert "overlay" in capsys.readouterr().err
 
-    from worker.kinds import get_kind
+    from worker.registry import get_kind
 
     text, differ = get_kind("amplitude").findings(open_ds(live_server, amp), open_ds(live_server, cont))
     ref = continue_orbit(seed_from_harmonic_balance({**WELL, "F": 0.0}, 2, FAST), "F", (0.0, 1.2), options=FAST)

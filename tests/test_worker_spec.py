@@ -7,7 +7,7 @@ import pytest
 
 from rayduff_kernels import ScanOptions
 from worker.axes import axis_values
-from worker.kinds import KINDS, get_kind
+from worker.registry import KINDS, get_kind
 from worker.spec import LimitExceeded, ScanSpec
 
 F3 = {"F": {"start": 0, "stop": 1, "num": 3}}

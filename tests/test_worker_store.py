@@ -101,7 +101,7 @@ def test_valid_store_key(key, ok):
 def test_reserved_fill_values_are_never_a_code():
     """Every integer dtype the kinds store has a fill value no regime, flag or period takes."""
     from rayduff_kernels.types import FILL_VALUES, MAX_PERIOD, REGIME_FLAGS, RESOLVED_FLAGS, Regime, fill_value
-    from worker.kinds import KINDS
+    from worker.registry import KINDS
 
     assert np.isnan(fill_value("float64"))
     assert fill_value("int8") not in {int(r) for r in Regime} | set(RESOLVED_FLAGS["flag_values"]) | {0, 1}

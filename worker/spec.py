@@ -26,7 +26,7 @@ from rayduff_kernels.validation import InputError
 from . import refinement
 from .axes import axis_length, axis_values, normalize_axis, public_field
 from .chunking import default_chunk_points
-from .kinds import get_kind
+from .registry import get_kind
 from .kind_support.base import Kind
 from .types import LimitExceeded
 

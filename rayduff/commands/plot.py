@@ -26,7 +26,7 @@ def run(args) -> int:
     with client_from(args) as client:
         job = client.job(args.job)
         if args.local:
-            from worker.kind_support.plotting import render  # the kinds' own plots (loads the kernels)
+            from worker.figures import render  # the kinds' own plots (loads the kernels)
 
             over = client.job(args.overlay).dataset() if args.overlay else None
             with open(out, "wb") as fh:

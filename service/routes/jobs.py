@@ -20,7 +20,7 @@ from service.job_filters import created_bounds, duration_bound
 from worker.status import STATUSES, TERMINAL
 from service.problems import Problem
 from service.schemas import problem_responses, JOB_STATUS, JobList, Link, StatusInfo
-from worker.kinds import KINDS
+from worker.registry import KINDS
 
 from .common import get_job, href, state, status_info
 

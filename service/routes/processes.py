@@ -28,7 +28,7 @@ from service.outputs import OUTPUTS, TRANSMISSION
 from service.problems import Problem, from_input_error, invalid_input
 from service.result_cache import cache_key, serve_from_cache, wants_fresh
 from service.schemas import Link, ProcessList, ProcessSummary, StatusInfo, execute_model, problem_responses
-from worker.kinds import KINDS
+from worker.registry import KINDS
 from worker.planning import plan
 from worker.spec import LimitExceeded, ScanSpec, input_keys
 from worker.template import estimate_bytes

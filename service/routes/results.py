@@ -170,7 +170,7 @@ def netcdf(request: Request, jobID: str) -> FileResponse:
 
 
 @router.get("/jobs/{jobID}/plot.png", summary=(
-    "a plot of the result (worker.kind_support.plotting.render: the kind's own plot), optionally with another job's branches "
+    "a plot of the result (worker.figures.render: the kind's own plot), optionally with another job's branches "
     "or curves over it; of a running job whose result comes in levels (a refined map), the plot of its last level "
     "done, titled so"),
             response_class=Response, responses={200: {"content": {"image/png": {}}}, **problem_responses(404, 501)})
@@ -183,7 +183,7 @@ def plot(request: Request, jobID: str, overlay: Annotated[Optional[str], Query(d
     if not preview:
         _ready(request, jobID)
     try:
-        from worker.kind_support.plotting import render
+        from worker.figures import render
     except (ImportError, AttributeError) as exc:
         raise Problem(501, f"plots are not available on this server: {exc}", type="not-implemented") from None
     over = None

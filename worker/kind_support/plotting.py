@@ -1,41 +1,59 @@
-"""What the kinds' plots share: labels from CF attributes, heat maps, escape marks, titles, PNG output.
+"""What the kinds' plots share: labels from CF attributes, heat maps, escape marks, titles, legends, branches and curves.
 
-A kind draws its own figure (:meth:`worker.kind_support.base.Kind.plot`, in the kind's module) from
-its job's dataset alone, with the helpers here; :func:`figure` and :func:`render` choose the
-kind from ``ds.attrs["kind"]`` through the registry (:mod:`worker.kinds`), so the server's
-``plot.png`` route and the user package draw with the same code, an overlay too (another job's
-branches or bifurcation curves over the plot, :func:`draw_branches`, :func:`draw_curves`, checked
-by :func:`worker.kind_support.branches.check_overlay`). Headless matplotlib (Agg):
-every figure is a bare :class:`~matplotlib.figure.Figure`, no pyplot, so rendering is
-thread-safe inside the server.
+A kind draws its own figure (:meth:`worker.kind_support.base.Kind.plot`, in the kind's module)
+from its job's dataset alone, with the helpers here; :mod:`worker.figures` chooses the kind from
+``ds.attrs["kind"]`` through the registry and writes the PNG, so the server's ``plot.png`` route
+and the user package draw with the same code, an overlay too (another job's branches or
+bifurcation curves over the plot, :func:`draw_branches`, :func:`draw_curves`, checked by
+:func:`worker.kind_support.branches.check_overlay`). Headless matplotlib (Agg): every figure is
+a bare :class:`~matplotlib.figure.Figure`, no pyplot, so rendering is thread-safe inside the
+server.
 
-DESIGN CHOICE: this module imports matplotlib and is imported only where a plot is drawn (the
-kinds import it inside their ``plot`` methods), so neither a dask worker nor ``import
-rayduff`` pays for matplotlib.
+DESIGN CHOICE: this module imports matplotlib lazily itself: each helper imports what it draws
+with, and the matplotlib names the kinds take from here (``P.Figure``, ``P.Patch``, ...,
+:data:`MATPLOTLIB_NAMES`) are imported on first access (a module ``__getattr__``, PEP 562). So
+the kinds import this module at the top, and neither a dask worker computing chunks nor the
+service's import pays for matplotlib until a plot is drawn (tests/test_architecture.py).
 """
 
 from __future__ import annotations
 
-import io
+import importlib
 import math
+import textwrap
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import xarray as xr
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.colors import BoundaryNorm, ListedColormap, LogNorm, Normalize
-from matplotlib.figure import Figure
-from matplotlib.lines import Line2D
-from matplotlib.patches import Patch
-from matplotlib.transforms import blended_transform_factory
 
 from rayduff_kernels.model import FIELDS, get_field
 from rayduff_kernels.validation import InputError
 
+from .branches import LONG, SHORT
 from .reading import COMPUTED, attractor_name, attractors, forcing_periods, known_counts, known_note, share_text
 
-__all__ = ["figure", "render", "label", "known_panel", "COMPUTED", "LLE_CMAP", "ESCAPED_COLOR", "Figure", "Line2D",
+if TYPE_CHECKING:  # pragma: no cover
+    from matplotlib.figure import Figure
+
+__all__ = ["label", "known_panel", "COMPUTED", "LLE_CMAP", "ESCAPED_COLOR", "Figure", "Line2D",
            "Patch", "ListedColormap", "BoundaryNorm", "LogNorm", "Normalize", "forcing_periods", "draw_branches",
            "draw_curves", "bifurcation_legend", "overlay_legend", "add_legend", "attractor_panel", "ATTRACTOR_COLOURS"]
+
+#: The matplotlib names the kinds' ``plot`` methods take from this module, and where each lives.
+MATPLOTLIB_NAMES = {"Figure": "matplotlib.figure", "Line2D": "matplotlib.lines", "Patch": "matplotlib.patches",
+                    "ListedColormap": "matplotlib.colors", "BoundaryNorm": "matplotlib.colors",
+                    "LogNorm": "matplotlib.colors", "Normalize": "matplotlib.colors"}
+
+
+def __getattr__(name: str) -> Any:
+    """A name of :data:`MATPLOTLIB_NAMES`, imported on first access (then kept as a global)."""
+    where = MATPLOTLIB_NAMES.get(name)
+    if where is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(where), name)
+    globals()[name] = value
+    return value
+
 
 ESCAPED_COLOR = "#d62728"
 LLE_CMAP = "RdBu_r"
@@ -60,8 +78,6 @@ def label(obj: xr.DataArray, fallback: str | None = None) -> str:
 
 
 def wrap(text: str, width: int = 28) -> str:
-    import textwrap
-
     return "\n".join(textwrap.wrap(text, width)) or text
 
 
@@ -107,6 +123,9 @@ KNOWN_COLOURS = ("#d9d9d9", "#252525")
 def known_panel(fig: Figure, ax, ds: xr.Dataset, ydim: str, xdim: str) -> None:
     """Where a refined map was computed (dark) and where inferred from uniform cells (light);
     blank where not known yet. Inferred points are never shown as computed."""
+    from matplotlib.colors import BoundaryNorm, ListedColormap  # matplotlib only where a plot is drawn (module docstring)
+    from matplotlib.patches import Patch  # matplotlib only where a plot is drawn (module docstring)
+
     flags = np.asarray(ds[COMPUTED].transpose(ydim, xdim).values, dtype=float)
     xs, ys = coord(ds, xdim), coord(ds, ydim)
     ax.pcolormesh(np.asarray(xs.values), np.asarray(ys.values), np.ma.masked_invalid(flags),
@@ -135,6 +154,10 @@ def attractor_panel(fig: Figure, ax, ds: xr.Dataset, ydim: str, xdim: str) -> No
     attractor, escape and unsettled their own), with a legend drawn from the catalogue (each
     attractor's kind, period and basin fraction with its standard error) and the points flagged
     sensitive marked (black dots: their twin reached another outcome)."""
+    from matplotlib.colors import BoundaryNorm, ListedColormap  # matplotlib only where a plot is drawn (module docstring)
+    from matplotlib.lines import Line2D  # matplotlib only where a plot is drawn (module docstring)
+    from matplotlib.patches import Patch  # matplotlib only where a plot is drawn (module docstring)
+
     cat = attractors(ds)
     ids = np.asarray(ds["attractor"].transpose(ydim, xdim).values, dtype=float)
     shown = min(len(cat["entries"]), len(ATTRACTOR_COLOURS))
@@ -184,6 +207,8 @@ def escaped_mask(ds: xr.Dataset, dims) -> np.ndarray | None:
 
 def mark_escaped(ax, xs: np.ndarray, where: np.ndarray, label_it: bool = True) -> None:
     """Red ticks along the bottom of ``ax`` at the parameter values whose orbits escaped."""
+    from matplotlib.transforms import blended_transform_factory  # matplotlib only where a plot is drawn (module docstring)
+
     xs = np.asarray(xs)[np.asarray(where, dtype=bool)]
     if xs.size == 0:
         return
@@ -210,6 +235,9 @@ def centred_limits(values: np.ndarray) -> tuple[float, float]:
 
 def heatmap(fig: Figure, ax, ds: xr.Dataset, var: str, ydim: str, xdim: str):
     """``var`` over (ydim, xdim) in the diverging map centred at zero, escaped cells grey."""
+    from matplotlib.colors import ListedColormap, Normalize  # matplotlib only where a plot is drawn (module docstring)
+    from matplotlib.patches import Patch  # matplotlib only where a plot is drawn (module docstring)
+
     da = ds[var].transpose(ydim, xdim)
     xs, ys = coord(ds, xdim), coord(ds, ydim)
     vals = np.asarray(da.values, dtype=float)
@@ -246,7 +274,7 @@ def cases(ds: xr.Dataset, dims, limit: int = 6):
 
 
 def cmap_colour(j: int, n: int):
-    from matplotlib import colormaps
+    from matplotlib import colormaps  # matplotlib only where a plot is drawn (module docstring)
 
     return colormaps["viridis"](j / max(n - 1, 1))
 
@@ -269,8 +297,6 @@ def draw_branches(ax, views, y: str, colour_of, *, label_points: bool = False, s
     ``y`` = "amplitude" ((max - min)/2 over the period) or "x" (every strobe point x(kT));
     stable solid, unstable dashed, in ``colour_of(branch index)``; their bifurcations marked
     (and labelled with ``label_points``)."""
-    from .branches import SHORT
-
     look = _BRANCH_STYLE[style]
     for b in views:
         colour = colour_of(b.index)
@@ -297,9 +323,7 @@ def draw_curves(ax, views, x: str, y: str, colour="k", *, label_points: bool = T
     """Bifurcation curves (:func:`worker.kind_support.branches.curves`) in the (``x``, ``y``)
     parameter plane: where the condition holds solid (a white halo, to stand out on a map),
     past it dashed; the point each curve started from (a star) and its end points marked."""
-    from matplotlib import patheffects
-
-    from .branches import SHORT
+    from matplotlib import patheffects  # matplotlib only where a plot is drawn (module docstring)
 
     halo = [patheffects.withStroke(linewidth=3.2, foreground="white")]
     for c in views:
@@ -324,7 +348,7 @@ def draw_curves(ax, views, x: str, y: str, colour="k", *, label_points: bool = T
 
 def bifurcation_legend(kinds=("fold", "branch_point", "period_doubling", "neimark_sacker")) -> list:
     """Legend handles of the bifurcation markers."""
-    from .branches import LONG
+    from matplotlib.lines import Line2D  # matplotlib only where a plot is drawn (module docstring)
 
     return [Line2D([], [], linestyle="none", marker=BIFURCATION_MARKERS[k], mfc="white", mec="k", label=LONG[k])
             for k in kinds]
@@ -332,6 +356,8 @@ def bifurcation_legend(kinds=("fold", "branch_point", "period_doubling", "neimar
 
 def overlay_legend(job_id) -> list:
     """Legend handles of branches drawn over a plot (:func:`draw_branches`, style "overlay")."""
+    from matplotlib.lines import Line2D  # matplotlib only where a plot is drawn (module docstring)
+
     look = _BRANCH_STYLE["overlay"]
     job = str(job_id or "")[:12]
     return [Line2D([], [], color="k", lw=look["lw"], alpha=look["alpha"], label=f"true orbit, stable (job {job})"),
@@ -345,30 +371,3 @@ def add_legend(ax, handles, **kw) -> None:
     if old is not None:
         ax.add_artist(old)
     ax.legend(handles=handles, **kw)
-
-
-def figure(ds: xr.Dataset, overlay: xr.Dataset | None = None) -> Figure:
-    """The figure for ``ds``, drawn by its kind (``ds.attrs["kind"]``), with ``overlay``
-    (another job's dataset) drawn over it where the kind takes it; ``InputError`` for a kind
-    that is not registered or draws no plot, or an overlay it does not take (at ``overlay``)."""
-    from . import KINDS
-    from .branches import check_overlay
-
-    kind = KINDS.get(ds.attrs.get("kind"))
-    if kind is None:
-        raise InputError(("kind",), f"no plot for {ds.attrs.get('kind')!r}; known are {', '.join(KINDS)}",
-                         quote=True)
-    if overlay is None:
-        return kind.plot(ds)
-    check_overlay(kind, ds, overlay)
-    return kind.plot(ds, overlay=overlay)
-
-
-def render(ds: xr.Dataset, dpi: int = 110, overlay: xr.Dataset | None = None) -> bytes:
-    """PNG bytes of :func:`figure` (``ds`` and ``overlay`` are loaded into memory first)."""
-    load = (lambda d: d.load() if hasattr(d, "load") else d)
-    fig = figure(load(ds), None if overlay is None else load(overlay))
-    FigureCanvasAgg(fig)
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi)
-    return buf.getvalue()
