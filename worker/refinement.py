@@ -40,7 +40,7 @@ append tasks of its own after them (a job-level merge depending on the last leve
 from __future__ import annotations
 
 import json
-from typing import TYPE_CHECKING, Any, Mapping
+from typing import Any, Mapping, Protocol
 
 import numpy as np
 
@@ -48,15 +48,37 @@ from rayduff_kernels.types import fill_value, flag_attrs
 from rayduff_kernels.validation import InputError, Option
 
 from .grid import flat_indices
-from .lattice import LevelStep, lattice, on_lattice, point_levels, strides, uniform_cells, window
-from .types import CHUNK_PART, Block, ShouldStop, StageTask
-
-if TYPE_CHECKING:  # pragma: no cover
-    from .kind_support.base import Kind
+from .lattice import Decider, LevelStep, lattice, on_lattice, point_levels, strides, uniform_cells, window
+from .types import CHUNK_PART, Block, ShouldStop, Spec, StageTask
 
 __all__ = ["REFINE", "REFINE_LEVELS", "REFINE_LLE_TOL", "REFINE_OPTIONS", "COMPUTED", "COMPUTED_ATTRS", "refined",
            "check_request", "default_chunk_points", "coarse_block", "level_tasks", "level_task", "is_level_task",
-           "run_level", "finished_attrs", "level_view", "level_stride", "part_index"]
+           "run_level", "finished_attrs", "level_view", "level_stride", "part_index", "RefinableKind"]
+
+
+class RefinableKind(Protocol):
+    """What the refinement needs of a kind: its name, marker variable and deciding variables,
+    the variables of each level, how integers of inferred points are filled, and how any set of
+    points is computed. :class:`worker.kind_support.base.Kind` is the implementation.
+
+    DESIGN CHOICE: a Protocol here, in the lower module: the kinds' base imports this module (a
+    kind's chunk, stage tasks and end attributes go through it), so naming the base's ``Kind``
+    here would close a circle, even under ``TYPE_CHECKING``."""
+
+    @property
+    def name(self) -> str: ...
+    @property
+    def marker(self) -> str: ...
+    @property
+    def refine_inferred(self) -> Mapping[str, int]: ...
+    @property
+    def refine_from_corner(self) -> tuple[str, ...]: ...
+
+    def level_variables(self, spec: Spec) -> list: ...
+
+    def refine_deciders(self, spec: Spec) -> tuple[Decider, ...]: ...
+
+    def compute_points(self, spec: Spec, indices: np.ndarray, should_stop: ShouldStop) -> Mapping[str, Any]: ...
 
 REFINE = Option(
     "refine", "boolean", False,
@@ -139,7 +161,7 @@ def level_stride(spec, level: int) -> int:
 
 
 # ---------------------------------------------------------------------- level 0: the chunk tasks
-def _empty(kind: "Kind", spec, shape: tuple[int, ...]) -> dict[str, np.ndarray]:
+def _empty(kind: RefinableKind, spec, shape: tuple[int, ...]) -> dict[str, np.ndarray]:
     """Arrays of ``shape`` for every level variable of the kind, all at their fill value ("not known")."""
     return {v.name: np.full(shape, fill_value(v.dtype), dtype=v.dtype) for v in kind.level_variables(spec)}
 
@@ -151,7 +173,7 @@ def part_index(level: int, chunk: int, n_chunks: int) -> int:
     return int(level) * int(n_chunks) + int(chunk)
 
 
-def coarse_block(kind: "Kind", spec, block: Block, should_stop: ShouldStop) -> dict[str, np.ndarray] | None:
+def coarse_block(kind: RefinableKind, spec, block: Block, should_stop: ShouldStop) -> dict[str, np.ndarray] | None:
     """Level 0 over ``block``: the points of the coarse lattice computed, the others not known
     (with the points' part under :data:`~worker.types.CHUNK_PART` where the kind returns one)."""
     shape = spec.shape
@@ -167,7 +189,7 @@ def coarse_block(kind: "Kind", spec, block: Block, should_stop: ShouldStop) -> d
     return out
 
 
-def _compute_into(kind: "Kind", spec, block: Block, mask: np.ndarray, out: dict[str, np.ndarray],
+def _compute_into(kind: RefinableKind, spec, block: Block, mask: np.ndarray, out: dict[str, np.ndarray],
                   should_stop: ShouldStop) -> dict[str, np.ndarray] | None:
     """Compute the points ``mask`` of ``block`` into the block's arrays ``out`` (marked computed).
     Returns None if stopped, else the part the kind returned for the points (empty where it
@@ -229,7 +251,7 @@ def is_level_task(task: StageTask) -> bool:
     return _LEVEL in task.payload
 
 
-def run_level(kind: "Kind", spec, task: StageTask, store, should_stop: ShouldStop) -> int | None:
+def run_level(kind: RefinableKind, spec, task: StageTask, store, should_stop: ShouldStop) -> int | None:
     """Run a level's stage task: read its chunk and window, compute and infer, write its chunk.
     Returns the points it computed, or None if stopped (the job was dismissed)."""
     dims = tuple(spec.axes)
@@ -267,7 +289,7 @@ def run_level(kind: "Kind", spec, task: StageTask, store, should_stop: ShouldSto
     return int(compute.sum())
 
 
-def _infer(kind: "Kind", spec, step: LevelStep, lattice_values, out, where) -> None:
+def _infer(kind: RefinableKind, spec, step: LevelStep, lattice_values, out, where) -> None:
     """Fill the points ``where`` from their uniform cells: floats interpolated, integer deciding
     variables copied (equal at every corner), the kind's fixed values for its other integers, and
     its :attr:`~worker.kind_support.base.Kind.refine_from_corner` integers copied from the lower corner."""

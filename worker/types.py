@@ -1,15 +1,16 @@
-"""The small vocabulary the worker's modules speak in: blocks of a grid, stop checks, check lookups, stage tasks, the limit error."""
+"""The small vocabulary the worker's modules speak in: blocks of a grid, stop checks, check lookups, stage tasks, the limit error, the spec a kind reads."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Callable, Mapping
+from typing import Any, Callable, Mapping, Protocol
 
 import numpy as np
 
+from rayduff_kernels.options import ScanOptions
 from rayduff_kernels.validation import InputError
 
-__all__ = ["Block", "ShouldStop", "FineLookup", "StageTask", "LimitExceeded", "CHUNK_PART"]
+__all__ = ["Block", "ShouldStop", "FineLookup", "StageTask", "LimitExceeded", "CHUNK_PART", "Spec"]
 
 
 class LimitExceeded(InputError):
@@ -50,3 +51,32 @@ class StageTask:
     cost: float = 1.0
     payload: Mapping[str, Any] = field(default_factory=dict)
     level: int | None = None
+
+
+class Spec(Protocol):
+    """What the kinds (and the refinement of their maps) read of one validated scan request;
+    :class:`worker.spec.ScanSpec` is the implementation.
+
+    DESIGN CHOICE: a Protocol here, below the kinds, so :mod:`worker.kind_support.base` names the
+    type of the spec it is given without importing :mod:`worker.spec` (which looks kinds up in the
+    registry, which imports every kind): no back-import, not even for type checking. Read-only
+    properties, as the spec is frozen."""
+
+    @property
+    def kind(self) -> str: ...
+    @property
+    def params(self) -> dict[str, float]: ...
+    @property
+    def axes(self) -> dict[str, np.ndarray]: ...
+    @property
+    def options(self) -> dict[str, Any]: ...
+    @property
+    def kind_inputs(self) -> dict[str, Any]: ...
+    @property
+    def scan_options(self) -> ScanOptions: ...
+    @property
+    def shape(self) -> tuple[int, ...]: ...
+    @property
+    def n_points(self) -> int: ...
+    @property
+    def fixed(self) -> dict[str, float]: ...

@@ -34,12 +34,10 @@ from rayduff_kernels.validation import InputError, Option
 from .. import refinement
 from ..chunking import DEFAULT_CHUNK_MAX, DEFAULT_CHUNK_MIN, DEFAULT_CHUNK_SHARE
 from ..lattice import Decider
-from ..types import Block, ShouldStop, StageTask
+from ..types import Block, ShouldStop, Spec, StageTask
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.figure import Figure
-
-    from worker.spec import ScanSpec
 
 __all__ = ["Option", "Variable", "Kind", "KindInput", "OpenJob", "ShouldStop", "Decider", "scan_option",
            "axis_attrs", "CHUNK_OPTION", "FRESH_OPTION", "PRESENTATION_OPTIONS"]
@@ -212,18 +210,18 @@ class Kind:
         """Hook: checks across the kind's own inputs (``resolved``, normalised; may be changed in
         place), the fixed ``params`` and the resolved ``options`` (an :class:`InputError`)."""
 
-    def check_references(self, spec: "ScanSpec", open_job: OpenJob) -> None:
+    def check_references(self, spec: Spec, open_job: OpenJob) -> None:
         """Check the finished jobs ``spec``'s inputs name (none by default): ``open_job(loc,
         job_id)`` gives each one's dataset (or refuses it at ``loc``); raise
         :class:`InputError` at the offending input where a job does not suit. Run by the
         service at submission, where the ledger is."""
 
-    def varied(self, spec: "ScanSpec") -> tuple[str, ...]:
+    def varied(self, spec: Spec) -> tuple[str, ...]:
         """The model inputs the job varies (its axes by default); the rest are its fixed
-        parameters (:attr:`ScanSpec.fixed`, the dataset's global attributes)."""
+        parameters (:attr:`Spec.fixed`, the dataset's global attributes)."""
         return tuple(spec.axes)
 
-    def attrs(self, spec: "ScanSpec") -> dict[str, Any]:
+    def attrs(self, spec: Spec) -> dict[str, Any]:
         """Global attributes of the kind's own for the dataset (none by default)."""
         return {}
 
@@ -243,37 +241,37 @@ class Kind:
                 raise InputError(("axes", name), f"not an axis of kind {self.name}; allowed are {', '.join(self.axis_names)}")
 
     # ---------------------------------------------------------------- dataset layout
-    def grid_dims(self, spec: "ScanSpec") -> dict[str, int]:
+    def grid_dims(self, spec: Spec) -> dict[str, int]:
         """The dimensions the job is planned (chunked) over, in order, with their lengths."""
         return {name: len(values) for name, values in spec.axes.items()}
 
-    def unsplit_dims(self, spec: "ScanSpec") -> tuple[str, ...]:
+    def unsplit_dims(self, spec: Spec) -> tuple[str, ...]:
         """Grid dimensions that must not be split across chunks (e.g. a sequential sweep)."""
         return ()
 
-    def step_dim(self, spec: "ScanSpec") -> str | None:
+    def step_dim(self, spec: Spec) -> str | None:
         """The grid dimension whose values change the kernels' steps per period, if any
         (chunks are cut so that its points of one step count are whole lockstep blocks)."""
         return None
 
-    def trailing_dims(self, spec: "ScanSpec") -> dict[str, int]:
+    def trailing_dims(self, spec: Spec) -> dict[str, int]:
         """Dimensions after the grid ones (sample, branch, time…), never chunked."""
         return {}
 
-    def variables(self, spec: "ScanSpec") -> list[Variable]:
+    def variables(self, spec: Spec) -> list[Variable]:
         raise NotImplementedError
 
-    def coords(self, spec: "ScanSpec") -> dict[str, tuple[tuple[str, ...], np.ndarray, dict[str, Any]]]:
+    def coords(self, spec: Spec) -> dict[str, tuple[tuple[str, ...], np.ndarray, dict[str, Any]]]:
         """Coordinates: every axis as a dimension coordinate named after it."""
         return {name: ((name,), values, axis_attrs(name)) for name, values in spec.axes.items()}
 
-    def compute_block(self, spec: "ScanSpec", block: Block, should_stop: ShouldStop, **kw):
+    def compute_block(self, spec: Spec, block: Block, should_stop: ShouldStop, **kw):
         """Compute the variables over ``block`` (grid dim → slice); None if stopped (dismissed).
 
         Kinds with :attr:`resolution_check` take ``fine``: the lookup of the check tasks' outcomes."""
         raise NotImplementedError
 
-    def compute_points(self, spec: "ScanSpec", indices: np.ndarray, should_stop: ShouldStop):
+    def compute_points(self, spec: Spec, indices: np.ndarray, should_stop: ShouldStop):
         """Compute every level variable (:meth:`level_variables`) but ``computed`` at the grid
         points ``indices`` (flat, C order over the grid), each a 1-D array in their order; None if
         stopped. Kinds that can refine (:attr:`refine_by`) compute a refined map's points with it.
@@ -281,31 +279,31 @@ class Kind:
         (an attractor catalogue): the level task stores it as its part."""
         raise NotImplementedError(f"kind {self.name} computes no single points")
 
-    def refine_deciders(self, spec: "ScanSpec") -> tuple[Decider, ...]:
+    def refine_deciders(self, spec: Spec) -> tuple[Decider, ...]:
         """The variables that decide where ``spec``'s refined map is refined: :attr:`refine_by`
         by default (a kind may add some for some maps: the attractor keys of a map over x0, v0)."""
         return tuple(self.refine_by)
 
-    def level_variables(self, spec: "ScanSpec") -> list[Variable]:
+    def level_variables(self, spec: Spec) -> list[Variable]:
         """The variables a refined map's level tasks compute and infer over the grid (every
         variable by default; not those a later stage task writes, such as attractor ids)."""
         return self.variables(spec)
 
-    def compute_chunk(self, spec: "ScanSpec", block: Block, should_stop: ShouldStop, **kw):
+    def compute_chunk(self, spec: Spec, block: Block, should_stop: ShouldStop, **kw):
         """What a chunk task computes over ``block``: :meth:`compute_block`, or for a refined
         map its coarse lattice only (:func:`worker.refinement.coarse_block`)."""
         if refinement.refined(spec):
             return refinement.coarse_block(self, spec, block, should_stop)
         return self.compute_block(spec, block, should_stop, **kw)
 
-    def pools_check(self, spec: "ScanSpec") -> bool:
+    def pools_check(self, spec: Spec) -> bool:
         """Whether the job's half-step check runs as check tasks over the whole grid
         (:mod:`worker.checks`). Not for a refined map: those would check points it never
         computes; it runs the kernels' own check on the points it computes instead."""
         return self.resolution_check and not refinement.refined(spec)
 
     # ---------------------------------------------------------------- stage tasks
-    def stage_tasks(self, spec: "ScanSpec", plan) -> tuple[StageTask, ...]:
+    def stage_tasks(self, spec: Spec, plan) -> tuple[StageTask, ...]:
         """Tasks of the kind's own after the job's chunk and check tasks (``plan``: the job's
         :class:`~worker.planning.Plan` without them): a job-level merge of what the chunks
         found, levels of refinement. Each names the tasks it depends on (task numbers: chunks
@@ -314,7 +312,7 @@ class Kind:
         kind adding tasks of its own appends them to ``super().stage_tasks(spec, plan)``."""
         return refinement.level_tasks(spec, plan)
 
-    def run_stage_task(self, spec: "ScanSpec", task: StageTask, store, should_stop: ShouldStop) -> int | None:
+    def run_stage_task(self, spec: Spec, task: StageTask, store, should_stop: ShouldStop) -> int | None:
         """Run stage task ``task`` of a job whose store is ``store`` (a
         :class:`~worker.store.JobStore`), once the tasks it depends on are done: read what they
         wrote, write what it computes. Returns the points it computed (for its record), or None
@@ -324,7 +322,7 @@ class Kind:
         raise NotImplementedError(f"kind {self.name} declares no stage task {task.name!r}")
 
     # ---------------------------------------------------------------- the job's end
-    def finished_attrs(self, spec: "ScanSpec", store) -> dict[str, Any]:
+    def finished_attrs(self, spec: Spec, store) -> dict[str, Any]:
         """Attributes the job's store gains when it ends successfully, beside ``job_status``
         (:meth:`worker.store.JobStore.mark_finished`): by default what a refined map computed."""
         return refinement.finished_attrs(spec, store)
@@ -340,7 +338,7 @@ class Kind:
         client that only submits never loads it."""
         raise NotImplementedError(f"kind {self.name} draws no plot")
 
-    def preview(self, spec: "ScanSpec", ds, level: int):
+    def preview(self, spec: Spec, ds, level: int):
         """The dataset to plot while the job runs, once its progressive levels up to ``level``
         are done (:attr:`worker.planning.Plan.levels`), or None: by default a refined map on the
         lattice of that level (:func:`worker.refinement.level_view`)."""
