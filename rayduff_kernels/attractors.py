@@ -43,6 +43,7 @@ from scipy.sparse.csgraph import connected_components
 from .basin_metrics import binomial_share
 from .classify import canonical_cycle
 from .options import ScanOptions
+from .scan import as_options
 from .types import APERIODIC_REGIMES, Regime
 
 __all__ = ["ESCAPED_ID", "UNSETTLED_ID", "identify", "merge", "relabel", "catalogue_table", "CATALOGUE_KEYS",
@@ -189,8 +190,6 @@ def identify(results: Sequence[Mapping[str, np.ndarray]] | Mapping[str, np.ndarr
     (:data:`CATALOGUE_KEYS`) that :func:`merge` combines with other blocks' catalogues.
     Local indices are already in canonical order within the block.
     """
-    from .scan import as_options
-
     opts = as_options(options)
     if isinstance(results, Mapping):
         results = [results]

@@ -41,8 +41,8 @@ from .attractors import identify
 from .model import resolve_fields
 from .options import ScanOptions
 from .rhs import ROW
-from .scan import TANGENTS, _agreement, _check_selection, _half_step_table, _PUBLIC, _run, as_options, CHECK_KEYS, \
-    tail_length
+from .scan import (_PUBLIC, CHECK_KEYS, TANGENTS, _agreement, _check_selection, _half_step_table, _run, as_options,
+                   simulate, tail_length)
 from .settle import SETTLE_DISTANCE_FACTOR
 from .types import SENSITIVE_FLAGS, Regime
 
@@ -200,7 +200,6 @@ def uncertainty_sample(params: Mapping[str, object] | None, options: ScanOptions
     base = dict(params or {})
     base.pop("x0", None)
     base.pop("v0", None)
-    from .scan import simulate
 
     run = simulate(dict(base, x0=np.concatenate([p[:, 0], q[:, 0]]), v0=np.concatenate([p[:, 1], q[:, 1]])), opts,
                    tangents=tangents)

@@ -25,6 +25,11 @@ from service.routes import ROUTERS
 from service.routes.common import State
 from service.routes.processes import VERSION
 
+try:  # the web page (another module's); the API works without it
+    from service.web import router as web_router
+except ImportError:
+    web_router = None
+
 __all__ = ["create_app", "CONFORMANCE"]
 
 log = logging.getLogger("rayduff.service")
@@ -78,9 +83,7 @@ def create_app(settings: Settings | None = None, *, executor: Executor | None = 
     def conformance() -> dict:
         return {"conformsTo": list(CONFORMANCE)}
 
-    try:  # the web page (another module's); the API works without it
-        from service.web import router as web_router
-    except ImportError:
+    if web_router is None:
         log.info("service.web not available; no web page")
     else:
         app.include_router(web_router)

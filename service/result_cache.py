@@ -33,6 +33,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from worker.kind_support.base import PRESENTATION_OPTIONS
+from worker.planning import plan
 
 if TYPE_CHECKING:  # pragma: no cover
     from service.ledger import Job, Ledger
@@ -160,8 +161,6 @@ def serve_from_cache(ledger: "Ledger", store_of, spec: "ScanSpec", key: str, job
 
 
 def _n_tasks(spec: "ScanSpec") -> int:
-    from worker.planning import plan
-
     return plan(spec).n_tasks
 
 

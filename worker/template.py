@@ -22,6 +22,7 @@ import dask.array as da
 import numpy as np
 import xarray as xr
 
+from rayduff_kernels.model import EQUATION
 from rayduff_kernels.types import fill_value
 
 from .planning import Plan, plan as make_plan
@@ -89,7 +90,6 @@ def build_template(spec, job_id: str, *, created: str | None = None, the_plan: P
         JOB_STATUS: RUNNING,
         **kind.attrs(spec),
     }
-    from rayduff_kernels.model import EQUATION
 
     attrs["equation"] = EQUATION
     return xr.Dataset(data_vars, coords=coords, attrs=attrs)

@@ -20,6 +20,11 @@ from service.schemas import LandingPage, Link, problem_responses
 
 from .common import href
 
+try:  # the web page's handler (service.web.index) is another module's; the API works without it
+    from service.web import index as web_page
+except ImportError:
+    web_page = None
+
 __all__ = ["router", "landing_page", "negotiate"]
 
 router = APIRouter(tags=["landing page"])
@@ -29,15 +34,6 @@ JSON, HTML = "application/json", "text/html"
 TITLE = "rayduff"
 DESCRIPTION = ("Distributed parameter scans of the modified Rayleigh-Duffing oscillator, an OGC API - Processes "
                "(Part 1: Core 1.0) server: every scan kind is a process; a job's result is a zarr store")
-
-
-def _web_page():
-    """The web page's handler (:func:`service.web.index`), or None where it is not installed."""
-    try:  # the web page is another module's; the API works without it
-        from service.web import index
-    except ImportError:
-        return None
-    return index
 
 
 def landing_page(request: Request, *, html: bool) -> LandingPage:
@@ -98,7 +94,7 @@ def landing(
     f: Annotated[Optional[Literal["json", "html"]], Query(description=(
         "the representation: json (the landing page) or html (the web page); default: by the Accept header"))] = None,
 ):
-    page = _web_page()
+    page = web_page
     chosen = f or negotiate(request.headers.get("accept"))
     if chosen == "html" and page is not None:
         html = page()

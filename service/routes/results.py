@@ -29,6 +29,8 @@ from service.outputs import OUTPUTS
 from rayduff_kernels.validation import InputError
 from service.problems import Problem, from_input_error
 from service.schemas import Link, Results, problem_responses
+from worker.figures import render
+from worker.spec import ScanSpec
 from worker.store import valid_store_key
 
 from .common import get_job, href, state
@@ -182,10 +184,6 @@ def plot(request: Request, jobID: str, overlay: Annotated[Optional[str], Query(d
     preview = job.status == "running" and bool(job.levels) and bool(job.level)
     if not preview:
         _ready(request, jobID)
-    try:
-        from worker.figures import render
-    except (ImportError, AttributeError) as exc:
-        raise Problem(501, f"plots are not available on this server: {exc}", type="not-implemented") from None
     over = None
     if overlay is not None:
         other = get_job_or_none(request, overlay)
@@ -201,8 +199,6 @@ def plot(request: Request, jobID: str, overlay: Annotated[Optional[str], Query(d
         # DESIGN CHOICE: a running refined map is drawn on the lattice of its last level done, which
         # every task of that level and the coarser ones has made whole (the points of finer levels
         # already known are left out, so the map is one level's throughout); never cached, it sharpens
-        from worker.spec import ScanSpec
-
         spec = ScanSpec.from_json(job.spec)
         ds = spec.kind_obj.preview(spec, ds, job.level)
         headers = {"Cache-Control": "no-store", "Rayduff-Level": f"{job.level}/{job.levels}"}
@@ -210,6 +206,8 @@ def plot(request: Request, jobID: str, overlay: Annotated[Optional[str], Query(d
         png = render(ds, overlay=over)
     except InputError as exc:
         raise from_input_error(exc) from None
+    except ImportError as exc:  # matplotlib, imported where a plot is drawn, is missing
+        raise Problem(501, f"plots are not available on this server: {exc}", type="not-implemented") from None
     return Response(png, media_type="image/png", headers=headers)
 
 

@@ -333,9 +333,10 @@ class Kind:
         with ``overlay`` (another job's dataset, checked by :meth:`check_overlay`) drawn over it
         where the kind takes one.
 
-        DESIGN CHOICE: matplotlib is imported inside the kinds' ``plot`` methods (through
-        :mod:`worker.kind_support.plotting`), never at import, so a worker computing chunks or a
-        client that only submits never loads it."""
+        DESIGN CHOICE: matplotlib is imported only where a plot is drawn (the helpers of
+        :mod:`worker.kind_support.plotting` import it lazily, so the kinds import those at the
+        top), never at import, so a worker computing chunks or a client that only submits never
+        loads it."""
         raise NotImplementedError(f"kind {self.name} draws no plot")
 
     def preview(self, spec: Spec, ds, level: int):

@@ -27,13 +27,14 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from rayduff_kernels.continuation import ContinuationOptions
+from rayduff_kernels.continuation import (ContinuationOptions, harmonic_balance_states, seed_from_harmonic_balance,
+                                          seed_from_samples, seed_from_state)
 from rayduff_kernels.model import DEFAULTS, PARAMETERS, get_field
 from rayduff_kernels.types import MAX_PERIOD, fill_value
 from rayduff_kernels.validation import InputError, Option
 
 from ..axes import public_field
-from .base import CHUNK_OPTION, Kind, KindInput, axis_attrs
+from .base import CHUNK_OPTION, Kind, KindInput, Variable, axis_attrs
 from .reading import point_of
 
 __all__ = ["OrbitKind", "values_input", "located_variables", "pack_located", "CONTINUABLE", "SEED_SOURCES", "STOP_REASONS", "engine_options", "branch_params", "seed_orbit",
@@ -111,8 +112,6 @@ def values_input(what: str) -> KindInput:
 def located_variables(dim: str, names: tuple[str, ...]) -> list:
     """The variables of the located points along (``dim``, located): each of ``names`` (the
     continued parameters there, the requested one first), the orbit's state and multipliers."""
-    from .base import Variable
-
     out = [Variable(f"located_{n}", (dim, "located"), "float64",
                     {"long_name": f"{n} at the located point" + (" (a requested value)" if k == 0 else ""), "units": "1"})
            for k, n in enumerate(names)]
@@ -248,8 +247,6 @@ def branch_params(spec, i: int) -> dict[str, float]:
 def seed_orbit(spec, i: int, options: ContinuationOptions, open_job=None):
     """The engine's :class:`~rayduff_kernels.continuation.Seed` of branch ``i`` (``ValueError``
     where none can be corrected; a job's seed is read through ``open_job``)."""
-    from rayduff_kernels.continuation import seed_from_harmonic_balance, seed_from_samples, seed_from_state
-
     seed = spec.kind_inputs["seeds"][i]
     params = branch_params(spec, i)
     if seed["from"] == "harmonic_balance":
@@ -311,8 +308,6 @@ class OrbitKind(Kind):
             if seed["from"] == "state" and seed["period"] > options["max_period"]:
                 raise InputError(loc + ("period",), f"must be <= options.max_period ({options['max_period']})")
             if seed["from"] == "harmonic_balance":
-                from rayduff_kernels.continuation import harmonic_balance_states
-
                 at = {n: float(params.get(n, DEFAULTS[n])) for n in CONTINUABLE}
                 at.update(seed["params"])
                 at[name] = seed["value"]

@@ -12,6 +12,7 @@ import json
 import numpy as np
 
 from rayduff_kernels.model import PARAMETERS, forcing_period
+from rayduff_kernels.types import Regime
 
 from ..refinement import COMPUTED
 
@@ -135,7 +136,6 @@ def attractors(ds) -> dict | None:
     found = _scalar(ds, "attractors_found")
     if not np.isfinite(found):
         return None
-    from rayduff_kernels.types import Regime
 
     found = int(found)
     names = {int(r): r.name.lower() for r in Regime}

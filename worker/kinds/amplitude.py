@@ -11,12 +11,16 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from rayduff_kernels import amplitude_sweep, harmonic_balance, paper_polynomial
 from rayduff_kernels.harmonic_balance import HB_OPTIONS
 from rayduff_kernels.model import PARAMETERS
 from rayduff_kernels.paper_polynomial import MAX_ROOTS
 from rayduff_kernels.sweep import SWEEP_OPTIONS
 from rayduff_kernels.types import fill_value, flag_attrs
 
+from ..kind_support import branches as B
+from ..kind_support import plotting as P
+from ..kind_support import reading as R
 from ..kind_support.base import Kind, Option, Variable
 
 if TYPE_CHECKING:  # pragma: no cover  (annotations only: matplotlib is imported where a plot is drawn)
@@ -101,8 +105,6 @@ class Amplitude(Kind):
 
     def curve(self, spec, family_value=None, should_stop=lambda: False):
         """One curve along the first axis (at one family value): the stored variables, axis first."""
-        from rayduff_kernels import amplitude_sweep, harmonic_balance, paper_polynomial
-
         names = list(spec.axes)
         axis, values = names[0], spec.axes[names[0]]
         params = dict(spec.params)
@@ -166,8 +168,6 @@ class Amplitude(Kind):
         return text, disagree
 
     def _findings(self, ds):
-        from ..kind_support import reading as R
-
         dims = _dims(ds)
         main = dims[0]
         fam = dims[1] if len(dims) > 1 else None
@@ -295,9 +295,6 @@ def compare_true_orbits(ds, overlay) -> tuple[str, list[str]]:
     of the parameter over which each exists and is stable. Harmonic balance's ranges are grid
     values (its fold lies before the next one); the true orbit's ends are located points
     (folds, bifurcations: :func:`worker.kind_support.branches.stable_intervals`)."""
-    from ..kind_support import branches as B
-    from ..kind_support import reading as R
-
     dims = _dims(ds)
     main, family = dims[0], (dims[1] if len(dims) > 1 else None)
     x = np.asarray(ds[main].values, dtype=float)
@@ -379,8 +376,6 @@ def compare_true_orbits(ds, overlay) -> tuple[str, list[str]]:
 def _plot_amplitude(ds: xr.Dataset, overlay: xr.Dataset | None = None) -> Figure:
     """Amplitude against the axis, per family value: HB branches, sweeps, paper polynomial, and
     ``overlay``'s true orbits."""
-    from ..kind_support import plotting as P
-
     dims = _dims(ds)
     main = dims[0]
     family = dims[1] if len(dims) > 1 else None
@@ -428,8 +423,6 @@ def _plot_amplitude(ds: xr.Dataset, overlay: xr.Dataset | None = None) -> Figure
         if family:
             fam_handles.append(P.Line2D([], [], color=colour, lw=2, label=f"{P.math_name(family)} = {P.fmt(fv)}"))
     if overlay is not None:
-        from ..kind_support import branches as B
-
         views = B.fitting(ds, B.branches(overlay))
         by_index = {v.index: v for v in views}
 

@@ -84,10 +84,12 @@ from rayduff_kernels.scan import tail_length
 from rayduff_kernels.types import REGIME_FLAGS, RESOLVED_FLAGS, fill_value
 from rayduff_kernels.validation import InputError, Option
 
-from ..types import LimitExceeded, StageTask
+from ..kind_support import plotting as P
+from ..kind_support import reading as R
 from ..kind_support.base import CHUNK_OPTION, Kind, Variable, axis_attrs
-from .lyapunov import EXPONENT_OPTIONS
 from ..kind_support.simulation import omega_dim, simulate_points
+from ..types import LimitExceeded, StageTask
+from .lyapunov import EXPONENT_OPTIONS
 
 if TYPE_CHECKING:  # pragma: no cover  (annotations only: matplotlib is imported where a plot is drawn)
     import xarray as xr
@@ -457,7 +459,6 @@ def _kind_name(ds, a: int) -> str:
     ok = np.nan_to_num(np.asarray(ds["attractor_fraction"].isel(attractor_id=a).values, dtype=float)) > 0  # found there
     if not ok.any():
         return "?"
-    from ..kind_support import reading as R
 
     names = REGIME_FLAGS["flag_meanings"].split()
     pairs = sorted(set(zip(kinds[ok].astype(int), periods[ok].astype(int))))
@@ -470,8 +471,6 @@ def _followed(ds) -> int:
 
 
 def _plot(ds: xr.Dataset) -> Figure:
-    from ..kind_support import plotting as P
-
     p = ds.attrs.get("parameter") or ds["attractor_fraction"].dims[0]
     xs = P.coord(ds, p)
     xv = np.asarray(xs.values, dtype=float)
@@ -501,8 +500,6 @@ def _plot(ds: xr.Dataset) -> Figure:
 
 
 def _findings(ds) -> str:
-    from ..kind_support import plotting as P
-
     p = ds.attrs.get("parameter") or ds["attractor_fraction"].dims[0]
     n_ids = _followed(ds)
     total = int(np.nan_to_num(np.asarray(ds["attractors_followed"].values, dtype=float)))
@@ -545,8 +542,6 @@ def _tips(ds, p: str, n_ids: int) -> list[str]:
     leader only where its largest fraction exceeds the second by more than 2 standard errors of
     their difference (sqrt(se1^2 + se2^2)), so sampling noise between two like basins (the two
     wells of a symmetric oscillator) is no tip."""
-    from ..kind_support import plotting as P
-
     f = np.nan_to_num(np.asarray(ds["attractor_fraction"].isel(attractor_id=slice(0, n_ids)).values, dtype=float))
     se = np.nan_to_num(np.asarray(ds["attractor_fraction_stderr"].isel(attractor_id=slice(0, n_ids)).values, dtype=float))
     xv = np.asarray(ds[p].values, dtype=float)

@@ -6,6 +6,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..kind_support import plotting as P
+from ..kind_support import reading as R
 from .lyapunov import Lyapunov, plot_exponents
 
 if TYPE_CHECKING:  # pragma: no cover  (annotations only: matplotlib is imported where a plot is drawn)
@@ -53,8 +55,6 @@ def basin_classes(ds: xr.Dataset, dims) -> np.ndarray:
 
 def _escape_panel(fig: Figure, ax, ds: xr.Dataset, ydim: str, xdim: str) -> None:
     """When orbits escape: how soon, in forcing periods (log colour scale; bounded cells blank)."""
-    from ..kind_support import plotting as P
-
     periods = P.forcing_periods(ds, ds["escape_time"].transpose(ydim, xdim))
     finite = periods[np.isfinite(periods) & (periods > 0)]
     lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (1.0, 10.0)
@@ -73,9 +73,6 @@ def _escape_panel(fig: Figure, ax, ds: xr.Dataset, ydim: str, xdim: str) -> None
 
 def _plot_basin(ds: xr.Dataset) -> Figure:
     """Regime classes over the initial conditions beside the largest exponent."""
-    from ..kind_support import plotting as P
-    from ..kind_support import reading as R
-
     dims = list(ds["lle"].dims)
     if len(dims) != 2:
         return plot_exponents(ds)

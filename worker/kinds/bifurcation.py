@@ -8,6 +8,9 @@ import numpy as np
 
 from rayduff_kernels.options import ScanOptions
 
+from ..kind_support import branches as B
+from ..kind_support import plotting as P
+from ..kind_support import reading as R
 from ..kind_support.base import Kind
 from ..kind_support.simulation import SUBBLOCK_ALIGN, omega_dim, per_point_variables, sample_variables, simulate_block
 
@@ -66,8 +69,6 @@ class Bifurcation(Kind):
 
     def findings(self, ds, overlay=None):
         """What the diagram shows, in words: the values that escape, are chaotic or periodic (periods)."""
-        from ..kind_support import reading as R
-
         dim = [d for d in ds["x"].dims if d != "sample"][0]
         x = ds[dim].values
         regime = ds["regime"].values
@@ -98,8 +99,6 @@ class Bifurcation(Kind):
 
 def _plot_bifurcation(ds: xr.Dataset, overlay: xr.Dataset | None = None) -> Figure:
     """Stroboscopic x over the parameter (upper) and the largest exponent (lower)."""
-    from ..kind_support import plotting as P
-
     xdims = [d for d in ds["x"].dims if d != "sample"]
     main = xdims[0]
     others = xdims[1:]
@@ -128,8 +127,6 @@ def _plot_bifurcation(ds: xr.Dataset, overlay: xr.Dataset | None = None) -> Figu
             top.text(0.5, 0.5, "every orbit escaped to infinity", transform=top.transAxes, ha="center",
                      va="center", color=P.ESCAPED_COLOR, fontsize=11)
         if overlay is not None:
-            from ..kind_support import branches as B
-
             views = B.fitting(ds.isel(sel) if sel else ds, B.branches(overlay))
             P.draw_branches(top, views, "x", lambda b: f"C{(b + 1) % 10}", style="overlay")
             P.add_legend(top, P.overlay_legend(overlay.attrs.get("job_id")), loc="upper right", fontsize=6,

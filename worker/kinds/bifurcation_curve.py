@@ -21,13 +21,16 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from rayduff_kernels.continuation import continue_bifurcation, continue_orbit
 from rayduff_kernels.model import get_field
 from rayduff_kernels.types import RESOLVED_FLAGS, fill_value, flag_attrs
 from rayduff_kernels.validation import InputError, Option
 
+from ..kind_support import branches as B
+from ..kind_support import plotting as P
 from ..kind_support.base import Variable
-from ..kind_support.orbits import (STOP_REASONS, OrbitKind, choice_option, flags, located_variables, option_input, pack_located, pad,
-                     parameter_input, range_input, values_input)
+from ..kind_support.orbits import (STOP_REASONS, OrbitKind, choice_option, flags, located_variables, option_input,
+                                   pack_located, pad, parameter_input, range_input, values_input)
 
 if TYPE_CHECKING:  # pragma: no cover  (annotations only: matplotlib is imported where a plot is drawn)
     import xarray as xr
@@ -126,8 +129,6 @@ class BifurcationCurve(OrbitKind):
         return along + located + per
 
     def compute_branch(self, spec, i, seed, options):
-        from rayduff_kernels.continuation import continue_bifurcation, continue_orbit
-
         own = spec.kind_inputs
         first, second = self.continued_in(own)
         dims = self.trailing_dims(spec)
@@ -188,8 +189,6 @@ class BifurcationCurve(OrbitKind):
 
     def findings(self, ds, overlay=None):
         """Each curve in words: where it was found, the extent it covers, how each side ended."""
-        from ..kind_support import branches as B
-
         first, second = B.continued_of(ds)
         kind = B.LONG.get(ds.attrs.get("bifurcation_kind"), "bifurcation")
         parts = []
@@ -218,9 +217,6 @@ def _attrs_of(name: str) -> dict:
 
 
 def _plot_curves(ds: xr.Dataset) -> Figure:
-    from ..kind_support import branches as B
-    from ..kind_support import plotting as P
-
     first, second = B.continued_of(ds)
     fig = P.Figure(figsize=(7.5, 5.5), layout="constrained")
     ax = fig.add_subplot()

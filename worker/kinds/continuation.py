@@ -16,10 +16,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from rayduff_kernels.continuation import BIFURCATION_KINDS
+from rayduff_kernels.continuation import BIFURCATION_KINDS, continue_orbit
 from rayduff_kernels.model import get_field
 from rayduff_kernels.types import RESOLVED_FLAGS, fill_value, flag_attrs
 
+from ..kind_support import branches as B
+from ..kind_support import plotting as P
 from ..kind_support.base import Variable
 from ..kind_support.orbits import STOP_REASONS, OrbitKind, flags, located_variables, pack_located, pad, values_input
 
@@ -130,8 +132,6 @@ class Continuation(OrbitKind):
         return _point_variables(name) + _bifurcation_variables(name) + located + list(_PER_BRANCH)
 
     def compute_branch(self, spec, i, seed, options):
-        from rayduff_kernels.continuation import continue_orbit
-
         own = spec.kind_inputs
         if not isinstance(seed, Exception):
             try:
@@ -204,16 +204,11 @@ class Continuation(OrbitKind):
     def findings(self, ds, overlay=None):
         """Each branch in words: where it exists and is stable, its bifurcations with their
         parameter values and multipliers, why it ended, its resolution check."""
-        from ..kind_support import branches as B
-
         parts = [B.describe_branch(b, B.family_of(ds)) for b in B.branches(ds)]
         return " ".join(parts), []
 
 
 def _plot_continuation(ds: xr.Dataset) -> Figure:
-    from ..kind_support import branches as B
-    from ..kind_support import plotting as P
-
     name = ds.attrs["parameter"]
     views = B.branches(ds)
     fig = P.Figure(figsize=(9, 6.5), layout="constrained")

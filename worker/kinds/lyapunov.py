@@ -8,12 +8,15 @@ import numpy as np
 
 from rayduff_kernels.options import ScanOptions
 
-from ..kind_support import job_attractors as JA
 from ..grid import coordinates
-from ..refinement import COMPUTED, COMPUTED_ATTRS, refined
-from ..types import CHUNK_PART
+from ..kind_support import branches as B
+from ..kind_support import job_attractors as JA
+from ..kind_support import plotting as P
+from ..kind_support import reading as R
 from ..kind_support.base import Decider, Kind, Variable
 from ..kind_support.simulation import SUBBLOCK_ALIGN, omega_dim, per_point_variables, simulate_block, simulate_points
+from ..refinement import COMPUTED, COMPUTED_ATTRS, refined
+from ..types import CHUNK_PART
 
 if TYPE_CHECKING:  # pragma: no cover  (annotations only: matplotlib is imported where a plot is drawn)
     import xarray as xr
@@ -128,9 +131,6 @@ class Lyapunov(Kind):
         bifurcation_curve job's curves over the map (:func:`worker.kind_support.plotting.draw_curves`)."""
         fig = plot_exponents(ds)
         if overlay is not None:
-            from ..kind_support import branches as B
-            from ..kind_support import plotting as P
-
             ydim, xdim = ds["lle"].dims
             ax = fig.axes[0]
             P.draw_curves(ax, B.fitting(ds, B.curves(overlay)), xdim, ydim)
@@ -141,8 +141,6 @@ class Lyapunov(Kind):
 
     def findings(self, ds, overlay=None):
         """What the map shows, in words: the shares that are regular, chaotic and escaped, and when they escape."""
-        from ..kind_support import reading as R
-
         regime = ds["regime"].values
         n = regime.size
         frac = regime_shares(regime)
@@ -179,8 +177,6 @@ def attractor_findings(ds: xr.Dataset) -> str:
     """What a map over x0, v0 says of its attractors (none where it has no catalogue): how many
     the basin holds, each with its basin fraction (with and without the sensitive points), the
     escaped and sensitive shares, and the basin metrics."""
-    from ..kind_support import reading as R
-
     cat = R.attractors(ds)
     if cat is None:
         return ""
@@ -230,8 +226,6 @@ def regime_shares(regime: np.ndarray) -> dict[str, float]:
 
 def plot_exponents(ds: xr.Dataset) -> Figure:
     """1-D: exponents over the parameter; 2-D: heat map of the largest, centred at zero."""
-    from ..kind_support import plotting as P
-
     dims = list(ds["lle"].dims)
     if len(dims) == 1:
         (dim,) = dims
@@ -256,7 +250,6 @@ def plot_exponents(ds: xr.Dataset) -> Figure:
         ax.legend(fontsize=7, loc="best")
         P.title(fig, ds, "Lyapunov exponents", exclude=dims)
         return fig
-    from ..kind_support import reading as R
 
     ydim, xdim = dims[0], dims[1]
     refined_map = P.COMPUTED in ds  # a refined map: beside it, where it was computed and where inferred

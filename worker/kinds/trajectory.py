@@ -11,8 +11,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from rayduff_kernels import trajectory
 from rayduff_kernels.trajectory import TRAJECTORY_OPTIONS
 
+from ..kind_support import plotting as P
 from ..kind_support.base import Kind, Variable, axis_attrs
 
 if TYPE_CHECKING:  # pragma: no cover  (annotations only: matplotlib is imported where a plot is drawn)
@@ -72,8 +74,6 @@ class Trajectory(Kind):
         ]
 
     def compute_block(self, spec, block, should_stop):
-        from rayduff_kernels import trajectory
-
         sl = block["case"]
         o = spec.options
         keys = ("t", "x", "v", "x_strobe", "v_strobe", "escape_time")
@@ -121,8 +121,6 @@ class Trajectory(Kind):
 
 def _plot_trajectory(ds: xr.Dataset) -> Figure:
     """Phase portraits (v against x), one per case, stroboscopic points on top."""
-    from ..kind_support import plotting as P
-
     ncase = ds.sizes.get("case", 1)
     ncol = min(ncase, 4) or 1
     nrow = max(1, math.ceil(ncase / ncol))
