@@ -1,13 +1,16 @@
-"""A scan kind defined in this one file is validated, planned, computed, served and plotted by the
-live service, with no other file edited (issue 14: "a kind is one place").
+"""A scan kind defined in this one file and declared by one entry point is validated, planned,
+computed, served and plotted by the live service, with no other file edited (issue 14: "a kind
+is one place"; issue 21: found through the ``rayduff.kinds`` entry-point group).
 
 The kind, ``linear_response``, is the closed-form stationary amplitude of the linearised
 oscillator, A = F / sqrt((gamma - Omega^2)^2 + (eps*mu*Omega)^2), over one or two parameters,
 times an option of its own (``gain``); a stage task of its own, run once every chunk is done,
 reads them all back and writes their largest value (a job-level reduce, as an attractor
-catalogue's merge is). A server is started whose environment names this module
-in ``RAYDUFF_KIND_MODULES`` (the kind registry imports it, in the service and in every dask
-worker), and the test drives it over HTTP like any client.
+catalogue's merge is). It is installed the way any distribution declares a kind: a
+``*.dist-info`` folder (``METADATA`` and ``entry_points.txt``, ``linear_response =
+test_toy_kind:LinearResponse``) on the import path, of this process and of a server started
+for the test (the kind registry reads the group in the service and in every dask worker), and
+the test drives that server over HTTP like any client.
 """
 
 from __future__ import annotations
@@ -19,8 +22,12 @@ import numpy as np
 import pytest
 import xarray as xr
 
+from conftest import REPO, ServerProcess, run_job
 from rayduff_kernels.model import FIELD_NAMES
+from worker.grid import grid_points
+from worker.kind_support import plotting as P
 from worker.kind_support.base import Kind, Option, Variable
+from worker.registry import ENTRY_POINT_GROUP, KINDS, entry_point_kinds
 from worker.types import StageTask
 
 pytestmark = pytest.mark.timeout(300)
@@ -52,8 +59,6 @@ class LinearResponse(Kind):
         return 1
 
     def compute_block(self, spec, block, should_stop):
-        from worker.grid import grid_points
-
         shape, points = grid_points(spec, block)
         p = {**spec.fixed, **points}
         eps, mu, gamma, F, W = (np.asarray(p[k], dtype=float) for k in ("eps", "mu", "gamma", "F", "Omega"))
@@ -61,8 +66,6 @@ class LinearResponse(Kind):
         return {"A": np.broadcast_to(A, (int(np.prod(shape)),)).reshape(shape)}  # A_max: the stage task's
 
     def plot(self, ds):
-        from worker.kind_support import plotting as P
-
         fig = P.Figure(figsize=(6, 4), layout="constrained")
         ax = fig.add_subplot()
         dim = ds["A"].dims[0]
@@ -72,22 +75,35 @@ class LinearResponse(Kind):
         return fig
 
 
-#: What the kind registry takes from this module.
-KINDS = (LinearResponse(),)
+def install_entry_point(folder) -> str:
+    """A distribution declaring this module's kind in the group ``rayduff.kinds``, written as a
+    ``dist-info`` folder into ``folder`` (what ``pip install`` would leave there); ``folder``, to
+    put on the import path."""
+    info = folder / "rayduff_toy_kind-0.1.dist-info"
+    info.mkdir(parents=True)
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: rayduff-toy-kind\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text(f"[{ENTRY_POINT_GROUP}]\nlinear_response = test_toy_kind:LinearResponse\n")
+    return str(folder)
 
 
 @pytest.fixture(scope="module")
 def toy_server(tmp_path_factory):
-    from conftest import REPO, ServerProcess
-
+    site = install_entry_point(tmp_path_factory.mktemp("toy_site"))
     tests = str(REPO / "tests")
-    env = {"RAYDUFF_KIND_MODULES": "test_toy_kind",
-           "PYTHONPATH": os.pathsep.join(filter(None, [tests, os.environ.get("PYTHONPATH")]))}
+    env = {"PYTHONPATH": os.pathsep.join(filter(None, [site, tests, os.environ.get("PYTHONPATH")]))}
     server = ServerProcess(tmp_path_factory.mktemp("toy") / "data", env=env).start()
     try:
         yield server.url
     finally:
         server.stop()
+
+
+def test_the_entry_point_names_the_toy_kind(tmp_path, monkeypatch):
+    assert "linear_response" not in KINDS  # not installed in this process: nothing but the entry point adds it
+    assert not [k for k in entry_point_kinds() if k.name == "linear_response"]
+    monkeypatch.syspath_prepend(install_entry_point(tmp_path))
+    found = [k for k in entry_point_kinds() if k.name == "linear_response"]
+    assert len(found) == 1 and type(found[0]) is LinearResponse and found[0].extra_options == (GAIN,)
 
 
 def test_the_toy_kind_is_a_process(toy_server):
@@ -107,8 +123,6 @@ def test_the_toy_kind_is_validated(toy_server):
 
 
 def test_the_toy_kind_is_planned_computed_served_and_plotted(toy_server):
-    from conftest import run_job
-
     F = np.linspace(0.1, 1.0, 7)
     W = np.linspace(0.5, 1.5, 300)  # 2100 points: several chunks (default 1/8 of the grid)
     job = run_job(toy_server, "linear_response", {
