@@ -66,7 +66,7 @@ def test_dismissed_job_writes_nothing(tmp_path):
 
 
 def test_stops_at_block_boundary(tmp_path, monkeypatch):
-    from worker.kinds import simulation
+    from worker.kind_support import simulation
 
     n = 4 * simulation.SUBBLOCK_POINTS
     spec = ScanSpec.parse("lyapunov", {"axes": {"F": {"start": 0, "stop": 1, "num": n}},
@@ -101,7 +101,7 @@ def test_valid_store_key(key, ok):
 def test_reserved_fill_values_are_never_a_code():
     """Every integer dtype the kinds store has a fill value no regime, flag or period takes."""
     from rayduff_kernels.types import FILL_VALUES, MAX_PERIOD, REGIME_FLAGS, RESOLVED_FLAGS, Regime, fill_value
-    from worker.kinds import KINDS
+    from worker.registry import KINDS
 
     assert np.isnan(fill_value("float64"))
     assert fill_value("int8") not in {int(r) for r in Regime} | set(RESOLVED_FLAGS["flag_values"]) | {0, 1}

@@ -28,7 +28,7 @@ from service.outputs import OUTPUTS, TRANSMISSION
 from service.problems import Problem, from_input_error, invalid_input
 from service.result_cache import cache_key, serve_from_cache, wants_fresh
 from service.schemas import Link, ProcessList, ProcessSummary, StatusInfo, execute_model, problem_responses
-from worker.kinds import KINDS
+from worker.registry import KINDS
 from worker.planning import plan
 from worker.spec import LimitExceeded, ScanSpec, input_keys
 from worker.template import estimate_bytes
@@ -163,7 +163,7 @@ def create_job(request: Request, kind: str, inputs: Any,
 
 def _finished_job(request: Request, loc: tuple, job_id: Any):
     """The dataset of the successful job ``job_id`` that an input names (at ``loc``), for
-    :meth:`worker.kinds.base.Kind.check_references`; an :class:`InputError` at ``loc`` if there
+    :meth:`worker.kind_support.base.Kind.check_references`; an :class:`InputError` at ``loc`` if there
     is no such job or it has not (yet) succeeded."""
     st = state(request)
     job = st.ledger.get(job_id) if isinstance(job_id, str) else None
