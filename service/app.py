@@ -68,8 +68,8 @@ def create_app(settings: Settings | None = None, *, executor: Executor | None = 
     ledger.add_listener(app.state.rayduff.events.notify)
     problems.install(app)
     app.add_middleware(BodyLimit, max_bytes=settings.max_request_bytes)
-    if settings.token:  # outermost: nothing is read or routed for a request without the token
-        app.add_middleware(BearerAuth, token=settings.token)
+    if settings.token is not None:  # outermost: nothing is read or routed for a request without the token
+        app.add_middleware(BearerAuth, token=settings.token.get_secret_value())
         document_bearer(app)
     for router in ROUTERS:
         app.include_router(router)

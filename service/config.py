@@ -2,53 +2,99 @@
 
 Precedence: command-line flag > environment variable > default. :func:`Settings.from_env`
 reads the environment; :meth:`Settings.with_overrides` applies flags (``None`` = not given).
+
+The settings are a pydantic-settings model: the library reads the ``RAYDUFF_*`` variables
+(empty ones count as not set) and converts and bounds each value; this module only words its
+refusal, one ``<name>: <reason>`` per bad setting (:class:`SettingsError`), because a container
+log shows that line and nothing else. Secrets (the token, the storage options that may hold
+object-store credentials) are :class:`~pydantic.SecretStr`: no repr, log or error shows them.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import os
-from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Mapping, get_args
 
-__all__ = ["Settings", "ENV_PREFIX"]
+from annotated_types import Ge, Le
+from pydantic import Field, SecretStr, ValidationError, field_validator
+from pydantic.fields import FieldInfo
+from pydantic_settings import BaseSettings, EnvSettingsSource, SettingsConfigDict
+from pydantic_settings.sources.utils import parse_env_vars
+
+__all__ = ["Settings", "SettingsError", "ENV_PREFIX"]
 
 ENV_PREFIX = "RAYDUFF_"
 
 
-def _meta(env: str, help: str):
-    return {"env": ENV_PREFIX + env, "help": help}
+class SettingsError(ValueError):
+    """Bad settings: ``problems`` lists ``(name, reason)``, one a bad setting; the message is one
+    line (``workers: must be >= 1``, several joined by ``; ``), which ``rayduff serve`` prints."""
+
+    def __init__(self, problems: list[tuple[str, str]]):
+        self.problems = problems
+        super().__init__("; ".join(f"{name}: {reason}" for name, reason in problems))
 
 
-@dataclass(frozen=True)
-class Settings:
-    data_dir: str = field(default="./rayduff-data", metadata=_meta("DATA_DIR", "folder of the ledger (and of the stores unless --store-root)"))
-    store_root: str | None = field(default=None, metadata=_meta("STORE_ROOT", "where job stores go: a path or fsspec URL (default DATA_DIR/jobs)"))
-    host: str = field(default="127.0.0.1", metadata=_meta("HOST", "interface the API binds to"))
-    port: int = field(default=8000, metadata=_meta("PORT", "API port"))
-    scheduler: str | None = field(default=None, metadata=_meta("SCHEDULER", "address of an existing dask scheduler (tcp://HOST:8786); default: an embedded LocalCluster"))
-    workers: int = field(default=2, metadata=_meta("WORKERS", "worker processes of the embedded LocalCluster"))
-    threads_per_worker: int = field(default=1, metadata=_meta("THREADS_PER_WORKER", "threads per embedded worker process"))
-    worker_nice: int = field(default=10, metadata=_meta(
-        "WORKER_NICE", "CPU niceness (0..19) the dask worker processes are lowered to, so that on a machine they "
+class Settings(BaseSettings):
+    # hide_input_in_errors: a refused secret stays out of pydantic's own error text as well
+    model_config = SettingsConfigDict(env_prefix=ENV_PREFIX, env_ignore_empty=True, frozen=True, extra="forbid",
+                                      hide_input_in_errors=True)
+
+    data_dir: str = Field("./rayduff-data", description="folder of the ledger (and of the stores unless --store-root)")
+    store_root: str | None = Field(None, description="where job stores go: a path or fsspec URL (default DATA_DIR/jobs)")
+    host: str = Field("127.0.0.1", description="interface the API binds to")
+    port: int = Field(8000, ge=0, le=65535, description="API port")
+    scheduler: str | None = Field(None, description="address of an existing dask scheduler (tcp://HOST:8786); default: "
+                                                    "an embedded LocalCluster")
+    workers: int = Field(2, ge=1, description="worker processes of the embedded LocalCluster")
+    threads_per_worker: int = Field(1, ge=1, description="threads per embedded worker process")
+    worker_nice: int = Field(10, ge=0, le=19, description=(
+        "CPU niceness (0..19) the dask worker processes are lowered to, so that on a machine they "
         "share with the API a status request gets a core at once; 0 leaves them as they are (applied by a "
         "worker plugin to every worker of the cluster, embedded or at --scheduler)"))
-    max_points: int = field(default=1_000_000, metadata=_meta("MAX_POINTS", "most grid points (trajectories) per job"))
-    max_result_bytes: int = field(default=4 * 2**30, metadata=_meta("MAX_RESULT_BYTES", "largest result dataset of one job, in bytes"))
-    max_queued_jobs: int = field(default=100, metadata=_meta("MAX_QUEUED_JOBS", "most jobs accepted or running at once"))
-    max_request_bytes: int = field(default=1_000_000, metadata=_meta("MAX_REQUEST_BYTES", "largest request body, in bytes"))
-    chunk_retries: int = field(default=2, metadata=_meta("CHUNK_RETRIES", "times a failing chunk task is retried before its job fails"))
-    log_level: str = field(default="info", metadata=_meta("LOG_LEVEL", "log level (debug, info, warning, error)"))
-    storage_options: str | None = field(default=None, repr=False, metadata=_meta(
-        "STORAGE_OPTIONS", "fsspec storage options of STORE_ROOT, as a JSON object (for s3://: "
+    max_points: int = Field(1_000_000, ge=1, description="most grid points (trajectories) per job")
+    max_result_bytes: int = Field(4 * 2**30, ge=1, description="largest result dataset of one job, in bytes")
+    max_queued_jobs: int = Field(100, ge=1, description="most jobs accepted or running at once")
+    max_request_bytes: int = Field(1_000_000, ge=1, description="largest request body, in bytes")
+    chunk_retries: int = Field(2, ge=0, description="times a failing chunk task is retried before its job fails")
+    log_level: str = Field("info", description="log level (debug, info, warning, error)")
+    storage_options: SecretStr | None = Field(None, description=(
+        "fsspec storage options of STORE_ROOT, as a JSON object (for s3://: "
         '{"endpoint_url": "http://127.0.0.1:9000"}, "key", "secret", ...); credentials may instead come '
         "from the standard AWS_* environment variables (AWS_ACCESS_KEY_ID, AWS_SECRET_ACCESS_KEY, "
         "AWS_ENDPOINT_URL), read by s3fs in the service and in every worker"))
-    token: str | None = field(default=None, repr=False, metadata=_meta(
-        "TOKEN", "bearer token: when set, every request but GET /health needs 'Authorization: Bearer TOKEN' "
+    token: SecretStr | None = Field(None, description=(
+        "bearer token: when set, every request but GET /health needs 'Authorization: Bearer TOKEN' "
         "(401 otherwise); when not set, keep --host on loopback"))
+
+    @field_validator("storage_options")
+    @classmethod
+    def _json_object(cls, value: SecretStr | None) -> SecretStr | None:
+        if value is not None:
+            try:
+                opts = json.loads(value.get_secret_value())
+            except ValueError as exc:
+                raise ValueError(f"not JSON: {exc}") from None
+            if not isinstance(opts, dict):
+                raise ValueError("must be a JSON object")
+        return value
+
+    @field_validator("token")
+    @classmethod
+    def _token_rule(cls, value: SecretStr | None) -> SecretStr | None:
+        secret = value.get_secret_value() if value is not None else None
+        if secret is not None and (len(secret) < 8 or any(c.isspace() for c in secret)):
+            raise ValueError("must be at least 8 characters, without spaces")
+        return value
+
+    @classmethod
+    def settings_customise_sources(cls, settings_cls, init_settings, env_settings, dotenv_settings,
+                                   file_secret_settings):
+        # Settings(...) takes its values as given, as the dataclass before it did: the
+        # environment is read by from_env alone, so a test's mapping is the whole environment
+        return (init_settings,)
 
     # ------------------------------------------------------------------ derived
     @property
@@ -58,7 +104,7 @@ class Settings:
     @property
     def storage_options_dict(self) -> dict[str, Any]:
         """:attr:`storage_options` parsed (``{}`` when not set)."""
-        return dict(json.loads(self.storage_options)) if self.storage_options else {}
+        return dict(json.loads(self.storage_options.get_secret_value())) if self.storage_options else {}
 
     @property
     def stores(self) -> str:
@@ -70,61 +116,86 @@ class Settings:
     # ------------------------------------------------------------------ construction
     @classmethod
     def from_env(cls, environ: Mapping[str, str] | None = None, **overrides: Any) -> "Settings":
-        environ = os.environ if environ is None else environ
-        values: dict[str, Any] = {}
-        for f in fields(cls):
-            raw = environ.get(f.metadata["env"])
-            if raw is not None and raw != "":
-                values[f.name] = _convert(f, raw)
-        s = cls(**values)
-        return s.with_overrides(**overrides)
+        """The settings of ``environ`` (default ``os.environ``) with ``overrides`` (flags) over them."""
+        from_environment = _Environment(cls, os.environ if environ is None else environ)()
+        return cls._build(from_environment, _given(cls, overrides), from_environment)
 
     def with_overrides(self, **overrides: Any) -> "Settings":
-        given = {k: v for k, v in overrides.items() if v is not None}
-        unknown = set(given) - {f.name for f in fields(self)}
-        if unknown:
-            raise TypeError(f"unknown settings: {', '.join(sorted(unknown))}")
-        s = dataclasses.replace(self, **given)
-        s.validate()
-        return s
+        current = {name: getattr(self, name) for name in type(self).model_fields}
+        return self._build(current, _given(type(self), overrides), {})
 
-    def validate(self) -> None:
-        for name in ("workers", "threads_per_worker", "max_points", "max_result_bytes", "max_queued_jobs", "max_request_bytes"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name}: must be >= 1")
-        if not 0 <= self.worker_nice <= 19:
-            raise ValueError("worker_nice: must be in 0..19")
-        if self.chunk_retries < 0:
-            raise ValueError("chunk_retries: must be >= 0")
-        if not 0 <= self.port <= 65535:
-            raise ValueError("port: must be in 0..65535")
-        if self.storage_options:
-            try:
-                opts = json.loads(self.storage_options)
-            except ValueError as exc:
-                raise ValueError(f"storage_options: not JSON: {exc}") from None
-            if not isinstance(opts, dict):
-                raise ValueError("storage_options: must be a JSON object")
-        if self.token is not None and (len(self.token) < 8 or any(c.isspace() for c in self.token)):
-            raise ValueError("token: must be at least 8 characters, without spaces")
+    @classmethod
+    def _build(cls, base: dict[str, Any], given: dict[str, Any], from_environment: Mapping[str, str]) -> "Settings":
+        values = {**base, **given}
+        try:
+            return cls(**values)
+        except ValidationError as exc:
+            env_raw = {k: v for k, v in from_environment.items() if k not in given}
+            raise SettingsError(_problems(cls, exc, env_raw)) from None
 
     @classmethod
     def describe(cls) -> dict[str, dict[str, Any]]:
         """Name → {env, help, default, type}: what the CLI builds its flags from."""
-        out = {}
-        for f in fields(cls):
-            out[f.name] = {**f.metadata, "default": f.default, "type": _base_type(f)}
-        return out
+        return {name: {"env": ENV_PREFIX + name.upper(), "help": info.description, "default": info.default,
+                       "type": _flag_type(info)}
+                for name, info in cls.model_fields.items()}
 
 
-def _base_type(f) -> type:
-    """``int`` for an integer setting, else ``str`` (the annotations are strings here)."""
-    return int if "int" in str(f.type) else str
+class _Environment(EnvSettingsSource):
+    """The library's reading of ``RAYDUFF_*`` variables, from a given mapping instead of
+    ``os.environ`` (the hook its own dotenv source overrides)."""
+
+    def __init__(self, settings_cls: type[BaseSettings], environ: Mapping[str, str]):
+        self._environ = environ
+        super().__init__(settings_cls)
+
+    def _load_env_vars(self) -> Mapping[str, str | None]:
+        return parse_env_vars(self._environ, self.case_sensitive, self.env_ignore_empty, self.env_parse_none_str)
 
 
-def _convert(f, raw: str):
-    typ = _base_type(f)
-    try:
-        return typ(raw)
-    except ValueError:
-        raise ValueError(f"{f.metadata['env']}: must be {'an integer' if typ is int else 'a string'}, got {raw!r}") from None
+def _given(cls: type[Settings], overrides: Mapping[str, Any]) -> dict[str, Any]:
+    given = {k: v for k, v in overrides.items() if v is not None}
+    unknown = set(given) - set(cls.model_fields)
+    if unknown:
+        raise TypeError(f"unknown settings: {', '.join(sorted(unknown))}")
+    return given
+
+
+def _flag_type(info: FieldInfo) -> type:
+    """``int`` for an integer setting, else ``str`` (a secret is given as its text)."""
+    types = [t for t in get_args(info.annotation) if t is not type(None)] or [info.annotation]
+    return int if types[0] is int else str
+
+
+def _problems(cls: type[Settings], exc: ValidationError, env_raw: Mapping[str, str]) -> list[tuple[str, str]]:
+    """One ``(name, reason)`` per bad setting. A value read from the environment that is not of
+    the setting's type at all is named by its variable (``RAYDUFF_WORKERS: must be an
+    integer``): that text is the user's; a rule broken names the setting (``workers: must be >= 1``)."""
+    out: dict[str, str] = {}
+    seen: set[str] = set()
+    for err in exc.errors():
+        name = str(err["loc"][0])
+        if name in seen:  # one reason a setting: pydantic may list several for a union
+            continue
+        seen.add(name)
+        info = cls.model_fields[name]
+        kind = err["type"]
+        if kind == "value_error":
+            out[name] = str(err["ctx"]["error"])
+        elif kind in ("greater_than_equal", "less_than_equal"):
+            out[name] = _bounds(info)
+        else:  # not of the setting's type
+            secret = SecretStr in get_args(info.annotation)
+            wanted = "an integer" if _flag_type(info) is int else "a string"
+            raw = env_raw.get(name, err.get("input"))
+            shown = "" if secret else f", got {raw!r}"
+            out[ENV_PREFIX + name.upper() if name in env_raw else name] = f"must be {wanted}{shown}"
+    return list(out.items())
+
+
+def _bounds(info: FieldInfo) -> str:
+    lo = next((m.ge for m in info.metadata if isinstance(m, Ge)), None)
+    hi = next((m.le for m in info.metadata if isinstance(m, Le)), None)
+    if lo is not None and hi is not None:
+        return f"must be in {lo}..{hi}"
+    return f"must be >= {lo}" if lo is not None else f"must be <= {hi}"

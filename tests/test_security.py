@@ -128,11 +128,14 @@ def test_token_setting_is_validated_and_not_in_repr():
     from service.config import Settings
 
     s = Settings.from_env({"RAYDUFF_TOKEN": "s3cr3t-value"})
-    assert s.token == "s3cr3t-value" and "s3cr3t" not in repr(s)
-    assert Settings.from_env({}, token="flag-wins-here").token == "flag-wins-here"
+    assert s.token.get_secret_value() == "s3cr3t-value"
+    assert "s3cr3t" not in repr(s) and "s3cr3t" not in str(s) and "s3cr3t" not in repr(s.model_dump())
+    assert Settings.from_env({}, token="flag-wins-here").token.get_secret_value() == "flag-wins-here"
     for bad in ("short", "has a space in it"):
-        with pytest.raises(ValueError, match="token"):
+        with pytest.raises(ValueError, match="token") as refused:
             Settings.from_env({"RAYDUFF_TOKEN": bad})
+        # the refusal names the setting, never the value (nor does pydantic's error behind it)
+        assert bad not in str(refused.value) and bad not in str(refused.value.__context__)
 
 
 def test_no_token_binds_loopback_and_says_so(live_server, live_server_process):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from rayduff.cli import build_parser
-from service.config import Settings
+from service.config import Settings, SettingsError
 
 
 def test_defaults_env_and_flags():
@@ -32,3 +32,36 @@ def test_serve_flags_cover_every_setting():
     for name in Settings.describe():
         assert hasattr(args, name)
     assert args.max_queued_jobs is None  # not given: the environment or the default decides
+
+
+@pytest.mark.parametrize("env, overrides, line", [
+    # an integer that is no integer: named by the variable whose text it is
+    ({"RAYDUFF_PORT": "80.5"}, {}, "RAYDUFF_PORT: must be an integer, got '80.5'"),
+    ({}, {"max_points": "many"}, "max_points: must be an integer, got 'many'"),
+    # integer ranges: named by the setting, with the range
+    ({"RAYDUFF_WORKER_NICE": "20"}, {}, "worker_nice: must be in 0..19"),
+    ({}, {"chunk_retries": -1}, "chunk_retries: must be >= 0"),
+    # a secret: the rule, never the value
+    ({"RAYDUFF_TOKEN": "tiny"}, {}, "token: must be at least 8 characters, without spaces"),
+    ({"RAYDUFF_STORAGE_OPTIONS": '["secret-key"]'}, {}, "storage_options: must be a JSON object"),
+    # every bad setting, each once, on one line
+    ({"RAYDUFF_WORKERS": "0", "RAYDUFF_PORT": "x"}, {"token": "a b c d e f"},
+     "RAYDUFF_PORT: must be an integer, got 'x'; workers: must be >= 1; token: must be at least 8 characters, "
+     "without spaces"),
+])
+def test_a_bad_setting_names_itself_and_the_reason(env, overrides, line):
+    with pytest.raises(SettingsError) as refused:
+        Settings.from_env(env, **overrides)
+    assert str(refused.value) == line
+    assert "secret-key" not in str(refused.value) and "tiny" not in str(refused.value)
+
+
+def test_secrets_stay_out_of_repr_and_flags_are_typed():
+    s = Settings.from_env({"RAYDUFF_STORAGE_OPTIONS": '{"key": "AKIA-secret"}', "RAYDUFF_TOKEN": "t0ken-value"})
+    assert "AKIA" not in repr(s) and "t0ken" not in repr(s)
+    assert s.storage_options_dict == {"key": "AKIA-secret"} and s.token.get_secret_value() == "t0ken-value"
+    described = Settings.describe()
+    assert described["port"]["type"] is int and described["token"]["type"] is str
+    assert described["worker_nice"]["env"] == "RAYDUFF_WORKER_NICE" and described["workers"]["default"] == 2
+    with pytest.raises(TypeError, match="unknown settings: bogus"):
+        Settings.from_env({}, bogus=1)
