@@ -80,12 +80,13 @@ def validate_axis(params: Mapping, axis: str, values, *, what: str) -> tuple[np.
     params = dict(params or {})
     field = get_field(axis)
     if field.name in ("x0", "v0"):
-        raise InputError((field.name,), f"{what} does not take an initial condition as its axis", quote=True)
+        raise InputError((field.name,), f"{what} does not take an initial condition as its axis", code="not_allowed",
+                         quote=True)
     fixed = {get_field(k).name: v for k, v in params.items()}
     if len(fixed) != len(params):
-        raise InputError(("lambda",), "given twice (as 'lambda' and 'lam')", quote=True)
+        raise InputError(("lambda",), "given twice (as 'lambda' and 'lam')", code="conflict", quote=True)
     if field.name in fixed:
-        raise InputError((field.name,), "given both as the axis and as a fixed parameter", quote=True)
+        raise InputError((field.name,), "given both as the axis and as a fixed parameter", code="conflict", quote=True)
     for name, value in fixed.items():
         if np.ndim(value) != 0:
             raise InputError((name,), "fixed parameters must be scalars (only the axis varies)", quote=True)

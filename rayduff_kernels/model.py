@@ -121,7 +121,8 @@ def get_field(name: str) -> Parameter:
     try:
         return _BY_NAME[public_name(name)]
     except KeyError:
-        raise InputError((name,), f"unknown parameter; known are {', '.join(FIELD_NAMES)}", quote=True) from None
+        raise InputError((name,), f"unknown parameter; known are {', '.join(FIELD_NAMES)}", code="unknown_name",
+                         quote=True) from None
 
 
 def resolve_fields(values: Mapping[str, object] | None = None) -> tuple[tuple[int, ...], np.ndarray]:
@@ -140,13 +141,13 @@ def resolve_fields(values: Mapping[str, object] | None = None) -> tuple[tuple[in
     for key, value in values.items():
         field = get_field(key)
         if field.name in arrays:
-            raise InputError((field.name,), "given twice (as 'lambda' and 'lam')", quote=True)
+            raise InputError((field.name,), "given twice (as 'lambda' and 'lam')", code="conflict", quote=True)
         arrays[field.name] = check_array(field.option, value)
     try:
         shape = np.broadcast_shapes(*(a.shape for a in arrays.values())) if arrays else ()
     except ValueError:
         shapes = ", ".join(f"{k}{a.shape}" for k, a in arrays.items())
-        raise InputError(("parameters",), f"shapes do not broadcast together: {shapes}") from None
+        raise InputError(("parameters",), f"shapes do not broadcast together: {shapes}", code="conflict") from None
     n = math.prod(shape)
     table = np.empty((len(FIELDS), n), dtype=np.float64)
     for i, field in enumerate(FIELDS):

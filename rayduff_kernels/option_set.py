@@ -66,7 +66,8 @@ class OptionSet:
         known = cls.options()
         unknown = sorted(set(values) - set(known))
         if unknown:
-            raise InputError((unknown[0],), f"unknown option; known are {', '.join(sorted(known))}", quote=True)
+            raise InputError((unknown[0],), f"unknown option; known are {', '.join(sorted(known))}", code="unknown_name",
+                             quote=True)
         return cls(**values)
 
     @classmethod

@@ -204,4 +204,5 @@ class ScanOptions(OptionSet):
 
     def check_together(self) -> None:
         if self.samples > self.periods:
-            raise InputError(("samples",), f"must be <= periods ({self.periods}), got {self.samples}", quote=True)
+            raise InputError(("samples",), f"must be <= periods ({self.periods}), got {self.samples}", code="out_of_range",
+                             quote=True)

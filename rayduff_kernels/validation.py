@@ -7,9 +7,11 @@ kernels, of a scan kind, or a keyword of a kernel function) or as a model
 (:meth:`Option.json_schema`), so the schema and the checks cannot drift apart.
 
 A failed check raises :class:`InputError`, a ``ValueError`` that keeps the *location* of the
-offending input as a tuple (``("options", "samples")``, ``("axes", "F", "values", 1)``). A
-caller that nests the input under its own name prefixes the location
-(:meth:`InputError.within`); nothing ever parses a location back out of a message.
+offending input as a tuple (``("options", "samples")``, ``("axes", "F", "values", 1)``) and
+what is wrong as a *code* from the closed set :data:`ErrorCode`, which the HTTP layer passes on
+so that clients branch on it, not on the wording. A caller that nests the input under its own
+name prefixes the location (:meth:`InputError.within`); nothing ever parses a location back
+out of a message.
 
 DESIGN CHOICE: the error renders as ``"<location>: <message>"``, with a location of one name
 quoted (``'F': must be finite ...``) where the caller is the kernels' Python API, whose inputs
@@ -22,16 +24,39 @@ from __future__ import annotations
 import math
 import numbers
 from dataclasses import dataclass, replace
-from typing import Any, Iterable, Literal, Mapping, Sequence
+from typing import Any, ClassVar, Iterable, Literal, Mapping, Sequence, get_args
 
 import numpy as np
 
-__all__ = ["InputError", "Loc", "Option", "OptionType", "check_array", "check_options", "render_loc"]
+__all__ = ["ERROR_CODES", "ErrorCode", "InputError", "Loc", "Option", "OptionType", "check_array", "check_code",
+           "check_options", "render_loc"]
 
 #: A location inside an input document: member names and list indices, outermost first.
 Loc = tuple["str | int", ...]
 
 OptionType = Literal["integer", "number", "string", "boolean"]
+
+#: What is wrong with an input, for a program to branch on (the message is for people):
+#: ``invalid_value``: not of the type, form or shape the input takes (the default);
+#: ``out_of_range``: a number or a count outside its bounds (bounds set by another input included);
+#: ``unknown_name``: a name (member, option, parameter, kind, input) that is not known;
+#: ``not_allowed``: a known name or value this kind or place does not take;
+#: ``missing``: a required member is absent;
+#: ``conflict``: inputs that contradict each other (given twice, in two forms, not matching);
+#: ``too_large``: more than this service's limits (HTTP 413);
+#: ``not_found``: a job the input names does not exist;
+#: ``not_ready``: a job the input names has not (yet) succeeded.
+ErrorCode = Literal["invalid_value", "out_of_range", "unknown_name", "not_allowed", "missing", "conflict",
+                    "too_large", "not_found", "not_ready"]
+ERROR_CODES: frozenset[str] = frozenset(get_args(ErrorCode))
+
+
+def check_code(code: Any) -> ErrorCode:
+    """``code`` if it is one of :data:`ERROR_CODES`; ``TypeError`` otherwise (a programming
+    error, as a call outside the ``Literal`` is to a type checker)."""
+    if code not in ERROR_CODES:
+        raise TypeError(f"error code {code!r} is not one of {', '.join(sorted(ERROR_CODES))}")
+    return code
 
 
 def render_loc(loc: Loc, *, quote: bool = False) -> str:
@@ -49,16 +74,26 @@ def render_loc(loc: Loc, *, quote: bool = False) -> str:
 
 
 class InputError(ValueError):
-    """An input that does not fit: where it is (``loc``) and why (``message``).
+    """An input that does not fit: where it is (``loc``), why (``message``) and what kind of
+    misfit (``code``, one of :data:`ErrorCode`).
 
+    ``code`` defaults to ``"missing"`` with ``missing``, else to the class's
+    :attr:`default_code` (``invalid_value``; a subclass names its own): most refusals are of a
+    value's type or form, and their raise sites need not say so.
     ``missing``: the last element of ``loc`` names a member that is absent; the error then
     concerns the object that lacks it (:attr:`field_loc`), which is what an HTTP problem
     names as its ``field`` (a missing member is not a part of the request).
     ``quote``: render a one-name location quoted (the kernels' Python API)."""
 
-    def __init__(self, loc: Sequence[str | int], message: str, *, missing: bool = False, quote: bool = False):
+    default_code: ClassVar[ErrorCode] = "invalid_value"
+
+    def __init__(self, loc: Sequence[str | int], message: str, *, code: ErrorCode | None = None,
+                 missing: bool = False, quote: bool = False):
         self.loc: Loc = tuple(loc)
         self.message = message
+        if code is None:
+            code = "missing" if missing else self.default_code
+        self.code: ErrorCode = check_code(code)
         self.missing = missing
         self.quote = quote
         super().__init__(str(self))
@@ -74,14 +109,14 @@ class InputError(ValueError):
 
     def within(self, *prefix: str | int) -> "InputError":
         """The same error located inside ``prefix`` (rendered dotted)."""
-        return InputError(tuple(prefix) + self.loc, self.message, missing=self.missing)
+        return InputError(tuple(prefix) + self.loc, self.message, code=self.code, missing=self.missing)
 
     def __reduce__(self):  # picklable across processes (dask)
-        return (_rebuild, (self.loc, self.message, self.missing, self.quote))
+        return (_rebuild, (self.loc, self.message, self.code, self.missing, self.quote))
 
 
-def _rebuild(loc, message, missing, quote):
-    return InputError(loc, message, missing=missing, quote=quote)
+def _rebuild(loc, message, code, missing, quote):
+    return InputError(loc, message, code=code, missing=missing, quote=quote)
 
 
 def _is_int(value: Any) -> bool:
@@ -124,8 +159,8 @@ class Option:
             loc, quote = (self.name,), True if quote is None else quote
         loc = tuple(loc)
 
-        def fail(message: str):
-            raise InputError(loc, message, quote=bool(quote))
+        def fail(message: str, code: ErrorCode = "invalid_value"):
+            raise InputError(loc, message, code=code, quote=bool(quote))
 
         if self.type == "boolean":
             if not isinstance(value, (bool, np.bool_)):
@@ -149,7 +184,7 @@ class Option:
                 fail("must be finite (got NaN or infinity)")
         bound = self._bound_message(value)
         if bound:
-            fail(f"{bound}, got {value!r}")
+            fail(f"{bound}, got {value!r}", "out_of_range")
         return value
 
     def _bound_message(self, value: float) -> str | None:
@@ -205,7 +240,7 @@ def check_array(option: Option, value: Any, loc: Sequence[str | int] | None = No
         raise InputError(loc, "must be finite (got NaN or infinity)", quote=bool(quote))
     bad = _violations(option, arr)
     if bad is not None:
-        raise InputError(loc, bad, quote=bool(quote))
+        raise InputError(loc, bad, code="out_of_range", quote=bool(quote))
     return arr
 
 

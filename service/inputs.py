@@ -57,7 +57,8 @@ def form_of(value: Any) -> InputForm:
 def _members(name: str, value: Mapping, allowed: tuple[str, ...], what: str) -> None:
     for member in value:
         if member not in allowed:
-            raise InputError(("inputs", name, member), f"unknown member of {what}; known are {', '.join(allowed)}")
+            raise InputError(("inputs", name, member), f"unknown member of {what}; known are {', '.join(allowed)}",
+                             code="unknown_name")
 
 
 def unwrap(inputs: Any, fetch: Fetch, keys: tuple[str, ...] = INPUT_KEYS) -> tuple[Any, dict[str, InputForm]]:
@@ -105,7 +106,7 @@ def locate(error: InputError, forms: Mapping[str, InputForm]) -> InputError:
         return error
     if loc and forms.get(loc[0]) == "qualified":
         loc = (loc[0], "value", *loc[1:])
-    return InputError(("inputs", *loc), error.message, missing=error.missing)
+    return InputError(("inputs", *loc), error.message, code=error.code, missing=error.missing)
 
 
 # ---------------------------------------------------------------------- JSON schemas

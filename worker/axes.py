@@ -41,9 +41,10 @@ def _form(name: str, spec: Mapping[str, Any]) -> str:
         return "range"
     extra = sorted(keys - set(_RANGE_KEYS) - set(_VALUES_KEYS))
     if extra:
-        raise InputError(_loc(name, extra[0]), "unknown key; an axis is {start, stop, num} or {values}")
+        raise InputError(_loc(name, extra[0]), "unknown key; an axis is {start, stop, num} or {values}",
+                         code="unknown_name")
     if "values" in keys:
-        raise InputError(_loc(name), "give either values or start, stop and num, not both")
+        raise InputError(_loc(name), "give either values or start, stop and num, not both", code="conflict")
     missing = [k for k in _RANGE_KEYS if k not in keys]
     raise InputError(_loc(name, missing[0]), "required", missing=True)
 
@@ -60,7 +61,7 @@ def axis_length(name: str, spec: Any) -> int:
         if not isinstance(values, (list, tuple)):
             raise InputError(_loc(name, "values"), "must be a list of numbers")
         if len(values) < 1:
-            raise InputError(_loc(name, "values"), "must hold at least 1 value")
+            raise InputError(_loc(name, "values"), "must hold at least 1 value", code="out_of_range")
         return len(values)
     return NUM.check(spec["num"], _loc(name, "num"))
 
@@ -71,9 +72,9 @@ def public_field(loc: tuple, name: str, *, list_known: bool = False):
         field = get_field(name)
     except InputError:
         known = f"; known are {', '.join(FIELD_NAMES)}" if list_known else ""
-        raise InputError(loc, f"unknown parameter {name!r}{known}") from None
+        raise InputError(loc, f"unknown parameter {name!r}{known}", code="unknown_name") from None
     if field.name != name:
-        raise InputError(loc, f"spell it {field.name!r}")
+        raise InputError(loc, f"spell it {field.name!r}", code="unknown_name")
     return field
 
 
@@ -100,7 +101,7 @@ def axis_values(name: str, spec: Any) -> np.ndarray:
     opt = field.option
     if opt.minimum is not None and np.any(values < opt.minimum if not opt.exclusive_minimum else values <= opt.minimum):
         raise InputError(where, f"{name} must be {'>' if opt.exclusive_minimum else '>='} {opt.minimum:g} "
-                                "everywhere on the axis")
+                                "everywhere on the axis", code="out_of_range")
     assert values.shape == (n,)
     return values
 

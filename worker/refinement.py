@@ -110,13 +110,15 @@ def check_request(lengths: Mapping[str, int], options: Mapping[str, Any]) -> Non
     if not options.get(REFINE.name):
         return
     if len(lengths) != 2:
-        raise InputError(("options", REFINE.name), f"refines maps over two axes; this request has {len(lengths)}")
+        raise InputError(("options", REFINE.name), f"refines maps over two axes; this request has {len(lengths)}",
+                         code="out_of_range")
     spacing = strides(int(options[REFINE_LEVELS.name]))[0]
     for name, n in lengths.items():
         if n <= spacing:
             raise InputError(("options", REFINE_LEVELS.name),
                              f"the coarse level takes every {spacing}-th point, so every axis needs more than "
-                             f"{spacing} points; axis {name} has {n} (fewer levels, or more points)")
+                             f"{spacing} points; axis {name} has {n} (fewer levels, or more points)",
+                             code="out_of_range")
 
 
 def default_chunk_points(options: Mapping[str, Any]) -> int:

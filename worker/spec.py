@@ -79,7 +79,7 @@ class ScanSpec:
         keys = input_keys(k)
         for key in inputs:
             if key not in keys:
-                raise InputError(("inputs", key), f"unknown input; known are {', '.join(keys)}")
+                raise InputError(("inputs", key), f"unknown input; known are {', '.join(keys)}", code="unknown_name")
         params_in = inputs.get("params") or {}
         axes_in = inputs.get("axes")
         options_in = inputs.get("options") or {}
@@ -95,7 +95,8 @@ class ScanSpec:
         k.check_axes(axes_in)
         for name in axes_in:
             if name in params:
-                raise InputError(("axes", name), "also given in params; a parameter is either fixed or scanned")
+                raise InputError(("axes", name), "also given in params; a parameter is either fixed or scanned",
+                                 code="conflict")
         # the size limit is checked from the lengths alone, before any array is built
         lengths = {name: axis_length(name, spec) for name, spec in axes_in.items()}
         points = math.prod(lengths.values())

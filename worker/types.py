@@ -15,6 +15,8 @@ __all__ = ["Block", "ShouldStop", "FineLookup", "StageTask", "LimitExceeded", "C
 class LimitExceeded(InputError):
     """The request is valid but larger than the service allows (HTTP 413)."""
 
+    default_code = "too_large"
+
 
 #: A rectangular block of a job's grid: grid dimension → the slice of its indices.
 Block = Mapping[str, slice]

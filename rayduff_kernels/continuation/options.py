@@ -83,7 +83,8 @@ class ContinuationOptions(OptionSet):
 
     def check_together(self) -> None:
         if self.ds_min > self.ds_max:
-            raise InputError(("ds_min",), f"must be <= ds_max ({self.ds_max}), got {self.ds_min}", quote=True)
+            raise InputError(("ds_min",), f"must be <= ds_max ({self.ds_max}), got {self.ds_min}", code="out_of_range",
+                             quote=True)
 
 
 assert all(f.default is not MISSING for f in fields(ContinuationOptions))

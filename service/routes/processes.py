@@ -168,9 +168,10 @@ def _finished_job(request: Request, loc: tuple, job_id: Any):
     st = state(request)
     job = st.ledger.get(job_id) if isinstance(job_id, str) else None
     if job is None:
-        raise InputError(loc, f"no job with id {job_id!r}")
+        raise InputError(loc, f"no job with id {job_id!r}", code="not_found")
     if job.status != "successful":
-        raise InputError(loc, f"job {job_id} is {job.status}, not successful: only a finished result can be used")
+        raise InputError(loc, f"job {job_id} is {job.status}, not successful: only a finished result can be used",
+                         code="not_ready")
     return open_dataset(request, job_id)
 
 

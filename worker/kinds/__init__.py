@@ -53,7 +53,7 @@ def get_kind(name: str) -> Kind:
     try:
         return KINDS[name]
     except (KeyError, TypeError):
-        raise InputError(("kind",), f"unknown kind {name!r}; known are {', '.join(KINDS)}") from None
+        raise InputError(("kind",), f"unknown kind {name!r}; known are {', '.join(KINDS)}", code="unknown_name") from None
 
 
 for _kind in (Bifurcation(), Lyapunov(), Basin(), Amplitude(), Trajectory(), Continuation(), BifurcationCurve(),

@@ -162,11 +162,12 @@ def _check_options(resolved: dict[str, Any], given: Mapping[str, Any]) -> None:
     for lo, hi in (("x0_min", "x0_max"), ("v0_min", "v0_max")):
         if resolved[hi] < resolved[lo]:
             raise InputError(("options", hi if hi in given else lo),
-                             f"{hi} ({resolved[hi]}) must be at least {lo} ({resolved[lo]})")
+                             f"{hi} ({resolved[hi]}) must be at least {lo} ({resolved[lo]})", code="out_of_range")
     n = resolved["ic_x0_num"] * resolved["ic_v0_num"]
     if resolved["initial_conditions"] == "grid" and n > MAX_INITIAL_CONDITIONS:
         raise InputError(("options", "ic_v0_num" if "ic_v0_num" in given else "ic_x0_num"),
-                         f"ic_x0_num x ic_v0_num = {n} initial conditions, more than {MAX_INITIAL_CONDITIONS}")
+                         f"ic_x0_num x ic_v0_num = {n} initial conditions, more than {MAX_INITIAL_CONDITIONS}",
+                         code="out_of_range")
 
 
 def _n_initial(options: Mapping[str, Any]) -> int:
@@ -321,7 +322,8 @@ class Attractors(Kind):
         for name in ("x0", "v0"):
             if name in params:
                 raise InputError(("params", name), "the attractors kind takes its initial conditions from the "
-                                                   "options initial_conditions, x0_min ... v0_max, not from params")
+                                                   "options initial_conditions, x0_min ... v0_max, not from params",
+                                 code="not_allowed")
 
     def varied(self, spec):
         return tuple(spec.axes) + ("x0", "v0")

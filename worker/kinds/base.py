@@ -176,7 +176,8 @@ class Kind:
         for name in given:
             if name not in offered:
                 known = ", ".join(sorted(offered))
-                raise InputError(("options", name), f"unknown option for kind {self.name}; known are {known}")
+                raise InputError(("options", name), f"unknown option for kind {self.name}; known are {known}",
+                                 code="unknown_name")
         out = {name: opt.check(given[name], ("options", name)) if name in given else opt.default
                for name, opt in offered.items()}
         self.adjust_defaults(out, given)
@@ -233,14 +234,16 @@ class Kind:
         n = len(axes)
         if not (self.min_axes <= n <= self.max_axes):
             want = str(self.min_axes) if self.min_axes == self.max_axes else f"{self.min_axes} to {self.max_axes}"
-            raise InputError(("axes",), f"kind {self.name} takes {want} axes, got {n}")
+            raise InputError(("axes",), f"kind {self.name} takes {want} axes, got {n}", code="out_of_range")
         for name in axes:
             try:
                 get_field(name)
             except InputError:
-                raise InputError(("axes", name), f"unknown parameter {name!r}; known are {', '.join(FIELD_NAMES)}") from None
+                raise InputError(("axes", name), f"unknown parameter {name!r}; known are {', '.join(FIELD_NAMES)}",
+                                 code="unknown_name") from None
             if name not in self.axis_names:
-                raise InputError(("axes", name), f"not an axis of kind {self.name}; allowed are {', '.join(self.axis_names)}")
+                raise InputError(("axes", name), f"not an axis of kind {self.name}; allowed are {', '.join(self.axis_names)}",
+                                 code="not_allowed")
 
     # ---------------------------------------------------------------- dataset layout
     def grid_dims(self, spec: "ScanSpec") -> dict[str, int]:

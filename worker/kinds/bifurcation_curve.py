@@ -71,7 +71,7 @@ class BifurcationCurve(OrbitKind):
 
     def check_inputs(self, own, params, options):
         if own["second_parameter"] == own["parameter"]:
-            raise InputError(("second_parameter",), f"must differ from parameter ({own['parameter']})")
+            raise InputError(("second_parameter",), f"must differ from parameter ({own['parameter']})", code="conflict")
         super().check_inputs(own, params, options)
 
     def attrs(self, spec):

@@ -302,7 +302,8 @@ def check_overlay(kind, ds, overlay) -> None:
     other = overlay.attrs.get("kind")
     if other not in kind.overlay_kinds:
         takes = f"takes overlays of kind {', '.join(kind.overlay_kinds)}" if kind.overlay_kinds else "takes no overlay"
-        raise InputError(("overlay",), f"a {kind.name} plot {takes}; job {overlay.attrs.get('job_id')} is {other!r}")
+        raise InputError(("overlay",), f"a {kind.name} plot {takes}; job {overlay.attrs.get('job_id')} is {other!r}",
+                         code="not_allowed")
     problem = overlay_mismatch(ds, overlay, kind.overlay_axes(ds))
     if problem:
-        raise InputError(("overlay",), problem)
+        raise InputError(("overlay",), problem, code="conflict")

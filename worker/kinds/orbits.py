@@ -79,7 +79,7 @@ def _check_range(value, loc) -> list[float]:
         raise InputError(loc, f"must be two numbers [lo, hi], got {value!r}")
     lo, hi = (_BOUND.check(v, loc + (k,)) for k, v in enumerate(value))
     if not lo < hi:
-        raise InputError(loc, f"must have lo < hi, got [{lo}, {hi}]")
+        raise InputError(loc, f"must have lo < hi, got [{lo}, {hi}]", code="out_of_range")
     return [lo, hi]
 
 
@@ -170,7 +170,7 @@ def _check_seed(value, loc) -> dict[str, Any]:
     for name in value:
         if name not in takes + ("from", "params", "direction"):
             raise InputError(loc + (name,), f"not a member of a {src} seed; it takes "
-                                            f"{', '.join(takes + ('params', 'direction'))}")
+                                            f"{', '.join(takes + ('params', 'direction'))}", code="not_allowed")
     for name in takes + ("direction",):
         opt = _MEMBERS[name]
         if name in value:
@@ -188,7 +188,8 @@ def _check_seed(value, loc) -> dict[str, Any]:
     for name, v in params.items():
         field = public_field(loc + ("params", name), name, list_known=True)
         if field.name not in CONTINUABLE:
-            raise InputError(loc + ("params", name), "an initial condition means nothing to a periodic orbit")
+            raise InputError(loc + ("params", name), "an initial condition means nothing to a periodic orbit",
+                             code="not_allowed")
         out["params"][name] = field.option.check(v, loc + ("params", name))
     return out
 
@@ -300,16 +301,18 @@ class OrbitKind(Kind):
             for par in self.continued_in(own):
                 if par in seed["params"]:
                     raise InputError(loc + ("params", par), "is continued by this job; set the seed's value instead"
-                                     if par == name else "is continued by this job; it cannot be a seed's parameter")
+                                     if par == name else "is continued by this job; it cannot be a seed's parameter",
+                                     code="conflict")
             if seed["from"] == "job":
                 continue
             if "value" not in seed:
                 seed["value"] = float(params.get(name, DEFAULTS[name]))
             if not lo <= seed["value"] <= hi:
                 raise InputError(loc + ("value",), f"the seed's {name} = {seed['value']} lies outside the range "
-                                                  f"[{lo}, {hi}]")
+                                                  f"[{lo}, {hi}]", code="out_of_range")
             if seed["from"] == "state" and seed["period"] > options["max_period"]:
-                raise InputError(loc + ("period",), f"must be <= options.max_period ({options['max_period']})")
+                raise InputError(loc + ("period",), f"must be <= options.max_period ({options['max_period']})",
+                                 code="out_of_range")
             if seed["from"] == "harmonic_balance":
                 from rayduff_kernels.continuation import harmonic_balance_states
 
@@ -322,7 +325,8 @@ class OrbitKind(Kind):
                     raise InputError(loc + ("params",), str(exc)) from None
                 if seed["solution"] >= n:
                     raise InputError(loc + ("solution",), f"there are {n} harmonic-balance solutions at the seed's "
-                                                          f"parameters ({name} = {seed['value']}), numbered from 0")
+                                                          f"parameters ({name} = {seed['value']}), numbered from 0",
+                                     code="out_of_range")
 
     def other_ranges(self, own) -> list[tuple[str, str]]:
         """(input, parameter) of the ranges beside ``range`` (a curve's second parameter)."""
@@ -347,27 +351,30 @@ class OrbitKind(Kind):
             if missing or "sample" not in ds["x"].dims:
                 raise InputError(loc + ("job",), f"job {seed['job']} is a {ds.attrs.get('kind')} scan, without "
                                                  "stroboscopic samples, regime and period per point (a bifurcation "
-                                                 "scan has them)")
+                                                 "scan has them)", code="not_allowed")
             point = point_of(ds, seed["point"])
             if point is None:
-                raise InputError(loc + ("point",), f"job {seed['job']} has {ds['regime'].size} points, numbered from 0")
+                raise InputError(loc + ("point",), f"job {seed['job']} has {ds['regime'].size} points, numbered from 0",
+                                 code="out_of_range")
             at = ds[["regime", "period"]].isel(point["sel"]).load()
             regime, period = float(at["regime"].values), float(at["period"].values)
             where = ", ".join(f"{k} = {v:g}" for k, v in point["params"].items() if k in ds.dims)
             if regime != 1:
                 raise InputError(loc + ("point",), f"the orbit at point {seed['point']} ({where}) did not settle as "
-                                                   f"periodic (regime {regime:g}: 0 escaped, 2 quasiperiodic, 3 chaotic)")
+                                                   f"periodic (regime {regime:g}: 0 escaped, 2 quasiperiodic, 3 chaotic)",
+                                 code="not_allowed")
             if not 1 <= period <= spec.options["max_period"]:
                 raise InputError(loc + ("point",), f"the orbit at point {seed['point']} has period {period:g}; "
-                                                   f"options.max_period is {spec.options['max_period']}")
+                                                   f"options.max_period is {spec.options['max_period']}", code="out_of_range")
             mine = branch_params(spec, i)
             for par, value in point["params"].items():
                 if par != name and not math.isclose(value, mine[par], rel_tol=1e-12, abs_tol=1e-15):
                     raise InputError(loc + ("point",), f"the point's {par} = {value:g} is not this branch's "
-                                                       f"{par} = {mine[par]:g} (give it in params, or in the seed's params)")
+                                                       f"{par} = {mine[par]:g} (give it in params, or in the seed's params)",
+                                     code="conflict")
             if not lo <= point["params"][name] <= hi:
                 raise InputError(loc + ("point",), f"the point's {name} = {point['params'][name]:g} lies outside the "
-                                                   f"range [{lo}, {hi}]")
+                                                   f"range [{lo}, {hi}]", code="out_of_range")
 
     def varied(self, spec):
         own = spec.kind_inputs

@@ -357,7 +357,7 @@ def figure(ds: xr.Dataset, overlay: xr.Dataset | None = None) -> Figure:
     kind = KINDS.get(ds.attrs.get("kind"))
     if kind is None:
         raise InputError(("kind",), f"no plot for {ds.attrs.get('kind')!r}; known are {', '.join(KINDS)}",
-                         quote=True)
+                         code="unknown_name", quote=True)
     if overlay is None:
         return kind.plot(ds)
     check_overlay(kind, ds, overlay)
