@@ -66,7 +66,7 @@ class BearerAuth:
                 given = offered  # a wrong token in the query: say so below
         detail = ("this service needs a bearer token: send 'Authorization: Bearer <token>' (a browser: open "
                   "/?token=<token> once)" if not given else "the bearer token is not valid")
-        response = Problem(401, detail, type="urn:rayduff:problem:unauthorized", title="Unauthorized",
+        response = Problem(401, detail, type="unauthorized", title="Unauthorized",
                            headers={"WWW-Authenticate": 'Bearer realm="rayduff"'}).response(scope.get("path"))
         await response(scope, receive, send)
 

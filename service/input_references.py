@@ -19,7 +19,8 @@ from typing import Any
 
 import httpx
 
-from service.problems import Problem
+from rayduff_kernels.validation import ErrorCode
+from service.problems import Problem, field_error
 
 __all__ = ["TIMEOUT_S", "fetch_reference"]
 
@@ -29,9 +30,9 @@ TIMEOUT_S = 10.0
 _JSON_TYPES = ("application/json", "text/json")
 
 
-def _refused(field: str, message: str, status: int = 422) -> Problem:
+def _refused(field: str, message: str, status: int = 422, code: ErrorCode = "invalid_value") -> Problem:
     return Problem(status, f"{field}: {message}", type="input-reference", field=field,
-                   errors=[{"field": field, "message": message}])
+                   errors=[field_error(field, message, code)])
 
 
 def fetch_reference(name: str, href: str, media_type: str | None, *, max_bytes: int) -> Any:
@@ -53,7 +54,7 @@ def fetch_reference(name: str, href: str, media_type: str | None, *, max_bytes: 
                 body += part
                 if len(body) > max_bytes:
                     raise _refused(field, f"the value at {href} is larger than this service's limit of {max_bytes} bytes",
-                                   status=413)
+                                   status=413, code="too_large")
     except httpx.HTTPError as exc:
         raise _refused(field, f"could not fetch {href}: {type(exc).__name__}: {exc}") from None
     try:

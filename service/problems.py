@@ -7,21 +7,25 @@
 * Anything else is a bug of ours: a 500 problem without internals.
 
 Every problem has ``type``, ``title``, ``status``, ``detail``; input problems add ``field``
-(the dotted path of the first offending field) and ``errors`` (every one, ``field`` and
-``message`` each).
+(the dotted path of the first offending field) and ``errors`` (every one, ``field``,
+``message`` and ``code`` each: the code is one of
+:data:`rayduff_kernels.validation.ErrorCode`, for clients to branch on).
+
+A problem's ``type`` is a name of :data:`TYPES` (or none: ``about:blank``); any other name is
+refused with ``TypeError``, so that every type a client may see is in the one table.
 """
 
 from __future__ import annotations
 
 import logging
-from typing import Any
+from typing import Any, Literal
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from rayduff_kernels.validation import InputError, render_loc
+from rayduff_kernels.validation import ErrorCode, InputError, check_code, render_loc
 
 __all__ = [
     "MEDIA_TYPE",
@@ -30,7 +34,9 @@ __all__ = [
     "install",
     "invalid_input",
     "from_input_error",
+    "field_error",
     "OGC",
+    "ProblemType",
     "TYPES",
 ]
 
@@ -38,7 +44,12 @@ log = logging.getLogger("rayduff.service")
 
 MEDIA_TYPE = "application/problem+json"
 OGC = "http://www.opengis.net/def/exceptions/ogcapi-processes-1/1.0/"
-TYPES = {
+ProblemType = Literal["no-such-process", "no-such-job", "result-not-ready", "invalid-input", "malformed-json",
+                      "too-large", "too-many-jobs", "not-implemented", "not-supported", "input-reference",
+                      "computation-failed", "storage-failed", "job-failed", "not-found", "method-not-allowed",
+                      "not-acceptable", "unauthorized", "unavailable", "server-error"]
+#: Each problem type's URI (the ``type`` member).
+TYPES: dict[ProblemType, str] = {
     "no-such-process": OGC + "no-such-process",
     "no-such-job": OGC + "no-such-job",
     "result-not-ready": OGC + "result-not-ready",
@@ -55,6 +66,7 @@ TYPES = {
     "not-found": "urn:rayduff:problem:not-found",
     "method-not-allowed": "urn:rayduff:problem:method-not-allowed",
     "not-acceptable": "urn:rayduff:problem:not-acceptable",
+    "unauthorized": "urn:rayduff:problem:unauthorized",
     "unavailable": "urn:rayduff:problem:unavailable",
     "server-error": "urn:rayduff:problem:server-error",
 }
@@ -63,13 +75,22 @@ _TITLES = {400: "Bad request", 404: "Not found", 405: "Method not allowed", 406:
            501: "Not implemented", 503: "Service unavailable"}
 
 
+def _type_uri(name: ProblemType | None) -> str:
+    if name is None:
+        return "about:blank"  # RFC 7807: a problem that the status alone describes
+    try:
+        return TYPES[name]
+    except (KeyError, TypeError):
+        raise TypeError(f"problem type {name!r} is not one of {', '.join(TYPES)}") from None
+
+
 class Problem(Exception):
-    def __init__(self, status: int, detail: str, *, type: str | None = None, title: str | None = None,
+    def __init__(self, status: int, detail: str, *, type: ProblemType | None = None, title: str | None = None,
                  headers: dict[str, str] | None = None, **extra: Any):
         super().__init__(detail)
         self.status = int(status)
         self.detail = detail
-        self.type = TYPES.get(type, type) if type else "about:blank"
+        self.type = _type_uri(type)
         self.title = title or _TITLES.get(self.status, "Error")
         self.headers = headers or {}
         self.extra = extra
@@ -89,22 +110,27 @@ def problem_response(status: int, detail: str, **kw: Any) -> JSONResponse:
     return Problem(status, detail, **kw).response()
 
 
-def invalid_input(errors: list[tuple[str | None, str]], *, status: int = 422, type: str = "invalid-input") -> Problem:
-    """A problem listing ``(field, message)`` pairs; the first names the ``detail``."""
-    first_field, first_msg = errors[0]
+def field_error(field: str | None, message: str, code: ErrorCode = "invalid_value") -> dict[str, Any]:
+    """One member of a problem's ``errors``; ``TypeError`` for a code outside the set."""
+    return {"field": field, "message": message, "code": check_code(code)}
+
+
+def invalid_input(errors: list[tuple[str | None, str] | tuple[str | None, str, ErrorCode]], *, status: int = 422,
+                  type: ProblemType = "invalid-input") -> Problem:
+    """A problem listing ``(field, message)`` pairs (``(field, message, code)``: another code
+    than ``invalid_value``); the first names the ``detail``."""
+    first_field, first_msg = errors[0][:2]
     detail = f"{first_field}: {first_msg}" if first_field else first_msg
-    return Problem(
-        status, detail, type=type, field=first_field,
-        errors=[{"field": f, "message": m} for f, m in errors],
-    )
+    return Problem(status, detail, type=type, field=first_field, errors=[field_error(*e) for e in errors])
 
 
-def from_input_error(exc: InputError, *, status: int = 422, type: str = "invalid-input") -> Problem:
+def from_input_error(exc: InputError, *, status: int = 422, type: ProblemType = "invalid-input") -> Problem:
     """An :class:`~rayduff_kernels.validation.InputError` located in the request body → a problem
-    naming its field (for a missing member, the object that lacks it; the detail names the member)."""
+    naming its field (for a missing member, the object that lacks it; the detail names the member)
+    and carrying its code."""
     where = render_loc(exc.field_loc)
     return Problem(status, str(exc), type=type, field=where or None,
-                   errors=[{"field": where or None, "message": exc.message}])
+                   errors=[field_error(where or None, exc.message, exc.code)])
 
 
 def _loc_to_field(loc) -> str:
@@ -113,6 +139,14 @@ def _loc_to_field(loc) -> str:
     if parts and parts[0] in ("body", "query", "path", "header"):
         parts = parts[1:]
     return render_loc(tuple(int(p) if isinstance(p, str) and p.isdigit() else p for p in parts)) or "body"
+
+
+#: pydantic's error types (the request's envelope) → the codes of InputError; others: invalid_value
+_CODES: dict[str, ErrorCode] = {
+    "missing": "missing", "extra_forbidden": "unknown_name",
+    "greater_than": "out_of_range", "greater_than_equal": "out_of_range", "less_than": "out_of_range",
+    "less_than_equal": "out_of_range", "too_short": "out_of_range", "too_long": "out_of_range",
+}
 
 
 def _message(err: dict[str, Any]) -> str:
@@ -134,15 +168,15 @@ async def _validation_handler(request: Request, exc: RequestValidationError) -> 
         pos = (e.get("ctx") or {}).get("error", "")
         return invalid_input([("body", f"malformed JSON{': ' + str(pos) if pos else ''}")], status=400,
                              type="malformed-json").response(str(request.url.path))
-    pairs = []
+    found = []
     for e in errs:
         loc = tuple(e.get("loc", ()))
-        message = _message(e)
+        message, code = _message(e), _CODES.get(e.get("type", ""), "invalid_value")
         if loc and loc[-1] == "[key]":  # a dict key refused (an axis name): name the key itself
             loc = loc[:-1]
-            message = f"not allowed here ({message})"
-        pairs.append((_loc_to_field(loc), message))
-    return invalid_input(pairs or [("body", "invalid request")]).response(str(request.url.path))
+            message, code = f"not allowed here ({message})", "not_allowed"
+        found.append((_loc_to_field(loc), message, code))
+    return invalid_input(found or [("body", "invalid request")]).response(str(request.url.path))
 
 
 async def _problem_handler(request: Request, exc: Problem) -> JSONResponse:

@@ -13,6 +13,7 @@ from typing import Any, Literal, Optional
 
 from pydantic import BaseModel, ConfigDict, Field, create_model
 
+from rayduff_kernels.validation import ErrorCode
 from service.inputs import inputs_schema
 from service.outputs import OUTPUTS
 from worker.kinds import KINDS
@@ -177,6 +178,7 @@ class Health(BaseModel):
 class FieldError(BaseModel):
     field: Optional[str] = None
     message: str
+    code: ErrorCode = Field(description="what is wrong, for programs to branch on (the message is for people)")
 
 
 class ProblemDetail(BaseModel):

@@ -1,16 +1,23 @@
 """Must show 4: invalid inputs get a 4xx problem+json naming the field; none gets a 500.
-Also 404s (unknown process, job, store key), 413 and 429 for limits, and result-not-ready."""
+Also 404s (unknown process, job, store key), 413 and 429 for limits, and result-not-ready.
+Each error of a problem carries a code of the closed set (issue 21), and so do the errors the
+service raises: a code or a problem type outside its set is refused."""
 
 from __future__ import annotations
 
 import http.client
 import json
+import pickle
 import time
+from typing import get_args
 
 import httpx
 import pytest
 
 from conftest import submit, wait_job
+from rayduff_kernels.validation import ERROR_CODES, InputError
+from service.problems import TYPES, Problem, ProblemType, field_error, invalid_input
+from worker.types import LimitExceeded
 
 pytestmark = pytest.mark.timeout(300)
 
@@ -27,6 +34,8 @@ def problem(r: httpx.Response, status: int, field: str | None = None) -> dict:
     if field is not None:
         assert body.get("field") == field, body
         assert field.split(".")[-1] in body["detail"] or field in body["detail"], body
+    for error in body.get("errors") or []:
+        assert error["code"] in ERROR_CODES, body
     return body
 
 
@@ -74,6 +83,54 @@ def post(api, kind: str, inputs=None, *, raw: str | bytes | None = None, body=No
 )
 def test_invalid_inputs_name_the_field(api, kind, inputs, field):
     problem(post(api, kind, inputs), 422, field)
+
+
+@pytest.mark.parametrize("kind, inputs, status, field, code", [
+    ("lyapunov", {"axes": F_AXIS, "options": {"periods": 2.5}}, 422, "inputs.options.periods", "invalid_value"),
+    ("lyapunov", {"axes": F_AXIS, "options": {"periods": 0}}, 422, "inputs.options.periods", "out_of_range"),
+    ("bifurcation", {"axes": F_AXIS, "options": {"periods": 10, "samples": 20}}, 422, "inputs.options.samples",
+     "out_of_range"),
+    ("lyapunov", {"axes": F_AXIS, "options": {"bogus": 1}}, 422, "inputs.options.bogus", "unknown_name"),
+    ("lyapunov", {"axes": F_AXIS, "extra": 1}, 422, "inputs.extra", "unknown_name"),
+    ("basin", {"axes": {"x0": {"values": [0.0]}, "F": {"values": [0.0]}}}, 422, "inputs.axes.F", "not_allowed"),
+    ("lyapunov", {"axes": {"F": {"start": 0, "stop": 1}}}, 422, "inputs.axes.F", "missing"),
+    ("lyapunov", {"params": {"F": 1.0}, "axes": F_AXIS}, 422, "inputs.axes.F", "conflict"),
+    ("lyapunov", {"axes": {"F": {"start": 0, "stop": 1, "num": 10**7}}}, 413, "inputs.axes.F.num", "too_large"),
+    ("continuation", {"parameter": "F", "range": [0.1, 0.5], "seeds": [{"from": "job", "job": "0" * 32, "point": 0}]},
+     422, "inputs.seeds[0].job", "not_found"),
+])
+def test_the_problem_names_the_code(api, kind, inputs, status, field, code):
+    body = problem(post(api, kind, inputs), status, field)
+    assert [e["code"] for e in body["errors"]] == [code], body
+
+
+def test_error_codes_are_a_closed_set():
+    assert InputError(("a",), "bad").code == "invalid_value"  # the default, for most refusals
+    assert InputError(("a", "b"), "required", missing=True).code == "missing"
+    assert LimitExceeded(("a",), "over the limit").code == "too_large"
+    error = InputError(("a",), "given twice", code="conflict")
+    assert error.within("inputs").code == "conflict"
+    assert pickle.loads(pickle.dumps(error)).code == "conflict"  # across dask's processes
+    for refused in ("bogus", "Conflict", "", 3):
+        with pytest.raises(TypeError, match="error code"):
+            InputError(("a",), "bad", code=refused)
+    with pytest.raises(TypeError, match="error code 'bogus'"):
+        field_error("a", "bad", "bogus")
+    with pytest.raises(TypeError, match="error code 'bogus'"):
+        invalid_input([("a", "bad", "bogus")])
+    assert invalid_input([("a", "bad")]).extra["errors"] == [{"field": "a", "message": "bad", "code": "invalid_value"}]
+
+
+def test_problem_types_are_a_closed_set():
+    assert set(TYPES) == set(get_args(ProblemType))
+    assert Problem(404, "gone", type="no-such-job").type == TYPES["no-such-job"]
+    assert Problem(400, "bad").type == "about:blank"
+    # neither a name outside the table nor a URI of its own: a lookup that misses raises
+    for refused in ("no-such-thing", "urn:rayduff:problem:unauthorized", "urn:rayduff:problem:invented"):
+        with pytest.raises(TypeError, match="problem type"):
+            Problem(400, "bad", type=refused)
+    with pytest.raises(TypeError, match="problem type"):
+        invalid_input([("a", "bad")], type="invalid_input")
 
 
 @pytest.mark.parametrize(

@@ -18,7 +18,7 @@ from urllib.parse import urlencode
 
 from service.job_filters import created_bounds, duration_bound
 from worker.status import STATUSES, TERMINAL
-from service.problems import Problem
+from service.problems import Problem, field_error
 from service.schemas import problem_responses, JOB_STATUS, JobList, Link, StatusInfo
 from worker.kinds import KINDS
 
@@ -57,7 +57,7 @@ def list_jobs(
     for k in kinds:
         if k not in KINDS:
             raise Problem(422, f"kind: unknown kind {k!r}; known are {', '.join(KINDS)}", type="invalid-input",
-                          field="kind", errors=[{"field": "kind", "message": f"unknown kind {k!r}"}])
+                          field="kind", errors=[field_error("kind", f"unknown kind {k!r}", "unknown_name")])
     created_from, created_to = created_bounds(datetime)
     min_s, max_s = duration_bound(minDuration, "minDuration"), duration_bound(maxDuration, "maxDuration")
     if type is not None and JOB_TYPE not in type:
