@@ -71,7 +71,7 @@ def get_kind(name: str) -> Kind:
     try:
         return KINDS[name]
     except (KeyError, TypeError):
-        raise InputError(("kind",), f"unknown kind {name!r}; known are {', '.join(KINDS)}") from None
+        raise InputError(("kind",), f"unknown kind {name!r}; known are {', '.join(KINDS)}", code="unknown_name") from None
 
 
 def _kind_of(entry: EntryPoint) -> Kind:
