@@ -13,6 +13,13 @@ Fixtures (usable by every test module):
 Helpers (plain functions, ``from conftest import ...``): :func:`free_port`,
 :func:`submit`, :func:`wait_job`, :func:`run_job`.
 
+Markers (registered in pyproject.toml): a fixture that starts something says so with
+:func:`starts` (``@pytest.fixture`` over ``@starts("live")``), and every test using it, directly
+or through another fixture, carries those markers; a test that starts something in its own body
+is marked where it is written. ``kernels`` is added here to every ``live`` test and to every test
+whose module names anything of ``rayduff_kernels`` or ``worker``; the session warms the kernels
+only when a selected test carries it (:func:`pytest_collection_finish`).
+
 Everything binds 127.0.0.1 only.
 """
 
@@ -24,6 +31,7 @@ import socket
 import subprocess
 import sys
 import time
+import types
 from pathlib import Path
 from typing import Any
 
@@ -34,8 +42,49 @@ REPO = Path(__file__).resolve().parent.parent
 TERMINAL = ("successful", "failed", "dismissed")
 
 
-def pytest_sessionstart(session) -> None:
-    """Compile the kernels (or load them from numba's cache) once, before any test's timeout runs.
+def starts(*markers: str):
+    """Mark a fixture function as one that starts something: every test using it carries ``markers``."""
+    def starting(func):
+        func.rayduff_markers = markers
+        return func
+    return starting
+
+
+#: The packages whose code runs the compiled kernels; a test module naming anything of them needs them warm.
+KERNEL_PACKAGES = ("rayduff_kernels", "worker")
+
+
+def _names_kernel_code(module) -> bool:
+    def of_kernels(value) -> bool:
+        name = value.__name__ if isinstance(value, types.ModuleType) else getattr(value, "__module__", None)
+        return isinstance(name, str) and name.split(".")[0] in KERNEL_PACKAGES
+    return any(of_kernels(value) for value in vars(module).values())
+
+
+def _fixture_markers(item) -> set[str]:
+    """The markers :func:`starts` put on the fixtures in ``item``'s closure (the definitions it uses)."""
+    defs = item._fixtureinfo.name2fixturedefs
+    return {marker for name in item.fixturenames if defs.get(name)
+            for marker in getattr(defs[name][-1].func, "rayduff_markers", ())}
+
+
+@pytest.hookimpl(tryfirst=True)  # before -m deselects by them
+def pytest_collection_modifyitems(config, items) -> None:
+    """Markers by fixture: each test gets the markers of every fixture in its closure (see :func:`starts`)."""
+    kernel_modules: dict[str, bool] = {}
+    for item in items:
+        for marker in _fixture_markers(item):
+            item.add_marker(marker)
+        module = getattr(item, "module", None)
+        if module is not None and module.__name__ not in kernel_modules:
+            kernel_modules[module.__name__] = _names_kernel_code(module)
+        if item.get_closest_marker("live") or (module is not None and kernel_modules[module.__name__]):
+            item.add_marker("kernels")
+
+
+def pytest_collection_finish(session) -> None:
+    """Compile the kernels (or load them from numba's cache) once, before any test's timeout runs,
+    and only when a selected test needs them (marker ``kernels``).
 
     DESIGN CHOICE: on a fresh checkout numba compiles the lockstep runners at their first call,
     about 45 s of CPU on this 2-core machine for the adaptive runner (145 s before issue 20),
@@ -43,8 +92,12 @@ def pytest_sessionstart(session) -> None:
     three test_attractors tests failed their 120 s fixture timeout so). Compiled here, the cache
     in rayduff_kernels/__pycache__ serves this process and every server and worker the tests
     start. One tiny call per runner the tests use: adaptive and fixed windows (with the
-    half-step check), the sensitivity twins, and the dense trajectory.
+    half-step check), the sensitivity twins, and the dense trajectory. Even from the cache this
+    costs seconds (numba's import and the cache loads), which a run of pure-Python tests (e.g.
+    tests/test_architecture.py) does not pay; nor does ``--collect-only``.
     """
+    if session.config.option.collectonly or not any(item.get_closest_marker("kernels") for item in session.items):
+        return
     import numpy as np
 
     import rayduff_kernels as rk
@@ -193,6 +246,7 @@ def run_job(url: str, kind: str, inputs: dict[str, Any] | None = None, timeout: 
 
 # ---------------------------------------------------------------------- fixtures
 @pytest.fixture(scope="session")
+@starts("live")
 def live_server_process(tmp_path_factory):
     server = ServerProcess(tmp_path_factory.mktemp("rayduff") / "data").start()
     try:
@@ -214,6 +268,7 @@ def api(live_server):
 
 
 @pytest.fixture
+@starts("live")
 def server_factory(tmp_path):
     started: list[ServerProcess] = []
 

@@ -25,7 +25,7 @@ from scipy.integrate import solve_ivp
 import rayduff_kernels as rk
 
 import double_well_dop853 as dw
-from conftest import run_job
+from conftest import run_job, starts
 
 pytestmark = pytest.mark.timeout(600)
 
@@ -59,6 +59,7 @@ def basin(url, chunk_points):
 
 
 @pytest.fixture(scope="module")
+@starts("live")
 def jobs(live_server, tmp_path_factory):
     """The same basin: chunks of 64 and 192 points on the 2-worker server, 64 on a 1-worker one."""
     from conftest import ServerProcess

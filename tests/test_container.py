@@ -37,7 +37,7 @@ from conftest import REPO, free_port
 # base image 112 s quiet (the build 73 s, pip downloading every dependency), 241 s at load 6.5
 # (the build 178 s).
 BUDGET_S = 480
-pytestmark = pytest.mark.timeout(BUDGET_S)
+pytestmark = [pytest.mark.timeout(BUDGET_S), pytest.mark.container]
 
 BASE_FILE = REPO / "docker-compose.yml"
 HOSTNET_FILE = REPO / "docker-compose.hostnet.yml"

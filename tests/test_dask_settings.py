@@ -13,7 +13,7 @@ import pytest
 
 from conftest import REPO
 
-pytestmark = pytest.mark.timeout(180)
+pytestmark = [pytest.mark.timeout(180), pytest.mark.live]  # each test starts an Executor (a LocalCluster)
 
 PROBE = r"""
 import json, sys

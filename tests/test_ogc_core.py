@@ -55,7 +55,7 @@ import xarray as xr
 
 import rayduff_kernels as rk
 import fault_inject
-from conftest import ServerProcess, wait_job
+from conftest import ServerProcess, starts, wait_job
 from ogc_schemas import CONF, EXC, validate
 from service.ledger import Job
 from service.routes.results import failure_problem
@@ -91,6 +91,7 @@ OWN_INPUTS = {"continuation": {"parameter", "range", "seeds", "values"},
 
 
 @pytest.fixture(scope="module")
+@starts("live")
 def server(tmp_path_factory):
     base = tmp_path_factory.mktemp("ogc-core")
     faults = [{"param": "x0", "value": HELD_X0, "chunk": 0, "pause_after_write": 6.0},

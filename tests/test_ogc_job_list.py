@@ -23,7 +23,7 @@ from urllib.parse import parse_qsl, urlsplit
 import httpx
 import pytest
 
-from conftest import ServerProcess, run_job
+from conftest import ServerProcess, run_job, starts
 from ogc_schemas import validate
 
 pytestmark = pytest.mark.timeout(300)
@@ -51,6 +51,7 @@ RUNNING_FOR = 1000.0  # the synthetic running job started this long before the f
 
 
 @pytest.fixture(scope="module")
+@starts("live")
 def server(tmp_path_factory):
     srv = ServerProcess(tmp_path_factory.mktemp("ogc-jobs") / "data", workers=1)
     srv.start()

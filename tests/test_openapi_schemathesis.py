@@ -12,12 +12,13 @@ import pytest
 import schemathesis
 from hypothesis import HealthCheck, settings
 
-from conftest import ServerProcess
+from conftest import ServerProcess, starts
 
 pytestmark = pytest.mark.timeout(300)
 
 
 @pytest.fixture(scope="module")
+@starts("live")
 def fuzz_server(tmp_path_factory):
     server = ServerProcess(tmp_path_factory.mktemp("fuzz") / "data", workers=1,
                            args=["--max-points", "16", "--max-queued-jobs", "1000", "--max-result-bytes", "1000000"])

@@ -129,6 +129,7 @@ def log_lines(output: str) -> list[str]:
     return [ln.split("|", 1)[1].strip() for ln in output.splitlines() if "|" in ln]
 
 
+@pytest.mark.container
 def test_readme_container_section_and_quickstart_run_as_written(tmp_path):
     if not shutil.which("docker"):
         _unavailable("no docker command (Debian package docker.io)")

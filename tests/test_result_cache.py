@@ -27,7 +27,7 @@ import pytest
 import xarray as xr
 
 import rayduff_kernels as rk
-from conftest import REPO, ServerProcess, wait_job
+from conftest import REPO, ServerProcess, starts, wait_job
 from ledger_rows import chunk_rows
 from service.ledger import Ledger
 from worker.store import JobStore
@@ -53,6 +53,7 @@ def direct(**params) -> dict:
 
 
 @pytest.fixture(scope="module")
+@starts("live")
 def server(tmp_path_factory):
     srv = ServerProcess(tmp_path_factory.mktemp("cache") / "data", workers=1)
     srv.start()
@@ -192,6 +193,7 @@ class PatchedServer(ServerProcess):
         return [sys.executable, "-c", PATCHED, str(self.extra_code), *super().command()[3:]]
 
 
+@pytest.mark.live
 def test_a_changed_code_hash_misses(tmp_path):
     data = tmp_path / "data"
     extra = tmp_path / "extra_code"

@@ -171,6 +171,7 @@ def localize(cmd: list[str], ports: dict[str, int], data: Path) -> list[str]:
     return out
 
 
+@pytest.mark.live
 def test_compose_commands_run_as_local_processes(tmp_path):
     services = compose()["services"]
     data = tmp_path / "data"

@@ -23,7 +23,7 @@ import pytest
 import xarray as xr
 
 import rayduff_kernels as rk
-from conftest import REPO, free_port, run_job, wait_http
+from conftest import REPO, free_port, run_job, starts, wait_http
 
 pytestmark = pytest.mark.timeout(300)
 
@@ -38,6 +38,7 @@ COMPARED = ("lle", "lle2", "lle_stderr", "div_mean", "regime", "period", "escape
 
 
 @pytest.fixture(scope="module")
+@starts("live")
 def s3_endpoint(tmp_path_factory):
     """``http://127.0.0.1:PORT`` of a moto S3 server (its own process), with the bucket made."""
     port = free_port()

@@ -23,7 +23,8 @@ from rayduff_kernels.model import FIELD_NAMES
 from worker.kinds.base import Kind, Option, Variable
 from worker.types import StageTask
 
-pytestmark = pytest.mark.timeout(300)
+# every test here uses toy_server, which starts a server (conftest is not imported at the top: a server imports this module)
+pytestmark = [pytest.mark.timeout(300), pytest.mark.live]
 
 GAIN = Option("gain", "number", 1.0, "factor applied to the amplitude (dimensionless)", minimum=0.0, maximum=10.0)
 

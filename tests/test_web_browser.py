@@ -21,6 +21,8 @@ import time
 import httpx
 import pytest
 
+from conftest import starts
+
 CHROMIUM = shutil.which("chromium") or ("/usr/bin/chromium" if os.path.exists("/usr/bin/chromium") else None)
 CHROMEDRIVER = shutil.which("chromedriver") or ("/usr/bin/chromedriver" if os.path.exists("/usr/bin/chromedriver") else None)
 CHROME_ARGS = [
@@ -129,6 +131,7 @@ class WebDriver:
 
 
 @pytest.fixture
+@starts("browser")
 def browser():
     _require_browser()
     driver = WebDriver()
