@@ -52,6 +52,7 @@ def sensitive():
     return rk.final_state_sensitivity(dict(WELLS, x0=x0, v0=v0))["sensitive"]
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(120)
 def test_two_coexisting_attractors_confirmed_by_dop853(basin, sensitive):
     x0, v0, r, ids, cat = basin

@@ -118,6 +118,7 @@ def _dop853_escapes(x0, v0, rtol, periods=300):
     return s.status == 1
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(240)
 def test_a_point_whose_outcome_is_a_sample_is_flagged_sensitive():
     """Fig. 15's parameters, 0.02 from the issue's item-5 point: our offset twin escapes while the

@@ -114,6 +114,7 @@ def suite(tmp_path_factory) -> list[dict]:
     return collect(tmp_path_factory.mktemp("markers"), REPO / "tests")
 
 
+@pytest.mark.slow  # the collection of the whole suite in a subprocess (the suite fixture): 35 s measured
 def test_every_test_that_starts_something_carries_its_marker(suite):
     assert len(suite) > 300
     assert missing(suite) == []
@@ -124,6 +125,7 @@ def test_every_test_that_starts_something_carries_its_marker(suite):
         assert any(marker in row["markers"] for row in suite), marker
 
 
+@pytest.mark.slow  # the suite fixture
 def test_kernels_are_marked_where_they_run(suite):
     by_module = {}
     for row in suite:

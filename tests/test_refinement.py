@@ -248,6 +248,7 @@ def test_the_disc_is_inferred_right_everywhere_and_no_point_is_computed_twice(tm
 RESOLUTIONS = ((65, 4, 1024), (129, 5, 2048), (257, 6, 4096))
 
 
+@pytest.mark.slow
 def test_a_straight_boundary_is_refined_along_its_length_and_computed_exactly(tmp_path):
     counts = []
     for n, levels, chunk in RESOLUTIONS:

@@ -174,6 +174,7 @@ CHAOS = {"eps": 1.0, "alpha": 0.0, "beta": 0.5, "k1": 0.5, "k2": 0.5, "mu": 0.5,
          "gamma": -1.0, "F": 0.47}
 
 
+@pytest.mark.slow
 def test_a_chaotic_attractor_is_computed_wherever_it_is_reached(tmp_path):
     """A chaotic attractor beside escape (33 x 33, 3 levels, twins off to halve the work): its
     points' exponents agree within refine_lle_tol, so regime, period and exponent call some coarse
