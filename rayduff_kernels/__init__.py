@@ -5,7 +5,7 @@ the model (:mod:`.model`), scan options (:mod:`.options`), regime codes (:mod:`.
 grid scans (:func:`simulate`, adaptive duration by default: :mod:`.settle`), phase portraits
 (:func:`trajectory`), harmonic balance, attractor catalogues and their merge
 (:mod:`.attractors`), attractors followed along a parameter (:mod:`.tracking`), basin metrics
-(:mod:`.basin_metrics`) and final-state sensitivity (:mod:`.sensitivity`).
+(:mod:`.basin_metrics`), basin integrity (:mod:`.integrity`) and final-state sensitivity (:mod:`.sensitivity`).
 """
 
 from . import _numba_setup  # noqa: F401  (code-generation settings before any compile)
@@ -14,6 +14,8 @@ from .attractors import *  # noqa: F401,F403
 from .attractors import __all__ as _attractors_all
 from .basin_metrics import *  # noqa: F401,F403
 from .basin_metrics import __all__ as _basin_all
+from .integrity import *  # noqa: F401,F403
+from .integrity import __all__ as _integrity_all
 from .continuation import *  # noqa: F401,F403
 from .continuation import __all__ as _continuation_all
 from .harmonic_balance import *  # noqa: F401,F403
@@ -42,5 +44,5 @@ from .validation import __all__ as _validation_all
 __version__ = "0.1.0"
 
 __all__ = ["LANES", *_validation_all, *_model_all, *_options_all, *_types_all, *_scan_all, *_trajectory_all, *_hb_all, *_paper_all,
-           *_sweep_all, *_attractors_all, *_basin_all, *_sensitivity_all, *_continuation_all,
+           *_sweep_all, *_attractors_all, *_basin_all, *_integrity_all, *_sensitivity_all, *_continuation_all,
            *_tracking_all]

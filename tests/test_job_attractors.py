@@ -85,11 +85,44 @@ def test_metrics_follow_from_the_stored_ids(basin):
     assert float(ds["sensitive_fraction"]) == pytest.approx(sensitive.mean())
 
 
+def test_integrity_measures_follow_from_the_stored_ids_by_brute_force(basin):
+    """LIM: from each attractor's strobe points to the nearest grid point of another outcome
+    (or the window's edge, half a step beyond the outer points), less half a step; IF: the same
+    from the basin point farthest inside; searched over every pair of points here."""
+    ds = basin
+    ids = ds["attractor"].values.astype(int)
+    x, v = ds["x0"].values, ds["v0"].values
+    hx, hv = x[1] - x[0], v[1] - v[0]
+    h = max(hx, hv)
+    assert float(ds["integrity_resolution"]) == pytest.approx(h)
+    X, V = np.meshgrid(x, v, indexing="ij")
+    lo, hi = (x[0] - hx / 2, v[0] - hv / 2), (x[-1] + hx / 2, v[-1] + hv / 2)
+
+    def to_boundary(px, pv, a):
+        other = ids != a
+        near = np.hypot(X[other] - px, V[other] - pv).min() if other.any() else np.inf
+        return min(near, px - lo[0] + h / 2, hi[0] - px + h / 2, pv - lo[1] + h / 2, hi[1] - pv + h / 2) - h / 2
+
+    for a in range(int(ds["attractors_found"])):
+        pts = np.stack([ds["attractor_x"].values[a], ds["attractor_v"].values[a]], axis=1)
+        pts = pts[np.isfinite(pts).all(axis=1)]
+        lim = min(to_boundary(px, pv, a) for px, pv in pts)
+        assert float(ds["attractor_lim"][a]) == pytest.approx(max(lim, 0.0), abs=1e-12)
+        # IF through the window's frame one step out, as the disc search counts the edge
+        frame = max(min(np.hypot(X[ids != a] - px, V[ids != a] - pv).min() if (ids != a).any() else np.inf,
+                        px - (x[0] - hx), x[-1] + hx - px, pv - (v[0] - hv), v[-1] + hv - pv)
+                    for px, pv in zip(X[ids == a], V[ids == a]))
+        assert float(ds["attractor_integrity_factor"][a]) == pytest.approx(max(frame - h / 2, 0.0), abs=1e-12)
+        assert float(ds["attractor_integrity_factor"][a]) >= float(ds["attractor_lim"][a])
+
+
 def test_a_lyapunov_map_over_v0_x0_gets_the_basins_ids_and_twins_can_be_off(basin, tmp_path):
     lya = run(tmp_path / "a", "lyapunov", {"v0": V0, "x0": X0})
     assert lya["attractor"].dims == ("v0", "x0")
     np.testing.assert_array_equal(lya["attractor"].values, basin["attractor"].values.T)
     np.testing.assert_array_equal(lya["sensitive"].values, basin["sensitive"].values.T)
+    for name in ("attractor_lim", "attractor_integrity_factor"):  # the same discs whatever the axes' order
+        np.testing.assert_allclose(lya[name].values, basin[name].values, rtol=1e-12)
     off = run(tmp_path / "b", "basin", {"x0": X0, "v0": V0}, {"sensitivity": False})
     np.testing.assert_array_equal(off["regime"].values, basin["regime"].values)
     assert (off["sensitive"].values == -1).all()  # not checked

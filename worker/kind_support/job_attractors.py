@@ -223,6 +223,14 @@ def variables(spec) -> list[tuple[str, tuple[str, ...], str, dict]]:
         f("attractor_fraction_robust", cat, "basin fraction " + robust),
         f("attractor_fraction_robust_stderr", cat, "standard error of the robust basin fraction"),
         f("attractors_found", (), "attractors found (the catalogue holds at most max_attractors)", "int32"),
+        f("attractor_lim", cat, "local integrity measure LIM (Soliman & Thompson 1989): radius of the largest "
+          "disc centred on the attractor's strobe points that lies in its basin (x, v units; the smallest over "
+          "a cycle's points; its global integrity measure, the basin's area share, is attractor_fraction)",
+          uncertainty="integrity_resolution"),
+        f("attractor_integrity_factor", cat, "integrity factor IF (Lenci & Rega 2003): radius of the largest "
+          "disc anywhere in its basin, the window's edge a boundary (x, v units)", uncertainty="integrity_resolution"),
+        f("integrity_resolution", (), "uncertainty of attractor_lim and attractor_integrity_factor: the grid step "
+          "(x, v units)"),
     ]
     for name, what in (("escaped", "escaping"), ("unsettled", "unsettled at max_transient_periods")):
         out += [f(f"{name}_fraction", (), f"share of the points {what}"),
@@ -462,6 +470,24 @@ def _catalogue_values(spec, merged, ids, sensitive, checked) -> dict[str, Any]:
             out[f"{name}_fraction_robust{suffix}"] = share(f"fraction{suffix}_robust", a)
     for key in ("sensitive_fraction", "sensitive_fraction_stderr"):
         out[key] = float(fr[key]) if sensitive is not None else math.nan
+    out.update(_integrity(spec, ids, rep[:m], n_max))
+    return out
+
+
+def _integrity(spec, ids, rep, n_max) -> dict[str, Any]:
+    """LIM and IF of the catalogued attractors (``rep``: (m, K, 2) their strobe points) on the
+    grid of ``ids`` (:func:`rayduff_kernels.integrity_measures`), over (x0, v0) whatever the
+    axes' order."""
+    names = list(spec.axes)
+    lab = ids if names == ["x0", "v0"] else ids.T
+    x, v = (np.asarray(spec.axes[k], dtype=np.float64) for k in ("x0", "v0"))
+    m = rk.integrity_measures(lab, x, v, list(range(len(rep))), list(rep))
+    out = {}
+    for key, name in (("lim", "attractor_lim"), ("integrity_factor", "attractor_integrity_factor")):
+        col = np.full(n_max, np.nan)
+        col[:len(rep)] = m[key]
+        out[name] = col
+    out["integrity_resolution"] = float(m["resolution"])
     return out
 
 
