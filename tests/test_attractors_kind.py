@@ -25,7 +25,7 @@ from scipy.integrate import solve_ivp
 
 import rayduff_kernels as rk
 from rayduff_kernels.continuation import continue_orbit, seed_from_state
-from worker.kinds.attractors import follow
+from worker.kinds.attractors import follow, ic_grid
 from worker.planning import plan
 from worker.spec import ScanSpec
 
@@ -61,7 +61,7 @@ def compute(spec, chunk_points):
     parts = [spec.kind_obj.compute_block(spec, block, lambda: False) for _, block in the_plan]
     whole = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
     return the_plan.n_chunks, whole, follow(whole, spec.axes["F"], spec.options["max_attractors"],
-                                            spec.options["match_distance"])
+                                            spec.options["match_distance"], ic_grid(spec.options))
 
 
 @pytest.fixture(scope="module")
@@ -137,6 +137,40 @@ def test_ids_do_not_depend_on_the_chunking(direct):
         np.testing.assert_array_equal(out1[name], out[name], err_msg=name)
     for name in chunks:
         np.testing.assert_array_equal(chunks1[name], chunks[name], err_msg=name)
+
+
+def test_integrity_along_the_parameter_by_brute_force(direct):
+    """Each value's LIM: from the attractor's strobe points to the nearest initial condition of
+    another outcome (or the window's edge, half a step beyond the outer points), less half a
+    step; 0 where the attractor is not found; IF at least LIM."""
+    spec, (_, _, out) = direct
+    x, v = ic_grid(spec.options)
+    hx, hv = x[1] - x[0], v[1] - v[0]
+    h = max(hx, hv)
+    X, V = np.meshgrid(x, v, indexing="ij")
+    assert float(out["integrity_resolution"]) == pytest.approx(h)
+    n_ids = int(out["attractors_followed"])
+    for i in range(len(F_VALUES)):
+        ids = out["attractor"][i].reshape(x.size, v.size)
+        for a in range(n_ids):
+            if not (out["attractor_fraction"][i, a] > 0):
+                assert out["attractor_lim"][i, a] == 0.0 and out["attractor_integrity_factor"][i, a] == 0.0
+                continue
+            other = ids != a
+            lim = np.inf
+            for px, pv in zip(out["attractor_x"][i, a], out["attractor_v"][i, a]):
+                if not (np.isfinite(px) and np.isfinite(pv)):
+                    continue
+                edge = min(px - x[0] + hx / 2, x[-1] + hx / 2 - px, pv - v[0] + hv / 2, v[-1] + hv / 2 - pv) + h / 2
+                near = np.hypot(X[other] - px, V[other] - pv).min() if other.any() else np.inf
+                lim = min(lim, min(edge, near) - h / 2)
+            ix, iv = int(np.clip(np.rint((out["attractor_x"][i, a, 0] - x[0]) / hx), 0, x.size - 1)), \
+                int(np.clip(np.rint((out["attractor_v"][i, a, 0] - v[0]) / hv), 0, v.size - 1))
+            expected = max(lim, 0.0) if ids[ix, iv] == a else 0.0
+            if out["attractor_period"][i, a] > 1:
+                continue  # a cycle's other points fall in other cells: checked by the basin kind's test
+            assert out["attractor_lim"][i, a] == pytest.approx(expected, abs=1e-12), (i, a)
+            assert out["attractor_integrity_factor"][i, a] >= out["attractor_lim"][i, a]
 
 
 def test_matching_by_strobe_set_distance():

@@ -230,10 +230,12 @@ def catalogue_block(results: Mapping[str, np.ndarray], n_values: int, n_initial:
 
 
 def follow(candidates: Mapping[str, np.ndarray], values: np.ndarray, max_attractors: int,
-           max_distance: float) -> dict[str, np.ndarray]:
+           max_distance: float, grid: tuple[np.ndarray, np.ndarray] | None = None) -> dict[str, np.ndarray]:
     """The reduce: the variables along ``attractor`` from every value's catalogue (the
     ``candidate_*`` and ``candidate_id`` arrays of the whole axis, as stored: fill values in
-    empty slots), ``values`` the parameter's values in the axis's order."""
+    empty slots), ``values`` the parameter's values in the axis's order. ``grid``: the initial
+    conditions' coordinates (x0 (n,), v0 (m,)) where they are a grid (x0 slowest): each value's
+    integrity measures come from it (:func:`integrity`); None (random points): NaN."""
     count = np.asarray(candidates["candidate_count"])
     cx, cv = np.asarray(candidates["candidate_x"]), np.asarray(candidates["candidate_v"])
     n_val, M = count.shape
@@ -278,6 +280,7 @@ def follow(candidates: Mapping[str, np.ndarray], values: np.ndarray, max_attract
         c = cid[i].astype(np.int64)
         c[c >= 0] = track[c[c >= 0]]
         out["attractor"][i] = c
+    out.update(integrity(out["attractor"], out["attractor_x"], out["attractor_v"], present[:, :S], grid))
     for a in range(S):
         where = np.flatnonzero(present[:, a])
         first, last = int(where[0]), int(where[-1])
@@ -287,6 +290,38 @@ def follow(candidates: Mapping[str, np.ndarray], values: np.ndarray, max_attract
         if last < n_val - 1:
             out["died_before"][a] = values[last + 1]
     return out
+
+
+def integrity(ids: np.ndarray, ax: np.ndarray, av: np.ndarray, present: np.ndarray,
+              grid: tuple[np.ndarray, np.ndarray] | None) -> dict[str, np.ndarray]:
+    """LIM and IF of each followed attractor at each value (:func:`rayduff_kernels.integrity_measures`
+    over the initial-condition grid ``grid``; ``ids`` (P, n_initial) the followed ids, ``ax``,
+    ``av`` (P, M, K) their strobe points, ``present`` (P, S) where each is found): (P, M) arrays,
+    0 where an attractor is not found (no basin is left), NaN beyond the stored ones or without
+    a grid."""
+    n_val, M = ax.shape[:2]
+    out = {"attractor_lim": np.full((n_val, M), np.nan), "attractor_integrity_factor": np.full((n_val, M), np.nan),
+           "integrity_resolution": np.float64(np.nan)}
+    if grid is None:
+        return out
+    x, v = grid
+    S = present.shape[1]
+    for i in range(n_val):
+        lab = np.asarray(ids[i], dtype=np.int64).reshape(x.size, v.size)
+        pts = [np.stack([ax[i, a], av[i, a]], axis=-1) for a in range(S)]
+        m = rk.integrity_measures(lab, x, v, list(range(S)), pts)
+        out["attractor_lim"][i, :S] = np.where(present[i], m["lim"], 0.0)
+        out["attractor_integrity_factor"][i, :S] = np.where(present[i], m["integrity_factor"], 0.0)
+        out["integrity_resolution"] = np.float64(m["resolution"])
+    return out
+
+
+def ic_grid(options: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray] | None:
+    """The initial conditions' grid coordinates (x0, v0) of resolved ``options`` (None: random points)."""
+    if options["initial_conditions"] == "random":
+        return None
+    return (np.linspace(float(options["x0_min"]), float(options["x0_max"]), int(options["ic_x0_num"])),
+            np.linspace(float(options["v0_min"]), float(options["v0_max"]), int(options["ic_v0_num"])))
 
 
 class Attractors(Kind):
@@ -409,6 +444,17 @@ class Attractors(Kind):
                      {"long_name": "attractor ids given along the parameter (those beyond max_attractors not stored)",
                       **_U}),
             Variable("attractors_found", P, "int16", {"long_name": "attractors found at the value", **_U}),
+            Variable("attractor_lim", PA, fl,
+                     {"long_name": "local integrity measure LIM: radius of the largest disc centred on the attractor's "
+                                   "strobe points inside its basin (x, v units; 0 where it is not found; NaN for random "
+                                   "initial conditions; its global integrity measure is attractor_fraction)",
+                      "uncertainty": "integrity_resolution", **_U}),
+            Variable("attractor_integrity_factor", PA, fl,
+                     {"long_name": "integrity factor IF: radius of the largest disc anywhere in its basin (x, v units)",
+                      "uncertainty": "integrity_resolution", **_U}),
+            Variable("integrity_resolution", (), fl,
+                     {"long_name": "uncertainty of attractor_lim and attractor_integrity_factor: the initial-condition "
+                                   "grid's step (x, v units)", **_U}),
         ]
 
     # ---------------------------------------------------------------- computing
@@ -434,7 +480,7 @@ class Attractors(Kind):
                                         "candidate_x", "candidate_v", "candidate_id"))
         name = self.parameter(spec)
         out = follow(candidates, np.asarray(spec.axes[name], dtype=float), spec.options["max_attractors"],
-                     spec.options["match_distance"])
+                     spec.options["match_distance"], ic_grid(spec.options))
         if should_stop():
             return None
         store.write_whole(out)
@@ -476,8 +522,11 @@ def _plot(ds: xr.Dataset) -> Figure:
     p = ds.attrs.get("parameter") or ds["attractor_fraction"].dims[0]
     xs = P.coord(ds, p)
     xv = np.asarray(xs.values, dtype=float)
-    fig = P.Figure(figsize=(9, 7), layout="constrained")
-    top, bottom = fig.subplots(2, 1, sharex=True, height_ratios=[1.4, 1])
+    erosion = "attractor_integrity_factor" in ds and np.isfinite(np.asarray(ds["attractor_integrity_factor"].values,
+                                                                            dtype=float)).any()
+    fig = P.Figure(figsize=(9, 9.5 if erosion else 7), layout="constrained")
+    axes = fig.subplots(3 if erosion else 2, 1, sharex=True, height_ratios=[1.4, 1, 1] if erosion else [1.4, 1])
+    top, bottom = axes[0], axes[1]
     for a in range(_followed(ds)):
         colour = f"C{a % 10}"
         f = np.asarray(ds["attractor_fraction"].isel(attractor_id=a).values, dtype=float)
@@ -495,10 +544,31 @@ def _plot(ds: xr.Dataset) -> Figure:
     n = ds.attrs.get("initial_conditions")
     top.set_title(f"basin fractions of {n} initial conditions (band: ± standard error)", fontsize=9)
     bottom.set_ylabel(P.label(ds["attractor_x"], "attractor_x"))
-    bottom.set_xlabel(P.label(xs, p))
+    if not erosion:
+        bottom.set_xlabel(P.label(xs, p))
     bottom.set_title("where each attractor lies: its strobe points", fontsize=9)
+    if erosion:
+        _erosion_profile(axes[2], ds, xv, p, xs)
     P.title(fig, ds, f"Attractors followed in {p}", exclude=(p,))
     return fig
+
+
+def _erosion_profile(ax, ds, xv, p, xs) -> None:
+    """The erosion profile: each attractor's integrity factor (solid) and local integrity measure
+    (dashed) against the parameter, in its colour (x, v units; the bar: the grid step)."""
+    h = float(ds["integrity_resolution"])
+    for a in range(_followed(ds)):
+        colour = f"C{a % 10}"
+        for name, style in (("attractor_integrity_factor", "-"), ("attractor_lim", "--")):
+            ax.plot(xv, np.asarray(ds[name].isel(attractor_id=a).values, dtype=float), color=colour, ls=style,
+                    marker="o", ms=2.5, lw=1.2)
+    ax.plot([], [], color="0.3", ls="-", label="integrity factor IF (largest disc in the basin)")
+    ax.plot([], [], color="0.3", ls="--", label="LIM (largest disc around the attractor)")
+    ax.set_ylabel(f"radius (grid step {P.fmt(h)})")
+    ax.set_xlabel(P.label(xs, p))
+    ax.set_ylim(bottom=0)
+    ax.legend(fontsize=7, loc="best", framealpha=0.85)
+    ax.set_title("erosion profile: the basins' safe discs", fontsize=9)
 
 
 def _findings(ds) -> str:
@@ -521,6 +591,7 @@ def _findings(ds) -> str:
             text += f", dies between {P.fmt(last)} and {P.fmt(died)}"
         if on.any():
             text += f"; its basin fraction ranges {f[on].min():.3g} to {f[on].max():.3g}"
+        text += _erosion_words(ds, sel, p, on)
         parts.append(text + ".")
     if n_ids > 1:
         tips = _tips(ds, p, n_ids)
@@ -537,6 +608,21 @@ def _findings(ds) -> str:
         parts.append(f"{int(np.nansum(bad))} of {int(np.nansum(ds['checked_points'].values))} initial conditions "
                      "checked at half the step changed outcome.")
     return " ".join(parts)
+
+
+def _erosion_words(ds, sel, p: str, on: np.ndarray) -> str:
+    """How the attractor's integrity factor changes where it is found: its largest and smallest
+    safe disc, and where (empty without integrity measures)."""
+    if "attractor_integrity_factor" not in ds:
+        return ""
+    r = np.asarray(sel["attractor_integrity_factor"].values, dtype=float)
+    ok = on & np.isfinite(r)
+    if not ok.any():
+        return ""
+    xv = np.asarray(ds[p].values, dtype=float)
+    hi, lo = int(np.flatnonzero(ok)[np.argmax(r[ok])]), int(np.flatnonzero(ok)[np.argmin(r[ok])])
+    return (f"; its integrity factor (largest safe disc) {r[hi]:.3g} at {p} = {P.fmt(xv[hi])}, {r[lo]:.3g} at "
+            f"{P.fmt(xv[lo])} (grid step {P.fmt(float(ds['integrity_resolution']))})")
 
 
 def _tips(ds, p: str, n_ids: int) -> list[str]:
