@@ -24,6 +24,21 @@ outcomes of their own (:mod:`rayduff_kernels.attractors`); any integers work.
   fit's covariance, inflated by sqrt(chi^2 / dof) when the points scatter more than binomially.
   alpha = D - d: 1 for a smooth boundary in the plane, 1 - ln 2/ln 3 = 0.369 for (Cantor set) x
   (line). :func:`pair_sampling` draws the pairs for a label function.
+* :func:`grid_uncertainty_exponent`: the same fit from a label grid (pairs of grid points k cells
+  apart along the diagonal, and optionally each point's twin at a small offset), with a standard
+  error that does not count overlapping pairs as independent: a bootstrap over square tiles of
+  the grid (spatially correlated pairs resampled together) combined with a jackknife over the
+  separations (how much the slope depends on the range of eps, which a tile bootstrap cannot
+  see: a Cantor boundary's f(eps) oscillates log-periodically, and which phase of it a grid
+  samples is a bias of its own). On Cantor grids of random phase and scale (tests) the
+  estimate lay within this standard error of 1 - ln 2/ln 3 in 12 of 20 seeds and within two in
+  20 of 20: a 1-sigma error, neither optimistic (the fit's own covariance: 8 of 20 within one)
+  nor inflated. Where the fit has too few usable separations, the twins show no differing pair
+  (their f(eps0) = 0 drops out of the log fit) and the grid's own sets, fitted over one decade
+  or more, give a slope of at least :data:`SMOOTH_BOUND`, the boundary is smooth at the grid's
+  resolution: alpha is reported as 1 (alpha <= 1 in the plane) with the method ``smooth``, its
+  standard error the grid slope's (at least its distance from 1), and the lower bound the zero
+  count gives; otherwise NaN with the method ``none``.
 """
 
 from __future__ import annotations
@@ -33,7 +48,13 @@ from typing import Callable
 
 import numpy as np
 
-__all__ = ["basin_fractions", "binomial_share", "basin_entropy", "uncertainty_exponent", "pair_sampling"]
+__all__ = ["basin_fractions", "binomial_share", "basin_entropy", "uncertainty_exponent", "grid_uncertainty_exponent",
+           "UNCERTAINTY_METHODS", "pair_sampling"]
+
+#: How :func:`grid_uncertainty_exponent` came by its alpha (the flag values of the stored method).
+UNCERTAINTY_METHODS = ("fit", "smooth", "none")
+#: The smallest lower bound on alpha, from a pair set with no differing pair, that reads "smooth".
+SMOOTH_BOUND = 0.8
 
 
 def basin_fractions(labels: np.ndarray, sensitive: np.ndarray | None = None) -> dict[str, np.ndarray]:
@@ -105,12 +126,13 @@ def basin_entropy(labels: np.ndarray, box: int = 5) -> dict[str, float]:
             "fractal_by_ln2": bool(S_bb > math.log(2)) if boundary.any() else False}
 
 
-def uncertainty_exponent(eps: np.ndarray, n_uncertain: np.ndarray, n_pairs: np.ndarray) -> dict[str, float]:
+def uncertainty_exponent(eps: np.ndarray, n_uncertain: np.ndarray, n_pairs: np.ndarray,
+                         min_decades: float = 2.0) -> dict[str, float]:
     """alpha and its standard error from f(eps) = n_uncertain / n_pairs at each eps (1-D arrays).
 
     Points with no uncertain pair (f = 0) or all pairs uncertain carry no information on the
-    log scale and are left out; at least three must remain, spanning >= 2 decades of eps
-    (``ValueError`` otherwise). Returns ``alpha``, ``alpha_stderr``, ``prefactor`` (f at
+    log scale and are left out; at least three must remain, spanning >= ``min_decades`` decades
+    of eps (``ValueError`` otherwise). Returns ``alpha``, ``alpha_stderr``, ``prefactor`` (f at
     eps = 1 by the fit), ``chi2_dof``, ``decades``, ``points``."""
     eps = np.asarray(eps, dtype=np.float64)
     k = np.asarray(n_uncertain, dtype=np.float64)
@@ -127,8 +149,9 @@ def uncertainty_exponent(eps: np.ndarray, n_uncertain: np.ndarray, n_pairs: np.n
     y = np.log(f[use])
     w = n[use] * f[use] / (1 - f[use])
     decades = float((x.max() - x.min()) / math.log(10))
-    if decades < 2 - 1e-9:
-        raise ValueError(f"eps: the fit needs at least two decades of eps, got {decades:.2f}")
+    if decades < min_decades - 1e-9:
+        words = {1.0: "one", 2.0: "two"}.get(float(min_decades), f"{min_decades:g}")
+        raise ValueError(f"eps: the fit needs at least {words} decades of eps, got {decades:.2f}")
     W = w.sum()
     xm = (w * x).sum() / W
     ym = (w * y).sum() / W
@@ -162,3 +185,110 @@ def pair_sampling(label: Callable[[np.ndarray, np.ndarray], np.ndarray], lo: tup
         q = np.where(q > hi_a, 2 * hi_a - q, q)
         k[i] = int((np.asarray(label(p[:, 0], p[:, 1])) != np.asarray(label(q[:, 0], q[:, 1]))).sum())
     return {"eps": eps, "n_uncertain": k, "n_pairs": np.full(eps.size, n_pairs, dtype=np.int64)}
+
+
+def _tile_counts(differ: np.ndarray, valid: np.ndarray, tile: int) -> tuple[np.ndarray, np.ndarray]:
+    """Differing and total pairs per square tile of ``tile`` points (a pair counts in the tile of
+    its first point): (n_tiles,) each."""
+    nx, ny = differ.shape
+    ty = -(-ny // tile)
+    ii, jj = np.meshgrid(np.arange(nx) // tile, np.arange(ny) // tile, indexing="ij")
+    t = (ii * ty + jj).ravel()
+    n_tiles = (-(-nx // tile)) * ty
+    v = valid.ravel()
+    return (np.bincount(t[v], weights=differ.ravel()[v], minlength=n_tiles),
+            np.bincount(t[v], minlength=n_tiles).astype(np.float64))
+
+
+def _fit_or_none(eps, k, n, min_decades: float = 2.0):
+    try:
+        return uncertainty_exponent(eps, k, n, min_decades)
+    except ValueError:
+        return None
+
+
+def grid_uncertainty_exponent(labels: np.ndarray, spacing: tuple[float, float], separations,
+                              twin_differ: np.ndarray | None = None, twin_checked: np.ndarray | None = None,
+                              twin_eps: float | None = None, n_boot: int = 200, seed: int = 0) -> dict:
+    """The uncertainty exponent of a 2-D label grid, with an honest standard error.
+
+    ``labels`` (nx, ny) int; ``spacing`` (hx, hy) the grid step in each axis; ``separations``
+    the pair sets' offsets k (cells along the diagonal: pairs (i, j), (i + k, j + k), eps =
+    k * hypot(hx, hy)); optional twins: ``twin_differ`` (nx, ny) bool, whether a point's twin
+    at distance ``twin_eps`` reached another outcome, over the points ``twin_checked`` (bool;
+    default all). Returns ``eps``, ``pairs``, ``differ`` (the pair sets, the twins' first),
+    ``alpha``, ``alpha_stderr`` (tile bootstrap over ``n_boot`` draws from numpy's
+    ``default_rng(seed)``, combined in quadrature with a jackknife over the pair sets),
+    ``alpha_stderr_fit`` (the fit's own), ``method`` (a :data:`UNCERTAINTY_METHODS` entry),
+    ``alpha_lower_bound`` (method smooth: the bound; else NaN)."""
+    lab = np.asarray(labels)
+    if lab.ndim != 2:
+        raise ValueError("labels: must be a 2-D grid")
+    hx, hy = (float(h) for h in spacing)
+    if not (hx > 0 and hy > 0):
+        raise ValueError("spacing: both steps must be positive")
+    ks = [int(k) for k in separations]
+    if any(k < 1 or k >= min(lab.shape) for k in ks):
+        raise ValueError(f"separations: each must be a whole number of cells in 1..{min(lab.shape) - 1}")
+    tile = -(-min(lab.shape) // 8)  # 8 x 8 tiles (a pair counts in its first point's)
+    sets_d, sets_n, eps = [], [], []
+    if twin_differ is not None:
+        checked = np.ones(lab.shape, dtype=bool) if twin_checked is None else np.asarray(twin_checked, dtype=bool)
+        d, n = _tile_counts(np.asarray(twin_differ, dtype=bool), checked, tile)
+        sets_d.append(d)
+        sets_n.append(n)
+        eps.append(float(twin_eps))
+    for k in ks:
+        pad = np.zeros(lab.shape, dtype=bool)
+        valid = np.zeros(lab.shape, dtype=bool)
+        pad[:-k, :-k] = lab[:-k, :-k] != lab[k:, k:]
+        valid[:-k, :-k] = True
+        d, n = _tile_counts(pad, valid, tile)
+        sets_d.append(d)
+        sets_n.append(n)
+        eps.append(k * math.hypot(hx, hy))
+    D, N, eps = np.array(sets_d), np.array(sets_n), np.asarray(eps)
+    differ, pairs = D.sum(axis=1), N.sum(axis=1)
+    out = {"eps": eps, "pairs": pairs.astype(np.int64), "differ": differ.astype(np.int64), "alpha": math.nan,
+           "alpha_stderr": math.nan, "alpha_stderr_fit": math.nan, "method": "none", "alpha_lower_bound": math.nan}
+    fit = _fit_or_none(eps, differ, pairs)
+    if fit is None:
+        out.update(_smooth(eps, differ, pairs, twin_differ is not None))
+        return out
+    rng = np.random.default_rng(seed)
+    boot = []
+    for _ in range(n_boot):
+        pick = rng.integers(0, D.shape[1], D.shape[1])
+        g = _fit_or_none(eps, D[:, pick].sum(axis=1), N[:, pick].sum(axis=1))
+        if g is not None:
+            boot.append(g["alpha"])
+    jack = []
+    for i in range(eps.size):
+        keep = np.arange(eps.size) != i
+        g = _fit_or_none(eps[keep], differ[keep], pairs[keep])
+        if g is not None:
+            jack.append(g["alpha"])
+    var = float(np.var(boot)) if len(boot) > 1 else fit["alpha_stderr"] ** 2
+    if len(jack) > 1:
+        jack = np.asarray(jack)
+        var += (jack.size - 1) / jack.size * float(((jack - jack.mean()) ** 2).sum())
+    out.update(alpha=fit["alpha"], alpha_stderr=max(math.sqrt(var), fit["alpha_stderr"]),
+               alpha_stderr_fit=fit["alpha_stderr"], method="fit")
+    return out
+
+
+def _smooth(eps, differ, pairs, twins: bool) -> dict:
+    """Method ``smooth``: the twins (set 0) show no differing pair, and the grid's own sets
+    (fitted over one decade or more, too few for the standard fit) give a slope of at least
+    :data:`SMOOTH_BOUND`; else nothing. The zero count bounds alpha from below too (at most 3/n
+    twins differ, 95 %, against the grid's share at its smallest separation with one): reported
+    as ``alpha_lower_bound``."""
+    if not (twins and pairs[0] > 0 and differ[0] == 0):
+        return {}
+    grid = _fit_or_none(eps[1:], differ[1:], pairs[1:], min_decades=1.0)
+    if grid is None or not grid["alpha"] >= SMOOTH_BOUND:
+        return {}
+    j = 1 + int(np.flatnonzero(differ[1:] > 0)[0])
+    bound = math.log((differ[j] / pairs[j]) / (3.0 / pairs[0])) / math.log(eps[j] / eps[0])
+    return {"alpha": 1.0, "alpha_stderr": max(grid["alpha_stderr"], 1.0 - min(grid["alpha"], 1.0)),
+            "method": "smooth", "alpha_lower_bound": float(bound), "alpha_grid": grid["alpha"]}

@@ -139,3 +139,65 @@ def test_a_point_whose_outcome_is_a_sample_is_flagged_sensitive():
     alone = rk.simulate(dict(FIG15, **pts))
     for k, a in alone.items():
         np.testing.assert_array_equal(a, res["points"][k], err_msg=k)
+
+
+def cantor_grid(seed: int, n: int = 240, twin_eps: float = 1e-5):
+    """A Cantor-set-x-line boundary sampled on an n x n grid of random phase and scale (the seed),
+    with each point's twin at distance twin_eps along the diagonal: labels and twin flags."""
+    rng = np.random.default_rng(seed)
+    off, scale = rng.uniform(0, 1), rng.uniform(0.6, 0.9)
+    c = (np.arange(n) + 0.5) / n
+    X, Y = np.meshgrid(c, c, indexing="ij")
+
+    def lab(x, y):
+        return cantor((x * scale + off * (1 - scale)) % 1.0, y)
+
+    labels = lab(X, Y)
+    step = twin_eps / math.sqrt(2)
+    return labels, lab(X + step, Y + step) != labels, 1.0 / n
+
+
+@pytest.mark.timeout(120)
+def test_the_grid_exponents_standard_error_covers_a_cantor_boundary():
+    """20 Cantor grids of random phase and scale, known alpha = 1 - ln 2/ln 3: the estimate within
+    two standard errors in at least 19, and within one in about two thirds (at least 9: a 1-sigma
+    error, not inflated), where the fit's own covariance (overlapping grid pairs counted as
+    independent) covers far fewer."""
+    within1 = within2 = fit1 = 0
+    for seed in range(20):
+        labels, differ, h = cantor_grid(seed)
+        u = rk.grid_uncertainty_exponent(labels, (h, h), [1, 2, 4, 8, 16, 32], twin_differ=differ, twin_eps=1e-5,
+                                         seed=seed)
+        assert u["method"] == "fit" and u["alpha_stderr"] >= u["alpha_stderr_fit"]
+        err = abs(u["alpha"] - CANTOR_ALPHA)
+        within1 += err <= u["alpha_stderr"]
+        within2 += err <= 2 * u["alpha_stderr"]
+        fit1 += err <= u["alpha_stderr_fit"]
+    assert within2 >= 19 and within1 >= 9, (within1, within2, fit1)
+    assert within1 > fit1
+
+
+def test_a_smooth_grid_boundary_reads_alpha_one_with_its_bound():
+    """A smooth boundary sampled on a 100 x 100 grid: the separations 1 .. 32 span 1.5 decades,
+    too few to fit; the twins (1e-6 away) never differ and the grid's slope over its 1.5 decades is
+    at least 0.8 (numpy's polyfit here; 1.3: the sine boundary's curvature shows at 32 cells): reported 1 with method smooth, not NaN. Without twins: NaN,
+    method none."""
+    n = 100
+    c = (np.arange(n) + 0.5) / n
+    X, Y = np.meshgrid(c, c, indexing="ij")
+    labels = smooth(X, Y)
+    differ = smooth(X + 1e-6, Y + 1e-6) != labels
+    assert not differ.any()
+    u = rk.grid_uncertainty_exponent(labels, (1 / n, 1 / n), [1, 2, 4, 8, 16, 32], twin_differ=differ,
+                                     twin_eps=1e-6 * math.sqrt(2))
+    assert u["method"] == "smooth" and u["alpha"] == 1.0
+    f = u["differ"][1:] / u["pairs"][1:]
+    slope = np.polyfit(np.log(u["eps"][1:]), np.log(f), 1, w=np.sqrt(u["pairs"][1:] * f / (1 - f)))[0]
+    assert slope >= 0.8 and u["alpha_grid"] == pytest.approx(slope, rel=1e-9)
+    # the bound by hand: at most 3/n of the n twins differ, against the grid's share at k = 1
+    bound = math.log(f[0] / (3 / n ** 2)) / math.log(u["eps"][1] / u["eps"][0])
+    assert u["alpha_lower_bound"] == pytest.approx(bound) and 0 < bound < 1
+    none = rk.grid_uncertainty_exponent(labels, (1 / n, 1 / n), [1, 2, 4, 8, 16, 32])
+    assert none["method"] == "none" and math.isnan(none["alpha"])
+    with pytest.raises(ValueError, match="separations"):
+        rk.grid_uncertainty_exponent(labels, (1 / n, 1 / n), [0, 200])

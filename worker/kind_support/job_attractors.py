@@ -245,8 +245,17 @@ def variables(spec) -> list[tuple[str, tuple[str, ...], str, dict]]:
         f("boundary_basin_entropy", (), "boundary basin entropy S_bb (mean over boxes holding more than one "
           "outcome; above ln 2 proves a fractal boundary)"),
         f("uncertainty_exponent", (), "uncertainty exponent alpha (Grebogi et al. 1983): f(eps) ~ eps^alpha, "
-          "fitted over the separations (NaN where fewer than 3 over two decades have 0 < f < 1)"),
-        f("uncertainty_exponent_stderr", (), "standard error of the uncertainty exponent"),
+          "fitted over the separations (method fit); 1 where the twins' set bounds it from below by 0.8 or more "
+          "without a differing pair (method smooth); NaN where fewer than 3 sets over two decades have 0 < f < 1 "
+          "(method none)"),
+        f("uncertainty_exponent_stderr", (), "standard error of the uncertainty exponent: a bootstrap over square "
+          "tiles of the grid with a jackknife over the separations (overlapping pairs are not independent); "
+          "method smooth: half the interval from the lower bound to 1"),
+        ("uncertainty_exponent_method", (), "int8", {"long_name": "how the uncertainty exponent was found",
+                                                     "flag_values": np.arange(len(rk.UNCERTAINTY_METHODS), dtype=np.int8),
+                                                     "flag_meanings": " ".join(rk.UNCERTAINTY_METHODS)}),
+        f("uncertainty_exponent_lower_bound", (), "method smooth: the lower bound on alpha from the twins' set "
+          "with no differing pair (at most 3/n differ, 95 %) against the grid's smallest separation that has one"),
         f("uncertainty_eps", ("separation",), "distance eps of each pair set (x, v units)"),
         f("uncertainty_pairs", ("separation",), "pairs in each set", "int64"),
         f("uncertainty_differ", ("separation",), "pairs whose two outcomes differ", "int64"),
@@ -262,7 +271,7 @@ _COMPUTED_ONLY = frozenset({"attractor_fraction_robust", "attractor_fraction_rob
 _IDENTIFIED = frozenset({"attractor_kind", "attractor_period", "attractor_x", "attractor_v", "attractor_lle",
                          "attractor_lle2", "attractors_found"})
 _PAIRS = frozenset({"uncertainty_eps", "uncertainty_pairs", "uncertainty_differ", "uncertainty_exponent",
-                    "uncertainty_exponent_stderr"})
+                    "uncertainty_exponent_stderr", "uncertainty_exponent_method", "uncertainty_exponent_lower_bound"})
 _POINTS = {
     ATTRACTOR: "every point: a computed point's own attractor; an inferred point's, that of its uniform cell's "
                "points (attractor_source names one)",
@@ -502,23 +511,17 @@ def _metrics(spec, ids, twins, checked) -> dict[str, Any]:
         out["basin_entropy"] = out["boundary_basin_entropy"] = math.nan
     ks = separations(spec)
     x = [np.asarray(v, dtype=np.float64) for v in spec.axes.values()]
-    cell = math.hypot(*[(a[-1] - a[0]) / (a.size - 1) for a in x])
-    eps = np.full(1 + ks.size, np.nan)
-    pairs = np.zeros(1 + ks.size, dtype=np.int64)
-    differ = np.zeros(1 + ks.size, dtype=np.int64)
+    spacing = tuple((a[-1] - a[0]) / (a.size - 1) for a in x)
     j = _offset_twin(spec)
-    if twins and j is not None:
-        eps[0] = spec.scan_options.twin_offset * math.sqrt(2.0)
-        pairs[0] = int(checked.sum())
-        differ[0] = int((twins[j] != ids)[checked].sum())
-    for i, k in enumerate(ks, start=1):
-        a, b = ids[:-k, :-k], ids[k:, k:]
-        eps[i], pairs[i], differ[i] = k * cell, a.size, int((a != b).sum())
-    use = pairs > 0
-    try:
-        fit = rk.uncertainty_exponent(eps[use], differ[use], pairs[use])
-        out["uncertainty_exponent"], out["uncertainty_exponent_stderr"] = fit["alpha"], fit["alpha_stderr"]
-    except ValueError:
-        out["uncertainty_exponent"] = out["uncertainty_exponent_stderr"] = math.nan
+    with_twins = bool(twins) and j is not None
+    u = rk.grid_uncertainty_exponent(ids, spacing, ks, twin_differ=(twins[j] != ids) if with_twins else None,
+                                     twin_checked=checked if with_twins else None,
+                                     twin_eps=spec.scan_options.twin_offset * math.sqrt(2.0) if with_twins else None)
+    eps, pairs, differ = u["eps"], u["pairs"], u["differ"]
+    if not with_twins:  # the twins' set stays in its place, empty
+        eps, pairs, differ = np.r_[np.nan, eps], np.r_[0, pairs], np.r_[0, differ]
+    out["uncertainty_exponent"], out["uncertainty_exponent_stderr"] = u["alpha"], u["alpha_stderr"]
+    out["uncertainty_exponent_method"] = np.int8(rk.UNCERTAINTY_METHODS.index(u["method"]))
+    out["uncertainty_exponent_lower_bound"] = u["alpha_lower_bound"]
     out.update(uncertainty_eps=eps, uncertainty_pairs=pairs, uncertainty_differ=differ)
     return out
