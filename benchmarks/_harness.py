@@ -1,9 +1,10 @@
 """Shared machinery of the service benchmarks: a `rayduff serve` on loopback, submit, wait.
 
 Every job a benchmark submits is computed, never served from the result cache
-(service/result_cache.py): :func:`submit` is the one place that POSTs an execution request, it
-sets the option ``fresh`` on every request, and it raises :class:`ServedFromCache` if the job it
-created was served from a stored result all the same; :func:`wait` checks the job's final
+(service/result_cache.py): :func:`submit` (and :func:`submit_sync`, the same with ``Prefer:
+wait``) are the only places that POST an execution request, they set the option ``fresh`` on
+every request, and they raise :class:`ServedFromCache` if the job created was served from a
+stored result all the same; :func:`wait` checks the job's final
 statusInfo again (:func:`check_computed`), and benchmarks that follow a job themselves call
 :func:`check_computed` on its last statusInfo. A benchmark that repeats a request (a round of
 ``scaling.py --repeat``, ``load.py``'s 200 equal small jobs) would otherwise time a lookup: a
@@ -128,18 +129,36 @@ def check_computed(info: dict) -> dict:
     return info
 
 
-def _post(client: httpx.Client, kind: str, inputs: dict) -> dict:
-    """POST ``inputs`` as they are; the new job's statusInfo. Only :func:`submit` calls it (and
-    the test that shows what a request without ``fresh`` gets)."""
-    r = client.post(f"/processes/{kind}/execution", json={"inputs": inputs})
+def _post(client: httpx.Client, kind: str, inputs: dict, headers: dict | None = None) -> httpx.Response:
+    """POST ``inputs`` as they are (with ``headers``); the answer, raised for an error status.
+    Only :func:`submit` and :func:`submit_sync` call it (and the test that shows what a request
+    without ``fresh`` gets)."""
+    r = client.post(f"/processes/{kind}/execution", json={"inputs": inputs}, headers=headers)
     r.raise_for_status()
-    return r.json()
+    return r
 
 
 def submit(client: httpx.Client, kind: str, inputs: dict) -> str:
     """Submit ``inputs`` with ``fresh`` set (:func:`with_fresh`); the new job's id, once its
     creation response shows it is to be computed (:func:`check_computed`)."""
-    return check_computed(_post(client, kind, with_fresh(inputs)))["jobID"]
+    return check_computed(_post(client, kind, with_fresh(inputs)).json())["jobID"]
+
+
+def _answer(r: httpx.Response) -> dict:
+    """What :func:`check_computed` reads of an execute answer: the statusInfo of a 201; of a
+    synchronous 200 its results document (whose links name a ``via`` job when it was served
+    from a stored result) with the ``jobID`` of its ``Location``."""
+    if r.status_code == 201:
+        return r.json()
+    return {**r.json(), "jobID": r.headers["location"].rstrip("/").rsplit("/", 1)[-1]}
+
+
+def submit_sync(client: httpx.Client, kind: str, inputs: dict, wait: int) -> tuple[str, httpx.Response]:
+    """Submit ``inputs`` with ``fresh`` set and ``Prefer: wait=<wait>`` (synchronous execution
+    of a small job); the new job's id and the answer (200 with its results, or 201), once the
+    answer shows it is computed, not served (:func:`check_computed`)."""
+    info = check_computed(_answer(r := _post(client, kind, with_fresh(inputs), {"Prefer": f"wait={wait}"})))
+    return info["jobID"], r
 
 
 def wait(client: httpx.Client, job: str, timeout: float = 3600) -> dict:

@@ -7,6 +7,8 @@
     >>> job.wait(progress=True)
     >>> ds = job.dataset()          # xarray over HTTP (the job's zarr store)
     >>> png = job.plot()            # the server's PNG
+    >>> orbit = client.run("trajectory", params={"F": 0.5}, periods=300)  # small: answered at once
+    >>> orbit.explore()             # its web page, in the browser
 
 Every non-2xx answer raises :class:`~rayduff.errors.ProblemError`, which carries the server's
 RFC 7807 problem detail (``type``, ``title``, ``status``, ``detail`` and any extension members).
@@ -25,6 +27,7 @@ import logging
 import os
 import sys
 import time
+import webbrowser
 from typing import Any, Mapping
 from urllib.parse import urljoin, urlsplit
 
@@ -35,7 +38,7 @@ from worker.status import TERMINAL
 from .errors import JobFailed, JobNotFinished, ProblemError, RayduffError, ServerBusy, problem_of
 from .parsing import axis_spec
 
-__all__ = ["Client", "Job", "DEFAULT_URL", "RETRY_STATUSES", "default_url", "retry_after"]
+__all__ = ["Client", "Job", "DEFAULT_URL", "DEFAULT_RUN_WAIT", "JOB_PAGE", "RETRY_STATUSES", "default_url", "retry_after"]
 
 #: The server a client talks to when none is named: ``$RAYDUFF_URL`` or the local default.
 DEFAULT_URL = "http://127.0.0.1:8000"
@@ -50,6 +53,16 @@ RETRY_STATUSES = (429, 503)
 #: jobs and still gives a script a clear error, not a hang, when the server stays full.
 DEFAULT_RETRIES = 5
 DEFAULT_RETRY_WAIT = 120.0
+
+#: Seconds :meth:`Client.run` asks the server to hold a small job's answer (``Prefer: wait``).
+#: DESIGN CHOICE: 30 s, the server's default cap (``sync_max_wait``): a small job of seconds
+#: comes back in its one request; a longer one is followed by long-polled status requests anyway.
+DEFAULT_RUN_WAIT = 30
+
+#: Where a job's web page is, below the server's URL: the page at ``/`` (``?f=html``: asked for
+#: explicitly, whatever the browser's Accept), the job in the fragment its script routes on
+#: (service/static/app.js, ``route``).
+JOB_PAGE = "?f=html#/jobs/{id}"
 
 log = logging.getLogger("rayduff.client")
 
@@ -170,21 +183,55 @@ class Client:
         """Post a scan. ``axes`` values may be ``(start, stop, num)``, ``"0:30:600"``, a list of
         values or the API's dict form; ``inputs``: the kind's own inputs (a continuation's
         ``parameter``, ``range`` and ``seeds``); keyword arguments are further options."""
+        return self._execute(kind, params, axes, options, inputs, more_options)[0]
+
+    def run(
+        self,
+        kind: str,
+        params: Mapping[str, Any] | None = None,
+        axes: Mapping[str, Any] | None = None,
+        options: Mapping[str, Any] | None = None,
+        *,
+        inputs: Mapping[str, Any] | None = None,
+        wait: int = DEFAULT_RUN_WAIT,
+        timeout: float | None = None,
+        **more_options: Any,
+    ) -> "Job":
+        """Run a scan and return its finished :class:`Job` (arguments as :meth:`submit`).
+
+        The request asks ``Prefer: wait=<wait>`` (whole seconds): the server answers a job it
+        estimates small with its results as soon as it ends (OGC synchronous execution; the
+        server caps the wait), and any other job as :meth:`submit` does, which is then waited
+        for (:meth:`Job.wait`, at most ``timeout`` seconds; ``JobFailed`` if it fails)."""
+        wait = int(wait)
+        if wait < 0:
+            raise ValueError(f"wait: must be >= 0 seconds, got {wait!r}")
+        job, response = self._execute(kind, params, axes, options, inputs, more_options,
+                                      headers={"Prefer": f"wait={wait}"},
+                                      timeout=httpx.Timeout(max(self._http.timeout.read or 0.0, wait + 30.0)))
+        if response.status_code == 201:
+            job.wait(timeout=timeout)
+        else:  # answered with its results: it ended successful (a failure is a problem, raised above)
+            job.status()
+        return job
+
+    def _execute(self, kind, params, axes, options, inputs, more_options, **kw) -> tuple["Job", httpx.Response]:
+        """POST the execute request of :meth:`submit`; the job it created, and the answer."""
         inputs = {**dict(inputs or {}), "params": dict(params or {})}
         if axes:
             inputs["axes"] = {name: axis_spec(spec, name) for name, spec in axes.items()}
         opts = {**dict(options or {}), **more_options}
         if opts:
             inputs["options"] = opts
-        response = self.request("POST", f"processes/{kind}/execution", json={"inputs": inputs})
-        info = response.json() if response.content else {}
+        response = self.request("POST", f"processes/{kind}/execution", json={"inputs": inputs}, **kw)
+        info = response.json() if response.status_code == 201 and response.content else {}
         job_id = info.get("jobID")
         if not job_id:
             location = response.headers.get("location", "")
             job_id = location.rstrip("/").rsplit("/", 1)[-1]
         if not job_id:
             raise RayduffError(f"the server accepted the job but named no jobID: {info!r}")
-        return Job(self, job_id, info=info)
+        return Job(self, job_id, info=info), response
 
     def job(self, job_id: str) -> "Job":
         return Job(self, job_id)
@@ -248,6 +295,19 @@ class Job:
     @property
     def url(self) -> str:
         return self.client.absolute(f"jobs/{self.id}")
+
+    @property
+    def page_url(self) -> str:
+        """The job's web page (:data:`JOB_PAGE`)."""
+        return self.client.absolute(JOB_PAGE.format(id=self.id))
+
+    def explore(self, open: bool = True) -> str:  # noqa: A002  (the keyword the API documents)
+        """Open the job's web page in the user's browser (the standard library's ``webbrowser``)
+        unless ``open`` is false; return its URL either way."""
+        url = self.page_url
+        if open:
+            webbrowser.open(url)
+        return url
 
     @property
     def zarr_url(self) -> str:

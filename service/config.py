@@ -58,6 +58,13 @@ class Settings(BaseSettings):
     max_result_bytes: int = Field(4 * 2**30, ge=1, description="largest result dataset of one job, in bytes")
     max_queued_jobs: int = Field(100, ge=1, description="most jobs accepted or running at once")
     max_request_bytes: int = Field(1_000_000, ge=1, description="largest request body, in bytes")
+    sync_max_point_periods: int = Field(100_000, ge=0, description=(
+        "largest job answered synchronously (POST .../execution with 'Prefer: wait=N'), in point-periods: the "
+        "points its plan computes times the most forcing periods one may be integrated for (worker/work_estimate.py); "
+        "larger jobs, and kinds with no such bound, are answered 201 at once; 0: none is"))
+    sync_max_wait: int = Field(30, ge=0, le=600, description=(
+        "longest a 'Prefer: wait=N' execution request is held for its small job to end, in seconds (N is "
+        "capped to it); a job not ended by then is answered 201, asynchronously"))
     chunk_retries: int = Field(2, ge=0, description="times a failing chunk task is retried before its job fails")
     log_level: str = Field("info", description="log level (debug, info, warning, error)")
     storage_options: SecretStr | None = Field(None, description=(

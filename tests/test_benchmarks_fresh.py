@@ -61,7 +61,7 @@ def test_the_harness_computes_a_repeated_request_each_time(live_server_process, 
 
         # what the harness guards against: the same request without fresh is served from the
         # first one's stored result, computing nothing, and the harness's check raises on it
-        plain = H._post(c, "lyapunov", inputs)
+        plain = H._post(c, "lyapunov", inputs).json()
         assert plain["status"] == "successful" and plain["servedFrom"] == first["jobID"], plain
         assert chunk_rows(srv.data_dir, plain["jobID"]) == []
         with pytest.raises(H.ServedFromCache, match=first["jobID"]):
@@ -104,17 +104,23 @@ def _function(tree: ast.Module, name: str) -> ast.FunctionDef:
     return fn
 
 
+#: The harness's functions that submit (each through _post, with fresh, checked).
+ENTRIES = ("submit", "submit_sync")
+
+
 def test_every_submission_goes_through_the_harness_fresh_path():
     harness = ast.parse((BENCH / "_harness.py").read_text())
-    # the one POST is _post's; only submit calls _post, on with_fresh(inputs), and checks the answer
+    # the one POST is _post's; only submit and submit_sync call _post, each on with_fresh(inputs),
+    # and check the answer
     posts = [n for n in ast.walk(harness) if isinstance(n, ast.FunctionDef) and _calls(n, "post")]
     assert [fn.name for fn in posts] == ["_post"]
     callers = [n.name for n in ast.walk(harness) if isinstance(n, ast.FunctionDef) and _calls(n, "_post")]
-    assert callers == ["submit"]
-    submit = _function(harness, "submit")
-    [call] = _calls(submit, "_post")
-    assert isinstance(call.args[2], ast.Call) and call.args[2].func.id == "with_fresh"
-    assert any(call in ast.walk(outer) for outer in _calls(submit, "check_computed"))
+    assert callers == list(ENTRIES)
+    for entry in ENTRIES:
+        submit = _function(harness, entry)
+        [call] = _calls(submit, "_post")
+        assert isinstance(call.args[2], ast.Call) and call.args[2].func.id == "with_fresh"
+        assert any(call in ast.walk(outer) for outer in _calls(submit, "check_computed"))
     assert _calls(_function(harness, "wait"), "check_computed")
 
     scripts = sorted(p for p in BENCH.glob("*.py") if p.name != "_harness.py")
@@ -133,16 +139,17 @@ def test_every_submission_goes_through_the_harness_fresh_path():
             if isinstance(node, (ast.Name, ast.Attribute)):
                 assert getattr(node, "id", getattr(node, "attr", None)) != "_post", f"{where}:{node.lineno}"
             if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
-                assert node.name not in ("submit", "with_fresh", "check_computed"), f"{where}:{node.lineno}"
+                assert node.name not in (*ENTRIES, "with_fresh", "check_computed"), f"{where}:{node.lineno}"
             if isinstance(node, ast.Assign):
                 names = {t.id for t in node.targets if isinstance(t, ast.Name)}
-                assert not names & {"submit", "with_fresh", "check_computed"}, f"{where}:{node.lineno}"
-        if _calls(tree, "submit"):
-            imported = {a.asname or a.name for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)
-                        and n.module == "_harness" for a in n.names}
-            assert "submit" in imported, f"{where}: submit is not the harness's"
-            assert _calls(tree, "wait") or _calls(tree, "check_computed"), \
-                f"{where}: submits jobs but never checks how one ended"
+                assert not names & {*ENTRIES, "with_fresh", "check_computed"}, f"{where}:{node.lineno}"
+        for entry in ENTRIES:
+            if _calls(tree, entry):
+                imported = {a.asname or a.name for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)
+                            and n.module == "_harness" for a in n.names}
+                assert entry in imported, f"{where}: {entry} is not the harness's"
+                assert _calls(tree, "wait") or _calls(tree, "check_computed"), \
+                    f"{where}: submits jobs but never checks how one ended"
 
 
 def test_check_computed_knows_a_served_job_by_each_sign():

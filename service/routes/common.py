@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 
 from fastapi import Request
+from starlette.concurrency import run_in_threadpool
 
 from service.config import Settings
 from service.executor import Executor
@@ -12,8 +14,9 @@ from service.job_events import JobEvents
 from service.ledger import Job, Ledger
 from service.problems import Problem
 from service.schemas import Link, StatusInfo
+from worker.status import TERMINAL
 
-__all__ = ["State", "state", "get_job", "status_info", "href"]
+__all__ = ["State", "state", "get_job", "status_info", "href", "wait_for_end"]
 
 
 @dataclass
@@ -37,6 +40,28 @@ def get_job(request: Request, job_id: str) -> Job:
     job = state(request).ledger.get(job_id) if _plausible(job_id) else None
     if job is None:
         raise Problem(404, f"no job with id {job_id!r}", type="no-such-job", field="jobID")
+    return job
+
+
+async def wait_for_end(request: Request, job: Job, seconds: float) -> Job:
+    """``job`` as the ledger has it once it has ended (successful, failed or dismissed) or
+    ``seconds`` have passed, whichever is first (at once for ``seconds`` <= 0 or a job ended).
+
+    Sleeps in the event loop between reads (:mod:`service.job_events`), holding no thread; each
+    ledger read runs in the threadpool."""
+    if seconds <= 0 or job.status in TERMINAL:
+        return job
+    events = state(request).events
+    deadline = time.monotonic() + seconds
+    while job.status not in TERMINAL:
+        left = deadline - time.monotonic()
+        if left <= 0:
+            break
+        # re-read at least every 5 s: a change made by another process is not notified here
+        await events.wait(job.id, min(left, 5.0))
+        job = await run_in_threadpool(get_job, request, job.id)
+        if events.closed:
+            break
     return job
 
 

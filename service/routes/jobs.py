@@ -9,7 +9,6 @@ The job list is OGC API - Processes 1.0's (class job-list): filters ``type``, ``
 from __future__ import annotations
 
 import logging
-import time
 from typing import Annotated, Literal, Optional
 
 from fastapi import APIRouter, Query, Request
@@ -22,7 +21,7 @@ from service.problems import Problem, field_error
 from service.schemas import problem_responses, JOB_STATUS, JobList, Link, StatusInfo
 from worker.registry import KINDS
 
-from .common import get_job, href, state, status_info
+from .common import get_job, href, state, status_info, wait_for_end
 
 __all__ = ["router"]
 
@@ -97,19 +96,7 @@ async def get_status(
     # read runs in the threadpool, so it never holds up the event loop; the reader never waits
     # for the executor's writes (WAL, a connection per thread). A waiting request sleeps in the
     # event loop between reads (service/job_events.py), holding no thread.
-    job = await run_in_threadpool(get_job, request, jobID)
-    if wait > 0 and job.status not in TERMINAL:
-        events = state(request).events
-        deadline = time.monotonic() + wait
-        while job.status not in TERMINAL:
-            left = deadline - time.monotonic()
-            if left <= 0:
-                break
-            # re-read at least every 5 s: a change made by another process is not notified here
-            await events.wait(jobID, min(left, 5.0))
-            job = await run_in_threadpool(get_job, request, jobID)
-            if events.closed:
-                break
+    job = await wait_for_end(request, await run_in_threadpool(get_job, request, jobID), wait)
     return status_info(request, job)
 
 

@@ -3,11 +3,14 @@
 One execution route per kind, each with its own strict body model (so the OpenAPI document
 says exactly what every kind accepts), and a catch-all that answers 404 for unknown kinds.
 
-Every process executes asynchronously only (``jobControlOptions``: async-execute, dismiss), so a
-request is answered ``201`` with the job's statusInfo and its absolute ``Location`` whether or
-not it asked ``Prefer: respond-async`` (OGC /req/core/process-execute-default-execution-mode,
-/req/core/process-execute-auto-execution-mode); when it did, ``Preference-Applied:
-respond-async`` says it was honoured (/rec/core/process-execute-preference-applied). A request
+Every process is described as executing asynchronously (``jobControlOptions``: async-execute,
+dismiss), so a request is answered ``201`` with the job's statusInfo and its absolute
+``Location`` whether or not it asked ``Prefer: respond-async`` (OGC
+/req/core/process-execute-default-execution-mode, /req/core/process-execute-auto-execution-mode);
+when it did, ``Preference-Applied: respond-async`` says it was honoured
+(/rec/core/process-execute-preference-applied). A request with ``Prefer: wait=N`` and without
+``respond-async`` whose job is small is answered synchronously, with its results, if the job
+ends within N seconds (:mod:`.sync_execution`). A request
 equal to a successful job's is served from that job's stored result (:mod:`service.result_cache`).
 """
 
@@ -19,22 +22,25 @@ from urllib.parse import urlencode
 
 from fastapi import APIRouter, Header, Query, Request, Response
 from fastapi.responses import JSONResponse
+from starlette.concurrency import run_in_threadpool
 
 from rayduff_kernels.model import FIELDS
 from rayduff_kernels.validation import InputError
 from service.input_references import fetch_reference
 from service.inputs import axes_schema, locate, options_schema, params_schema, unwrap
 from service.outputs import OUTPUTS, TRANSMISSION
+from service.preferences import preferences, wait_seconds
 from service.problems import Problem, from_input_error, invalid_input
 from service.result_cache import cache_key, serve_from_cache, wants_fresh
-from service.schemas import Link, ProcessList, ProcessSummary, StatusInfo, execute_model, problem_responses
+from service.schemas import Link, ProcessList, ProcessSummary, Results, StatusInfo, execute_model, problem_responses
 from worker.registry import KINDS
 from worker.planning import plan
 from worker.spec import LimitExceeded, ScanSpec, input_keys
 from worker.template import estimate_bytes
 
-from .common import href, state, status_info
+from .common import get_job, href, state, status_info
 from .results import open_dataset
+from .sync_execution import answer_at_once
 
 __all__ = ["router", "describe_process", "create_job"]
 
@@ -208,20 +214,13 @@ def presentation_of(body) -> dict[str, Any]:
     return {"response": body.response, "outputs": outputs}
 
 
-#: RFC 7240 preferences this service honours when asked: every execution is asynchronous.
+#: RFC 7240 preferences an asynchronous answer honours when asked (``wait``: :mod:`.sync_execution`).
 HONOURED_PREFERENCES = ("respond-async",)
 
 
-def applied_preferences(request: Request) -> str | None:
-    """The ``Preference-Applied`` value for the request's ``Prefer`` headers (RFC 7240: a
-    comma-separated list of preferences, each a token with an optional value and parameters;
-    tokens are case-insensitive)."""
-    asked = set()
-    for value in request.headers.getlist("prefer"):
-        for pref in value.split(","):
-            token = pref.split(";", 1)[0].split("=", 1)[0].strip().lower()
-            if token:
-                asked.add(token)
+def applied_preferences(asked: dict[str, str | None]) -> str | None:
+    """The ``Preference-Applied`` value of an asynchronous answer to a request that asked the
+    preferences ``asked`` (:func:`service.preferences.preferences`)."""
     applied = [p for p in HONOURED_PREFERENCES if p in asked]
     return ", ".join(applied) or None
 
@@ -229,12 +228,23 @@ def applied_preferences(request: Request) -> str | None:
 def _execution_route(name: str):
     model = execute_model(name)
 
-    def execute(request: Request, response: Response, body: model, prefer=None) -> StatusInfo:  # type: ignore[valid-type]
+    async def execute(request: Request, response: Response, body: model, prefer=None):  # type: ignore[valid-type]
         presentation = presentation_of(body)
-        job_id, info = create_job(request, name, body.inputs, presentation)
+        job_id, info = await run_in_threadpool(create_job, request, name, body.inputs, presentation)
+        asked = preferences(request.headers.getlist("prefer"))
+        # DESIGN CHOICE: respond-async beside wait is honoured, and wait is not (RFC 7240 section
+        # 4.3 reads the pair as "asynchronously if it takes longer", but every process here is
+        # described async-only, and /req/core/process-execute-auto-execution-mode then SHALL
+        # answer asynchronously)
+        wait = wait_seconds(asked) if "respond-async" not in asked else None
+        if wait is not None:
+            answered = await answer_at_once(request, job_id, wait)
+            if answered is not None:
+                return answered
+            info = status_info(request, await run_in_threadpool(get_job, request, job_id))
         response.status_code = 201
         response.headers["Location"] = href(request, f"jobs/{job_id}")
-        applied = applied_preferences(request)
+        applied = applied_preferences(asked)
         if applied:
             response.headers["Preference-Applied"] = applied
         return info
@@ -243,15 +253,29 @@ def _execution_route(name: str):
     execute.__annotations__ = {
         "request": Request, "response": Response, "body": model,
         "prefer": Annotated[Optional[str], Header(description=(
-            "RFC 7240 preferences; respond-async is honoured (and said so in Preference-Applied): every "
-            "execution is asynchronous, with or without it"))],
-        "return": StatusInfo,
+            "RFC 7240 preferences. respond-async is honoured (and said so in Preference-Applied). wait=N "
+            "(delta-seconds), without respond-async: a small job (sync_max_point_periods) is waited for up to N "
+            "seconds (at most sync_max_wait) and, if it ended, answered 200 with its results and "
+            "Preference-Applied: wait=N; otherwise, and with no or an unreadable wait (ignored, RFC 7240 "
+            "section 2), the answer is 201, asynchronous"))],
     }
     router.add_api_route(
         f"/processes/{name}/execution", execute, methods=["POST"], status_code=201, response_model=StatusInfo,
         response_model_exclude_none=True,
         summary=f"submit a {name} scan",
-        responses={201: {"description": "job accepted (or served from the stored result of an identical job: then "
+        responses={200: {"description": "Prefer: wait=N, a small job ended in time: its results (as GET "
+                                        "/jobs/{id}/results gives them, with a monitor link to the job)",
+                         "model": Results,
+                         "headers": {"Location": {"description": "the job's URL", "schema": {"type": "string"}},
+                                     "Content-Location": {"description": "the job's results", "schema": {"type": "string"}},
+                                     "Preference-Applied": {"description": "wait=N, the seconds applied",
+                                                            "schema": {"type": "string"}}}},
+                   204: {"description": "as 200, for response: raw: one Link header per output and the job's "
+                                        "monitor link, no body",
+                         "headers": {"Link": {"description": "RFC 8288 links to the outputs", "schema": {"type": "string"}},
+                                     "Preference-Applied": {"description": "wait=N, the seconds applied",
+                                                            "schema": {"type": "string"}}}},
+                   201: {"description": "job accepted (or served from the stored result of an identical job: then "
                                         "already successful); Location: its absolute URL",
                          "headers": {"Location": {"description": "the job's URL", "schema": {"type": "string"}},
                                      "Preference-Applied": {"description": "respond-async, when it was asked",

@@ -21,7 +21,7 @@ import tempfile
 from typing import Annotated, Optional
 
 from fastapi import APIRouter, Query, Request
-from fastapi.responses import FileResponse, Response
+from fastapi.responses import FileResponse, JSONResponse, Response
 from starlette.background import BackgroundTask
 
 from service.ledger import Job
@@ -35,7 +35,7 @@ from worker.store import valid_store_key
 
 from .common import get_job, href, state
 
-__all__ = ["router", "open_dataset"]
+__all__ = ["router", "open_dataset", "ready_job", "successful", "results_response"]
 
 log = logging.getLogger("rayduff.service")
 router = APIRouter(tags=["results"], responses=problem_responses(422))
@@ -66,8 +66,15 @@ def failure_problem(job: Job) -> Problem:
     return Problem(status, f"job {job.id} failed: {message}", type=kind, title=title, status_of_job=job.status)
 
 
-def _ready(request: Request, job_id: str) -> Job:
-    job = get_job(request, job_id)
+def ready_job(request: Request, job_id: str) -> Job:
+    """The job ``job_id`` if it is successful; else the problem its results are (404 while it
+    runs or once dismissed, its failure's problem if it failed)."""
+    return successful(get_job(request, job_id))
+
+
+def successful(job: Job) -> Job:
+    """``job`` if it is successful; else the problem its results are (:func:`ready_job`)."""
+    job_id = job.id
     if job.status == "successful":
         return job
     if job.status == "dismissed":
@@ -90,14 +97,24 @@ def _requested(job: Job) -> tuple[str, list[str]]:
                              "headers": {"Link": {"description": "RFC 8288 links to the outputs", "schema": {"type": "string"}}}},
                        **problem_responses(404, 422, 500)})
 def results(request: Request, jobID: str):
-    job = _ready(request, jobID)
+    return results_response(request, ready_job(request, jobID))
+
+
+def results_response(request: Request, job: Job, more_links: tuple[Link, ...] = (),
+                     headers: dict[str, str] | None = None) -> Response:
+    """The results of the successful ``job`` as its execute request asked them presented: the
+    document of links (200), or for ``response: raw`` one ``Link`` header per output (204);
+    ``more_links`` after the outputs' own (in ``links``, or as ``Link`` headers), ``headers`` added.
+    The answer of ``GET /jobs/{id}/results`` and of a synchronous execution alike."""
     response_form, ids = _requested(job)
-    links = [Link(href=href(request, f"jobs/{jobID}/{OUTPUTS[i].path}"), rel=OUTPUTS[i].rel,
+    links = [Link(href=href(request, f"jobs/{job.id}/{OUTPUTS[i].path}"), rel=OUTPUTS[i].rel,
                   type=OUTPUTS[i].media_type, title=OUTPUTS[i].title) for i in ids]
     if response_form == "raw":
-        header = ", ".join(f'<{link.href}>; rel="{link.rel}"; type="{link.type}"; title="{i}"' for i, link in zip(ids, links))
-        return Response(status_code=204, headers={"Link": header})
-    return Results(**dict(zip(ids, links)), links=links)
+        titled = [*zip(ids, links), *((link.title, link) for link in more_links)]
+        header = ", ".join(f'<{link.href}>; rel="{link.rel}"; type="{link.type}"; title="{t}"' for t, link in titled)
+        return Response(status_code=204, headers={"Link": header, **(headers or {})})
+    doc = Results(**dict(zip(ids, links)), links=[*links, *more_links])
+    return JSONResponse(doc.model_dump(mode="json", exclude_none=True), headers=headers)
 
 
 def open_dataset(request: Request, job_id: str):
@@ -158,7 +175,7 @@ async def zarr_key_head(request: Request, jobID: str, key: str) -> Response:
 @router.get("/jobs/{jobID}/result.nc", summary="the result as NetCDF-4 (h5netcdf)",
             response_class=FileResponse, responses={200: {"content": {"application/x-netcdf": {}}}, **problem_responses(404)})
 def netcdf(request: Request, jobID: str) -> FileResponse:
-    _ready(request, jobID)
+    ready_job(request, jobID)
     ds = open_dataset(request, jobID)
     fd, path = tempfile.mkstemp(suffix=".nc", prefix=f"rayduff-{jobID}-")
     os.close(fd)
@@ -183,7 +200,7 @@ def plot(request: Request, jobID: str, overlay: Annotated[Optional[str], Query(d
     job = get_job(request, jobID)
     preview = job.status == "running" and bool(job.levels) and bool(job.level)
     if not preview:
-        _ready(request, jobID)
+        ready_job(request, jobID)
     over = None
     if overlay is not None:
         other = get_job_or_none(request, overlay)
