@@ -6,7 +6,8 @@ compiled before anything is timed, benchmarks/_harness.py):
 
 * ``answer``: from the POST of a one-point ``trajectory`` job (``periods`` recorded after the
   service's default transient of 300, ``fresh`` set so it is computed every time, a different
-  initial condition each round, as clicks on different pixels) with ``Prefer: wait=<--wait>``
+  initial condition each round, as clicks on different pixels; at the paper's Fig. 7 parameters
+  with F = 0.05, where these orbits stay bounded: at the defaults they escape and stop early) with ``Prefer: wait=<--wait>``
   to its synchronous answer in hand (200, the results document, ``Preference-Applied: wait``);
 * ``netcdf``: one GET of the results' NetCDF link, read into x(t), v(t) arrays (h5netcdf);
 * ``zarr``: the same arrays read with ``xarray.open_zarr`` from the results' zarr link (its
@@ -38,13 +39,18 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # this checkout
 from _harness import Server, submit_sync, wait  # noqa: E402
 
 
+#: The paper's Fig. 7 set at a weak forcing: bounded orbits (every one is checked finite)
+BOUNDED = {"eps": 1.0, "mu": 1e-4, "beta": 0.05, "k1": 0.05, "k2": 0.05, "gamma": 1.0, "alpha": 0.3, "lambda": 1.0,
+           "F": 0.05}
+
+
 def link(doc: dict, output: str) -> str:
     return doc[output]["href"]
 
 
 def round_trip(c: httpx.Client, periods: int, x0: float, wait_s: int) -> dict:
     """One click: the answer's time, then each way of fetching x and v (seconds)."""
-    inputs = {"params": {"x0": x0, "v0": 0.0}, "options": {"periods": periods}}
+    inputs = {"params": {**BOUNDED, "x0": x0, "v0": 0.0}, "options": {"periods": periods}}
     t0 = time.perf_counter()
     job, answer = submit_sync(c, "trajectory", inputs, wait_s)
     t_answer = time.perf_counter() - t0
@@ -66,6 +72,8 @@ def round_trip(c: httpx.Client, periods: int, x0: float, wait_s: int) -> dict:
         if not (np.array_equal(x, zx, equal_nan=True) and np.array_equal(v, zv, equal_nan=True)):
             raise AssertionError(f"job {job}: the NetCDF and zarr arrays differ")
         out["samples"] = int(x.size)
+        if not np.isfinite(x).all():
+            raise AssertionError(f"job {job}: the orbit escaped; the benchmark times bounded orbits")
     wait(c, job)  # computed, not served (the harness raises otherwise)
     return out
 

@@ -11,11 +11,14 @@ test's jobs are touched.
 Requirements whose conditions can never hold here, each with the reason (and a test that checks
 the reason where it is a property of the server):
 
-* ``/req/core/process-execute-sync-raw-value-one``, ``-sync-raw-value-multi``, ``-sync-raw-ref``,
-  ``-sync-raw-mixed-multi``, ``-sync-document`` and ``/req/core/job-results-success-sync``: their
-  condition is a negotiated *synchronous* execution; every process here is ``async-execute``
-  only, so by /req/core/process-execute-default-execution-mode and -auto-execution-mode every
-  execution is asynchronous (test_sync_requirements_cannot_apply).
+* ``/req/core/process-execute-sync-raw-value-one``, ``-sync-raw-value-multi``,
+  ``-sync-raw-mixed-multi``: their condition is a synchronous execution of outputs by *value*;
+  every output here is by reference only. A synchronous execution itself is negotiated by
+  ``Prefer: wait=N`` for a small job (service/routes/sync_execution.py): ``-sync-document`` and
+  ``-sync-raw-ref`` are tested; every process stays described ``async-execute`` only, so by
+  /req/core/process-execute-default-execution-mode and -auto-execution-mode a request without
+  ``Prefer``, or with ``respond-async``, is answered asynchronously. A job executed
+  synchronously has its results at ``/jobs/{jobID}/results`` too (/req/core/job-results-success-sync).
 * ``/req/core/job-results-async-raw-value-one``, ``-async-raw-value-multi``,
   ``-async-raw-mixed-multi``: their condition is an output transmitted by *value*; every output
   here is by reference only (``outputTransmission: [reference]``; a request for ``value`` is
@@ -646,14 +649,40 @@ def test_req_json_definition(url, done):
 
 
 # ---------------------------------------------------------------------- what cannot apply
-def test_sync_requirements_cannot_apply(url):
-    """Why /req/core/process-execute-sync-* and /req/core/job-results-success-sync cannot apply:
-    no process offers sync-execute, and a request asking to wait is still answered 201 at once."""
+def test_req_core_process_execute_sync_document(url):
+    """/req/core/process-execute-sync-document: a synchronous answer (here negotiated by ``Prefer:
+    wait=N`` for a small job, service/routes/sync_execution.py) with ``response: document`` is
+    200, application/json, results.yaml; ``Preference-Applied`` names the wait applied. Every
+    process stays described async-execute only, so a request without Prefer is still 201."""
     for kind in KINDS:
         assert "sync-execute" not in httpx.get(f"{url}/processes/{kind}").json()["jobControlOptions"]
-    t0 = time.monotonic()
     r = post(url, "lyapunov", {"inputs": {"params": {"x0": 0.59375}, **TINY["lyapunov"]}}, headers={"Prefer": "wait=30"})
-    assert r.status_code == 201 and "preference-applied" not in r.headers and time.monotonic() - t0 < 10
+    assert r.status_code == 200 and r.headers["content-type"] == "application/json", r.text
+    assert r.headers["preference-applied"] == "wait=30"
+    validate(r.json(), "results")
+    job_id = r.headers["location"].rsplit("/", 1)[-1]
+    assert httpx.get(f"{url}/jobs/{job_id}").json()["status"] == "successful"
+
+
+def test_req_core_process_execute_sync_raw_ref(url):
+    """/req/core/process-execute-sync-raw-ref: synchronous, ``response: raw``, outputs by
+    reference: 204, each output a ``Link`` header."""
+    r = post(url, "lyapunov", {"inputs": {"params": {"x0": 0.609375}, **TINY["lyapunov"]}, "response": "raw"},
+             headers={"Prefer": "wait=30"})
+    assert r.status_code == 204 and not r.content and r.headers["preference-applied"] == "wait=30", r.text
+    job_id = r.headers["location"].rsplit("/", 1)[-1]
+    for path in ("zarr", "result.nc", "plot.png"):
+        assert f"<{url}/jobs/{job_id}/{path}>" in r.headers["link"], r.headers["link"]
+
+
+def test_sync_execution_of_a_failing_job_is_its_failure(url):
+    """A small job that fails while the request waits: the problem its results are (500
+    computation-failed, as /req/core/job-results-failed), with the same headers as a success."""
+    r = post(url, "lyapunov", {"inputs": {"params": {"x0": FAILING_X0}, **TINY["lyapunov"],}}, headers={"Prefer": "wait=30"})
+    assert r.status_code == 500 and r.headers["content-type"] == "application/problem+json", r.text
+    validate(r.json(), "exception")
+    assert r.json()["type"] == "urn:rayduff:problem:computation-failed" and "injected fault" in r.json()["detail"]
+    assert r.headers["preference-applied"] == "wait=30" and r.headers["location"].startswith(f"{url}/jobs/")
 
 
 def test_value_transmission_requirements_cannot_apply(url):

@@ -31,6 +31,11 @@ from worker.work_estimate import point_periods
 
 pytestmark = pytest.mark.timeout(300)
 
+#: The paper's Fig. 7 parameters at a weak forcing: orbits from near the origin stay bounded (at
+#: the default parameters they escape, and an escaped orbit's NaNs would compare equal to anything)
+BOUNDED = {"eps": 1.0, "mu": 1e-4, "beta": 0.05, "k1": 0.05, "k2": 0.05, "gamma": 1.0, "alpha": 0.3, "lambda": 1.0,
+           "F": 0.05}
+
 
 # ---------------------------------------------------------------------- unit
 def test_prefer_header_is_read_as_rfc_7240_says():
@@ -89,7 +94,7 @@ def dataset_of(doc: dict) -> xr.Dataset:
 
 def test_a_small_job_is_answered_with_its_results(live_server):
     url = live_server
-    params = {"x0": 0.3141, "v0": -0.2718, "F": 0.7}
+    params = {**BOUNDED, "x0": 0.3141, "v0": -0.2718}
     inputs = {"params": params, "options": {"periods": 300, "points_per_period": 16}}
     t0 = time.monotonic()
     r = execute(url, "trajectory", inputs, "wait=30")
@@ -114,7 +119,8 @@ def test_a_small_job_is_answered_with_its_results(live_server):
     ds = dataset_of(doc)
     want = rk.trajectory(params, {"samples": 1}, periods=300, points_per_period=16)
     for name in ("x_strobe", "v_strobe", "x", "v"):
-        np.testing.assert_array_equal(ds[name].values[0], want[name][0], err_msg=name)
+        assert np.isfinite(want[name]).all(), name
+        np.testing.assert_array_equal(ds[name].values[0], want[name], err_msg=name)
     assert ds["x_strobe"].shape == (1, 300) and np.isfinite(ds["x_strobe"].values).all()
 
     # the same request again: served from the stored result at once, and the answer says so
@@ -183,7 +189,7 @@ def test_a_wait_that_is_not_delta_seconds_is_ignored(live_server, prefer):
 
 
 def test_client_run_returns_the_finished_job(live_server):
-    params = {"x0": -0.4242, "v0": 0.125}
+    params = {**BOUNDED, "x0": -0.4242, "v0": 0.125}
     with Client(live_server) as client:
         t0 = time.monotonic()
         job = client.run("trajectory", params=params, periods=40, points_per_period=8)
@@ -191,8 +197,9 @@ def test_client_run_returns_the_finished_job(live_server):
         assert job.info["status"] == "successful" and job.info["jobID"] == job.id, job.info
         ds = job.dataset().load()
         want = rk.trajectory(params, {"samples": 1}, periods=40, points_per_period=8)
-        np.testing.assert_array_equal(ds["x_strobe"].values[0], want["x_strobe"][0])
-        np.testing.assert_array_equal(ds["v_strobe"].values[0], want["v_strobe"][0])
+        assert np.isfinite(want["x_strobe"]).all()
+        np.testing.assert_array_equal(ds["x_strobe"].values[0], want["x_strobe"])
+        np.testing.assert_array_equal(ds["v_strobe"].values[0], want["v_strobe"])
 
         # a kind with no estimate (never small): answered 201, then waited for
         cont = client.run("continuation", inputs={"parameter": "F", "range": [0.0, 0.1],
