@@ -18,6 +18,14 @@ synchronous (every one should be). After each round (not timed) the job's status
 to be computed, not served from the result cache (``wait``).
 
     PYTHONPATH=. python benchmarks/explore_latency.py [--repeat 10] [--periods 300] [--workers 2]
+
+Measured on this project's shared 2-core machine (other engineers' tests running beside it;
+2 workers, niced), three runs of 10: answer median 0.59 / 0.76 / 0.98 s, max 4.16 / 4.13 /
+3.04 s; NetCDF fetch (482 kB, 19200 samples per array) median 0.25-0.52 s, max 0.56-0.92 s;
+zarr fetch of x and v median 0.06-0.11 s, max 0.07-0.16 s. The max is the first timed round
+(answers of the third run: 3.04, then 0.74-1.33 s): one untimed round warms one worker, and the
+other worker's first trajectory still compiles (the dense-output kernel is not among those
+worker/warmup.py compiles at start). Without it, answer + zarr fetch is within the 1.5 s target.
 """
 
 from __future__ import annotations
@@ -100,6 +108,7 @@ def main(argv=None) -> dict:
         "workers": args.workers, "prefer_wait_s": args.wait,
         "synchronous_answers": len(done), "rounds": len(rounds),
         "answer": summary([r["answer"] for r in rounds]),
+        "answers_s": [round(r["answer"], 4) for r in rounds],
         "fetch_netcdf": summary([r["netcdf"] for r in done]) if done else None,
         "fetch_zarr": summary([r["zarr"] for r in done]) if done else None,
         "netcdf_bytes": done[0]["netcdf_bytes"] if done else None,
