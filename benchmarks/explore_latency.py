@@ -22,10 +22,12 @@ to be computed, not served from the result cache (``wait``).
 Measured on this project's shared 2-core machine (other engineers' tests running beside it;
 2 workers, niced), three runs of 10: answer median 0.59 / 0.76 / 0.98 s, max 4.16 / 4.13 /
 3.04 s; NetCDF fetch (482 kB, 19200 samples per array) median 0.25-0.52 s, max 0.56-0.92 s;
-zarr fetch of x and v median 0.06-0.11 s, max 0.07-0.16 s. The max is the first timed round
-(answers of the third run: 3.04, then 0.74-1.33 s): one untimed round warms one worker, and the
-other worker's first trajectory still compiles (the dense-output kernel is not among those
-worker/warmup.py compiles at start). Without it, answer + zarr fetch is within the 1.5 s target.
+zarr fetch of x and v median 0.06-0.11 s, max 0.07-0.16 s. In the third run (the only one
+that printed every round) the max was the first timed round: 3.04 s, then 0.74-1.33 s. The
+likely cause, not yet checked: the one untimed round warms one worker only, and the other
+worker's first trajectory still compiles its dense-output kernel (worker/warmup.py may not
+compile it at start). Apart from that round, answer + zarr fetch stayed under the 1.5 s target
+in that run (at most 1.49 s).
 """
 
 from __future__ import annotations
