@@ -5,9 +5,10 @@ of the period map on it (a periodic attractor's p cycle points, an aperiodic one
 points of one trajectory: the ``representative`` of
 :func:`rayduff_kernels.attractors.catalogue_table`). Consecutive values' attractors are matched
 one to one by the Hausdorff distance between their strobe sets (:func:`strobe_set_distance`),
-nearest pairs first, and only within ``max_distance``; an attractor matched keeps its id, one
-not matched is *born* (a new id), one of the previous value left unmatched *dies* (its id is
-never used again). This is the matching of Attractors.jl's global continuation
+nearest pairs first, and only within ``max_distance``; an attractor matched keeps its id; one
+not matched is matched, the same way, to the attractors seen earlier and missing at the value
+before (found again, it keeps its old id); one matched to neither is *born* (a new id); one of
+the previous value left unmatched *dies* there (its id comes back only if it is found again). This is the matching of Attractors.jl's global continuation
 (``MatchBySSSetDistance``, Datseris, Luiz, Pereira & Feudel, SIAM Review 2024), with a
 deterministic greedy assignment.
 
@@ -80,31 +81,50 @@ def match_attractors(previous: Sequence, current: Sequence, max_distance: float)
 
 def follow_attractors(catalogues: Sequence[Sequence],
                       max_distance: float) -> tuple[list[np.ndarray], list[np.ndarray], int]:
-    """Ids of attractors followed along a parameter.
+    """Ids of attractors followed along a parameter, kept through gaps.
 
     ``catalogues``: one entry per parameter value, in the order the parameter is followed, each
     the strobe sets of that value's attractors (canonical order). Each value's attractors are
-    matched to the value before's (:func:`match_attractors`); a matched attractor keeps the id,
-    one born takes the next id. Ids count from 0 in order of birth (first value first, then the
-    canonical order at the value of birth), so they depend on the catalogues alone.
+    matched first to the value before's (:func:`match_attractors`); those left over then to every
+    attractor seen earlier and not present at the value before, by its last strobe set, the same
+    way (nearest pairs first, within ``max_distance``): an attractor that the initial conditions
+    missed at some values (its basin there smaller than their spacing) keeps its id when it is
+    found again. Only one matched to neither is born and takes the next id. Ids count from 0 in
+    order of birth (first value first, then the canonical order at the value of birth), so they
+    depend on the catalogues alone.
+
+    DESIGN CHOICE: continuation before revival: an attractor present at the value before is the
+    first candidate (it moved a little), and only the rest may be an earlier one found again
+    (Attractors.jl's global continuation matches against every attractor seen so far, its
+    ``use_vanished`` option). Matching against all at once could hand a continuing attractor's
+    id to a nearer vanished one.
 
     Returns ``(ids, distances, n)``: per value an int64 array of its attractors' ids, per value
-    the distance of each one's match with the value before (NaN where born), and the number of
-    ids given."""
+    the distance of each one's match (to the value before's set, or for one found again to its
+    last set; NaN where born), and the number of ids given."""
     ids: list[np.ndarray] = []
     distances: list[np.ndarray] = []
     previous: Sequence = ()
     prev_ids = np.zeros(0, dtype=np.int64)
+    last_seen: dict[int, np.ndarray] = {}  # every id's last strobe set
     n = 0
     for sets in catalogues:
         match, dist = match_attractors(previous, sets, max_distance)
-        here = np.empty(len(sets), dtype=np.int64)
-        for j, m in enumerate(match):
-            if m >= 0:
-                here[j] = prev_ids[m]
-            else:
+        here = np.full(len(sets), -1, dtype=np.int64)
+        here[match >= 0] = prev_ids[match[match >= 0]]
+        rest = np.flatnonzero(match < 0)
+        gone = [a for a in sorted(last_seen) if a not in set(prev_ids.tolist())]
+        if rest.size and gone:
+            again, d2 = match_attractors([last_seen[a] for a in gone], [sets[j] for j in rest], max_distance)
+            for j, m, d in zip(rest, again, d2):
+                if m >= 0:
+                    here[j] = gone[m]
+                    dist[j] = d
+        for j in range(len(sets)):
+            if here[j] < 0:
                 here[j] = n
                 n += 1
+            last_seen[int(here[j])] = np.asarray(sets[j])
         ids.append(here)
         distances.append(dist)
         previous, prev_ids = sets, here

@@ -317,3 +317,66 @@ def test_a_tip_is_reported_only_where_the_leader_is_significant():
                     coords={"F": [0.1, 0.2, 0.3]})
     assert _tips(ds, "F", 2) == ["from attractor 0 to 1 between 0.1 and 0.3"]
     assert _tips(ds.isel(F=[0, 1]), "F", 2) == []
+
+
+def test_the_tipping_matrix_sends_the_dying_attractors_basin_to_the_survivors(direct, folds):
+    """Between the values bracketing the small orbits' fold (F = 0.1237: tests/test_attractors_kind's
+    folds, by continuation), each dying attractor's row of the tipping matrix, counted again here
+    from the stored ids: its whole basin goes elsewhere, none stays, and the rows sum to 1."""
+    spec, (_, _, out) = direct
+    F = np.asarray(F_VALUES)
+    death, _ = folds
+    k = int(np.searchsorted(F, death.value)) - 1  # F[k] < fold < F[k + 1]
+    M = spec.options["max_attractors"]
+    tip, se = out["tipping"], out["tipping_stderr"]
+    assert tip.shape == (len(F), M, M + 3) and np.isnan(tip[-1]).all()
+    ids = out["attractor"]
+    dying = [a for a in range(int(out["attractors_followed"])) if out["last_value"][a] == F[k]]
+    assert len(dying) == 2  # the small orbit of each well
+    for a in dying:
+        mine = ids[k] == a
+        n_a = int(mine.sum())
+        for b in range(M):
+            count = int((ids[k + 1][mine] == b).sum())
+            assert tip[k, a, b] == pytest.approx(count / n_a)
+            assert se[k, a, b] == pytest.approx(math.sqrt(count / n_a * (1 - count / n_a) / n_a))
+        for j, code in enumerate((rk.ESCAPED_ID, rk.UNSETTLED_ID, -3)):
+            assert tip[k, a, M + j] == pytest.approx(np.mean(ids[k + 1][mine] == code))
+        assert tip[k, a, a] == 0.0  # it is gone at F[k + 1]
+        survivors = [b for b in range(M) if np.nan_to_num(out["attractor_fraction"][k + 1, b]) > 0]
+        assert tip[k, a, survivors].sum() == pytest.approx(1.0 - tip[k, a, M:].sum())
+        assert tip[k, a, survivors].sum() > 0.5  # most of it falls onto the surviving orbits
+    present = ~np.isnan(tip[:-1, :, 0])
+    np.testing.assert_allclose(tip[:-1][present].sum(axis=-1), 1.0, atol=1e-12)
+
+
+def test_an_attractor_missed_at_one_value_keeps_its_id_when_found_again(direct):
+    """Each value's catalogue with one attractor deleted at the middle value (as if its basin
+    there were smaller than the initial conditions' spacing): followed, it keeps its id at the
+    next value instead of being born again; Newton shooting continued from its orbit at the
+    value before (the continuation engine, another method) lands on its strobe point there."""
+    spec, (_, chunks, out) = direct
+    i = 3
+    a = next(b for b in range(int(out["attractors_followed"]))
+             if all(np.nan_to_num(out["attractor_fraction"][j, b]) > 0 for j in (i - 1, i, i + 1))
+             and out["attractor_period"][i, b] == 1)
+    cand = {k: np.array(v, copy=True) for k, v in chunks.items() if k.startswith("candidate_")}
+    slot = int(np.argmin([rk.strobe_set_distance(np.stack([cand["candidate_x"][i, j], cand["candidate_v"][i, j]], -1),
+                                                 np.stack([out["attractor_x"][i, a], out["attractor_v"][i, a]], -1))
+                          if cand["candidate_count"][i, j] > 0 else np.inf for j in range(cand["candidate_count"].shape[1])]))
+    cand["candidate_count"][i, slot] = 0
+    cand["candidate_id"][i][cand["candidate_id"][i] == slot] = -3
+    missed = follow(cand, spec.axes["F"], spec.options["max_attractors"], spec.options["match_distance"],
+                    ic_grid(spec.options))
+    assert int(missed["attractors_followed"]) == int(out["attractors_followed"])  # none born again
+    np.testing.assert_array_equal(missed["attractor"][i + 1], out["attractor"][i + 1])
+    assert missed["attractor_fraction"][i, a] == 0.0 and missed["attractor_fraction"][i + 1, a] > 0
+    # Newton: the orbit at F[i - 1], continued to F[i + 1], is the one found again
+    F = spec.axes["F"]
+    seed = seed_from_state({**WELLS, "F": float(F[i - 1])}, float(out["attractor_x"][i - 1, a, 0]),
+                           float(out["attractor_v"][i - 1, a, 0]))
+    branch = continue_orbit(seed, "F", (float(F[i - 1]), float(F[i + 1]) + 0.01), values=[float(F[i + 1])])
+    at = [p for p in branch.values_found if p.value == pytest.approx(float(F[i + 1]))]
+    assert at, branch.stop_reason
+    found = np.array([missed["attractor_x"][i + 1, a, 0], missed["attractor_v"][i + 1, a, 0]])
+    assert np.abs(np.array([at[0].x, at[0].v]) - found).max() < 1e-4

@@ -281,6 +281,7 @@ def follow(candidates: Mapping[str, np.ndarray], values: np.ndarray, max_attract
         c[c >= 0] = track[c[c >= 0]]
         out["attractor"][i] = c
     out.update(integrity(out["attractor"], out["attractor_x"], out["attractor_v"], present[:, :S], grid))
+    out.update(tipping(out["attractor"], M))
     for a in range(S):
         where = np.flatnonzero(present[:, a])
         first, last = int(where[0]), int(where[-1])
@@ -314,6 +315,39 @@ def integrity(ids: np.ndarray, ax: np.ndarray, av: np.ndarray, present: np.ndarr
         out["attractor_integrity_factor"][i, :S] = np.where(present[i], m["integrity_factor"], 0.0)
         out["integrity_resolution"] = np.float64(m["resolution"])
     return out
+
+
+#: Where an initial condition can go at the next value, after the M ids (the ``tip_to`` coordinate).
+TIP_OUTCOMES = (ESCAPED, UNSETTLED, NOT_STORED)
+
+
+def tip_targets(M: int) -> np.ndarray:
+    """The ``tip_to`` coordinate: the ids 0 .. M-1, then :data:`TIP_OUTCOMES`."""
+    return np.r_[np.arange(M), np.asarray(TIP_OUTCOMES)].astype(np.int16)
+
+
+def tipping(ids: np.ndarray, M: int) -> dict[str, np.ndarray]:
+    """The tipping matrix between consecutive values: for each attractor a at value k, the share
+    of its basin (the initial conditions reaching a at k) that reaches each target at value k + 1
+    from the same initial conditions (:func:`tip_targets`: the ids, escape, unsettled, an
+    attractor not stored), with its binomial standard error sqrt(p (1 - p) / n_a). ``ids`` (P,
+    n_initial) the followed ids; returns (P, M, M + 3) arrays, NaN at the last value and where
+    a is not found at k (rows sum to 1 elsewhere)."""
+    n_val = ids.shape[0]
+    targets = tip_targets(M)
+    share = np.full((n_val, M, targets.size), np.nan)
+    se = np.full((n_val, M, targets.size), np.nan)
+    for k in range(n_val - 1):
+        now, nxt = ids[k].astype(np.int64), ids[k + 1].astype(np.int64)
+        col = np.where(nxt >= 0, nxt, M - 1 - nxt)  # each initial condition's column at k + 1: -1 -> M, ...
+        for a in range(M):
+            mine = now == a
+            n_a = int(mine.sum())
+            if n_a == 0:
+                continue
+            counts = np.bincount(col[mine], minlength=targets.size)
+            share[k, a], se[k, a] = rk.binomial_share(counts, n_a)
+    return {"tipping": share, "tipping_stderr": se}
 
 
 def ic_grid(options: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray] | None:
@@ -381,13 +415,15 @@ class Attractors(Kind):
     def trailing_dims(self, spec):
         M = spec.options["max_attractors"]
         return {"attractor_id": M, "candidate": M, "attractor_point": tail_length(spec.scan_options),
-                "initial_condition": _n_initial(spec.options)}
+                "initial_condition": _n_initial(spec.options), "tip_to": M + len(TIP_OUTCOMES)}
 
     def coords(self, spec):
         out = super().coords(spec)
         x0, v0 = initial_conditions(spec.options)
         out["x0"] = (("initial_condition",), x0, axis_attrs("x0"))
         out["v0"] = (("initial_condition",), v0, axis_attrs("v0"))
+        out["tip_to"] = (("tip_to",), tip_targets(int(spec.options["max_attractors"])),
+                         {"long_name": "where a basin's initial conditions go at the next value", **_ID_ATTRS})
         return out
 
     def variables(self, spec):
@@ -452,6 +488,12 @@ class Attractors(Kind):
             Variable("attractor_integrity_factor", PA, fl,
                      {"long_name": "integrity factor IF: radius of the largest disc anywhere in its basin (x, v units)",
                       "uncertainty": "integrity_resolution", **_U}),
+            Variable("tipping", PA + ("tip_to",), fl,
+                     {"long_name": "tipping matrix: share of the attractor's basin at this value (the initial "
+                                   "conditions reaching it) that reaches each target at the next value (NaN at the "
+                                   "last value and where it is not found; rows sum to 1)", **_U}),
+            Variable("tipping_stderr", PA + ("tip_to",), fl,
+                     {"long_name": "binomial standard error of the tipping share, sqrt(p (1 - p) / n)", **_U}),
             Variable("integrity_resolution", (), fl,
                      {"long_name": "uncertainty of attractor_lim and attractor_integrity_factor: the initial-condition "
                                    "grid's step (x, v units)", **_U}),
