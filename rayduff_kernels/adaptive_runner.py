@@ -33,7 +33,9 @@ import numpy as np
 from numba import njit
 
 from ._numba_setup import FASTMATH  # (also the vector width; must run before the first compile)
-from .lanes import LANES, N_LANE_ROWS, R_DSUM, R_EM, R_H, R_H6, R_HH, R_T, R_TIN, R_U1, R_U2, R_V, R_W1, R_W2, R_X, park
+from .lanes import (
+    LANES, N_LANE_ROWS, R_DSUM, R_EM, R_H, R_H6, R_HH, R_T, R_TIN, R_U1, R_U2, R_V, R_W1, R_W2, R_X, park, reset_tangents,
+)
 from .period_runner import NARROW, run_period
 from .step_control import FINE, PIECE, REDO_SPLIT, accuracy_constant
 from .settle import CONTRACTION_RATIO, contracting, ks_agree, ks_critical, recurrence, ring_copy, ring_length
@@ -59,11 +61,7 @@ def _load(lane, l, i, co_all, T_all, N, x, v):
     lane[R_H6, l] = h / 6.0
     lane[R_X, l] = x
     lane[R_V, l] = v
-    lane[R_U1, l] = 1.0
-    lane[R_W1, l] = 0.0
-    lane[R_U2, l] = 0.0
-    lane[R_W2, l] = 1.0
-    lane[R_DSUM, l] = 0.0
+    reset_tangents(lane, l)
     lane[R_LOG1, l] = 0.0
     lane[R_LOG2, l] = 0.0
 
@@ -291,7 +289,8 @@ Q_T_HEAD, Q_T_LEN, Q_A_HEAD, Q_A_LEN, Q_NEW = range(5)
 
 
 @njit
-def _fill_lanes(idx, co_all, T_all, x0_all, v0_all, N, mode, warm_len, tset, aset, hand, queues, target, rules, outs):
+def _fill_lanes(idx, co_all, T_all, x0_all, v0_all, N, mode, warm_len, tset, aset, hand, queues, target, settle,
+                window, ends):
     """Phase 1 of a round: every free lane takes work, lowest lane first. The transient set from
     its queue (trajectories whose window check failed, chaotic candidates confirming), then the
     trajectories not yet started; the averaging set from its queue (trajectories that settled),
@@ -302,10 +301,9 @@ def _fill_lanes(idx, co_all, T_all, x0_all, v0_all, N, mode, warm_len, tset, ase
     hx, hv, hel, hkind, hper, hnoap, _ = hand
     qa, qt, qs = queues
     targets, _, tgt_p, _, _ = target
-    W, ks_crit, cycles, max_period, ptol, L, se_target, min_base, renorm, confirm, max_transient, max_window, \
-        n_samples, n_tail, mask = rules
-    (out_x, out_v, out_tail, out_cycle, out_l1, out_l2, out_div, out_se, out_tesc, out_outcome, out_period,
-     out_transient, out_window, out_total, out_stop) = outs
+    W, _, cycles, _, _, _, _, _ = settle
+    _, _, min_base, _, n_samples, _, max_window = window
+    out_x, out_v, out_tail, out_cycle = ends
     ng = idx.shape[0]
     qt_head, qt_len, qa_head, qa_len, next_new = qs[Q_T_HEAD], qs[Q_T_LEN], qs[Q_A_HEAD], qs[Q_A_LEN], qs[Q_NEW]
     for l in range(LANES):
@@ -378,7 +376,7 @@ def _fill_lanes(idx, co_all, T_all, x0_all, v0_all, N, mode, warm_len, tset, ase
 
 
 @njit
-def _after_transient_period(idx, tset, hand, queues, target, rules, tmps, outs):
+def _after_transient_period(idx, tset, hand, queues, target, settle, tmps, ends, rates, verdict):
     """Phase 2: after a period of the transient set, each lane's trajectory: recorded where it
     escaped, stopped where it reached its target (twins), its strobe point kept; settled by
     recurrence (periodic) or by stationarity (two windows' distributions agree: aperiodic), or
@@ -387,14 +385,14 @@ def _after_transient_period(idx, tset, hand, queues, target, rules, tmps, outs):
     tl, ti, t_rx, t_rv = tset
     hx, hv, hel, hkind, hper, _, hconf = hand
     qa, _, qs = queues
+    qa_head, qa_len = qs[Q_A_HEAD], qs[Q_A_LEN]
     targets, tgt, tgt_p, tgt_tol, tgt_far = target
-    W, ks_crit, cycles, max_period, ptol, L, se_target, min_base, renorm, confirm, max_transient, max_window, \
-        n_samples, n_tail, mask = rules
-    (out_x, out_v, out_tail, out_cycle, out_l1, out_l2, out_div, out_se, out_tesc, out_outcome, out_period,
-     out_transient, out_window, out_total, out_stop) = outs
+    W, ks_crit, cycles, max_period, ptol, mask, confirm, max_transient = settle
+    out_x, out_v, out_tail, out_cycle = ends
+    out_l1, out_l2, out_div, out_se = rates
+    out_tesc, out_outcome, out_period, out_transient, out_window, out_total, out_stop = verdict
     tmp_a, tmp_b, tmp_c, tmp_d, tmp_e, tmp_f = tmps
     ng = idx.shape[0]
-    qa_head, qa_len = qs[Q_A_HEAD], qs[Q_A_LEN]
     for l in range(LANES):
         j = ti[TI_TRAJ, l]
         if j < 0:
@@ -461,7 +459,8 @@ def _after_transient_period(idx, tset, hand, queues, target, rules, tmps, outs):
 
 
 @njit
-def _after_averaging_period(idx, ntan, mode, aset, hand, queues, target, rules, tmps, outs):
+def _after_averaging_period(idx, ntan, mode, aset, hand, queues, target, settle, window, tmps, ends, rates,
+                            verdict):
     """Phase 3: after a period of the averaging set, each lane's trajectory: recorded where it
     escaped, stopped at its target; its warm-up counted down, else its window sample taken and
     its exponent estimate advanced (per-cycle Floquet estimates for a periodic orbit, blocks of
@@ -471,14 +470,15 @@ def _after_averaging_period(idx, ntan, mode, aset, hand, queues, target, rules, 
     al, ai, af, a_rx, a_rv, a_fx, a_fv, a_cz, a_cphi = aset
     hx, hv, hel, _, _, hnoap, hconf = hand
     _, qt, qs = queues
-    targets, tgt, tgt_p, tgt_tol, _ = target
-    W, ks_crit, cycles, max_period, ptol, L, se_target, min_base, renorm, confirm, max_transient, max_window, \
-        n_samples, n_tail, mask = rules
-    (out_x, out_v, out_tail, out_cycle, out_l1, out_l2, out_div, out_se, out_tesc, out_outcome, out_period,
-     out_transient, out_window, out_total, out_stop) = outs
-    _, tmp_b, _, tmp_d, tmp_e, tmp_f = tmps
-    ng = idx.shape[0]
     qt_head, qt_len = qs[Q_T_HEAD], qs[Q_T_LEN]
+    targets, tgt, tgt_p, tgt_tol, _ = target
+    W, ks_crit, cycles, max_period, ptol, mask, confirm, max_transient = settle
+    L, se_target, _, renorm, n_samples, n_tail, max_window = window
+    _, tmp_b, _, tmp_d, tmp_e, tmp_f = tmps
+    out_x, out_v, out_tail, out_cycle = ends
+    out_l1, out_l2, out_div, out_se = rates
+    out_tesc, out_outcome, out_period, out_transient, out_window, out_total, out_stop = verdict
+    ng = idx.shape[0]
     for l in range(LANES):
         j = ai[AI_TRAJ, l]
         if j < 0:
@@ -759,14 +759,15 @@ def _run_adaptive_group(
     hand = (hx, hv, hel, hkind, hper, hnoap, hconf)
     queues = (qa, qt, qs)
     target = (targets, tgt, tgt_p, tgt_tol, tgt_far)
-    rules = (W, ks_crit, cycles, max_period, ptol, L, se_target, min_base, renorm, confirm, max_transient, max_window,
-             n_samples, n_tail, mask)
+    settle = (W, ks_crit, cycles, max_period, ptol, mask, confirm, max_transient)  # the settling tests' numbers
+    window = (L, se_target, min_base, renorm, n_samples, n_tail, max_window)  # the averaging window's
     tmps = (tmp_a, tmp_b, tmp_c, tmp_d, tmp_e, tmp_f)
-    outs = (out_x, out_v, out_tail, out_cycle, out_l1, out_l2, out_div, out_se, out_tesc, out_outcome, out_period,
-            out_transient, out_window, out_total, out_stop)
+    ends = (out_x, out_v, out_tail, out_cycle)  # the outputs by bundle: strobe samples and cycle,
+    rates = (out_l1, out_l2, out_div, out_se)  # exponents, and how each run ended
+    verdict = (out_tesc, out_outcome, out_period, out_transient, out_window, out_total, out_stop)
     while True:
-        _fill_lanes(idx, co_all, T_all, x0_all, v0_all, N, mode, warm_len, tset, aset, hand, queues, target, rules,
-                    outs)
+        _fill_lanes(idx, co_all, T_all, x0_all, v0_all, N, mode, warm_len, tset, aset, hand, queues, target, settle,
+                    window, ends)
         nt = 0
         na = 0
         for l in range(LANES):
@@ -780,11 +781,12 @@ def _run_adaptive_group(
         if na == LANES or (nt == 0 and na > 0):
             _step_set(al, ai, af, a_rings, live, idx, mode, work, 2, N, ctab, per_step, accuracy, K, max_refine, radius,
                       fine_tab, fine_ready, saved, co, out_refine, out_limited, flagged, ptab, no_dense_idx, no_dense)
-            _after_averaging_period(idx, ntan, mode, aset, hand, queues, target, rules, tmps, outs)
+            _after_averaging_period(idx, ntan, mode, aset, hand, queues, target, settle, window, tmps, ends, rates,
+                                    verdict)
         else:
             _step_set(tl, ti, tf, t_rings, live, idx, zero, work, 0, N, ctab, per_step, accuracy, K, max_refine, radius,
                       fine_tab, fine_ready, saved, co, out_refine, out_limited, flagged, ptab, no_dense_idx, no_dense)
-            _after_transient_period(idx, tset, hand, queues, target, rules, tmps, outs)
+            _after_transient_period(idx, tset, hand, queues, target, settle, tmps, ends, rates, verdict)
 
 
 def _chronological(ring: np.ndarray, window: np.ndarray) -> np.ndarray:

@@ -22,7 +22,8 @@ from numba import njit
 
 __all__ = ["LANES", "N_LANE_ROWS", "R_X", "R_V", "R_U1", "R_W1", "R_U2", "R_W2", "R_DSUM", "R_MX", "R_MV", "R_EM",
            "R_EB", "R_EK1", "R_EK2", "R_G", "R_AL", "R_LAM", "R_F", "R_H", "R_HH", "R_H6", "R_T", "R_SX", "R_SV",
-           "R_SU1", "R_SW1", "R_SU2", "R_SW2", "R_SDS", "R_FLAG", "R_AP", "R_EX", "R_TIN", "park"]
+           "R_SU1", "R_SW1", "R_SU2", "R_SW2", "R_SDS", "R_FLAG", "R_AP", "R_EX", "R_TIN", "park",
+           "reset_tangents"]
 
 #: Trajectories per lockstep lane set.
 LANES = 64
@@ -46,6 +47,12 @@ def park(lane, l):
         lane[r, l] = 0.0
     lane[R_X, l] = 0.0
     lane[R_V, l] = 0.0
+    reset_tangents(lane, l)
+
+
+@njit
+def reset_tangents(lane, l):
+    """Lane l's tangent vectors to the identity, its divergence integral to 0."""
     lane[R_U1, l] = 1.0
     lane[R_W1, l] = 0.0
     lane[R_U2, l] = 0.0
