@@ -21,8 +21,16 @@ from fastapi.responses import FileResponse, HTMLResponse
 __all__ = ["router", "STATIC", "index"]
 
 STATIC = Path(__file__).resolve().parent / "static"
+_JS = "text/javascript; charset=utf-8"
+#: The page's files: its scripts, one concept each, loaded in this order by index.html.
 _FILES = {
-    "app.js": "text/javascript; charset=utf-8",
+    "api.js": _JS,
+    "colormaps.js": _JS,
+    "plot.js": _JS,
+    "map2d.js": _JS,
+    "plot1d.js": _JS,
+    "explorer.js": _JS,
+    "app.js": _JS,
     "style.css": "text/css; charset=utf-8",
 }
 

@@ -1,35 +1,73 @@
-"""The web page in real headless Chromium, driven over the W3C WebDriver protocol.
+"""The web page and its explorer in real headless Chromium, driven by selenium (Debian's chromium
+and chromedriver), on a live service.
 
-Start the server (the ``live_server`` fixture), open ``/``, fill the bifurcation form with a
-small scan, submit it, wait on the job page until the status reads successful, and check that
-the plot image loaded (``naturalWidth > 0``).
+* the form: submit a small bifurcation scan, see the job page finish;
+* a finished 2-D Lyapunov map and a basin: hovering three chosen pixels shows exactly the
+  dataset's values at those indices (read with xarray here);
+* clicking a basin pixel shows strobe points equal to ``rayduff_kernels.trajectory`` at that
+  initial condition (computed here), "follow this orbit" creates a continuation job seeded from
+  that point and draws it over the map, a drag creates a job on the dragged window, and the
+  page's URL reopens the same view;
+* every kind listed by ``GET /processes``: one finished job's page draws an interactive figure;
+* no console error anywhere (the browser's log, level SEVERE).
 
-Chromium is driven by chromedriver through the tiny WebDriver client below (httpx, no selenium).
-Skipped with a clear message only where chromium or chromedriver is absent; never skipped when
-the environment variable CI is set (the test fails instead).
+Screenshots of each state are saved under tests/artifacts/ (printed; the README's
+docs/explorer.png is one of them, refreshed with ``RAYDUFF_README_SCREENSHOT=1``). Skipped with
+a clear message only where chromium or chromedriver is absent; never skipped when CI is set.
 """
 
 from __future__ import annotations
 
+import json
+import math
 import os
 import shutil
-import socket
-import subprocess
 import tempfile
-import time
 
 import httpx
+import numpy as np
 import pytest
+import xarray as xr
+from selenium import webdriver
+from selenium.webdriver.chrome.service import Service
+from selenium.webdriver.common.action_chains import ActionChains
+from selenium.webdriver.common.by import By
+from selenium.webdriver.support.ui import WebDriverWait
 
-from conftest import starts
+import rayduff_kernels as rk
+from conftest import REPO, run_job, starts, wait_job
+from worker.kinds.trajectory import Trajectory
 
 CHROMIUM = shutil.which("chromium") or ("/usr/bin/chromium" if os.path.exists("/usr/bin/chromium") else None)
 CHROMEDRIVER = shutil.which("chromedriver") or ("/usr/bin/chromedriver" if os.path.exists("/usr/bin/chromedriver") else None)
-CHROME_ARGS = [
-    "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-    "--disable-component-update", "--disable-sync", "--no-first-run", "--disable-dev-shm-usage",
-    "--window-size=1280,1000",
-]
+ARTIFACTS = REPO / "tests" / "artifacts"
+
+#: The double well of the attractor tests (two period-1 attractors at F = 0.1).
+WELLS = {"eps": 1.0, "mu": 0.25, "beta": 0.0, "k1": 0.0, "k2": 0.0, "gamma": -1.0, "alpha": 0.0, "lambda": 1.0,
+         "Omega": 1.2, "F": 0.1}
+QUICK = {"transient_periods": 20, "periods": 20, "check": "none", "duration": "fixed"}
+MAPS = {
+    "lyapunov": {"axes": {"F": {"start": 0, "stop": 20, "num": 24}, "Omega": {"start": 0.5, "stop": 2.0, "num": 24}},
+                 "options": QUICK},
+    "basin": {"params": WELLS, "axes": {"x0": {"start": -1.5, "stop": 1.5, "num": 24},
+                                        "v0": {"start": -0.8, "stop": 0.8, "num": 24}}},
+}
+#: One small job of each kind, for its page's figure.
+SMALL = {
+    "bifurcation": {"axes": {"F": {"start": 0, "stop": 20, "num": 8}}, "options": {**QUICK, "samples": 10}},
+    "lyapunov": {"axes": {"F": {"start": 0, "stop": 20, "num": 8}}, "options": QUICK},
+    "basin": MAPS["basin"],
+    "amplitude": {"params": {"gamma": -1.0, "alpha": 0.0, "beta": 0.5, "k1": 0.5, "k2": 0.5, "mu": 0.5},
+                  "axes": {"F": {"start": 0, "stop": 2, "num": 9}},
+                  "options": {"sweep_transient_periods": 20, "sweep_average_periods": 5, "hb_steps_per_period": 64}},
+    "trajectory": {"axes": {"F": {"values": [5.0, 10.0]}}, "options": {"transient_periods": 10, "periods": 5}},
+    "continuation": {"params": {"gamma": -1.0, "alpha": 0.0, "beta": 0.5, "k1": 0.5, "k2": 0.5, "mu": 0.5},
+                     "parameter": "F", "range": [0.1, 1.0],
+                     "seeds": [{"from": "harmonic_balance", "solution": 0, "value": 0.2}], "options": {"max_points": 40}},
+    "bifurcation_curve": None,  # filled from a continuation's fold (below)
+    "attractors": {"params": WELLS, "axes": {"F": {"start": 0.05, "stop": 0.15, "num": 3}},
+                   "options": {"ic_x0_num": 4, "ic_v0_num": 4}},
+}
 
 
 def _require_browser():
@@ -42,135 +80,273 @@ def _require_browser():
     pytest.skip(msg)
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-class WebDriver:
-    """Just enough of the W3C WebDriver protocol: a session, navigation, elements, scripts."""
-
-    ELEMENT = "element-6066-11e4-a52e-4f735466cecf"
-
-    def __init__(self):
-        self.port = _free_port()
-        self.profile = tempfile.mkdtemp(prefix="rayduff-chromium-")
-        self.proc = subprocess.Popen([CHROMEDRIVER, f"--port={self.port}"],
-                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        self.http = httpx.Client(base_url=f"http://127.0.0.1:{self.port}", timeout=60)
-        deadline = time.monotonic() + 20
-        while True:
-            try:
-                if self.http.get("/status").json()["value"].get("ready"):
-                    break
-            except (httpx.HTTPError, ValueError, KeyError):
-                pass
-            if time.monotonic() > deadline or self.proc.poll() is not None:
-                self.close()
-                raise RuntimeError("chromedriver did not start")
-            time.sleep(0.1)
-        caps = {"capabilities": {"alwaysMatch": {
-            "browserName": "chrome",
-            "goog:chromeOptions": {"binary": CHROMIUM, "args": CHROME_ARGS + [f"--user-data-dir={self.profile}"]},
-        }}}
-        value = self._call("POST", "/session", caps)
-        self.session = value["sessionId"]
-
-    def _call(self, method, path, body=None):
-        r = self.http.request(method, path, json=body if body is not None else ({} if method == "POST" else None))
-        data = r.json()
-        value = data.get("value")
-        if r.status_code >= 400 or (isinstance(value, dict) and "error" in value):
-            raise RuntimeError(f"WebDriver {method} {path}: {value}")
-        return value
-
-    def cmd(self, method, path, body=None):
-        return self._call(method, f"/session/{self.session}{path}", body)
-
-    def get(self, url):
-        self.cmd("POST", "/url", {"url": url})
-
-    def js(self, script, *args):
-        return self.cmd("POST", "/execute/sync", {"script": script, "args": list(args)})
-
-    def find(self, css):
-        return self.cmd("POST", "/element", {"using": "css selector", "value": css})[self.ELEMENT]
-
-    def click(self, css):
-        self.cmd("POST", f"/element/{self.find(css)}/click")
-
-    def type(self, css, text):
-        el = self.find(css)
-        self.cmd("POST", f"/element/{el}/clear")
-        self.cmd("POST", f"/element/{el}/value", {"text": str(text)})
-
-    def wait_for(self, script, timeout=60.0, what="condition", *args):
-        deadline = time.monotonic() + timeout
-        last = None
-        while time.monotonic() < deadline:
-            last = self.js(script, *args)
-            if last:
-                return last
-            time.sleep(0.2)
-        raise AssertionError(f"timed out after {timeout} s waiting for {what} (last: {last!r})")
-
-    def close(self):
-        try:
-            if getattr(self, "session", None):
-                self._call("DELETE", f"/session/{self.session}")
-        except Exception:
-            pass
-        self.http.close()
-        self.proc.terminate()
-        try:
-            self.proc.wait(10)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-        shutil.rmtree(self.profile, ignore_errors=True)
-
-
 @pytest.fixture
 @starts("browser")
 def browser():
     _require_browser()
-    driver = WebDriver()
+    profile = tempfile.mkdtemp(prefix="rayduff-chromium-")
+    options = webdriver.ChromeOptions()
+    options.binary_location = CHROMIUM
+    for arg in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--no-first-run",
+                "--disable-background-networking", "--disable-component-update", "--disable-sync",
+                "--window-size=1400,1200", f"--user-data-dir={profile}"):
+        options.add_argument(arg)
+    options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
+    driver = webdriver.Chrome(service=Service(CHROMEDRIVER), options=options)
     try:
         yield driver
     finally:
-        driver.close()
+        driver.quit()
+        shutil.rmtree(profile, ignore_errors=True)
 
 
-def test_submit_through_the_form_and_see_the_plot(live_server, browser):
+@pytest.fixture(scope="module")
+def artifacts():
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    print(f"\nscreenshots: {ARTIFACTS}")
+    return ARTIFACTS
+
+
+@pytest.fixture(scope="module")
+def maps(live_server):
+    """A finished 2-D Lyapunov map and a basin (24 x 24 each), submitted together."""
+    ids = {}
+    for kind, inputs in MAPS.items():
+        r = httpx.post(f"{live_server}/processes/{kind}/execution", json={"inputs": inputs}, timeout=30)
+        assert r.status_code == 201, r.text
+        ids[kind] = r.json()["jobID"]
+    for kind, job in ids.items():
+        info = wait_job(live_server, job, timeout=300)
+        assert info["status"] == "successful", info
+    return ids
+
+
+def _dataset(url, job_id):
+    return xr.open_zarr(f"{url}/jobs/{job_id}/zarr", consolidated=True, zarr_format=3)
+
+
+def _errors(driver) -> list[dict]:
+    return [e for e in driver.get_log("browser") if e["level"] == "SEVERE"]
+
+
+def _wait(driver, script, timeout=60.0, what="condition"):
+    try:
+        return WebDriverWait(driver, timeout, poll_frequency=0.2).until(lambda d: d.execute_script(script))
+    except Exception as exc:
+        raise AssertionError(f"timed out after {timeout} s waiting for {what}; console: {driver.get_log('browser')}") from exc
+
+
+def _open_map(driver, url, job_id, query=""):
+    driver.get(f"{url}/#/jobs/{job_id}{query}")
+    _wait(driver, "const e = document.querySelector('#explorer'); return e && e.dataset.ready === 'true'", 60,
+          "the map to be drawn")
+    return driver.find_element(By.ID, "map")
+
+
+def _at_cell(driver, canvas, i, j):
+    """Pointer actions moved to the centre of cell (i, j) (offsets from the canvas's centre)."""
+    p = driver.execute_script("return ex.view.cellCentre(arguments[0], arguments[1])", i, j)
+    w, h = canvas.size["width"], canvas.size["height"]
+    return ActionChains(driver).move_to_element_with_offset(canvas, int(round(p["x"] - w / 2)), int(round(p["y"] - h / 2)))
+
+
+def _readout(driver) -> dict[str, tuple[str, str]]:
+    return driver.execute_script(
+        "const out = {}; for (const r of document.querySelectorAll('#readout tr')) "
+        "out[r.dataset.name] = [r.dataset.value, r.querySelector('td').textContent]; return out")
+
+
+def _point_params(ds, i, j):
+    """The model's fields at point (i, j) of a 2-D map: its coordinates there, the fixed values elsewhere."""
+    dims = ds["regime"].dims
+    out = {}
+    for f in rk.FIELD_NAMES:
+        out[f] = float(ds[f].values[(i, j)[dims.index(f)]]) if f in dims else float(ds.attrs[f])
+    return out
+
+
+def _check_readout(ds, shown, i, j):
+    dims = ds["regime"].dims
+    for name, value in _point_params(ds, i, j).items():
+        assert float(shown[name][0]) == value, (name, shown[name], value)
+    checked = 0
+    for name, var in ds.data_vars.items():
+        if var.dims != dims:
+            continue
+        expected = float(var.values[i, j])
+        got, text = shown[name]
+        if math.isnan(expected):
+            assert got in ("missing", "NaN"), (name, got)
+        else:
+            assert float(got) == expected, (name, got, expected)
+        meanings = var.attrs.get("flag_meanings")
+        if meanings and not math.isnan(expected):
+            assert meanings.split()[list(var.attrs["flag_values"]).index(int(expected))] in text, (name, text)
+        checked += 1
+    assert checked >= 8  # lle, lle2, lle_stderr, div_mean, regime, period, escape_time, resolved (+ a basin's own)
+
+
+@pytest.mark.parametrize("kind", ["lyapunov", "basin"])
+def test_hover_reads_the_datasets_values(live_server, maps, browser, artifacts, kind):
+    job = maps[kind]
+    ds = _dataset(live_server, job).load()
+    canvas = _open_map(browser, live_server, job)
+    n0, n1 = ds["regime"].shape
+    for i, j in ((0, 0), (n0 - 1, n1 // 2), (n0 // 3, n1 - 1)):
+        _at_cell(browser, canvas, i, j).perform()
+        _wait(browser, f"return document.querySelector('#readout').dataset.index === '{i},{j}'", 10, f"the readout of {i},{j}")
+        _check_readout(ds, _readout(browser), i, j)
+    if kind == "basin":
+        shown = _readout(browser)
+        a = int(ds["attractor"].values[n0 // 3, n1 - 1])
+        assert shown["attractor"][0] == str(a)
+        if a >= 0:  # the catalogue's name: "A0: period 1"
+            assert f"A{a}: period {int(ds['attractor_period'].values[a])}" in shown["attractor"][1]
+        # the legend is the catalogue with its shares
+        legend = browser.execute_script("return [...document.querySelectorAll('[data-attractor]')].map(e => e.dataset.attractor)")
+        assert legend == [str(k) for k in range(int(ds["attractors_found"].values))]
+    browser.save_screenshot(str(artifacts / f"explorer-{kind}-hover.png"))
+    assert not _errors(browser)
+
+
+def _periodic_cell(ds):
+    """A basin's point whose orbit settled on a periodic attractor, away from the edges."""
+    regime, attractor = ds["regime"].values, ds["attractor"].values
+    n0, n1 = regime.shape
+    for i in range(n0 // 4, n0):
+        for j in range(n1 // 4, n1):
+            if regime[i, j] == 1 and attractor[i, j] >= 0:
+                return i, j
+    raise AssertionError("no periodic point in the basin")
+
+
+def test_click_drag_follow_and_the_url(live_server, maps, browser, artifacts):
+    job = maps["basin"]
+    ds = _dataset(live_server, job).load()
+    canvas = _open_map(browser, live_server, job)
+    i, j = _periodic_cell(ds)
+    _at_cell(browser, canvas, i, j).click().perform()
+    _wait(browser, "return document.querySelector('#orbit') && document.querySelector('#orbit').dataset.strobeX", 120,
+          "the clicked point's orbit")
+    xs = np.array(json.loads(browser.execute_script("return document.querySelector('#orbit').dataset.strobeX")))
+    vs = np.array(json.loads(browser.execute_script("return document.querySelector('#orbit').dataset.strobeV")))
+    # the orbit at that initial condition, computed here: the map's integration options, 300 periods
+    options = json.loads(ds.attrs["options"])
+    scan = {k: options[k] for k in Trajectory.scan_options if k in options}
+    ref = rk.trajectory(_point_params(ds, i, j), scan, periods=300, points_per_period=32)
+    np.testing.assert_array_equal(xs, ref["x_strobe"])
+    np.testing.assert_array_equal(vs, ref["v_strobe"])
+    browser.save_screenshot(str(artifacts / "explorer-basin-orbit.png"))
+    if os.environ.get("RAYDUFF_README_SCREENSHOT"):
+        browser.save_screenshot(str(REPO / "docs" / "explorer.png"))
+
+    # the URL reopens the same view: the point (its orbit), the layer
+    view_url = browser.current_url
+    assert f"point={i}%2C{j}" in view_url or f"point={i},{j}" in view_url
+    browser.get("about:blank")
+    browser.get(view_url)
+    _wait(browser, "const o = document.querySelector('#orbit'); return o && o.dataset.strobeX", 120, "the reopened view's orbit")
+    assert browser.execute_script("return document.querySelector('#readout').dataset.index") == f"{i},{j}"
+    assert np.array_equal(np.array(json.loads(browser.execute_script("return document.querySelector('#orbit').dataset.strobeX"))), xs)
+    browser.save_screenshot(str(artifacts / "explorer-basin-reopened.png"))
+
+    # follow this orbit: a continuation seeded from that point, in F about the basin's F
+    browser.execute_script("document.querySelector('#along').value = 'F';"
+                           "document.querySelector('#along-lo').value = '0.05'; document.querySelector('#along-hi').value = '0.15';")
+    browser.find_element(By.ID, "follow").click()
+    cont = _wait(browser, "return document.querySelector('#point-panel').dataset.continuation", 300, "the continuation job")
+    info = httpx.get(f"{live_server}/jobs/{cont}/data", timeout=30).json()
+    request = json.loads(info["attrs"]["request"])
+    n1 = ds["regime"].shape[1]
+    assert request["kind"] == "continuation"
+    assert request["inputs"]["seeds"][0] == {"from": "job", "job": job, "point": i * n1 + j}
+    assert request["inputs"]["parameter"] == "F"
+    _wait(browser, f"return document.querySelector('[data-overlay=\"{cont}\"]')", 30, "the continuation drawn over the map")
+    assert f"overlay={cont}" in browser.current_url
+    browser.save_screenshot(str(artifacts / "explorer-basin-follow.png"))
+
+    # a drag from one cell's centre to another's: a new basin job on that window, same resolution
+    canvas = browser.find_element(By.ID, "map")
+    a, b = (2, 3), (12, 15)
+    start = browser.execute_script("return ex.view.cellCentre(arguments[0], arguments[1])", *a)
+    end = browser.execute_script("return ex.view.cellCentre(arguments[0], arguments[1])", *b)
+    w, h = canvas.size["width"], canvas.size["height"]
+    (ActionChains(browser).move_to_element_with_offset(canvas, int(round(start["x"] - w / 2)), int(round(start["y"] - h / 2)))
+     .click_and_hold().move_by_offset(int(round(end["x"] - start["x"])), int(round(end["y"] - start["y"]))).release().perform())
+    zoom = _wait(browser, "return document.querySelector('#point-panel').dataset.zoom", 30, "the zoom job")
+    axes = json.loads(httpx.get(f"{live_server}/jobs/{zoom}/data", timeout=30).json()["attrs"]["request"])["inputs"]["axes"] \
+        if wait_job(live_server, zoom, timeout=300)["status"] == "successful" else None
+    assert axes is not None
+    x0, v0 = ds["x0"].values, ds["v0"].values
+    px = browser.execute_script("return ex.view.frame.area")
+    # the window's ends are the two cells' centres, to the pointer's pixel
+    tol_x = (x0[-1] - x0[0]) * (len(x0) / (len(x0) - 1)) / px["width"]
+    tol_v = (v0[-1] - v0[0]) * (len(v0) / (len(v0) - 1)) / px["height"]
+    assert axes["x0"]["num"] == len(x0) and axes["v0"]["num"] == len(v0)
+    assert abs(axes["x0"]["start"] - x0[a[0]]) <= tol_x and abs(axes["x0"]["stop"] - x0[b[0]]) <= tol_x
+    assert abs(axes["v0"]["start"] - v0[a[1]]) <= tol_v and abs(axes["v0"]["stop"] - v0[b[1]]) <= tol_v
+    browser.save_screenshot(str(artifacts / "explorer-basin-drag.png"))
+    assert not _errors(browser)
+
+
+def _small_jobs(url) -> dict[str, str]:
+    kinds = [p["id"] for p in httpx.get(f"{url}/processes", timeout=30).json()["processes"]]
+    missing = [k for k in kinds if k not in SMALL]
+    assert not missing, f"no small job for the kinds {missing}: add one to SMALL"
+    ids = {k: run_job(url, k, SMALL[k], timeout=300) for k in kinds if SMALL[k] is not None}
+    if "bifurcation_curve" in kinds:
+        ds = _dataset(url, ids["continuation"]).load()
+        kinds_found = ds["bifurcation_kind"].values[0]
+        fold = int(np.flatnonzero(kinds_found == 0)[0])  # flag 0: fold
+        ids["bifurcation_curve"] = run_job(url, "bifurcation_curve", {
+            **{k: SMALL["continuation"][k] for k in ("params", "parameter", "range")},
+            "second_parameter": "mu", "second_range": [0.4, 0.6], "bifurcation": "fold",
+            "seeds": [{"from": "harmonic_balance", "solution": 0, "value": float(ds["bifurcation_value"].values[0, fold])}],
+            "options": {"max_points": 20}}, timeout=300)
+    return ids
+
+
+def test_every_kinds_page_draws_an_interactive_figure(live_server, browser, artifacts):
+    for kind, job in _small_jobs(live_server).items():
+        browser.get(f"{live_server}/#/jobs/{job}")
+        _wait(browser, "const e = document.querySelector('#explorer'); return e && e.dataset.ready === 'true'", 60,
+              f"the figure of the {kind} job")
+        drawn = browser.execute_script(
+            "return [...document.querySelectorAll('#explorer canvas, #explorer svg')].filter(c => c.width > 0 || c.clientWidth > 0).length")
+        assert drawn >= 1, kind
+        assert not browser.execute_script("return document.querySelector('#explorer .error')"), kind
+        browser.save_screenshot(str(artifacts / f"explorer-kind-{kind}.png"))
+        errors = _errors(browser)
+        assert not errors, (kind, errors)
+
+
+def test_submit_through_the_form_and_see_the_job(live_server, browser):
     base = live_server.rstrip("/")
     browser.get(base + "/")
-    browser.wait_for("return document.body.dataset.ready === 'true'", 30, "the forms to load")
-    browser.click("#tab-bifurcation")
+    _wait(browser, "return document.body.dataset.ready === 'true'", 30, "the forms to load")
+    browser.find_element(By.ID, "tab-bifurcation").click()
     # defaults come from /processes: the form shows the model's default F-independent parameters
-    assert browser.js("return document.querySelector('#bifurcation-param-Omega').value") not in ("", None)
-    browser.type("#bifurcation-axis0-start", 0)
-    browser.type("#bifurcation-axis0-stop", 10)
-    browser.type("#bifurcation-axis0-num", 4)
-    browser.js("""
+    assert browser.find_element(By.ID, "bifurcation-param-Omega").get_attribute("value") not in ("", None)
+    for name, value in (("start", 0), ("stop", 10), ("num", 4)):
+        field = browser.find_element(By.ID, f"bifurcation-axis0-{name}")
+        field.clear()
+        field.send_keys(str(value))
+    browser.execute_script("""
         const set = (n, v) => { const e = document.querySelector('#bifurcation-option-' + n); if (e) e.value = v; };
         set('transient_periods', 10); set('periods', 10); set('samples', 5); set('check', 'none');
     """)
-    browser.click("#submit-bifurcation")
-    job_id = browser.wait_for(
-        "const m = location.hash.match(/^#\\/jobs\\/(.+)$/); return m ? m[1] : null", 30, "the job page")
-    status = browser.wait_for(
-        "const s = document.querySelector('#job-status').dataset.status;"
-        "return ['successful', 'failed', 'dismissed'].includes(s) ? s : null", 120, "the job to finish on the page")
-    assert status == "successful", browser.js("return document.querySelector('#job-message').textContent")
-    width = browser.wait_for(
-        "const i = document.querySelector('#job-plot'); return i.complete && i.naturalWidth > 0 ? i.naturalWidth : 0",
-        60, "the plot image to load")
-    assert width > 100
-    snippet = browser.js("return document.querySelector('#job-snippet').textContent")
+    browser.find_element(By.ID, "submit-bifurcation").click()
+    job_id = _wait(browser, "const m = location.hash.match(/^#\\/jobs\\/([^?]+)/); return m ? m[1] : null", 30, "the job page")
+    status = _wait(browser, "const s = document.querySelector('#job-status').dataset.status;"
+                   "return ['successful', 'failed', 'dismissed'].includes(s) ? s : null", 120, "the job to finish on the page")
+    assert status == "successful", browser.find_element(By.ID, "job-message").text
+    _wait(browser, "const e = document.querySelector('#explorer'); return e && e.dataset.ready === 'true'", 60, "the figure")
+    snippet = browser.find_element(By.ID, "job-snippet").get_attribute("textContent")
     assert f"/jobs/{job_id}/zarr" in snippet and "xr.open_zarr" in snippet
-    links = browser.js("return [...document.querySelectorAll('#job-links a')].map(a => a.href)")
+    links = browser.execute_script("return [...document.querySelectorAll('#job-links a')].map(a => a.href)")
     assert any(f"/jobs/{job_id}" in h for h in links)
     # the job list on the home page shows it as successful
     browser.get(base + "/#/")
-    browser.wait_for(f"const r = document.querySelector('tr[data-job=\"{job_id}\"] td.status');"
-                     "return r && r.textContent === 'successful'", 30, "the job in the list")
+    _wait(browser, f"const r = document.querySelector('tr[data-job=\"{job_id}\"] td.status');"
+                   "return r && r.textContent === 'successful'", 30, "the job in the list")
+    assert not _errors(browser)

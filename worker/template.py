@@ -90,6 +90,10 @@ def build_template(spec, job_id: str, *, created: str | None = None, the_plan: P
         JOB_STATUS: RUNNING,
         **kind.attrs(spec),
     }
+    if kind.scan_options:
+        # the exact options the kernels ran each point with (a kind's fixed ones included): what
+        # re-running one point of the job needs (a continuation seeded from a map's point)
+        attrs["scan_options"] = json.dumps(spec.scan_options.as_dict(), sort_keys=True)
 
     attrs["equation"] = EQUATION
     return xr.Dataset(data_vars, coords=coords, attrs=attrs)

@@ -1,7 +1,6 @@
 // rayduff web page: plain JavaScript over the public API, no build step.
 "use strict";
 
-const TERMINAL = ["successful", "failed", "dismissed"];
 // Axes a form starts with when the process description names none (small, quick scans).
 const FALLBACK_AXES = {
   bifurcation: [["F", 0, 30, 100]],
@@ -12,55 +11,6 @@ const FALLBACK_AXES = {
 };
 
 const state = { model: null, processes: {}, kinds: [], jobTimer: null, listTimer: null, current: null };
-
-function $(sel, root) { return (root || document).querySelector(sel); }
-function el(tag, attrs, ...children) {
-  const e = document.createElement(tag);
-  for (const [k, v] of Object.entries(attrs || {})) {
-    if (v === undefined || v === null || v === false) continue;
-    if (k === "text") e.textContent = v; else if (k.startsWith("on")) e.addEventListener(k.slice(2), v);
-    else e.setAttribute(k, v === true ? "" : v);
-  }
-  for (const c of children) if (c !== null && c !== undefined) e.append(c);
-  return e;
-}
-
-// A server started with --token wants "Authorization: Bearer TOKEN": asked once, kept in localStorage.
-function token() { try { return localStorage.getItem("rayduff-token") || ""; } catch (e) { return ""; } }
-function authHeaders() { const t = token(); return t ? { Authorization: `Bearer ${t}` } : {}; }
-
-// Whether this server wants a token at all, asked once: a request without credentials is refused
-// (401) by a protected server. The page cannot tell from its own requests, which may carry the
-// sign-in cookie (HttpOnly, so invisible to scripts).
-let protectedServer = null;
-function isProtected() {
-  if (token()) return Promise.resolve(true);
-  if (protectedServer === null) {
-    protectedServer = fetch("/", { method: "HEAD", credentials: "omit", cache: "no-store" })
-      .then(r => r.status === 401, () => false);
-  }
-  return protectedServer;
-}
-
-async function api(method, path, body, retried) {
-  const opts = { method, headers: { Accept: "application/json", ...authHeaders() } };
-  if (body !== undefined) { opts.body = JSON.stringify(body); opts.headers["Content-Type"] = "application/json"; }
-  const r = await fetch(path, opts);
-  if (r.status === 401 && !retried) {
-    const t = window.prompt("This rayduff server needs its bearer token:");
-    if (t) { try { localStorage.setItem("rayduff-token", t.trim()); } catch (e) { /* private mode */ } return api(method, path, body, true); }
-  }
-  let data = null;
-  const text = await r.text();
-  try { data = text ? JSON.parse(text) : null; } catch (e) { data = { detail: text }; }
-  if (!r.ok) {
-    const p = data || {};
-    const detail = typeof p.detail === "string" ? p.detail : JSON.stringify(p.detail ?? p);
-    const err = new Error(`${p.status || r.status} ${p.title || r.statusText}: ${detail}`);
-    err.problem = p; err.status = r.status; throw err;
-  }
-  return { data, response: r };
-}
 
 // ------------------------------------------------------------------ process descriptions
 
@@ -322,8 +272,10 @@ async function refreshJob(id) {
   if (info.status === "successful") {
     try { results = (await api("GET", `/jobs/${id}/results`)).data; } catch (e) { results = null; }
     showPlot(id, "final");
+    showExplorer(id, "final");
   } else if (info.status === "running" && levels && level) {
     showPlot(id, `level ${level}`, `?level=${level}`);
+    showExplorer(id, `level ${level}`);
   }
   renderLinks(info, results);
   return done;
@@ -360,6 +312,7 @@ function showJob(id) {
   delete $("#job-plot").dataset.shown;
   $("#job-level").hidden = true;
   $("#job-plot-box").hidden = true;
+  resetExplorer(id);
   $("#job-links").replaceChildren();
   $("#job-request").textContent = "";
   const store = new URL(`/jobs/${id}/zarr`, location.href).href;
@@ -376,6 +329,7 @@ function showJob(id) {
 
 function showHome() {
   state.current = null;
+  resetExplorer(null);
   clearTimeout(state.jobTimer);
   $("#home-view").hidden = false; $("#job-view").hidden = true;
   refreshJobs();
@@ -383,7 +337,9 @@ function showHome() {
 
 function route() {
   const m = location.hash.match(/^#\/jobs\/([^/?#]+)/);
-  if (m) showJob(decodeURIComponent(m[1])); else showHome();
+  if (!m) { showHome(); return; }
+  const id = decodeURIComponent(m[1]);
+  if (state.current !== id) showJob(id);  // a change of the view's query alone keeps the page
 }
 
 async function health() {

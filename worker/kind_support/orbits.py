@@ -10,9 +10,11 @@ branch (one dask task: the plan's chunks run along the kind's branch dimension).
 * ``{"from": "state", "x": .., "v": .., "period": p, "value": v}``: the period-p orbit
   Newton-corrected from that state at t = 0 (mod T);
 * ``{"from": "job", "job": ID, "point": i}``: point i (flat index, C order over the job's
-  axes) of a finished scan whose orbit settled as periodic there (a bifurcation scan: its
-  stroboscopic samples, regime and period); checked at submission, where the service knows the
-  job (:meth:`OrbitKind.check_references`), and read from that job's store by the worker.
+  axes) of a finished scan whose orbit settled as periodic there: a bifurcation scan (its
+  stroboscopic samples, regime and period), or a map without samples (a lyapunov map, a basin:
+  the point re-run with the map's ``scan_options``, :func:`rerun_point`); checked at submission,
+  where the service knows the job (:meth:`OrbitKind.check_references`), and read from that
+  job's store by the worker.
 
 Every seed may give ``params`` of its own (a family: several values of another parameter, one
 branch each) and a ``direction`` (+1: the parameter increasing first). The branch's other
@@ -22,6 +24,7 @@ the same ones.
 
 from __future__ import annotations
 
+import json
 import math
 from typing import Any, Mapping
 
@@ -30,12 +33,14 @@ import numpy as np
 from rayduff_kernels.continuation import (ContinuationOptions, harmonic_balance_states, seed_from_harmonic_balance,
                                           seed_from_samples, seed_from_state)
 from rayduff_kernels.model import DEFAULTS, PARAMETERS, get_field
+from rayduff_kernels.options import ScanOptions
+from rayduff_kernels.scan import simulate
 from rayduff_kernels.types import MAX_PERIOD, fill_value
 from rayduff_kernels.validation import InputError, Option
 
 from ..axes import public_field
 from .base import CHUNK_OPTION, Kind, KindInput, Variable, axis_attrs
-from .reading import point_of
+from .reading import model_params, point_of
 
 __all__ = ["OrbitKind", "values_input", "located_variables", "pack_located", "CONTINUABLE", "SEED_SOURCES", "STOP_REASONS", "engine_options", "branch_params", "seed_orbit",
            "parameter_input", "range_input", "option_input", "choice_option", "SEEDS", "pad", "flags"]
@@ -258,7 +263,35 @@ def seed_orbit(spec, i: int, options: ContinuationOptions, open_job=None):
     point = point_of(ds, seed["point"])
     params[spec.kind_inputs["parameter"]] = point["params"][spec.kind_inputs["parameter"]]
     at = ds.isel(point["sel"])
-    return seed_from_samples(params, at["x"].values, at["v"].values, int(at["period"].values), options)
+    period = int(at["period"].values)
+    if has_samples(ds):
+        return seed_from_samples(params, at["x"].values, at["v"].values, period, options)
+    x, v = rerun_point(ds, point["sel"], period)
+    return seed_from_state(params, x, v, period, options)
+
+
+def has_samples(ds) -> bool:
+    """Whether a scan's dataset keeps each point's stroboscopic samples (a bifurcation scan)."""
+    return "x" in ds and "v" in ds and "sample" in ds["x"].dims
+
+
+def rerun_point(ds, sel: Mapping[str, int], period: int) -> tuple[float, float]:
+    """The last strobe point of a map's point (a lyapunov map, a basin: no samples stored),
+    re-run by :func:`rayduff_kernels.simulate` at its parameters and initial condition with the
+    map's own scan options (its ``scan_options`` attribute): a point's outputs depend on its own
+    inputs only, bit for bit, so this is the orbit the map classified there. ``ValueError``
+    where the re-run does not settle as that period."""
+    values = dict(model_params(ds, sel))
+    for name in ("x0", "v0"):
+        c = ds.coords.get(name)
+        values[name] = float(c.isel({d: sel[d] for d in c.dims}).values) if c is not None else float(ds.attrs[name])
+    out = simulate({k: np.array([v]) for k, v in values.items()},
+                   ScanOptions.from_mapping(json.loads(ds.attrs["scan_options"])))
+    if int(out["regime"][0]) != 1 or int(out["period"][0]) != period:
+        raise ValueError(f"point: re-run, the orbit settled as regime {int(out['regime'][0])}, period "
+                         f"{int(out['period'][0])}, not the map's period {period}")
+    x, v = out["tail"][0, -1]
+    return float(x), float(v)
 
 
 class OrbitKind(Kind):
@@ -342,11 +375,13 @@ class OrbitKind(Kind):
                 continue
             loc = ("seeds", i)
             ds = open_job(loc + ("job",), seed["job"])
-            missing = [v for v in ("x", "v", "regime", "period") if v not in ds]
-            if missing or "sample" not in ds["x"].dims:
+            # a point's orbit comes from its stroboscopic samples (a bifurcation scan) or from
+            # re-running the point with the map's own options (a lyapunov map, a basin)
+            if "regime" not in ds or "period" not in ds or not (has_samples(ds) or "scan_options" in ds.attrs):
                 raise InputError(loc + ("job",), f"job {seed['job']} is a {ds.attrs.get('kind')} scan, without "
-                                                 "stroboscopic samples, regime and period per point (a bifurcation "
-                                                 "scan has them)", code="not_allowed")
+                                                 "regime and period per point and either stroboscopic samples (a "
+                                                 "bifurcation scan) or the scan options to re-run a point (a lyapunov "
+                                                 "map, a basin)", code="not_allowed")
             point = point_of(ds, seed["point"])
             if point is None:
                 raise InputError(loc + ("point",), f"job {seed['job']} has {ds['regime'].size} points, numbered from 0",

@@ -1,0 +1,102 @@
+// The page's access to the public API: DOM helpers, the bearer token, JSON requests, a job's
+// data (the manifest and its arrays, service/routes/data.py) and waiting on a job.
+"use strict";
+
+const TERMINAL = ["successful", "failed", "dismissed"];
+
+function $(sel, root) { return (root || document).querySelector(sel); }
+function el(tag, attrs, ...children) {
+  const e = document.createElement(tag);
+  for (const [k, v] of Object.entries(attrs || {})) {
+    if (v === undefined || v === null || v === false) continue;
+    if (k === "text") e.textContent = v; else if (k.startsWith("on")) e.addEventListener(k.slice(2), v);
+    else e.setAttribute(k, v === true ? "" : v);
+  }
+  for (const c of children) if (c !== null && c !== undefined) e.append(c);
+  return e;
+}
+
+// A server started with --token wants "Authorization: Bearer TOKEN": asked once, kept in localStorage.
+function token() { try { return localStorage.getItem("rayduff-token") || ""; } catch (e) { return ""; } }
+function authHeaders() { const t = token(); return t ? { Authorization: `Bearer ${t}` } : {}; }
+
+// Whether this server wants a token at all, asked once: a request without credentials is refused
+// (401) by a protected server. The page cannot tell from its own requests, which may carry the
+// sign-in cookie (HttpOnly, so invisible to scripts).
+let protectedServer = null;
+function isProtected() {
+  if (token()) return Promise.resolve(true);
+  if (protectedServer === null) {
+    protectedServer = fetch("/", { headers: { Accept: "application/json" }, credentials: "omit", cache: "no-store" })
+      .then(r => r.status === 401, () => false);
+  }
+  return protectedServer;
+}
+
+async function api(method, path, body, retried) {
+  const opts = { method, headers: { Accept: "application/json", ...authHeaders() } };
+  if (body !== undefined) { opts.body = JSON.stringify(body); opts.headers["Content-Type"] = "application/json"; }
+  const r = await fetch(path, opts);
+  if (r.status === 401 && !retried) {
+    const t = window.prompt("This rayduff server needs its bearer token:");
+    if (t) { try { localStorage.setItem("rayduff-token", t.trim()); } catch (e) { /* private mode */ } return api(method, path, body, true); }
+  }
+  let data = null;
+  const text = await r.text();
+  try { data = text ? JSON.parse(text) : null; } catch (e) { data = { detail: text }; }
+  if (!r.ok) {
+    const p = data || {};
+    const detail = typeof p.detail === "string" ? p.detail : JSON.stringify(p.detail ?? p);
+    const err = new Error(`${p.status || r.status} ${p.title || r.statusText}: ${detail}`);
+    err.problem = p; err.status = r.status; throw err;
+  }
+  return { data, response: r };
+}
+
+// A job's data manifest (dims, coords with values, variables, attrs); `level`: a refined map's
+// level to read every array of (the manifest's own, so that all arrays share one lattice).
+async function fetchManifest(id, level) {
+  return (await api("GET", `/jobs/${id}/data` + (level ? `?level=${level}` : ""))).data;
+}
+
+const DTYPES = {
+  float64: Float64Array, float32: Float32Array, int8: Int8Array, int16: Int16Array, int32: Int32Array,
+  uint8: Uint8Array, uint16: Uint16Array, uint32: Uint32Array, int64: BigInt64Array, uint64: BigUint64Array,
+  bool: Uint8Array,
+};
+
+// One array of a job's data: {values (a typed array, C order; 64-bit integers as Float64Array), shape, dtype}.
+async function fetchArray(id, name, level) {
+  const url = `/jobs/${id}/data/${encodeURIComponent(name)}` + (level ? `?level=${level}` : "");
+  const r = await fetch(url, { headers: authHeaders() });
+  if (!r.ok) {
+    let p = {};
+    try { p = await r.json(); } catch (e) { /* not a problem document */ }
+    throw new Error(`${r.status} ${p.title || r.statusText}: ${p.detail || name}`);
+  }
+  const dtype = r.headers.get("Rayduff-Dtype");
+  const shapeText = r.headers.get("Rayduff-Shape") || "";
+  const shape = shapeText ? shapeText.split(",").map(Number) : [];
+  const T = DTYPES[dtype];
+  if (!T) throw new Error(`array ${name}: dtype ${dtype} is not one the page reads`);
+  let values = new T(await r.arrayBuffer());  // the route sends little-endian, as every browser's typed arrays are
+  if (values instanceof BigInt64Array || values instanceof BigUint64Array) values = Float64Array.from(values, Number);
+  return { values, shape, dtype };
+}
+
+// Submit a job; the answer is its statusInfo (201, asynchronous) or, where the server answered at
+// once (OGC sync execution, 200), its results: both carry or lead to the job's id.
+async function submitJob(kind, inputs) {
+  const { data, response } = await api("POST", `/processes/${kind}/execution`, { inputs });
+  const id = (data && data.jobID) || (response.headers.get("Location") || "").split("/").pop();
+  return { id, status: data && data.status, sync: response.status === 200 };
+}
+
+// Wait until job `id` ends (held requests, GET /jobs/{id}?wait=s); its last statusInfo.
+async function waitJob(id, onStatus) {
+  for (;;) {
+    const info = (await api("GET", `/jobs/${id}?wait=10`)).data;
+    if (onStatus) onStatus(info);
+    if (TERMINAL.includes(info.status)) return info;
+  }
+}
