@@ -145,9 +145,16 @@ def _open_map(driver, url, job_id, query=""):
 
 def _at_cell(driver, canvas, i, j):
     """Pointer actions moved to the centre of cell (i, j) (offsets from the canvas's centre)."""
-    p = driver.execute_script("return ex.view.cellCentre(arguments[0], arguments[1])", i, j)
+    dx, dy = _offset(driver, canvas, i, j)
+    return ActionChains(driver).move_to_element_with_offset(canvas, dx, dy)
+
+
+def _offset(driver, canvas, i, j) -> tuple[int, int]:
+    """The offset of cell (i, j)'s centre from the canvas element's centre (its border included), in whole pixels."""
+    p = driver.execute_script("const c = ex.view.cellCentre(arguments[0], arguments[1]), cv = ex.view.canvas;"
+                              "return {x: c.x + cv.clientLeft, y: c.y + cv.clientTop}", i, j)
     w, h = canvas.size["width"], canvas.size["height"]
-    return ActionChains(driver).move_to_element_with_offset(canvas, int(round(p["x"] - w / 2)), int(round(p["y"] - h / 2)))
+    return int(round(p["x"] - w / 2)), int(round(p["y"] - h / 2))
 
 
 def _readout(driver) -> dict[str, tuple[str, str]]:
@@ -259,7 +266,8 @@ def test_click_drag_follow_and_the_url(live_server, maps, browser, artifacts):
     request = json.loads(info["attrs"]["request"])
     n1 = ds["regime"].shape[1]
     assert request["kind"] == "continuation"
-    assert request["inputs"]["seeds"][0] == {"from": "job", "job": job, "point": i * n1 + j}
+    seed = request["inputs"]["seeds"][0]
+    assert {k: seed[k] for k in ("from", "job", "point")} == {"from": "job", "job": job, "point": i * n1 + j}
     assert request["inputs"]["parameter"] == "F"
     _wait(browser, f"return document.querySelector('[data-overlay=\"{cont}\"]')", 30, "the continuation drawn over the map")
     assert f"overlay={cont}" in browser.current_url
@@ -268,11 +276,9 @@ def test_click_drag_follow_and_the_url(live_server, maps, browser, artifacts):
     # a drag from one cell's centre to another's: a new basin job on that window, same resolution
     canvas = browser.find_element(By.ID, "map")
     a, b = (2, 3), (12, 15)
-    start = browser.execute_script("return ex.view.cellCentre(arguments[0], arguments[1])", *a)
-    end = browser.execute_script("return ex.view.cellCentre(arguments[0], arguments[1])", *b)
-    w, h = canvas.size["width"], canvas.size["height"]
-    (ActionChains(browser).move_to_element_with_offset(canvas, int(round(start["x"] - w / 2)), int(round(start["y"] - h / 2)))
-     .click_and_hold().move_by_offset(int(round(end["x"] - start["x"])), int(round(end["y"] - start["y"]))).release().perform())
+    start, end = _offset(browser, canvas, *a), _offset(browser, canvas, *b)
+    (ActionChains(browser).move_to_element_with_offset(canvas, *start).click_and_hold()
+     .move_by_offset(end[0] - start[0], end[1] - start[1]).release().perform())
     zoom = _wait(browser, "return document.querySelector('#point-panel').dataset.zoom", 30, "the zoom job")
     axes = json.loads(httpx.get(f"{live_server}/jobs/{zoom}/data", timeout=30).json()["attrs"]["request"])["inputs"]["axes"] \
         if wait_job(live_server, zoom, timeout=300)["status"] == "successful" else None

@@ -26,12 +26,18 @@ class MapView {
 
   // The cell under a pointer at client coordinates, [i, j], or null outside the map.
   indexAt(clientX, clientY) {
-    const r = this.canvas.getBoundingClientRect();
-    const px = (clientX - r.left) * this.canvas.width / r.width, py = (clientY - r.top) * this.canvas.height / r.height;
+    const [px, py] = this.canvasPixel(clientX, clientY);
     if (!this.frame.inside(px, py)) return null;
     const a = this.frame.area;
     const i = Math.floor((px - a.left) / a.width * this.nx), j = Math.floor((1 - (py - a.top) / a.height) * this.ny);
     return [Math.min(this.nx - 1, Math.max(0, i)), Math.min(this.ny - 1, Math.max(0, j))];
+  }
+
+  // Client coordinates → the canvas's own pixels (its content box: a CSS border is not drawn on).
+  canvasPixel(clientX, clientY) {
+    const cv = this.canvas, r = cv.getBoundingClientRect();
+    const left = r.left + cv.clientLeft, top = r.top + cv.clientTop;
+    return [(clientX - left) * cv.width / cv.clientWidth, (clientY - top) * cv.height / cv.clientHeight];
   }
 
   // The centre of cell (i, j) in canvas pixels (what a test moves the pointer to).
@@ -79,8 +85,7 @@ class MapView {
   // Pointer events: a press and release within a few pixels is a click, farther a drag.
   listen() {
     const cv = this.canvas;
-    const local = ev => { const r = cv.getBoundingClientRect();
-      return [(ev.clientX - r.left) * cv.width / r.width, (ev.clientY - r.top) * cv.height / r.height]; };
+    const local = ev => this.canvasPixel(ev.clientX, ev.clientY);
     let down = null;
     cv.addEventListener("mousedown", ev => {
       const [x, y] = local(ev);
