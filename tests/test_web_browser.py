@@ -45,6 +45,8 @@ ARTIFACTS = REPO / "tests" / "artifacts"
 #: The double well of the attractor tests (two period-1 attractors at F = 0.1).
 WELLS = {"eps": 1.0, "mu": 0.25, "beta": 0.0, "k1": 0.0, "k2": 0.0, "gamma": -1.0, "alpha": 0.0, "lambda": 1.0,
          "Omega": 1.2, "F": 0.1}
+WELL_FIG1 = {"alpha": 0.0, "beta": 0.5, "k1": 0.5, "k2": 0.5, "mu": 0.5, "eps": 1.0, "Omega": 1.0, "lambda": 1.0,
+             "gamma": -1.0}
 QUICK = {"transient_periods": 20, "periods": 20, "check": "none", "duration": "fixed"}
 MAPS = {
     "lyapunov": {"axes": {"F": {"start": 0, "stop": 20, "num": 24}, "Omega": {"start": 0.5, "stop": 2.0, "num": 24}},
@@ -61,11 +63,13 @@ SMALL = {
                   "axes": {"F": {"start": 0, "stop": 2, "num": 9}},
                   "options": {"sweep_transient_periods": 20, "sweep_average_periods": 5, "hb_steps_per_period": 64}},
     "trajectory": {"axes": {"F": {"values": [5.0, 10.0]}}, "options": {"transient_periods": 10, "periods": 5}},
-    "continuation": {"params": {"gamma": -1.0, "alpha": 0.0, "beta": 0.5, "k1": 0.5, "k2": 0.5, "mu": 0.5},
-                     "parameter": "F", "range": [0.1, 1.0],
-                     "seeds": [{"from": "harmonic_balance", "solution": 0, "value": 0.2}], "options": {"max_points": 40}},
-    "bifurcation_curve": None,  # filled from a continuation's fold (below)
-    "attractors": {"params": WELLS, "axes": {"F": {"start": 0.05, "stop": 0.15, "num": 3}},
+    # the well of tests/test_service_continuation.py: its x ~ +1 branch in F, its fold in (F, Omega)
+    "continuation": {"params": WELL_FIG1, "parameter": "F", "range": [0.0, 1.2], "options": {"check": "bifurcations"},
+                     "seeds": [{"from": "state", "x": 1.0, "v": 0.0, "value": 0.0}]},
+    "bifurcation_curve": {"params": WELL_FIG1, "parameter": "F", "range": [0.0, 2.0], "bifurcation": "fold",
+                          "second_parameter": "Omega", "second_range": [0.85, 1.15], "options": {"check": "bifurcations"},
+                          "seeds": [{"from": "state", "x": 1.0, "v": 0.0, "value": 0.0}]},
+    "attractors": {"params": {k: v for k, v in WELLS.items() if k != "F"}, "axes": {"F": {"start": 0.05, "stop": 0.15, "num": 3}},
                    "options": {"ic_x0_num": 4, "ic_v0_num": 4}},
 }
 
@@ -299,21 +303,20 @@ def _small_jobs(url) -> dict[str, str]:
     kinds = [p["id"] for p in httpx.get(f"{url}/processes", timeout=30).json()["processes"]]
     missing = [k for k in kinds if k not in SMALL]
     assert not missing, f"no small job for the kinds {missing}: add one to SMALL"
-    ids = {k: run_job(url, k, SMALL[k], timeout=300) for k in kinds if SMALL[k] is not None}
-    if "bifurcation_curve" in kinds:
-        ds = _dataset(url, ids["continuation"]).load()
-        kinds_found = ds["bifurcation_kind"].values[0]
-        fold = int(np.flatnonzero(kinds_found == 0)[0])  # flag 0: fold
-        ids["bifurcation_curve"] = run_job(url, "bifurcation_curve", {
-            **{k: SMALL["continuation"][k] for k in ("params", "parameter", "range")},
-            "second_parameter": "mu", "second_range": [0.4, 0.6], "bifurcation": "fold",
-            "seeds": [{"from": "harmonic_balance", "solution": 0, "value": float(ds["bifurcation_value"].values[0, fold])}],
-            "options": {"max_points": 20}}, timeout=300)
+    ids = {}
+    for k in kinds:  # submitted together, waited for after
+        r = httpx.post(f"{url}/processes/{k}/execution", json={"inputs": SMALL[k]}, timeout=30)
+        assert r.status_code == 201, (k, r.text)
+        ids[k] = r.json()["jobID"]
+    for k, job in ids.items():
+        info = wait_job(url, job, timeout=300)
+        assert info["status"] == "successful", (k, info)
     return ids
 
 
 def test_every_kinds_page_draws_an_interactive_figure(live_server, browser, artifacts):
-    for kind, job in _small_jobs(live_server).items():
+    jobs = _small_jobs(live_server)
+    for kind, job in jobs.items():
         browser.get(f"{live_server}/#/jobs/{job}")
         _wait(browser, "const e = document.querySelector('#explorer'); return e && e.dataset.ready === 'true'", 60,
               f"the figure of the {kind} job")
@@ -324,6 +327,19 @@ def test_every_kinds_page_draws_an_interactive_figure(live_server, browser, arti
         browser.save_screenshot(str(artifacts / f"explorer-kind-{kind}.png"))
         errors = _errors(browser)
         assert not errors, (kind, errors)
+    # an overlay: the fold curve over a 2-D lyapunov map of its plane, switchable, named in the URL
+    plane = run_job(live_server, "lyapunov", {"params": {k: v for k, v in WELL_FIG1.items() if k != "Omega"},
+                                              "axes": {"F": {"start": 0.8, "stop": 1.1, "num": 12},
+                                                       "Omega": {"start": 0.85, "stop": 1.15, "num": 12}},
+                                              "options": QUICK}, timeout=300)
+    curve = jobs["bifurcation_curve"]
+    _open_map(browser, live_server, plane, f"?overlay={curve}")
+    _wait(browser, f"return document.querySelector('[data-overlay=\"{curve}\"] input')", 30, "the overlay's switch")
+    assert browser.execute_script("return ex.view.overlays.length") == 1
+    browser.find_element(By.CSS_SELECTOR, f'[data-overlay="{curve}"] input').click()
+    assert browser.execute_script("return ex.view.overlays[0].visible") is False
+    browser.save_screenshot(str(artifacts / "explorer-overlay-curve.png"))
+    assert not _errors(browser)
 
 
 def test_submit_through_the_form_and_see_the_job(live_server, browser):

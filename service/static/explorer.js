@@ -191,6 +191,7 @@ function readout(i, j) {
   for (const [n, entry] of Object.entries(m.variables)) {
     if (entry.dims.join(",") !== ex.grid.dims.join(",") || !ex.arrays[n]) continue;
     const v = ex.arrays[n].values[k];
+    if (Number.isNaN(v)) { rows.push(row(n, "NaN", `NaN (${entry.attrs.long_name || "missing"})`, { "data-missing": "true" })); continue; }
     if (isFill(entry, v)) { rows.push(row(n, "missing", "missing (not computed yet)", { "data-missing": "true" })); continue; }
     let text = String(v);
     const meaning = flagMeaning(entry, v);
