@@ -248,8 +248,10 @@ def test_click_drag_follow_and_the_url(live_server, maps, browser, artifacts):
     np.testing.assert_array_equal(xs, ref["x_strobe"])
     np.testing.assert_array_equal(vs, ref["v_strobe"])
     browser.save_screenshot(str(artifacts / "explorer-basin-orbit.png"))
-    if os.environ.get("RAYDUFF_README_SCREENSHOT"):
+    if os.environ.get("RAYDUFF_README_SCREENSHOT"):  # the README's picture: the map, its readout and the orbit
+        browser.set_window_size(1400, 1500)
         browser.save_screenshot(str(REPO / "docs" / "explorer.png"))
+        browser.set_window_size(1400, 1200)
 
     # the URL reopens the same view: the point (its orbit), the layer
     view_url = browser.current_url
