@@ -80,6 +80,9 @@ async function overlayLines(id, m, dims) {
 
 // ------------------------------------------------------------------ a point's orbit (a trajectory job)
 
+// Forcing periods of an orbit's time series drawn (its phase portrait shows them all).
+const TIME_SERIES_PERIODS = 20;
+
 async function drawOrbit(id, parent, opts) {
   const m = await fetchManifest(id);
   const a = await loadAll(id, m, ["t", "x", "v", "x_strobe", "v_strobe", "escape_time"]);
@@ -89,9 +92,12 @@ async function drawOrbit(id, parent, opts) {
   parent.append(row);
   for (let c = 0; c < cases; c++) {
     const t = rows(a.t)[c], x = rows(a.x)[c], v = rows(a.v)[c], xs = rows(a.x_strobe)[c], vs = rows(a.v_strobe)[c];
-    const ts = figure(row, `x(t)${cases > 1 ? ` (case ${c})` : ""}`, 520, 260);
-    const ft = new Frame(ts.canvas, extent(t), extent(x));
-    ft.clear(); ft.line(t, x, { colour: "#1f77b4", width: 1 }); ft.axes("t (time since the initial condition)", "x");
+    // the last periods only: 300 periods of an oscillation side by side read as a filled band
+    const tail = Math.max(1, Math.floor(t.length * Math.min(1, TIME_SERIES_PERIODS / xs.length)));
+    const tt = t.subarray(t.length - tail), xt = x.subarray(x.length - tail);
+    const ts = figure(row, `x(t), the last ${Math.min(TIME_SERIES_PERIODS, xs.length)} periods${cases > 1 ? ` (case ${c})` : ""}`, 520, 300);
+    const ft = new Frame(ts.canvas, extent(tt), extent(xt));
+    ft.clear(); ft.line(tt, xt, { colour: "#1f77b4", width: 1 }); ft.axes("t (time since the initial condition)", "x");
     const ph = figure(row, "phase portrait (strobe points x(nT), v(nT) in red)", 420, 360, c === 0 ? "phase" : undefined);
     const fp = new Frame(ph.canvas, extent(x), extent(v));
     fp.clear(); fp.line(x, v, { colour: "#9ecae1", width: 1 }); fp.points(xs, vs, { colour: "#d62728", radius: 2.5 }); fp.axes("x", "v = x'");
