@@ -12,6 +12,7 @@ object-store credentials) are :class:`~pydantic.SecretStr`: no repr, log or erro
 
 from __future__ import annotations
 
+import ipaddress
 import json
 import os
 from pathlib import Path
@@ -69,6 +70,43 @@ class Settings(BaseSettings):
         "bearer token: when set, every request but GET /health needs 'Authorization: Bearer TOKEN' "
         "(401 otherwise); when not set, keep --host on loopback"))
 
+    input_references: str = Field("off", description=(
+        "on: execute requests may give an input by reference ({\"href\": URL}), fetched by the API from a "
+        "host of REFERENCE_HOSTS; off (the default): a reference is refused"))
+    reference_hosts: str | None = Field(None, description=(
+        "comma-separated host names (or IP literals) that input references may name, matched exactly; "
+        "with references on and none listed, every reference is refused"))
+    reference_networks: str | None = Field(None, description=(
+        "comma-separated addresses or networks (CIDR) a reference's host may resolve to although they "
+        "are loopback, private, link-local, multicast or reserved (refused otherwise)"))
+    reference_timeout: int = Field(10, ge=1, le=300, description=(
+        "seconds a reference's fetch may take in total: resolving, connecting and reading together"))
+
+    @field_validator("input_references")
+    @classmethod
+    def _on_off(cls, value: str) -> str:
+        if value.strip().lower() not in ("on", "off"):
+            raise ValueError("must be on or off")
+        return value.strip().lower()
+
+    @field_validator("reference_hosts")
+    @classmethod
+    def _host_names(cls, value: str | None) -> str | None:
+        for host in _items(value):
+            if any(c in host for c in "/@ ") or host.count(":") == 1:
+                raise ValueError(f"must be host names without scheme, port or path, got {host!r}")
+        return value
+
+    @field_validator("reference_networks")
+    @classmethod
+    def _networks(cls, value: str | None) -> str | None:
+        for item in _items(value):
+            try:
+                ipaddress.ip_network(item, strict=False)
+            except ValueError:
+                raise ValueError(f"must be IP addresses or networks (CIDR), got {item!r}") from None
+        return value
+
     @field_validator("storage_options")
     @classmethod
     def _json_object(cls, value: SecretStr | None) -> SecretStr | None:
@@ -105,6 +143,16 @@ class Settings(BaseSettings):
     def storage_options_dict(self) -> dict[str, Any]:
         """:attr:`storage_options` parsed (``{}`` when not set)."""
         return dict(json.loads(self.storage_options.get_secret_value())) if self.storage_options else {}
+
+    @property
+    def reference_host_set(self) -> frozenset[str]:
+        """:attr:`reference_hosts` as lower-case names (a trailing dot dropped)."""
+        return frozenset(h.lower().strip("[]").rstrip(".") for h in _items(self.reference_hosts))
+
+    @property
+    def reference_network_list(self) -> tuple[ipaddress.IPv4Network | ipaddress.IPv6Network, ...]:
+        """:attr:`reference_networks` parsed."""
+        return tuple(ipaddress.ip_network(n, strict=False) for n in _items(self.reference_networks))
 
     @property
     def stores(self) -> str:
@@ -151,6 +199,11 @@ class _Environment(EnvSettingsSource):
 
     def _load_env_vars(self) -> Mapping[str, str | None]:
         return parse_env_vars(self._environ, self.case_sensitive, self.env_ignore_empty, self.env_parse_none_str)
+
+
+def _items(value: str | None) -> list[str]:
+    """The members of a comma-separated setting (blank ones dropped)."""
+    return [item.strip() for item in (value or "").split(",") if item.strip()]
 
 
 def _given(cls: type[Settings], overrides: Mapping[str, Any]) -> dict[str, Any]:

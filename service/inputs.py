@@ -8,9 +8,10 @@ as the object itself, as a qualified value ``{"value": object, "mediaType": "app
 (fetching references), and :meth:`worker.spec.ScanSpec.parse` then checks them: the one
 validator of every layer (:mod:`rayduff_kernels.validation`), so HTTP adds no checks of its
 own. :func:`locate` puts the location of what it refused back into the request as the client
-wrote it: ``inputs.params.value.Omega`` for a qualified value, ``inputs.params.Omega`` for a
-value fetched by reference (/req/core/process-execute-input-validation: validated as if given
-in-line).
+wrote it: ``inputs.params.value.Omega`` for a qualified value. A value fetched by reference is
+validated as if given in-line
+(/req/core/process-execute-input-validation) and refused at ``inputs.params.href``, with its code
+but without what was fetched.
 
 The JSON schemas (:func:`inputs_schema`) are derived from the same specifications
 (:meth:`rayduff_kernels.validation.Option.json_schema`: the model's parameters, the kind's
@@ -100,10 +101,17 @@ def unwrap(inputs: Any, fetch: Fetch, keys: tuple[str, ...] = INPUT_KEYS) -> tup
 def locate(error: InputError, forms: Mapping[str, InputForm]) -> InputError:
     """``error`` of :meth:`ScanSpec.parse` (located relative to ``inputs``; a member of
     ``inputs`` itself at ``("inputs", NAME)``) located in the request body, as the client wrote
-    the input: inside the ``value`` of a qualified value."""
+    the input: inside the ``value`` of a qualified value; at the ``href`` of a reference.
+
+    DESIGN CHOICE: an error inside a value fetched by reference names the reference and its
+    code only, neither the member nor the value: what was fetched is never echoed back (the
+    service fetched it, not the client; see :mod:`service.input_references`)."""
     loc = error.loc
     if loc[:1] == ("inputs",):
         return error
+    if loc and forms.get(loc[0]) == "reference":
+        return InputError(("inputs", loc[0], "href"), f"the value this reference names is not a valid {loc[0]} "
+                                                      f"({error.code})", code=error.code)
     if loc and forms.get(loc[0]) == "qualified":
         loc = (loc[0], "value", *loc[1:])
     return InputError(("inputs", *loc), error.message, code=error.code, missing=error.missing)

@@ -96,7 +96,11 @@ def server(tmp_path_factory):
     base = tmp_path_factory.mktemp("ogc-core")
     faults = [{"param": "x0", "value": HELD_X0, "chunk": 0, "pause_after_write": 6.0},
               {"param": "x0", "value": FAILING_X0, "chunk": 0}]
-    srv = ServerProcess(base / "data", workers=1, args=["--chunk-retries", "0", "--store-root", str(base / "stores" / "jobs")],
+    # inputs by reference on, from this test's own loopback JSON server (listed explicitly: loopback is
+    # refused unless listed, tests/test_input_references.py)
+    srv = ServerProcess(base / "data", workers=1, args=["--chunk-retries", "0", "--store-root", str(base / "stores" / "jobs"),
+                                                        "--input-references", "on", "--reference-hosts", "127.0.0.1",
+                                                        "--reference-networks", "127.0.0.1"],
                         env=fault_inject.server_env(faults))
     srv.start()
     srv.stores = base / "stores"
@@ -451,8 +455,9 @@ def test_req_core_process_execute_input_validation(url, json_server):
     cases = [
         ({"params": {"Omega": -1.0}, "axes": {"F": {"values": [0.5]}}}, "inputs.params.Omega"),
         ({"params": {"value": {"Omega": "fast"}}, "axes": {"F": {"values": [0.5]}}}, "inputs.params.value.Omega"),
-        ({"params": {"href": f"{refs.url}/bad-params"}, "axes": {"F": {"values": [0.5]}}}, "inputs.params.Omega"),
-        ({"axes": {"href": f"{refs.url}/bad-axes"}}, "inputs.axes.F"),
+        # resolved from a reference: refused at the reference, without echoing what was fetched (issue 23)
+        ({"params": {"href": f"{refs.url}/bad-params"}, "axes": {"F": {"values": [0.5]}}}, "inputs.params.href"),
+        ({"axes": {"href": f"{refs.url}/bad-axes"}}, "inputs.axes.href"),
         ({"axes": {"F": {"values": [0.5]}}, "options": {"periods": 0}}, "inputs.options.periods"),
         ({"axes": {"Q": {"values": [0.5]}}}, "inputs.axes.Q"),
     ]

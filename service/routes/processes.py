@@ -22,7 +22,7 @@ from fastapi.responses import JSONResponse
 
 from rayduff_kernels.model import FIELDS
 from rayduff_kernels.validation import InputError
-from service.input_references import fetch_reference
+from service.input_references import ReferencePolicy, fetch_reference
 from service.inputs import axes_schema, locate, options_schema, params_schema, unwrap
 from service.outputs import OUTPUTS, TRANSMISSION
 from service.problems import Problem, from_input_error, invalid_input
@@ -127,7 +127,7 @@ def create_job(request: Request, kind: str, inputs: Any,
     s = st.settings
 
     def fetch(name: str, href: str, media: str | None):
-        return fetch_reference(name, href, media, max_bytes=s.max_request_bytes)
+        return fetch_reference(name, href, media, ReferencePolicy.from_settings(s))
 
     forms: dict = {}  # how each input was given (unwrap's own errors are located already)
     try:
