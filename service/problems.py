@@ -46,6 +46,7 @@ MEDIA_TYPE = "application/problem+json"
 OGC = "http://www.opengis.net/def/exceptions/ogcapi-processes-1/1.0/"
 ProblemType = Literal["no-such-process", "no-such-job", "result-not-ready", "invalid-input", "malformed-json",
                       "too-large", "too-many-jobs", "not-implemented", "not-supported", "input-reference",
+                      "range-not-satisfiable",
                       "computation-failed", "storage-failed", "job-failed", "not-found", "method-not-allowed",
                       "not-acceptable", "unauthorized", "unavailable", "server-error"]
 #: Each problem type's URI (the ``type`` member).
@@ -60,6 +61,7 @@ TYPES: dict[ProblemType, str] = {
     "not-implemented": "urn:rayduff:problem:not-implemented",
     "not-supported": "urn:rayduff:problem:not-supported",
     "input-reference": "urn:rayduff:problem:input-reference",
+    "range-not-satisfiable": "urn:rayduff:problem:range-not-satisfiable",
     "computation-failed": "urn:rayduff:problem:computation-failed",
     "storage-failed": "urn:rayduff:problem:storage-failed",
     "job-failed": "urn:rayduff:problem:job-failed",
@@ -71,8 +73,8 @@ TYPES: dict[ProblemType, str] = {
     "server-error": "urn:rayduff:problem:server-error",
 }
 _TITLES = {400: "Bad request", 404: "Not found", 405: "Method not allowed", 406: "Not acceptable", 413: "Too large",
-           415: "Unsupported media type", 422: "Invalid input", 429: "Too many jobs", 500: "Internal server error",
-           501: "Not implemented", 503: "Service unavailable"}
+           415: "Unsupported media type", 416: "Range not satisfiable", 422: "Invalid input", 429: "Too many jobs",
+           500: "Internal server error", 501: "Not implemented", 503: "Service unavailable"}
 
 
 def _type_uri(name: ProblemType | None) -> str:

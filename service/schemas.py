@@ -200,6 +200,7 @@ _PROBLEM_TEXT = {
     500: "the job failed in its computation or storage (GET /jobs/{jobID}/results of a failed job)",
     406: "the Accept header accepts none of this resource's media types",
     413: "over a limit: request size, points per job or result size",
+    416: "the Range header asks for bytes outside the object (Content-Range: bytes */SIZE)",
     422: "invalid input; `field` names it",
     429: "too many jobs queued or running; retry later",
     501: "not available on this server",

@@ -244,6 +244,26 @@ def run_job(url: str, kind: str, inputs: dict[str, Any] | None = None, timeout: 
     return job_id
 
 
+class NoCompute:
+    """An executor for ``create_app(settings, executor=NoCompute(settings))`` under a TestClient
+    without its lifespan: the routes enqueue and nothing runs; job stores are the settings' own."""
+
+    ready = type("E", (), {"is_set": staticmethod(lambda: True)})()
+
+    def __init__(self, settings=None):
+        self.settings = settings
+
+    def enqueue(self, job_id): pass
+    def cancel(self, job_id): pass
+    def workers(self): return {}
+    def scheduler_address(self): return None
+
+    def store(self, job_id):
+        from worker.store import JobStore  # deferred: conftest is imported by kernel-free test runs too
+
+        return JobStore(self.settings.stores, job_id, self.settings.storage_options_dict)
+
+
 # ---------------------------------------------------------------------- fixtures
 @pytest.fixture(scope="session")
 @starts("live")

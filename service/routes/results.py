@@ -8,8 +8,9 @@ the NetCDF download and the PNG plot.
 status and type say what failed (/req/core/job-results-failed, :func:`failure_problem`).
 
 The zarr route serves keys of the job's store and nothing else: a key is plain path
-segments (no ``..``, no absolute path, no backslash), looked up through the store object
-itself, so nothing outside the store is reachable. The root ``zarr.json`` carries the
+segments (no ``..``, no absolute path, no backslash) under the store's own folder or prefix, so
+nothing outside the store is reachable. Each key is an HTTP object with ``ETag``,
+``Last-Modified``, ``Range`` and a caching policy by the job's state (:mod:`service.store_objects`). The root ``zarr.json`` carries the
 consolidated metadata, so ``xr.open_zarr("http://HOST/jobs/ID/zarr")`` needs no listing.
 """
 
@@ -29,6 +30,7 @@ from service.outputs import OUTPUTS
 from rayduff_kernels.validation import InputError
 from service.problems import Problem, from_input_error
 from service.schemas import Link, Results, problem_responses
+from service.store_objects import cache_control, serve_object
 from worker.figures import render
 from worker.spec import ScanSpec
 from worker.store import valid_store_key
@@ -111,45 +113,43 @@ def _media_type(key: str) -> str:
 
 
 async def _serve_key(request: Request, job_id: str, key: str) -> Response:
-    from zarr.core.buffer import default_buffer_prototype
-
     job = get_job(request, job_id)
     if job.status == "dismissed":
         raise Problem(404, f"job {job_id} was dismissed; its store is gone", type="no-such-job", field="jobID")
     if not valid_store_key(key):
         raise Problem(404, f"{key!r} is not a key of this store", type="not-found", field="key")
+    st = state(request)
+    headers = {"Cache-Control": cache_control(job.status, authenticated=st.settings.token is not None)}
     try:
-        store = state(request).executor.store(job_id).zarr_store(read_only=True)
-        buf = await store.get(key, prototype=default_buffer_prototype())
-    except (OSError, ValueError, KeyError) as exc:  # a folder, or a store not written yet
+        return await serve_object(request, st.executor.store(job_id), key, _media_type(key), headers)
+    except FileNotFoundError as exc:  # a folder, or a store not written yet
         log.debug("zarr key %s/%s: %s", job_id, key, exc)
-        buf = None
-    if buf is None:
-        raise Problem(404, f"no key {key!r} in the store of job {job_id}", type="not-found", field="key")
-    data = buf.to_bytes()
-    headers = {"Cache-Control": "no-cache" if key.endswith("zarr.json") else "max-age=60"}
-    if request.method == "HEAD":
-        headers["Content-Length"] = str(len(data))
-        return Response(status_code=200, media_type=_media_type(key), headers=headers)
-    return Response(data, media_type=_media_type(key), headers=headers)
+    raise Problem(404, f"no key {key!r} in the store of job {job_id}", type="not-found", field="key")
 
 
-@router.get("/jobs/{jobID}/zarr", responses=problem_responses(404), summary="the store's root metadata (zarr.json)")
+#: The zarr routes' answers besides 200 (service.store_objects).
+_OBJECT_RESPONSES = {206: {"description": "the byte range the Range header asked for (Content-Range)"},
+                     304: {"description": "not modified: If-None-Match names the object's ETag (or If-Modified-Since "
+                                          "is not older than it)"},
+                     **problem_responses(400, 404, 416)}
+
+
+@router.get("/jobs/{jobID}/zarr", responses=_OBJECT_RESPONSES, summary="the store's root metadata (zarr.json)")
 async def zarr_root(request: Request, jobID: str) -> Response:
     return await _serve_key(request, jobID, "zarr.json")
 
 
-@router.head("/jobs/{jobID}/zarr", responses=problem_responses(404), summary="the store's root metadata, headers only")
+@router.head("/jobs/{jobID}/zarr", responses=_OBJECT_RESPONSES, summary="the store's root metadata, headers only")
 async def zarr_root_head(request: Request, jobID: str) -> Response:
     return await _serve_key(request, jobID, "zarr.json")
 
 
-@router.get("/jobs/{jobID}/zarr/{key:path}", responses=problem_responses(404), summary="one key of the job's zarr v3 store")
+@router.get("/jobs/{jobID}/zarr/{key:path}", responses=_OBJECT_RESPONSES, summary="one key of the job's zarr v3 store")
 async def zarr_key(request: Request, jobID: str, key: str) -> Response:
     return await _serve_key(request, jobID, key or "zarr.json")
 
 
-@router.head("/jobs/{jobID}/zarr/{key:path}", responses=problem_responses(404), summary="one key of the store, headers only")
+@router.head("/jobs/{jobID}/zarr/{key:path}", responses=_OBJECT_RESPONSES, summary="one key of the store, headers only")
 async def zarr_key_head(request: Request, jobID: str, key: str) -> Response:
     return await _serve_key(request, jobID, key or "zarr.json")
 
