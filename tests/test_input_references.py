@@ -23,6 +23,7 @@ import httpx
 import pytest
 from fastapi.testclient import TestClient
 
+from conftest import NoCompute
 from service.app import create_app
 from service.config import Settings
 from service.input_references import OFF, REFUSED, ReferencePolicy, fetch_reference
@@ -273,17 +274,9 @@ def test_a_size_cap_below_the_value_refuses_it(refs):
 
 
 # ---------------------------------------------------------------------- through the API
-class NoCompute:  # the routes only enqueue; nothing runs here
-    ready = type("E", (), {"is_set": staticmethod(lambda: True)})()
-
-    def enqueue(self, job_id): pass
-    def cancel(self, job_id): pass
-    def workers(self): return {}
-    def scheduler_address(self): return None
-
-
 def _client(data_dir: str, **settings) -> TestClient:
-    return TestClient(create_app(Settings(data_dir=data_dir, **settings), executor=NoCompute()))
+    made = Settings(data_dir=data_dir, **settings)
+    return TestClient(create_app(made, executor=NoCompute(made)))
 
 
 def test_the_api_refuses_with_a_problem_and_echoes_nothing_fetched(refs, sent):

@@ -15,7 +15,7 @@ import httpx
 import pytest
 import xarray as xr
 
-from conftest import wait_job
+from conftest import NoCompute, wait_job
 
 pytestmark = pytest.mark.timeout(240)
 
@@ -183,14 +183,6 @@ def test_job_ids_are_unguessable(live_server, monkeypatch):
 
     from service.app import create_app
     from service.config import Settings
-
-    class NoCompute:  # the routes only enqueue; nothing runs here
-        ready = type("E", (), {"is_set": staticmethod(lambda: True)})()
-
-        def enqueue(self, job_id): pass
-        def cancel(self, job_id): pass
-        def workers(self): return {}
-        def scheduler_address(self): return None
 
     import tempfile
 
