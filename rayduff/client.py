@@ -12,7 +12,9 @@ Every non-2xx answer raises :class:`~rayduff.errors.ProblemError`, which carries
 RFC 7807 problem detail (``type``, ``title``, ``status``, ``detail`` and any extension members).
 A 429 (the service's queue is full) or 503 (unavailable) answer is retried after its
 ``Retry-After``, a bounded number of times (``Client(retries=, retry_wait=)``), then raises
-:class:`~rayduff.errors.ServerBusy`, a ``ProblemError`` that says what to do.
+:class:`~rayduff.errors.ServerBusy`, a ``ProblemError`` that says what to do; a connection
+refused (the API restarting) and a proxy's 502/504 are retried with backoff too
+(:mod:`rayduff.retrying`), so ``Job.wait()`` rides out a restart.
 A job that ends failed or dismissed while being waited on raises ``JobFailed``;
 ``Job.dataset()`` of a job not finished raises ``JobNotFinished`` (``partial=True``
 gives what is computed so far, the rest missing).
@@ -20,7 +22,6 @@ gives what is computed so far, the rest missing).
 
 from __future__ import annotations
 
-import email.utils
 import logging
 import os
 import sys
@@ -34,6 +35,7 @@ from worker.status import TERMINAL
 
 from .errors import JobFailed, JobNotFinished, ProblemError, RayduffError, ServerBusy, problem_of
 from .parsing import axis_spec
+from .retrying import RETRY_STATUSES, retry_after, retry_for, retrying_transport
 
 __all__ = ["Client", "Job", "DEFAULT_URL", "RETRY_STATUSES", "default_url", "retry_after"]
 
@@ -41,14 +43,13 @@ __all__ = ["Client", "Job", "DEFAULT_URL", "RETRY_STATUSES", "default_url", "ret
 DEFAULT_URL = "http://127.0.0.1:8000"
 
 
-#: Answers that say "not now" (the request was not carried out): retried after ``Retry-After``.
-RETRY_STATUSES = (429, 503)
-
-#: Retries of one request after 429/503 answers, and the most seconds spent waiting for them.
+#: Retries of one request (429/503 answers; 502/504 and broken connections where it may be
+#: repeated; connections refused: rayduff.retrying), and the most seconds spent waiting for them.
 #: DESIGN CHOICE: the service answers 429 with ``Retry-After: 10`` past its queue limit
-#: (service/routes/processes.py); 5 retries within 2 minutes rides out a full queue of short
-#: jobs and still gives a script a clear error, not a hang, when the server stays full.
-DEFAULT_RETRIES = 5
+#: (service/routes/processes.py), and an API restart (its dask cluster started first) is down for
+#: tens of seconds; 10 retries within 2 minutes (waits 1, 2, 4 ... 30 s) ride out either and still
+#: give a script a clear error, not a hang, when the server stays away.
+DEFAULT_RETRIES = 10
 DEFAULT_RETRY_WAIT = 120.0
 
 log = logging.getLogger("rayduff.client")
@@ -59,31 +60,15 @@ def default_url() -> str:
 
 
 
-def retry_after(value: str | None, attempt: int, now: float | None = None) -> float:
-    """Seconds to wait before retry number ``attempt`` (0-based): the ``Retry-After`` header
-    ``value`` (delay-seconds or an HTTP-date, RFC 9110 10.2.3), else 1, 2, 4 ... 30 s."""
-    if value:
-        text = value.strip()
-        if text.isdigit():
-            return float(text)
-        try:
-            when = email.utils.parsedate_to_datetime(text)
-        except (TypeError, ValueError, IndexError):
-            when = None
-        if when is not None and when.tzinfo is not None:
-            return max(0.0, when.timestamp() - (time.time() if now is None else now))
-    return float(min(30, 2 ** attempt))
-
-
 class Client:
     """A connection to one rayduff server. Usable as a context manager."""
 
     def __init__(self, url: str | None = None, *, token: str | None = None, timeout: float = 30.0,
                  transport: httpx.BaseTransport | None = None, retries: int = DEFAULT_RETRIES,
                  retry_wait: float = DEFAULT_RETRY_WAIT):
-        """``retries``: how often one request answered 429 or 503 is tried again (0: never);
-        ``retry_wait``: the most seconds spent waiting between its tries, in all (a
-        ``Retry-After`` that would go past it gives up at once)."""
+        """``retries``: how often one request is tried again (0: never; what is retried:
+        :mod:`rayduff.retrying`); ``retry_wait``: the most seconds spent waiting between its
+        tries, in all (a ``Retry-After`` longer than what is left is cut to it)."""
         if int(retries) < 0 or not float(retry_wait) >= 0:
             raise ValueError(f"retries, retry_wait: must be >= 0, got {retries!r}, {retry_wait!r}")
         self.retries = int(retries)
@@ -92,8 +77,8 @@ class Client:
         token = token if token is not None else os.environ.get("RAYDUFF_TOKEN") or None
         #: headers every request carries (the bearer token of a server started with --token)
         self.headers = {"Authorization": f"Bearer {token}"} if token else {}
-        self._http = httpx.Client(base_url=self.url, timeout=timeout, transport=transport, follow_redirects=True,
-                                  headers=self.headers)
+        self._http = httpx.Client(base_url=self.url, timeout=timeout, transport=retrying_transport(transport),
+                                  follow_redirects=True, headers=self.headers)
 
     # plumbing
     def close(self) -> None:
@@ -113,30 +98,23 @@ class Client:
         return urljoin(self.url, href)
 
     def request(self, method: str, path: str, **kw) -> httpx.Response:
-        """Send one request; raise :class:`ProblemError` for a non-2xx answer. A 429 or 503
-        answer is tried again after its ``Retry-After`` (at most ``retries`` times, waiting at
-        most ``retry_wait`` seconds in all), then raises :class:`ServerBusy`.
-
-        Retrying is safe for every method: both answers say the request was not carried out
-        (a job refused with 429 was never created)."""
+        """Send one request; raise :class:`ProblemError` for a non-2xx answer. What failed in
+        passing is tried again (:mod:`rayduff.retrying`: at most ``retries`` times, waiting at
+        most ``retry_wait`` seconds in all); a 429 or 503 still answered then raises
+        :class:`ServerBusy`."""
         target = path.lstrip("/") if not path.startswith("http") else path
-        waited = 0.0
-        for attempt in range(self.retries + 1):
-            try:
-                response = self._http.request(method, target, **kw)
-            except httpx.HTTPError as exc:
-                raise RayduffError(f"{method} {self.absolute(path)}: {exc}") from exc
-            if response.status_code not in RETRY_STATUSES:
-                break
-            delay = retry_after(response.headers.get("retry-after"), attempt)
-            if attempt >= self.retries or waited + delay > self.retry_wait:
-                header = response.headers.get("retry-after")
-                raise ServerBusy(response.status_code, problem_of(response), method=method, url=str(response.url),
-                                 tries=attempt + 1, waited=waited, retry_after=delay if header else None)
-            log.info("%s %s: %d; retrying in %.1f s (retry %d of %d)", method, response.url, response.status_code,
-                     delay, attempt + 1, self.retries)
-            time.sleep(delay)
-            waited += delay
+        policy = retry_for(method, retries=self.retries, retry_wait=self.retry_wait)
+        extensions = {**kw.pop("extensions", {}), "retry": policy}
+        try:
+            response = self._http.request(method, target, extensions=extensions, **kw)
+        except httpx.HTTPError as exc:
+            raise RayduffError(f"{method} {self.absolute(path)}: {exc}") from exc
+        if response.status_code in RETRY_STATUSES:
+            done = response.extensions.get("retry", policy)
+            header = response.headers.get("retry-after")
+            raise ServerBusy(response.status_code, problem_of(response), method=method, url=str(response.url),
+                             tries=done.attempts_made + 1, waited=done.elapsed_sleep,
+                             retry_after=retry_after(header, done.attempts_made) if header else None)
         if response.status_code >= 400:
             raise ProblemError(response.status_code, problem_of(response), method=method, url=str(response.url))
         return response

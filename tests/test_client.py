@@ -11,6 +11,7 @@ import httpx
 import pytest
 
 from rayduff import Client, JobFailed, ProblemError
+from rayduff.errors import RayduffError
 from rayduff.parsing import axis_spec, parse_assignments, parse_axis, parse_value
 
 
@@ -131,18 +132,22 @@ def test_503_gives_up_after_its_retries_with_a_clear_error(monkeypatch):
     assert "503" in text and "3 tries" in text and "What to do" in text and "retry_wait" in text
 
 
-def test_a_retry_after_past_the_budget_gives_up_at_once(monkeypatch):
+def test_a_retry_after_past_the_budget_is_cut_to_it(monkeypatch):
+    """The waits of one request add up to retry_wait at most (httpx-retries' total_timeout): a
+    Retry-After past it is cut to what is left, and one last try is made then."""
     from rayduff import ServerBusy
 
     slept = _recording_sleep(monkeypatch)
+    calls = []
 
     def handler(request):
+        calls.append(1)
         return httpx.Response(429, json={"title": "Too many jobs", "status": 429}, headers={"Retry-After": "600"})
 
     with Client("http://rayduff.test", transport=httpx.MockTransport(handler), retry_wait=60) as c, \
             pytest.raises(ServerBusy) as info:
         c.submit("basin")
-    assert slept == [] and info.value.tries == 1
+    assert slept == [60.0] and len(calls) == 2 and info.value.tries == 2 and info.value.waited == 60.0
     assert "429" in str(info.value) and "--max-queued-jobs" in str(info.value) and "600 s" in str(info.value)
 
 
@@ -166,6 +171,53 @@ def test_no_retries_when_asked_and_other_errors_are_not_retried(monkeypatch):
     assert calls == ["/health", "/processes"] and slept == []
     with pytest.raises(ValueError, match="retries"):
         Client("http://rayduff.test", retries=-1)
+
+
+@pytest.mark.parametrize("method", ["GET", "POST"])
+def test_a_connection_refused_is_retried_with_backoff_for_every_method(monkeypatch, method):
+    """The API restarting: nothing reached it, so any request is tried again, after 1, 2, 4 ... s
+    (each less up to half: jitter) where no Retry-After is given."""
+    slept = _recording_sleep(monkeypatch)
+    calls = []
+
+    def handler(request):
+        calls.append(request.method)
+        if len(calls) <= 3:
+            raise httpx.ConnectError("connection refused", request=request)
+        return httpx.Response(200, json={"ok": True})
+
+    with _server(handler) as c:
+        assert c.request(method, "health").json() == {"ok": True}
+    assert calls == [method] * 4
+    assert len(slept) == 3 and all(base / 2 <= s <= base for s, base in zip(slept, (1, 2, 4))), slept
+
+
+def test_gateway_answers_and_broken_reads_are_retried_only_where_a_request_may_be_repeated(monkeypatch):
+    """502/504 (a proxy whose upstream is away) and a read that broke: a GET again; a POST not
+    (it may have reached the service: repeated, it would make a second job)."""
+    slept = _recording_sleep(monkeypatch)
+    calls = []
+
+    def handler(request):
+        calls.append((request.method, request.url.path))
+        if request.url.path == "/broken":
+            raise httpx.ReadError("connection reset", request=request)
+        if sum(1 for c in calls if c == (request.method, request.url.path)) <= 2:
+            return httpx.Response(502 if request.method == "GET" else 504, text="bad gateway")
+        return httpx.Response(200, json={"ok": True})
+
+    with Client("http://rayduff.test", transport=httpx.MockTransport(handler), retries=3) as c:
+        assert c.request("GET", "jobs").json() == {"ok": True}
+        with pytest.raises(ProblemError) as info:
+            c.request("POST", "processes/basin/execution", json={})
+        assert info.value.status == 504
+        with pytest.raises(RayduffError):
+            c.request("POST", "broken", json={})
+        with pytest.raises(RayduffError):
+            c.request("GET", "broken")
+    assert calls[:3] == [("GET", "/jobs")] * 3 and calls[3] == ("POST", "/processes/basin/execution")
+    assert calls.count(("POST", "/broken")) == 1 and calls.count(("GET", "/broken")) == 4  # 3 retries
+    assert len(slept) == 2 + 3
 
 
 def test_retry_after_forms():
