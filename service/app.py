@@ -24,6 +24,7 @@ from service.limits import BodyLimit
 from service.routes import ROUTERS
 from service.routes.common import State
 from service.routes.processes import VERSION
+from service.trusted_hosts import TrustedHosts
 
 try:  # the web page (another module's); the API works without it
     from service.web import router as web_router
@@ -76,6 +77,8 @@ def create_app(settings: Settings | None = None, *, executor: Executor | None = 
     if settings.token is not None:  # outermost: nothing is read or routed for a request without the token
         app.add_middleware(BearerAuth, token=settings.token.get_secret_value())
         document_bearer(app)
+    if settings.trusted_host_list is not None:  # outermost: a request for another host is answered by nothing else
+        app.add_middleware(TrustedHosts, allowed_hosts=settings.trusted_host_list)
     for router in ROUTERS:
         app.include_router(router)
 

@@ -70,6 +70,16 @@ class Settings(BaseSettings):
         "bearer token: when set, every request but GET /health needs 'Authorization: Bearer TOKEN' "
         "(401 otherwise); when not set, keep --host on loopback"))
 
+    root_path: str = Field("", description=(
+        "the path prefix the service is published under behind a reverse proxy (/rayduff), which the "
+        "proxy strips (nginx: location /rayduff/ { proxy_pass http://API/; }); links and Location "
+        "headers carry it"))
+    forwarded_allow_ips: str = Field("127.0.0.1,::1", description=(
+        "comma-separated addresses or networks of the reverse proxies whose X-Forwarded-Proto and "
+        "X-Forwarded-For are believed (uvicorn's proxy headers); * for any"))
+    trusted_hosts: str | None = Field(None, description=(
+        "comma-separated host names the service answers to (*.example.org for any subdomain); a "
+        "request with another Host header is refused (400); not set: any"))
     input_references: str = Field("off", description=(
         "on: execute requests may give an input by reference ({\"href\": URL}), fetched by the API from a "
         "host of REFERENCE_HOSTS; off (the default): a reference is refused"))
@@ -81,6 +91,35 @@ class Settings(BaseSettings):
         "are loopback, private, link-local, multicast or reserved (refused otherwise)"))
     reference_timeout: int = Field(10, ge=1, le=300, description=(
         "seconds a reference's fetch may take in total: resolving, connecting and reading together"))
+
+    @field_validator("root_path")
+    @classmethod
+    def _prefix(cls, value: str) -> str:
+        value = value.strip().rstrip("/")
+        if value and (not value.startswith("/") or any(c in value for c in "?# ")):
+            raise ValueError(f"must be a path starting with /, without query or spaces, got {value!r}")
+        return value
+
+    @field_validator("forwarded_allow_ips")
+    @classmethod
+    def _proxy_addresses(cls, value: str) -> str:
+        for item in _items(value):
+            if item == "*":
+                continue
+            try:
+                ipaddress.ip_network(item, strict=False)
+            except ValueError:
+                raise ValueError(f"must be IP addresses or networks (CIDR), or *, got {item!r}") from None
+        return value
+
+    @field_validator("trusted_hosts")
+    @classmethod
+    def _host_patterns(cls, value: str | None) -> str | None:
+        for host in _items(value):
+            if "*" in host[1:] or (host.startswith("*") and host != "*" and not host.startswith("*.")) \
+                    or any(c in host for c in "/@ :"):
+                raise ValueError(f"must be host names or *.domain patterns, without scheme or port, got {host!r}")
+        return value
 
     @field_validator("input_references")
     @classmethod
@@ -143,6 +182,16 @@ class Settings(BaseSettings):
     def storage_options_dict(self) -> dict[str, Any]:
         """:attr:`storage_options` parsed (``{}`` when not set)."""
         return dict(json.loads(self.storage_options.get_secret_value())) if self.storage_options else {}
+
+    @property
+    def trusted_host_list(self) -> list[str] | None:
+        """:attr:`trusted_hosts` as a list (None: any host)."""
+        return _items(self.trusted_hosts) or None
+
+    @property
+    def forwarded_allow_list(self) -> list[str]:
+        """:attr:`forwarded_allow_ips` as a list (what uvicorn takes)."""
+        return _items(self.forwarded_allow_ips)
 
     @property
     def reference_host_set(self) -> frozenset[str]:

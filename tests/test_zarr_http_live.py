@@ -34,6 +34,7 @@ class RevalidatingHTTP(HTTPFileSystem):
     def __init__(self, cache: dict, log: list, **kw):
         super().__init__(asynchronous=True, **kw)
         self.etag_cache, self.log = cache, log
+        self.client: httpx.AsyncClient | None = None  # made on zarr's event loop, at the first read
 
     async def _cat_file(self, url, start=None, end=None, **kw):
         headers = {}
@@ -42,8 +43,9 @@ class RevalidatingHTTP(HTTPFileSystem):
         held = self.etag_cache.get((url, headers.get("Range")))
         if held is not None:
             headers["If-None-Match"] = held[0]
-        async with httpx.AsyncClient(timeout=60) as client:
-            r = await client.get(url, headers=headers)
+        if self.client is None:
+            self.client = httpx.AsyncClient(timeout=60)
+        r = await self.client.get(url, headers=headers)
         self.log.append((url, r.status_code))
         if r.status_code == 304:
             return held[1]
@@ -66,14 +68,15 @@ def test_a_finished_job_reopened_is_answered_304_and_ranges_are_exact(live_serve
     first_log: list = []
     first = _open(url, cache, first_log)
     assert first.sizes["F"] == N and first.sizes["Omega"] == N
-    chunks = [u for u, _ in first_log if "/c/" in u]
-    assert chunks and all(status == 200 for _, status in first_log)
+    # a chunk that holds only the fill value is not written (zarr's write_empty_chunks): 404, read as missing
+    chunks = [u for u, status in first_log if "/c/" in u and status == 200]
+    assert len(chunks) > 100 and {status for _, status in first_log} <= {200, 404}
 
     again_log: list = []
     again = _open(url, cache, again_log)
-    again_chunks = [(u, s) for u, s in again_log if "/c/" in u]
-    assert sorted(u for u, _ in again_chunks) == sorted(chunks)  # the same chunks asked again ...
-    assert {s for _, s in again_chunks} == {304}  # ... each answered 304
+    again_chunks = [(u, s) for u, s in again_log if "/c/" in u and (u, None) in cache]
+    assert sorted(u for u, _ in again_chunks) == sorted(chunks)  # every chunk read the first time is asked again ...
+    assert {s for _, s in again_chunks} == {304}  # ... and each is answered 304
     xr.testing.assert_identical(first, again)
     # what the store holds on disk, read directly, is what both reads gave
     np.testing.assert_array_equal(xr.open_zarr(live_server_process.data_dir / "jobs" / job_id / "result.zarr")["lle"].values,

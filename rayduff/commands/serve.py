@@ -54,8 +54,15 @@ def run(args) -> int:
     # dependencies of this package for that reason: parsing and writing HTTP in C halves the
     # event loop's share of a status request (benchmarks/load.py, 2 cores: status p50 12-14 ms ->
     # 5-9 ms, p99 83-110 -> 67-96 ms with the cluster saturated). Without them it falls back to h11.
+    # Behind a reverse proxy: X-Forwarded-Proto and -For believed from the trusted proxies only
+    # (uvicorn's proxy headers), and the path prefix the proxy strips (/rayduff/jobs reaches us as
+    # /jobs) given to the app as the ASGI root_path, so request.base_url, and with it every link
+    # and Location header, carries it (DESIGN CHOICE: uvicorn's, the ASGI server's, as FastAPI
+    # asks since its own root_path parameter was deprecated)
     server = uvicorn.Server(uvicorn.Config(app, host=settings.host, port=settings.port,
-                                           log_level=settings.log_level.lower(), timeout_graceful_shutdown=10))
+                                           log_level=settings.log_level.lower(), timeout_graceful_shutdown=10,
+                                           proxy_headers=True, forwarded_allow_ips=settings.forwarded_allow_list,
+                                           root_path=settings.root_path))
     stop = server.handle_exit
 
     def handle_exit(sig, frame) -> None:

@@ -13,6 +13,12 @@ const FALLBACK_AXES = {
 
 const state = { model: null, processes: {}, kinds: [], jobTimer: null, listTimer: null, current: null };
 
+// The service's root as this page was served from it: behind a reverse proxy under a prefix
+// (RAYDUFF_ROOT_PATH) "/rayduff", else "". Read off this script's own URL (ROOT/ui/app.js), so that
+// every API path below ("/jobs", ...) is the service's, whatever the prefix: at(path).
+const ROOT = new URL("..", document.currentScript.src).pathname.replace(/\/+$/, "");
+function at(path) { return path.startsWith("/") ? ROOT + path : path; }
+
 function $(sel, root) { return (root || document).querySelector(sel); }
 function el(tag, attrs, ...children) {
   const e = document.createElement(tag);
@@ -36,7 +42,7 @@ let protectedServer = null;
 function isProtected() {
   if (token()) return Promise.resolve(true);
   if (protectedServer === null) {
-    protectedServer = fetch("/", { method: "HEAD", credentials: "omit", cache: "no-store" })
+    protectedServer = fetch(at("/"), { method: "HEAD", credentials: "omit", cache: "no-store" })
       .then(r => r.status === 401, () => false);
   }
   return protectedServer;
@@ -45,7 +51,7 @@ function isProtected() {
 async function api(method, path, body, retried) {
   const opts = { method, headers: { Accept: "application/json", ...authHeaders() } };
   if (body !== undefined) { opts.body = JSON.stringify(body); opts.headers["Content-Type"] = "application/json"; }
-  const r = await fetch(path, opts);
+  const r = await fetch(at(path), opts);
   if (r.status === 401 && !retried) {
     const t = window.prompt("This rayduff server needs its bearer token:");
     if (t) { try { localStorage.setItem("rayduff-token", t.trim()); } catch (e) { /* private mode */ } return api(method, path, body, true); }
@@ -334,7 +340,7 @@ function showPlot(id, shown, query) {
   const img = $("#job-plot");
   if (img.dataset.shown === shown) return;
   img.dataset.shown = shown;
-  const url = `/jobs/${id}/plot.png${query || ""}`;  // a level's own URL: never the cached plot of another
+  const url = at(`/jobs/${id}/plot.png${query || ""}`);  // a level's own URL: never the cached plot of another
   if (token()) {  // an <img> cannot send the header: fetch the PNG and show it as a blob
     if (!img.getAttribute("src")) img.src = "data:,";
     fetch(url, { headers: authHeaders() }).then(r => r.blob()).then(b => { img.src = URL.createObjectURL(b); });
@@ -362,7 +368,7 @@ function showJob(id) {
   $("#job-plot-box").hidden = true;
   $("#job-links").replaceChildren();
   $("#job-request").textContent = "";
-  const store = new URL(`/jobs/${id}/zarr`, location.href).href;
+  const store = new URL(at(`/jobs/${id}/zarr`), location.href).href;
   $("#job-snippet").textContent = zarrSnippet(store, false);
   isProtected().then(p => { if (p && state.current === id) $("#job-snippet").textContent = zarrSnippet(store, true); });
   $("#job-cancel").onclick = () => cancel(id);

@@ -1,0 +1,187 @@
+"""Must show 5 (issue 23, the API and xarray part): the service behind a real reverse proxy, Debian's
+nginx on loopback, under the path prefix ``/rayduff`` (``--root-path /rayduff``): the landing
+page's links, a job's ``Location`` and links, its results, ``xr.open_zarr`` of its store, and the
+web page's asset URLs all work through the proxy; a proxy that terminates TLS
+(``X-Forwarded-Proto: https``, believed from a trusted proxy: loopback, uvicorn's proxy headers)
+gets https links; a request for a host the service does not answer to (``--trusted-hosts``) is
+refused with a 400 problem.
+
+Two nginx servers in front of the one API, each passing ``/rayduff/x`` on as ``/x`` (the usual
+``proxy_pass http://api/;``): ``plain`` says the client came over http, ``tls`` over https (as a
+proxy that terminates TLS does).
+Skipped where nginx is not installed (``apt-get install -y nginx``).
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+import signal
+import subprocess
+import time
+import warnings
+from pathlib import Path
+from urllib.parse import urljoin
+
+import httpx
+import pytest
+import xarray as xr
+
+from conftest import free_port, wait_job
+
+pytestmark = [pytest.mark.timeout(400),
+              pytest.mark.skipif(shutil.which("nginx") is None, reason="nginx is not installed")]
+
+PREFIX = "/rayduff"
+INPUTS = {"axes": {"F": {"values": [0.25, 0.5, 0.75]}},
+          "options": {"duration": "fixed", "transient_periods": 5, "periods": 10, "warmup_periods": 0}}
+
+NGINX_CONF = """
+daemon off;
+master_process off;
+worker_processes 1;
+error_log {d}/error.log info;
+pid {d}/nginx.pid;
+events {{ worker_connections 64; }}
+http {{
+    access_log {d}/access.log;
+    client_body_temp_path {d}/body;
+    proxy_temp_path {d}/proxy;
+    fastcgi_temp_path {d}/fastcgi;
+    uwsgi_temp_path {d}/uwsgi;
+    scgi_temp_path {d}/scgi;
+    proxy_http_version 1.1;
+    proxy_buffering off;
+    server {{
+        listen 127.0.0.1:{plain};
+        location {prefix}/ {{
+            proxy_pass http://127.0.0.1:{api}/;
+            proxy_set_header Host $http_host;
+            proxy_set_header X-Forwarded-For $remote_addr;
+            proxy_set_header X-Forwarded-Proto $scheme;
+        }}
+    }}
+    server {{
+        listen 127.0.0.1:{tls};
+        location {prefix}/ {{
+            proxy_pass http://127.0.0.1:{api}/;
+            proxy_set_header Host $http_host;
+            proxy_set_header X-Forwarded-For $remote_addr;
+            proxy_set_header X-Forwarded-Proto https;
+        }}
+    }}
+}}
+"""
+
+
+class Nginx:
+    """nginx in the foreground on loopback, its files in ``folder``."""
+
+    def __init__(self, folder: Path, api_port: int):
+        self.folder = folder
+        self.plain, self.tls = free_port(), free_port()
+        folder.mkdir(parents=True, exist_ok=True)
+        conf = folder / "nginx.conf"
+        conf.write_text(NGINX_CONF.format(d=folder, plain=self.plain, tls=self.tls, api=api_port, prefix=PREFIX))
+        self.proc = subprocess.Popen(["nginx", "-p", str(folder), "-c", str(conf)], stdout=subprocess.DEVNULL,
+                                     stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True)
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            try:
+                httpx.get(f"http://127.0.0.1:{self.plain}/", timeout=2)
+                httpx.get(f"http://127.0.0.1:{self.tls}/", timeout=2)
+                return
+            except httpx.HTTPError:
+                if self.proc.poll() is not None:
+                    break
+                time.sleep(0.1)
+        self.close()
+        raise RuntimeError("nginx did not start: " + (folder / "error.log").read_text(errors="replace")[-2000:])
+
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+            try:
+                self.proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(timeout=10)
+
+
+@pytest.fixture
+def proxied(server_factory, tmp_path):
+    server = server_factory(tmp_path / "data", args=["--root-path", PREFIX, "--trusted-hosts", "127.0.0.1,localhost"])
+    nginx = Nginx(tmp_path / "nginx", server.port)
+    try:
+        yield server, nginx
+    finally:
+        nginx.close()
+
+
+def _links(doc) -> list[str]:
+    """Every ``href`` of a document, at any depth."""
+    if isinstance(doc, dict):
+        return ([doc["href"]] if isinstance(doc.get("href"), str) else []) + [h for v in doc.values() for h in _links(v)]
+    if isinstance(doc, list):
+        return [h for v in doc for h in _links(v)]
+    return []
+
+
+def test_everything_works_through_the_proxy_under_a_prefix(proxied):
+    server, nginx = proxied
+    base = f"http://127.0.0.1:{nginx.plain}{PREFIX}"
+
+    # the landing page: every link under the prefix, each answering through the proxy
+    landing = httpx.get(f"{base}/", headers={"Accept": "application/json"})
+    assert landing.status_code == 200, landing.text
+    hrefs = _links(landing.json())
+    assert hrefs and all(h.startswith(base + "/") for h in hrefs), hrefs
+    for h in hrefs:
+        assert httpx.get(h, timeout=60).status_code == 200, h
+
+    # a job: Location and every link under the prefix; its results and its store through the proxy
+    r = httpx.post(f"{base}/processes/lyapunov/execution", json={"inputs": INPUTS}, timeout=60)
+    assert r.status_code == 201, r.text
+    job_id = r.json()["jobID"]
+    assert r.headers["location"] == f"{base}/jobs/{job_id}"
+    info = wait_job(base, job_id, timeout=300)
+    assert info["status"] == "successful", info
+    status_links = _links(info)
+    results = httpx.get(f"{base}/jobs/{job_id}/results").json()
+    assert all(h.startswith(base + "/") for h in status_links + _links(results)), (status_links, results)
+    for h in set(status_links + _links(results)):
+        assert httpx.get(h, timeout=120).status_code in (200, 501), h  # 501: plots not installed
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        through = xr.open_zarr(f"{base}/jobs/{job_id}/zarr").load()
+        on_disk = xr.open_zarr(server.data_dir / "jobs" / job_id / "result.zarr").load()
+    xr.testing.assert_identical(through, on_disk)
+    assert through.sizes["F"] == 3
+
+    # the web page: its stylesheet and script resolve under the prefix and load through the proxy
+    page = httpx.get(f"{base}/", headers={"Accept": "text/html"})
+    assert page.status_code == 200 and page.headers["content-type"].startswith("text/html")
+    assets = re.findall(r'<(?:link[^>]*href|script[^>]*src)="([^"#]+)"', page.text)
+    assert len(assets) == 2, assets
+    for asset in assets:
+        absolute = urljoin(f"{base}/", asset)
+        assert absolute.startswith(f"{base}/ui/"), absolute
+        got = httpx.get(absolute)
+        assert got.status_code == 200 and ("css" in got.headers["content-type"] or "javascript" in got.headers["content-type"])
+    script = urljoin(f"{base}/", next(a for a in assets if a.endswith(".js")))
+    # the script's API root, as app.js takes it (new URL("..", its own src)), is the prefix
+    assert "new URL(\"..\", document.currentScript.src)" in httpx.get(script).text
+    assert urljoin(script, "..") == f"{base}/"
+
+    # a proxy that terminated TLS: https links under the prefix
+    tls = f"http://127.0.0.1:{nginx.tls}{PREFIX}"
+    doc = httpx.get(f"{tls}/jobs/{job_id}").json()
+    assert doc["jobID"] == job_id
+    assert _links(doc) and all(h.startswith(f"https://127.0.0.1:{nginx.tls}{PREFIX}/") for h in _links(doc)), doc
+
+    # trusted hosts: another Host is refused, by the proxy's upstream and directly
+    for url in (f"{base}/jobs/{job_id}", f"{server.url}/jobs/{job_id}"):
+        refused = httpx.get(url, headers={"Host": "attacker.example"})
+        assert refused.status_code == 400 and refused.headers["content-type"].startswith("application/problem+json")
+        assert refused.json()["field"] == "Host"
+    assert httpx.get(f"http://localhost:{nginx.plain}{PREFIX}/jobs/{job_id}").status_code == 200
