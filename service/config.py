@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any, Mapping, get_args
 
 from annotated_types import Ge, Le
-from pydantic import Field, SecretStr, ValidationError, field_validator
+from pydantic import Field, SecretStr, ValidationError, ValidationInfo, field_validator
 from pydantic.fields import FieldInfo
 from pydantic_settings import BaseSettings, EnvSettingsSource, SettingsConfigDict
 from pydantic_settings.sources.utils import parse_env_vars
@@ -100,18 +100,6 @@ class Settings(BaseSettings):
             raise ValueError(f"must be a path starting with /, without query or spaces, got {value!r}")
         return value
 
-    @field_validator("forwarded_allow_ips")
-    @classmethod
-    def _proxy_addresses(cls, value: str) -> str:
-        for item in _items(value):
-            if item == "*":
-                continue
-            try:
-                ipaddress.ip_network(item, strict=False)
-            except ValueError:
-                raise ValueError(f"must be IP addresses or networks (CIDR), or *, got {item!r}") from None
-        return value
-
     @field_validator("trusted_hosts")
     @classmethod
     def _host_patterns(cls, value: str | None) -> str | None:
@@ -136,14 +124,18 @@ class Settings(BaseSettings):
                 raise ValueError(f"must be host names without scheme, port or path, got {host!r}")
         return value
 
-    @field_validator("reference_networks")
+    @field_validator("forwarded_allow_ips", "reference_networks")
     @classmethod
-    def _networks(cls, value: str | None) -> str | None:
+    def _networks(cls, value: str | None, info: ValidationInfo) -> str | None:
+        star = info.field_name == "forwarded_allow_ips"  # uvicorn's "*": any proxy
         for item in _items(value):
+            if star and item == "*":
+                continue
             try:
                 ipaddress.ip_network(item, strict=False)
             except ValueError:
-                raise ValueError(f"must be IP addresses or networks (CIDR), got {item!r}") from None
+                raise ValueError(f"must be IP addresses or networks (CIDR){', or *' if star else ''}, "
+                                 f"got {item!r}") from None
         return value
 
     @field_validator("storage_options")

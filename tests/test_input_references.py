@@ -15,7 +15,6 @@ import http.server
 import json
 import socket
 import tempfile
-import threading
 import time
 from ipaddress import ip_network
 
@@ -24,6 +23,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from conftest import NoCompute
+from loopback_http import LoopbackHTTP
 from service.app import create_app
 from service.config import Settings
 from service.input_references import OFF, REFUSED, ReferencePolicy, fetch_reference
@@ -36,7 +36,7 @@ DRIP_SECONDS = 10.0  # how long the dripping server would go on (the deadline is
 BIG = 10 * 2**20
 
 
-class Recorder:
+class Recorder(LoopbackHTTP):
     """A loopback HTTP server answering by path; ``seen`` lists (path, Host header) of each request."""
 
     def __init__(self, address: str = "127.0.0.1", redirect_to: str = ""):
@@ -107,15 +107,7 @@ class Recorder:
             def log_message(self, *args):
                 pass
 
-        self.httpd = http.server.ThreadingHTTPServer((address, 0), Handler)
-        self.httpd.daemon_threads = True
-        self.address, self.port = self.httpd.server_address[:2]
-        self.url = f"http://{self.address}:{self.port}"
-        threading.Thread(target=self.httpd.serve_forever, daemon=True).start()
-
-    def close(self):
-        self.httpd.shutdown()
-        self.httpd.server_close()
+        super().__init__(Handler, address)
 
 
 @pytest.fixture

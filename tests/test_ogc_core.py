@@ -43,7 +43,6 @@ import re
 import http.server
 import json
 import shutil
-import threading
 import time
 import warnings
 from urllib.parse import urlsplit
@@ -56,6 +55,7 @@ import xarray as xr
 import rayduff_kernels as rk
 import fault_inject
 from conftest import ServerProcess, starts, wait_job
+from loopback_http import LoopbackHTTP
 from ogc_schemas import CONF, EXC, validate
 from service.ledger import Job
 from service.routes.results import failure_problem
@@ -371,7 +371,7 @@ def test_req_core_process_execute_request(url):
         assert r.json()["field"] == field and r.headers["content-type"].startswith("application/problem+json")
 
 
-class _JSONServer:
+class _JSONServer(LoopbackHTTP):
     """A loopback HTTP server answering GET /NAME with the JSON ``docs[NAME]``."""
 
     def __init__(self, docs: dict[str, object]):
@@ -388,13 +388,7 @@ class _JSONServer:
             def log_message(self, *args):  # quiet
                 pass
 
-        self.httpd = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Handler)
-        self.url = f"http://127.0.0.1:{self.httpd.server_address[1]}"
-        threading.Thread(target=self.httpd.serve_forever, daemon=True).start()
-
-    def close(self):
-        self.httpd.shutdown()
-        self.httpd.server_close()
+        super().__init__(Handler)
 
 
 @pytest.fixture

@@ -36,6 +36,17 @@ PREFIX = "/rayduff"
 INPUTS = {"axes": {"F": {"values": [0.25, 0.5, 0.75]}},
           "options": {"duration": "fixed", "transient_periods": 5, "periods": 10, "warmup_periods": 0}}
 
+#: One server of the proxy: the prefix stripped, the Host kept, the scheme the client used said.
+SERVER = """
+    server {{
+        listen 127.0.0.1:{port};
+        location {prefix}/ {{
+            proxy_pass http://127.0.0.1:{api}/;
+            proxy_set_header Host $http_host;
+            proxy_set_header X-Forwarded-For $remote_addr;
+            proxy_set_header X-Forwarded-Proto {scheme};
+        }}
+    }}"""
 NGINX_CONF = """
 daemon off;
 master_process off;
@@ -52,24 +63,7 @@ http {{
     scgi_temp_path {d}/scgi;
     proxy_http_version 1.1;
     proxy_buffering off;
-    server {{
-        listen 127.0.0.1:{plain};
-        location {prefix}/ {{
-            proxy_pass http://127.0.0.1:{api}/;
-            proxy_set_header Host $http_host;
-            proxy_set_header X-Forwarded-For $remote_addr;
-            proxy_set_header X-Forwarded-Proto $scheme;
-        }}
-    }}
-    server {{
-        listen 127.0.0.1:{tls};
-        location {prefix}/ {{
-            proxy_pass http://127.0.0.1:{api}/;
-            proxy_set_header Host $http_host;
-            proxy_set_header X-Forwarded-For $remote_addr;
-            proxy_set_header X-Forwarded-Proto https;
-        }}
-    }}
+{servers}
 }}
 """
 
@@ -82,7 +76,9 @@ class Nginx:
         self.plain, self.tls = free_port(), free_port()
         folder.mkdir(parents=True, exist_ok=True)
         conf = folder / "nginx.conf"
-        conf.write_text(NGINX_CONF.format(d=folder, plain=self.plain, tls=self.tls, api=api_port, prefix=PREFIX))
+        servers = "".join(SERVER.format(port=port, prefix=PREFIX, api=api_port, scheme=scheme)
+                          for port, scheme in ((self.plain, "$scheme"), (self.tls, "https")))
+        conf.write_text(NGINX_CONF.format(d=folder, servers=servers))
         self.proc = subprocess.Popen(["nginx", "-p", str(folder), "-c", str(conf)], stdout=subprocess.DEVNULL,
                                      stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True)
         deadline = time.monotonic() + 30
