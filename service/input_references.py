@@ -128,7 +128,7 @@ def fetch_reference(name: str, href: str, media_type: str | None, policy: Refere
         return asyncio.run(_fetch(href, policy))
     except _Refused as why:
         log.info("input reference of %s refused: %s", name, why)
-    except (TimeoutError, httpx.HTTPError, OSError) as exc:
+    except (TimeoutError, httpx.HTTPError, OSError, ValueError) as exc:  # ValueError: a name IDNA cannot encode
         log.info("input reference of %s refused: %s", name, type(exc).__name__)
     raise _problem(field, REFUSED, "not_allowed")
 

@@ -209,7 +209,7 @@ def test_settings_turn_them_on():
 
 @pytest.mark.parametrize("case", ["loopback IP", "localhost", "IPv6 loopback", "IPv4-mapped loopback",
                                   "metadata", "private", "name to metadata", "one bad address of two",
-                                  "host not listed", "not http", "credentials"])
+                                  "host not listed", "not http", "credentials", "unencodable name"])
 def test_refused_before_any_fetch(case, refs, sent, names):
     port = refs.port
     names["metadata.lab.example"] = ["169.254.169.254"]
@@ -226,6 +226,7 @@ def test_refused_before_any_fetch(case, refs, sent, names):
         "host not listed": (f"http://127.0.0.1:{port}/ok", ["refs.lab.example"]),
         "not http": (f"ftp://127.0.0.1:{port}/ok", ["127.0.0.1"]),
         "credentials": (f"http://user:pw@127.0.0.1:{port}/ok", ["127.0.0.1"]),
+        "unencodable name": ("http://" + "a" * 70 + ".lab.example/ok", ["a" * 70 + ".lab.example"]),  # label > 63
     }[case]
     assert refused(href, policy(*hosts)) == GENERIC
     assert refs.seen == [] and sent == []
