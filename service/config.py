@@ -12,13 +12,14 @@ object-store credentials) are :class:`~pydantic.SecretStr`: no repr, log or erro
 
 from __future__ import annotations
 
+import ipaddress
 import json
 import os
 from pathlib import Path
 from typing import Any, Mapping, get_args
 
 from annotated_types import Ge, Le
-from pydantic import Field, SecretStr, ValidationError, field_validator
+from pydantic import Field, SecretStr, ValidationError, ValidationInfo, field_validator
 from pydantic.fields import FieldInfo
 from pydantic_settings import BaseSettings, EnvSettingsSource, SettingsConfigDict
 from pydantic_settings.sources.utils import parse_env_vars
@@ -76,6 +77,74 @@ class Settings(BaseSettings):
         "bearer token: when set, every request but GET /health needs 'Authorization: Bearer TOKEN' "
         "(401 otherwise); when not set, keep --host on loopback"))
 
+    root_path: str = Field("", description=(
+        "the path prefix the service is published under behind a reverse proxy (/rayduff), which the "
+        "proxy strips (nginx: location /rayduff/ { proxy_pass http://API/; }); links and Location "
+        "headers carry it"))
+    forwarded_allow_ips: str = Field("127.0.0.1,::1", description=(
+        "comma-separated addresses or networks of the reverse proxies whose X-Forwarded-Proto and "
+        "X-Forwarded-For are believed (uvicorn's proxy headers); * for any"))
+    trusted_hosts: str | None = Field(None, description=(
+        "comma-separated host names the service answers to (*.example.org for any subdomain); a "
+        "request with another Host header is refused (400); not set: any"))
+    input_references: str = Field("off", description=(
+        "on: execute requests may give an input by reference ({\"href\": URL}), fetched by the API from a "
+        "host of REFERENCE_HOSTS; off (the default): a reference is refused"))
+    reference_hosts: str | None = Field(None, description=(
+        "comma-separated host names (or IP literals) that input references may name, matched exactly; "
+        "with references on and none listed, every reference is refused"))
+    reference_networks: str | None = Field(None, description=(
+        "comma-separated addresses or networks (CIDR) a reference's host may resolve to although they "
+        "are loopback, private, link-local, multicast or reserved (refused otherwise)"))
+    reference_timeout: int = Field(10, ge=1, le=300, description=(
+        "seconds a reference's fetch may take in total: resolving, connecting and reading together"))
+
+    @field_validator("root_path")
+    @classmethod
+    def _prefix(cls, value: str) -> str:
+        value = value.strip().rstrip("/")
+        if value and (not value.startswith("/") or any(c in value for c in "?# ")):
+            raise ValueError(f"must be a path starting with /, without query or spaces, got {value!r}")
+        return value
+
+    @field_validator("trusted_hosts")
+    @classmethod
+    def _host_patterns(cls, value: str | None) -> str | None:
+        for host in _items(value):
+            if "*" in host[1:] or (host.startswith("*") and host != "*" and not host.startswith("*.")) \
+                    or any(c in host for c in "/@ :"):
+                raise ValueError(f"must be host names or *.domain patterns, without scheme or port, got {host!r}")
+        return value
+
+    @field_validator("input_references")
+    @classmethod
+    def _on_off(cls, value: str) -> str:
+        if value.strip().lower() not in ("on", "off"):
+            raise ValueError("must be on or off")
+        return value.strip().lower()
+
+    @field_validator("reference_hosts")
+    @classmethod
+    def _host_names(cls, value: str | None) -> str | None:
+        for host in _items(value):
+            if any(c in host for c in "/@ ") or host.count(":") == 1:
+                raise ValueError(f"must be host names without scheme, port or path, got {host!r}")
+        return value
+
+    @field_validator("forwarded_allow_ips", "reference_networks")
+    @classmethod
+    def _networks(cls, value: str | None, info: ValidationInfo) -> str | None:
+        star = info.field_name == "forwarded_allow_ips"  # uvicorn's "*": any proxy
+        for item in _items(value):
+            if star and item == "*":
+                continue
+            try:
+                ipaddress.ip_network(item, strict=False)
+            except ValueError:
+                raise ValueError(f"must be IP addresses or networks (CIDR){', or *' if star else ''}, "
+                                 f"got {item!r}") from None
+        return value
+
     @field_validator("storage_options")
     @classmethod
     def _json_object(cls, value: SecretStr | None) -> SecretStr | None:
@@ -112,6 +181,26 @@ class Settings(BaseSettings):
     def storage_options_dict(self) -> dict[str, Any]:
         """:attr:`storage_options` parsed (``{}`` when not set)."""
         return dict(json.loads(self.storage_options.get_secret_value())) if self.storage_options else {}
+
+    @property
+    def trusted_host_list(self) -> list[str] | None:
+        """:attr:`trusted_hosts` as a list (None: any host)."""
+        return _items(self.trusted_hosts) or None
+
+    @property
+    def forwarded_allow_list(self) -> list[str]:
+        """:attr:`forwarded_allow_ips` as a list (what uvicorn takes)."""
+        return _items(self.forwarded_allow_ips)
+
+    @property
+    def reference_host_set(self) -> frozenset[str]:
+        """:attr:`reference_hosts` as lower-case names (a trailing dot dropped)."""
+        return frozenset(h.lower().strip("[]").rstrip(".") for h in _items(self.reference_hosts))
+
+    @property
+    def reference_network_list(self) -> tuple[ipaddress.IPv4Network | ipaddress.IPv6Network, ...]:
+        """:attr:`reference_networks` parsed."""
+        return tuple(ipaddress.ip_network(n, strict=False) for n in _items(self.reference_networks))
 
     @property
     def stores(self) -> str:
@@ -158,6 +247,11 @@ class _Environment(EnvSettingsSource):
 
     def _load_env_vars(self) -> Mapping[str, str | None]:
         return parse_env_vars(self._environ, self.case_sensitive, self.env_ignore_empty, self.env_parse_none_str)
+
+
+def _items(value: str | None) -> list[str]:
+    """The members of a comma-separated setting (blank ones dropped)."""
+    return [item.strip() for item in (value or "").split(",") if item.strip()]
 
 
 def _given(cls: type[Settings], overrides: Mapping[str, Any]) -> dict[str, Any]:

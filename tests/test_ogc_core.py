@@ -46,7 +46,6 @@ import re
 import http.server
 import json
 import shutil
-import threading
 import time
 import warnings
 from urllib.parse import urlsplit
@@ -59,6 +58,7 @@ import xarray as xr
 import rayduff_kernels as rk
 import fault_inject
 from conftest import ServerProcess, starts, wait_job
+from loopback_http import LoopbackHTTP
 from ogc_schemas import CONF, EXC, validate
 from service.ledger import Job
 from service.routes.results import failure_problem
@@ -99,7 +99,11 @@ def server(tmp_path_factory):
     base = tmp_path_factory.mktemp("ogc-core")
     faults = [{"param": "x0", "value": HELD_X0, "chunk": 0, "pause_after_write": 6.0},
               {"param": "x0", "value": FAILING_X0, "chunk": 0}]
-    srv = ServerProcess(base / "data", workers=1, args=["--chunk-retries", "0", "--store-root", str(base / "stores" / "jobs")],
+    # inputs by reference on, from this test's own loopback JSON server (listed explicitly: loopback is
+    # refused unless listed, tests/test_input_references.py)
+    srv = ServerProcess(base / "data", workers=1, args=["--chunk-retries", "0", "--store-root", str(base / "stores" / "jobs"),
+                                                        "--input-references", "on", "--reference-hosts", "127.0.0.1",
+                                                        "--reference-networks", "127.0.0.1"],
                         env=fault_inject.server_env(faults))
     srv.start()
     srv.stores = base / "stores"
@@ -370,7 +374,7 @@ def test_req_core_process_execute_request(url):
         assert r.json()["field"] == field and r.headers["content-type"].startswith("application/problem+json")
 
 
-class _JSONServer:
+class _JSONServer(LoopbackHTTP):
     """A loopback HTTP server answering GET /NAME with the JSON ``docs[NAME]``."""
 
     def __init__(self, docs: dict[str, object]):
@@ -387,13 +391,7 @@ class _JSONServer:
             def log_message(self, *args):  # quiet
                 pass
 
-        self.httpd = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Handler)
-        self.url = f"http://127.0.0.1:{self.httpd.server_address[1]}"
-        threading.Thread(target=self.httpd.serve_forever, daemon=True).start()
-
-    def close(self):
-        self.httpd.shutdown()
-        self.httpd.server_close()
+        super().__init__(Handler)
 
 
 @pytest.fixture
@@ -454,8 +452,9 @@ def test_req_core_process_execute_input_validation(url, json_server):
     cases = [
         ({"params": {"Omega": -1.0}, "axes": {"F": {"values": [0.5]}}}, "inputs.params.Omega"),
         ({"params": {"value": {"Omega": "fast"}}, "axes": {"F": {"values": [0.5]}}}, "inputs.params.value.Omega"),
-        ({"params": {"href": f"{refs.url}/bad-params"}, "axes": {"F": {"values": [0.5]}}}, "inputs.params.Omega"),
-        ({"axes": {"href": f"{refs.url}/bad-axes"}}, "inputs.axes.F"),
+        # resolved from a reference: refused at the reference, without echoing what was fetched (issue 23)
+        ({"params": {"href": f"{refs.url}/bad-params"}, "axes": {"F": {"values": [0.5]}}}, "inputs.params.href"),
+        ({"axes": {"href": f"{refs.url}/bad-axes"}}, "inputs.axes.href"),
         ({"axes": {"F": {"values": [0.5]}}, "options": {"periods": 0}}, "inputs.options.periods"),
         ({"axes": {"Q": {"values": [0.5]}}}, "inputs.axes.Q"),
     ]

@@ -26,7 +26,7 @@ from starlette.concurrency import run_in_threadpool
 
 from rayduff_kernels.model import FIELDS
 from rayduff_kernels.validation import InputError
-from service.input_references import fetch_reference
+from service.input_references import ReferencePolicy, fetch_reference
 from service.inputs import axes_schema, locate, options_schema, params_schema, unwrap
 from service.outputs import OUTPUTS, TRANSMISSION
 from service.preferences import preferences, wait_seconds
@@ -133,7 +133,7 @@ def create_job(request: Request, kind: str, inputs: Any,
     s = st.settings
 
     def fetch(name: str, href: str, media: str | None):
-        return fetch_reference(name, href, media, max_bytes=s.max_request_bytes)
+        return fetch_reference(name, href, media, ReferencePolicy.from_settings(s))
 
     forms: dict = {}  # how each input was given (unwrap's own errors are located already)
     try:

@@ -4,6 +4,12 @@
 
 const TERMINAL = ["successful", "failed", "dismissed"];
 
+// The service's root as this page was served from it: behind a reverse proxy under a prefix
+// (RAYDUFF_ROOT_PATH) "/rayduff", else "". Read off this script's own URL (ROOT/ui/api.js), so that
+// every API path ("/jobs", ...) is the service's, whatever the prefix: at(path).
+const ROOT = new URL("..", document.currentScript.src).pathname.replace(/\/+$/, "");
+function at(path) { return path.startsWith("/") ? ROOT + path : path; }
+
 function $(sel, root) { return (root || document).querySelector(sel); }
 function el(tag, attrs, ...children) {
   const e = document.createElement(tag);
@@ -27,7 +33,7 @@ let protectedServer = null;
 function isProtected() {
   if (token()) return Promise.resolve(true);
   if (protectedServer === null) {
-    protectedServer = fetch("/", { headers: { Accept: "application/json" }, credentials: "omit", cache: "no-store" })
+    protectedServer = fetch(at("/"), { headers: { Accept: "application/json" }, credentials: "omit", cache: "no-store" })
       .then(r => r.status === 401, () => false);
   }
   return protectedServer;
@@ -36,7 +42,7 @@ function isProtected() {
 async function api(method, path, body, retried) {
   const opts = { method, headers: { Accept: "application/json", ...authHeaders() } };
   if (body !== undefined) { opts.body = JSON.stringify(body); opts.headers["Content-Type"] = "application/json"; }
-  const r = await fetch(path, opts);
+  const r = await fetch(at(path), opts);
   if (r.status === 401 && !retried) {
     const t = window.prompt("This rayduff server needs its bearer token:");
     if (t) { try { localStorage.setItem("rayduff-token", t.trim()); } catch (e) { /* private mode */ } return api(method, path, body, true); }
@@ -68,7 +74,7 @@ const DTYPES = {
 // One array of a job's data: {values (a typed array, C order; 64-bit integers as Float64Array), shape, dtype}.
 async function fetchArray(id, name, level) {
   const url = `/jobs/${id}/data/${encodeURIComponent(name)}` + (level ? `?level=${level}` : "");
-  const r = await fetch(url, { headers: authHeaders() });
+  const r = await fetch(at(url), { headers: authHeaders() });
   if (!r.ok) {
     let p = {};
     try { p = await r.json(); } catch (e) { /* not a problem document */ }

@@ -286,7 +286,7 @@ function showPlot(id, shown, query) {
   const img = $("#job-plot");
   if (img.dataset.shown === shown) return;
   img.dataset.shown = shown;
-  const url = `/jobs/${id}/plot.png${query || ""}`;  // a level's own URL: never the cached plot of another
+  const url = at(`/jobs/${id}/plot.png${query || ""}`);  // a level's own URL: never the cached plot of another
   if (token()) {  // an <img> cannot send the header: fetch the PNG and show it as a blob
     if (!img.getAttribute("src")) img.src = "data:,";
     fetch(url, { headers: authHeaders() }).then(r => r.blob()).then(b => { img.src = URL.createObjectURL(b); });
@@ -315,7 +315,7 @@ function showJob(id) {
   resetExplorer(id);
   $("#job-links").replaceChildren();
   $("#job-request").textContent = "";
-  const store = new URL(`/jobs/${id}/zarr`, location.href).href;
+  const store = new URL(at(`/jobs/${id}/zarr`), location.href).href;
   $("#job-snippet").textContent = zarrSnippet(store, false);
   isProtected().then(p => { if (p && state.current === id) $("#job-snippet").textContent = zarrSnippet(store, true); });
   $("#job-cancel").onclick = () => cancel(id);
