@@ -157,15 +157,16 @@ def test_everything_works_through_the_proxy_under_a_prefix(proxied):
     # the web page: its stylesheet and script resolve under the prefix and load through the proxy
     page = httpx.get(f"{base}/", headers={"Accept": "text/html"})
     assert page.status_code == 200 and page.headers["content-type"].startswith("text/html")
-    assets = re.findall(r'<(?:link[^>]*href|script[^>]*src)="([^"#]+)"', page.text)
-    assert len(assets) == 2, assets
+    assets = [a for a in re.findall(r'<(?:link[^>]*href|script[^>]*src)="([^"#]+)"', page.text)
+              if not a.startswith("data:")]
+    assert any(a.endswith(".css") for a in assets) and sum(a.endswith(".js") for a in assets) >= 2, assets
     for asset in assets:
         absolute = urljoin(f"{base}/", asset)
         assert absolute.startswith(f"{base}/ui/"), absolute
         got = httpx.get(absolute)
         assert got.status_code == 200 and ("css" in got.headers["content-type"] or "javascript" in got.headers["content-type"])
-    script = urljoin(f"{base}/", next(a for a in assets if a.endswith(".js")))
-    # the script's API root, as app.js takes it (new URL("..", its own src)), is the prefix
+    script = urljoin(f"{base}/", next(a for a in assets if a.endswith("api.js")))
+    # the script's API root, as api.js takes it (new URL("..", its own src)), is the prefix
     assert "new URL(\"..\", document.currentScript.src)" in httpx.get(script).text
     assert urljoin(script, "..") == f"{base}/"
 
