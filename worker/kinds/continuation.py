@@ -16,9 +16,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from rayduff_kernels.continuation import BIFURCATION_KINDS, continue_orbit
+from rayduff_kernels.continuation import BIFURCATION_KINDS, continue_orbit, follow_period_doublings
 from rayduff_kernels.model import get_field
 from rayduff_kernels.types import RESOLVED_FLAGS, fill_value, flag_attrs
+from rayduff_kernels.validation import Option
 
 from ..kind_support import branches as B
 from ..kind_support import plotting as P
@@ -33,6 +34,18 @@ __all__ = ["Continuation"]
 
 _U = {"units": "1"}
 _PER_POINT = ("branch", "point")
+_PER_DOUBLING = ("branch", "doubling")
+#: Feigenbaum's delta, the limit of the ratios of successive period-doubling intervals.
+FEIGENBAUM_DELTA = 4.669201609102990
+
+CASCADE = Option(
+    "cascade_doublings", "integer", 0,
+    "follow each seed's period-doubling cascade to this depth (0: no cascade): the branch to its period "
+    "doubling, the period-2p branch born there to its own, and so on (branch switching), storing each doubling's "
+    "parameter value and the ratios of successive intervals, which tend to Feigenbaum's delta = 4.6692",
+    minimum=0, maximum=12)
+#: Why a cascade stopped (rayduff_kernels.continuation.Cascade.stop_reason).
+CASCADE_STOPS = ("done", "no_doubling", "switch_failed", "not_run")
 _PER_BIF = ("branch", "bifurcation")
 
 
@@ -95,6 +108,57 @@ def _bifurcation_variables(parameter: str) -> list[Variable]:
     ]
 
 
+def _cascade_variables(parameter: str) -> list[Variable]:
+    return [
+        Variable("cascade_value", _PER_DOUBLING, "float64",
+                 {"long_name": f"{parameter} at each period doubling of the seed's cascade, in order (missing where "
+                               "it stopped early)", **_U}),
+        Variable("cascade_period", _PER_DOUBLING, "int16",
+                 {"long_name": "period of the orbit that doubles there (forcing periods)", **_U}),
+        Variable("feigenbaum_ratio", _PER_DOUBLING, "float64",
+                 {"long_name": "ratio of successive doubling intervals (l_k - l_{k-1}) / (l_{k+1} - l_k), stored at "
+                               f"k + 1 (missing at the first two): it tends to Feigenbaum's delta {FEIGENBAUM_DELTA:.6f}",
+                  **_U}),
+        Variable("cascade_stop", ("branch",), "int8", {"long_name": "why the cascade stopped",
+                                                       **flags(CASCADE_STOPS)}),
+    ]
+
+
+def _cascade(seed, own, i: int, options, depth: int) -> dict[str, np.ndarray]:
+    """The seed's period-doubling cascade to ``depth`` doublings
+    (:func:`rayduff_kernels.continuation.follow_period_doublings`) as the branch's cascade variables."""
+    try:
+        cascade = follow_period_doublings(seed, own["parameter"], own["range"], depth,
+                                          direction=own["seeds"][i]["direction"], options=options)
+    except ValueError:
+        return {"cascade_value": np.full(depth, np.nan), "cascade_period": pad(np.zeros(0), depth, "int16"),
+                "feigenbaum_ratio": np.full(depth, np.nan), "cascade_stop": np.int8(CASCADE_STOPS.index("not_run"))}
+    values = cascade.values
+    ratios = np.full(depth, np.nan)
+    r = cascade.ratios()
+    ratios[2:2 + r.size] = r
+    return {"cascade_value": pad(values, depth, "float64"),
+            "cascade_period": pad(np.array([p.period for p in cascade.points]), depth, "int16"),
+            "feigenbaum_ratio": ratios, "cascade_stop": np.int8(CASCADE_STOPS.index(cascade.stop_reason))}
+
+
+def _cascade_words(ds, b: int) -> str:
+    """A branch's cascade in words: its doublings and how close its last ratio is to Feigenbaum's delta."""
+    name = ds.attrs["parameter"]
+    values = np.asarray(ds["cascade_value"].isel(branch=b).values, dtype=float)
+    ratios = np.asarray(ds["feigenbaum_ratio"].isel(branch=b).values, dtype=float)
+    found = values[np.isfinite(values)]
+    if found.size == 0:
+        return f"Branch {b}: no period doubling followed."
+    text = (f"Branch {b}'s cascade: {found.size} period doublings at {name} = "
+            + ", ".join(P.fmt(v) for v in found))
+    r = ratios[np.isfinite(ratios)]
+    if r.size:
+        text += (f"; interval ratios {', '.join(f'{x:.4g}' for x in r)}, the last {abs(r[-1] / FEIGENBAUM_DELTA - 1):.2%}"
+                 f" from Feigenbaum's delta {FEIGENBAUM_DELTA:.4f}")
+    return text + "."
+
+
 _PER_BRANCH = [
     Variable("period", ("branch",), "int16", {"long_name": "period of the branch's orbits in forcing periods", **_U}),
     Variable("steps_per_period", ("branch",), "int32", {"long_name": "RK4 steps per forcing period", **_U}),
@@ -117,6 +181,7 @@ class Continuation(OrbitKind):
     )
     marker = "stop_reason"
     inputs = OrbitKind.inputs + (values_input("the continued parameter"),)
+    extra_options = OrbitKind.extra_options + (CASCADE,)
 
     def trailing_dims(self, spec):
         o = spec.options
@@ -124,12 +189,15 @@ class Continuation(OrbitKind):
                 "strobe": o["max_period"]}
         if spec.kind_inputs["values"]:
             dims["located"] = 4 * len(spec.kind_inputs["values"])
+        if o[CASCADE.name]:
+            dims["doubling"] = o[CASCADE.name]
         return dims
 
     def variables(self, spec):
         name = spec.kind_inputs["parameter"]
         located = located_variables("branch", (name,)) if spec.kind_inputs["values"] else []
-        return _point_variables(name) + _bifurcation_variables(name) + located + list(_PER_BRANCH)
+        cascade = _cascade_variables(name) if spec.options[CASCADE.name] else []
+        return _point_variables(name) + _bifurcation_variables(name) + located + cascade + list(_PER_BRANCH)
 
     def compute_branch(self, spec, i, seed, options):
         own = spec.kind_inputs
@@ -142,7 +210,10 @@ class Continuation(OrbitKind):
         dims = self.trailing_dims(spec)
         if isinstance(seed, Exception):
             return self._empty(spec, dims, STOP_REASONS.index("seed_failed"))
-        return self._pack(spec, br, dims)
+        out = self._pack(spec, br, dims)
+        if "doubling" in dims:
+            out.update(_cascade(seed, own, i, options, dims["doubling"]))
+        return out
 
     def _empty(self, spec, dims, reason: int) -> dict[str, np.ndarray]:
         out = {}
@@ -150,6 +221,8 @@ class Continuation(OrbitKind):
             shape = tuple(dims[d] for d in var.dims[1:])
             out[var.name] = np.full(shape, fill_value(var.dtype), dtype=var.dtype)
         out.update(points=np.int32(0), bifurcations_found=np.int16(0), stop_reason=np.int8(reason))
+        if "cascade_stop" in out:
+            out["cascade_stop"] = np.int8(CASCADE_STOPS.index("not_run"))
         return out
 
     def _pack(self, spec, br, dims) -> dict[str, np.ndarray]:
@@ -195,17 +268,21 @@ class Continuation(OrbitKind):
                    stop_reason=np.int8(STOP_REASONS.index(br.stop_reason)))
         return out
 
+    def findings(self, ds, overlay=None):
+        """Each branch in words: where it exists and is stable, its bifurcations with their
+        parameter values and multipliers, why it ended, its resolution check; a cascade's
+        doublings and Feigenbaum ratios."""
+        parts = [B.describe_branch(b, B.family_of(ds)) for b in B.branches(ds)]
+        if "cascade_value" in ds:
+            parts += [_cascade_words(ds, b) for b in range(ds.sizes["branch"])]
+        return " ".join(p for p in parts if p), []
+
     def plot(self, ds, overlay=None):
         """Each branch's amplitude against the parameter (stable solid, unstable dashed, a colour
         per branch), its bifurcation points marked and labelled; below, the largest Floquet
         multiplier's modulus (1: the stability boundary)."""
         return _plot_continuation(ds)
 
-    def findings(self, ds, overlay=None):
-        """Each branch in words: where it exists and is stable, its bifurcations with their
-        parameter values and multipliers, why it ended, its resolution check."""
-        parts = [B.describe_branch(b, B.family_of(ds)) for b in B.branches(ds)]
-        return " ".join(parts), []
 
 
 def _plot_continuation(ds: xr.Dataset) -> Figure:
