@@ -31,7 +31,7 @@ from worker.registry import ENTRY_POINT_GROUP, KINDS, entry_point_kinds
 from worker.types import StageTask
 
 # every test here uses toy_server, which starts a server (conftest is not imported at the top: a server imports this module)
-pytestmark = [pytest.mark.timeout(300), pytest.mark.live]
+pytestmark = pytest.mark.timeout(300)
 
 GAIN = Option("gain", "number", 1.0, "factor applied to the amplitude (dimensionless)", minimum=0.0, maximum=10.0)
 
@@ -107,6 +107,7 @@ def test_the_entry_point_names_the_toy_kind(tmp_path, monkeypatch):
     assert len(found) == 1 and type(found[0]) is LinearResponse and found[0].extra_options == (GAIN,)
 
 
+@pytest.mark.live  # toy_server starts one (this module is imported by it, so no conftest fixture)
 def test_the_toy_kind_is_a_process(toy_server):
     ids = [p["id"] for p in httpx.get(f"{toy_server}/processes", params={"limit": 100}).json()["processes"]]
     assert "linear_response" in ids
@@ -114,6 +115,7 @@ def test_the_toy_kind_is_a_process(toy_server):
     assert desc["options"]["gain"]["maximum"] == 10.0
 
 
+@pytest.mark.live  # toy_server starts one (this module is imported by it, so no conftest fixture)
 def test_the_toy_kind_is_validated(toy_server):
     r = httpx.post(f"{toy_server}/processes/linear_response/execution",
                    json={"inputs": {"axes": {"F": {"values": [1.0]}}, "options": {"gain": 11}}})
@@ -123,6 +125,7 @@ def test_the_toy_kind_is_validated(toy_server):
     assert r.status_code == 422 and r.json()["field"] == "inputs.axes.x0", r.text
 
 
+@pytest.mark.live  # toy_server starts one (this module is imported by it, so no conftest fixture)
 def test_the_toy_kind_is_planned_computed_served_and_plotted(toy_server):
     F = np.linspace(0.1, 1.0, 7)
     W = np.linspace(0.5, 1.5, 300)  # 2100 points: several chunks (default 1/8 of the grid)
