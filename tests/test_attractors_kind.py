@@ -380,3 +380,27 @@ def test_an_attractor_missed_at_one_value_keeps_its_id_when_found_again(direct):
     assert at, branch.stop_reason
     found = np.array([missed["attractor_x"][i + 1, a, 0], missed["attractor_v"][i + 1, a, 0]])
     assert np.abs(np.array([at[0].x, at[0].v]) - found).max() < 1e-4
+
+
+def test_twins_flag_the_sensitive_initial_conditions_and_give_robust_fractions(direct):
+    """At each value the kind's sensitive flags are rayduff_kernels.final_state_sensitivity's over
+    the same initial conditions and options (one block, the kernels' own path); the robust
+    fractions are counts over the initial conditions not flagged, redone here from the stored ids."""
+    spec, (_, chunks, out) = direct
+    x0, v0 = ic_grid(spec.options)
+    X0, V0 = np.meshgrid(x0, v0, indexing="ij")
+    for i, F in enumerate(F_VALUES):
+        ref = rk.final_state_sensitivity({**WELLS, "F": F, "x0": X0.ravel(), "v0": V0.ravel()}, spec.scan_options)
+        np.testing.assert_array_equal(chunks["sensitive"][i], ref["sensitive"], err_msg=str(F))
+        flagged = chunks["sensitive"][i] == 1
+        assert out["sensitive_fraction"][i] == pytest.approx(flagged.mean())
+        robust = out["attractor"][i][~flagged]
+        for a in range(int(out["attractors_followed"])):
+            f = np.mean(robust == a)
+            assert out["attractor_fraction_robust"][i, a] == pytest.approx(f)
+            assert out["attractor_fraction_robust_stderr"][i, a] == pytest.approx(math.sqrt(f * (1 - f) / robust.size))
+    assert np.any(chunks["sensitive"] == 1) or np.all(chunks["sensitive"] == 0)
+    off = ScanSpec.parse("attractors", {**REQUEST, "options": {**REQUEST["options"], "sensitivity": False}})
+    _, chunks_off, out_off = compute(off, None)
+    assert np.all(chunks_off["sensitive"] == -1) and np.isnan(out_off["attractor_fraction_robust"]).all()
+    np.testing.assert_array_equal(out_off["attractor"], out["attractor"])  # the points do not depend on their twins

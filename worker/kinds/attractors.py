@@ -81,12 +81,13 @@ import numpy as np
 import rayduff_kernels as rk
 from rayduff_kernels.model import FIELD_NAMES, get_field
 from rayduff_kernels.scan import tail_length
-from rayduff_kernels.types import REGIME_FLAGS, RESOLVED_FLAGS, fill_value
+from rayduff_kernels.types import REGIME_FLAGS, RESOLVED_FLAGS, SENSITIVE_FLAGS, fill_value
 from rayduff_kernels.validation import InputError, Option
 
 from ..kind_support import plotting as P
 from ..kind_support import reading as R
 from ..kind_support.base import CHUNK_OPTION, Kind, Variable, axis_attrs
+from ..kind_support.job_attractors import twin_key
 from ..kind_support.simulation import omega_dim, simulate_points
 from ..types import LimitExceeded, StageTask
 from .lyapunov import EXPONENT_OPTIONS
@@ -137,6 +138,11 @@ OPTIONS = (
            "largest Hausdorff distance (x, v units) between an attractor's strobe sets at consecutive parameter "
            "values for them to be one attractor; choose the parameter's step so that attractors move less than "
            "this from value to value", minimum=0.0, maximum=1e6, exclusive_minimum=True),
+    Option("sensitivity", "boolean", True,
+           "every initial condition also runs its final-state sensitivity twin at each value (option twin: by "
+           "default the initial state moved by twin_offset in x0 and v0; it stops where it reaches its point's "
+           "cycle) and is flagged `sensitive` where the twin reaches another attractor or escapes; the robust "
+           "fractions are of the initial conditions not flagged; false: no twins (about half the work)"),
     CHUNK_OPTION.renamed("chunk_points", default=None, maximum=10 ** 6, description=(
         "parameter values per chunk (dask task and zarr chunk); changes how the work is split, never the result. "
         f"Default: enough values for {CHUNK_TRAJECTORIES} trajectories, at least one")),
@@ -144,6 +150,8 @@ OPTIONS = (
 
 #: What each chunk task needs of simulate.
 _SIM_KEYS = ("regime", "period", "tail", "cycle", "lle", "lle2", "resolved")
+#: What it needs of each sensitivity twin (what identify reads).
+_TWIN_KEYS = ("regime", "period", "tail", "cycle", "lle", "lle2")
 
 _U = {"units": "1"}
 
@@ -199,14 +207,25 @@ def catalogue_block(results: Mapping[str, np.ndarray], n_values: int, n_initial:
         "candidate_id": _filled((n_values, n_initial), "int16"),
         "resolved": _filled((n_values, n_initial), "int8"),
     }
+    n_twins = 0
+    while twin_key(n_twins, "regime") in results:
+        n_twins += 1
+    out["sensitive"] = np.full((n_values, n_initial), -1, dtype=np.int8)  # -1: not checked (no twins)
     for i in range(n_values):
-        part = {k: np.asarray(results[k])[i * n_initial:(i + 1) * n_initial] for k in _SIM_KEYS}
-        (ids,), cat = rk.identify(part, options)
+        rows = slice(i * n_initial, (i + 1) * n_initial)
+        part = {k: np.asarray(results[k])[rows] for k in _SIM_KEYS}
+        twins = [{k: np.asarray(results[twin_key(j, k)])[rows] for k in _TWIN_KEYS} for j in range(n_twins)]
+        # points and twins identified together, so their ids compare; only the points count
+        all_ids, cat = rk.identify([part] + twins, options, counted=[True] + [False] * n_twins)
+        ids = all_ids[0]
+        if n_twins:
+            out["sensitive"][i] = rk.sensitivity_flags(ids, *all_ids[1:])
         tab = rk.catalogue_table(cat)
-        found = tab["count"].size
+        reached = np.flatnonzero(tab["count"] > 0)  # a twin's own attractor, no point reaching it, is not one
+        found = reached.size
         # the largest basins are stored (ties: canonical order), in canonical order
-        keep = np.sort(np.lexsort((np.arange(found), -tab["count"]))[:M])
-        slot = np.full(found, NOT_STORED, dtype=np.int64)
+        keep = np.sort(reached[np.lexsort((reached, -tab["count"][reached]))][:M])
+        slot = np.full(tab["count"].size, NOT_STORED, dtype=np.int64)
         slot[keep] = np.arange(keep.size)
         k = keep.size
         local = np.asarray(ids, dtype=np.int64).copy()
@@ -280,6 +299,7 @@ def follow(candidates: Mapping[str, np.ndarray], values: np.ndarray, max_attract
         c = cid[i].astype(np.int64)
         c[c >= 0] = track[c[c >= 0]]
         out["attractor"][i] = c
+    out.update(robust_fractions(out["attractor"], candidates.get("sensitive"), M))
     out.update(integrity(out["attractor"], out["attractor_x"], out["attractor_v"], present[:, :S], grid))
     out.update(tipping(out["attractor"], M))
     for a in range(S):
@@ -314,6 +334,30 @@ def integrity(ids: np.ndarray, ax: np.ndarray, av: np.ndarray, present: np.ndarr
         out["attractor_lim"][i, :S] = np.where(present[i], m["lim"], 0.0)
         out["attractor_integrity_factor"][i, :S] = np.where(present[i], m["integrity_factor"], 0.0)
         out["integrity_resolution"] = np.float64(m["resolution"])
+    return out
+
+
+def robust_fractions(ids: np.ndarray, sensitive: np.ndarray | None, M: int) -> dict[str, np.ndarray]:
+    """Per value: the share of the initial conditions flagged sensitive (their twin reached
+    another outcome) and each followed attractor's basin fraction among the others (the robust
+    fraction), each with its binomial standard error; NaN without twins (``sensitive`` None or
+    -1, not checked). ``ids`` (P, n_initial) the followed ids."""
+    n_val, n = ids.shape
+    out = {"attractor_fraction_robust": np.full((n_val, M), np.nan),
+           "attractor_fraction_robust_stderr": np.full((n_val, M), np.nan),
+           "sensitive_fraction": np.full(n_val, np.nan), "sensitive_fraction_stderr": np.full(n_val, np.nan)}
+    if sensitive is None:
+        return out
+    sensitive = np.asarray(sensitive)
+    for i in range(n_val):
+        if np.any(sensitive[i] < 0):
+            continue  # not checked
+        flagged = sensitive[i] == 1
+        out["sensitive_fraction"][i], out["sensitive_fraction_stderr"][i] = rk.binomial_share(int(flagged.sum()), n)
+        robust = ids[i][~flagged]
+        counts = np.array([np.sum(robust == a) for a in range(M)])
+        out["attractor_fraction_robust"][i], out["attractor_fraction_robust_stderr"][i] = rk.binomial_share(
+            counts, robust.size)
     return out
 
 
@@ -370,7 +414,7 @@ class Attractors(Kind):
     min_axes = max_axes = 1
     axis_names = tuple(n for n in FIELD_NAMES if n not in ("x0", "v0"))
     marker = "attractors_found"
-    scan_options = {name: None for name in EXPONENT_OPTIONS if name not in ("twin", "twin_offset")}
+    scan_options = {name: None for name in EXPONENT_OPTIONS}
     fixed_scan_options = {"samples": 1}
     tangents = 2
     extra_options = OPTIONS
@@ -488,6 +532,16 @@ class Attractors(Kind):
             Variable("attractor_integrity_factor", PA, fl,
                      {"long_name": "integrity factor IF: radius of the largest disc anywhere in its basin (x, v units)",
                       "uncertainty": "integrity_resolution", **_U}),
+            Variable("sensitive", IC, "int8", {"long_name": "final-state sensitivity: the initial condition's twin "
+                                                            "reached another outcome at this value", **SENSITIVE_FLAGS}),
+            Variable("sensitive_fraction", P, fl, {"long_name": "share of the initial conditions flagged sensitive "
+                                                                "(NaN: no twins)", **_U}),
+            Variable("sensitive_fraction_stderr", P, fl, {"long_name": "standard error of sensitive_fraction", **_U}),
+            Variable("attractor_fraction_robust", PA, fl,
+                     {"long_name": "basin fraction among the initial conditions not flagged sensitive (NaN: no twins)",
+                      **_U}),
+            Variable("attractor_fraction_robust_stderr", PA, fl,
+                     {"long_name": "standard error of the robust basin fraction", **_U}),
             Variable("tipping", PA + ("tip_to",), fl,
                      {"long_name": "tipping matrix: share of the attractor's basin at this value (the initial "
                                    "conditions reaching it) that reaches each target at the next value (NaN at the "
@@ -506,7 +560,9 @@ class Attractors(Kind):
         x0, v0 = initial_conditions(spec.options)
         n_ic, n_val = x0.size, values.size
         points = {name: np.repeat(values, n_ic), "x0": np.tile(x0, n_val), "v0": np.tile(v0, n_val)}
-        flat = simulate_points(spec, points, n_val * n_ic, should_stop, tangents=self.tangents, keys=_SIM_KEYS)
+        twins = _TWIN_KEYS if spec.options["sensitivity"] else ()
+        flat = simulate_points(spec, points, n_val * n_ic, should_stop, tangents=self.tangents, keys=_SIM_KEYS,
+                               twin_keys=twins)
         if flat is None:
             return None
         return catalogue_block(flat, n_val, n_ic, spec.scan_options, spec.options["max_attractors"])
@@ -519,7 +575,7 @@ class Attractors(Kind):
         if task.name != "follow":
             return super().run_stage_task(spec, task, store, should_stop)
         candidates = store.read_whole(("candidate_count", "candidate_period", "candidate_kind", "candidate_lle",
-                                        "candidate_x", "candidate_v", "candidate_id"))
+                                        "candidate_x", "candidate_v", "candidate_id", "sensitive"))
         name = self.parameter(spec)
         out = follow(candidates, np.asarray(spec.axes[name], dtype=float), spec.options["max_attractors"],
                      spec.options["match_distance"], ic_grid(spec.options))
