@@ -32,7 +32,7 @@ from worker.registry import register
 from worker.kind_support.base import Decider, Kind, Variable
 from worker.lattice import LevelStep, lattice, point_levels, strides, uniform_cells, window
 from worker.planning import plan
-from worker.refinement import COMPUTED, COMPUTED_ATTRS, refined
+from worker.refinement import COMPUTED, COMPUTED_ATTRS, REFINE_CHECK, REFINE_CHECK_ATTRS, refined
 from worker.spec import ScanSpec
 from worker.store import JobStore
 from worker.template import build_template
@@ -61,7 +61,8 @@ class Disc(Kind):
         dims = tuple(spec.axes)
         out = [Variable("label", dims, "int8", {"long_name": "inside the disc"}),
                Variable("r", dims, "float64", {"long_name": "distance from the centre", "units": "1"})]
-        return out + ([Variable(COMPUTED, dims, "int8", COMPUTED_ATTRS)] if refined(spec) else [])
+        return out + ([Variable(COMPUTED, dims, "int8", COMPUTED_ATTRS),
+                       Variable(REFINE_CHECK, dims, "int8", REFINE_CHECK_ATTRS)] if refined(spec) else [])
 
     def compute_points(self, spec, indices, should_stop):
         CALLS.append(np.asarray(indices).copy())
@@ -216,7 +217,7 @@ def disc_inputs(n: int, **options) -> dict:
             "options": {"refine": True, **options}}
 
 
-def test_the_disc_is_inferred_right_everywhere_and_no_point_is_computed_twice(tmp_path, disc_kind):
+def test_the_disc_is_inferred_right_everywhere_and_only_check_points_are_computed_twice(tmp_path, disc_kind):
     CALLS.clear()
     spec = ScanSpec.parse("test_disc", disc_inputs(200, refine_levels=4, chunk_points=900))
     ds = run_in_process(spec, tmp_path / "a")
@@ -231,8 +232,15 @@ def test_the_disc_is_inferred_right_everywhere_and_no_point_is_computed_twice(tm
     err = np.abs(ds["r"].values - r)[~computed]
     assert err.max() < 8 * 3.0 / 199 and np.abs(ds["r"].values - r)[~computed & (r > 0.5)].max() < 0.02
     every = np.concatenate(CALLS)
-    assert every.size == np.unique(every).size == int(computed.sum())
+    assert np.unique(every).size == int(computed.sum())
     assert set(every) == set(np.flatnonzero(computed))
+    # twice: only a uniform cell's centre, computed as its check by each chunk touching the cell
+    # and stored by the chunk holding it (refine_check 1: agreed; a smooth disc has no 2)
+    checks = np.flatnonzero(ds["refine_check"].values.ravel() > 0)
+    again_ids, counts = np.unique(every, return_counts=True)
+    assert set(again_ids[counts > 1]) <= set(checks) and counts.max() <= 5
+    assert set(np.unique(ds["refine_check"].values)) == {0, 1}
+    assert ds.attrs["refine_check_points"] == checks.size and ds.attrs["refine_check_disagreed"] == 0
     assert computed.sum() < 0.25 * computed.size
     assert ds.attrs["refine_computed_points"] == int(computed.sum())
     assert sum(int(c) for c in ds.attrs["refine_computed_by_level"].strip("[]").split(",")) == int(computed.sum())
@@ -362,3 +370,68 @@ def test_level_tasks_never_outrank_a_coarser_task_still_out_and_levels_are_recor
         ex._tasks_done(out)  # noqa: SLF001
     job = ledger.get(job_id)
     assert job.status == "successful" and job.level == job.levels == 3
+
+
+# ---------------------------------------------------------------------- islands: the check sample
+#: Small islands of label 1 (radius 0.03: a few grid points, inside one coarse cell) at seeded
+#: random places of the window: the corners and neighbours of most cells holding one agree (0),
+#: so only the check sample can find them.
+ISLANDS = np.random.default_rng(25).uniform(-1.4, 1.4, size=(60, 2))
+ISLAND_R = 0.03
+
+
+def island_label(x0, v0):
+    d = np.min(np.hypot(np.asarray(x0)[..., None] - ISLANDS[:, 0], np.asarray(v0)[..., None] - ISLANDS[:, 1]), axis=-1)
+    return (d < ISLAND_R).astype(np.int8)
+
+
+class Islands(Disc):
+    """label 1 on small islands (:data:`ISLANDS`), else 0; r unused."""
+
+    name = "test_islands"
+
+    def compute_points(self, spec, indices, should_stop):
+        c = coordinates(spec, indices, spec.shape)
+        return {"label": island_label(c["x0"], c["v0"]), "r": np.hypot(c["x0"], c["v0"])}
+
+
+@pytest.fixture
+def islands_kind():
+    from worker.registry import KINDS
+
+    kind = register(Islands())
+    try:
+        yield kind
+    finally:
+        KINDS.pop(kind.name, None)
+
+
+def test_the_check_sample_finds_islands_the_corners_miss(tmp_path, islands_kind):
+    """The same islands map refined with and without the check: every label is right or wrong
+    against the closed form; the check makes fewer wrong, its disagreeing centres are exactly
+    check points whose label differs from their cell's corners (the closed form again), and the
+    job's attributes count them."""
+    inputs = {"axes": {"x0": {"start": -1.5, "stop": 1.5, "num": 161}, "v0": {"start": -1.5, "stop": 1.5, "num": 161}},
+              "options": {"refine": True, "refine_levels": 4, "chunk_points": 1600}}
+    truth = None
+    wrong = {}
+    for check in (False, True):
+        inputs["options"]["refine_check"] = check
+        ds = run_in_process(ScanSpec.parse("test_islands", inputs), tmp_path / str(check))
+        if truth is None:
+            X, V = np.meshgrid(ds.x0.values, ds.v0.values, indexing="ij")
+            truth = island_label(X, V)
+        inferred = ds[COMPUTED].values == 0
+        wrong[check] = int((ds["label"].values != truth)[inferred].sum())
+        np.testing.assert_array_equal(ds["label"].values[~inferred], truth[~inferred])  # computed: exact
+        flags = ds[REFINE_CHECK].values
+        if check:
+            bad = flags == 2
+            assert bad.any() and ds.attrs["refine_check_disagreed"] == int(bad.sum())
+            assert ds.attrs["refine_check_points"] == int((flags > 0).sum())
+            assert ds.attrs["refine_check_disagreement"] == pytest.approx(bad.sum() / (flags > 0).sum())
+            assert np.all(truth[bad] == 1)  # an island's point in a cell whose corners all read 0
+            assert not inferred[flags > 0].any()  # a check point is stored as computed
+        else:
+            assert not (flags > 0).any() and "refine_check_points" not in ds.attrs or ds.attrs["refine_check_points"] == 0
+    assert wrong[True] < wrong[False], wrong

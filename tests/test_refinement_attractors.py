@@ -196,8 +196,10 @@ def test_a_chaotic_attractor_is_computed_wherever_it_is_reached(tmp_path):
     inside = base & (pts["regime"][pick][:-1, :-1] == rk.Regime.CHAOTIC)
     assert inside.any()  # the deciders of other maps would infer these cells
     root = tmp_path / "chaos"
+    # refine_check off: this is about the deciders alone (with it, this 33 x 33 map's few uniform
+    # cells have their centres computed too, and every point is: tests/test_refinement.py checks it)
     spec = ScanSpec.parse("basin", {"params": CHAOS, "axes": axes, "options": {
-        "refine": True, "refine_levels": 3, "chunk_points": 300, "sensitivity": False}})
+        "refine": True, "refine_levels": 3, "chunk_points": 300, "sensitivity": False, "refine_check": False}})
     store = JobStore(str(root), "j")
     store.write_template(build_template(spec, "j"))
     for task in plan(spec).order:

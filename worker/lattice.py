@@ -154,6 +154,8 @@ class LevelStep:
         (alo, ahi), (blo, bhi) = target
         (wa0, wa1), (wb0, wb1) = window_range
         self.stride = stride
+        self.start = (wa0, wb0)  # the window's first grid index per axis
+        self.target_start = (alo, blo)
         self.offset = (alo - wa0, blo - wb0)
         self.size = (ahi - alo, bhi - blo)
         self.a = _axis(shape[0], wa0, wa1, alo, ahi, stride)
@@ -179,6 +181,44 @@ class LevelStep:
             raise RuntimeError("a lattice point of the level being decided is not known: its level did not run first")
         fine = a.on_fine[:, None] & b.on_fine[None, :]
         return unknown & fine & ~every, unknown & every
+
+    def cells_of(self, where: np.ndarray) -> np.ndarray:
+        """The decided lattice's cells (bool (na - 1, nb - 1), window lattice indices) in or on
+        which lie the target's points ``where``: each point's cells left and right of it."""
+        a, b = self.a, self.b
+        cells = np.zeros((a.lattice.size - 1, b.lattice.size - 1), dtype=bool)
+        ia, ib = np.nonzero(where)
+        for ca in (a.left[ia], a.right[ia]):
+            for cb in (b.left[ib], b.right[ib]):
+                cells[ca, cb] = True
+        return cells
+
+    def cell_centres(self, ci: np.ndarray, cj: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The grid indices (a, b) of cells ``ci``, ``cj``'s centres (midway between their
+        corners) and whether the cell has one on this level's lattice: a full cell (the decided
+        stride on both axes; the grid's last, shorter cells have none, their points are decided
+        by their corners and neighbours alone)."""
+        la = self.a.lattice + self.start[0]
+        lb = self.b.lattice + self.start[1]
+        ga, gb = la[ci] + self.stride // 2, lb[cj] + self.stride // 2
+        full = (la[ci + 1] - la[ci] == self.stride) & (lb[cj + 1] - lb[cj] == self.stride) & (self.stride >= 2)
+        return ga, gb, full
+
+    def at_grid(self, ga: np.ndarray, gb: np.ndarray) -> np.ndarray:
+        """A mask over the target of the grid points (ga, gb) that lie in it."""
+        (oa, ob), (na, nb) = self.target_start, self.size
+        mask = np.zeros((na, nb), dtype=bool)
+        ia, ib = np.asarray(ga) - oa, np.asarray(gb) - ob
+        keep = (ia >= 0) & (ia < na) & (ib >= 0) & (ib < nb)
+        mask[ia[keep], ib[keep]] = True
+        return mask
+
+    def in_cells(self, cells: np.ndarray) -> np.ndarray:
+        """The target's points in or on ``cells`` (bool (na - 1, nb - 1)): every point one of
+        whose cells (left or right of it on each axis) is one of them."""
+        a, b = self.a, self.b
+        return (cells[np.ix_(a.left, b.left)] | cells[np.ix_(a.left, b.right)]
+                | cells[np.ix_(a.right, b.left)] | cells[np.ix_(a.right, b.right)])
 
     def interpolate(self, lattice_values: np.ndarray, where: np.ndarray) -> np.ndarray:
         """Bilinear interpolation over each point's cell of ``lattice_values`` (na, nb), at the

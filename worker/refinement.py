@@ -51,7 +51,8 @@ from .grid import flat_indices
 from .lattice import Decider, LevelStep, lattice, on_lattice, point_levels, strides, uniform_cells, window
 from .types import CHUNK_PART, Block, ShouldStop, Spec, StageTask
 
-__all__ = ["REFINE", "REFINE_LEVELS", "REFINE_LLE_TOL", "REFINE_OPTIONS", "COMPUTED", "COMPUTED_ATTRS", "refined",
+__all__ = ["REFINE", "REFINE_LEVELS", "REFINE_LLE_TOL", "REFINE_OPTIONS", "COMPUTED", "COMPUTED_ATTRS",
+           "REFINE_CHECK", "REFINE_CHECK_ATTRS", "REFINE_CHECK_OPTION", "refined",
            "check_request", "default_chunk_points", "coarse_block", "level_tasks", "level_task", "is_level_task",
            "run_level", "finished_attrs", "level_view", "level_stride", "part_index", "RefinableKind"]
 
@@ -102,8 +103,14 @@ REFINE_LLE_TOL = Option(
     "by more than this (1/time); by default the half-step check's own tolerance for exponents (check_lle_tol)",
     minimum=0.0, maximum=100.0,
 )
+REFINE_CHECK_OPTION = Option(
+    "refine_check", "boolean", True,
+    "a refined map's uniform cell is inferred only after its centre, computed, agrees with its corners; where it "
+    "does not, every point of the cell is computed (variable refine_check; the job's refine_check_* attributes "
+    "count them); false: cells are inferred from their corners and neighbours alone (fewer points computed)",
+)
 #: The options a kind that can refine offers (``Kind.refine_by`` not empty).
-REFINE_OPTIONS = (REFINE, REFINE_LEVELS, REFINE_LLE_TOL)
+REFINE_OPTIONS = (REFINE, REFINE_LEVELS, REFINE_LLE_TOL, REFINE_CHECK_OPTION)
 
 #: The variable that says how each point of a refined map is known.
 COMPUTED = "computed"
@@ -115,6 +122,15 @@ COMPUTED_ATTRS = {
                "equal at every corner, copied; floats interpolated bilinearly from the corners; a flag only a "
                "computation sets, such as `resolved`, at its not-checked value); missing "
                "(the fill value): not known yet, the job is still running",
+}
+
+#: The variable that says what the check sample of a refined map's uniform cells found.
+REFINE_CHECK = "refine_check"
+REFINE_CHECK_ATTRS = {
+    "long_name": "check sample of the refinement: a uniform cell's centre computed before its points are inferred",
+    "flag_values": [0, 1, 2], "flag_meanings": "not_a_check agreed disagreed",
+    "comment": "agreed: the centre agrees with the cell's corners in every deciding variable, and the cell's other "
+               "points are inferred; disagreed: it does not, and every point of the cell is computed instead",
 }
 
 #: Payload key of a level's stage tasks.
@@ -206,6 +222,8 @@ def _compute_into(kind: RefinableKind, spec, block: Block, mask: np.ndarray, out
     for name, v in values.items():
         out[name][mask] = v
     out[COMPUTED][mask] = 1
+    if REFINE_CHECK in out:
+        out[REFINE_CHECK][mask] = 0
     return part
 
 
@@ -277,11 +295,24 @@ def run_level(kind: RefinableKind, spec, task: StageTask, store, should_stop: Sh
     if not (compute.any() or infer.any()):
         return 0  # every point of the chunk known already (a uniform region): nothing to write
     block = {d: slice(lo, hi) for d, (lo, hi) in zip(dims, target)}
+    none = np.zeros(infer.shape, dtype=bool)
+    unknown_window = np.asarray(win[COMPUTED]) == fill_value("int8")
+    checked = (_check_sample(kind, spec, step, block, deciders, tolerances, lattice_values, unknown_window, infer,
+                             should_stop)
+               if options.get(REFINE_CHECK_OPTION.name, True) else (none, none, none))
+    if checked is None:
+        return None
+    agreed, disagreed, failed = checked
+    failed |= agreed  # a check point in the chunk is stored as computed, agreed or not
+    compute, infer = compute | failed, infer & ~failed
     part = _compute_into(kind, spec, block, compute, out, should_stop)
     if part is None:
         return None
     if infer.any():
         _infer(kind, spec, step, lattice_values, out, infer)
+    if REFINE_CHECK in out:
+        out[REFINE_CHECK][agreed] = 1
+        out[REFINE_CHECK][disagreed] = 2
     if should_stop():
         return None
     if part:  # what the computed points found, for a later stage task: before the region
@@ -291,6 +322,50 @@ def run_level(kind: RefinableKind, spec, task: StageTask, store, should_stop: Sh
     return int(compute.sum())
 
 
+def _check_sample(kind: RefinableKind, spec, step: LevelStep, block, deciders, tolerances, lattice_values,
+                  unknown_window: np.ndarray, infer: np.ndarray, should_stop: ShouldStop):
+    """Check before inferring: the centre of every uniform cell that holds points to infer is
+    computed, and where it does not agree with the cell's corners in a deciding variable (within
+    its tolerance; a missing value only with missing; a value that never makes a cell uniform)
+    the cell is not uniform after all: every point in or on it is computed (``unknown_window``:
+    the window's points not known yet; a cell whose centre is known was decided before). Returns (agreed,
+    disagreed, failed) masks over the target: the centres inside it that agreed and did not, and
+    the points to compute instead of inferring; None if stopped.
+
+    DESIGN CHOICE: a cell's check is its centre point, computed here whether or not it lies in
+    this chunk (a cell on a chunk's edge is decided alike by both chunks: a point's result depends
+    on its inputs alone), into a scratch result, and computed again as a stored point (flagged
+    computed) by the chunk that holds it, so a level's part (a basin's catalogue of its computed
+    points) comes from one computation. It costs one point per uniform cell, computed twice (6 %
+    more points on tests/test_refinement.py's disc), against a map whose inferred labels were
+    wrong at 10 % of the points of a fractal basin (issue 25)."""
+    none = np.zeros(infer.shape, dtype=bool)
+    ci, cj = np.nonzero(step.cells_of(infer))
+    ga, gb, inside = step.cell_centres(ci, cj)
+    # a centre known already was decided with its cell at an earlier level (a uniform region there)
+    inside &= unknown_window[ga - step.start[0], gb - step.start[1]]
+    ci, cj, ga, gb = ci[inside], cj[inside], ga[inside], gb[inside]
+    if ci.size == 0:
+        return none, none, none
+    values = kind.compute_points(spec, np.ravel_multi_index((ga, gb), spec.shape).astype(np.int64), should_stop)
+    if values is None:
+        return None
+    bad = np.zeros(ci.size, dtype=bool)
+    for d in deciders:
+        got = np.asarray(values[d.variable], dtype=np.float64)
+        v = np.asarray(lattice_values[d.variable], dtype=np.float64)
+        corners = np.stack([v[ci, cj], v[ci + 1, cj], v[ci, cj + 1], v[ci + 1, cj + 1]], axis=1)  # (m, 4)
+        missing = np.isnan(corners)
+        apart = np.abs(np.where(missing, 0.0, corners) - got[:, None]) > tolerances.get(d.variable, 0.0)
+        bad |= np.where(np.isnan(got)[:, None], ~missing, missing | apart).any(axis=1)
+        if d.never:
+            bad |= np.isin(got, d.never)
+    failed_cells = np.zeros((step.a.lattice.size - 1, step.b.lattice.size - 1), dtype=bool)
+    failed_cells[ci[bad], cj[bad]] = True
+    agreed, disagreed = step.at_grid(ga[~bad], gb[~bad]), step.at_grid(ga[bad], gb[bad])
+    return agreed, disagreed, infer & step.in_cells(failed_cells)
+
+
 def _infer(kind: RefinableKind, spec, step: LevelStep, lattice_values, out, where) -> None:
     """Fill the points ``where`` from their uniform cells: floats interpolated, integer deciding
     variables copied (equal at every corner), the kind's fixed values for its other integers, and
@@ -298,7 +373,7 @@ def _infer(kind: RefinableKind, spec, step: LevelStep, lattice_values, out, wher
     deciders = {d.variable for d in kind.refine_deciders(spec)}
     for var in kind.level_variables(spec):
         name = var.name
-        if name == COMPUTED:
+        if name in (COMPUTED, REFINE_CHECK):
             out[name][where] = 0
         elif name in kind.refine_inferred:
             out[name][where] = kind.refine_inferred[name]
@@ -325,7 +400,15 @@ def finished_attrs(spec, store) -> dict[str, Any]:
     total = int(np.prod(shape))
     computed = flags == 1
     per_level = [int(np.sum(computed & (level == k))) for k in range(levels)]
+    check = {}
+    if REFINE_CHECK in store.open_group("r"):
+        c = np.asarray(store.open_group("r")[REFINE_CHECK][...])
+        n_checks, n_bad = int(np.sum((c == 1) | (c == 2))), int(np.sum(c == 2))
+        check = {"refine_check_points": n_checks, "refine_check_disagreed": n_bad,
+                 "refine_check_disagreement": n_bad / n_checks if n_checks else 0.0}
     return {
+        **check,
+        "refine_inferred_fraction": float(np.sum(flags == 0)) / total,
         "refine_grid_points": total,
         "refine_computed_points": int(computed.sum()),
         "refine_inferred_points": int(np.sum(flags == 0)),

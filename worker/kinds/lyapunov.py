@@ -15,7 +15,7 @@ from ..kind_support import plotting as P
 from ..kind_support import reading as R
 from ..kind_support.base import Decider, Kind, Variable
 from ..kind_support.simulation import SUBBLOCK_ALIGN, omega_dim, per_point_variables, simulate_block, simulate_points
-from ..refinement import COMPUTED, COMPUTED_ATTRS, refined
+from ..refinement import COMPUTED, COMPUTED_ATTRS, REFINE_CHECK, REFINE_CHECK_ATTRS, refined
 from ..types import CHUNK_PART
 
 if TYPE_CHECKING:  # pragma: no cover  (annotations only: matplotlib is imported where a plot is drawn)
@@ -65,7 +65,8 @@ class Lyapunov(Kind):
     def level_variables(self, spec):
         """The per-point variables (a refined map's `computed`; its cycle keys and sources over
         x0, v0), not those the attractors' merge writes."""
-        extra = [Variable(COMPUTED, tuple(spec.axes), "int8", COMPUTED_ATTRS)] if refined(spec) else []
+        extra = ([Variable(COMPUTED, tuple(spec.axes), "int8", COMPUTED_ATTRS),
+                  Variable(REFINE_CHECK, tuple(spec.axes), "int8", REFINE_CHECK_ATTRS)] if refined(spec) else [])
         if JA.labels_attractors(spec):
             extra += [Variable(*v) for v in JA.point_variables(spec)]
         return per_point_variables(EXPONENT_VARIABLES, tuple(spec.axes)) + extra
