@@ -24,6 +24,7 @@ from service.limits import BodyLimit
 from service.routes import ROUTERS
 from service.routes.common import State
 from service.routes.processes import VERSION
+from service.users import Directory
 
 try:  # the web page (another module's); the API works without it
     from service.web import router as web_router
@@ -73,8 +74,11 @@ def create_app(settings: Settings | None = None, *, executor: Executor | None = 
     ledger.add_listener(app.state.rayduff.events.notify)
     problems.install(app)
     app.add_middleware(BodyLimit, max_bytes=settings.max_request_bytes)
-    if settings.token is not None:  # outermost: nothing is read or routed for a request without the token
-        app.add_middleware(BearerAuth, token=settings.token.get_secret_value())
+    directory = Directory(settings.users_file, settings.token.get_secret_value() if settings.token else None)
+    # outermost: nothing is read or routed for a request without a token (and, without any
+    # authentication, it names every request's user: the local admin)
+    app.add_middleware(BearerAuth, directory=directory)
+    if directory.enabled:
         document_bearer(app)
     for router in ROUTERS:
         app.include_router(router)

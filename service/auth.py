@@ -1,9 +1,12 @@
-"""Optional bearer-token authentication (ASGI middleware).
+"""Optional bearer-token authentication (ASGI middleware): who each request is.
 
-With ``Settings.token`` set (flag ``--token``, env ``RAYDUFF_TOKEN``) every request but
-``GET``/``HEAD /health`` must carry the token; anything else gets a 401 problem
-(``application/problem+json``, ``WWW-Authenticate: Bearer``). The token is compared in constant
-time. Without a token nothing is checked, and ``rayduff serve`` binds loopback unless told
+With ``Settings.token`` set (flag ``--token``, env ``RAYDUFF_TOKEN``) or a users file
+(``Settings.users_file``, :mod:`service.users`) every request but ``GET``/``HEAD /health`` must
+carry a user's token, and the request's user goes into ``scope["user"]`` (a
+:class:`~service.users.User`; :mod:`service.access` decides what it may do). Without either,
+every request is :data:`~service.users.LOCAL`, an admin. Otherwise a request without a token gets a 401 problem
+(``application/problem+json``, ``WWW-Authenticate: Bearer``). Tokens are compared in constant
+time (a users file's against their scrypt hashes). Without a token nothing is checked, and ``rayduff serve`` binds loopback unless told
 otherwise (and warns when told otherwise).
 
 Programs send ``Authorization: Bearer <token>``. A browser cannot add that header to a page
@@ -16,10 +19,11 @@ than serving its shell to anyone.
 
 from __future__ import annotations
 
-import hmac
+import asyncio
 from urllib.parse import parse_qs
 
 from service.problems import Problem
+from service.users import LOCAL, Directory
 
 __all__ = ["BearerAuth", "OPEN_PATHS", "COOKIE", "document_bearer"]
 
@@ -42,26 +46,31 @@ def _cookie(headers, name: str) -> bytes:
 
 
 class BearerAuth:
-    def __init__(self, app, token: str):
+    def __init__(self, app, directory: Directory):
         self.app = app
-        self._token = token.encode()
-        self._expected = b"Bearer " + self._token
-
-    def _valid(self, given: bytes, expected: bytes) -> bool:
-        return bool(given) and hmac.compare_digest(given, expected)
+        self._directory = directory
 
     async def __call__(self, scope, receive, send):
-        if scope["type"] != "http" or (scope.get("path") in OPEN_PATHS and scope.get("method") in ("GET", "HEAD")):
+        if scope["type"] != "http":
+            return await self.app(scope, receive, send)
+        if not self._directory.enabled:
+            scope["user"] = LOCAL
+            return await self.app(scope, receive, send)
+        if scope.get("path") in OPEN_PATHS and scope.get("method") in ("GET", "HEAD"):
             return await self.app(scope, receive, send)
         headers = scope.get("headers") or []
         given = next((value for name, value in headers if name == b"authorization"), b"")
-        if self._valid(given, self._expected) or self._valid(_cookie(headers, COOKIE), self._token):
+        scheme, _, offered_token = given.partition(b" ")
+        user = await self._user(offered_token) if scheme == b"Bearer" else None
+        user = user or await self._user(_cookie(headers, COOKIE))
+        if user is not None:
+            scope["user"] = user
             return await self.app(scope, receive, send)
         if scope.get("path") == "/" and scope.get("method") == "GET":
             query = parse_qs((scope.get("query_string") or b"").decode("latin-1"))
             offered = (query.get("token") or [""])[0].encode()
-            if self._valid(offered, self._token):
-                return await self._sign_in(send)
+            if self._directory.authenticate(offered) is not None:
+                return await self._sign_in(send, offered)
             if offered:
                 given = offered  # a wrong token in the query: say so below
         detail = ("this service needs a bearer token: send 'Authorization: Bearer <token>' (a browser: open "
@@ -70,8 +79,14 @@ class BearerAuth:
                            headers={"WWW-Authenticate": 'Bearer realm="rayduff"'}).response(scope.get("path"))
         await response(scope, receive, send)
 
-    async def _sign_in(self, send) -> None:
-        cookie = b"%s=%s; Path=/; HttpOnly; SameSite=Strict" % (COOKIE.encode(), self._token)
+    async def _user(self, token: bytes):
+        if self._directory.remembers(token):
+            return self._directory.authenticate(token)
+        # a token not seen before costs a scrypt per user (~40 ms each): not in the event loop
+        return await asyncio.to_thread(self._directory.authenticate, token)
+
+    async def _sign_in(self, send, token: bytes) -> None:
+        cookie = b"%s=%s; Path=/; HttpOnly; SameSite=Strict" % (COOKIE.encode(), token)
         await send({"type": "http.response.start", "status": 303, "headers": [
             (b"location", b"/"), (b"set-cookie", cookie), (b"cache-control", b"no-store"), (b"content-length", b"0"),
         ]})

@@ -23,9 +23,14 @@ from pydantic.fields import FieldInfo
 from pydantic_settings import BaseSettings, EnvSettingsSource, SettingsConfigDict
 from pydantic_settings.sources.utils import parse_env_vars
 
+from service.users import load_users
+
 __all__ = ["Settings", "SettingsError", "ENV_PREFIX"]
 
 ENV_PREFIX = "RAYDUFF_"
+
+#: The values of ``job_visibility``.
+VISIBILITIES = ("private", "lab")
 
 
 class SettingsError(ValueError):
@@ -67,7 +72,16 @@ class Settings(BaseSettings):
         "AWS_ENDPOINT_URL), read by s3fs in the service and in every worker"))
     token: SecretStr | None = Field(None, description=(
         "bearer token: when set, every request but GET /health needs 'Authorization: Bearer TOKEN' "
-        "(401 otherwise); when not set, keep --host on loopback"))
+        "(401 otherwise); when not set, keep --host on loopback. With a users file too, it is one more admin "
+        "user, named 'admin'"))
+    users_file: str | None = Field(None, description=(
+        "JSON file of the named users (name, token_hash, admin), written by 'rayduff users add NAME [--admin]'; "
+        "when set, every request but GET /health needs one of their tokens, and each job belongs to its "
+        "submitter (service/users.py)"))
+    job_visibility: str = Field("private", description=(
+        "who reads a job: 'private' (its owner, admins, and everyone once its owner shares it: PUT "
+        "/jobs/{id}/sharing) or 'lab' (every signed-in user reads every job; only its owner or an admin "
+        "dismisses it)"))
 
     @field_validator("storage_options")
     @classmethod
@@ -87,6 +101,20 @@ class Settings(BaseSettings):
         secret = value.get_secret_value() if value is not None else None
         if secret is not None and (len(secret) < 8 or any(c.isspace() for c in secret)):
             raise ValueError("must be at least 8 characters, without spaces")
+        return value
+
+    @field_validator("users_file")
+    @classmethod
+    def _users_file_loads(cls, value: str | None) -> str | None:
+        if value is not None:
+            load_users(value)  # its UsersFileError (a ValueError) says what is wrong, never a hash
+        return value
+
+    @field_validator("job_visibility")
+    @classmethod
+    def _visibility(cls, value: str) -> str:
+        if value not in VISIBILITIES:
+            raise ValueError(f"must be one of {', '.join(VISIBILITIES)}")
         return value
 
     @classmethod

@@ -11,6 +11,12 @@ from a stored result (``served_from``; such a job is created ``successful`` and 
 rows: nothing of it was computed), and how its results are presented (``presentation``:
 the execute request's ``response`` and ``outputs``).
 
+Every job belongs to the user who submitted it (``owner``, :mod:`service.users`) and is private
+to them and the admins until shared (``shared``; who reads what is :mod:`service.access`'s).
+A ledger written before owners gains both columns: its jobs have no owner (NULL) and count
+as every admin's own (single-token and unauthenticated services run as an admin, so their
+jobs stay where they were).
+
 One :class:`Ledger` may be used from several threads, each on a connection of its own. A
 write is one ``BEGIN IMMEDIATE`` transaction, serialised with the other writers of this
 process; a read of one statement runs without an explicit transaction (SQLite gives every
@@ -79,7 +85,9 @@ CREATE TABLE IF NOT EXISTS jobs (
     served_from TEXT,
     presentation TEXT,
     level      INTEGER,
-    levels     INTEGER
+    levels     INTEGER,
+    owner      TEXT,
+    shared     INTEGER NOT NULL DEFAULT 0
 );
 CREATE INDEX IF NOT EXISTS jobs_status ON jobs(status);
 CREATE TABLE IF NOT EXISTS chunks (
@@ -96,8 +104,9 @@ CREATE TABLE IF NOT EXISTS chunks (
 #: (NULL for the jobs already there: such a job is never served from and presents its results
 #: as the default).
 _ADDED_COLUMNS = {"cache_key": "TEXT", "served_from": "TEXT", "presentation": "TEXT", "level": "INTEGER",
-                  "levels": "INTEGER"}
-_INDEXES = "CREATE INDEX IF NOT EXISTS jobs_cache_key ON jobs(cache_key, status);"
+                  "levels": "INTEGER", "owner": "TEXT", "shared": "INTEGER NOT NULL DEFAULT 0"}
+_INDEXES = ("CREATE INDEX IF NOT EXISTS jobs_cache_key ON jobs(cache_key, status);"
+            "CREATE INDEX IF NOT EXISTS jobs_owner ON jobs(owner, status);")
 
 
 @dataclass(frozen=True)
@@ -122,6 +131,10 @@ class Job:
     #: (recorded by the executor as each completes); None for other jobs.
     level: int | None = None
     levels: int | None = None
+    #: The user who submitted it (None: a job from before owners, every admin's own).
+    owner: str | None = None
+    #: Whether its owner shared it: then every signed-in user reads it.
+    shared: bool = False
 
     @property
     def progress(self) -> int:
@@ -184,22 +197,24 @@ class Ledger:
 
     # ------------------------------------------------------------------ jobs
     def create(self, job_id: str, kind: str, spec: dict[str, Any], n_chunks: int, *, cache_key: str | None = None,
-               presentation: dict[str, Any] | None = None, levels: int | None = None) -> Job:
+               presentation: dict[str, Any] | None = None, levels: int | None = None,
+               owner: str | None = None) -> Job:
         """Record a new job of ``n_chunks`` tasks; ``levels``: the progressive levels of its
-        result (a refined map; its ``level`` starts at 0), None for a job of none."""
+        result (a refined map; its ``level`` starts at 0), None for a job of none; ``owner``: who
+        submitted it."""
         t = now()
         with self._lock, self._conn() as c:
             c.execute(
                 "INSERT INTO jobs (id, kind, status, spec, n_chunks, created, updated, cache_key, presentation, level, "
-                "levels) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                "levels, owner) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                 (job_id, kind, _FIRST, json.dumps(spec, sort_keys=True), int(n_chunks), t, t, cache_key, _dumps(presentation),
-                 0 if levels else None, int(levels) if levels else None),
+                 0 if levels else None, int(levels) if levels else None, owner),
             )
         return self.get(job_id)  # type: ignore[return-value]
 
     def create_served(self, job_id: str, kind: str, spec: dict[str, Any], n_chunks: int, *, cache_key: str,
                       served_from: str, presentation: dict[str, Any] | None = None,
-                      levels: int | None = None) -> Job | None:
+                      levels: int | None = None, owner: str | None = None) -> Job | None:
         """Record a job served from the stored result of ``served_from``: created ``successful``
         (started and finished at its creation), no chunk rows. None, and nothing recorded, if
         ``served_from`` is no longer successful (dismissed meanwhile): checked in the same
@@ -215,21 +230,31 @@ class Ledger:
                 return None
             c.execute(
                 "INSERT INTO jobs (id, kind, status, spec, n_chunks, planned, message, created, started, finished, "
-                "updated, cache_key, served_from, presentation, level, levels) "
-                "VALUES (?, ?, 'successful', ?, ?, 1, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                "updated, cache_key, served_from, presentation, level, levels, owner) "
+                "VALUES (?, ?, 'successful', ?, ?, 1, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                 (job_id, kind, json.dumps(spec, sort_keys=True), int(n_chunks),
                  f"served from the stored result of job {served_from}", t, t, t, t, cache_key, served_from,
-                 _dumps(presentation), int(levels) if levels else None, int(levels) if levels else None),
+                 _dumps(presentation), int(levels) if levels else None, int(levels) if levels else None, owner),
             )
         for listener in list(self._listeners):
             listener(job_id)
         return self.get(job_id)
 
-    def find_cached(self, cache_key: str) -> Job | None:
-        """The newest successful job of ``cache_key`` (one indexed query), or None."""
-        rows = self._read(_SELECT + " WHERE j.cache_key = ? AND j.status = 'successful' ORDER BY j.seq DESC LIMIT 1",
-                          (cache_key,))
+    def find_cached(self, cache_key: str, *, reader: str | None = None) -> Job | None:
+        """The newest successful job of ``cache_key`` (one indexed query), or None; ``reader``: only
+        a job that user owns or that is shared (None: any job)."""
+        where, args = ["j.cache_key = ?", "j.status = 'successful'"], [cache_key]
+        if reader is not None:
+            where.append("(j.owner = ? OR j.shared = 1)")
+            args.append(reader)
+        rows = self._read(_SELECT + " WHERE " + " AND ".join(where) + " ORDER BY j.seq DESC LIMIT 1", args)
         return _job(rows[0]) if rows else None
+
+    def set_shared(self, job_id: str, shared: bool) -> Job | None:
+        """Share the job with every signed-in user (or no longer); None if there is no such job."""
+        with self._lock, self._conn() as c:
+            c.execute("UPDATE jobs SET shared = ?, updated = ? WHERE id = ?", (int(bool(shared)), now(), job_id))
+        return self.get(job_id)
 
     def get(self, job_id: str) -> Job | None:
         rows = self._read(_SELECT + " WHERE j.id = ?", (job_id,))
@@ -239,6 +264,7 @@ class Ledger:
         self, *, statuses: Iterable[str] | None = None, kinds: Iterable[str] | None = None, limit: int = 100,
         offset: int = 0, created_from: str | None = None, created_to: str | None = None,
         min_duration: float | None = None, max_duration: float | None = None, at: str | None = None,
+        owner: str | None = None, or_unowned: bool = False, reader: str | None = None,
     ) -> tuple[list[Job], int]:
         """Jobs newest first, filtered; returns (page, number matched).
 
@@ -248,8 +274,17 @@ class Ledger:
         ``finished - started`` once it ended, ``at - started`` while it runs (``at``: the time
         of the request, default now); a job without a start, or ended without one, has none and
         is left out when either is given, as are accepted jobs (OGC /req/job-list/duration-response).
+
+        ``owner``: only that user's jobs (``or_unowned``: and those of no owner); ``reader``: only
+        jobs that user owns or that are shared (None: every job).
         """
         where, args = [], []
+        if owner is not None:
+            where.append("(j.owner = ? OR j.owner IS NULL)" if or_unowned else "j.owner = ?")
+            args.append(owner)
+        if reader is not None:
+            where.append("(j.owner = ? OR j.shared = 1)")
+            args.append(reader)
         statuses, kinds = list(statuses or []), list(kinds or [])
         if statuses:
             where.append(f"j.status IN ({','.join('?' * len(statuses))})")
@@ -413,7 +448,7 @@ def _job(row: sqlite3.Row) -> Job:
         message=row["message"], created=row["created"], started=row["started"], finished=row["finished"],
         updated=row["updated"], cache_key=row["cache_key"], served_from=row["served_from"],
         presentation=json.loads(row["presentation"]) if row["presentation"] else None,
-        level=row["level"], levels=row["levels"],
+        level=row["level"], levels=row["levels"], owner=row["owner"], shared=bool(row["shared"]),
     )
 
 

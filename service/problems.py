@@ -47,7 +47,7 @@ OGC = "http://www.opengis.net/def/exceptions/ogcapi-processes-1/1.0/"
 ProblemType = Literal["no-such-process", "no-such-job", "result-not-ready", "invalid-input", "malformed-json",
                       "too-large", "too-many-jobs", "not-implemented", "not-supported", "input-reference",
                       "computation-failed", "storage-failed", "job-failed", "not-found", "method-not-allowed",
-                      "not-acceptable", "unauthorized", "unavailable", "server-error"]
+                      "not-acceptable", "unauthorized", "forbidden", "unavailable", "server-error"]
 #: Each problem type's URI (the ``type`` member).
 TYPES: dict[ProblemType, str] = {
     "no-such-process": OGC + "no-such-process",
@@ -67,10 +67,11 @@ TYPES: dict[ProblemType, str] = {
     "method-not-allowed": "urn:rayduff:problem:method-not-allowed",
     "not-acceptable": "urn:rayduff:problem:not-acceptable",
     "unauthorized": "urn:rayduff:problem:unauthorized",
+    "forbidden": "urn:rayduff:problem:forbidden",
     "unavailable": "urn:rayduff:problem:unavailable",
     "server-error": "urn:rayduff:problem:server-error",
 }
-_TITLES = {400: "Bad request", 404: "Not found", 405: "Method not allowed", 406: "Not acceptable", 413: "Too large",
+_TITLES = {400: "Bad request", 403: "Forbidden", 404: "Not found", 405: "Method not allowed", 406: "Not acceptable", 413: "Too large",
            415: "Unsupported media type", 422: "Invalid input", 429: "Too many jobs", 500: "Internal server error",
            501: "Not implemented", 503: "Service unavailable"}
 

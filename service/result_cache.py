@@ -11,6 +11,14 @@ dismissing either removes only its own links or copy.
 The option ``fresh`` (every kind has it, :data:`worker.kind_support.base.FRESH_OPTION`) asks for a new
 computation; it is not part of the key, so a fresh result serves the requests after it.
 
+DESIGN CHOICE: **a cache hit never crosses users' privacy.** A request is served only from a
+job its submitter may read (:func:`service.access.cache_reader`): their own, a shared one, or
+any job for an admin or under ``job_visibility = lab``. One user's private result is never
+handed to another, nor is its existence told by the speed of an answer: another user's
+identical request computes afresh. The served job belongs to its submitter (private until
+they share it), and keeps its copy when the source is later unshared or dismissed. Keyed by
+owner instead, a result shared with the lab would have been computed again for everyone.
+
 DESIGN CHOICE: the key holds the code hash, so any edit of ``rayduff_kernels`` or ``worker``
 (numerics, defaults, dataset layout) misses the cache: a stored result is only ever served by the
 code that would compute it again. Hashing the files (30 of them, 190 kB here) once per process
@@ -123,8 +131,10 @@ def wants_fresh(spec: "ScanSpec") -> bool:
 
 
 def serve_from_cache(ledger: "Ledger", store_of, spec: "ScanSpec", key: str, job_id: str,
-                     presentation: dict[str, Any] | None = None) -> "Job | None":
-    """Create job ``job_id`` from the stored result of the newest successful job of ``key``;
+                     presentation: dict[str, Any] | None = None, *, owner: str | None = None,
+                     reader: str | None = None) -> "Job | None":
+    """Create job ``job_id`` of ``owner`` from the stored result of the newest successful job of
+    ``key`` that ``reader`` may be served from (None: any; the module's first DESIGN CHOICE);
     None (nothing created, nothing left behind) when there is none or it could not be used.
 
     ``store_of(job_id) -> JobStore``. The new store is made before the ledger row, and the row
@@ -132,7 +142,7 @@ def serve_from_cache(ledger: "Ledger", store_of, spec: "ScanSpec", key: str, job
     (:meth:`~service.ledger.Ledger.create_served`): a dismissal removes a store only after the
     ledger says dismissed, so a copy recorded here was made while the old store was whole.
     """
-    source = ledger.find_cached(key)
+    source = ledger.find_cached(key, reader=reader)
     if source is None:
         return None
     target: "JobStore" = store_of(job_id)
@@ -151,7 +161,7 @@ def serve_from_cache(ledger: "Ledger", store_of, spec: "ScanSpec", key: str, job
         _discard(target)
         return None
     job = ledger.create_served(job_id, spec.kind, spec.to_json(), _n_tasks(spec), cache_key=key,
-                               served_from=source.id, presentation=presentation, levels=source.levels)
+                               served_from=source.id, presentation=presentation, levels=source.levels, owner=owner)
     if job is None:  # the old job was dismissed while its store was linked: the copy may lack files
         log.info("job %s: job %s was dismissed while its result was being served; computing it", job_id, source.id)
         _discard(target)

@@ -114,6 +114,9 @@ class StatusInfo(BaseModel):
         "a job whose result comes in levels (a refined map, option refine): how many are done; once level k is, "
         "its store reads as a complete map on level k's lattice and its plot shows it (0: none yet)"))
     levels: Optional[int] = Field(None, ge=1, description="a job whose result comes in levels: how many it has")
+    owner: Optional[str] = Field(None, description="the user who submitted it (none: a job from before owners)")
+    shared: Optional[bool] = Field(None, description=(
+        "whether its owner shared it with every user of the service (PUT /jobs/{jobID}/sharing)"))
     links: list[Link] = []
 
 
@@ -196,7 +199,8 @@ class ProblemDetail(BaseModel):
 
 _PROBLEM_TEXT = {
     400: "malformed request (e.g. malformed JSON)",
-    404: "unknown process, job or key; or results not ready (OGC result-not-ready)",
+    403: "the job is another user's: only its owner or an admin may change it",
+    404: "unknown process, job or key (or a job of another user, not shared); or results not ready (OGC result-not-ready)",
     500: "the job failed in its computation or storage (GET /jobs/{jobID}/results of a failed job)",
     406: "the Accept header accepts none of this resource's media types",
     413: "over a limit: request size, points per job or result size",

@@ -41,8 +41,9 @@ def run(args) -> int:
     logging.basicConfig(level=settings.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     log = logging.getLogger("rayduff.service")
     loopback = settings.host in ("127.0.0.1", "localhost", "::1")
-    if settings.token:
-        log.info("bearer-token authentication on: every request but /health needs 'Authorization: Bearer <token>'")
+    if settings.token or settings.users_file:
+        log.info("bearer-token authentication on: every request but /health needs 'Authorization: Bearer <token>'"
+                 "%s", f" of a user of {settings.users_file}" if settings.users_file else "")
     elif loopback:
         log.info("no token set: binding loopback (%s) only; set --token or RAYDUFF_TOKEN before binding "
                  "another interface", settings.host)

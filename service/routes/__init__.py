@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from . import health, jobs, landing, model, processes, results
+from . import health, jobs, landing, model, processes, results, sharing
 
-ROUTERS = (landing.router, model.router, processes.router, jobs.router, results.router, health.router)
+ROUTERS = (landing.router, model.router, processes.router, jobs.router, sharing.router, results.router, health.router)
 
 __all__ = ["ROUTERS"]

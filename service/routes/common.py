@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 
 from fastapi import Request
 
+from service.access import can_manage, can_read, current_user
 from service.config import Settings
 from service.executor import Executor
 from service.job_events import JobEvents
@@ -33,10 +34,17 @@ def href(request: Request, path: str) -> str:
     return str(request.base_url).rstrip("/") + "/" + path.lstrip("/")
 
 
-def get_job(request: Request, job_id: str) -> Job:
-    job = state(request).ledger.get(job_id) if _plausible(job_id) else None
-    if job is None:
+def get_job(request: Request, job_id: str, *, manage: bool = False) -> Job:
+    """The job ``job_id`` if the request's user may read it (``manage``: share or dismiss it too,
+    else 403); a job they may not read is 404, as one that is not there (:mod:`service.access`)."""
+    st = state(request)
+    job = st.ledger.get(job_id) if _plausible(job_id) else None
+    user = current_user(request)
+    if job is None or not can_read(user, job, st.settings):
         raise Problem(404, f"no job with id {job_id!r}", type="no-such-job", field="jobID")
+    if manage and not can_manage(user, job):
+        raise Problem(403, f"job {job_id} is {job.owner}'s: only its owner or an admin may change it",
+                      type="forbidden", field="jobID")
     return job
 
 
@@ -70,4 +78,5 @@ def status_info(request: Request, job: Job) -> StatusInfo:
         created=job.created, started=job.started, finished=job.finished, updated=job.updated,
         chunks=job.n_chunks, chunksDone=min(job.chunks_done, job.n_chunks), servedFrom=job.served_from,
         level=job.levels if job.levels and job.status == "successful" else job.level, levels=job.levels, links=links,
+        owner=job.owner, shared=job.shared,
     )

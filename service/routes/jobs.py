@@ -3,7 +3,9 @@
 The job list is OGC API - Processes 1.0's (class job-list): filters ``type``, ``processID``
 (or ``kind``), ``status``, ``datetime`` (on ``created``) and ``minDuration``/``maxDuration``
 (:mod:`service.job_filters`, applied in one ledger query), ``limit``/``offset`` pages whose
-``self``/``next``/``prev`` links keep every filter.
+``self``/``next``/``prev`` links keep every filter. It lists the caller's own jobs unless
+``owner`` says otherwise (``all``: every job the caller may read; a user name: theirs), and
+``DELETE`` is the owner's or an admin's (:mod:`service.access`).
 """
 
 from __future__ import annotations
@@ -16,7 +18,9 @@ from fastapi import APIRouter, Query, Request
 from starlette.concurrency import run_in_threadpool
 from urllib.parse import urlencode
 
+from service.access import OWNER_ALL, OWNER_ME, current_user, list_scope
 from service.job_filters import created_bounds, duration_bound
+from service.users import NAME_RULE
 from worker.status import STATUSES, TERMINAL
 from service.problems import Problem, field_error
 from service.schemas import problem_responses, JOB_STATUS, JobList, Link, StatusInfo
@@ -52,12 +56,19 @@ def list_jobs(
         "only jobs that ran at most this many seconds (as minDuration)"))] = None,
     limit: Annotated[int, Query(ge=1, le=1000, description="jobs per page")] = 100,
     offset: Annotated[int, Query(ge=0, le=10**9, description="jobs skipped")] = 0,
+    owner: Annotated[str, Query(description=(
+        "whose jobs: 'me' (the caller's own, the default), 'all' (every job the caller may read: their own, "
+        "shared ones, and every job for an admin), or a user name (that user's jobs the caller may read)"))] = OWNER_ME,
 ) -> JobList:
     kinds = sorted(set((kind or []) + (processID or [])))
     for k in kinds:
         if k not in KINDS:
             raise Problem(422, f"kind: unknown kind {k!r}; known are {', '.join(KINDS)}", type="invalid-input",
                           field="kind", errors=[field_error("kind", f"unknown kind {k!r}", "unknown_name")])
+    if owner not in (OWNER_ME, OWNER_ALL) and not NAME_RULE.fullmatch(owner):
+        raise Problem(422, f"owner: {owner!r} is neither 'me', 'all' nor a user name", type="invalid-input",
+                      field="owner", errors=[field_error("owner", "not 'me', 'all' nor a user name")])
+    scope = list_scope(current_user(request), state(request).settings, owner)
     created_from, created_to = created_bounds(datetime)
     min_s, max_s = duration_bound(minDuration, "minDuration"), duration_bound(maxDuration, "maxDuration")
     if type is not None and JOB_TYPE not in type:
@@ -65,7 +76,7 @@ def list_jobs(
     else:
         jobs, total = state(request).ledger.list(statuses=status, kinds=kinds, limit=limit, offset=offset,
                                                  created_from=created_from, created_to=created_to,
-                                                 min_duration=min_s, max_duration=max_s)
+                                                 min_duration=min_s, max_duration=max_s, **scope)
     infos = [status_info(request, j) for j in jobs]
     kept = [(k, v) for k, v in request.query_params.multi_items() if k not in ("limit", "offset")]
 
@@ -113,10 +124,10 @@ async def get_status(
     return status_info(request, job)
 
 
-@router.delete("/jobs/{jobID}", response_model=StatusInfo, responses=problem_responses(404), response_model_exclude_none=True, summary="dismiss a job: cancel its tasks, remove its store")
+@router.delete("/jobs/{jobID}", response_model=StatusInfo, responses=problem_responses(403, 404), response_model_exclude_none=True, summary="dismiss a job: cancel its tasks, remove its store")
 def dismiss(request: Request, jobID: str) -> StatusInfo:
     st = state(request)
-    job = get_job(request, jobID)
+    job = get_job(request, jobID, manage=True)
     if job.status != "dismissed":
         job = st.ledger.transition(jobID, "dismissed", "dismissed by request")
     store = st.executor.store(jobID)

@@ -22,6 +22,7 @@ from fastapi.responses import JSONResponse
 
 from rayduff_kernels.model import FIELDS
 from rayduff_kernels.validation import InputError
+from service.access import cache_reader, can_read, current_user
 from service.input_references import fetch_reference
 from service.inputs import axes_schema, locate, options_schema, params_schema, unwrap
 from service.outputs import OUTPUTS, TRANSMISSION
@@ -146,8 +147,10 @@ def create_job(request: Request, kind: str, inputs: Any,
     key = cache_key(spec)
     # DESIGN CHOICE: looked up before the queue limit: a job served from a stored result takes
     # no worker time, so a full queue does not hold it back
+    user = current_user(request)
     if not wants_fresh(spec):
-        served = serve_from_cache(st.ledger, lambda j: st.executor.store(j), spec, key, job_id, presentation)
+        served = serve_from_cache(st.ledger, lambda j: st.executor.store(j), spec, key, job_id, presentation,
+                                  owner=user.name, reader=cache_reader(user, s))
         if served is not None:
             return job_id, status_info(request, served)
     active = st.ledger.count_active()
@@ -156,7 +159,7 @@ def create_job(request: Request, kind: str, inputs: Any,
                       type="too-many-jobs", headers={"Retry-After": "10"})
     the_plan = plan(spec)
     job = st.ledger.create(job_id, spec.kind, spec.to_json(), the_plan.n_tasks, cache_key=key,
-                           presentation=presentation, levels=len(the_plan.levels) or None)
+                           presentation=presentation, levels=len(the_plan.levels) or None, owner=user.name)
     st.executor.enqueue(job_id)
     return job_id, status_info(request, job)
 
@@ -167,7 +170,8 @@ def _finished_job(request: Request, loc: tuple, job_id: Any):
     is no such job or it has not (yet) succeeded."""
     st = state(request)
     job = st.ledger.get(job_id) if isinstance(job_id, str) else None
-    if job is None:
+    if job is not None and not can_read(current_user(request), job, st.settings):
+        job = None  # another user's job, not shared: as if it were not there
         raise InputError(loc, f"no job with id {job_id!r}", code="not_found")
     if job.status != "successful":
         raise InputError(loc, f"job {job_id} is {job.status}, not successful: only a finished result can be used",
