@@ -15,7 +15,7 @@ from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
 
-from service import problems
+from service import log_redaction, problems
 from service.auth import BearerAuth, document_bearer
 from service.config import Settings
 from service.executor import Executor
@@ -24,6 +24,7 @@ from service.limits import BodyLimit
 from service.routes import ROUTERS
 from service.routes.common import State
 from service.routes.processes import VERSION
+from service.sessions import Sessions
 from service.users import Directory
 
 try:  # the web page (another module's); the API works without it
@@ -70,14 +71,17 @@ def create_app(settings: Settings | None = None, *, executor: Executor | None = 
             await asyncio.to_thread(executor.stop)
 
     app = FastAPI(title="rayduff", version=VERSION, description=DESCRIPTION, lifespan=lifespan)
-    app.state.rayduff = State(settings=settings, ledger=ledger, executor=executor)
+    directory = Directory(settings.users_file, settings.token.get_secret_value() if settings.token else None)
+    sessions = Sessions(settings.session_ttl)
+    app.state.rayduff = State(settings=settings, ledger=ledger, executor=executor, directory=directory,
+                              sessions=sessions)
     ledger.add_listener(app.state.rayduff.events.notify)
     problems.install(app)
+    log_redaction.install()
     app.add_middleware(BodyLimit, max_bytes=settings.max_request_bytes)
-    directory = Directory(settings.users_file, settings.token.get_secret_value() if settings.token else None)
     # outermost: nothing is read or routed for a request without a token (and, without any
     # authentication, it names every request's user: the local admin)
-    app.add_middleware(BearerAuth, directory=directory)
+    app.add_middleware(BearerAuth, directory=directory, sessions=sessions)
     if directory.enabled:
         document_bearer(app)
     for router in ROUTERS:

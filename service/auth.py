@@ -1,40 +1,44 @@
 """Optional bearer-token authentication (ASGI middleware): who each request is.
 
 With ``Settings.token`` set (flag ``--token``, env ``RAYDUFF_TOKEN``) or a users file
-(``Settings.users_file``, :mod:`service.users`) every request but ``GET``/``HEAD /health`` must
-carry a user's token, and the request's user goes into ``scope["user"]`` (a
-:class:`~service.users.User`; :mod:`service.access` decides what it may do). Without either,
-every request is :data:`~service.users.LOCAL`, an admin. Otherwise a request without a token gets a 401 problem
-(``application/problem+json``, ``WWW-Authenticate: Bearer``). Tokens are compared in constant
-time (a users file's against their scrypt hashes). Without a token nothing is checked, and ``rayduff serve`` binds loopback unless told
-otherwise (and warns when told otherwise).
+(``Settings.users_file``, :mod:`service.users`) every request but ``GET``/``HEAD /health`` and
+the sign-in form must carry a user's token or a web session, and the request's user goes into
+``scope["user"]`` (a :class:`~service.users.User`; :mod:`service.access` decides what it may
+do). Without either, every request is :data:`~service.users.LOCAL`, an admin, and ``rayduff
+serve`` binds loopback unless told otherwise (and warns when told otherwise). Otherwise a request
+without credentials gets a 401 problem (``application/problem+json``, ``WWW-Authenticate:
+Bearer``); tokens are compared in constant time (a users file's against their scrypt hashes).
 
 Programs send ``Authorization: Bearer <token>``. A browser cannot add that header to a page
-load or an ``<img>``, so the web page signs in once: ``GET /?token=<token>`` answers a redirect
-to ``/`` that sets the token as a cookie (``HttpOnly``, ``SameSite=Strict``: scripts cannot read
-it and other sites' pages cannot send it), and the cookie is accepted like the header.
-DESIGN CHOICE: the page itself stays behind the token too ("everything but /health"), rather
-than serving its shell to anyone.
+load or an ``<img>``, so the web page signs in by a form: ``POST /sign-in`` with the token in the
+body (:mod:`service.routes.sign_in`) makes a session (:mod:`service.sessions`) whose opaque id
+comes back as an ``HttpOnly``, ``SameSite=Strict`` cookie, accepted here like the header. A
+browser's page load without a session is sent to that form. The token is never in a URL (so
+in no access log line and no browser history), never in a cookie, never in the page's storage.
+DESIGN CHOICE: the page itself stays behind the sign-in too ("everything but /health and the
+form"), rather than serving its shell to anyone.
 """
 
 from __future__ import annotations
 
 import asyncio
-from urllib.parse import parse_qs
 
 from service.problems import Problem
+from service.sessions import COOKIE, Sessions
 from service.users import LOCAL, Directory
 
-__all__ = ["BearerAuth", "OPEN_PATHS", "COOKIE", "document_bearer"]
+__all__ = ["BearerAuth", "OPEN_PATHS", "SIGN_IN", "SIGN_OUT", "COOKIE", "cookie_value", "document_bearer"]
 
 #: Paths answered without a token (for health checks of orchestrators).
 OPEN_PATHS = frozenset({"/health"})
+#: The sign-in form (GET) and its submission (POST), and the sign-out, open to everyone.
+SIGN_IN, SIGN_OUT = "/sign-in", "/sign-out"
+_OPEN = {(path, method) for path in OPEN_PATHS for method in ("GET", "HEAD")} | {
+    (SIGN_IN, "GET"), (SIGN_IN, "HEAD"), (SIGN_IN, "POST"), (SIGN_OUT, "POST")}
 
-#: The cookie the web page's sign-in sets.
-COOKIE = "rayduff_token"
 
-
-def _cookie(headers, name: str) -> bytes:
+def cookie_value(headers, name: str = COOKIE) -> bytes:
+    """The value of cookie ``name`` in ASGI ``headers`` (b"" if none)."""
     for key, value in headers:
         if key != b"cookie":
             continue
@@ -46,9 +50,10 @@ def _cookie(headers, name: str) -> bytes:
 
 
 class BearerAuth:
-    def __init__(self, app, directory: Directory):
+    def __init__(self, app, directory: Directory, sessions: Sessions):
         self.app = app
         self._directory = directory
+        self._sessions = sessions
 
     async def __call__(self, scope, receive, send):
         if scope["type"] != "http":
@@ -56,25 +61,23 @@ class BearerAuth:
         if not self._directory.enabled:
             scope["user"] = LOCAL
             return await self.app(scope, receive, send)
-        if scope.get("path") in OPEN_PATHS and scope.get("method") in ("GET", "HEAD"):
+        if (scope.get("path"), scope.get("method")) in _OPEN:
             return await self.app(scope, receive, send)
         headers = scope.get("headers") or []
         given = next((value for name, value in headers if name == b"authorization"), b"")
-        scheme, _, offered_token = given.partition(b" ")
-        user = await self._user(offered_token) if scheme == b"Bearer" else None
-        user = user or await self._user(_cookie(headers, COOKIE))
+        scheme, _, offered = given.partition(b" ")
+        user = await self._user(offered) if scheme == b"Bearer" else None
+        if user is None and not given:
+            name = self._sessions.user(cookie_value(headers))
+            user = self._directory.by_name(name) if name else None
         if user is not None:
             scope["user"] = user
             return await self.app(scope, receive, send)
-        if scope.get("path") == "/" and scope.get("method") == "GET":
-            query = parse_qs((scope.get("query_string") or b"").decode("latin-1"))
-            offered = (query.get("token") or [""])[0].encode()
-            if self._directory.authenticate(offered) is not None:
-                return await self._sign_in(send, offered)
-            if offered:
-                given = offered  # a wrong token in the query: say so below
-        detail = ("this service needs a bearer token: send 'Authorization: Bearer <token>' (a browser: open "
-                  "/?token=<token> once)" if not given else "the bearer token is not valid")
+        accept = next((value for name, value in headers if name == b"accept"), b"")
+        if scope.get("path") == "/" and scope.get("method") == "GET" and b"text/html" in accept:
+            return await _redirect(send, scope.get("root_path", "") + SIGN_IN)  # a browser's page load: to the form
+        detail = ("this service needs a bearer token: send 'Authorization: Bearer <token>' (a browser: sign in "
+                  f"at {SIGN_IN})" if not given else "the bearer token is not valid")
         response = Problem(401, detail, type="unauthorized", title="Unauthorized",
                            headers={"WWW-Authenticate": 'Bearer realm="rayduff"'}).response(scope.get("path"))
         await response(scope, receive, send)
@@ -85,12 +88,12 @@ class BearerAuth:
         # a token not seen before costs a scrypt per user (~40 ms each): not in the event loop
         return await asyncio.to_thread(self._directory.authenticate, token)
 
-    async def _sign_in(self, send, token: bytes) -> None:
-        cookie = b"%s=%s; Path=/; HttpOnly; SameSite=Strict" % (COOKIE.encode(), token)
-        await send({"type": "http.response.start", "status": 303, "headers": [
-            (b"location", b"/"), (b"set-cookie", cookie), (b"cache-control", b"no-store"), (b"content-length", b"0"),
-        ]})
-        await send({"type": "http.response.body", "body": b""})
+
+async def _redirect(send, location: str) -> None:
+    await send({"type": "http.response.start", "status": 303, "headers": [
+        (b"location", location.encode()), (b"cache-control", b"no-store"), (b"content-length", b"0"),
+    ]})
+    await send({"type": "http.response.body", "body": b""})
 
 
 def document_bearer(app) -> None:
@@ -104,10 +107,11 @@ def document_bearer(app) -> None:
         schema = build()
         schema.setdefault("components", {}).setdefault("securitySchemes", {})["bearer"] = {
             "type": "http", "scheme": "bearer",
-            "description": "the token the server was started with (--token, RAYDUFF_TOKEN)",
+            "description": "a user's token (users file, rayduff users add) or the token the server was started "
+                           "with (--token, RAYDUFF_TOKEN)",
         }
         schema["security"] = [{"bearer": []}]
-        for path in OPEN_PATHS:
+        for path in (*OPEN_PATHS, SIGN_IN, SIGN_OUT):
             for operation in schema.get("paths", {}).get(path, {}).values():
                 operation["security"] = []
         app.openapi_schema = schema

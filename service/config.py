@@ -78,6 +78,8 @@ class Settings(BaseSettings):
         "JSON file of the named users (name, token_hash, admin), written by 'rayduff users add NAME [--admin]'; "
         "when set, every request but GET /health needs one of their tokens, and each job belongs to its "
         "submitter (service/users.py)"))
+    session_ttl: int = Field(8 * 3600, ge=60, le=30 * 86400, description=(
+        "seconds a web sign-in (POST /sign-in) lasts: the session cookie's Max-Age and its expiry in the server"))
     job_visibility: str = Field("private", description=(
         "who reads a job: 'private' (its owner, admins, and everyone once its owner shares it: PUT "
         "/jobs/{id}/sharing) or 'lab' (every signed-in user reads every job; only its owner or an admin "

@@ -197,6 +197,10 @@ class Directory:
         self._reload()
         return [e.user for e in self._entries] + ([TOKEN_USER] if self._token else [])
 
+    def by_name(self, name: str) -> User | None:
+        """The user named ``name`` now (None: no longer one; a session of theirs ends then)."""
+        return next((u for u in self.users() if u.name == name), None)
+
     def remembers(self, token: bytes) -> bool:
         """Whether :meth:`authenticate` answers ``token`` from memory (no scrypt to run)."""
         if not token or (self._token is not None and hmac.compare_digest(token, self._token)) or self._path is None:

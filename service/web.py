@@ -23,6 +23,7 @@ __all__ = ["router", "STATIC", "index"]
 STATIC = Path(__file__).resolve().parent / "static"
 _FILES = {
     "app.js": "text/javascript; charset=utf-8",
+    "sign-in.js": "text/javascript; charset=utf-8",  # the sign-out button (issue 23)
     "style.css": "text/css; charset=utf-8",
 }
 

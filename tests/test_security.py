@@ -93,27 +93,48 @@ def test_token_protects_everything_but_health(server_factory):
     assert token not in log  # never logged
 
 
-def test_browser_signs_in_once_with_the_token_as_a_cookie(server_factory):
-    """The web page (which cannot send a header) loads after GET /?token=... set the cookie."""
+def test_browser_signs_in_by_a_form_with_a_session_cookie(server_factory):
+    """The web page (which cannot send a header) loads once POST /sign-in set a session cookie:
+    an opaque id, not the token; the old GET /?token=... signs nobody in."""
     token = secrets.token_urlsafe(24)
     server = server_factory(args=["--token", token], workers=1)
     url = server.url
     assert httpx.get(f"{url}/").status_code == 401
-    wrong = httpx.get(f"{url}/", params={"token": "not-the-token"})
-    assert wrong.status_code == 401 and "not valid" in wrong.json()["detail"]
-    assert "set-cookie" not in wrong.headers
-    signin = httpx.get(f"{url}/", params={"token": token}, follow_redirects=False)
+    page_load = httpx.get(f"{url}/", headers={"Accept": "text/html"}, follow_redirects=False)
+    assert page_load.status_code == 303 and page_load.headers["location"] == "/sign-in"
+    form = httpx.get(f"{url}/sign-in")
+    assert form.status_code == 200 and 'method="post"' in form.text and 'name="token"' in form.text
+    wrong = httpx.post(f"{url}/sign-in", data={"token": "not-the-token"})
+    assert wrong.status_code == 401 and wrong.json()["field"] == "token" and "set-cookie" not in wrong.headers
+    assert httpx.post(f"{url}/sign-in", data={}).json()["field"] == "token"
+    old = httpx.get(f"{url}/", params={"token": token}, follow_redirects=False)
+    assert old.status_code == 401 and "set-cookie" not in old.headers
+    signin = httpx.post(f"{url}/sign-in", data={"token": token}, follow_redirects=False)
     assert signin.status_code == 303 and signin.headers["location"] == "/"
     cookie = signin.headers["set-cookie"]
-    assert "HttpOnly" in cookie and "SameSite=Strict" in cookie
-    with httpx.Client(base_url=url, cookies=signin.cookies) as browser:
+    session = signin.cookies["rayduff_session"]
+    assert token not in cookie and len(session) == 43
+    attrs = {part.strip().split("=")[0].lower(): part.strip() for part in cookie.split(";")[1:]}
+    assert "httponly" in attrs and attrs["samesite"].lower() == "samesite=strict" and "secure" not in attrs  # http here
+    assert attrs["max-age"] == f"Max-Age={8 * 3600}"
+    with httpx.Client(base_url=url, cookies={"rayduff_session": session}) as browser:
         page = browser.get("/", headers={"Accept": "text/html"})  # a browser's page load (others get JSON there)
         assert page.status_code == 200 and "<html" in page.text.lower()
         assert browser.get("/ui/app.js").status_code == 200
         assert browser.get("/jobs").status_code == 200
-    # a forged cookie is no token; the query only signs in on the page, not on the API
-    assert httpx.get(f"{url}/jobs", cookies={"rayduff_token": token[:-1] + "x"}).status_code == 401
+        out = browser.post("/sign-out", follow_redirects=False)
+        assert out.status_code == 303 and out.headers["location"] == "/sign-in"
+        assert "Max-Age=0" in out.headers["set-cookie"]
+    # the session is over on the server too, not only in the browser
+    assert httpx.get(f"{url}/jobs", cookies={"rayduff_session": session}).status_code == 401
+    # a forged session is none; the raw token as a cookie is none either
+    assert httpx.get(f"{url}/jobs", cookies={"rayduff_session": session[:-1] + "x"}).status_code == 401
+    assert httpx.get(f"{url}/jobs", cookies={"rayduff_session": token}).status_code == 401
     assert httpx.get(f"{url}/jobs", params={"token": token}).status_code == 401
+    # another site's page cannot sign a browser in
+    assert httpx.post(f"{url}/sign-in", data={"token": token}, headers={"Origin": "https://elsewhere.example"}
+                      ).status_code == 403
+    assert token not in server.log_text()
 
 
 def test_token_from_environment(server_factory):

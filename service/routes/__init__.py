@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-from . import health, jobs, landing, model, processes, results, sharing
+from . import health, jobs, landing, model, processes, results, sharing, sign_in
 
-ROUTERS = (landing.router, model.router, processes.router, jobs.router, sharing.router, results.router, health.router)
+ROUTERS = (landing.router, model.router, processes.router, jobs.router, sharing.router, results.router, health.router,
+           sign_in.router)
 
 __all__ = ["ROUTERS"]

@@ -13,6 +13,8 @@ from service.job_events import JobEvents
 from service.ledger import Job, Ledger
 from service.problems import Problem
 from service.schemas import Link, StatusInfo
+from service.sessions import Sessions
+from service.users import Directory
 
 __all__ = ["State", "state", "get_job", "status_info", "href"]
 
@@ -23,6 +25,9 @@ class State:
     ledger: Ledger
     executor: Executor
     events: JobEvents = field(default_factory=JobEvents)
+    #: who a token is (:mod:`service.users`), and the web page's sessions (:mod:`service.sessions`)
+    directory: Directory | None = None
+    sessions: Sessions = field(default_factory=lambda: Sessions(3600))
 
 
 def state(request: Request) -> State:

@@ -25,9 +25,14 @@ function el(tag, attrs, ...children) {
   return e;
 }
 
-// A server started with --token wants "Authorization: Bearer TOKEN": asked once, kept in localStorage.
-function token() { try { return localStorage.getItem("rayduff-token") || ""; } catch (e) { return ""; } }
-function authHeaders() { const t = token(); return t ? { Authorization: `Bearer ${t}` } : {}; }
+// --- sign-in (issue 23) ---------------------------------------------------------------------
+// A protected server is signed in to by its form (the form at /sign-in, POST /sign-in): the browser then
+// holds an HttpOnly session cookie, sent with every request and <img>, that no script can read.
+// The page keeps no token: token() is always empty, and a token an older page kept is removed.
+try { localStorage.removeItem("rayduff-token"); } catch (e) { /* private mode */ }
+function token() { return ""; }
+function authHeaders() { return {}; }
+// --- end sign-in ------------------------------------------------------------------------------
 
 // Whether this server wants a token at all, asked once: a request without credentials is refused
 // (401) by a protected server. The page cannot tell from its own requests, which may carry the
@@ -46,10 +51,7 @@ async function api(method, path, body, retried) {
   const opts = { method, headers: { Accept: "application/json", ...authHeaders() } };
   if (body !== undefined) { opts.body = JSON.stringify(body); opts.headers["Content-Type"] = "application/json"; }
   const r = await fetch(path, opts);
-  if (r.status === 401 && !retried) {
-    const t = window.prompt("This rayduff server needs its bearer token:");
-    if (t) { try { localStorage.setItem("rayduff-token", t.trim()); } catch (e) { /* private mode */ } return api(method, path, body, true); }
-  }
+  if (r.status === 401 && !retried) location.assign("/sign-in");  // sign-in (issue 23): no session (or it expired)
   let data = null;
   const text = await r.text();
   try { data = text ? JSON.parse(text) : null; } catch (e) { data = { detail: text }; }

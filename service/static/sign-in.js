@@ -1,0 +1,16 @@
+// rayduff web page: the sign-out button of a protected server (issue 23). Signing in is the
+// plain HTML form at /sign-in (no script); this adds only the form that ends the session.
+"use strict";
+
+(function () {
+  // a request without credentials is refused (401) by a protected server; omit the cookie to ask
+  fetch("/", { method: "HEAD", credentials: "omit", cache: "no-store" }).then(r => {
+    if (r.status !== 401) return;
+    const form = document.createElement("form");
+    form.method = "post"; form.action = "/sign-out"; form.id = "sign-out"; form.className = "sign-out";
+    const button = document.createElement("button");
+    button.type = "submit"; button.id = "sign-out-submit"; button.textContent = "sign out";
+    form.append(button);
+    document.querySelector("header").append(form);
+  }, () => {});
+})();
