@@ -21,6 +21,7 @@ from service.config import Settings
 from service.executor import Executor
 from service.ledger import Ledger
 from service.limits import BodyLimit
+from service.rate_limit import SubmitRateLimit
 from service.routes import ROUTERS
 from service.routes.common import State
 from service.routes.processes import VERSION
@@ -79,6 +80,10 @@ def create_app(settings: Settings | None = None, *, executor: Executor | None = 
     problems.install(app)
     log_redaction.install()
     app.add_middleware(BodyLimit, max_bytes=settings.max_request_bytes)
+    if directory.enabled:
+        # DESIGN CHOICE: a shared server's only (one without users is one person's, on loopback).
+        # Added before the authentication, so it runs inside it and counts by the request's user
+        app.add_middleware(SubmitRateLimit, rate_per_minute=settings.submit_rate, burst=settings.submit_burst)
     # outermost: nothing is read or routed for a request without a token (and, without any
     # authentication, it names every request's user: the local admin)
     app.add_middleware(BearerAuth, directory=directory, sessions=sessions)

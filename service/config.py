@@ -78,6 +78,17 @@ class Settings(BaseSettings):
         "JSON file of the named users (name, token_hash, admin), written by 'rayduff users add NAME [--admin]'; "
         "when set, every request but GET /health needs one of their tokens, and each job belongs to its "
         "submitter (service/users.py)"))
+    max_job_periods: int = Field(2 * 10**10, ge=1, description=(
+        "budget of one job: most trajectory-periods (grid points x forcing periods, resolution check "
+        "included, service/quotas.py) it may integrate; over it a submission is refused (413 over-budget)"))
+    max_user_periods: int = Field(5 * 10**10, ge=1, description=(
+        "quota of one user: most trajectory-periods of their jobs accepted or running together; over it a "
+        "submission is refused (429 over-quota, Retry-After)"))
+    submit_rate: int = Field(120, ge=1, description=(
+        "submissions (POST /processes/*/execution) one user (one address with the single token) may make per "
+        "minute, in bursts of up to submit_burst; more are answered 429 rate-limited with Retry-After. A "
+        "server without a token or users (one person's, on loopback) has no rate limit"))
+    submit_burst: int = Field(30, ge=1, description="submissions one client may make at once before submit_rate applies")
     session_ttl: int = Field(8 * 3600, ge=60, le=30 * 86400, description=(
         "seconds a web sign-in (POST /sign-in) lasts: the session cookie's Max-Age and its expiry in the server"))
     job_visibility: str = Field("private", description=(

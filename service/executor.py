@@ -10,7 +10,7 @@ thread does everything that changes a job's execution, in order, from a queue of
   ``f"{job_id}-{task}"``, longest first; a chunk's task is submitted once the check tasks of
   its points are done; at most
   a window of a job's tasks is submitted at once (:data:`SUBMIT_WINDOW`), and jobs share the
-  cluster round-robin (:func:`task_priority`);
+  cluster round-robin, the tasks of users with less compute in flight first (:func:`task_priority`);
 * ``done``: a task finished (those waiting in a row are handled together); record its chunk
   in the ledger (and, for a job whose result comes in levels, the levels done:
   :mod:`service.levels`), fail the job if it raised (after ``settings.chunk_retries``
@@ -39,6 +39,7 @@ from service.dask_settings import apply_embedded_defaults
 from service.kernel_warmup import WarmupWatch
 from service.ledger import Ledger
 from service.levels import LevelCounter
+from service.quotas import tiers
 from service.template_writer import TemplateWriter
 from service.worker_plugins import KernelWarmup, LowerPriority
 from worker.planning import plan
@@ -67,8 +68,18 @@ def task_key(job_id: str, chunk: int) -> str:
     return f"{job_id}-{chunk}"
 
 
-def task_priority(rank: int) -> int:
-    """The dask priority of the ``rank``-th task a job submits at once (higher runs first)."""
+#: How far one priority tier (:func:`service.quotas.tiers`) lowers a task: more than any rank.
+TIER_STEP = 10**9
+
+
+def task_priority(rank: int, tier: int = 0) -> int:
+    """The dask priority of the ``rank``-th task a job submits at once (higher runs first), of a
+    job whose owner is in priority tier ``tier`` (0: the least compute in flight)."""
+    # DESIGN CHOICE: fair shares between users: a tier lowers every task of the owner below all
+    # tasks of the owners with less in flight (service/quotas.py), so a user's 100-point job is
+    # not queued behind a colleague's 10^6-point one; within a tier the round-robin below holds.
+    # A tier is fixed when a task is submitted (dask keeps a task's priority), and a large job's
+    # tasks go out a window at a time, so its later windows take the tier its owner has then.
     # DESIGN CHOICE: jobs share the cluster round-robin: the k-th task of every job runs before
     # the (k+1)-th of any job, submission order deciding among equals. By default dask runs
     # separate submissions first come, first served, so one large job held every worker until
@@ -76,7 +87,7 @@ def task_priority(rank: int) -> int:
     # (benchmarks/load.py: small jobs' turnaround p99 52 s behind a 72-chunk job). The price: a
     # large job yields one round to every job submitted while it runs, so under a steady stream
     # of new jobs it finishes later than first come, first served would have it.
-    return -int(rank)
+    return -int(rank) - TIER_STEP * int(tier)
 
 
 class Executor:
@@ -412,6 +423,7 @@ class Executor:
         # 17 s behind level tasks of ranks from 6, and the coarse map, ready at 5 s with the
         # shift, waited for it. Other jobs are ranked as before.
         level_of = the_plan.level_of if the_plan.levels else None
+        tier = self._tier(job_id)
         with self._lock:
             ranks = self._ranks.setdefault(job_id, {})
             for gone in [t for t in ranks if t not in live]:
@@ -428,7 +440,7 @@ class Executor:
                 ranks[i] = rank
             key = task_key(job_id, i)
             fut = self.client.submit(run_chunk, {**base, "chunk": i}, key=key, pure=False,
-                                     retries=self.settings.chunk_retries, priority=task_priority(rank))
+                                     retries=self.settings.chunk_retries, priority=task_priority(rank, tier))
             futures[i] = fut
             with self._lock:
                 self._keys[key] = (job_id, i)
@@ -438,6 +450,15 @@ class Executor:
             fut.add_done_callback(self._on_done)
         if self.ledger.get(job_id).status not in ACTIVE:  # dismissed while submitting
             self.cancel(job_id)
+
+    def _tier(self, job_id: str) -> int:
+        """The priority tier of ``job_id``'s owner now (:func:`service.quotas.tiers`)."""
+        try:
+            job = self.ledger.get(job_id)
+            return tiers(self.ledger.in_flight()).get(job.owner if job else None, 0)
+        except Exception:  # noqa: BLE001  (priority is an optimisation only)
+            log.warning("job %s: priority tier not found; tier 0", job_id, exc_info=True)
+            return 0
 
     def _on_done(self, fut) -> None:  # runs in a client thread: only queue it
         self._events.put(("done", fut))

@@ -87,7 +87,8 @@ CREATE TABLE IF NOT EXISTS jobs (
     level      INTEGER,
     levels     INTEGER,
     owner      TEXT,
-    shared     INTEGER NOT NULL DEFAULT 0
+    shared     INTEGER NOT NULL DEFAULT 0,
+    cost       INTEGER
 );
 CREATE INDEX IF NOT EXISTS jobs_status ON jobs(status);
 CREATE TABLE IF NOT EXISTS chunks (
@@ -104,7 +105,8 @@ CREATE TABLE IF NOT EXISTS chunks (
 #: (NULL for the jobs already there: such a job is never served from and presents its results
 #: as the default).
 _ADDED_COLUMNS = {"cache_key": "TEXT", "served_from": "TEXT", "presentation": "TEXT", "level": "INTEGER",
-                  "levels": "INTEGER", "owner": "TEXT", "shared": "INTEGER NOT NULL DEFAULT 0"}
+                  "levels": "INTEGER", "owner": "TEXT", "shared": "INTEGER NOT NULL DEFAULT 0",
+                  "cost": "INTEGER"}
 _INDEXES = ("CREATE INDEX IF NOT EXISTS jobs_cache_key ON jobs(cache_key, status);"
             "CREATE INDEX IF NOT EXISTS jobs_owner ON jobs(owner, status);")
 
@@ -198,17 +200,17 @@ class Ledger:
     # ------------------------------------------------------------------ jobs
     def create(self, job_id: str, kind: str, spec: dict[str, Any], n_chunks: int, *, cache_key: str | None = None,
                presentation: dict[str, Any] | None = None, levels: int | None = None,
-               owner: str | None = None) -> Job:
+               owner: str | None = None, cost: int | None = None) -> Job:
         """Record a new job of ``n_chunks`` tasks; ``levels``: the progressive levels of its
         result (a refined map; its ``level`` starts at 0), None for a job of none; ``owner``: who
-        submitted it."""
+        submitted it; ``cost``: its compute estimate (trajectory-periods, :mod:`service.quotas`)."""
         t = now()
         with self._lock, self._conn() as c:
             c.execute(
                 "INSERT INTO jobs (id, kind, status, spec, n_chunks, created, updated, cache_key, presentation, level, "
-                "levels, owner) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                "levels, owner, cost) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                 (job_id, kind, _FIRST, json.dumps(spec, sort_keys=True), int(n_chunks), t, t, cache_key, _dumps(presentation),
-                 0 if levels else None, int(levels) if levels else None, owner),
+                 0 if levels else None, int(levels) if levels else None, owner, cost),
             )
         return self.get(job_id)  # type: ignore[return-value]
 
@@ -315,6 +317,14 @@ class Ledger:
             total = c.execute(f"SELECT COUNT(*) FROM jobs j{cond}", args).fetchone()[0]
             rows = c.execute(_SELECT + cond + " ORDER BY j.seq DESC LIMIT ? OFFSET ?", args + [int(limit), int(offset)]).fetchall()
         return [_job(r) for r in rows], int(total)
+
+    def in_flight(self) -> dict[str | None, int]:
+        """Owner → the compute estimate (trajectory-periods) of their jobs accepted or running, the
+        part of each not yet recorded done (a job of no recorded cost counts 0)."""
+        rows = self._read(
+            "SELECT j.owner, SUM(COALESCE(j.cost, 0) * (j.n_chunks - MIN(j.n_chunks, (SELECT COUNT(*) FROM chunks k "
+            f"WHERE k.job_id = j.id))) / MAX(j.n_chunks, 1)) FROM jobs j WHERE j.status IN {_in(ACTIVE)} GROUP BY j.owner")
+        return {r[0]: int(r[1] or 0) for r in rows}
 
     def count_active(self) -> int:
         return int(self._read(f"SELECT COUNT(*) FROM jobs WHERE status IN {_in(ACTIVE)}")[0][0])

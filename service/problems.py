@@ -47,7 +47,7 @@ OGC = "http://www.opengis.net/def/exceptions/ogcapi-processes-1/1.0/"
 ProblemType = Literal["no-such-process", "no-such-job", "result-not-ready", "invalid-input", "malformed-json",
                       "too-large", "too-many-jobs", "not-implemented", "not-supported", "input-reference",
                       "computation-failed", "storage-failed", "job-failed", "not-found", "method-not-allowed",
-                      "not-acceptable", "unauthorized", "forbidden", "unavailable", "server-error"]
+                      "not-acceptable", "unauthorized", "forbidden", "over-budget", "over-quota", "rate-limited", "unavailable", "server-error"]
 #: Each problem type's URI (the ``type`` member).
 TYPES: dict[ProblemType, str] = {
     "no-such-process": OGC + "no-such-process",
@@ -68,6 +68,9 @@ TYPES: dict[ProblemType, str] = {
     "not-acceptable": "urn:rayduff:problem:not-acceptable",
     "unauthorized": "urn:rayduff:problem:unauthorized",
     "forbidden": "urn:rayduff:problem:forbidden",
+    "over-budget": "urn:rayduff:problem:over-budget",
+    "over-quota": "urn:rayduff:problem:over-quota",
+    "rate-limited": "urn:rayduff:problem:rate-limited",
     "unavailable": "urn:rayduff:problem:unavailable",
     "server-error": "urn:rayduff:problem:server-error",
 }

@@ -27,6 +27,7 @@ from service.input_references import fetch_reference
 from service.inputs import axes_schema, locate, options_schema, params_schema, unwrap
 from service.outputs import OUTPUTS, TRANSMISSION
 from service.problems import Problem, from_input_error, invalid_input
+from service.quotas import check_budget, estimate_periods
 from service.result_cache import cache_key, serve_from_cache, wants_fresh
 from service.schemas import Link, ProcessList, ProcessSummary, StatusInfo, execute_model, problem_responses
 from worker.registry import KINDS
@@ -153,13 +154,18 @@ def create_job(request: Request, kind: str, inputs: Any,
                                   owner=user.name, reader=cache_reader(user, s))
         if served is not None:
             return job_id, status_info(request, served)
+    # fair shares (service/quotas.py): the budget of a job and the user's quota, before anything is planned
+    cost = estimate_periods(spec)
+    check_budget(cost, st.ledger.in_flight().get(user.name, 0), max_job=s.max_job_periods,
+                 max_user=s.max_user_periods, user=user.name)
     active = st.ledger.count_active()
     if active >= s.max_queued_jobs:
         raise Problem(429, f"{active} jobs are queued or running, the most this service takes; retry later",
                       type="too-many-jobs", headers={"Retry-After": "10"})
     the_plan = plan(spec)
     job = st.ledger.create(job_id, spec.kind, spec.to_json(), the_plan.n_tasks, cache_key=key,
-                           presentation=presentation, levels=len(the_plan.levels) or None, owner=user.name)
+                           presentation=presentation, levels=len(the_plan.levels) or None, owner=user.name,
+                           cost=cost)
     st.executor.enqueue(job_id)
     return job_id, status_info(request, job)
 
