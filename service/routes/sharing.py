@@ -40,7 +40,7 @@ def get_sharing(request: Request, jobID: str) -> Sharing:
     return _sharing(get_job(request, jobID))
 
 
-@router.put("/jobs/{jobID}/sharing", response_model=Sharing, responses=problem_responses(403, 404, 422),
+@router.put("/jobs/{jobID}/sharing", response_model=Sharing, responses=problem_responses(400, 403, 404, 422),
             summary="share the job with every user of the service, or stop sharing it (its owner or an admin)")
 def put_sharing(request: Request, jobID: str, body: SharingRequest) -> Sharing:
     get_job(request, jobID, manage=True)

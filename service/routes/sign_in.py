@@ -26,6 +26,7 @@ from fastapi.responses import HTMLResponse, Response
 from rayduff_kernels.validation import ErrorCode
 from service.auth import SIGN_IN, SIGN_OUT, cookie_value
 from service.problems import Problem, field_error, invalid_input
+from service.schemas import problem_responses
 from service.sessions import COOKIE
 
 from .common import state
@@ -72,9 +73,12 @@ def sign_in_form() -> HTMLResponse:
     return _form()
 
 
-@router.post(SIGN_IN, status_code=303, summary=(
+@router.post(SIGN_IN, status_code=303, response_class=Response, summary=(
     "sign a browser in: the form field token (x-www-form-urlencoded); answers 303 to the page with a session cookie"),
-    responses={303: {"description": "signed in: Set-Cookie rayduff_session (HttpOnly, SameSite=Strict), Location /"}})
+    responses={303: {"description": "signed in: Set-Cookie rayduff_session (HttpOnly, SameSite=Strict), Location /"},
+               **problem_responses(401, 403, 415, 422)},
+    openapi_extra={"requestBody": {"required": True, "content": {FORM: {"schema": {
+        "type": "object", "required": ["token"], "properties": {"token": {"type": "string", "minLength": 1}}}}}}})
 async def sign_in(request: Request) -> Response:
     _same_origin(request)
     st = state(request)
@@ -101,8 +105,8 @@ async def sign_in(request: Request) -> Response:
     return response
 
 
-@router.post(SIGN_OUT, status_code=303, summary="sign a browser out: its session ends, its cookie is cleared",
-             responses={303: {"description": "signed out; Location /sign-in"}})
+@router.post(SIGN_OUT, status_code=303, response_class=Response, summary="sign a browser out: its session ends, its cookie is cleared",
+             responses={303: {"description": "signed out; Location /sign-in"}, **problem_responses(403)})
 def sign_out(request: Request) -> Response:
     _same_origin(request)
     st = state(request)
