@@ -15,16 +15,19 @@ from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
 
-from service import problems
+from service import log_redaction, problems
 from service.auth import BearerAuth, document_bearer
 from service.config import Settings
 from service.executor import Executor
 from service.ledger import Ledger
 from service.limits import BodyLimit
+from service.rate_limit import SubmitRateLimit
 from service.routes import ROUTERS
 from service.routes.common import State
 from service.routes.processes import VERSION
 from service.trusted_hosts import TrustedHosts
+from service.sessions import Sessions
+from service.users import Directory
 
 try:  # the web page (another module's); the API works without it
     from service.web import router as web_router
@@ -70,12 +73,22 @@ def create_app(settings: Settings | None = None, *, executor: Executor | None = 
             await asyncio.to_thread(executor.stop)
 
     app = FastAPI(title="rayduff", version=VERSION, description=DESCRIPTION, lifespan=lifespan)
-    app.state.rayduff = State(settings=settings, ledger=ledger, executor=executor)
+    directory = Directory(settings.users_file, settings.token.get_secret_value() if settings.token else None)
+    sessions = Sessions(settings.session_ttl)
+    app.state.rayduff = State(settings=settings, ledger=ledger, executor=executor, directory=directory,
+                              sessions=sessions)
     ledger.add_listener(app.state.rayduff.events.notify)
     problems.install(app)
+    log_redaction.install()
     app.add_middleware(BodyLimit, max_bytes=settings.max_request_bytes)
-    if settings.token is not None:  # outermost: nothing is read or routed for a request without the token
-        app.add_middleware(BearerAuth, token=settings.token.get_secret_value())
+    if directory.enabled:
+        # DESIGN CHOICE: a shared server's only (one without users is one person's, on loopback).
+        # Added before the authentication, so it runs inside it and counts by the request's user
+        app.add_middleware(SubmitRateLimit, rate_per_minute=settings.submit_rate, burst=settings.submit_burst)
+    # outermost: nothing is read or routed for a request without a token (and, without any
+    # authentication, it names every request's user: the local admin)
+    app.add_middleware(BearerAuth, directory=directory, sessions=sessions)
+    if directory.enabled:
         document_bearer(app)
     if settings.trusted_host_list is not None:  # outermost: a request for another host is answered by nothing else
         app.add_middleware(TrustedHosts, allowed_hosts=settings.trusted_host_list)

@@ -48,7 +48,8 @@ ProblemType = Literal["no-such-process", "no-such-job", "result-not-ready", "inv
                       "too-large", "too-many-jobs", "not-implemented", "not-supported", "input-reference",
                       "range-not-satisfiable",
                       "computation-failed", "storage-failed", "job-failed", "not-found", "method-not-allowed",
-                      "not-acceptable", "unauthorized", "unavailable", "server-error"]
+                      "not-acceptable", "unauthorized", "forbidden", "over-budget", "over-quota", "rate-limited",
+                      "unavailable", "server-error"]
 #: Each problem type's URI (the ``type`` member).
 TYPES: dict[ProblemType, str] = {
     "no-such-process": OGC + "no-such-process",
@@ -69,12 +70,16 @@ TYPES: dict[ProblemType, str] = {
     "method-not-allowed": "urn:rayduff:problem:method-not-allowed",
     "not-acceptable": "urn:rayduff:problem:not-acceptable",
     "unauthorized": "urn:rayduff:problem:unauthorized",
+    "forbidden": "urn:rayduff:problem:forbidden",
+    "over-budget": "urn:rayduff:problem:over-budget",
+    "over-quota": "urn:rayduff:problem:over-quota",
+    "rate-limited": "urn:rayduff:problem:rate-limited",
     "unavailable": "urn:rayduff:problem:unavailable",
     "server-error": "urn:rayduff:problem:server-error",
 }
-_TITLES = {400: "Bad request", 404: "Not found", 405: "Method not allowed", 406: "Not acceptable", 413: "Too large",
-           415: "Unsupported media type", 416: "Range not satisfiable", 422: "Invalid input", 429: "Too many jobs",
-           500: "Internal server error", 501: "Not implemented", 503: "Service unavailable"}
+_TITLES = {400: "Bad request", 403: "Forbidden", 404: "Not found", 405: "Method not allowed", 406: "Not acceptable",
+           413: "Too large", 415: "Unsupported media type", 416: "Range not satisfiable", 422: "Invalid input",
+           429: "Too many jobs", 500: "Internal server error", 501: "Not implemented", 503: "Service unavailable"}
 
 
 def _type_uri(name: ProblemType | None) -> str:

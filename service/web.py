@@ -31,6 +31,7 @@ _FILES = {
     "plot1d.js": _JS,
     "explorer.js": _JS,
     "app.js": _JS,
+    "sign-in.js": _JS,  # the sign-out button (issue 23)
     "style.css": "text/css; charset=utf-8",
 }
 

@@ -8,12 +8,15 @@ from dataclasses import dataclass, field
 from fastapi import Request
 from starlette.concurrency import run_in_threadpool
 
+from service.access import can_manage, can_read, current_user
 from service.config import Settings
 from service.executor import Executor
 from service.job_events import JobEvents
 from service.ledger import Job, Ledger
 from service.problems import Problem
 from service.schemas import Link, StatusInfo
+from service.sessions import Sessions
+from service.users import Directory
 from worker.status import TERMINAL
 
 __all__ = ["State", "state", "get_job", "status_info", "href", "wait_for_end"]
@@ -25,6 +28,9 @@ class State:
     ledger: Ledger
     executor: Executor
     events: JobEvents = field(default_factory=JobEvents)
+    #: who a token is (:mod:`service.users`), and the web page's sessions (:mod:`service.sessions`)
+    directory: Directory | None = None
+    sessions: Sessions = field(default_factory=lambda: Sessions(3600))
 
 
 def state(request: Request) -> State:
@@ -36,10 +42,17 @@ def href(request: Request, path: str) -> str:
     return str(request.base_url).rstrip("/") + "/" + path.lstrip("/")
 
 
-def get_job(request: Request, job_id: str) -> Job:
-    job = state(request).ledger.get(job_id) if _plausible(job_id) else None
-    if job is None:
+def get_job(request: Request, job_id: str, *, manage: bool = False) -> Job:
+    """The job ``job_id`` if the request's user may read it (``manage``: share or dismiss it too,
+    else 403); a job they may not read is 404, as one that is not there (:mod:`service.access`)."""
+    st = state(request)
+    job = st.ledger.get(job_id) if _plausible(job_id) else None
+    user = current_user(request)
+    if job is None or not can_read(user, job, st.settings):
         raise Problem(404, f"no job with id {job_id!r}", type="no-such-job", field="jobID")
+    if manage and not can_manage(user, job):
+        raise Problem(403, f"job {job_id} is {job.owner}'s: only its owner or an admin may change it",
+                      type="forbidden", field="jobID")
     return job
 
 
@@ -95,4 +108,5 @@ def status_info(request: Request, job: Job) -> StatusInfo:
         created=job.created, started=job.started, finished=job.finished, updated=job.updated,
         chunks=job.n_chunks, chunksDone=min(job.chunks_done, job.n_chunks), servedFrom=job.served_from,
         level=job.levels if job.levels and job.status == "successful" else job.level, levels=job.levels, links=links,
+        owner=job.owner, shared=job.shared,
     )
