@@ -126,7 +126,7 @@ def run(url: str, kind: str, body: dict) -> dict:
     r = post(url, kind, body)
     assert r.status_code == 201, r.text
     info = wait_job(url, r.json()["jobID"], timeout=120)
-    assert info["status"] == "successful", info
+    assert info["status"] == "successful", (kind, info.get("message"), info)
     return info
 
 

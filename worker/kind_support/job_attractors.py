@@ -490,6 +490,9 @@ def _integrity(spec, ids, rep, n_max) -> dict[str, Any]:
     names = list(spec.axes)
     lab = ids if names == ["x0", "v0"] else ids.T
     x, v = (np.asarray(spec.axes[k], dtype=np.float64) for k in ("x0", "v0"))
+    if min(x.size, v.size) < 2:  # no grid step: no disc can be measured
+        return {"attractor_lim": np.full(n_max, np.nan), "attractor_integrity_factor": np.full(n_max, np.nan),
+                "integrity_resolution": math.nan}
     m = rk.integrity_measures(lab, x, v, list(range(len(rep))), list(rep))
     out = {}
     for key, name in (("lim", "attractor_lim"), ("integrity_factor", "attractor_integrity_factor")):
@@ -511,7 +514,8 @@ def _metrics(spec, ids, twins, checked) -> dict[str, Any]:
         out["basin_entropy"] = out["boundary_basin_entropy"] = math.nan
     ks = separations(spec)
     x = [np.asarray(v, dtype=np.float64) for v in spec.axes.values()]
-    spacing = tuple((a[-1] - a[0]) / (a.size - 1) for a in x)
+    # an axis of one point has no step, and the grid then no pairs (ks is empty): 1.0 stands in
+    spacing = tuple((a[-1] - a[0]) / (a.size - 1) if a.size > 1 else 1.0 for a in x)
     j = _offset_twin(spec)
     with_twins = bool(twins) and j is not None
     u = rk.grid_uncertainty_exponent(ids, spacing, ks, twin_differ=(twins[j] != ids) if with_twins else None,

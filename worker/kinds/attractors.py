@@ -323,7 +323,7 @@ def integrity(ids: np.ndarray, ax: np.ndarray, av: np.ndarray, present: np.ndarr
     n_val, M = ax.shape[:2]
     out = {"attractor_lim": np.full((n_val, M), np.nan), "attractor_integrity_factor": np.full((n_val, M), np.nan),
            "integrity_resolution": np.float64(np.nan)}
-    if grid is None:
+    if grid is None or min(grid[0].size, grid[1].size) < 2:  # random points, or a grid without a step
         return out
     x, v = grid
     S = present.shape[1]
