@@ -69,10 +69,11 @@ requestAnimationFrame(() => setTimeout(() => done({handler, painted: performance
   index: readout.dataset.index, values}), 0));
 """
 
-#: One click: press on the canvas, release on the window (MapView's click); the time to the orbit drawn.
-CLICK = CLIENT_OF + """
-const [px, py, done] = arguments;
-const [x, y] = client(px, py);
+#: One click at client pixel (x, y): press on the canvas, release on the window (MapView's click);
+#: the time from the release to the orbit drawn.
+CLICK = """
+const [x, y, done] = arguments;
+const cv = ex.view.canvas;
 const before = document.querySelector('#orbit') && document.querySelector('#orbit').dataset.job;
 const opts = {clientX: x, clientY: y, bubbles: true, button: 0};
 cv.dispatchEvent(new MouseEvent('mousedown', opts));
@@ -81,6 +82,7 @@ window.dispatchEvent(new MouseEvent('mouseup', opts));
 const poll = () => {
   const o = document.querySelector('#orbit'), s = document.querySelector('#point-status');
   if (s && s.classList.contains('error')) return done({error: s.textContent});
+  if (performance.now() - t0 > 60000) return done({error: `no orbit within 60 s; status: ${s ? s.textContent : "none"}`});
   if (o && o.dataset.job && o.dataset.job !== before && o.dataset.strobeV)
     return requestAnimationFrame(() => setTimeout(() => done({ms: performance.now() - t0, job: o.dataset.job,
       index: document.querySelector('#readout').dataset.index}), 0));
@@ -125,34 +127,42 @@ def open_map(driver, url: str, job: str) -> dict:
 def hover_pixels(area: dict, count: int, seed: int = 1) -> list[tuple[float, float]]:
     """``count`` canvas pixels spread over the plot area (not on a cell's edge: a pixel's centre)."""
     rng = np.random.default_rng(seed)
-    xs = area["left"] + rng.integers(0, int(area["width"]), count) + 0.5
-    ys = area["top"] + rng.integers(0, int(area["height"]), count) + 0.5
+    # a pixel in from the edges: the pointer's whole client pixel may lie up to a pixel before it
+    xs = area["left"] + rng.integers(1, int(area["width"]) - 1, count) + 0.5
+    ys = area["top"] + rng.integers(1, int(area["height"]) - 1, count) + 0.5
     return list(zip(xs.tolist(), ys.tolist()))
 
 
-def cell_of(area: dict, n: tuple[int, int], px: float, py: float) -> tuple[int, int]:
-    """The cell (i, j) under canvas pixel (px, py): the cells tile the plot area, j upwards."""
-    i = int((px - area["left"]) / area["width"] * n[0])
-    j = int((1 - (py - area["top"]) / area["height"]) * n[1])
-    return min(n[0] - 1, i), min(n[1] - 1, j)
+def cell_of(area: dict, n: tuple[int, int], px: float, py: float) -> tuple[int, int] | None:
+    """The cell (i, j) under canvas pixel (px, py): the cells tile the plot area, j upwards;
+    None outside it."""
+    u, w = (px - area["left"]) / area["width"], 1 - (py - area["top"]) / area["height"]
+    if not (0 <= u < 1 and 0 < w <= 1):
+        return None
+    return min(n[0] - 1, int(u * n[0])), min(n[1] - 1, int(w * n[1]))
 
 
 def same(shown: str, expected: float) -> bool:
     return shown == "NaN" if np.isnan(expected) else float(shown) == expected
 
 
+def pointer(driver, px: float, py: float) -> tuple[tuple[int, int], tuple[float, float]]:
+    """The whole client pixel a real pointer over canvas pixel (px, py) reports (MouseEvent
+    coordinates are integers), and the canvas position that client pixel is at."""
+    x, y = driver.execute_script(CLIENT_OF + "return client(arguments[0], arguments[1]).map(Math.floor)", px, py)
+    cx, cy = driver.execute_script(
+        CLIENT_OF + "return [(arguments[0] - r.left - cv.clientLeft) * cv.width / cv.clientWidth,"
+                    "(arguments[1] - r.top - cv.clientTop) * cv.height / cv.clientHeight]", x, y)
+    return (x, y), (cx, cy)
+
+
 def measure_hovers(driver, ds: xr.Dataset, geometry: dict, count: int) -> list[dict]:
     area, n = geometry["area"], (geometry["nx"], geometry["ny"])
     out = []
     for px, py in hover_pixels(area, count):
-        x, y = driver.execute_script(CLIENT_OF + "return client(arguments[0], arguments[1])", px, py)
-        # integer client coordinates, as a real pointer gives: the cell is the one that pixel falls in
-        x, y = int(x), int(y)
-        cx, cy = driver.execute_script(
-            CLIENT_OF + "return [(arguments[0] - r.left - cv.clientLeft) * cv.width / cv.clientWidth,"
-                        "(arguments[1] - r.top - cv.clientTop) * cv.height / cv.clientHeight]", x, y)
+        (x, y), (cx, cy) = pointer(driver, px, py)
         r = driver.execute_async_script(HOVER, x, y)
-        i, j = cell_of(area, n, cx, cy)
+        i, j = cell_of(area, n, cx, cy)  # inside: the pixels are a pixel in from the edges
         if r["index"] != f"{i},{j}":
             raise AssertionError(f"pointer at canvas ({cx}, {cy}): the readout shows cell {r['index']}, not {i},{j}")
         for name in ("lle", "regime", "escape_time"):
@@ -163,19 +173,33 @@ def measure_hovers(driver, ds: xr.Dataset, geometry: dict, count: int) -> list[d
     return out
 
 
-def bounded_cells(ds: xr.Dataset, count: int) -> list[tuple[int, int]]:
-    """``count`` cells, spread over the map, whose orbit the map found bounded (escape time NaN)."""
-    ok = np.argwhere(np.isnan(ds["escape_time"].values) & (ds["regime"].values > 0))
-    if len(ok) < count:
-        raise AssertionError(f"only {len(ok)} bounded cells in the map")
-    return [tuple(int(v) for v in ok[k]) for k in np.linspace(0, len(ok) - 1, count + 2)[1:-1].astype(int)]
+def bounded(ds: xr.Dataset) -> np.ndarray:
+    """Where the map found the orbit bounded (escape time NaN at a known point)."""
+    return np.isnan(ds["escape_time"].values) & (ds["regime"].values > 0)
 
 
-def measure_clicks(driver, client: httpx.Client, cells: list[tuple[int, int]]) -> list[dict]:
+def click_targets(driver, ds: xr.Dataset, geometry: dict, count: int) -> list[tuple[tuple[int, int], tuple[int, int]]]:
+    """``count`` (client pixel, cell) pairs spread over the map, each cell one whose orbit the
+    map found bounded: the cell is the one the pointer's whole pixel falls in."""
+    area, n = geometry["area"], (geometry["nx"], geometry["ny"])
+    ok = bounded(ds)
+    cells = np.argwhere(ok)
     out = []
-    for i, j in cells:
-        c = driver.execute_script("return ex.view.cellCentre(arguments[0], arguments[1])", i, j)
-        r = driver.execute_async_script(CLICK, c["x"], c["y"])
+    for k in np.linspace(0, len(cells) - 1, 4 * count).astype(int):
+        c = driver.execute_script("return ex.view.cellCentre(arguments[0], arguments[1])", *map(int, cells[k]))
+        xy, (cx, cy) = pointer(driver, c["x"], c["y"])
+        cell = cell_of(area, n, cx, cy)
+        if cell is not None and ok[cell] and cell not in [t[1] for t in out]:
+            out.append((xy, cell))
+    if len(out) < count:
+        raise AssertionError(f"only {len(out)} bounded cells to click")
+    return out[:: max(1, len(out) // count)][:count]
+
+
+def measure_clicks(driver, client: httpx.Client, targets) -> list[dict]:
+    out = []
+    for (x, y), (i, j) in targets:
+        r = driver.execute_async_script(CLICK, x, y)
         if "error" in r:
             raise AssertionError(f"click on {i},{j}: {r['error']}")
         if r["index"] != f"{i},{j}":
@@ -211,7 +235,7 @@ def main(argv=None) -> dict:
             geometry = open_map(driver, srv.url, job)
             page_s = time.perf_counter() - t0
             hovers = measure_hovers(driver, ds, geometry, args.hovers)
-            clicks = measure_clicks(driver, c, bounded_cells(ds, args.clicks))
+            clicks = measure_clicks(driver, c, click_targets(driver, ds, geometry, args.clicks))
         finally:
             driver.quit()
             shutil.rmtree(profile, ignore_errors=True)
