@@ -8,6 +8,9 @@ and chromedriver), on a live service.
   initial condition (computed here), "follow this orbit" creates a continuation job seeded from
   that point and draws it over the map, a drag creates a job on the dragged window, and the
   page's URL reopens the same view;
+* the readout says an escape time of NaN at a computed point is "none (bounded ...)";
+* a progressive refined map shows its first level while the job runs (its later tasks held back,
+  tests/hold_chunks.py), the pointer reading that level's points, then the finished map;
 * every kind listed by ``GET /processes``: one finished job's page draws an interactive figure;
 * no console error anywhere (the browser's log, level SEVERE).
 
@@ -35,7 +38,11 @@ from selenium.webdriver.common.by import By
 from selenium.webdriver.support.ui import WebDriverWait
 
 import rayduff_kernels as rk
-from conftest import REPO, run_job, starts, wait_job
+import damping_map as M
+from conftest import REPO, run_job, starts, submit, wait_job
+from hold_chunks import server_env
+from worker.planning import plan
+from worker.spec import ScanSpec
 from worker.kinds.trajectory import Trajectory
 
 CHROMIUM = shutil.which("chromium") or ("/usr/bin/chromium" if os.path.exists("/usr/bin/chromium") else None)
@@ -188,6 +195,8 @@ def _check_readout(ds, shown, i, j):
         got, text = shown[name]
         if math.isnan(expected):
             assert got in ("missing", "NaN"), (name, got)
+            if name == "escape_time":  # every point of a finished map is known: NaN there is "bounded"
+                assert text.startswith("none (bounded"), text
         else:
             assert float(got) == expected, (name, got, expected)
         meanings = var.attrs.get("flag_meanings")
@@ -203,7 +212,11 @@ def test_hover_reads_the_datasets_values(live_server, maps, browser, artifacts, 
     ds = _dataset(live_server, job).load()
     canvas = _open_map(browser, live_server, job)
     n0, n1 = ds["regime"].shape
-    for i, j in ((0, 0), (n0 - 1, n1 // 2), (n0 // 3, n1 - 1)):
+    cells = [(0, 0), (n0 - 1, n1 // 2), (n0 // 3, n1 - 1)]
+    escape = ds["escape_time"].values
+    if kind == "lyapunov":  # one point whose orbit stayed bounded and one that escaped, whichever the three are
+        cells += [tuple(int(v) for v in np.argwhere(np.isnan(escape))[0]), tuple(int(v) for v in np.argwhere(~np.isnan(escape))[0])]
+    for i, j in cells:
         _at_cell(browser, canvas, i, j).perform()
         _wait(browser, f"return document.querySelector('#readout').dataset.index === '{i},{j}'", 10, f"the readout of {i},{j}")
         _check_readout(ds, _readout(browser), i, j)
@@ -298,6 +311,48 @@ def test_click_drag_follow_and_the_url(live_server, maps, browser, artifacts):
     assert abs(axes["x0"]["start"] - x0[a[0]]) <= tol_x and abs(axes["x0"]["stop"] - x0[b[0]]) <= tol_x
     assert abs(axes["v0"]["start"] - v0[a[1]]) <= tol_v and abs(axes["v0"]["stop"] - v0[b[1]]) <= tol_v
     browser.save_screenshot(str(artifacts / "explorer-basin-drag.png"))
+    assert not _errors(browser)
+
+
+#: A refined map of 17 x 17 points in 2 levels (tests/damping_map.py): level 1 is every other point of each axis.
+REFINED_N = 17
+REFINED_LEVEL1 = list(range(0, REFINED_N, 2))
+
+
+def test_a_refined_map_shows_its_first_level_while_it_runs(server_factory, browser, artifacts, tmp_path):
+    """Level 1 drawn (with its values under the pointer) while the job runs, its later tasks held
+    back (tests/hold_chunks.py); then, released, the finished map at its full resolution."""
+    inputs = M.inputs(REFINED_N, 2, chunk_points=100, refine_lle_tol=10.0)
+    later = [t for level in plan(ScanSpec.parse("lyapunov", inputs)).levels[1:] for t in level]
+    release, log = tmp_path / "release", tmp_path / "held.log"
+    url = server_factory(env=server_env(later, release, log)).url
+    try:
+        job = submit(url, "lyapunov", inputs)
+        browser.get(f"{url}/#/jobs/{job}")
+        _wait(browser, "const p = document.querySelector('#map-level'); return p && p.dataset.level === '1' && "
+                       "document.querySelector('#explorer').dataset.ready === 'true'", 240, "level 1 drawn")
+        info = httpx.get(f"{url}/jobs/{job}", timeout=30).json()
+        assert info["status"] == "running" and info["level"] == 1 and info["levels"] == 2, info
+        assert browser.execute_script("return [ex.view.nx, ex.view.ny]") == [len(REFINED_LEVEL1)] * 2
+        assert "level 1 of 2" in browser.find_element(By.ID, "map-level").text
+        # the pointer reads level 1's points: the store's values at every other index
+        ds = _dataset(url, job).load()
+        canvas = browser.find_element(By.ID, "map")
+        i, j = 2, 5
+        _at_cell(browser, canvas, i, j).perform()
+        _wait(browser, f"return document.querySelector('#readout').dataset.index === '{i},{j}'", 10, "the readout")
+        shown = _readout(browser)
+        at = (REFINED_LEVEL1[i], REFINED_LEVEL1[j])
+        assert float(shown["mu"][0]) == float(ds["mu"].values[at[0]]) and float(shown["k1"][0]) == float(ds["k1"].values[at[1]])
+        assert float(shown["lle"][0]) == float(ds["lle"].values[at]), (shown["lle"], at)
+        browser.save_screenshot(str(artifacts / "explorer-refined-level1.png"))
+    finally:
+        release.write_text("go\n")
+    assert wait_job(url, job, timeout=240)["status"] == "successful"
+    _wait(browser, "const p = document.querySelector('#map-level'); return p && p.dataset.level === '' && "
+                   f"ex.view && ex.view.nx === {REFINED_N}", 60, "the finished map drawn")
+    assert browser.execute_script("return ex.view.ny") == REFINED_N
+    browser.save_screenshot(str(artifacts / "explorer-refined-final.png"))
     assert not _errors(browser)
 
 

@@ -177,6 +177,13 @@ function row(name, value, text, extra) {
   return el("tr", { "data-name": name, "data-value": value, ...(extra || {}) }, el("th", { text: name }), el("td", { text }));
 }
 
+// Whether point k of the map is computed or inferred (a running map's other points read as their
+// fill value): its regime, an integer variable, is then not the reserved fill value.
+function pointKnown(k) {
+  const r = ex.arrays.regime;
+  return !!r && !isFill(ex.manifest.variables.regime, r.values[k]);
+}
+
 // Every value of the dataset at (i, j): the point's fields, then each variable over the grid.
 function readout(i, j) {
   const m = ex.manifest, k = flat(i, j);
@@ -191,7 +198,12 @@ function readout(i, j) {
   for (const [n, entry] of Object.entries(m.variables)) {
     if (entry.dims.join(",") !== ex.grid.dims.join(",") || !ex.arrays[n]) continue;
     const v = ex.arrays[n].values[k];
-    if (Number.isNaN(v)) { rows.push(row(n, "NaN", `NaN (${entry.attrs.long_name || "missing"})`, { "data-missing": "true" })); continue; }
+    if (Number.isNaN(v)) {
+      // a NaN escape time at a computed point is a finding (the orbit stayed bounded), not a gap
+      if (n === "escape_time" && pointKnown(k)) rows.push(row(n, "NaN", "none (bounded: the orbit did not escape)", { "data-bounded": "true" }));
+      else rows.push(row(n, "NaN", `NaN (${entry.attrs.long_name || "missing"})`, { "data-missing": "true" }));
+      continue;
+    }
     if (isFill(entry, v)) { rows.push(row(n, "missing", "missing (not computed yet)", { "data-missing": "true" })); continue; }
     let text = String(v);
     const meaning = flagMeaning(entry, v);
