@@ -24,10 +24,12 @@ Measured on this project's shared 2-core machine (other engineers' tests running
 3.04 s; NetCDF fetch (482 kB, 19200 samples per array) median 0.25-0.52 s, max 0.56-0.92 s;
 zarr fetch of x and v median 0.06-0.11 s, max 0.07-0.16 s. In the third run (the only one
 that printed every round) the max was the first timed round: 3.04 s, then 0.74-1.33 s. The
-likely cause, not yet checked: the one untimed round warms one worker only, and the other
-worker's first trajectory still compiles its dense-output kernel (worker/warmup.py may not
-compile it at start). Apart from that round, answer + zarr fetch stayed under the 1.5 s target
-in that run (at most 1.49 s).
+cause, since checked: not the kernel (each worker's warm-up compiles the dense trajectory, and the
+first task's compute took 0.1 s like the others) but the first task's import of worker.tasks on
+each worker (0.6-0.9 s measured), which worker/warmup.py now does as its last stage. Measured
+after that, on a fresh warm service, six of this request in a row (an ad-hoc script, no untimed
+round, before and after the change): the first answer 0.38 s,
+the second worker's first 0.24 s, the rest 0.21-0.27 s (before: 2.1-2.3 s, then 0.93-0.97 s).
 """
 
 from __future__ import annotations

@@ -96,7 +96,7 @@ def test_a_fresh_server_answers_while_its_kernels_compile(server_factory, tmp_pa
     assert any(s["finished"][0]["compiled"] for s in h["warmup"].values()), h
 
     log = server.log_text()
-    assert re.search(r"kernels tcp://\S+: stage 1 of 3: adaptive runner", log), log[-3000:]
+    assert re.search(rf"kernels tcp://\S+: stage 1 of {len(STAGES)}: adaptive runner", log), log[-3000:]
     assert re.search(r"kernels tcp://\S+: adaptive runner compiled in [\d.]+ s", log), log[-3000:]
     assert "kernels ready on 2 workers" in log, log[-3000:]
     print(f"/health after {health_s:.1f} s with an empty numba cache")

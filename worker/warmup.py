@@ -1,5 +1,6 @@
 """Kernel warm-up of one worker process: every runner compiled (or loaded from numba's cache) in
-named stages, in a background thread, with a state anyone can read meanwhile.
+named stages, in a background thread, with a state anyone can read meanwhile; the last stage
+imports the code a task runs (worker.tasks), so that a ready worker's first task pays neither.
 
 A fresh checkout has no compiled kernels: numba compiles each runner at its first call, tens of
 seconds each on a small machine. DESIGN CHOICE: the warm-up runs beside the worker, not before
@@ -17,6 +18,7 @@ kernel raises it again, where it is reported against the job).
 
 from __future__ import annotations
 
+import importlib
 import threading
 import time
 from dataclasses import dataclass, field
@@ -50,11 +52,21 @@ def _trajectory() -> None:
     rk.trajectory(_ONE, periods=1, points_per_period=4)
 
 
+def _task_code() -> None:
+    # a worker imports the module of the function a task names (worker.tasks: the store, zarr,
+    # xarray, every kind) when its first task arrives: measured 0.6-0.9 s on the shared 2-core
+    # machine, which a warm worker's first click-to-orbit paid on top of a 0.1 s trajectory
+    # (benchmarks/explore_latency.py's first-round outlier). Imported here (not at the top:
+    # worker.tasks imports this module) it is in place before the worker reads as ready.
+    importlib.import_module("worker.tasks")
+
+
 #: (name, call) of each stage, in the order they run.
 STAGES: tuple[tuple[str, Callable[[], None]], ...] = (
     ("adaptive runner", _adaptive),
     ("fixed-window runner", _fixed),
     ("dense trajectory", _trajectory),
+    ("task code", _task_code),
 )
 
 #: The modules whose cached dispatchers count a stage as compiled or loaded.
