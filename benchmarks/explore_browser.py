@@ -23,6 +23,12 @@ It prints one JSON line: the figures (median and max), the targets, the map's op
 machine's load averages and core count before and after.
 
     PYTHONPATH=. python benchmarks/explore_browser.py [--size 512] [--hovers 50] [--clicks 5] [--workers 2]
+
+Measured on this project's shared 2-core machine (2 workers, niced; load averages 2.9-3.6),
+512 x 512: hover handler median 0.7 ms, max 6.3 ms; painted median 11.8 ms, max 27.1 ms (50
+pixels); click to orbit drawn median 0.40 s, max 0.50 s, the first click 0.39 s (5 clicks).
+Before worker/warmup.py imported the task code, a run (load 2.6-5.2) had its first click at
+1.11 s, the others 0.29-0.56 s. The map computed in about 20 s; the page opened in 6-8 s.
 """
 
 from __future__ import annotations
