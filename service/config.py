@@ -19,7 +19,8 @@ from pathlib import Path
 from typing import Any, Mapping, get_args
 
 from annotated_types import Ge, Le
-from pydantic import Field, SecretStr, ValidationError, ValidationInfo, field_validator
+from dask.utils import parse_timedelta
+from pydantic import Field, SecretStr, ValidationError, ValidationInfo, field_validator, model_validator
 from pydantic.fields import FieldInfo
 from pydantic_settings import BaseSettings, EnvSettingsSource, SettingsConfigDict
 from pydantic_settings.sources.utils import parse_env_vars
@@ -27,6 +28,9 @@ from pydantic_settings.sources.utils import parse_env_vars
 __all__ = ["Settings", "SettingsError", "ENV_PREFIX"]
 
 ENV_PREFIX = "RAYDUFF_"
+
+#: The clusters the service starts itself (``--cluster``); any other value is a scheduler address.
+CLUSTER_KINDS = ("local", "slurm", "pbs", "kubernetes")
 
 
 class SettingsError(ValueError):
@@ -47,8 +51,23 @@ class Settings(BaseSettings):
     store_root: str | None = Field(None, description="where job stores go: a path or fsspec URL (default DATA_DIR/jobs)")
     host: str = Field("127.0.0.1", description="interface the API binds to")
     port: int = Field(8000, ge=0, le=65535, description="API port")
-    scheduler: str | None = Field(None, description="address of an existing dask scheduler (tcp://HOST:8786); default: "
-                                                    "an embedded LocalCluster")
+    scheduler: str | None = Field(None, description="address of an existing dask scheduler (tcp://HOST:8786); "
+                                                    "an alias of --cluster ADDRESS")
+    cluster: str = Field("local", description=(
+        "where the dask workers come from (service/clusters.py, docs/clusters.md): local (an embedded "
+        "LocalCluster), a scheduler address (tcp://HOST:8786), slurm or pbs (dask-jobqueue, extra rayduff[hpc]), "
+        "kubernetes (dask-kubernetes' operator, extra rayduff[kubernetes]); each but local is configured by "
+        "its library's own dask config (jobqueue.slurm, jobqueue.pbs, kubernetes)"))
+    adapt_minimum: int | None = Field(None, ge=0, description=(
+        "fewest workers of an adaptive cluster (local, slurm, pbs, kubernetes): with ADAPT_MAXIMUM the "
+        "cluster grows with the queued work and shrinks when idle (dask's adapt); not set: 0"))
+    adapt_maximum: int | None = Field(None, ge=1, description=(
+        "most workers of an adaptive cluster; not set: a fixed cluster (local: WORKERS processes)"))
+    worker_lifetime: str | None = Field(None, description=(
+        "a started worker ends gracefully after this long (dask's --lifetime: 55m, 1h), its tasks "
+        "moved to others: set it below a batch system's walltime; local workers are restarted"))
+    worker_lifetime_stagger: str | None = Field(None, description=(
+        "random spread of WORKER_LIFETIME (dask's --lifetime-stagger: 5m), so workers do not all end at once"))
     workers: int = Field(2, ge=1, description="worker processes of the embedded LocalCluster")
     threads_per_worker: int = Field(1, ge=1, description="threads per embedded worker process")
     worker_nice: int = Field(10, ge=0, le=19, description=(
@@ -98,6 +117,40 @@ class Settings(BaseSettings):
         "are loopback, private, link-local, multicast or reserved (refused otherwise)"))
     reference_timeout: int = Field(10, ge=1, le=300, description=(
         "seconds a reference's fetch may take in total: resolving, connecting and reading together"))
+
+    @field_validator("cluster")
+    @classmethod
+    def _cluster(cls, value: str) -> str:
+        value = value.strip()
+        if value.lower() in CLUSTER_KINDS:
+            return value.lower()
+        if "://" not in value and ":" not in value:
+            raise ValueError(f"must be one of {', '.join(CLUSTER_KINDS)} or a scheduler address "
+                             f"(tcp://HOST:PORT), got {value!r}")
+        return value
+
+    @field_validator("worker_lifetime", "worker_lifetime_stagger")
+    @classmethod
+    def _duration(cls, value: str | None) -> str | None:
+        if value is not None:
+            try:
+                parse_timedelta(value)
+            except (ValueError, KeyError, TypeError):
+                raise ValueError(f"must be a duration such as 55m, 1h or 30s, got {value!r}") from None
+        return value
+
+    @model_validator(mode="after")
+    def _together(self) -> "Settings":
+        if self.scheduler and self.cluster != "local" and self.cluster != self.scheduler:
+            raise ValueError(f"scheduler {self.scheduler!r} and cluster {self.cluster!r} disagree: give one of them")
+        if self.adapt_minimum is not None and self.adapt_maximum is None:
+            raise ValueError("adapt_minimum needs adapt_maximum")
+        if self.adapt_maximum is not None and (self.adapt_minimum or 0) > self.adapt_maximum:
+            raise ValueError(f"adapt_minimum {self.adapt_minimum} is above adapt_maximum {self.adapt_maximum}")
+        if self.adapt_maximum is not None and self.cluster_address:
+            raise ValueError("adapt_minimum/adapt_maximum: a cluster at a scheduler address is scaled by "
+                             "whoever starts its workers, not by the service")
+        return self
 
     @field_validator("root_path")
     @classmethod
@@ -173,6 +226,14 @@ class Settings(BaseSettings):
         return (init_settings,)
 
     # ------------------------------------------------------------------ derived
+    @property
+    def cluster_address(self) -> str | None:
+        """The scheduler address the service connects to (``--cluster ADDRESS`` or its alias
+        ``--scheduler``); None where the service starts its cluster itself."""
+        if self.scheduler:
+            return self.scheduler
+        return None if self.cluster in CLUSTER_KINDS else self.cluster
+
     @property
     def ledger_path(self) -> Path:
         return Path(self.data_dir) / "ledger.sqlite"
@@ -275,6 +336,9 @@ def _problems(cls: type[Settings], exc: ValidationError, env_raw: Mapping[str, s
     out: dict[str, str] = {}
     seen: set[str] = set()
     for err in exc.errors():
+        if not err["loc"]:  # a rule across settings (_together): its message names them
+            out["settings"] = str(err["ctx"]["error"])
+            continue
         name = str(err["loc"][0])
         if name in seen:  # one reason a setting: pydantic may list several for a union
             continue

@@ -1,7 +1,9 @@
 """The dask side of the service: one task per chunk, completions into the ledger, resume.
 
-:class:`Executor` owns a ``distributed.Client``: to an embedded ``LocalCluster``
-(``settings.workers`` processes, loopback only) or to ``settings.scheduler``. One control
+:class:`Executor` owns a ``distributed.Client``: to the cluster ``settings.cluster`` names
+(:mod:`service.clusters`: an embedded ``LocalCluster`` of ``settings.workers`` processes on
+loopback by default, dask-jobqueue's or dask-kubernetes', adaptive where asked) or to a scheduler
+address; it publishes the service's code hash on the scheduler (:mod:`service.code_check`). One control
 thread does everything that changes a job's execution, in order, from a queue of events:
 
 * ``start``: write the job's template (metadata only) unless it is there, reconcile chunk
@@ -34,8 +36,9 @@ import time
 import traceback
 from typing import Any
 
+from service.clusters import adapt, start_cluster
+from service.code_check import publish as publish_code_hash
 from service.config import Settings
-from service.dask_settings import apply_embedded_defaults
 from service.kernel_warmup import WarmupWatch
 from service.ledger import Ledger
 from service.levels import LevelCounter
@@ -101,20 +104,19 @@ class Executor:
     # ------------------------------------------------------------------ lifecycle
     def start(self) -> None:
         """Connect to (or start) the cluster, start the control thread, resume active jobs."""
-        from distributed import Client, LocalCluster
+        from distributed import Client
 
         s = self.settings
-        if s.scheduler:
-            log.info("connecting to dask scheduler %s", s.scheduler)
-            self.client = Client(s.scheduler, timeout="60s", set_as_default=False)
+        address = s.cluster_address
+        if address:
+            log.info("connecting to dask scheduler %s", address)
+            self.client = Client(address, timeout="60s", set_as_default=False)
         else:
-            log.info("starting a LocalCluster of %d worker processes", s.workers)
-            apply_embedded_defaults()
-            self.cluster = LocalCluster(
-                n_workers=s.workers, threads_per_worker=s.threads_per_worker, processes=True,
-                host="127.0.0.1", dashboard_address=None, silence_logs=logging.WARNING,
-            )
+            self.cluster = start_cluster(s)
             self.client = Client(self.cluster, set_as_default=False)
+            adapt(self.cluster, s)
+        # before any task: a `rayduff worker` joining later compares its code with this one's
+        publish_code_hash(self.client)
         if s.worker_nice > 0:  # first, so the warm-up already runs at the lower priority
             try:
                 self.client.register_plugin(LowerPriority(s.worker_nice))

@@ -137,8 +137,9 @@ class ServerProcess:
     """``rayduff serve`` in its own process group (so cleanup reaches its worker processes)."""
 
     def __init__(self, data_dir: Path | str, *, port: int | None = None, workers: int = 2,
-                 args: list[str] | None = None, env: dict[str, str] | None = None):
+                 args: list[str] | None = None, env: dict[str, str] | None = None, up=(200,)):
         self.data_dir = Path(data_dir)
+        self.up = tuple(up)  # the /health statuses that mean started (503: up, no worker yet)
         self.port = port or free_port()
         self.workers = workers
         self.args = list(args or [])
@@ -161,7 +162,7 @@ class ServerProcess:
                                      stdin=subprocess.DEVNULL, start_new_session=True)
         log.close()
         try:
-            wait_http(self.url + "/health", timeout=timeout, proc=self.proc)
+            wait_http(self.url + "/health", timeout=timeout, proc=self.proc, ok=self.up)
         except Exception:
             self.stop()
             raise RuntimeError(f"server did not start; its log:\n{self.log_text()[-4000:]}") from None

@@ -57,10 +57,10 @@ class LocalProcesses:
     def address(self) -> str:
         return f"tcp://127.0.0.1:{self.port}"
 
-    def _start(self, name: str, args: list[str]) -> subprocess.Popen:
+    def _start(self, name: str, args: list[str], module: str = "dask", env: dict[str, str] | None = None) -> subprocess.Popen:
         log = open(self.folder / f"{name}.log", "ab")
-        proc = subprocess.Popen([sys.executable, "-m", "dask", *args], cwd=REPO, stdout=log, stderr=subprocess.STDOUT,
-                                stdin=subprocess.DEVNULL, start_new_session=True, env={**os.environ})
+        proc = subprocess.Popen([sys.executable, "-m", module, *args], cwd=REPO, stdout=log, stderr=subprocess.STDOUT,
+                                stdin=subprocess.DEVNULL, start_new_session=True, env=env or {**os.environ})
         log.close()
         self.procs.append(proc)
         return proc
@@ -81,6 +81,13 @@ class LocalProcesses:
     def start_worker(self, name: str) -> subprocess.Popen:
         proc = self._start(name, ["worker", self.address, "--name", name, "--nthreads", "1", "--no-nanny",
                                   "--host", "127.0.0.1", "--no-dashboard", "--death-timeout", "120"])
+        self.workers[name] = proc
+        return proc
+
+    def start_rayduff_worker(self, name: str, env: dict[str, str]) -> subprocess.Popen:
+        """``rayduff worker`` joining this scheduler, in the process environment ``env`` (its own)."""
+        proc = self._start(name, ["worker", self.address, "--name", name, "--nthreads", "1", "--host", "127.0.0.1",
+                                  "--connect-timeout", "30s"], module="rayduff.cli", env=env)
         self.workers[name] = proc
         return proc
 

@@ -28,12 +28,14 @@ def run(args) -> int:
     import uvicorn
 
     from service.app import create_app
+    from service.clusters import require
     from service.config import Settings
 
     overrides = {name: getattr(args, name) for name in Settings.describe()}
     try:
         settings = Settings.from_env(**overrides)
-    except ValueError as exc:
+        require(settings)  # the chosen cluster's optional library (rayduff[hpc], rayduff[kubernetes])
+    except (ValueError, RuntimeError) as exc:
         # one line, no traceback, exit status 2 (a usage error): a container whose setting is
         # wrong says why once and stops, instead of restarting into the same traceback
         print(f"rayduff serve: {exc}", file=sys.stderr)

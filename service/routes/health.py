@@ -45,9 +45,11 @@ def health(request: Request):
     if kernels == "failed":
         detail.append("kernel warm-up failed: " + "; ".join(
             f"{w}: {s['error']}" for w, s in sorted(warmup.items()) if s["state"] == "failed"))
-    ok = ledger_ok and bool(workers) and st.executor.ready.is_set()
+    # an adaptive cluster with no minimum has no workers while no work is queued: by design, not degraded
+    idle_by_design = st.settings.adapt_maximum is not None and not st.settings.adapt_minimum and "dask" not in " ".join(detail)
+    ok = ledger_ok and (bool(workers) or idle_by_design) and st.executor.ready.is_set()
     if not workers:
-        detail.append("no dask workers")
+        detail.append("no dask workers" + (" (adaptive: started when work is queued)" if idle_by_design else ""))
     body = Health(
         status="ok" if ok else "degraded", version=VERSION, ledger="ok" if ledger_ok else "error",
         scheduler=st.executor.scheduler_address(), workers=len(workers), worker_addresses=sorted(workers),
