@@ -28,7 +28,8 @@ pytestmark = pytest.mark.timeout(300)
 #: What starting something looks like in the tests' source, by the marker it calls for.
 STARTERS = {
     "live": (r"\bServerProcess\(", r"\bLocalProcesses\(", r"\bLocalCluster\(", r"\bwait_http\(",
-             r"\bExecutor\([^\n]*\)\n[^\n]*\.start\(\)", r"\buvicorn\.(run|Server)\("),
+             r"\bExecutor\([^\n]*\)\n[^\n]*\.start\(\)", r"\buvicorn\.(run|Server)\(",
+             r"\bjobqueue_cluster\("),  # service/clusters.py: a dask-jobqueue cluster starts its scheduler
     "container": (r"\b(run|Popen|_ok)\(\[?[\"']docker",),
     "browser": (r"(?i)\bchromedriver\b",),
 }
