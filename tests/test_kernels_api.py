@@ -70,14 +70,16 @@ def test_trajectory_points_include_the_stroboscopic_samples():
 
 
 def test_a_new_process_finds_the_compiled_kernels_on_disk():
+    """A second process compiles nothing: every kernel it runs is loaded from numba's on-disk cache
+    (its dispatchers count no cache miss). Counted, not timed: the machine is shared."""
     code = (
-        "import time, json; import rayduff_kernels as rk; t = time.perf_counter(); "
+        "import json; import rayduff_kernels as rk; import worker.warmup as w; "
         "rk.simulate({'F': [0.1, 0.2]}, {'transient_periods': 1, 'periods': 4, 'samples': 2, 'check': 'all'}); "
-        "print(json.dumps(time.perf_counter() - t))"
+        "print(json.dumps(w._cache_misses()))"
     )
     subprocess.run([sys.executable, "-c", code], check=True, capture_output=True)  # fills the cache if empty
     out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True)
-    assert json.loads(out.stdout.strip().splitlines()[-1]) < 2.0
+    assert json.loads(out.stdout.strip().splitlines()[-1]) == 0
 
 
 def test_check_in_two_parts_equals_simulate():
