@@ -4,10 +4,11 @@
 
 (function () {
   // a request without credentials is refused (401) by a protected server; omit the cookie to ask
-  fetch("/", { method: "HEAD", credentials: "omit", cache: "no-store" }).then(r => {
-    if (r.status !== 401) return;
+  // (isProtected of api.js: one GET, asked once; HEAD / is not a route of the API)
+  isProtected().then(isProtectedServer => {
+    if (!isProtectedServer) return;
     const form = document.createElement("form");
-    form.method = "post"; form.action = "/sign-out"; form.id = "sign-out"; form.className = "sign-out";
+    form.method = "post"; form.action = at("/sign-out"); form.id = "sign-out"; form.className = "sign-out";
     const button = document.createElement("button");
     button.type = "submit"; button.id = "sign-out-submit"; button.textContent = "sign out";
     form.append(button);
