@@ -184,6 +184,7 @@ def _finished_job(request: Request, loc: tuple, job_id: Any):
     job = st.ledger.get(job_id) if isinstance(job_id, str) else None
     if job is not None and not can_read(current_user(request), job, st.settings):
         job = None  # another user's job, not shared: as if it were not there
+    if job is None:
         raise InputError(loc, f"no job with id {job_id!r}", code="not_found")
     if job.status != "successful":
         raise InputError(loc, f"job {job_id} is {job.status}, not successful: only a finished result can be used",
