@@ -112,7 +112,7 @@ def test_several_seeds_are_several_parallel_tasks(live_server, live_server_proce
 def test_seed_from_a_finished_bifurcation_jobs_periodic_point(live_server):
     """A bifurcation scan from (1, 0) at F = 0.2, 0.3 (period 1) and 0.5 (escapes): its point 1
     seeds a branch; the worker read that job's store, so the branch is the engine's from the
-    same samples. A point that escaped, one out of range, another kind's job, an unknown or a
+    same samples. A point that escaped, one out of range, a trajectory job, an unknown or a
     dismissed job are refused at submission, naming the field."""
     scan = run_job(live_server, "bifurcation", {
         "params": {**WELL, "x0": 1.0, "v0": 0.0}, "axes": {"F": {"values": [0.2, 0.3, 0.5]}},
@@ -130,8 +130,10 @@ def test_seed_from_a_finished_bifurcation_jobs_periodic_point(live_server):
     assert bifurcations_of(ds, 0) == [(p.kind, p.value) for p in ref.bifurcations]
     assert int(ds["seed_source"].values[0]) == 2 and np.isnan(ds["seed_value"].values[0])
 
-    lyap = run_job(live_server, "lyapunov", {"params": WELL, "axes": {"F": {"values": [0.2]}},
-                                             "options": {"transient_periods": 10, "periods": 10, "check": "none"}})
+    # a lyapunov map's point seeds a branch too (its orbit re-run with the map's options: issue 22),
+    # a trajectory job's does not: it has no regime and period per point
+    traj = run_job(live_server, "trajectory", {"params": WELL, "axes": {"F": {"values": [0.2]}},
+                                               "options": {"periods": 2, "points_per_period": 8}})
     gone = submit(live_server, "bifurcation", {"params": WELL, "axes": {"F": {"values": [0.25]}},
                                                "options": {"transient_periods": 10, "periods": 10, "fresh": True}})
     assert httpx.delete(f"{live_server}/jobs/{gone}").status_code == 200
@@ -140,7 +142,7 @@ def test_seed_from_a_finished_bifurcation_jobs_periodic_point(live_server):
     for seed, field, words in [
         ({"job": scan, "point": 2}, "point", "did not settle as periodic"),
         ({"job": scan, "point": 3}, "point", "has 3 points"),
-        ({"job": lyap, "point": 0}, "job", "without stroboscopic samples"),
+        ({"job": traj, "point": 0}, "job", "without regime and period per point"),
         ({"job": "0" * 32, "point": 0}, "job", "no job"),
         ({"job": gone, "point": 0}, "job", "dismissed"),
         ({"job": scan, "point": 0, "params": {"mu": 0.25}}, "point", "mu"),
