@@ -188,7 +188,8 @@ async def _remote(request: Request, store: JobStore, path: str, media_type: str,
         at = start
         while at < end:
             upto = min(at + BLOCK, end)
-            yield await run_in_threadpool(store.fs.cat_file, path, at, upto)
+            # keywords: s3fs takes version_id second (cat_file(path, version_id=None, start=None, end=None))
+            yield await run_in_threadpool(lambda: store.fs.cat_file(path, start=at, end=upto))
             at = upto
 
     return StreamingResponse(blocks(), status_code=status, headers=out, media_type=media_type)
