@@ -16,34 +16,19 @@ import tempfile
 
 import pytest
 
+from chromium import headless_chrome
 from conftest import starts
 from service.users import add_user
 
 pytestmark = [pytest.mark.timeout(400), pytest.mark.browser]
 
-CHROMIUM, CHROMEDRIVER = "/usr/bin/chromium", "/usr/bin/chromedriver"
 
 
 @pytest.fixture
 @starts("browser")
 def chromium(tmp_path):
-    if not (os.path.exists(CHROMIUM) and os.path.exists(CHROMEDRIVER)):
-        msg = "needs Debian's chromium and chromium-driver"
-        if os.environ.get("CI"):
-            pytest.fail(msg + " (CI is set: a failure, not a skip)")
-        pytest.skip(msg)
-    webdriver = pytest.importorskip("selenium.webdriver")
-    from selenium.webdriver.chrome.service import Service  # (selenium: a test extra)
-
     profile = tempfile.mkdtemp(prefix="rayduff-chromium-", dir=tmp_path)
-    options = webdriver.ChromeOptions()
-    options.binary_location = CHROMIUM
-    for arg in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--no-first-run",
-                "--disable-background-networking", "--disable-component-update", "--disable-sync",
-                "--window-size=1280,1000", f"--user-data-dir={profile}"):
-        options.add_argument(arg)
-    options.set_capability("goog:loggingPrefs", {"performance": "ALL"})
-    driver = webdriver.Chrome(service=Service(CHROMEDRIVER), options=options)
+    driver = headless_chrome(profile, window="1280,1000", logs={"performance": "ALL"})
     driver.profile = profile
     try:
         yield driver

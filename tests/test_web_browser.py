@@ -31,22 +31,19 @@ import httpx
 import numpy as np
 import pytest
 import xarray as xr
-from selenium import webdriver
-from selenium.webdriver.chrome.service import Service
 from selenium.webdriver.common.action_chains import ActionChains
 from selenium.webdriver.common.by import By
 from selenium.webdriver.support.ui import WebDriverWait
 
 import rayduff_kernels as rk
 import damping_map as M
+from chromium import headless_chrome
 from conftest import REPO, run_job, starts, submit, wait_job
 from hold_chunks import server_env
 from worker.planning import plan
 from worker.spec import ScanSpec
 from worker.kinds.trajectory import Trajectory
 
-CHROMIUM = shutil.which("chromium") or ("/usr/bin/chromium" if os.path.exists("/usr/bin/chromium") else None)
-CHROMEDRIVER = shutil.which("chromedriver") or ("/usr/bin/chromedriver" if os.path.exists("/usr/bin/chromedriver") else None)
 ARTIFACTS = REPO / "tests" / "artifacts"
 
 #: The double well of the attractor tests (two period-1 attractors at F = 0.1).
@@ -81,29 +78,11 @@ SMALL = {
 }
 
 
-def _require_browser():
-    if CHROMIUM and CHROMEDRIVER:
-        return
-    missing = ", ".join(n for n, p in (("chromium", CHROMIUM), ("chromedriver", CHROMEDRIVER)) if not p)
-    msg = f"browser test needs {missing} (Debian packages chromium and chromium-driver)"
-    if os.environ.get("CI"):
-        pytest.fail(msg + " — CI is set, so this is a failure, not a skip")
-    pytest.skip(msg)
-
-
 @pytest.fixture
 @starts("browser")
 def browser():
-    _require_browser()
     profile = tempfile.mkdtemp(prefix="rayduff-chromium-")
-    options = webdriver.ChromeOptions()
-    options.binary_location = CHROMIUM
-    for arg in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--no-first-run",
-                "--disable-background-networking", "--disable-component-update", "--disable-sync",
-                "--window-size=1400,1200", f"--user-data-dir={profile}"):
-        options.add_argument(arg)
-    options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
-    driver = webdriver.Chrome(service=Service(CHROMEDRIVER), options=options)
+    driver = headless_chrome(profile, window="1400,1200", logs={"browser": "ALL"})
     try:
         yield driver
     finally:
