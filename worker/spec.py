@@ -97,7 +97,9 @@ class ScanSpec:
             if name in params:
                 raise InputError(("axes", name), "also given in params; a parameter is either fixed or scanned",
                                  code="conflict")
-        # the size limit is checked from the lengths alone, before any array is built
+        # the options first (cheap, and a request wrong in them is a 422 whatever its size), then the
+        # size limit from the lengths alone, before any array is built
+        options = k.resolve_options(options_in)
         lengths = {name: axis_length(name, spec) for name, spec in axes_in.items()}
         points = math.prod(lengths.values())
         if max_points is not None and points > max_points:
@@ -106,7 +108,6 @@ class ScanSpec:
             raise LimitExceeded(where, f"the scan has {points} points, more than this service's limit of "
                                        f"{max_points} per job")
         axes = {name: axis_values(name, spec) for name, spec in axes_in.items()}
-        options = k.resolve_options(options_in)
         k.check_request(lengths, options)
         if max_points is not None:
             k.check_limit(lengths, options, max_points)
