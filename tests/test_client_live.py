@@ -128,7 +128,7 @@ def test_retries_past_a_small_queue_limit(server_factory):
         ended = datetime.fromisoformat(client.job(first.id).status()["finished"].replace("Z", "+00:00"))
         created = datetime.fromisoformat(second.status()["created"].replace("Z", "+00:00"))
         assert created >= ended.replace(microsecond=0)  # accepted only once the queue had room
-    # a long job holds the one place now: a budget below Retry-After gives up at once. DESIGN
+    # a long job holds the one place now: a budget below Retry-After gives up after it. DESIGN
     # CHOICE: duration fixed and 256 points: the second job, adaptive, may have ended already
     # (its settled points stop long before SLOW's periods, which are only upper bounds)
     with Client(server.url) as c:
