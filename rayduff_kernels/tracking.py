@@ -113,7 +113,8 @@ def follow_attractors(catalogues: Sequence[Sequence],
         here = np.full(len(sets), -1, dtype=np.int64)
         here[match >= 0] = prev_ids[match[match >= 0]]
         rest = np.flatnonzero(match < 0)
-        gone = [a for a in sorted(last_seen) if a not in set(prev_ids.tolist())]
+        present = set(prev_ids.tolist())
+        gone = [a for a in sorted(last_seen) if a not in present]
         if rest.size and gone:
             again, d2 = match_attractors([last_seen[a] for a in gone], [sets[j] for j in rest], max_distance)
             for j, m, d in zip(rest, again, d2):
