@@ -85,6 +85,47 @@ REDO_SPLIT = 4
 _redo_plain, _redo_t1, _redo_t2 = make_steps(REDO_WIDTH)
 
 
+@njit(inline="always", fastmath=FASTMATH)
+def _tangent_step(x, v, x2, v2, x3, v3, x4, v4, c0, c1, c2, em, eb, ek1, ek2, g, al, lam, p, q, r, sv, ds, hh, hs, h6,
+                  ntan):
+    """One RK4 sub-step of a lane's tangent vectors (p, q) and, with ``ntan`` > 1, (r, sv) and the
+    divergence integral ``ds``, along the state's stages (x, v), (x2, v2), (x3, v3), (x4, v4) at
+    forcing phases c0, c1, c1, c2; ``hh``, ``hs``, ``h6`` the half, whole and sixth sub-step.
+    Returns the new (p, q, r, sv, ds). Shared by both controls' single-lane recomputation."""
+    jx1 = dadx(x, v, c0, em, eb, ek1, ek2, g, al, lam)
+    d1 = dadv(x, v, em, eb, ek1, ek2)
+    jx2 = dadx(x2, v2, c1, em, eb, ek1, ek2, g, al, lam)
+    d2 = dadv(x2, v2, em, eb, ek1, ek2)
+    jx3 = dadx(x3, v3, c1, em, eb, ek1, ek2, g, al, lam)
+    d3 = dadv(x3, v3, em, eb, ek1, ek2)
+    jx4 = dadx(x4, v4, c2, em, eb, ek1, ek2, g, al, lam)
+    d4 = dadv(x4, v4, em, eb, ek1, ek2)
+    # first tangent vector (p, q)
+    k1u = q
+    k1w = jx1 * p + d1 * q
+    k2u = q + hh * k1w
+    k2w = jx2 * (p + hh * k1u) + d2 * k2u
+    k3u = q + hh * k2w
+    k3w = jx3 * (p + hh * k2u) + d3 * k3u
+    k4u = q + hs * k3w
+    k4w = jx4 * (p + hs * k3u) + d4 * k4u
+    p = p + h6 * (k1u + 2.0 * k2u + 2.0 * k3u + k4u)
+    q = q + h6 * (k1w + 2.0 * k2w + 2.0 * k3w + k4w)
+    if ntan > 1:
+        k1u = sv
+        k1w = jx1 * r + d1 * sv
+        k2u = sv + hh * k1w
+        k2w = jx2 * (r + hh * k1u) + d2 * k2u
+        k3u = sv + hh * k2w
+        k3w = jx3 * (r + hh * k2u) + d3 * k3u
+        k4u = sv + hs * k3w
+        k4w = jx4 * (r + hs * k3u) + d4 * k4u
+        r = r + h6 * (k1u + 2.0 * k2u + 2.0 * k3u + k4u)
+        sv = sv + h6 * (k1w + 2.0 * k2w + 2.0 * k3w + k4w)
+        ds += h6 * (d1 + 2.0 * d2 + 2.0 * d3 + d4)
+    return p, q, r, sv, ds
+
+
 @njit(cache=True, fastmath=FASTMATH)
 def _refine_piece(s, co, h, N, j0, j1, ntan, K, max_refine, radius, fine_tab):
     """Recompute coarse steps ``j0 .. j1 - 1`` of a period for one lane, each step split as its
@@ -174,37 +215,8 @@ def _refine_piece(s, co, h, N, j0, j1, ntan, K, max_refine, radius, fine_tab):
             if m > m_used:
                 m_used = m
             if ntan > 0:
-                jx1 = dadx(x, v, c0, em, eb, ek1, ek2, g, al, lam)
-                d1 = dadv(x, v, em, eb, ek1, ek2)
-                jx2 = dadx(x2, v2, c1, em, eb, ek1, ek2, g, al, lam)
-                d2 = dadv(x2, v2, em, eb, ek1, ek2)
-                jx3 = dadx(x3, v3, c1, em, eb, ek1, ek2, g, al, lam)
-                d3 = dadv(x3, v3, em, eb, ek1, ek2)
-                jx4 = dadx(x4, v4, c2, em, eb, ek1, ek2, g, al, lam)
-                d4 = dadv(x4, v4, em, eb, ek1, ek2)
-                # first tangent vector (p, q)
-                k1u = q
-                k1w = jx1 * p + d1 * q
-                k2u = q + hh * k1w
-                k2w = jx2 * (p + hh * k1u) + d2 * k2u
-                k3u = q + hh * k2w
-                k3w = jx3 * (p + hh * k2u) + d3 * k3u
-                k4u = q + hs * k3w
-                k4w = jx4 * (p + hs * k3u) + d4 * k4u
-                p = p + h6 * (k1u + 2.0 * k2u + 2.0 * k3u + k4u)
-                q = q + h6 * (k1w + 2.0 * k2w + 2.0 * k3w + k4w)
-                if ntan > 1:
-                    k1u = sv
-                    k1w = jx1 * r + d1 * sv
-                    k2u = sv + hh * k1w
-                    k2w = jx2 * (r + hh * k1u) + d2 * k2u
-                    k3u = sv + hh * k2w
-                    k3w = jx3 * (r + hh * k2u) + d3 * k3u
-                    k4u = sv + hs * k3w
-                    k4w = jx4 * (r + hs * k3u) + d4 * k4u
-                    r = r + h6 * (k1u + 2.0 * k2u + 2.0 * k3u + k4u)
-                    sv = sv + h6 * (k1w + 2.0 * k2w + 2.0 * k3w + k4w)
-                    ds += h6 * (d1 + 2.0 * d2 + 2.0 * d3 + d4)
+                p, q, r, sv, ds = _tangent_step(x, v, x2, v2, x3, v3, x4, v4, c0, c1, c2, em, eb, ek1, ek2, g, al, lam,
+                                                p, q, r, sv, ds, hh, hs, h6, ntan)
             x = xn
             v = vn
             a1 = a5  # first same as last: the next sub-step starts where this one's k5 was taken
@@ -304,37 +316,8 @@ def _refine_period(s, co, h, N, j0, j1, ntan, accuracy, max_refine, radius, fine
             v4 = v + hs * a3
             a4 = acc(x4, v4, c2, em, eb, ek1, ek2, g, al, lam, F)
             if ntan > 0:
-                jx1 = dadx(x, v, c0, em, eb, ek1, ek2, g, al, lam)
-                d1 = dadv(x, v, em, eb, ek1, ek2)
-                jx2 = dadx(x2, v2, c1, em, eb, ek1, ek2, g, al, lam)
-                d2 = dadv(x2, v2, em, eb, ek1, ek2)
-                jx3 = dadx(x3, v3, c1, em, eb, ek1, ek2, g, al, lam)
-                d3 = dadv(x3, v3, em, eb, ek1, ek2)
-                jx4 = dadx(x4, v4, c2, em, eb, ek1, ek2, g, al, lam)
-                d4 = dadv(x4, v4, em, eb, ek1, ek2)
-                # first tangent vector (p, q)
-                k1u = q
-                k1w = jx1 * p + d1 * q
-                k2u = q + hh * k1w
-                k2w = jx2 * (p + hh * k1u) + d2 * k2u
-                k3u = q + hh * k2w
-                k3w = jx3 * (p + hh * k2u) + d3 * k3u
-                k4u = q + hs * k3w
-                k4w = jx4 * (p + hs * k3u) + d4 * k4u
-                p = p + h6 * (k1u + 2.0 * k2u + 2.0 * k3u + k4u)
-                q = q + h6 * (k1w + 2.0 * k2w + 2.0 * k3w + k4w)
-                if ntan > 1:
-                    k1u = sv
-                    k1w = jx1 * r + d1 * sv
-                    k2u = sv + hh * k1w
-                    k2w = jx2 * (r + hh * k1u) + d2 * k2u
-                    k3u = sv + hh * k2w
-                    k3w = jx3 * (r + hh * k2u) + d3 * k3u
-                    k4u = sv + hs * k3w
-                    k4w = jx4 * (r + hs * k3u) + d4 * k4u
-                    r = r + h6 * (k1u + 2.0 * k2u + 2.0 * k3u + k4u)
-                    sv = sv + h6 * (k1w + 2.0 * k2w + 2.0 * k3w + k4w)
-                    ds += h6 * (d1 + 2.0 * d2 + 2.0 * d3 + d4)
+                p, q, r, sv, ds = _tangent_step(x, v, x2, v2, x3, v3, x4, v4, c0, c1, c2, em, eb, ek1, ek2, g, al, lam,
+                                                p, q, r, sv, ds, hh, hs, h6, ntan)
             x = x + h6 * (v + 2.0 * v2 + 2.0 * v3 + v4)
             v = v + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
             if not (abs(x) <= radius and abs(v) <= radius):

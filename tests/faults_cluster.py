@@ -10,9 +10,11 @@ import socket
 import subprocess
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
+import xarray as xr
 
 from conftest import REPO, free_port
 
@@ -160,16 +162,13 @@ def start_job_on_cluster(server_factory, tmp_path: Path):
     return cluster, server, data, job_id, JobStore(str(data.resolve() / "jobs"), job_id)
 
 
-def assert_equals_direct(url: str, job_id: str) -> None:
-    """Nothing lost or altered: the job's store over HTTP equals the kernels on the whole axis."""
-    import warnings
-
-    import xarray as xr
-
+def assert_equals_direct(url: str, job_id: str, n: int = N) -> None:
+    """Nothing lost or altered: the job's store over HTTP equals the kernels on the whole axis
+    (``n`` points of F from 0 to F_STOP)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         ds = xr.open_zarr(f"{url}/jobs/{job_id}/zarr").load()
-    direct = direct_lyapunov(np.linspace(0.0, F_STOP, N))
+    direct = direct_lyapunov(np.linspace(0.0, F_STOP, n))
     for name in COMPARED:
         np.testing.assert_array_equal(ds[name].values, direct[name], err_msg=name)
 

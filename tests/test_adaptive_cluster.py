@@ -14,11 +14,10 @@ from __future__ import annotations
 import time
 
 import httpx
-import numpy as np
 import pytest
 
 from conftest import submit, wait_job
-from faults_cluster import F_STOP, INPUTS, N, COMPARED, direct_lyapunov, wait_for
+from faults_cluster import F_STOP, INPUTS, N, assert_equals_direct, wait_for
 from worker.store import JobStore
 
 pytestmark = pytest.mark.timeout(400)
@@ -62,13 +61,4 @@ def test_a_worker_ended_by_its_lifetime_mid_job_loses_nothing(server_factory, tm
     records = JobStore(str(data.resolve() / "jobs"), job_id).chunk_records()
     assert len({r[0]["worker"] for r in records.values()}) >= 2, records  # one worker, restarted mid-job
 
-    import warnings
-
-    import xarray as xr
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        ds = xr.open_zarr(f"{server.url}/jobs/{job_id}/zarr").load()
-    direct = direct_lyapunov(np.linspace(0.0, F_STOP, N_LONG))
-    for name in COMPARED:
-        np.testing.assert_array_equal(ds[name].values, direct[name], err_msg=name)
+    assert_equals_direct(server.url, job_id, N_LONG)
