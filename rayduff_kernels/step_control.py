@@ -86,6 +86,21 @@ _redo_plain, _redo_t1, _redo_t2 = make_steps(REDO_WIDTH)
 
 
 @njit(inline="always", fastmath=FASTMATH)
+def _tangent_vector_step(p, q, jx1, d1, jx2, d2, jx3, d3, jx4, d4, hh, hs, h6):
+    """One RK4 sub-step of a tangent vector (p, q) of the linearised flow p' = q,
+    q' = jx p + d q, with the Jacobian's entries (jx, d) at the state's four stages."""
+    k1u = q
+    k1w = jx1 * p + d1 * q
+    k2u = q + hh * k1w
+    k2w = jx2 * (p + hh * k1u) + d2 * k2u
+    k3u = q + hh * k2w
+    k3w = jx3 * (p + hh * k2u) + d3 * k3u
+    k4u = q + hs * k3w
+    k4w = jx4 * (p + hs * k3u) + d4 * k4u
+    return p + h6 * (k1u + 2.0 * k2u + 2.0 * k3u + k4u), q + h6 * (k1w + 2.0 * k2w + 2.0 * k3w + k4w)
+
+
+@njit(inline="always", fastmath=FASTMATH)
 def _tangent_step(x, v, x2, v2, x3, v3, x4, v4, c0, c1, c2, em, eb, ek1, ek2, g, al, lam, p, q, r, sv, ds, hh, hs, h6,
                   ntan):
     """One RK4 sub-step of a lane's tangent vectors (p, q) and, with ``ntan`` > 1, (r, sv) and the
@@ -100,28 +115,9 @@ def _tangent_step(x, v, x2, v2, x3, v3, x4, v4, c0, c1, c2, em, eb, ek1, ek2, g,
     d3 = dadv(x3, v3, em, eb, ek1, ek2)
     jx4 = dadx(x4, v4, c2, em, eb, ek1, ek2, g, al, lam)
     d4 = dadv(x4, v4, em, eb, ek1, ek2)
-    # first tangent vector (p, q)
-    k1u = q
-    k1w = jx1 * p + d1 * q
-    k2u = q + hh * k1w
-    k2w = jx2 * (p + hh * k1u) + d2 * k2u
-    k3u = q + hh * k2w
-    k3w = jx3 * (p + hh * k2u) + d3 * k3u
-    k4u = q + hs * k3w
-    k4w = jx4 * (p + hs * k3u) + d4 * k4u
-    p = p + h6 * (k1u + 2.0 * k2u + 2.0 * k3u + k4u)
-    q = q + h6 * (k1w + 2.0 * k2w + 2.0 * k3w + k4w)
+    p, q = _tangent_vector_step(p, q, jx1, d1, jx2, d2, jx3, d3, jx4, d4, hh, hs, h6)
     if ntan > 1:
-        k1u = sv
-        k1w = jx1 * r + d1 * sv
-        k2u = sv + hh * k1w
-        k2w = jx2 * (r + hh * k1u) + d2 * k2u
-        k3u = sv + hh * k2w
-        k3w = jx3 * (r + hh * k2u) + d3 * k3u
-        k4u = sv + hs * k3w
-        k4w = jx4 * (r + hs * k3u) + d4 * k4u
-        r = r + h6 * (k1u + 2.0 * k2u + 2.0 * k3u + k4u)
-        sv = sv + h6 * (k1w + 2.0 * k2w + 2.0 * k3w + k4w)
+        r, sv = _tangent_vector_step(r, sv, jx1, d1, jx2, d2, jx3, d3, jx4, d4, hh, hs, h6)
         ds += h6 * (d1 + 2.0 * d2 + 2.0 * d3 + d4)
     return p, q, r, sv, ds
 
