@@ -86,6 +86,23 @@ _redo_plain, _redo_t1, _redo_t2 = make_steps(REDO_WIDTH)
 
 
 @njit(inline="always", fastmath=FASTMATH)
+def _state_stages(x, v, a1, c1, c2, em, eb, ek1, ek2, g, al, lam, F, hh, hs):
+    """RK4's stages 2-4 of a lane's state (x, v) for a sub-step ``hs`` (``hh`` its half) from the
+    first stage's acceleration ``a1``, at forcing phases c1 (mid-step) and c2 (its end): the
+    states (x2, v2), (x3, v3), (x4, v4) and their accelerations a2, a3, a4."""
+    x2 = x + hh * v
+    v2 = v + hh * a1
+    a2 = acc(x2, v2, c1, em, eb, ek1, ek2, g, al, lam, F)
+    x3 = x + hh * v2
+    v3 = v + hh * a2
+    a3 = acc(x3, v3, c1, em, eb, ek1, ek2, g, al, lam, F)
+    x4 = x + hs * v3
+    v4 = v + hs * a3
+    a4 = acc(x4, v4, c2, em, eb, ek1, ek2, g, al, lam, F)
+    return x2, v2, a2, x3, v3, a3, x4, v4, a4
+
+
+@njit(inline="always", fastmath=FASTMATH)
 def _tangent_vector_step(p, q, jx1, d1, jx2, d2, jx3, d3, jx4, d4, hh, hs, h6):
     """One RK4 sub-step of a tangent vector (p, q) of the linearised flow p' = q,
     q' = jx p + d q, with the Jacobian's entries (jx, d) at the state's four stages."""
@@ -178,15 +195,8 @@ def _refine_piece(s, co, h, N, j0, j1, ntan, K, max_refine, radius, fine_tab):
                 c1 = math.cos(math.pi * (qq + 1) / nsub)
                 c2 = math.cos(math.pi * (qq + 2) / nsub)
             hh = 0.5 * hs
-            x2 = x + hh * v
-            v2 = v + hh * a1
-            a2 = acc(x2, v2, c1, em, eb, ek1, ek2, g, al, lam, F)
-            x3 = x + hh * v2
-            v3 = v + hh * a2
-            a3 = acc(x3, v3, c1, em, eb, ek1, ek2, g, al, lam, F)
-            x4 = x + hs * v3
-            v4 = v + hs * a3
-            a4 = acc(x4, v4, c2, em, eb, ek1, ek2, g, al, lam, F)
+            x2, v2, a2, x3, v3, a3, x4, v4, a4 = _state_stages(x, v, a1, c1, c2, em, eb, ek1, ek2, g, al, lam, F, hh,
+                                                               hs)
             h6 = hs / 6.0
             xn = x + h6 * (v + 2.0 * v2 + 2.0 * v3 + v4)
             vn = v + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
@@ -302,15 +312,8 @@ def _refine_period(s, co, h, N, j0, j1, ntan, accuracy, max_refine, radius, fine
                 c2 = math.cos(math.pi * (qq + 2) / nsub)
             have_c2 = m > FINE
             a1 = acc(x, v, c0, em, eb, ek1, ek2, g, al, lam, F)
-            x2 = x + hh * v
-            v2 = v + hh * a1
-            a2 = acc(x2, v2, c1, em, eb, ek1, ek2, g, al, lam, F)
-            x3 = x + hh * v2
-            v3 = v + hh * a2
-            a3 = acc(x3, v3, c1, em, eb, ek1, ek2, g, al, lam, F)
-            x4 = x + hs * v3
-            v4 = v + hs * a3
-            a4 = acc(x4, v4, c2, em, eb, ek1, ek2, g, al, lam, F)
+            x2, v2, a2, x3, v3, a3, x4, v4, a4 = _state_stages(x, v, a1, c1, c2, em, eb, ek1, ek2, g, al, lam, F, hh,
+                                                               hs)
             if ntan > 0:
                 p, q, r, sv, ds = _tangent_step(x, v, x2, v2, x3, v3, x4, v4, c0, c1, c2, em, eb, ek1, ek2, g, al, lam,
                                                 p, q, r, sv, ds, hh, hs, h6, ntan)
