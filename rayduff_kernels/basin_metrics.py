@@ -207,6 +207,11 @@ def _fit_or_none(eps, k, n, min_decades: float = 2.0):
         return None
 
 
+#: The coverage factor of the uncertainty exponent's expanded uncertainty (``alpha_u95``): an
+#: interval of +- 2 standard errors holds the true value about 95 % of the time (GUM, k = 2).
+COVERAGE_FACTOR = 2.0
+
+
 def grid_uncertainty_exponent(labels: np.ndarray, spacing: tuple[float, float], separations,
                               twin_differ: np.ndarray | None = None, twin_checked: np.ndarray | None = None,
                               twin_eps: float | None = None, n_boot: int = 200, seed: int = 0) -> dict:
@@ -219,8 +224,15 @@ def grid_uncertainty_exponent(labels: np.ndarray, spacing: tuple[float, float], 
     default all). Returns ``eps``, ``pairs``, ``differ`` (the pair sets, the twins' first),
     ``alpha``, ``alpha_stderr`` (tile bootstrap over ``n_boot`` draws from numpy's
     ``default_rng(seed)``, combined in quadrature with a jackknife over the pair sets),
-    ``alpha_stderr_fit`` (the fit's own), ``method`` (a :data:`UNCERTAINTY_METHODS` entry),
-    ``alpha_lower_bound`` (method smooth: the bound; else NaN)."""
+    ``alpha_stderr_fit`` (the fit's own), ``alpha_u95`` (the expanded uncertainty: coverage
+    factor 2 times ``alpha_stderr``, an interval alpha +- alpha_u95 of about 95 %), ``method``
+    (a :data:`UNCERTAINTY_METHODS` entry), ``alpha_lower_bound`` (method smooth: the bound; else NaN).
+
+    DESIGN CHOICE: the standard error is a 1-sigma error, so the true exponent lies outside
+    alpha +- alpha_stderr about one time in three (tests/test_basin_metrics.py: 12 of 20 Cantor
+    grids inside it); a reader who wants "the exponent is in this interval" wants the expanded
+    uncertainty (GUM's U = k u, k = 2), reported beside it rather than an inflated standard error
+    (20 of the 20 grids inside it)."""
     lab = np.asarray(labels)
     if lab.ndim != 2:
         raise ValueError("labels: must be a 2-D grid")
@@ -250,10 +262,12 @@ def grid_uncertainty_exponent(labels: np.ndarray, spacing: tuple[float, float], 
     D, N, eps = np.array(sets_d), np.array(sets_n), np.asarray(eps)
     differ, pairs = D.sum(axis=1), N.sum(axis=1)
     out = {"eps": eps, "pairs": pairs.astype(np.int64), "differ": differ.astype(np.int64), "alpha": math.nan,
-           "alpha_stderr": math.nan, "alpha_stderr_fit": math.nan, "method": "none", "alpha_lower_bound": math.nan}
+           "alpha_stderr": math.nan, "alpha_stderr_fit": math.nan, "alpha_u95": math.nan, "method": "none",
+           "alpha_lower_bound": math.nan}
     fit = _fit_or_none(eps, differ, pairs)
     if fit is None:
         out.update(_smooth(eps, differ, pairs, twin_differ is not None))
+        out["alpha_u95"] = COVERAGE_FACTOR * out["alpha_stderr"]
         return out
     rng = np.random.default_rng(seed)
     boot = []
@@ -272,8 +286,9 @@ def grid_uncertainty_exponent(labels: np.ndarray, spacing: tuple[float, float], 
     if len(jack) > 1:
         jack = np.asarray(jack)
         var += (jack.size - 1) / jack.size * float(((jack - jack.mean()) ** 2).sum())
-    out.update(alpha=fit["alpha"], alpha_stderr=max(math.sqrt(var), fit["alpha_stderr"]),
-               alpha_stderr_fit=fit["alpha_stderr"], method="fit")
+    se = max(math.sqrt(var), fit["alpha_stderr"])
+    out.update(alpha=fit["alpha"], alpha_stderr=se, alpha_stderr_fit=fit["alpha_stderr"],
+               alpha_u95=COVERAGE_FACTOR * se, method="fit")
     return out
 
 

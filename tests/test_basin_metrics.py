@@ -160,9 +160,9 @@ def cantor_grid(seed: int, n: int = 240, twin_eps: float = 1e-5):
 @pytest.mark.timeout(120)
 def test_the_grid_exponents_standard_error_covers_a_cantor_boundary():
     """20 Cantor grids of random phase and scale, known alpha = 1 - ln 2/ln 3: the estimate within
-    two standard errors in at least 19, and within one in about two thirds (at least 9: a 1-sigma
-    error, not inflated), where the fit's own covariance (overlapping grid pairs counted as
-    independent) covers far fewer."""
+    its reported expanded uncertainty (alpha_u95, two standard errors) in at least 19, and within
+    one standard error in about two thirds (at least 9: a 1-sigma error, not inflated), where the
+    fit's own covariance (overlapping grid pairs counted as independent) covers far fewer."""
     within1 = within2 = fit1 = 0
     for seed in range(20):
         labels, differ, h = cantor_grid(seed)
@@ -171,7 +171,8 @@ def test_the_grid_exponents_standard_error_covers_a_cantor_boundary():
         assert u["method"] == "fit" and u["alpha_stderr"] >= u["alpha_stderr_fit"]
         err = abs(u["alpha"] - CANTOR_ALPHA)
         within1 += err <= u["alpha_stderr"]
-        within2 += err <= 2 * u["alpha_stderr"]
+        assert u["alpha_u95"] == 2 * u["alpha_stderr"]
+        within2 += err <= u["alpha_u95"]
         fit1 += err <= u["alpha_stderr_fit"]
     assert within2 >= 19 and within1 >= 9, (within1, within2, fit1)
     assert within1 > fit1

@@ -251,6 +251,8 @@ def variables(spec) -> list[tuple[str, tuple[str, ...], str, dict]]:
         f("uncertainty_exponent_stderr", (), "standard error of the uncertainty exponent: a bootstrap over square "
           "tiles of the grid with a jackknife over the separations (overlapping pairs are not independent); "
           "method smooth: half the interval from the lower bound to 1"),
+        f("uncertainty_exponent_u95", (), "expanded uncertainty of the uncertainty exponent: twice its standard "
+          "error, so alpha +- this is an interval of about 95 % (the standard error alone covers about 68 %)"),
         ("uncertainty_exponent_method", (), "int8", {"long_name": "how the uncertainty exponent was found",
                                                      "flag_values": np.arange(len(rk.UNCERTAINTY_METHODS), dtype=np.int8),
                                                      "flag_meanings": " ".join(rk.UNCERTAINTY_METHODS)}),
@@ -271,7 +273,8 @@ _COMPUTED_ONLY = frozenset({"attractor_fraction_robust", "attractor_fraction_rob
 _IDENTIFIED = frozenset({"attractor_kind", "attractor_period", "attractor_x", "attractor_v", "attractor_lle",
                          "attractor_lle2", "attractors_found"})
 _PAIRS = frozenset({"uncertainty_eps", "uncertainty_pairs", "uncertainty_differ", "uncertainty_exponent",
-                    "uncertainty_exponent_stderr", "uncertainty_exponent_method", "uncertainty_exponent_lower_bound"})
+                    "uncertainty_exponent_stderr", "uncertainty_exponent_u95", "uncertainty_exponent_method",
+                    "uncertainty_exponent_lower_bound"})
 _POINTS = {
     ATTRACTOR: "every point: a computed point's own attractor; an inferred point's, that of its uniform cell's "
                "points (attractor_source names one)",
@@ -525,6 +528,7 @@ def _metrics(spec, ids, twins, checked) -> dict[str, Any]:
     if not with_twins:  # the twins' set stays in its place, empty
         eps, pairs, differ = np.r_[np.nan, eps], np.r_[0, pairs], np.r_[0, differ]
     out["uncertainty_exponent"], out["uncertainty_exponent_stderr"] = u["alpha"], u["alpha_stderr"]
+    out["uncertainty_exponent_u95"] = u["alpha_u95"]
     out["uncertainty_exponent_method"] = np.int8(rk.UNCERTAINTY_METHODS.index(u["method"]))
     out["uncertainty_exponent_lower_bound"] = u["alpha_lower_bound"]
     out.update(uncertainty_eps=eps, uncertainty_pairs=pairs, uncertainty_differ=differ)

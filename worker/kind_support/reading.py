@@ -130,7 +130,7 @@ def attractors(ds) -> dict | None:
     ``robust``, ``robust_stderr``, ``lle``, ``x``, ``v`` (its first representative point)),
     ``found`` (may exceed the entries), and the shares (fraction, standard error) of
     ``escaped``, ``unsettled``, ``sensitive``, with ``escaped_robust``, ``unsettled_robust``;
-    ``S_b``, ``S_bb``, ``alpha``, ``alpha_stderr``."""
+    ``S_b``, ``S_bb``, ``alpha``, ``alpha_stderr``, ``alpha_u95`` (NaN in a store from before it)."""
     if "attractor" not in ds or "attractors_found" not in ds:
         return None
     found = _scalar(ds, "attractors_found")
@@ -153,7 +153,8 @@ def attractors(ds) -> dict | None:
     for k in ("escaped", "unsettled"):
         out[f"{k}_robust"] = (_scalar(ds, f"{k}_fraction_robust"), _scalar(ds, f"{k}_fraction_robust_stderr"))
     out.update(S_b=_scalar(ds, "basin_entropy"), S_bb=_scalar(ds, "boundary_basin_entropy"),
-               alpha=_scalar(ds, "uncertainty_exponent"), alpha_stderr=_scalar(ds, "uncertainty_exponent_stderr"))
+               alpha=_scalar(ds, "uncertainty_exponent"), alpha_stderr=_scalar(ds, "uncertainty_exponent_stderr"),
+               alpha_u95=_scalar(ds, "uncertainty_exponent_u95"))
     return out
 
 

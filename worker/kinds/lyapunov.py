@@ -206,7 +206,8 @@ def attractor_findings(ds: xr.Dataset) -> str:
         text += f" Basin entropy S_b = {cat['S_b']:.3f}, boundary basin entropy S_bb = {bb}"
         text += " (above ln 2: the boundary is fractal)." if np.isfinite(cat["S_bb"]) and cat["S_bb"] > np.log(2) else "."
     if np.isfinite(cat["alpha"]):
-        text += f" Uncertainty exponent {cat['alpha']:.2f} ± {cat['alpha_stderr']:.2f}."
+        text += f" Uncertainty exponent {cat['alpha']:.2f} ± {cat['alpha_stderr']:.2f} (standard error"
+        text += f"; ± {cat['alpha_u95']:.2f} at about 95 %)." if np.isfinite(cat["alpha_u95"]) else ")."
     counts = R.known_counts(ds)
     if counts is not None:  # a refined map: which points each number is of
         text += (f" Refined map: the basin fractions, escaped and unsettled shares, basin entropies and grid pairs "
