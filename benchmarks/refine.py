@@ -23,7 +23,7 @@ kernels'); and that every computed point of the refined map equals the full grid
 labels; the fractal basin's figures are reported as they are.
 
     python benchmarks/refine.py [--maps lyapunov basin] [--n 1024] [--basin-n 512]
-        [--periods 300] [--basin-periods 300] [--sample 2000] [--output out.json]
+        [--periods 300] [--basin-periods 300] [--sample 2000] [--output out.json] [--save DIR]
 
 ``--periods`` sets both the transient and the recorded periods (the service's default is 300
 each). The sizes are arguments because the issue's 512 x 512 basin takes hours on a shared
@@ -193,6 +193,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=17)
     ap.add_argument("--timeout", type=float, default=4 * 3600)
     ap.add_argument("--output", type=Path)
+    ap.add_argument("--save", type=Path, help="a folder to keep each map's full and refined datasets in (zarr)")
     args = ap.parse_args()
     reqs = requests(args)
     results = []
@@ -207,6 +208,9 @@ def main() -> None:
             full = run_job(srv, kind, inputs, args.timeout)
             refined = run_job(srv, kind, refined_inputs, args.timeout)
             out = compare(name, kind, refined_inputs, full, refined, args.sample, args.seed)
+            if args.save:  # for a look at where the inferred labels went wrong
+                for which, job in (("full", full), ("refined", refined)):
+                    job["ds"].to_zarr(args.save / f"{name}_{which}.zarr", mode="w")
             print(json.dumps(out), flush=True)
             results.append(out)
     if args.output:

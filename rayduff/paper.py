@@ -225,6 +225,21 @@ def panels() -> list[Panel]:
             "chaos is more abundant in the superharmonic state than in the primary and subharmonic ones.",
             basin_chosen + f" Parameters: the Fig. {fig - 6} set, F = 10 (F unstated; the middle value of Fig. 13).",
             quick_axes=qgrid, quick_options=dict(_SIM_QUICK)))
+    # Fig. 15's set as F grows: the erosion profile of its attractors' basins (issue 25)
+    erosion_box = {"x0_min": -3.0, "x0_max": 3.0, "v0_min": -3.0, "v0_max": 3.0}
+    out.append(Panel(
+        "fig15e", 15, "Erosion of the basins as F grows, subharmonic set (Fig. 15's parameters)", "attractors",
+        dict(FIG9), {"F": _rng(2.0, 14.0, 13)},
+        {**_SIM_FULL, **erosion_box, "ic_x0_num": 41, "ic_v0_num": 41},
+        "Not in the paper: its Fig. 15 is one basin, at one F. How that basin erodes as F grows is what a "
+        "researcher asks next. Text: chaos is more abundant in the superharmonic state than in the primary and "
+        "subharmonic ones.",
+        "The attractors each initial condition of a 41 x 41 grid over [-3, 3] x [-3, 3] reaches, at F = 2, 3, ..., "
+        "14, each followed along F by its strobe set; for each the integrity factor IF (the radius of the largest "
+        "disc inside its basin) and the local integrity measure LIM (the largest disc centred on the attractor), "
+        "with the grid step as their uncertainty; the basin fraction is the global integrity measure.",
+        quick_axes={"F": _rng(6.0, 12.0, 3)},
+        quick_options={**_SIM_QUICK, "ic_x0_num": 7, "ic_v0_num": 7}))
     return out
 
 

@@ -38,4 +38,7 @@ def test_paper_quick(live_server, tmp_path, capsys):
     amplitude = [p for p in PANELS if p.kind == "amplitude"]
     assert len(re.findall(r"; true orbits: `[0-9a-f]{32}` \(continuation\)", index)) == len(amplitude) == 16
     assert index.count("True orbit vs harmonic balance") >= len(amplitude)
+    # Fig. 15's erosion profile: drawn (its PNG checked above) and its integrity factors in the findings
+    erosion = index[index.index("fig15e.png"):]
+    assert "integrity factor (largest safe disc)" in erosion.split("### ")[0], erosion[:2000]
     assert (tmp_path / "jobs.json").exists()
