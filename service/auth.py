@@ -24,6 +24,7 @@ from __future__ import annotations
 import asyncio
 
 from service.problems import Problem
+from service.route_path import route_path
 from service.sessions import COOKIE, Sessions
 from service.users import LOCAL, Directory
 
@@ -61,7 +62,8 @@ class BearerAuth:
         if not self._directory.enabled:
             scope["user"] = LOCAL
             return await self.app(scope, receive, send)
-        if (scope.get("path"), scope.get("method")) in _OPEN:
+        path = route_path(scope)  # under a proxy's prefix too (--root-path): /rayduff/health is /health
+        if (path, scope.get("method")) in _OPEN:
             return await self.app(scope, receive, send)
         headers = scope.get("headers") or []
         given = next((value for name, value in headers if name == b"authorization"), b"")
@@ -74,7 +76,7 @@ class BearerAuth:
             scope["user"] = user
             return await self.app(scope, receive, send)
         accept = next((value for name, value in headers if name == b"accept"), b"")
-        if scope.get("path") == "/" and scope.get("method") == "GET" and b"text/html" in accept:
+        if path == "/" and scope.get("method") == "GET" and b"text/html" in accept:
             return await _redirect(send, scope.get("root_path", "") + SIGN_IN)  # a browser's page load: to the form
         detail = ("this service needs a bearer token: send 'Authorization: Bearer <token>' (a browser: sign in "
                   f"at {SIGN_IN})" if not given else "the bearer token is not valid")

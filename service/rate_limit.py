@@ -21,6 +21,7 @@ import threading
 import time
 
 from service.problems import Problem
+from service.route_path import route_path
 from service.users import TOKEN_USER, User
 
 __all__ = ["SubmitRateLimit", "TokenBucket"]
@@ -55,7 +56,7 @@ class SubmitRateLimit:
         self.bucket = TokenBucket(rate_per_minute / 60.0, burst)
 
     async def __call__(self, scope, receive, send):
-        path = scope.get("path", "") if scope["type"] == "http" else ""
+        path = route_path(scope) if scope["type"] == "http" else ""  # less a proxy's prefix (--root-path)
         if scope.get("method") != "POST" or not (path.startswith("/processes/") and path.endswith("/execution")):
             return await self.app(scope, receive, send)
         user = scope.get("user")
@@ -68,5 +69,5 @@ class SubmitRateLimit:
         response = Problem(429, f"too many submissions: at most {self.bucket.burst} at once and "
                                 f"{self.bucket.rate * 60:g} a minute per client; retry in {retry} s",
                            type="rate-limited", title="Too many requests", headers={"Retry-After": str(retry)},
-                           retryAfter=retry).response(path)
+                           retryAfter=retry).response(scope.get("path"))
         await response(scope, receive, send)

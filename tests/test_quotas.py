@@ -74,14 +74,16 @@ class NoCompute:
     def store(self, job_id): raise AssertionError("no store is made for a refused job")
 
 
-def _app(tmp_path, **settings):
+def _app(tmp_path, root_path="", **settings):
+    """The app with one user, and a client of hers; ``root_path``: under a reverse proxy's prefix,
+    its requests' paths carry it (as uvicorn's ``--root-path`` gives them: ``/rayduff/jobs``)."""
     users = tmp_path / "users.json"
     token = add_user(users, "alice")
     executor = NoCompute()
     app = create_app(Settings(data_dir=str(tmp_path / "data"), users_file=str(users), **settings), executor=executor)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        client = TestClient(app, headers={"Authorization": f"Bearer {token}"})
+        client = TestClient(app, headers={"Authorization": f"Bearer {token}"}, root_path=root_path)
     return app, client, executor
 
 
@@ -115,12 +117,14 @@ def test_a_job_over_the_users_quota_is_429_with_retry_after(tmp_path):
     assert len(executor.enqueued) == 1 and app.state.rayduff.ledger.list(owner="alice")[1] == 1
 
 
-def test_submissions_past_the_rate_are_429_with_retry_after(tmp_path):
-    app, client, executor = _app(tmp_path, submit_rate=1, submit_burst=2)
-    codes = [client.post("/processes/lyapunov/execution", json={"inputs": {"axes": AXES, "options": {**FIXED, "periods": p}}}
+@pytest.mark.parametrize("root", ["", "/rayduff"])  # "/rayduff": behind a reverse proxy under that prefix
+def test_submissions_past_the_rate_are_429_with_retry_after(tmp_path, root):
+    app, client, executor = _app(tmp_path, root_path=root, submit_rate=1, submit_burst=2)
+    codes = [client.post(f"{root}/processes/lyapunov/execution", json={"inputs": {"axes": AXES, "options": {**FIXED, "periods": p}}}
                          ).status_code for p in (20, 21, 22)]
     assert codes == [201, 201, 429]
-    r = client.post("/processes/lyapunov/execution", json={"inputs": {}})
+    r = client.post(f"{root}/processes/lyapunov/execution", json={"inputs": {}})
     assert r.status_code == 429 and 50 <= int(r.headers["retry-after"]) <= 60
     assert r.json()["type"] == "urn:rayduff:problem:rate-limited"
-    assert client.get("/jobs").status_code == 200  # reading is not limited
+    assert r.json()["instance"] == f"{root}/processes/lyapunov/execution"
+    assert client.get(f"{root}/jobs").status_code == 200  # reading is not limited
