@@ -65,6 +65,31 @@ def test_the_form_signs_in_and_out(client):
     assert client.get("/jobs").status_code == 401
 
 
+def test_the_form_under_a_reverse_proxys_prefix(tmp_path):
+    """Behind a proxy under ``/rayduff`` (uvicorn's ``--root-path``: every path carries the prefix):
+    the open paths stay open, the redirects, the form's action and the cookie's Path are the
+    prefix's, and the page's own origin is not "another site"."""
+    app = create_app(Settings(data_dir=str(tmp_path), token=TOKEN), executor=NoCompute())
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        client = TestClient(app, root_path="/rayduff", follow_redirects=False)
+    assert client.get("/rayduff/health").status_code in (200, 503)  # an orchestrator's check needs no token
+    assert client.get("/rayduff/jobs").status_code == 401
+    page = client.get("/rayduff/", headers={"Accept": "text/html"})
+    assert page.status_code == 303 and page.headers["location"] == "/rayduff/sign-in"
+    form = client.get("/rayduff/sign-in")
+    assert form.status_code == 200 and 'action="sign-in"' in form.text  # relative: /rayduff/sign-in
+    origin = {"Origin": "http://testserver"}  # the page's origin: no path, whatever the prefix
+    r = client.post("/rayduff/sign-in", data={"token": TOKEN}, headers=origin)
+    assert r.status_code == 303 and r.headers["location"] == "/rayduff/"
+    assert "Path=/rayduff/" in r.headers["set-cookie"]
+    assert client.get("/rayduff/jobs").status_code == 200
+    out = client.post("/rayduff/sign-out", headers=origin)
+    assert out.status_code == 303 and out.headers["location"] == "/rayduff/sign-in"
+    assert "Path=/rayduff/" in out.headers["set-cookie"]
+    assert client.get("/rayduff/jobs").status_code == 401
+
+
 def test_secure_under_https(tmp_path):
     app = create_app(Settings(data_dir=str(tmp_path), token=TOKEN), executor=NoCompute())
     with warnings.catch_warnings():

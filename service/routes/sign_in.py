@@ -3,9 +3,10 @@
 ``POST /sign-in`` takes the token as the form field ``token`` (``application/x-www-form-urlencoded``:
 in the body, never in a URL) and answers ``303`` to the page, setting the session cookie
 (:mod:`service.sessions`: an opaque id, ``HttpOnly``, ``SameSite=Strict``, ``Max-Age`` the
-``session_ttl`` setting, ``Secure`` when the request came by https). A wrong or missing token is a
-4xx naming the field ``token``: the form again with the reason for a browser, a problem for
-anyone else. ``POST /sign-out`` ends the session and clears the cookie. Both refuse a request
+``session_ttl`` setting, ``Secure`` when the request came by https, ``Path`` the service's root:
+its prefix behind a reverse proxy, so that the cookie goes to no other application of that host).
+A wrong or missing token is a 4xx naming the field ``token``: the form again with the reason for
+a browser, a problem for anyone else. ``POST /sign-out`` ends the session and clears the cookie. Both refuse a request
 whose ``Origin`` is another site's (403): a page elsewhere cannot sign a browser in as someone
 else, nor out.
 
@@ -49,7 +50,8 @@ def _same_origin(request: Request) -> None:
     """Refuse a form posted by another site's page: its ``Origin`` (when the browser names one), or
     the browser's own ``Sec-Fetch-Site`` verdict (sent also where ``Origin`` is ``null``)."""
     origin = request.headers.get("origin")
-    if origin not in (None, "null") and origin.rstrip("/") != str(request.base_url).rstrip("/"):
+    ours = f"{request.url.scheme}://{request.url.netloc}"  # an origin has no path: not base_url, which has a proxy's prefix
+    if origin not in (None, "null") and origin.rstrip("/") != ours:
         raise Problem(403, f"Origin: a sign-in or sign-out from another site ({origin}) is refused",
                       type="forbidden", field="Origin")
     if request.headers.get("sec-fetch-site") in ("cross-site", "same-site"):
@@ -100,7 +102,7 @@ async def sign_in(request: Request) -> Response:
     session = st.sessions.create(user.name)
     root = request.scope.get("root_path", "")  # under a reverse proxy's path prefix: its page
     response = Response(status_code=303, headers={"Location": root + "/", "Cache-Control": "no-store"})
-    response.set_cookie(COOKIE, session, max_age=int(st.sessions.ttl_s), path="/", httponly=True, samesite="strict",
+    response.set_cookie(COOKIE, session, max_age=int(st.sessions.ttl_s), path=root + "/", httponly=True, samesite="strict",
                         secure=request.url.scheme == "https")
     return response
 
@@ -113,5 +115,5 @@ def sign_out(request: Request) -> Response:
     st.sessions.end(cookie_value(request.scope.get("headers") or []))
     root = request.scope.get("root_path", "")
     response = Response(status_code=303, headers={"Location": root + SIGN_IN, "Cache-Control": "no-store"})
-    response.delete_cookie(COOKIE, path="/", httponly=True, samesite="strict", secure=request.url.scheme == "https")
+    response.delete_cookie(COOKIE, path=root + "/", httponly=True, samesite="strict", secure=request.url.scheme == "https")
     return response
