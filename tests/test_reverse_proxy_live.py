@@ -6,112 +6,28 @@ web page's asset URLs all work through the proxy; a proxy that terminates TLS
 gets https links; a request for a host the service does not answer to (``--trusted-hosts``) is
 refused with a 400 problem.
 
-Two nginx servers in front of the one API, each passing ``/rayduff/x`` on as ``/x`` (the usual
-``proxy_pass http://api/;``): ``plain`` says the client came over http, ``tls`` over https (as a
-proxy that terminates TLS does).
-Skipped where nginx is not installed (``apt-get install -y nginx``).
+The proxy (two nginx servers, ``plain`` and ``tls``) is tests/reverse_proxy.py's, shared with the
+web page's browser test through it (tests/test_reverse_proxy_browser.py). Skipped where nginx is
+not installed (``apt-get install -y nginx``).
 """
 
 from __future__ import annotations
 
 import re
-import shutil
-import signal
-import subprocess
-import time
 import warnings
-from pathlib import Path
 from urllib.parse import urljoin
 
 import httpx
 import pytest
 import xarray as xr
 
-from conftest import free_port, wait_job
+from conftest import wait_job
+from reverse_proxy import PREFIX, proxied  # noqa: F401  (proxied: the fixture)
 
-pytestmark = [pytest.mark.timeout(400),
-              pytest.mark.skipif(shutil.which("nginx") is None, reason="nginx is not installed")]
+pytestmark = [pytest.mark.timeout(400)]
 
-PREFIX = "/rayduff"
 INPUTS = {"axes": {"F": {"values": [0.25, 0.5, 0.75]}},
           "options": {"duration": "fixed", "transient_periods": 5, "periods": 10, "warmup_periods": 0}}
-
-#: One server of the proxy: the prefix stripped, the Host kept, the scheme the client used said.
-SERVER = """
-    server {{
-        listen 127.0.0.1:{port};
-        location {prefix}/ {{
-            proxy_pass http://127.0.0.1:{api}/;
-            proxy_set_header Host $http_host;
-            proxy_set_header X-Forwarded-For $remote_addr;
-            proxy_set_header X-Forwarded-Proto {scheme};
-        }}
-    }}"""
-NGINX_CONF = """
-daemon off;
-master_process off;
-worker_processes 1;
-error_log {d}/error.log info;
-pid {d}/nginx.pid;
-events {{ worker_connections 64; }}
-http {{
-    access_log {d}/access.log;
-    client_body_temp_path {d}/body;
-    proxy_temp_path {d}/proxy;
-    fastcgi_temp_path {d}/fastcgi;
-    uwsgi_temp_path {d}/uwsgi;
-    scgi_temp_path {d}/scgi;
-    proxy_http_version 1.1;
-    proxy_buffering off;
-{servers}
-}}
-"""
-
-
-class Nginx:
-    """nginx in the foreground on loopback, its files in ``folder``."""
-
-    def __init__(self, folder: Path, api_port: int):
-        self.folder = folder
-        self.plain, self.tls = free_port(), free_port()
-        folder.mkdir(parents=True, exist_ok=True)
-        conf = folder / "nginx.conf"
-        servers = "".join(SERVER.format(port=port, prefix=PREFIX, api=api_port, scheme=scheme)
-                          for port, scheme in ((self.plain, "$scheme"), (self.tls, "https")))
-        conf.write_text(NGINX_CONF.format(d=folder, servers=servers))
-        self.proc = subprocess.Popen(["nginx", "-p", str(folder), "-c", str(conf)], stdout=subprocess.DEVNULL,
-                                     stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True)
-        deadline = time.monotonic() + 30
-        while time.monotonic() < deadline:
-            try:
-                httpx.get(f"http://127.0.0.1:{self.plain}/", timeout=2)
-                httpx.get(f"http://127.0.0.1:{self.tls}/", timeout=2)
-                return
-            except httpx.HTTPError:
-                if self.proc.poll() is not None:
-                    break
-                time.sleep(0.1)
-        self.close()
-        raise RuntimeError("nginx did not start: " + (folder / "error.log").read_text(errors="replace")[-2000:])
-
-    def close(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-            try:
-                self.proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(timeout=10)
-
-
-@pytest.fixture
-def proxied(server_factory, tmp_path):
-    server = server_factory(tmp_path / "data", args=["--root-path", PREFIX, "--trusted-hosts", "127.0.0.1,localhost"])
-    nginx = Nginx(tmp_path / "nginx", server.port)
-    try:
-        yield server, nginx
-    finally:
-        nginx.close()
 
 
 def _links(doc) -> list[str]:
@@ -124,7 +40,7 @@ def _links(doc) -> list[str]:
 
 
 def test_everything_works_through_the_proxy_under_a_prefix(proxied):
-    server, nginx = proxied
+    server, nginx = proxied()
     base = f"http://127.0.0.1:{nginx.plain}{PREFIX}"
 
     # the landing page: every link under the prefix, each answering through the proxy
