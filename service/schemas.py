@@ -176,6 +176,9 @@ class Health(BaseModel):
         default_factory=dict, description="per worker address: state, the stage under way (stage, done of total), "
         "each finished stage's seconds and whether it was compiled or loaded from numba's cache")
     detail: Optional[str] = None
+    sign_in: bool = Field(False, description="whether this server asks for credentials (a users file or a token): "
+                          "a browser signs in at /sign-in. The web page reads it here, where asking a protected "
+                          "route would cost a 401, an error in the browser's console, on every page load")
 
 
 class FieldError(BaseModel):

@@ -73,7 +73,8 @@ def test_the_form_under_a_reverse_proxys_prefix(tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         client = TestClient(app, root_path="/rayduff", follow_redirects=False)
-    assert client.get("/rayduff/health").status_code in (200, 503)  # an orchestrator's check needs no token
+    health = client.get("/rayduff/health")  # an orchestrator's check needs no token
+    assert health.status_code in (200, 503) and health.json()["sign_in"] is True
     assert client.get("/rayduff/jobs").status_code == 401
     page = client.get("/rayduff/", headers={"Accept": "text/html"})
     assert page.status_code == 303 and page.headers["location"] == "/rayduff/sign-in"
@@ -88,6 +89,16 @@ def test_the_form_under_a_reverse_proxys_prefix(tmp_path):
     assert out.status_code == 303 and out.headers["location"] == "/rayduff/sign-in"
     assert "Path=/rayduff/" in out.headers["set-cookie"]
     assert client.get("/rayduff/jobs").status_code == 401
+
+
+def test_health_says_whether_a_browser_signs_in(client, tmp_path):
+    """The web page asks /health (open to all) whether to offer signing out, not a protected route
+    (whose 401 would be an error in the browser's console on every load)."""
+    assert client.get("/health").json()["sign_in"] is True
+    open_app = create_app(Settings(data_dir=str(tmp_path / "open")), executor=NoCompute())
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        assert TestClient(open_app).get("/health").json()["sign_in"] is False
 
 
 def test_secure_under_https(tmp_path):

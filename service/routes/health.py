@@ -54,5 +54,6 @@ def health(request: Request):
         status="ok" if ok else "degraded", version=VERSION, ledger="ok" if ledger_ok else "error",
         scheduler=st.executor.scheduler_address(), workers=len(workers), worker_addresses=sorted(workers),
         jobs_active=active, kernels=kernels, warmup=warmup, detail="; ".join(detail) or None,
+        sign_in=st.directory is not None and st.directory.enabled,
     )
     return JSONResponse(body.model_dump(), status_code=200 if ok else 503)

@@ -31,15 +31,16 @@ function token() { return ""; }
 function authHeaders() { return {}; }
 // --- end sign-in ------------------------------------------------------------------------------
 
-// Whether this server wants a token at all, asked once: a request without credentials is refused
-// (401) by a protected server. The page cannot tell from its own requests, which may carry the
-// sign-in cookie (HttpOnly, so invisible to scripts).
+// Whether this server wants a token at all, asked once: /health (open to everyone) says so. The
+// page cannot tell from its own requests, which carry the sign-in cookie (HttpOnly, so invisible to
+// scripts); a request without it would be refused (401), an error in the console on every load.
 let protectedServer = null;
 function isProtected() {
   if (token()) return Promise.resolve(true);
   if (protectedServer === null) {
-    protectedServer = fetch(at("/"), { headers: { Accept: "application/json" }, credentials: "omit", cache: "no-store" })
-      .then(r => r.status === 401, () => false);
+    // a degraded server (503) still says it in its body
+    protectedServer = fetch(at("/health"), { headers: { Accept: "application/json" }, cache: "no-store" })
+      .then(r => r.json()).then(h => h.sign_in === true, () => false);
   }
   return protectedServer;
 }

@@ -3,8 +3,7 @@
 "use strict";
 
 (function () {
-  // a request without credentials is refused (401) by a protected server; omit the cookie to ask
-  // (isProtected of api.js: one GET, asked once; HEAD / is not a route of the API)
+  // isProtected of api.js: /health says whether this server signs browsers in (asked once)
   isProtected().then(isProtectedServer => {
     if (!isProtectedServer) return;
     const form = document.createElement("form");
