@@ -7,12 +7,13 @@ background requests), a fixed window, and the logs a test reads (``goog:loggingP
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 
 import pytest
 
-__all__ = ["CHROMIUM", "CHROMEDRIVER", "require_browser", "headless_chrome"]
+__all__ = ["CHROMIUM", "CHROMEDRIVER", "require_browser", "headless_chrome", "requested_urls"]
 
 CHROMIUM = shutil.which("chromium") or ("/usr/bin/chromium" if os.path.exists("/usr/bin/chromium") else None)
 CHROMEDRIVER = shutil.which("chromedriver") or ("/usr/bin/chromedriver" if os.path.exists("/usr/bin/chromedriver")
@@ -45,3 +46,14 @@ def headless_chrome(profile: str, *, window: str, logs: dict[str, str]):
         options.add_argument(arg)
     options.set_capability("goog:loggingPrefs", logs)
     return webdriver.Chrome(service=Service(CHROMEDRIVER), options=options)
+
+
+def requested_urls(driver) -> list[str]:
+    """Every URL the browser asked for (page loads, scripts, fetches, images) since the last read of its
+    performance log (``logs={"performance": "ALL"}``): Chromium's own network log, whatever the page did."""
+    urls = []
+    for entry in driver.get_log("performance"):
+        message = json.loads(entry["message"])["message"]
+        if message.get("method") == "Network.requestWillBeSent":
+            urls.append(message["params"]["request"]["url"])
+    return urls

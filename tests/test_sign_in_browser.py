@@ -16,7 +16,7 @@ import tempfile
 
 import pytest
 
-from chromium import headless_chrome
+from chromium import headless_chrome, requested_urls
 from conftest import starts
 from service.users import add_user
 
@@ -41,15 +41,6 @@ def _wait(driver, script, timeout=60, what="condition"):
 
     return WebDriverWait(driver, timeout, poll_frequency=0.2).until(lambda d: d.execute_script(script),
                                                                    message=f"waiting for {what}")
-
-
-def _requested_urls(driver) -> list[str]:
-    urls = []
-    for entry in driver.get_log("performance"):
-        message = json.loads(entry["message"])["message"]
-        if message.get("method") == "Network.requestWillBeSent":
-            urls.append(message["params"]["request"]["url"])
-    return urls
 
 
 def test_the_token_is_in_no_log_line_and_no_url(server_factory, chromium, tmp_path):
@@ -99,7 +90,7 @@ def test_the_token_is_in_no_log_line_and_no_url(server_factory, chromium, tmp_pa
     _wait(driver, "return location.pathname === '/sign-in'", 20, "the form (the session is over)")
     assert "rayduff_session" not in {c["name"] for c in driver.get_cookies()}
 
-    requested = _requested_urls(driver)
+    requested = requested_urls(driver)
     assert any(u.endswith("/sign-in") for u in requested) and any(f"/jobs/{job_id}/plot.png" in u for u in requested)
     assert [u for u in requested if token in u] == []
     driver.quit()  # Chromium writes its history out as it quits

@@ -22,10 +22,7 @@ a clear message only where chromium or chromedriver is absent; never skipped whe
 from __future__ import annotations
 
 import json
-import math
 import os
-import shutil
-import tempfile
 
 import httpx
 import numpy as np
@@ -33,18 +30,15 @@ import pytest
 import xarray as xr
 from selenium.webdriver.common.action_chains import ActionChains
 from selenium.webdriver.common.by import By
-from selenium.webdriver.support.ui import WebDriverWait
 
-import rayduff_kernels as rk
 import damping_map as M
-from chromium import headless_chrome
-from conftest import REPO, run_job, starts, submit, wait_job
+from conftest import REPO, run_job, submit, wait_job
 from hold_chunks import server_env
+from web_page import artifacts, browser  # noqa: F401  (fixtures: the screenshots' folder, the browser)
+from web_page import (at_cell, cell_offset, check_readout, console_errors, kernel_orbit, open_map, periodic_cell, readout,
+                      shown_orbit, wait)
 from worker.planning import plan
 from worker.spec import ScanSpec
-from worker.kinds.trajectory import Trajectory
-
-ARTIFACTS = REPO / "tests" / "artifacts"
 
 #: The double well of the attractor tests (two period-1 attractors at F = 0.1).
 WELLS = {"eps": 1.0, "mu": 0.25, "beta": 0.0, "k1": 0.0, "k2": 0.0, "gamma": -1.0, "alpha": 0.0, "lambda": 1.0,
@@ -78,25 +72,6 @@ SMALL = {
 }
 
 
-@pytest.fixture
-@starts("browser")
-def browser():
-    profile = tempfile.mkdtemp(prefix="rayduff-chromium-")
-    driver = headless_chrome(profile, window="1400,1200", logs={"browser": "ALL"})
-    try:
-        yield driver
-    finally:
-        driver.quit()
-        shutil.rmtree(profile, ignore_errors=True)
-
-
-@pytest.fixture(scope="module")
-def artifacts():
-    ARTIFACTS.mkdir(parents=True, exist_ok=True)
-    print(f"\nscreenshots: {ARTIFACTS}")
-    return ARTIFACTS
-
-
 @pytest.fixture(scope="module")
 def maps(live_server):
     """A finished 2-D Lyapunov map and a basin (24 x 24 each), submitted together."""
@@ -115,92 +90,22 @@ def _dataset(url, job_id):
     return xr.open_zarr(f"{url}/jobs/{job_id}/zarr", consolidated=True, zarr_format=3)
 
 
-def _errors(driver) -> list[dict]:
-    return [e for e in driver.get_log("browser") if e["level"] == "SEVERE"]
-
-
-def _wait(driver, script, timeout=60.0, what="condition"):
-    try:
-        return WebDriverWait(driver, timeout, poll_frequency=0.2).until(lambda d: d.execute_script(script))
-    except Exception as exc:
-        raise AssertionError(f"timed out after {timeout} s waiting for {what}; console: {driver.get_log('browser')}") from exc
-
-
-def _open_map(driver, url, job_id, query=""):
-    driver.get(f"{url}/#/jobs/{job_id}{query}")
-    _wait(driver, "const e = document.querySelector('#explorer'); return e && e.dataset.ready === 'true'", 60,
-          "the map to be drawn")
-    return driver.find_element(By.ID, "map")
-
-
-def _at_cell(driver, canvas, i, j):
-    """Pointer actions moved to the centre of cell (i, j) (offsets from the canvas's centre)."""
-    dx, dy = _offset(driver, canvas, i, j)
-    return ActionChains(driver).move_to_element_with_offset(canvas, dx, dy)
-
-
-def _offset(driver, canvas, i, j) -> tuple[int, int]:
-    """The offset of cell (i, j)'s centre from the canvas element's centre (its border included), in whole pixels."""
-    p = driver.execute_script("const c = ex.view.cellCentre(arguments[0], arguments[1]), cv = ex.view.canvas;"
-                              "return {x: c.x + cv.clientLeft, y: c.y + cv.clientTop}", i, j)
-    w, h = canvas.size["width"], canvas.size["height"]
-    return int(round(p["x"] - w / 2)), int(round(p["y"] - h / 2))
-
-
-def _readout(driver) -> dict[str, tuple[str, str]]:
-    return driver.execute_script(
-        "const out = {}; for (const r of document.querySelectorAll('#readout tr')) "
-        "out[r.dataset.name] = [r.dataset.value, r.querySelector('td').textContent]; return out")
-
-
-def _point_params(ds, i, j):
-    """The model's fields at point (i, j) of a 2-D map: its coordinates there, the fixed values elsewhere."""
-    dims = ds["regime"].dims
-    out = {}
-    for f in rk.FIELD_NAMES:
-        out[f] = float(ds[f].values[(i, j)[dims.index(f)]]) if f in dims else float(ds.attrs[f])
-    return out
-
-
-def _check_readout(ds, shown, i, j):
-    dims = ds["regime"].dims
-    for name, value in _point_params(ds, i, j).items():
-        assert float(shown[name][0]) == value, (name, shown[name], value)
-    checked = 0
-    for name, var in ds.data_vars.items():
-        if var.dims != dims:
-            continue
-        expected = float(var.values[i, j])
-        got, text = shown[name]
-        if math.isnan(expected):
-            assert got in ("missing", "NaN"), (name, got)
-            if name == "escape_time":  # every point of a finished map is known: NaN there is "bounded"
-                assert text.startswith("none (bounded"), text
-        else:
-            assert float(got) == expected, (name, got, expected)
-        meanings = var.attrs.get("flag_meanings")
-        if meanings and not math.isnan(expected):
-            assert meanings.split()[list(var.attrs["flag_values"]).index(int(expected))] in text, (name, text)
-        checked += 1
-    assert checked >= 8  # lle, lle2, lle_stderr, div_mean, regime, period, escape_time, resolved (+ a basin's own)
-
-
 @pytest.mark.parametrize("kind", ["lyapunov", "basin"])
 def test_hover_reads_the_datasets_values(live_server, maps, browser, artifacts, kind):
     job = maps[kind]
     ds = _dataset(live_server, job).load()
-    canvas = _open_map(browser, live_server, job)
+    canvas = open_map(browser, live_server, job)
     n0, n1 = ds["regime"].shape
     cells = [(0, 0), (n0 - 1, n1 // 2), (n0 // 3, n1 - 1)]
     escape = ds["escape_time"].values
     if kind == "lyapunov":  # one point whose orbit stayed bounded and one that escaped, whichever the three are
         cells += [tuple(int(v) for v in np.argwhere(np.isnan(escape))[0]), tuple(int(v) for v in np.argwhere(~np.isnan(escape))[0])]
     for i, j in cells:
-        _at_cell(browser, canvas, i, j).perform()
-        _wait(browser, f"return document.querySelector('#readout').dataset.index === '{i},{j}'", 10, f"the readout of {i},{j}")
-        _check_readout(ds, _readout(browser), i, j)
+        at_cell(browser, canvas, i, j).perform()
+        wait(browser, f"return document.querySelector('#readout').dataset.index === '{i},{j}'", 10, f"the readout of {i},{j}")
+        check_readout(ds, readout(browser), i, j)
     if kind == "basin":
-        shown = _readout(browser)
+        shown = readout(browser)
         a = int(ds["attractor"].values[n0 // 3, n1 - 1])
         assert shown["attractor"][0] == str(a)
         if a >= 0:  # the catalogue's name: "A0: period 1"
@@ -209,34 +114,17 @@ def test_hover_reads_the_datasets_values(live_server, maps, browser, artifacts, 
         legend = browser.execute_script("return [...document.querySelectorAll('[data-attractor]')].map(e => e.dataset.attractor)")
         assert legend == [str(k) for k in range(int(ds["attractors_found"].values))]
     browser.save_screenshot(str(artifacts / f"explorer-{kind}-hover.png"))
-    assert not _errors(browser)
-
-
-def _periodic_cell(ds):
-    """A basin's point whose orbit settled on a periodic attractor, away from the edges."""
-    regime, attractor = ds["regime"].values, ds["attractor"].values
-    n0, n1 = regime.shape
-    for i in range(n0 // 4, n0):
-        for j in range(n1 // 4, n1):
-            if regime[i, j] == 1 and attractor[i, j] >= 0:
-                return i, j
-    raise AssertionError("no periodic point in the basin")
+    assert not console_errors(browser)
 
 
 def test_click_drag_follow_and_the_url(live_server, maps, browser, artifacts):
     job = maps["basin"]
     ds = _dataset(live_server, job).load()
-    canvas = _open_map(browser, live_server, job)
-    i, j = _periodic_cell(ds)
-    _at_cell(browser, canvas, i, j).click().perform()
-    _wait(browser, "return document.querySelector('#orbit') && document.querySelector('#orbit').dataset.strobeX", 120,
-          "the clicked point's orbit")
-    xs = np.array(json.loads(browser.execute_script("return document.querySelector('#orbit').dataset.strobeX")))
-    vs = np.array(json.loads(browser.execute_script("return document.querySelector('#orbit').dataset.strobeV")))
-    # the orbit at that initial condition, computed here: the map's integration options, 300 periods
-    options = json.loads(ds.attrs["options"])
-    scan = {k: options[k] for k in Trajectory.scan_options if k in options}
-    ref = rk.trajectory(_point_params(ds, i, j), scan, periods=300, points_per_period=32)
+    canvas = open_map(browser, live_server, job)
+    i, j = periodic_cell(ds)
+    at_cell(browser, canvas, i, j).click().perform()
+    xs, vs = shown_orbit(browser)
+    ref = kernel_orbit(ds, i, j)  # the orbit at that initial condition, computed here
     np.testing.assert_array_equal(xs, ref["x_strobe"])
     np.testing.assert_array_equal(vs, ref["v_strobe"])
     browser.save_screenshot(str(artifacts / "explorer-basin-orbit.png"))
@@ -250,16 +138,15 @@ def test_click_drag_follow_and_the_url(live_server, maps, browser, artifacts):
     assert f"point={i}%2C{j}" in view_url or f"point={i},{j}" in view_url
     browser.get("about:blank")
     browser.get(view_url)
-    _wait(browser, "const o = document.querySelector('#orbit'); return o && o.dataset.strobeX", 120, "the reopened view's orbit")
+    assert np.array_equal(shown_orbit(browser)[0], xs)  # the reopened view's orbit
     assert browser.execute_script("return document.querySelector('#readout').dataset.index") == f"{i},{j}"
-    assert np.array_equal(np.array(json.loads(browser.execute_script("return document.querySelector('#orbit').dataset.strobeX"))), xs)
     browser.save_screenshot(str(artifacts / "explorer-basin-reopened.png"))
 
     # follow this orbit: a continuation seeded from that point, in F about the basin's F
     browser.execute_script("document.querySelector('#along').value = 'F';"
                            "document.querySelector('#along-lo').value = '0.05'; document.querySelector('#along-hi').value = '0.15';")
     browser.find_element(By.ID, "follow").click()
-    cont = _wait(browser, "return document.querySelector('#point-panel').dataset.continuation", 300, "the continuation job")
+    cont = wait(browser, "return document.querySelector('#point-panel').dataset.continuation", 300, "the continuation job")
     info = httpx.get(f"{live_server}/jobs/{cont}/data", timeout=30).json()
     request = json.loads(info["attrs"]["request"])
     n1 = ds["regime"].shape[1]
@@ -267,17 +154,17 @@ def test_click_drag_follow_and_the_url(live_server, maps, browser, artifacts):
     seed = request["inputs"]["seeds"][0]
     assert {k: seed[k] for k in ("from", "job", "point")} == {"from": "job", "job": job, "point": i * n1 + j}
     assert request["inputs"]["parameter"] == "F"
-    _wait(browser, f"return document.querySelector('[data-overlay=\"{cont}\"]')", 30, "the continuation drawn over the map")
+    wait(browser, f"return document.querySelector('[data-overlay=\"{cont}\"]')", 30, "the continuation drawn over the map")
     assert f"overlay={cont}" in browser.current_url
     browser.save_screenshot(str(artifacts / "explorer-basin-follow.png"))
 
     # a drag from one cell's centre to another's: a new basin job on that window, same resolution
     canvas = browser.find_element(By.ID, "map")
     a, b = (2, 3), (12, 15)
-    start, end = _offset(browser, canvas, *a), _offset(browser, canvas, *b)
+    start, end = cell_offset(browser, canvas, *a), cell_offset(browser, canvas, *b)
     (ActionChains(browser).move_to_element_with_offset(canvas, *start).click_and_hold()
      .move_by_offset(end[0] - start[0], end[1] - start[1]).release().perform())
-    zoom = _wait(browser, "return document.querySelector('#point-panel').dataset.zoom", 30, "the zoom job")
+    zoom = wait(browser, "return document.querySelector('#point-panel').dataset.zoom", 30, "the zoom job")
     axes = json.loads(httpx.get(f"{live_server}/jobs/{zoom}/data", timeout=30).json()["attrs"]["request"])["inputs"]["axes"] \
         if wait_job(live_server, zoom, timeout=300)["status"] == "successful" else None
     assert axes is not None
@@ -290,7 +177,7 @@ def test_click_drag_follow_and_the_url(live_server, maps, browser, artifacts):
     assert abs(axes["x0"]["start"] - x0[a[0]]) <= tol_x and abs(axes["x0"]["stop"] - x0[b[0]]) <= tol_x
     assert abs(axes["v0"]["start"] - v0[a[1]]) <= tol_v and abs(axes["v0"]["stop"] - v0[b[1]]) <= tol_v
     browser.save_screenshot(str(artifacts / "explorer-basin-drag.png"))
-    assert not _errors(browser)
+    assert not console_errors(browser)
 
 
 #: A refined map of 17 x 17 points in 2 levels (tests/damping_map.py): level 1 is every other point of each axis.
@@ -308,8 +195,8 @@ def test_a_refined_map_shows_its_first_level_while_it_runs(server_factory, brows
     try:
         job = submit(url, "lyapunov", inputs)
         browser.get(f"{url}/#/jobs/{job}")
-        _wait(browser, "const p = document.querySelector('#map-level'); return p && p.dataset.level === '1' && "
-                       "document.querySelector('#explorer').dataset.ready === 'true'", 240, "level 1 drawn")
+        wait(browser, "const p = document.querySelector('#map-level'); return p && p.dataset.level === '1' && "
+                      "document.querySelector('#explorer').dataset.ready === 'true'", 240, "level 1 drawn")
         info = httpx.get(f"{url}/jobs/{job}", timeout=30).json()
         assert info["status"] == "running" and info["level"] == 1 and info["levels"] == 2, info
         assert browser.execute_script("return [ex.view.nx, ex.view.ny]") == [len(REFINED_LEVEL1)] * 2
@@ -318,9 +205,9 @@ def test_a_refined_map_shows_its_first_level_while_it_runs(server_factory, brows
         ds = _dataset(url, job).load()
         canvas = browser.find_element(By.ID, "map")
         i, j = 2, 5
-        _at_cell(browser, canvas, i, j).perform()
-        _wait(browser, f"return document.querySelector('#readout').dataset.index === '{i},{j}'", 10, "the readout")
-        shown = _readout(browser)
+        at_cell(browser, canvas, i, j).perform()
+        wait(browser, f"return document.querySelector('#readout').dataset.index === '{i},{j}'", 10, "the readout")
+        shown = readout(browser)
         at = (REFINED_LEVEL1[i], REFINED_LEVEL1[j])
         assert float(shown["mu"][0]) == float(ds["mu"].values[at[0]]) and float(shown["k1"][0]) == float(ds["k1"].values[at[1]])
         assert float(shown["lle"][0]) == float(ds["lle"].values[at]), (shown["lle"], at)
@@ -328,11 +215,11 @@ def test_a_refined_map_shows_its_first_level_while_it_runs(server_factory, brows
     finally:
         release.write_text("go\n")
     assert wait_job(url, job, timeout=240)["status"] == "successful"
-    _wait(browser, "const p = document.querySelector('#map-level'); return p && p.dataset.level === '' && "
-                   f"ex.view && ex.view.nx === {REFINED_N}", 60, "the finished map drawn")
+    wait(browser, "const p = document.querySelector('#map-level'); return p && p.dataset.level === '' && "
+                  f"ex.view && ex.view.nx === {REFINED_N}", 60, "the finished map drawn")
     assert browser.execute_script("return ex.view.ny") == REFINED_N
     browser.save_screenshot(str(artifacts / "explorer-refined-final.png"))
-    assert not _errors(browser)
+    assert not console_errors(browser)
 
 
 def _small_jobs(url) -> dict[str, str]:
@@ -354,14 +241,14 @@ def test_every_kinds_page_draws_an_interactive_figure(live_server, browser, arti
     jobs = _small_jobs(live_server)
     for kind, job in jobs.items():
         browser.get(f"{live_server}/#/jobs/{job}")
-        _wait(browser, "const e = document.querySelector('#explorer'); return e && e.dataset.ready === 'true'", 60,
-              f"the figure of the {kind} job")
+        wait(browser, "const e = document.querySelector('#explorer'); return e && e.dataset.ready === 'true'", 60,
+             f"the figure of the {kind} job")
         drawn = browser.execute_script(
             "return [...document.querySelectorAll('#explorer canvas, #explorer svg')].filter(c => c.width > 0 || c.clientWidth > 0).length")
         assert drawn >= 1, kind
         assert not browser.execute_script("return document.querySelector('#explorer .error')"), kind
         browser.save_screenshot(str(artifacts / f"explorer-kind-{kind}.png"))
-        errors = _errors(browser)
+        errors = console_errors(browser)
         assert not errors, (kind, errors)
     # an overlay: the fold curve over a 2-D lyapunov map of its plane, switchable, named in the URL
     plane = run_job(live_server, "lyapunov", {"params": {k: v for k, v in WELL_FIG1.items() if k != "Omega"},
@@ -369,19 +256,19 @@ def test_every_kinds_page_draws_an_interactive_figure(live_server, browser, arti
                                                        "Omega": {"start": 0.85, "stop": 1.15, "num": 12}},
                                               "options": QUICK}, timeout=300)
     curve = jobs["bifurcation_curve"]
-    _open_map(browser, live_server, plane, f"?overlay={curve}")
-    _wait(browser, f"return document.querySelector('[data-overlay=\"{curve}\"] input')", 30, "the overlay's switch")
+    open_map(browser, live_server, plane, f"?overlay={curve}")
+    wait(browser, f"return document.querySelector('[data-overlay=\"{curve}\"] input')", 30, "the overlay's switch")
     assert browser.execute_script("return ex.view.overlays.length") == 1
     browser.find_element(By.CSS_SELECTOR, f'[data-overlay="{curve}"] input').click()
     assert browser.execute_script("return ex.view.overlays[0].visible") is False
     browser.save_screenshot(str(artifacts / "explorer-overlay-curve.png"))
-    assert not _errors(browser)
+    assert not console_errors(browser)
 
 
 def test_submit_through_the_form_and_see_the_job(live_server, browser):
     base = live_server.rstrip("/")
     browser.get(base + "/")
-    _wait(browser, "return document.body.dataset.ready === 'true'", 30, "the forms to load")
+    wait(browser, "return document.body.dataset.ready === 'true'", 30, "the forms to load")
     browser.find_element(By.ID, "tab-bifurcation").click()
     # defaults come from /processes: the form shows the model's default F-independent parameters
     assert browser.find_element(By.ID, "bifurcation-param-Omega").get_attribute("value") not in ("", None)
@@ -394,17 +281,17 @@ def test_submit_through_the_form_and_see_the_job(live_server, browser):
         set('transient_periods', 10); set('periods', 10); set('samples', 5); set('check', 'none');
     """)
     browser.find_element(By.ID, "submit-bifurcation").click()
-    job_id = _wait(browser, "const m = location.hash.match(/^#\\/jobs\\/([^?]+)/); return m ? m[1] : null", 30, "the job page")
-    status = _wait(browser, "const s = document.querySelector('#job-status').dataset.status;"
-                   "return ['successful', 'failed', 'dismissed'].includes(s) ? s : null", 120, "the job to finish on the page")
+    job_id = wait(browser, "const m = location.hash.match(/^#\\/jobs\\/([^?]+)/); return m ? m[1] : null", 30, "the job page")
+    status = wait(browser, "const s = document.querySelector('#job-status').dataset.status;"
+                  "return ['successful', 'failed', 'dismissed'].includes(s) ? s : null", 120, "the job to finish on the page")
     assert status == "successful", browser.find_element(By.ID, "job-message").text
-    _wait(browser, "const e = document.querySelector('#explorer'); return e && e.dataset.ready === 'true'", 60, "the figure")
+    wait(browser, "const e = document.querySelector('#explorer'); return e && e.dataset.ready === 'true'", 60, "the figure")
     snippet = browser.find_element(By.ID, "job-snippet").get_attribute("textContent")
     assert f"/jobs/{job_id}/zarr" in snippet and "xr.open_zarr" in snippet
     links = browser.execute_script("return [...document.querySelectorAll('#job-links a')].map(a => a.href)")
     assert any(f"/jobs/{job_id}" in h for h in links)
     # the job list on the home page shows it as successful
     browser.get(base + "/#/")
-    _wait(browser, f"const r = document.querySelector('tr[data-job=\"{job_id}\"] td.status');"
-                   "return r && r.textContent === 'successful'", 30, "the job in the list")
-    assert not _errors(browser)
+    wait(browser, f"const r = document.querySelector('tr[data-job=\"{job_id}\"] td.status');"
+                  "return r && r.textContent === 'successful'", 30, "the job in the list")
+    assert not console_errors(browser)
