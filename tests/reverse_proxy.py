@@ -14,11 +14,11 @@ from __future__ import annotations
 
 import shutil
 import signal
+import socket
 import subprocess
 import time
 from pathlib import Path
 
-import httpx
 import pytest
 
 from conftest import free_port
@@ -80,11 +80,11 @@ class Nginx:
                                      stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True)
         deadline = time.monotonic() + 30
         while time.monotonic() < deadline:
-            try:
-                httpx.get(f"http://127.0.0.1:{self.plain}/", timeout=2)
-                httpx.get(f"http://127.0.0.1:{self.tls}/", timeout=2)
+            try:  # listening on both: connected to, no request made (the access log is the tests' own)
+                for port in (self.plain, self.tls):
+                    socket.create_connection(("127.0.0.1", port), timeout=2).close()
                 return
-            except httpx.HTTPError:
+            except OSError:
                 if self.proc.poll() is not None:
                     break
                 time.sleep(0.1)
