@@ -435,3 +435,24 @@ def test_the_check_sample_finds_islands_the_corners_miss(tmp_path, islands_kind)
         else:
             assert not (flags > 0).any() and "refine_check_points" not in ds.attrs or ds.attrs["refine_check_points"] == 0
     assert wrong[True] < wrong[False], wrong
+
+
+def test_a_max_cell_infers_only_small_cells_and_misses_fewer_islands(tmp_path, islands_kind):
+    """Option refine_max_cell 2 on the islands map (a kind without a default limit): every point of
+    the 2-step lattice is computed, and fewer inferred labels are wrong against the closed form
+    than with cells of up to 8 steps inferred (the centre check on in both)."""
+    inputs = {"axes": {"x0": {"start": -1.5, "stop": 1.5, "num": 161}, "v0": {"start": -1.5, "stop": 1.5, "num": 161}},
+              "options": {"refine": True, "refine_levels": 4, "chunk_points": 1600}}
+    wrong = {}
+    for limit in (0, 2):
+        inputs["options"]["refine_max_cell"] = limit
+        ds = run_in_process(ScanSpec.parse("test_islands", inputs), tmp_path / str(limit))
+        X, V = np.meshgrid(ds.x0.values, ds.v0.values, indexing="ij")
+        inferred = ds[COMPUTED].values == 0
+        wrong[limit] = int((ds["label"].values != island_label(X, V))[inferred].sum())
+        if limit:
+            on2 = np.zeros(inferred.shape, dtype=bool)
+            on2[::2, ::2] = True
+            on2[-1, ::2] = on2[::2, -1] = True
+            assert not inferred[on2].any() and inferred.any()
+    assert wrong[2] < wrong[0], wrong

@@ -27,6 +27,7 @@ import pytest
 
 import rayduff_kernels as rk
 from worker import tasks
+from worker.kind_support import job_attractors as JA
 from worker.lattice import lattice, strides, uniform_cells
 from worker.planning import plan
 from worker.spec import ScanSpec
@@ -90,6 +91,44 @@ def test_computed_and_inferred_ids_equal_the_direct_computation(refined, direct)
     assert np.array_equal(source[computed], flat[computed]) and computed.ravel()[source[inferred]].all()
     # an aperiodic orbit is never inferred (none here: every bounded orbit is one of the two cycles)
     assert not np.isin(ds["regime"].values[inferred], (2, 3, 5)).any()
+
+
+def test_a_basins_twins_decide_and_only_cells_of_two_steps_are_inferred(tmp_path):
+    """Over x0, v0 (defaults but a twin offset of about a grid step, so that twins near the wells'
+    boundary reach the other well): every point of the 2-step lattice is computed (cells of at
+    most MAX_INFERRED_CELL = 2 steps inferred), each computed point's twin_differs is the direct
+    computation's sensitivity flag, and no inferred point has a flagged point among the 4 x 4
+    lattice points around its cell (they decide as a never-uniform value)."""
+    options = {"refine": True, "refine_levels": LEVELS, "chunk_points": 1024, "twin_offset": 0.05}
+    spec, ds = run(tmp_path / "offset", options)
+    assert JA.MAX_INFERRED_CELL == 2 and spec.kind_obj.refine_max_cell(spec) == 2
+    x0, v0 = np.meshgrid(np.linspace(-1.5, 1.5, N), np.linspace(-0.8, 0.8, N), indexing="ij")
+    direct = rk.final_state_sensitivity(dict(WELLS, x0=x0, v0=v0), rk.ScanOptions(samples=1, twin_offset=0.05))
+    computed = ds["computed"].values == 1
+    inferred = ds["computed"].values == 0
+    on2 = np.zeros((N, N), dtype=bool)
+    on2[np.ix_(lattice(N, 2), lattice(N, 2))] = True
+    assert computed[on2].all() and inferred.any()
+    differs = ds[JA.TWIN_DIFFERS].values
+    want = np.asarray(direct["sensitive"])
+    assert want[computed].sum() >= 10, int(want[computed].sum())  # the wells' boundary: twins in the other well
+    np.testing.assert_array_equal(differs[computed], want[computed])
+    assert (differs[inferred] == -1).all()
+    for i, j in zip(*np.nonzero(inferred)):
+        i0, j0 = i - i % 2, j - j % 2
+        block = want[max(i0 - 2, 0):i0 + 5:2, max(j0 - 2, 0):j0 + 5:2]
+        assert not (block == 1).any(), (i, j)
+
+
+def test_a_larger_max_cell_infers_more_of_the_same_map(tmp_path, refined, direct):
+    """refine_max_cell 8 (the coarse lattice's spacing: no limit) infers more points than the
+    default 2; their ids still equal the direct computation's on this smooth boundary."""
+    _, ds = refined
+    _, wide = run(tmp_path / "wide", {"refine": True, "refine_levels": LEVELS, "chunk_points": 1024,
+                                      "refine_max_cell": 8})
+    inferred = wide["computed"].values == 0
+    assert inferred.sum() > (ds["computed"].values == 0).sum()
+    np.testing.assert_array_equal(wide["attractor"].values[inferred], np.asarray(direct["attractor"])[inferred])
 
 
 def test_without_the_cycle_key_the_wells_would_be_merged(direct, refined):

@@ -51,7 +51,7 @@ from .grid import flat_indices
 from .lattice import Decider, LevelStep, lattice, on_lattice, point_levels, strides, uniform_cells, window
 from .types import CHUNK_PART, Block, ShouldStop, Spec, StageTask
 
-__all__ = ["REFINE", "REFINE_LEVELS", "REFINE_LLE_TOL", "REFINE_OPTIONS", "COMPUTED", "COMPUTED_ATTRS",
+__all__ = ["REFINE", "REFINE_LEVELS", "REFINE_LLE_TOL", "REFINE_MAX_CELL", "REFINE_OPTIONS", "COMPUTED", "COMPUTED_ATTRS",
            "REFINE_CHECK", "REFINE_CHECK_ATTRS", "REFINE_CHECK_OPTION", "refined",
            "check_request", "default_chunk_points", "coarse_block", "level_tasks", "level_task", "is_level_task",
            "run_level", "finished_attrs", "level_view", "level_stride", "part_index", "RefinableKind"]
@@ -78,6 +78,8 @@ class RefinableKind(Protocol):
     def level_variables(self, spec: Spec) -> list: ...
 
     def refine_deciders(self, spec: Spec) -> tuple[Decider, ...]: ...
+
+    def refine_max_cell(self, spec: Spec) -> int | None: ...
 
     def compute_points(self, spec: Spec, indices: np.ndarray, should_stop: ShouldStop) -> Mapping[str, Any]: ...
 
@@ -109,8 +111,16 @@ REFINE_CHECK_OPTION = Option(
     "does not, every point of the cell is computed (variable refine_check; the job's refine_check_* attributes "
     "count them); false: cells are inferred from their corners and neighbours alone (fewer points computed)",
 )
+REFINE_MAX_CELL = Option(
+    "refine_max_cell", "integer", 0,
+    "the largest cell, in grid steps a side, whose points a refined map infers: a uniform cell of a coarser "
+    "level is refined further all the same, so inferred points lie only in cells of at most this many steps; "
+    "0 (the default): 2 for a map over x0 and v0 (a basin, whose boundaries are fractal as often as not), no "
+    "limit for other maps",
+    minimum=0, maximum=4096,
+)
 #: The options a kind that can refine offers (``Kind.refine_by`` not empty).
-REFINE_OPTIONS = (REFINE, REFINE_LEVELS, REFINE_LLE_TOL, REFINE_CHECK_OPTION)
+REFINE_OPTIONS = (REFINE, REFINE_LEVELS, REFINE_LLE_TOL, REFINE_CHECK_OPTION, REFINE_MAX_CELL)
 
 #: The variable that says how each point of a refined map is known.
 COMPUTED = "computed"
@@ -289,6 +299,8 @@ def run_level(kind: RefinableKind, spec, task: StageTask, store, should_stop: Sh
     tolerances = {d.variable: float(options[d.tolerance]) * d.scale if d.tolerance else 0.0 for d in deciders}
     uniform = uniform_cells({d.variable: lattice_values[d.variable] for d in deciders}, tolerances,
                             {d.variable: d.never for d in deciders if d.never})
+    if s > max_cell(kind, spec):
+        uniform[:] = False  # cells this large are refined further, uniform or not (option refine_max_cell)
     out = {name: step.target(win[name]) for name in names}
     unknown = out[COMPUTED] == fill_value("int8")
     compute, infer = step.decide(uniform, unknown)
@@ -320,6 +332,14 @@ def run_level(kind: RefinableKind, spec, task: StageTask, store, should_stop: Sh
     region = {name: tuple(slice(lo, hi) for lo, hi in target) for name in names}
     store.write_region(out, region, last=kind.marker)
     return int(compute.sum())
+
+
+def max_cell(kind: RefinableKind, spec) -> float:
+    """The largest cell (grid steps a side) whose points ``spec``'s refined map infers: option
+    refine_max_cell, or where it is 0 the kind's default for the map (None: no limit, inf)."""
+    given = int(spec.options.get(REFINE_MAX_CELL.name, 0))
+    limit = given if given > 0 else kind.refine_max_cell(spec)
+    return float("inf") if limit is None else float(limit)
 
 
 def _check_sample(kind: RefinableKind, spec, step: LevelStep, block, deciders, tolerances, lattice_values,

@@ -287,6 +287,12 @@ class Kind:
         by default (a kind may add some for some maps: the attractor keys of a map over x0, v0)."""
         return tuple(self.refine_by)
 
+    def refine_max_cell(self, spec: Spec) -> int | None:
+        """The largest cell (grid steps a side) whose points ``spec``'s refined map infers where
+        the request leaves option refine_max_cell at 0: None (no limit) by default; a kind may
+        limit some maps (a basin over x0, v0)."""
+        return None
+
     def level_variables(self, spec: Spec) -> list[Variable]:
         """The variables a refined map's level tasks compute and infer over the grid (every
         variable by default; not those a later stage task writes, such as attractor ids)."""

@@ -70,7 +70,8 @@ from ..refinement import COMPUTED, REFINE_LEVELS, level_task, part_index, refine
 from ..types import CHUNK_PART, ShouldStop, StageTask
 
 __all__ = ["SENSITIVITY", "MAX_ATTRACTORS", "ENTROPY_BOX", "OPTIONS", "MERGE_TASK", "ATTRACTOR", "ATTRACTOR_DIM",
-           "SENSITIVE", "SOURCE", "CYCLE_X", "CYCLE_V", "labels_attractors", "twin_keys", "twin_key",
+           "SENSITIVE", "SOURCE", "TWIN_DIFFERS", "MAX_INFERRED_CELL", "CYCLE_X", "CYCLE_V", "labels_attractors",
+           "twin_keys", "twin_key",
            "trailing_dims", "variables", "point_variables", "deciders", "coords", "chunk_part",
            "points_values", "merge_task", "run_merge", "separations"]
 
@@ -105,6 +106,20 @@ SENSITIVE = "sensitive"
 CYCLE_X, CYCLE_V = "cycle_x", "cycle_v"
 #: A refined map: the flat index of the computed point whose attractor a point shares.
 SOURCE = "attractor_source"
+#: A refined map's per-point preview of ``sensitive`` that its levels can read (decides refinement):
+#: whether a twin reached another attractor of the chunk's own catalogue, or escaped.
+TWIN_DIFFERS = "twin_differs"
+#: The largest cell (grid steps a side) a refined map over x0, v0 infers by default (option
+#: refine_max_cell 0).
+#: DESIGN CHOICE: 2, not the coarse lattice's 8. A basin's boundary is fractal as often as not, with
+#: islands of one attractor's basin inside another's below any lattice's spacing; what a cell's
+#: corners, neighbours and centre do not sample, inference gets wrong. On Fig. 15's basin (512 x
+#: 512, benchmarks/refine.py) cells of up to 8 steps gave 8.7 % of the inferred labels wrong with
+#: the centre check; emulated on the full grid's own labels, cells of 2 steps with the twins'
+#: verdict deciding too (:data:`TWIN_DIFFERS`) gave 0.2 %, at 98.8 % of the points computed
+#: against 95.9 %. A smooth basin pays more (every other point computed at least), which the
+#: option refine_max_cell undoes where a researcher knows the boundary is smooth.
+MAX_INFERRED_CELL = 2
 #: Simulate's outputs the identification needs (beside the stored variables).
 _IDENTIFY_KEYS = ("regime", "period", "tail", "cycle", "lle", "lle2")
 _CAT = "cat_"
@@ -134,7 +149,9 @@ def deciders(spec, base: tuple[Decider, ...]) -> tuple[Decider, ...]:
     chaotic attractor occupy different cells): a cell with one in its stencil is refined down to
     the requested resolution, so every aperiodic point is computed."""
     out = tuple(replace(d, never=tuple(d.never) + APERIODIC_REGIMES) if d.variable == "regime" else d for d in base)
-    return out + (Decider(CYCLE_X, "cycle_tol", 0.5), Decider(CYCLE_V, "cycle_tol", 0.5))
+    out += (Decider(CYCLE_X, "cycle_tol", 0.5), Decider(CYCLE_V, "cycle_tol", 0.5))
+    # a stencil holding a point whose twin went elsewhere is at a boundary finer than the grid
+    return out + ((Decider(TWIN_DIFFERS, never=(1.0,)),) if twin_keys(spec) else ())
 
 
 def point_variables(spec) -> list[tuple[str, tuple[str, ...], str, dict]]:
@@ -146,7 +163,12 @@ def point_variables(spec) -> list[tuple[str, tuple[str, ...], str, dict]]:
     key = ("the key of the point's own periodic orbit, which decides refinement: its lexicographically smallest "
            "strobe point (NaN unless periodic; inferred points: interpolated from their cell's corners, which "
            "agree within cycle_tol / 2)")
-    return [
+    twins = [(TWIN_DIFFERS, grid, "int8", {
+        "long_name": "whether a sensitivity twin of the point reached another attractor than the point (by the "
+                     "catalogue of the points computed with it) or escaped: what sensitive will say, known to the "
+                     "levels, which refine every cell whose stencil holds one",
+        "flag_values": [-1, 0, 1], "flag_meanings": "not_checked same differs"})] if twin_keys(spec) else []
+    return twins + [
         (CYCLE_X, grid, "float64", {"long_name": "cycle key x(nT) " + key, "units": "1"}),
         (CYCLE_V, grid, "float64", {"long_name": "cycle key x'(nT)", "units": "1"}),
         (SOURCE, grid, "int64", {"long_name": "the computed point whose attractor this point shares (flat index, C "
@@ -319,8 +341,11 @@ def points_values(spec, data: dict[str, np.ndarray], indices: np.ndarray) -> dic
     first = rk.periodic_cycles(data["regime"], data["period"], data["tail"], data["cycle"])[:, 0]
     part = chunk_part(spec, data)
     part["index"] = np.asarray(indices, dtype=np.int64)
-    return {CYCLE_X: first[:, 0], CYCLE_V: first[:, 1], SOURCE: np.asarray(indices, dtype=np.int64),
-            CHUNK_PART: part}
+    out = {CYCLE_X: first[:, 0], CYCLE_V: first[:, 1], SOURCE: np.asarray(indices, dtype=np.int64), CHUNK_PART: part}
+    twins = [part[k] for k in part if k.startswith("twin") and k.endswith("_ids")]
+    if twins:
+        out[TWIN_DIFFERS] = np.any([t != part["ids"] for t in twins], axis=0).astype(np.int8)
+    return out
 
 
 def merge_task(spec, plan) -> StageTask:

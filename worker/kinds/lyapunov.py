@@ -48,7 +48,7 @@ class Lyapunov(Kind):
     #: a refined map (option refine) is refined where these differ
     refine_by = (Decider("regime"), Decider("period"), Decider("lle", "refine_lle_tol"))
     #: an inferred point was never checked at half the step
-    refine_inferred = {"resolved": -1}
+    refine_inferred = {"resolved": -1, JA.TWIN_DIFFERS: -1}
     #: a refined map over x0, v0: an inferred point shares its cell's corner's attractor
     refine_from_corner = (JA.SOURCE,)
 
@@ -76,6 +76,11 @@ class Lyapunov(Kind):
         an aperiodic orbit refined (:func:`worker.kind_support.job_attractors.deciders` says why)."""
         base = tuple(self.refine_by)
         return JA.deciders(spec, base) if JA.labels_attractors(spec) else base
+
+    def refine_max_cell(self, spec):
+        """Over x0, v0 cells of at most :data:`worker.kind_support.job_attractors.MAX_INFERRED_CELL`
+        steps (why: there); no limit for other maps."""
+        return JA.MAX_INFERRED_CELL if JA.labels_attractors(spec) else None
 
     def trailing_dims(self, spec):
         return JA.trailing_dims(spec) if JA.labels_attractors(spec) else {}
