@@ -25,6 +25,7 @@ from pydantic.fields import FieldInfo
 from pydantic_settings import BaseSettings, EnvSettingsSource, SettingsConfigDict
 from pydantic_settings.sources.utils import parse_env_vars
 
+from service.dask_tls import missing_client_tls
 from service.users import load_users
 
 __all__ = ["Settings", "SettingsError", "ENV_PREFIX"]
@@ -55,7 +56,8 @@ class Settings(BaseSettings):
     store_root: str | None = Field(None, description="where job stores go: a path or fsspec URL (default DATA_DIR/jobs)")
     host: str = Field("127.0.0.1", description="interface the API binds to")
     port: int = Field(8000, ge=0, le=65535, description="API port")
-    scheduler: str | None = Field(None, description="address of an existing dask scheduler (tcp://HOST:8786); "
+    scheduler: str | None = Field(None, description="address of an existing dask scheduler (tcp://HOST:8786, or "
+                                                    "tls://HOST:8786 with dask's TLS configuration: service/dask_tls.py); "
                                                     "an alias of --cluster ADDRESS")
     cluster: str = Field("local", description=(
         "where the dask workers come from (service/clusters.py, docs/clusters.md): local (an embedded "
@@ -153,6 +155,15 @@ class Settings(BaseSettings):
         if "://" not in value and ":" not in value:
             raise ValueError(f"must be one of {', '.join(CLUSTER_KINDS)} or a scheduler address "
                              f"(tcp://HOST:PORT), got {value!r}")
+        return value
+
+    @field_validator("scheduler", "cluster")
+    @classmethod
+    def _tls_configured(cls, value: str | None) -> str | None:
+        missing = missing_client_tls(value or "")
+        if missing:
+            raise ValueError(f"a tls:// scheduler needs dask's TLS configuration (the cluster's CA and this "
+                             f"client's certificate: a path or the PEM text), not set: {', '.join(missing)}")
         return value
 
     @field_validator("worker_lifetime", "worker_lifetime_stagger")
