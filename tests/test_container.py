@@ -4,11 +4,8 @@ worker replicas and the API with a bearer token; a job submitted from outside re
 with xarray equal to the kernels called directly. Without a token, compose refuses the stack and
 the image's default command refuses to start; every socket the stack listens on is on loopback.
 
-Needs a docker daemon, a compose implementation (Debian's ``docker-compose``, or the ``docker
-compose`` plugin) and a base image: ``$RAYDUFF_BASE_IMAGE``, else ``rayduff-base:bookworm``
-(made by ``.ci/base-image`` from Debian's packages), else ``python:3.11-slim`` if present. Where
-one is missing the test skips, except in CI (``CI`` set), where it fails: ``.ci/run`` provides
-them all.
+Needs what tests/containers.py names (docker, its daemon, a compose implementation, a base
+image); where one is missing the test skips, except in CI (``CI`` set), where it fails.
 """
 
 from __future__ import annotations
@@ -16,20 +13,18 @@ from __future__ import annotations
 import json
 import os
 import secrets
-import shutil
-import subprocess
 import time
 import warnings
 
 import httpx
 import numpy as np
-import psutil
 import pytest
 import xarray as xr
 import yaml
 
 import rayduff_kernels as rk
 from conftest import REPO, free_port
+from containers import listening, require_docker, run
 
 # Time budget. Measured here (2 cores shared with other engineers' tests): 44 s with the image's
 # layers cached and the machine quiet, 73-119 s at load 6-8 (stack start-up 53-91 s of it: the
@@ -41,43 +36,6 @@ pytestmark = [pytest.mark.timeout(BUDGET_S), pytest.mark.container]
 
 BASE_FILE = REPO / "docker-compose.yml"
 HOSTNET_FILE = REPO / "docker-compose.hostnet.yml"
-BASE_CANDIDATES = ("rayduff-base:bookworm", "python:3.11-slim")
-
-
-def _unavailable(reason: str):
-    if os.environ.get("CI"):
-        pytest.fail(f"{reason}; CI is set, so this is a failure, not a skip (.ci/run provides it)")
-    pytest.skip(reason)
-
-
-def _ok(*cmd: str) -> bool:
-    try:
-        return subprocess.run(cmd, capture_output=True, timeout=60).returncode == 0
-    except (OSError, subprocess.TimeoutExpired):
-        return False
-
-
-def compose_command() -> list[str] | None:
-    """The compose implementation here: Debian's ``docker-compose``, else the ``docker compose`` plugin."""
-    if shutil.which("docker-compose") and _ok("docker-compose", "version"):
-        return ["docker-compose"]
-    if _ok("docker", "compose", "version"):
-        return ["docker", "compose"]
-    return None
-
-
-def base_image() -> str | None:
-    if os.environ.get("RAYDUFF_BASE_IMAGE"):
-        return os.environ["RAYDUFF_BASE_IMAGE"]
-    return next((tag for tag in BASE_CANDIDATES if _ok("docker", "image", "inspect", tag)), None)
-
-
-def run(cmd: list[str], env: dict, timeout: float, check: bool = True) -> subprocess.CompletedProcess:
-    p = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=timeout,
-                       stdin=subprocess.DEVNULL)
-    if check and p.returncode != 0:
-        raise AssertionError(f"{' '.join(cmd)} exited {p.returncode}:\n{p.stdout[-3000:]}\n{p.stderr[-3000:]}")
-    return p
 
 
 def hostnet_config(compose: list[str], project: str, env: dict) -> dict:
@@ -93,29 +51,8 @@ def hostnet_config(compose: list[str], project: str, env: dict) -> dict:
     return doc
 
 
-def listening(container_ids: list[str]) -> set[tuple[str, int]]:
-    """(address, port) of every TCP socket listened on by the processes of these containers."""
-    pids = set()
-    for cid in container_ids:
-        pid = int(subprocess.run(["docker", "inspect", "-f", "{{.State.Pid}}", cid], capture_output=True,
-                                 text=True, check=True).stdout)
-        proc = psutil.Process(pid)
-        pids |= {proc.pid, *(c.pid for c in proc.children(recursive=True))}
-    return {(c.laddr.ip, c.laddr.port) for c in psutil.net_connections("tcp")
-            if c.status == psutil.CONN_LISTEN and c.pid in pids}
-
-
 def test_image_and_compose_stack_serve_a_job(tmp_path):
-    if not shutil.which("docker"):
-        _unavailable("no docker command (Debian package docker.io)")
-    if not _ok("docker", "info"):
-        _unavailable("the docker daemon does not answer (dockerd not running?)")
-    compose = compose_command()
-    if compose is None:
-        _unavailable("no compose implementation (Debian package docker-compose)")
-    base = base_image()
-    if base is None:
-        _unavailable(f"no base image ({' or '.join(BASE_CANDIDATES)}; .ci/base-image makes the first)")
+    compose, base = require_docker()
 
     tag = secrets.token_hex(4)
     project, image = f"rayduff-test-{tag}", f"rayduff:test-{tag}"

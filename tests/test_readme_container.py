@@ -44,7 +44,8 @@ import xarray as xr
 import yaml
 
 from conftest import REPO, free_port
-from test_container import BASE_CANDIDATES, BASE_FILE, _ok, _unavailable, base_image, compose_command, hostnet_config
+from containers import BASE_CANDIDATES, base_image, compose_command, ok, unavailable
+from test_container import BASE_FILE, hostnet_config
 
 # Time budget. Measured here (2 cores shared with other engineers, load 2-3), the image built from
 # nothing but the base image: 199 s in all, of which the README's first block with the curl
@@ -132,16 +133,16 @@ def log_lines(output: str) -> list[str]:
 @pytest.mark.container
 def test_readme_container_section_and_quickstart_run_as_written(tmp_path):
     if not shutil.which("docker"):
-        _unavailable("no docker command (Debian package docker.io)")
-    if not _ok("docker", "info"):
-        _unavailable("the docker daemon does not answer (dockerd not running?)")
+        unavailable("no docker command (Debian package docker.io)")
+    if not ok("docker", "info"):
+        unavailable("the docker daemon does not answer (dockerd not running?)")
     if compose_command() != ["docker-compose"]:
-        _unavailable("no docker-compose, the README's command (Debian package docker-compose)")
+        unavailable("no docker-compose, the README's command (Debian package docker-compose)")
     if not shutil.which("curl"):
-        _unavailable("no curl, which the README's commands use")
+        unavailable("no curl, which the README's commands use")
     base = base_image()
     if base is None:
-        _unavailable(f"no base image ({' or '.join(BASE_CANDIDATES)}; .ci/base-image makes the first)")
+        unavailable(f"no base image ({' or '.join(BASE_CANDIDATES)}; .ci/base-image makes the first)")
 
     start, later = command_blocks(section("In containers"))
     (curl,) = command_blocks(section("Quickstart"))
