@@ -28,11 +28,20 @@ RUN python3 -m venv /opt/venv \
  && chown rayduff /data "$NUMBA_CACHE_DIR"
 
 # DESIGN CHOICE: the dependencies in a layer of their own, made from pyproject.toml alone (its
-# [build-system] requires and [project] dependencies, read with tomllib), before any source is
-# copied: an edit of the sources rebuilds only the layers below, in seconds, without the network.
+# [build-system] requires, [project] dependencies and those of the extras in RAYDUFF_EXTRAS, read
+# with tomllib), before any source is copied: an edit of the sources rebuilds only the layers
+# below, in seconds, without the network.
+# DESIGN CHOICE: the s3 extra (s3fs) is in the image by default: containers on several hosts share
+# no folder, so their job stores go to object storage (--store-root s3://...,
+# docker-compose.objectstore.yml); RAYDUFF_EXTRAS="" builds without it, "s3,hpc" adds another.
+ARG RAYDUFF_EXTRAS=s3
 COPY pyproject.toml ./
-RUN python3 -c 'import tomllib; p = tomllib.load(open("pyproject.toml", "rb")); \
-print("\n".join(p["build-system"]["requires"] + p["project"]["dependencies"]))' > /tmp/requirements.txt \
+RUN python3 -c 'import os, tomllib; p = tomllib.load(open("pyproject.toml", "rb")); \
+extras = [e.strip() for e in os.environ["RAYDUFF_EXTRAS"].split(",") if e.strip()]; \
+unknown = sorted(set(extras) - set(p["project"]["optional-dependencies"])); \
+assert not unknown, f"RAYDUFF_EXTRAS: no such extra in pyproject.toml: {unknown}"; \
+print("\n".join(p["build-system"]["requires"] + p["project"]["dependencies"] \
+                + [r for e in extras for r in p["project"]["optional-dependencies"][e]]))' > /tmp/requirements.txt \
  && pip install -r /tmp/requirements.txt \
  && rm /tmp/requirements.txt
 
