@@ -18,7 +18,7 @@ import pytest
 import s3fs
 import yaml
 
-from conftest import REPO, free_port
+from conftest import REPO, free_port, wait_http
 from test_service_compose import interpolate, split
 
 pytestmark = pytest.mark.timeout(120)
@@ -97,6 +97,7 @@ def test_the_s3_server_makes_its_buckets_and_stops_on_sigterm(tmp_path):
     proc = subprocess.Popen([sys.executable, str(SERVE), "--port", str(port), "rayduff-one", "rayduff-two"],
                             stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, stdin=subprocess.DEVNULL, text=True)
     try:
+        wait_http(f"http://127.0.0.1:{port}/rayduff-two", timeout=30, proc=proc)  # its bucket listed
         assert proc.stdout.readline().startswith(f"ready: s3 on http://127.0.0.1:{port}")
         fs = s3fs.S3FileSystem(endpoint_url=f"http://127.0.0.1:{port}", key="k", secret="s", use_listings_cache=False)
         assert sorted(fs.ls("")) == ["rayduff-one", "rayduff-two"]
