@@ -10,18 +10,14 @@
 ARG BASE_IMAGE=python:3.11-slim
 FROM ${BASE_IMAGE}
 
-ENV PYTHONDONTWRITEBYTECODE=1 \
-    PYTHONUNBUFFERED=1 \
-    PIP_NO_CACHE_DIR=1 \
-    PIP_DISABLE_PIP_VERSION_CHECK=1 \
-    PIP_CERT=/etc/ssl/certs/ca-certificates.crt \
-    VIRTUAL_ENV=/opt/venv \
-    PATH=/opt/venv/bin:$PATH
+# a virtual environment, as ../Dockerfile's (Debian's python3 refuses pip outside one, PEP 668)
+ENV PYTHONUNBUFFERED=1 PATH=/opt/venv/bin:$PATH
 
 # moto[server]: the standalone server's dependencies (flask among them), as moto documents it;
-# the version the tests ran against on the host (tests/test_storage_s3.py)
+# the version the tests ran against on the host (tests/test_storage_s3.py). pip trusts the base
+# image's CA bundle (.ci/base-image puts this machine's there).
 RUN python3 -m venv /opt/venv \
- && pip install "moto[server]==5.2.1" \
+ && pip install --no-cache-dir --cert /etc/ssl/certs/ca-certificates.crt "moto[server]==5.2.1" \
  && pip check \
  && useradd --create-home --uid 1000 moto
 

@@ -16,14 +16,16 @@ from __future__ import annotations
 import os
 import shutil
 import subprocess
+import time
 
+import httpx
 import psutil
 import pytest
 
 from conftest import REPO
 
 __all__ = ["BASE_CANDIDATES", "unavailable", "ok", "compose_command", "base_image", "require_docker", "run",
-           "container_pids", "listening"]
+           "wait_for_workers", "container_pids", "listening"]
 
 BASE_CANDIDATES = ("rayduff-base:bookworm", "python:3.11-slim")
 
@@ -79,6 +81,21 @@ def run(cmd: list[str], env: dict, timeout: float, check: bool = True) -> subpro
     if check and p.returncode != 0:
         raise AssertionError(f"{' '.join(cmd)} exited {p.returncode}:\n{p.stdout[-3000:]}\n{p.stderr[-3000:]}")
     return p
+
+
+def wait_for_workers(url: str, workers: int, timeout: float) -> dict:
+    """The API's /health once it answers 200 with ``workers`` workers (AssertionError after ``timeout`` s)."""
+    deadline, health = time.monotonic() + timeout, {}
+    while time.monotonic() < deadline:
+        try:
+            r = httpx.get(url + "/health", timeout=5)
+            health = r.json()
+            if r.status_code == 200 and health["workers"] == workers:
+                return health
+        except httpx.HTTPError:
+            pass
+        time.sleep(0.5)
+    raise AssertionError(f"the API did not report {workers} workers within {timeout:.0f} s: {health}")
 
 
 def container_pids(container_id: str) -> set[int]:

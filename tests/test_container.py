@@ -24,7 +24,7 @@ import yaml
 
 import rayduff_kernels as rk
 from conftest import REPO, free_port
-from containers import listening, require_docker, run
+from containers import listening, require_docker, run, wait_for_workers
 
 # Time budget. Measured here (2 cores shared with other engineers' tests): 44 s with the image's
 # layers cached and the machine quiet, 73-119 s at load 6-8 (stack start-up 53-91 s of it: the
@@ -90,18 +90,7 @@ def test_image_and_compose_stack_serve_a_job(tmp_path):
     try:
         t0 = time.monotonic()
         run([*stack, "up", "-d", "--no-build"], env, 180)
-        deadline, health = time.monotonic() + 120, {}
-        while time.monotonic() < deadline:
-            try:
-                r = httpx.get(url + "/health", timeout=5)
-                health = r.json()
-                if r.status_code == 200 and health["workers"] == 2:
-                    break
-            except httpx.HTTPError:
-                pass
-            time.sleep(0.5)
-        else:
-            raise AssertionError(f"the API did not report 2 workers within 120 s: {health}")
+        health = wait_for_workers(url, 2, timeout=120)
         times["up"] = time.monotonic() - t0
         assert health["scheduler"] == f"tcp://127.0.0.1:{ports['RAYDUFF_SCHEDULER_PORT']}"
         workers = run([*stack, "ps", "-q", "worker"], env, 60).stdout.split()

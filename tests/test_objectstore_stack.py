@@ -35,7 +35,7 @@ import xarray as xr
 import yaml
 
 from conftest import REPO, free_port, run_job
-from containers import listening, require_docker, run
+from containers import listening, require_docker, run, wait_for_workers
 from service.executor import task_key
 from tls_checks import assert_refuses_strangers, tls_client
 from worker.store import JobStore
@@ -114,18 +114,7 @@ def test_objectstore_stack_with_tls_survives_a_killed_worker(server_factory, tmp
     try:
         t0 = time.monotonic()
         run([*stack, "up", "-d", "--no-build"], env, 240)
-        deadline, health = time.monotonic() + 180, {}
-        while time.monotonic() < deadline:
-            try:
-                r = httpx.get(url + "/health", timeout=5)
-                health = r.json()
-                if r.status_code == 200 and health["workers"] == 2:
-                    break
-            except httpx.HTTPError:
-                pass
-            time.sleep(0.5)
-        else:
-            raise AssertionError(f"the API did not report 2 workers within 180 s: {health}")
+        health = wait_for_workers(url, 2, timeout=180)
         times["up"] = time.monotonic() - t0
         assert health["scheduler"] == scheduler
         assert all(a.startswith("tls://127.0.0.1:") for a in health["worker_addresses"]), health
