@@ -40,11 +40,11 @@ from service.executor import task_key
 from tls_checks import assert_refuses_strangers, tls_client
 from worker.store import JobStore
 
-# Time budget. Measured here (2 cores shared with other engineers' tests, load 15-18): 187 s in all
-# with the image's layers cached: the embedded cluster's job 42 s (its server's start included), the
-# stack up with its workers' kernels loaded 27 s, the job with the kill 60 s, down 13 s. Building
-# the service image's layers on the base image adds about 3 min (pip, the kernels warmed in the
-# build), the S3 server's image about 70 s (moto[server] from PyPI).
+# Time budget. Measured here (2 cores shared with other engineers' tests): 187 s in all at load
+# 15-18 with the images' layers cached (the embedded cluster's job 42 s with its server's start, the
+# stack up with its workers' kernels loaded 27 s, the job with the kill 60 s, down 13 s); 270 s at
+# load 6-8 with both images' source layers rebuilt (the build 179 s: moto[server] from PyPI, the
+# service's sources and its kernels warmed in the build; embedded 27 s, up 19 s, job 37 s).
 BUDGET_S = 600
 pytestmark = [pytest.mark.timeout(BUDGET_S), pytest.mark.container]
 
