@@ -65,11 +65,14 @@ def test_certs_writes_a_self_signed_pair_the_owner_alone_reads(pair, capsys):
     assert (folder / "tls-cert.pem").read_text() == cert_pem
 
 
-def test_certs_refuses_a_file_as_its_folder(tmp_path, capsys):
+def test_certs_refuses_a_file_as_its_folder_and_a_folder_it_cannot_make(tmp_path, capsys):
     target = tmp_path / "a-file"
     target.write_text("x")
     assert main(["certs", str(target)]) == 2
     assert f"DIR: {target} is not a folder" in capsys.readouterr().err
+    assert main(["certs", str(target / "below")]) == 2  # a file where its parent folder would be
+    assert capsys.readouterr().err.strip() == \
+        f"rayduff certs: error: DIR: cannot write into {target / 'below'}: Not a directory"
 
 
 def test_the_pem_text_passes_through_dask_variables_unchanged(pair):

@@ -51,9 +51,13 @@ def run(args) -> int:
         print(f"rayduff certs: error: DIR: {folder} is not a folder", file=sys.stderr)
         return 2
     pair = Security.temporary()  # every role's cert and key are the same pair
-    folder.mkdir(parents=True, exist_ok=True)
-    _write(cert_path, pair.tls_ca_file, 0o644)
-    _write(key_path, pair.tls_client_key, 0o600)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        _write(cert_path, pair.tls_ca_file, 0o644)
+        _write(key_path, pair.tls_client_key, 0o600)
+    except OSError as exc:
+        print(f"rayduff certs: error: DIR: cannot write into {folder}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
     print(f"rayduff certs: wrote {cert_path} and {key_path} (keep the key to yourself; valid 365 days)",
           file=sys.stderr)
     return 0
