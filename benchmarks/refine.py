@@ -51,6 +51,12 @@ Measured on this project's shared 2-core machine (2 workers, niced, default opti
   full grid's; 1563 of the 14691 inferred labels wrong (10.6 %; 206 of a 2000-point direct
   sample, 10.3 %), the same points' attractor ids (one attractor found in both); full grid
   regimes escaped 88967, periodic 173155, unsettled 22.
+* ``--maps basin --basin-n 512 --save DIR`` (commit f099a40: cells of at most 2 steps inferred over
+  x0, v0, the twins' verdict deciding, the centre check): 98.7 % computed (4225 / 12416 / 49408 /
+  192748 by level), 6 of the 3347 inferred labels wrong (0.18 %; 2 of a 2000-point direct sample),
+  computed points equal to the full grid's; full grid 768 s, refined 897 s (ratio 1.17, the machine
+  loaded by other work throughout). The same run at the commit before (cells of up to 8 steps,
+  the centre check): 95.8 % computed, 956 of 10959 inferred labels wrong (8.7 %).
 """
 
 from __future__ import annotations

@@ -114,10 +114,9 @@ TWIN_DIFFERS = "twin_differs"
 #: DESIGN CHOICE: 2, not the coarse lattice's 8. A basin's boundary is fractal as often as not, with
 #: islands of one attractor's basin inside another's below any lattice's spacing; what a cell's
 #: corners, neighbours and centre do not sample, inference gets wrong. On Fig. 15's basin (512 x
-#: 512, benchmarks/refine.py) cells of up to 8 steps gave 8.7 % of the inferred labels wrong with
-#: the centre check; emulated on the full grid's own labels, cells of 2 steps with the twins'
-#: verdict deciding too (:data:`TWIN_DIFFERS`) gave 0.2 %, at 98.8 % of the points computed
-#: against 95.9 %. A smooth basin pays more (every other point computed at least), which the
+#: 512, benchmarks/refine.py) cells of up to 8 steps gave 956 of 10959 inferred labels wrong
+#: (8.7 %) with the centre check, 95.8 % of the points computed; cells of 2 steps with the twins'
+#: verdict deciding too (:data:`TWIN_DIFFERS`) gave 6 of 3347 (0.18 %), 98.7 % computed. A smooth basin pays more (every other point computed at least), which the
 #: option refine_max_cell undoes where a researcher knows the boundary is smooth.
 MAX_INFERRED_CELL = 2
 #: Simulate's outputs the identification needs (beside the stored variables).
