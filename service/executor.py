@@ -43,6 +43,7 @@ from service.kernel_warmup import WarmupWatch
 from service.ledger import Ledger
 from service.levels import LevelCounter
 from service.quotas import tiers
+from service.task_queue import TaskQueue
 from service.template_writer import TemplateWriter
 from service.worker_plugins import KernelWarmup, LowerPriority
 from worker.planning import plan
@@ -107,6 +108,7 @@ class Executor:
         self._thread: threading.Thread | None = None
         self._templates = TemplateWriter(settings.worker_nice)
         self._unsubmitted: dict[str, tuple[Any, Any]] = {}  # job → (spec, plan) while tasks wait to be submitted
+        self._queues: dict[str, TaskQueue] = {}  # job → its tasks done and submitted, since its last start
         self._threads = (0, 0.0)  # worker threads the scheduler had, and when it was asked
         self._levels = LevelCounter()  # the levels done of jobs whose result comes in levels
         self.ready = threading.Event()
@@ -177,6 +179,7 @@ class Executor:
         with self._lock:
             self._unsubmitted.pop(job_id, None)
             self._ranks.pop(job_id, None)
+            self._queues.pop(job_id, None)
             return list(self._futures.pop(job_id, {}).values())
 
     def _cancel(self, job_id: str, futures: list) -> None:
@@ -334,6 +337,7 @@ class Executor:
             if not job.planned or not store.has_template():
                 self.ledger.forget_chunks(job_id)
                 store.remove_chunk_records()
+                self._new_queue(job_id, the_plan, set())
                 # DESIGN CHOICE: the check tasks need no template, so they start while it is
                 # written (0.12-0.17 s of metadata, 2-3 % of benchmarks/scaling.py's map on
                 # two workers, during which the workers sat idle); chunk tasks wait for it
@@ -350,12 +354,21 @@ class Executor:
             self._fail(job_id, f"could not write the result store under {self.settings.stores}: "
                                f"{type(exc).__name__}: {exc}")
             return
-        level = self._levels.start(job_id, the_plan.levels, self.ledger.chunks_done(job_id))
+        done = self.ledger.chunks_done(job_id)
+        self._new_queue(job_id, the_plan, done)
+        level = self._levels.start(job_id, the_plan.levels, done)
         if level is not None and level != job.level:
             self.ledger.set_level(job_id, level)
         if job.status == "accepted":
             self.ledger.transition(job_id, "running")
         self._submit(job_id, spec, the_plan)
+
+    def _new_queue(self, job_id: str, the_plan, done: set[int]) -> TaskQueue:
+        """The job's :class:`TaskQueue` from ``done`` (its chunks the ledger records) and its
+        tasks with the scheduler now: what its rounds of submission go on from."""
+        with self._lock:
+            queue = self._queues[job_id] = TaskQueue(the_plan, done, set(self._futures.get(job_id, {})))
+        return queue
 
     def _window(self) -> int:
         """How many tasks of one job may be with the scheduler at once."""
@@ -390,12 +403,12 @@ class Executor:
         trip through this thread after its last check task, while the workers run the check
         tasks and chunks that are ready.
         """
-        done = self.ledger.chunks_done(job_id)
         with self._lock:
-            live_futures = dict(self._futures.get(job_id, {}))
-        live = set(live_futures)
-        pending = [i for i in the_plan.order if i not in done and i not in live]
-        if not pending and not live and not checks_only:
+            live = set(self._futures.get(job_id, {}))
+            queue = self._queues.get(job_id)
+        if queue is None:  # (every start builds one; a job cancelled meanwhile has none)
+            queue = self._new_queue(job_id, the_plan, self.ledger.chunks_done(job_id))
+        if not queue.left and not live and not checks_only:
             with self._lock:
                 self._unsubmitted.pop(job_id, None)
             self._maybe_finish(job_id)
@@ -403,10 +416,9 @@ class Executor:
         room = max(0, self._window() - len(live))
         # a task goes out once the tasks it depends on are done (recorded in the ledger): a
         # chunk task its check tasks, a stage task what it names
-        missing = [i for i in pending if the_plan.is_check(i)
-                   or (not checks_only and all(k in done for k in the_plan.depends_on(i)))][:room]
+        missing = queue.take(room, live, checks_only)
         with self._lock:
-            if len(pending) > len(missing):
+            if queue.left > len(missing):
                 self._unsubmitted[job_id] = (spec, the_plan)
             else:
                 self._unsubmitted.pop(job_id, None)
@@ -415,7 +427,6 @@ class Executor:
         base = {"root": self.settings.stores, "storage_options": self.settings.storage_options_dict,
                 "job_id": job_id, "spec": spec.dumps()}
         futures = {}
-        position = {i: n for n, i in enumerate(i for i in the_plan.order if i not in done)}
         # DESIGN CHOICE: a rank counts from the job's outstanding tasks (the round-robin between
         # jobs); in a job whose result comes in levels (a refined map), a task's rank is shifted
         # so that it never outranks a task of a coarser level submitted earlier and still out.
@@ -430,20 +441,21 @@ class Executor:
             ranks = self._ranks.setdefault(job_id, {})
             for gone in [t for t in ranks if t not in live]:
                 del ranks[gone]
-            out = [(level_of(t), ranks[t] - position[t]) for t in live if t in ranks and t in position] \
+            out = [(level_of(t), ranks[t] - queue.rank(t)) for t in live if t in ranks and t not in queue.done] \
                 if level_of else []
 
         def shift(task: int) -> int:  # what keeps ``task`` ranked after the coarser levels' tasks still out
             return max([d for k, d in out if k < level_of(task)] + [0]) if level_of else 0
 
         for i in missing:
-            rank = position[i] + shift(i)
+            rank = queue.rank(i) + shift(i)
             with self._lock:
                 ranks[i] = rank
             key = task_key(job_id, i)
             fut = self.client.submit(run_chunk, {**base, "chunk": i}, key=key, pure=False,
                                      retries=self.settings.chunk_retries, priority=task_priority(rank, tier))
             futures[i] = fut
+            queue.mark_submitted(i)
             with self._lock:
                 self._keys[key] = (job_id, i)
         with self._lock:
@@ -503,6 +515,10 @@ class Executor:
             new = self.ledger.record_chunk(job_id, chunk, records[0], computed=False)
         else:  # dismissed under our feet: the ledger already says so
             return
+        with self._lock:
+            queue = self._queues.get(job_id)
+        if queue is not None:
+            queue.mark_done(chunk)
         level = self._levels.done(job_id, chunk) if new else None
         if level is not None:
             self.ledger.set_level(job_id, level)
@@ -519,6 +535,7 @@ class Executor:
             with self._lock:
                 self._futures.pop(job_id, None)
                 self._ranks.pop(job_id, None)
+                self._queues.pop(job_id, None)
 
     def _finished_attrs(self, job_id: str, store: JobStore) -> dict:
         job = self.ledger.get(job_id)
