@@ -145,3 +145,18 @@ def test_the_benchmark_map_plans_as_eight_chunks_by_default():
     axes = {"F": {"start": 0, "stop": 3, "num": 128}, "Omega": {"start": 0.8, "stop": 1.4, "num": 48}}
     p = plan(ScanSpec.parse("lyapunov", {"axes": axes}))
     assert p.chunks == (128, 6) and p.n_chunks == 8
+
+
+def test_a_frequency_map_is_cut_without_slivers():
+    """F x Omega: F whole where the budget holds it (a 1000-value F once in 1024 points, a
+    10000-value one in 65536), else in equal pieces of whole 64-lane blocks (10 of 1024, not 11
+    of 960); a short F (100 values, several Omega values a chunk) still in whole blocks, 64 + 36."""
+    def chunks(n: int, points: int) -> tuple[int, ...]:
+        axes = {"F": {"start": 0, "stop": 3, "num": n}, "Omega": {"start": 0.8, "stop": 1.4, "num": n}}
+        return plan(ScanSpec.parse("lyapunov", {"axes": axes, "options": {"chunk_points": points,
+                                                                           "check": "none"}})).chunks
+
+    assert chunks(1000, 1024) == (1000, 1)
+    assert chunks(10000, 65536) == (10000, 6)
+    assert chunks(10000, 1024) == (1024, 1)
+    assert chunks(100, 1024) == (64, 15)

@@ -81,7 +81,7 @@ def choose_chunks(
             continue
         pieces = max(1, -(-shape[i] // max(1, budget)))  # how many chunks this dimension needs
         if last is not None and i != last and not unsplit[last] and align > 1 and shape[i] > align:
-            c = max(align, (min(shape[i], budget) // align) * align)  # whole lockstep blocks per step count
+            c = _blocks_per_step_count(shape[i], budget, align, pieces)
         elif pieces > 1 and align > 1 and budget >= align:
             c = (budget // align) * align  # whole lockstep blocks
         else:
@@ -89,6 +89,29 @@ def choose_chunks(
         chunks[i] = c
         budget = max(1, budget // c)
     return tuple(max(1, c) for c in chunks)
+
+
+def _blocks_per_step_count(n: int, budget: int, align: int, pieces: int) -> int:
+    """The chunk length of a dimension of ``n`` values cut before ``last`` (choose_chunks):
+    whole lockstep blocks of ``align`` points per step count, in as few pieces as the budget allows.
+
+    DESIGN CHOICE: the dimension whole where the budget holds it: cut at the largest multiple
+    of ``align`` within the budget, as before, a 1000 x 1000 F x Omega map made 960-point chunks
+    and 40-point ones, 2000 tasks for the lanes of 1000 (the 40 points of a step count pad one
+    block either way), and every task costs ~15-50 ms beyond its kernels
+    (benchmarks/orchestration.py). Whole, a chunk that holds several step counts pads at most
+    one block more per step count where one straddles the kernels' sub-blocks
+    (``SUBBLOCK_POINTS``, 4 blocks): as little as the sliver chunk's padding where a step count
+    has 16 blocks or more, or where the chunk holds one step count (the budget takes the
+    dimension once but not twice); below that the cut stays, 100 values as 64 + 36 (one block
+    each). A dimension longer than the budget is cut in pieces of equal length rounded up to
+    whole blocks (10000 values in a budget of 1024: 10 pieces, not 11 of 960)."""
+    if n <= budget and (budget < 2 * n or n >= 16 * align):
+        return n
+    most = max(align, (min(n, budget) // align) * align)
+    if pieces > 1:
+        return min(most, -(-(-(-n // pieces)) // align) * align)
+    return most
 
 
 def square_chunks(shape: tuple[int, int], points: int, narrow: tuple[int, int] | None = None) -> tuple[int, int]:
