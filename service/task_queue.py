@@ -34,13 +34,15 @@ class TaskQueue:
         self.plan = the_plan
         self.order = the_plan.order
         self._index = {t: k for k, t in enumerate(self.order)}
-        self.done: set[int] = set()
-        self._handled: set[int] = set(live)  # done or submitted
+        self.done: set[int] = {t for t in done if t in self._index}
+        self._handled: set[int] = set(live) | self.done  # done or submitted
         self._cursor = 0  # every task of order[:cursor] is done or submitted
-        self._prefix = 0  # every task of order[:prefix] is done
-        self._later: list[int] = []  # the order positions of done tasks at or after prefix, sorted
-        for task in done:
-            self.mark_done(task)
+        positions = sorted(self._index[t] for t in self.done)
+        prefix = 0
+        while prefix < len(positions) and positions[prefix] == prefix:
+            prefix += 1
+        self._prefix = prefix  # every task of order[:prefix] is done
+        self._later = positions[prefix:]  # the order positions of the other done tasks, sorted
 
     @property
     def left(self) -> int:
