@@ -402,6 +402,10 @@ class Executor:
         (``distributed.scheduler.worker-saturation``). The price: a chunk starts one round
         trip through this thread after its last check task, while the workers run the check
         tasks and chunks that are ready.
+
+        What is done and what was submitted is the job's :class:`~service.task_queue.TaskQueue`
+        (built at each start from the ledger), so a round costs what it submits, not the job's
+        size (service/task_queue.py says what it cost before).
         """
         with self._lock:
             live = set(self._futures.get(job_id, {}))
