@@ -60,6 +60,7 @@ import sqlite3
 import statistics
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -72,6 +73,7 @@ from _harness import Server, check_computed, free_port, submit
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 from service.executor import SUBMIT_WINDOW  # noqa: E402  (the repository's own, after the path is set)
+from service.ledger import Ledger  # noqa: E402
 from service.task_queue import TaskQueue  # noqa: E402
 from worker.planning import plan  # noqa: E402
 from worker.spec import ScanSpec  # noqa: E402
@@ -114,7 +116,41 @@ def planned(request: dict) -> dict:
     round_before(the_plan, done, live, SUBMIT_WINDOW // 2)
     return {"points": spec.n_points, "tasks": the_plan.n_tasks, "chunk": list(the_plan.chunks),
             "plan_s": round(plan_s, 3), "result_gb": round(estimate_bytes(spec) / 1e9, 2),
-            "round_ms": round(round_ms, 2), "round_ms_before": round(1e3 * (time.perf_counter() - t0), 1)}
+            "round_ms": round(round_ms, 2), "round_ms_before": round(1e3 * (time.perf_counter() - t0), 1),
+            **ledger_reads(the_plan.n_tasks)}
+
+
+def ledger_reads(rows: int) -> dict:
+    """A job's status read (:meth:`service.ledger.Ledger.get`) from a ledger holding ``rows`` chunk
+    rows of it (each with a record as a task writes it), ms, against the count of those rows that
+    the read made before the job's row kept it (``COUNT(*)``, the subquery it had); the ledger's
+    bytes a row."""
+    job = "f" * 32
+    record = json.dumps({"chunk": 0, "finished": 1.7e9, "host": "localhost", "job_id": job, "pid": 12345,
+                         "points": 1024, "run": "0" * 32, "started": 1.7e9, "status": "done",
+                         "worker": "tcp://127.0.0.1:40000"}, sort_keys=True)
+    with tempfile.TemporaryDirectory(prefix="rayduff-ledger-") as folder:
+        path = Path(folder) / "ledger.sqlite"
+        ledger = Ledger(path)
+        ledger.transition(ledger.create(job, "lyapunov", {}, rows).id, "running")
+        c = sqlite3.connect(path)
+        with c:  # the rows as record_chunk writes them, in one transaction
+            c.executemany("INSERT INTO chunks (job_id, chunk, finished, record) VALUES (?, ?, ?, ?)",
+                          ((job, i, "2026-01-01T00:00:00.000Z", record) for i in range(rows)))
+            c.execute("UPDATE jobs SET chunks_done = ? WHERE id = ?", (rows, job))
+        c.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+        c.close()
+        out = {}
+        for name, read in (("get", lambda: ledger.get(job)), ("count", lambda: ledger._read(  # noqa: SLF001
+                "SELECT COUNT(*) FROM chunks k WHERE k.job_id = ?", (job,)))):
+            read()
+            t0 = time.perf_counter()
+            for _ in range(10):
+                read()
+            out[f"ledger_{name}_ms"] = round(1e3 * (time.perf_counter() - t0) / 10, 2)
+        out["ledger_bytes_per_row"] = round(ledger_bytes(Path(folder)) / rows)
+        ledger.close()
+    return out
 
 
 def round_before(the_plan, done: set[int], live: set[int], room: int) -> list[tuple[int, int]]:
@@ -412,10 +448,11 @@ def main() -> int:
     if only:
         print()
         print("| planned only | points | tasks | chunk | plan s | result GB (uncompressed) | round ms | round ms before "
-              "|\n|---|---|---|---|---|---|---|---|")
+              "| status read ms | its count before ms | ledger B/row |\n|---|---|---|---|---|---|---|---|---|---|---|")
         for r in only:
             print(f"| {r['size']} | {r['points']} | {r['tasks']} | {r['chunk']} | {r['plan_s']} | {r['result_gb']} "
-                  f"| {r['round_ms']} | {r['round_ms_before']} |")
+                  f"| {r['round_ms']} | {r['round_ms_before']} | {r['ledger_get_ms']} | {r['ledger_count_ms']} "
+                  f"| {r['ledger_bytes_per_row']} |")
     print(json.dumps({"scheduler": "process" if sched else "embedded (in the API process)",
                       "chunk_points": args.chunk_points or "default", "options": OPTIONS, "runs": rows,
                       "planned_only": only, "loadavg": [round(x, 2) for x in os.getloadavg()]}))

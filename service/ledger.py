@@ -2,7 +2,7 @@
 
 Job states and every allowed transition are defined here and only here
 (:data:`TRANSITIONS`); :meth:`Ledger.transition` refuses anything else. Progress is the
-share of chunks recorded done. Each recorded chunk keeps how many times it was reported
+share of chunks recorded done (their count kept in the job's row: ``chunks_done``). Each recorded chunk keeps how many times it was reported
 computed (``computations``), so a test can prove no chunk was computed twice.
 
 Every job keeps its result-cache key (:mod:`service.result_cache`, indexed, so finding a
@@ -88,7 +88,8 @@ CREATE TABLE IF NOT EXISTS jobs (
     levels     INTEGER,
     owner      TEXT,
     shared     INTEGER NOT NULL DEFAULT 0,
-    cost       INTEGER
+    cost       INTEGER,
+    chunks_done INTEGER NOT NULL DEFAULT 0
 );
 CREATE INDEX IF NOT EXISTS jobs_status ON jobs(status);
 CREATE TABLE IF NOT EXISTS chunks (
@@ -106,7 +107,7 @@ CREATE TABLE IF NOT EXISTS chunks (
 #: as the default).
 _ADDED_COLUMNS = {"cache_key": "TEXT", "served_from": "TEXT", "presentation": "TEXT", "level": "INTEGER",
                   "levels": "INTEGER", "owner": "TEXT", "shared": "INTEGER NOT NULL DEFAULT 0",
-                  "cost": "INTEGER"}
+                  "cost": "INTEGER", "chunks_done": "INTEGER NOT NULL DEFAULT 0"}
 _INDEXES = ("CREATE INDEX IF NOT EXISTS jobs_cache_key ON jobs(cache_key, status);"
             "CREATE INDEX IF NOT EXISTS jobs_owner ON jobs(owner, status);")
 
@@ -162,6 +163,8 @@ class Ledger:
             for name, decl in _ADDED_COLUMNS.items():
                 if name not in have:
                     c.execute(f"ALTER TABLE jobs ADD COLUMN {name} {decl}")
+            if "chunks_done" not in have:  # the count of the rows a ledger before it holds
+                c.execute("UPDATE jobs SET chunks_done = (SELECT COUNT(*) FROM chunks k WHERE k.job_id = jobs.id)")
         raw.executescript(_INDEXES)
 
     def _raw(self) -> sqlite3.Connection:
@@ -322,8 +325,8 @@ class Ledger:
         """Owner → the compute estimate (trajectory-periods) of their jobs accepted or running, the
         part of each not yet recorded done (a job of no recorded cost counts 0)."""
         rows = self._read(
-            "SELECT j.owner, SUM(COALESCE(j.cost, 0) * (j.n_chunks - MIN(j.n_chunks, (SELECT COUNT(*) FROM chunks k "
-            f"WHERE k.job_id = j.id))) / MAX(j.n_chunks, 1)) FROM jobs j WHERE j.status IN {_in(ACTIVE)} GROUP BY j.owner")
+            "SELECT j.owner, SUM(COALESCE(j.cost, 0) * (j.n_chunks - MIN(j.n_chunks, j.chunks_done)) / MAX(j.n_chunks, 1)) "
+            f"FROM jobs j WHERE j.status IN {_in(ACTIVE)} GROUP BY j.owner")
         return {r[0]: int(r[1] or 0) for r in rows}
 
     def count_active(self) -> int:
@@ -407,7 +410,7 @@ class Ledger:
                     "UPDATE chunks SET computations = computations + 1 WHERE job_id = ? AND chunk = ?",
                     (job_id, int(chunk)),
                 )
-            c.execute("UPDATE jobs SET updated = ? WHERE id = ?", (t, job_id))
+            c.execute("UPDATE jobs SET updated = ?, chunks_done = chunks_done + ? WHERE id = ?", (t, int(new), job_id))
         return new
 
     @staticmethod
@@ -437,14 +440,17 @@ class Ledger:
     def forget_chunks(self, job_id: str) -> None:
         with self._lock, self._conn() as c:
             c.execute("DELETE FROM chunks WHERE job_id = ?", (job_id,))
+            c.execute("UPDATE jobs SET chunks_done = 0 WHERE id = ?", (job_id,))
 
     def ping(self) -> bool:
         return self._read("SELECT 1")[0][0] == 1
 
 
-_SELECT = (
-    "SELECT j.*, (SELECT COUNT(*) FROM chunks k WHERE k.job_id = j.id) AS chunks_done FROM jobs j"
-)
+#: DESIGN CHOICE: a job's count of chunks done is its row's ``chunks_done``, kept in the
+#: transaction that inserts (or forgets) its chunk rows, not counted at each read: every status
+#: request, job list and round of the executor read it, and counted it took 21 ms at 10^5 rows
+#: and 237 ms at 10^6 (a 10^8-point map in 1024-point chunks has 10^5; benchmarks/orchestration.py).
+_SELECT = "SELECT j.* FROM jobs j"
 
 
 def _dumps(value: Any) -> str | None:

@@ -58,3 +58,32 @@ def test_a_run_reconciled_from_the_store_and_then_reported_counts_once(tmp_path)
     assert [r["computations"] for r in ledger.chunk_rows(job.id)] == [1]
     assert ledger.record_chunk(job.id, 7, {"run": "r2", "chunk": 7}, computed=True) is False
     assert [r["computations"] for r in ledger.chunk_rows(job.id)] == [2]
+
+
+def test_the_count_of_chunks_done_follows_the_rows_and_an_older_ledger_gains_it(tmp_path):
+    """A job's ``chunks_done`` is its row's count, kept as chunk rows are recorded (a second
+    report of a chunk adds none) and forgotten; a ledger from before the column gains it with
+    the count of the rows it holds."""
+    from service import ledger as L
+
+    path = tmp_path / "old.sqlite"
+    old_schema = L._SCHEMA.replace(",\n    chunks_done INTEGER NOT NULL DEFAULT 0", "")
+    assert "chunks_done" not in old_schema
+    raw = sqlite3.connect(path)
+    raw.executescript(old_schema)
+    raw.execute("INSERT INTO jobs (id, kind, status, spec, n_chunks, created, updated) "
+                "VALUES ('c', 'lyapunov', 'running', '{}', 5, 't', 't')")
+    raw.executemany("INSERT INTO chunks (job_id, chunk, finished) VALUES ('c', ?, 't')", [(0,), (3,)])
+    raw.commit()
+    raw.close()
+    ledger = Ledger(path)
+    assert ledger.get("c").chunks_done == 2 and ledger.get("c").progress == 40
+    assert ledger.record_chunk("c", 3, {"run": "z"}) is False and ledger.get("c").chunks_done == 2
+    assert ledger.record_chunk("c", 4, {"run": "w"}) is True and ledger.get("c").chunks_done == 3
+    assert ledger.list()[0][0].chunks_done == 3 and ledger.active()[0].chunks_done == 3
+    ledger.forget_chunks("c")
+    assert ledger.get("c").chunks_done == 0 and ledger.chunk_rows("c") == []
+    job = ledger.transition(ledger.create("d" * 32, "lyapunov", {}, 2, cost=100).id, "running")
+    assert ledger.in_flight() == {None: 100}
+    ledger.record_chunk(job.id, 1, {"run": "v"})
+    assert ledger.get(job.id).chunks_done == 1 and ledger.in_flight() == {None: 50}
