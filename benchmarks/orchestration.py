@@ -30,7 +30,8 @@ Per job it reports:
   asked with ``run_on_scheduler``); ``worker_rss_mb``: the largest worker's peak;
   ``api_cpu_ms_per_task`` (and ``scheduler_cpu_ms_per_task`` with ``--scheduler-process``): the
   CPU time the API process (and the scheduler's) used during the job, per task;
-* ``wall_s`` (POST to successful), ``points_per_s``, ``wall_per_task_ms`` (wall / tasks),
+* ``wall_s`` (POST to successful; a job still running at ``--timeout`` is measured on the tasks
+  it recorded by then, ``tasks_done`` of ``tasks``, ``points`` theirs, and dismissed), ``points_per_s``, ``wall_per_task_ms`` (wall / tasks),
   ``task_ms_median`` (each task's own run, its record's ``finished - started``),
   ``idle_per_task_ms``: the workers' time not inside a task, per task ((2 x span - the tasks'
   time) / tasks, over the span from the first task's start to the last one's end: what a task
@@ -281,17 +282,19 @@ def run_job(srv: Server, dask_client, scheduler: psutil.Process | None, request:
         deadline = time.monotonic() + args.timeout
         info = {}
         while time.monotonic() < deadline:  # held by the server until the job ends (20 s at a time)
-            info = c.get(f"/jobs/{job}", params={"wait": 20}).json()
+            left = max(1, min(20, int(deadline - time.monotonic())))
+            info = c.get(f"/jobs/{job}", params={"wait": left}).json()
             if info["status"] in TERMINAL:
                 break
         wall = time.perf_counter() - t0
         latency = poller.stop()
         peak = sampler.stop()
         cpu = [_cpu(p) - c for p, c in zip((api, scheduler), cpu)]
-        if info.get("status") != "successful":
+        if info.get("status") not in ("successful", "running"):
             c.delete(f"/jobs/{job}")
             raise RuntimeError(f"job {job} ended {info.get('status')} in {wall:.0f} s: {info.get('message')}")
         check_computed(info)
+    # a job still running at --timeout is measured on the tasks it recorded, then dismissed
     rows = chunk_rows(srv.data, job)
     recorded = sorted(t for t, _ in rows)
     records = [r for _, r in rows]
@@ -301,10 +304,11 @@ def run_job(srv: Server, dask_client, scheduler: psutil.Process | None, request:
     span = max(ends) - min(starts)
     store, files = folder_size(srv.data / "jobs" / job)
     created = _ts(info["created"])
-    n = info["chunks"]
+    n = len(rows)  # the tasks done (all of them unless the job ran past --timeout)
     points = sum(r["points"] for r in records)
     out = {
-        "points": points, "tasks": n, "post_s": round(post_s, 3),
+        "points": points, "tasks": info["chunks"], "complete": info["status"] == "successful", "tasks_done": n,
+        "post_s": round(post_s, 3),
         "running_s": round(_ts(info["started"]) - created, 3), "first_task_s": round(min(starts) - created, 3),
         "ledger_mb": _mb(ledger_bytes(srv.data)), "ledger_delta_mb": _mb(ledger_bytes(srv.data) - ledger_before),
         "store_mb": _mb(store), "store_files": files,
@@ -319,7 +323,7 @@ def run_job(srv: Server, dask_client, scheduler: psutil.Process | None, request:
         "rate_first_tenth": _rate(recorded, 0.0, 0.1), "rate_last_tenth": _rate(recorded, 0.9, 1.0),
         "status_ms": latency["status"], "list_ms": latency["list"],
     }
-    if args.dismiss:  # its store removed, so the next size has the disk
+    if args.dismiss or not out["complete"]:  # its store removed, so the next size has the disk
         with httpx.Client(base_url=srv.url, timeout=120) as c:
             c.delete(f"/jobs/{job}").raise_for_status()
     return out
@@ -374,7 +378,7 @@ class SchedulerProcess:
 
 
 def table(rows: list[dict]) -> str:
-    cols = [("points", "points"), ("tasks", "tasks"), ("plan_s", "plan s"), ("round_ms", "round ms"),
+    cols = [("points", "points"), ("tasks", "tasks"), ("tasks_done", "tasks done"), ("plan_s", "plan s"), ("round_ms", "round ms"),
             ("round_ms_before", "round ms before"), ("post_s", "POST s"), ("running_s", "to running s"),
             ("first_task_s", "to 1st task s"), ("ledger_delta_mb", "ledger +MB"), ("ledger_mb", "ledger MB"),
             ("store_mb", "store MB"), ("api_rss_mb", "API RSS MB"), ("scheduler_rss_mb", "sched RSS MB"),
