@@ -40,7 +40,8 @@ Per job it reports:
   tenth of the job (the ledger's ``finished``): whether the service slows as the job's recorded
   chunks grow;
 * ``status_ms`` / ``list_ms``: ``GET /jobs/{id}`` and ``GET /jobs``, each sampled from a second
-  client every ``--poll`` s while the job ran: median and max.
+  client every ``--poll`` s while the job ran: median and max; ``dismiss_s``: its ``DELETE``
+  once measured (the store removed in the request), unless ``--keep``.
 
 Every size, and those of ``--plan-only`` (only planned, for the sizes beyond the ones run), is
 planned in this process too: ``plan_s``, tasks, the result's bytes, and ``round_ms``, one round of
@@ -84,6 +85,9 @@ from worker.template import estimate_bytes  # noqa: E402
 OPTIONS = {"duration": "fixed", "transient_periods": 1, "periods": 1, "warmup_periods": 0, "check": "none",
            "lle_blocks": 2}
 WORKERS = 2
+#: Longest the dismissal of a measured job (DELETE /jobs/{id}: its store removed) is waited for:
+#: a 10^7-point job's 88 000 files took more than 120 s.
+DISMISS_TIMEOUT_S = 1800
 TERMINAL = ("successful", "failed", "dismissed")
 
 
@@ -324,8 +328,10 @@ def run_job(srv: Server, dask_client, scheduler: psutil.Process | None, request:
         "status_ms": latency["status"], "list_ms": latency["list"],
     }
     if args.dismiss or not out["complete"]:  # its store removed, so the next size has the disk
-        with httpx.Client(base_url=srv.url, timeout=120) as c:
+        t0 = time.perf_counter()
+        with httpx.Client(base_url=srv.url, timeout=DISMISS_TIMEOUT_S) as c:
             c.delete(f"/jobs/{job}").raise_for_status()
+        out["dismiss_s"] = round(time.perf_counter() - t0, 1)
     return out
 
 
@@ -387,7 +393,7 @@ def table(rows: list[dict]) -> str:
             ("points_per_s", "points/s"), ("wall_per_task_ms", "wall/task ms"), ("task_ms_median", "task ms (median)"),
             ("idle_per_task_ms", "idle/task ms"), ("rate_first_tenth", "tasks/s first 10%"),
             ("rate_last_tenth", "tasks/s last 10%"), ("status_ms", "GET /jobs/{id} ms med/max"),
-            ("list_ms", "GET /jobs ms med/max")]
+            ("list_ms", "GET /jobs ms med/max"), ("dismiss_s", "DELETE s")]
 
     def cell(v):
         if isinstance(v, (list, tuple)):
