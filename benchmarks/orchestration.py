@@ -48,6 +48,9 @@ planned in this process too: ``plan_s``, tasks, the result's bytes, and ``round_
 the control thread's submission half-way through the job (:func:`planned`), against
 ``round_ms_before``, the rule before service/task_queue.py. Prints a markdown table, then one JSON line.
 
+What it measured, and what limits the next factor of ten: docs/architecture.md, "Orchestration at
+scale".
+
     python benchmarks/orchestration.py [--sizes 4 5 6 7] [--plan-only 8 9] [--scheduler-process]
 """
 

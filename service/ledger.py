@@ -448,8 +448,9 @@ class Ledger:
 
 #: DESIGN CHOICE: a job's count of chunks done is its row's ``chunks_done``, kept in the
 #: transaction that inserts (or forgets) its chunk rows, not counted at each read: every status
-#: request, job list and round of the executor read it, and counted it took 21 ms at 10^5 rows
-#: and 237 ms at 10^6 (a 10^8-point map in 1024-point chunks has 10^5; benchmarks/orchestration.py).
+#: request, job list and round of the executor read it, and counted it took 14-30 ms at 10^5 rows
+#: and 67 ms at 10^6 (a 10^8-point map in 1024-point chunks has 10^5; benchmarks/orchestration.py,
+#: ``ledger_count_ms``; read from the row, 0.04 ms).
 _SELECT = "SELECT j.* FROM jobs j"
 
 

@@ -12,9 +12,10 @@ submits, not what the job holds:
 
 DESIGN CHOICE: each round read the job's every chunk row from the ledger and walked the
 whole task order three times (the tasks pending, those ready, the ranks), once per batch of
-finished tasks: at 10^5 tasks (a 10^8-point map in 1024-point chunks) that was ~0.6 s of the
-API process's CPU (under the GIL, beside the requests and the embedded scheduler) per round,
-O(tasks^2) over the job (benchmarks/orchestration.py states the measurement). Here a round
+finished tasks: at 10^5 tasks (a 10^8-point map in 1024-point chunks) that was 0.24-0.9 s of the
+API process's CPU (under the GIL, beside the requests and the embedded scheduler) per round, by
+the machine's load, O(tasks^2) over the job (benchmarks/orchestration.py, ``round_ms_before``;
+a round from the queue: 0.4 ms at every size). Here a round
 walks the order from the first task not yet handed out and counts the done tasks before a
 task from a sorted list of those done out of order; the ledger is read once per start.
 """

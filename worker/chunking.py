@@ -98,8 +98,8 @@ def _blocks_per_step_count(n: int, budget: int, align: int, pieces: int) -> int:
     DESIGN CHOICE: the dimension whole where the budget holds it: cut at the largest multiple
     of ``align`` within the budget, as before, a 1000 x 1000 F x Omega map made 960-point chunks
     and 40-point ones, 2000 tasks for the lanes of 1000 (the 40 points of a step count pad one
-    block either way), and every task costs ~15-50 ms beyond its kernels
-    (benchmarks/orchestration.py). Whole, a chunk that holds several step counts pads at most
+    block either way), and every task costs ~75-100 ms beyond its kernels on the shared 2-core
+    machine (benchmarks/orchestration.py). Whole, a chunk that holds several step counts pads at most
     one block more per step count where one straddles the kernels' sub-blocks
     (``SUBBLOCK_POINTS``, 4 blocks): as little as the sliver chunk's padding where a step count
     has 16 blocks or more, or where the chunk holds one step count (the budget takes the
