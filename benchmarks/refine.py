@@ -31,6 +31,12 @@ each). The sizes are arguments because the issue's 512 x 512 basin takes hours o
 
 Measured on this project's shared 2-core machine (2 workers, niced, default options):
 
+* ``--maps lyapunov --n 1024`` at commit eceedab (per-step accuracy control, the centre check;
+  the machine loaded by other work): 12.9 % of the trajectories computed (16641 / 22126 / 25854 /
+  70140 by level), 369 of the 913815 inferred labels wrong (0.040 %; 2 of a 2000-point direct
+  sample), every computed point equal to the full grid's; full grid 2433 s, refined 858 s (ratio
+  0.35). The figures below are from before per-step control and the check.
+
 * ``--maps lyapunov --n 1024`` (the issue's size; 300 + 300 periods): 6.39 % of the trajectories
   computed (16641 / 5903 / 13185 / 31282 by level); full grid 566 s, refined 103 s (ratio 0.18),
   the coarse map ready at 27 s, the levels at 27 / 48 / 71 / 103 s; 353 of 981565 inferred labels
