@@ -62,9 +62,13 @@ def test_rayduff_worker_joins_takes_the_tasks_and_other_code_is_refused(server_f
         # the same code, another environment: joins, with the service's plugins, and takes every task
         cluster.start_rayduff_worker("remote", own_environment(tmp_path, str(REPO)))
         cluster.wait_workers(1, timeout=120)
-        health = wait_for(lambda: (h := httpx.get(f"{server.url}/health").json())["status"] == "ok" and h, 120, "health")
+        # ok, and the warm-up plugin reached the worker (the tracker hears of a new worker a moment after
+        # the scheduler lists it: health can say ok before its warm-up state is in)
+        health = wait_for(lambda: (h := httpx.get(f"{server.url}/health").json())["status"] == "ok"
+                          and len(h["worker_addresses"]) == 1
+                          and h["warmup"].get(h["worker_addresses"][0], {}).get("state", "unknown") != "unknown"
+                          and h, 120, "health with the worker's warm-up state")
         (address,) = health["worker_addresses"]
-        assert health["warmup"][address]["state"] != "unknown", health  # the warm-up plugin reached it
         job_id = submit(server.url, "lyapunov", INPUTS)
         info = wait_job(server.url, job_id, timeout=300)
         assert info["status"] == "successful", info
