@@ -206,8 +206,9 @@ class Executor:
         it: the caller removes the store once more after this returns, and then no task of
         the job writes. A task that started after the marker
         was written sees it at its first check, so the pending ones are only cancelled. The
-        wait is ~0.5-1 s (one block and the tasks' throttled store check); a worker that does
-        not answer within ``timeout`` is logged and not waited for.
+        wait is ~0.5-2 s (one kernel call, worker.kind_support.simulation.SUBBLOCK_POINTS,
+        and the tasks' throttled store check); a worker that does not answer within
+        ``timeout`` is logged and not waited for.
         """
         futures = self._take(job_id)
         if not futures or self.client is None:

@@ -91,6 +91,45 @@ def test_stops_at_block_boundary(tmp_path, monkeypatch):
     assert not store.chunk_records()
 
 
+def test_sub_blocks_are_whole_step_counts():
+    """Each kernel call holds points of one step count, at most SUBBLOCK_POINTS, in their order;
+    a step count's points are cut into as few calls as that allows, of about equal length."""
+    from worker.kind_support.simulation import SUBBLOCK_POINTS, sub_blocks
+
+    most = SUBBLOCK_POINTS
+    steps = np.random.default_rng(3).permutation(np.repeat([256, 320, 384], [most + 76, 100, 2 * most]))
+    calls = sub_blocks(steps)
+    assert sorted(np.concatenate(calls).tolist()) == list(range(steps.size))
+    assert all(np.unique(steps[c]).size == 1 and c.size <= most and np.all(np.diff(c) > 0) for c in calls)
+    sizes = {int(steps[c[0]]): [] for c in calls}
+    for c in calls:
+        sizes[int(steps[c[0]])].append(c.size)
+    assert sizes == {256: [most // 2 + 64, most // 2 + 12], 320: [100], 384: [most, most]}
+
+
+def test_chunk_runs_one_kernel_call_per_step_count(tmp_path, monkeypatch):
+    """A chunk of an F x Omega map calls the kernels once per step count it holds (each call's
+    drain costs work however few points it has: worker.kind_support.simulation.SUBBLOCK_POINTS)."""
+    spec = ScanSpec.parse("lyapunov", {"axes": {"F": {"start": 0, "stop": 1, "num": 384},
+                                                "Omega": {"start": 0.8, "stop": 1.4, "num": 2}},
+                                       "options": {"chunk_points": 768, "transient_periods": 1, "periods": 2,
+                                                   "warmup_periods": 0, "check": "none"}})
+    assert plan(spec).n_chunks == 1
+    steps = []
+    real = rk.simulate
+
+    def counting(params, *a, **k):
+        steps.append(np.unique(rk.steps_per_period(np.asarray(params["Omega"]), spec.scan_options)).tolist())
+        return real(params, *a, **k)
+
+    monkeypatch.setattr(rk, "simulate", counting)
+    store = JobStore(str(tmp_path), JOB)
+    store.write_template(build_template(spec, JOB))
+    rec = tasks.run_chunk({"root": str(tmp_path), "job_id": JOB, "spec": spec.dumps(), "chunk": 0})
+    assert rec["status"] == "done"
+    assert len(steps) == 2 and all(len(s) == 1 for s in steps) and steps[0] != steps[1], steps
+
+
 @pytest.mark.parametrize("key, ok", [("zarr.json", True), ("lle/c/0/1", True), ("../x", False), ("a/../b", False),
                                      ("/etc/passwd", False), ("", False), ("a\\b", False), ("a//b", False), (".", False)])
 def test_valid_store_key(key, ok):

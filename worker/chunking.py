@@ -100,12 +100,13 @@ def _blocks_per_step_count(n: int, budget: int, align: int, pieces: int) -> int:
     and 40-point ones, 2000 tasks for the lanes of 1000 (the 40 points of a step count pad one
     block either way), and every task costs ~75-100 ms beyond its kernels on the shared 2-core
     machine (benchmarks/orchestration.py). Whole, a chunk that holds several step counts pads at most
-    one block more per step count where one straddles the kernels' sub-blocks
-    (``SUBBLOCK_POINTS``, 4 blocks): as little as the sliver chunk's padding where a step count
-    has 16 blocks or more, or where the chunk holds one step count (the budget takes the
-    dimension once but not twice); below that the cut stays, 100 values as 64 + 36 (one block
-    each). A dimension longer than the budget is cut in pieces of equal length rounded up to
-    whole blocks (10000 values in a budget of 1024: 10 pieces, not 11 of 960)."""
+    one block more per step count where one straddled the kernels' sub-blocks (then 4 blocks
+    cut across step counts; now cut per step count, worker.kind_support.simulation.sub_blocks):
+    as little as the sliver chunk's padding where a step count has 16 blocks or more, or where
+    the chunk holds one step count (the budget takes the dimension once but not twice); below
+    that the cut stays, 100 values as 64 + 36 (one block each). A dimension longer than the
+    budget is cut in pieces of equal length rounded up to whole blocks (10000 values in a
+    budget of 1024: 10 pieces, not 11 of 960)."""
     if n <= budget and (budget < 2 * n or n >= 16 * align):
         return n
     most = max(align, (min(n, budget) // align) * align)

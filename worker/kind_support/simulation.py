@@ -1,9 +1,9 @@
 """Shared by the kinds built on ``rayduff_kernels.simulate`` (bifurcation, lyapunov, basin).
 
-A block of the grid is flattened into points and computed in sub-blocks of
-:data:`SUBBLOCK_POINTS`; between sub-blocks the task asks ``should_stop()`` so a dismissed
-job stops at the next boundary. The kernels treat every point on its own, so the result
-does not depend on how the grid is cut.
+A block of the grid is flattened into points and computed in sub-blocks of at most
+:data:`SUBBLOCK_POINTS` points of one step count each (:func:`sub_blocks`); between sub-blocks
+the task asks ``should_stop()`` so a dismissed job stops at the next boundary. The kernels
+treat every point on its own, so the result does not depend on how the grid is cut.
 """
 
 from __future__ import annotations
@@ -22,12 +22,19 @@ from .job_attractors import twin_key
 from ..types import Block, FineLookup, ShouldStop
 from .base import Variable
 
-__all__ = ["SUBBLOCK_POINTS", "SUBBLOCK_ALIGN", "simulate_block", "simulate_points", "per_point_variables",
+__all__ = ["SUBBLOCK_POINTS", "SUBBLOCK_ALIGN", "sub_blocks", "simulate_block", "simulate_points", "per_point_variables",
            "sample_variables", "omega_dim"]
 
-#: Points per kernel call: whole lockstep blocks (a partial block pads its lanes, wasting work),
-#: and small enough that a dismissal is honoured within a fraction of a second.
-SUBBLOCK_POINTS = 4 * LANES
+#: Most points per kernel call: whole lockstep blocks (a partial block pads its lanes, wasting
+#: work), as many as a default chunk holds (worker.chunking.DEFAULT_CHUNK_MAX).
+#: DESIGN CHOICE: each call of the adaptive-duration kernels ends in a drain, its last few long
+#: transients stepped alone in the narrow lane set (and the averaging set's last windows
+#: part-filled), a cost per call and step count, not per point. benchmarks/scaling.py's map
+#: (8 chunks of 768 points) in calls of 256 points did 1.29x the kernels' lane work on the
+#: whole grid in one call (their work counters; CPU time 8.05-8.2 s against 6.4-6.6 s without
+#: the check); in one call per step count of each chunk 1.16x (7.55-7.87 s). The price: a
+#: dismissal waits for the call under way, up to ~2 s at the default options instead of ~0.5 s.
+SUBBLOCK_POINTS = 16 * LANES
 
 #: Chunk lengths of the simulate-based kinds are multiples of this where a dimension is cut.
 SUBBLOCK_ALIGN = LANES
@@ -62,6 +69,24 @@ def omega_dim(spec) -> str | None:
     return "Omega" if "Omega" in spec.axes else None
 
 
+def sub_blocks(steps: np.ndarray, most: int = SUBBLOCK_POINTS) -> list[np.ndarray]:
+    """The kernel calls of points whose steps per period are ``steps``: positions into
+    ``steps``, each call's points of one step count (in their order), a step count's points cut
+    into as few calls of at most ``most`` as it needs, of about equal length in whole lockstep
+    blocks (``LANES``; a count of 1100 points at 1024: 576 + 524, not 1024 + 76, whose lanes
+    would be mostly padding)."""
+    steps = np.asarray(steps)
+    order = np.argsort(steps, kind="stable")
+    out = []
+    for group in np.split(order, np.flatnonzero(np.diff(steps[order])) + 1):
+        if group.size == 0:
+            continue
+        pieces = -(-group.size // most)
+        size = min(most, -(-(-(-group.size // pieces)) // LANES) * LANES)
+        out.extend(group[lo:lo + size] for lo in range(0, group.size, size))
+    return out
+
+
 def simulate_points(
     spec, points: dict[str, np.ndarray], n: int, should_stop: ShouldStop, *, tangents: int, keys: tuple[str, ...],
     options=None, twin_keys: tuple[str, ...] = (),
@@ -77,14 +102,13 @@ def simulate_points(
     # DESIGN CHOICE: points run in lockstep only with points of the same steps per period (a
     # function of Omega), and a short group pads its lanes; so sub-blocks are cut from the
     # points ordered by their step count, or a scan over Omega would run mostly padding.
-    Omega = omegas(spec, points, n)
-    order = np.argsort(steps_per_period(Omega, options), kind="stable")
+    calls = sub_blocks(steps_per_period(omegas(spec, points, n), options))
+    order = np.concatenate(calls) if calls else np.zeros(0, dtype=np.int64)
     names = tuple(keys) + _twin_names(options, twin_keys)
     parts: dict[str, list[np.ndarray]] = {k: [] for k in names}
-    for lo in range(0, n, SUBBLOCK_POINTS):
+    for idx in calls:
         if should_stop():
             return None
-        idx = order[lo:lo + SUBBLOCK_POINTS]
         params: dict[str, Any] = dict(spec.params)
         params.update({name: values[idx] for name, values in points.items()})
         if twin_keys:
