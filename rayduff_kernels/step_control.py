@@ -17,7 +17,11 @@ Two kinds, one loop (:func:`.period_runner.run_period`, shared by both runners, 
   (:func:`accuracy_constant`) reads: the step's h*rate, as its estimate measures it, is at
   most ``accuracy``/8^(1/4); the factor is calibrated so that at the default ``accuracy`` this
   control is as accurate as the ``period`` control on the Fig. 15 workload
-  (benchmarks/kernels.py).
+  (benchmarks/kernels.py). A run whose rate bound (h times :func:`rhs.stiffness` of the run's
+  max|x|, max|v|) is at most that h*rate already passes, estimate or not (:func:`_make_flag`),
+  and a set whose lanes all passed their last run so takes its next run in the step loops
+  without the estimate (:func:`needs_estimate`; issue 20): an easy trajectory pays for the
+  estimate only in the runs that need it.
 * ``period`` (the control before issue 17, kept for comparison): during each period every lane
   records max|x| and max|v|; from them an upper bound of the local rate max(|da/dv|,
   sqrt|da/dx|) (:func:`rhs.stiffness`). A lane whose h*rate exceeded ``accuracy`` in a period,
@@ -51,13 +55,14 @@ from numba import njit
 from ._numba_setup import FASTMATH
 from .lanes import (
     LANES, N_LANE_ROWS, R_AP, R_EM, R_EX, R_F, R_FLAG, R_H, R_H6, R_HH, R_MV, R_MX, R_SDS, R_SU1, R_SU2, R_SV,
-    R_SW1, R_SW2, R_SX, R_TIN, R_U1, R_U2, R_V, R_W1, R_W2, R_X, R_DSUM, R_EB, R_EK1, R_EK2, R_G, R_AL, R_LAM, park,
+    R_SW1, R_SW2, R_SX, R_TIN, R_U1, R_U2, R_V, R_W1, R_W2, R_X, R_DSUM, R_EB, R_EK1, R_EK2, R_G, R_AL, R_LAM, R_EST,
+    park,
 )
 from .rhs import acc, dadv, dadx, stiffness
 from .step_loops import make_steps
 
 __all__ = ["FINE", "PIECE", "GUARD", "REDO_WIDTH", "REDO_SPLIT", "STEP_TEST_FACTOR", "accuracy_constant",
-           "start_piece", "end_piece"]
+           "bound_rate", "start_piece", "needs_estimate", "end_piece"]
 
 #: Finest step split whose forcing phases come from a table (see `_refine_period`).
 FINE = 8
@@ -356,6 +361,36 @@ def accuracy_constant(accuracy: float) -> float:
     return float(accuracy) ** 4 / (12.0 * STEP_TEST_FACTOR)
 
 
+_RATE_PER_ACCURACY = STEP_TEST_FACTOR ** -0.25
+
+
+@njit(inline="always")
+def bound_rate(accuracy):
+    """The h*rate the step test allows, accuracy / STEP_TEST_FACTOR^(1/4) (:func:`accuracy_constant`):
+    a run whose rate bound is at most this passes without its error estimate (:func:`_make_flag`)."""
+    return accuracy * _RATE_PER_ACCURACY
+
+
+@njit(inline="always")
+def needs_estimate(lane, live):
+    """Whether the set's next run computes the error estimate: more than :data:`REDO_WIDTH` lanes
+    with a trajectory (``live[l]`` >= 0) were not accepted by their rate bound alone in their
+    last run (row R_EST).
+
+    DESIGN CHOICE: one decision for the set, from the run before, since the lanes step in
+    lockstep. The few lanes of a set that need the estimate are cheaper recomputed with it
+    (:func:`_recompute_pieces`: one narrow group of REDO_WIDTH lanes, an eighth of the set's
+    work) than every lane's steps made dearer by it (about a sixth); many, as in a basin's fast
+    excursions, are not. Either way each lane's result is the same (:func:`_make_flag`): the
+    decision costs time, not bits."""
+    est = lane[R_EST]
+    n = 0
+    for l in range(LANES):
+        if live[l] >= 0 and est[l] != 0.0:
+            n += 1
+    return n > REDO_WIDTH
+
+
 
 @njit(inline="always", fastmath=FASTMATH)
 def start_piece(lane, tan):
@@ -390,11 +425,25 @@ def _make_flag(width):
     """The step-control flag over ``width`` lanes (a compile-time constant, as the step loops)."""
 
     @njit(inline="always", fastmath=FASTMATH)
-    def flag_pieces(lane, c_end, K, radius):
+    def flag_pieces(lane, c_end, K, rate, radius):
         """Accuracy control, step 1: flag (row R_FLAG = 1) every lane whose last run of steps failed
-        the step test (its largest excess, and the v part of its last step, whose a5 is evaluated
-        here at the run's end phase ``c_end``), the stability guard (h * :func:`rhs.stiffness` of the
-        run's max|x|, max|v| above :data:`GUARD`), left the escape radius or became non-finite.
+        the test, the stability guard (h * :func:`rhs.stiffness` of the run's max|x|, max|v| above
+        :data:`GUARD`), left the escape radius or became non-finite.
+
+        The test passes where the run's rate bound h * :func:`rhs.stiffness` (max|x|, max|v|) is
+        at most ``rate`` (:func:`bound_rate`: the h*rate the step test allows), or else where every
+        step passed the step test (its largest excess, and the v part of its last step, whose a5
+        is evaluated here at the run's end phase ``c_end``). Row R_EST says which lanes needed the
+        second (1) and which the first sufficed for (0): :func:`needs_estimate`.
+
+        DESIGN CHOICE: the bound first. The step test compares the step's h*rate, as its estimate
+        measures it, with ``rate``, and the bound is an upper bound of h*rate over the whole run:
+        where even the bound passes, so does the estimate, to leading order (Fig. 7's and Fig.
+        15's workloads, issue 20: of 31360 runs with the bound at most 1.2 ``rate``, none failed
+        the estimate). So a run that the bound passes needs no estimate, and an easy trajectory's
+        runs take the step loops without it (:func:`.step_loops.make_steps`); a run without its
+        estimate (``ap`` NaN from :func:`start_piece`, so the second test fails) passes by the
+        bound or is recomputed with it.
 
         A branch-free pass over all lanes (vectorised); parked and padding lanes pass.
         DESIGN CHOICE: the accuracy control is this function and :func:`end_piece`, shared by the
@@ -410,10 +459,12 @@ def _make_flag(width):
             a5 = acc(xl, vl, c_end, em[l], eb[l], ek1[l], ek2[l], g[l], al[l], lam[l], F[l])
             dv = hv[l] * abs(a5 - ap[l]) - K * max(abs(xl), abs(vl))
             sig = hv[l] * stiffness(mx[l], mv[l], em[l], eb[l], ek1[l], ek2[l], g[l], al[l], lam[l])
+            by_bound = sig <= rate
             # NaN fails every comparison; x - x is NaN for an infinite x too
-            ok = ((ex[l] <= 0.0) & (dv <= 0.0) & (sig <= GUARD) & (mx[l] <= radius) & (mv[l] <= radius)
-                  & (xl - xl == 0.0) & (vl - vl == 0.0))
+            ok = ((by_bound | ((ex[l] <= 0.0) & (dv <= 0.0))) & (sig <= GUARD) & (mx[l] <= radius)
+                  & (mv[l] <= radius) & (xl - xl == 0.0) & (vl - vl == 0.0))
             flag[l] = 0.0 if ok else 1.0
+            lane[R_EST, l] = 0.0 if by_bound else 1.0
 
     return flag_pieces
 
@@ -442,12 +493,13 @@ def _make_redo(lane_tan):
     """:func:`_redo_lockstep` for one tangent count ``lane_tan`` (0, 1, 2; a compile-time constant)."""
 
     @njit(fastmath=FASTMATH)
-    def redo_lockstep(lane, flagged, n_f, ptab, fine_tab, m, j0, j1, K, radius, live, out_refine):
+    def redo_lockstep(lane, flagged, n_f, ptab, fine_tab, m, j0, j1, K, rate, radius, live, out_refine):
         """Control ``step``: recompute the run of steps ``j0 .. j1 - 1`` of the ``n_f`` flagged lanes
-        ``flagged[:n_f]`` at the uniform split ``m`` (2 or 4), REDO_WIDTH lanes at a time in the
+        ``flagged[:n_f]`` at the uniform split ``m`` (1, 2 or 4), REDO_WIDTH lanes at a time in the
         narrow lockstep loops, from each lane's saved start state. A lane whose run passes every
         step test (:func:`_flag_redo`, at h/m) takes the result; the others stay flagged, in order,
-        in ``flagged``. Returns how many.
+        in ``flagged``. Returns how many. At m = 1 the run is the set's own run again, with the
+        error estimate (a run taken without it that its rate bound did not pass).
 
         DESIGN CHOICE: flagged lanes tend to come together (the orbits of a basin cross the same
         fast excursion), and a lane's run recomputed in lockstep costs a fraction of one recomputed
@@ -505,7 +557,7 @@ def _make_redo(lane_tan):
             else:
                 _redo_t2(n, ptab, x, v, nb[R_U1], nb[R_W1], nb[R_U2], nb[R_W2], nb[R_DSUM], mx, mv, ap, ex, K, em, eb, ek1,
                          ek2, g, al, lam, F, hv, hhv, h6v)
-            _flag_redo(nb, c_end, K, radius)
+            _flag_redo(nb, c_end, K, rate, radius)
             for sl in range(min(REDO_WIDTH, n_f - g0)):
                 l = flagged[g0 + sl]
                 if nb[R_FLAG, sl] == 0.0:
@@ -526,13 +578,13 @@ _redo_plain_lockstep, _redo_t1_lockstep, _redo_t2_lockstep = _make_redo(0), _mak
 
 
 @njit(inline="always", fastmath=FASTMATH)
-def end_piece(lane, live, c_end, N, j0, j1, lane_tan, per_step, accuracy, K, max_refine, radius, fine_tab, fine_ready,
-               saved, co, out_refine, out_limited, flagged, ptab):
+def end_piece(lane, live, c_end, N, j0, j1, lane_tan, per_step, estimated, accuracy, K, rate, max_refine, radius,
+              fine_tab, fine_ready, saved, co, out_refine, out_limited, flagged, ptab):
     """Accuracy control: after the lockstep run of steps ``j0 .. j1 - 1`` of a period, flag the
-    lanes whose run failed (by its error estimate when ``per_step``, control ``step``:
-    :func:`_flag_pieces`; by the rate bound ``accuracy`` otherwise, control ``period``:
-    :func:`_flag_bound`), and have every flagged lane with a trajectory (``live[l]`` >= 0, its
-    output row) recomputed by :func:`_recompute_flagged`. ``flagged``, ``ptab``, ``saved``,
+    lanes whose run failed (control ``step``, ``per_step``: by its rate bound against ``rate`` or
+    its error estimate, :func:`_flag_pieces`, the estimate computed when ``estimated``; control
+    ``period``: by the rate bound ``accuracy``, :func:`_flag_bound`), and have every flagged lane
+    with a trajectory (``live[l]`` >= 0, its output row) recomputed by :func:`_recompute_flagged`. ``flagged``, ``ptab``, ``saved``,
     ``co`` are work buffers ((LANES,) int64, (2*REDO_SPLIT*PIECE + 1,), (7,), (8,)).
 
     DESIGN CHOICE: only the flag pass and the count are inlined into the runners (the pass runs
@@ -541,7 +593,7 @@ def end_piece(lane, live, c_end, N, j0, j1, lane_tan, per_step, accuracy, K, max
     three narrow step loops were copied into each runner at each call site, and numba's IR
     inlining made those copies most of the runners' compile time (issue 20)."""
     if per_step:
-        _flag_pieces(lane, c_end, K, radius)
+        _flag_pieces(lane, c_end, K, rate, radius)
     else:
         _flag_bound(lane, accuracy, radius)
     # DESIGN CHOICE: np.int64(0), not 0: a literal 0 would make numba compile the callee below
@@ -552,17 +604,54 @@ def end_piece(lane, live, c_end, N, j0, j1, lane_tan, per_step, accuracy, K, max
             flagged[n_f] = l
             n_f += 1
     if n_f > 0:
-        _recompute_flagged(lane, live, flagged, n_f, N, j0, j1, lane_tan, per_step, accuracy, K, max_refine, radius,
-                           fine_tab, fine_ready, saved, co, out_refine, out_limited, ptab)
+        if per_step and not estimated:
+            _recompute_pieces(lane, live, flagged, n_f, N, j0, j1, lane_tan, K, rate, max_refine, radius, fine_tab,
+                              fine_ready, saved, co, out_refine, out_limited, ptab)
+        else:
+            _recompute_flagged(lane, live, flagged, n_f, N, j0, j1, lane_tan, per_step, estimated, accuracy, K, rate,
+                               max_refine, radius, fine_tab, fine_ready, saved, co, out_refine, out_limited, ptab)
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _recompute_flagged(lane, live, flagged, n_f, N, j0, j1, lane_tan, per_step, accuracy, K, max_refine, radius,
-                       fine_tab, fine_ready, saved, co, out_refine, out_limited, ptab):
+def _recompute_pieces(lane, live, flagged, n_f, N, j0, j1, lane_tan, K, rate, max_refine, radius, fine_tab,
+                      fine_ready, saved, co, out_refine, out_limited, ptab):
+    """Control ``step``, a run ``j0 .. j1 - 1`` taken without the error estimate (any length up
+    to the period): recompute its ``n_f`` flagged lanes ``flagged[:n_f]`` from their saved start
+    states in runs of :data:`PIECE` steps (the runs of a set with the estimate), each as
+    :func:`_recompute_flagged` does from split 1 (with the estimate), each starting where the one
+    before ended. A lane that escapes is left out of the runs after."""
+    todo = np.empty(LANES, dtype=np.int64)
+    j = j0
+    while j < j1:
+        end = min(j1, (j // PIECE + 1) * PIECE)
+        n = np.int64(0)  # not a literal 0: see end_piece
+        for f in range(n_f):
+            l = flagged[f]
+            if live[l] >= 0:
+                todo[n] = l
+                n += 1
+        if n == 0:
+            return
+        # np.bool_, not the literals True and False, and the same types as end_piece's call: one
+        # compiled _recompute_flagged (see end_piece); `accuracy` is control period's only
+        _recompute_flagged(lane, live, todo, n, N, j, end, lane_tan, np.bool_(True), np.bool_(False), 0.0, K, rate,
+                           max_refine, radius, fine_tab, fine_ready, saved, co, out_refine, out_limited, ptab)
+        for f in range(n_f):
+            l = flagged[f]
+            if live[l] >= 0:
+                for k in range(7):  # this run's end is the next one's saved start
+                    lane[R_SX + k, l] = lane[R_X + k, l]
+        j = end
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _recompute_flagged(lane, live, flagged, n_f, N, j0, j1, lane_tan, per_step, estimated, accuracy, K, rate,
+                       max_refine, radius, fine_tab, fine_ready, saved, co, out_refine, out_limited, ptab):
     """Recompute the run ``j0 .. j1 - 1`` of the ``n_f`` flagged lanes ``flagged[:n_f]`` from their
     saved start states: under control ``step`` (``per_step``) first in lockstep at the uniform
-    splits 2, ..., REDO_SPLIT (:func:`_redo_lockstep`), then alone (:func:`_refine_piece`); under
-    control ``period`` alone (:func:`_refine_period`).
+    splits 2, ..., REDO_SPLIT (:func:`_redo_lockstep`; from split 1, the run itself with its
+    error estimate, where the run was taken without it: not ``estimated``), then alone
+    (:func:`_refine_piece`); under control ``period`` alone (:func:`_refine_period`).
 
     The trajectory's ``out_refine`` rises to the largest split used and ``out_limited`` is set
     where the test could not be met. A lane that escapes is parked for the rest of the period,
@@ -573,14 +662,17 @@ def _recompute_flagged(lane, live, flagged, n_f, N, j0, j1, lane_tan, per_step, 
             fine_tab[q] = math.cos(math.pi * q / (FINE * N))
         fine_ready[0] = True
     if per_step:
-        m = 2
+        m = 2 if estimated else 1
         while n_f > 0 and m <= REDO_SPLIT and m <= max_refine:
             if lane_tan == 0:
-                n_f = _redo_plain_lockstep(lane, flagged, n_f, ptab, fine_tab, m, j0, j1, K, radius, live, out_refine)
+                n_f = _redo_plain_lockstep(lane, flagged, n_f, ptab, fine_tab, m, j0, j1, K, rate, radius, live,
+                                           out_refine)
             elif lane_tan == 1:
-                n_f = _redo_t1_lockstep(lane, flagged, n_f, ptab, fine_tab, m, j0, j1, K, radius, live, out_refine)
+                n_f = _redo_t1_lockstep(lane, flagged, n_f, ptab, fine_tab, m, j0, j1, K, rate, radius, live,
+                                        out_refine)
             else:
-                n_f = _redo_t2_lockstep(lane, flagged, n_f, ptab, fine_tab, m, j0, j1, K, radius, live, out_refine)
+                n_f = _redo_t2_lockstep(lane, flagged, n_f, ptab, fine_tab, m, j0, j1, K, rate, radius, live,
+                                        out_refine)
             m *= 2
     for f in range(n_f):
         l = flagged[f]

@@ -1,4 +1,4 @@
-"""The lockstep RK4 step loops: N steps of every lane of a set, each step with its error estimate.
+"""The lockstep RK4 step loops: N steps of every lane of a set, each step with its error estimate or without.
 
 The step is h = T/N with an integer N per forcing period T = 2*pi/Omega, so the forcing phases
 at the RK4 stage times, cos(pi*j/N) for j = 0..2N, repeat every period and are the same for
@@ -7,8 +7,10 @@ transcendental function, so LLVM vectorises it across lanes; escape, accuracy an
 checks run after each run of steps, per lane, outside the loop (:mod:`.step_control`).
 
 Each step keeps what the accuracy control reads after the run: the run's max|x| and max|v|
-(the stability guard), the step's embedded error estimate as its excess over the test
-(:func:`_excess`), and its last stage (first same as last: the next step's test).
+(the stability guard and the rate bound), the step's embedded error estimate as its excess over
+the test (:func:`_excess`), and its last stage (first same as last: the next step's test). The
+loops of a run that the rate bound alone decides keep only the first (``estimate`` False in
+:func:`make_steps`).
 """
 
 from __future__ import annotations
@@ -66,14 +68,21 @@ def _excess(h, K, xa, va, ax, av, a1, a4_prev, v4, vn, e_max):
     return _raise_to(d, e_max)
 
 
-def make_steps(width):
+def make_steps(width, estimate=True):
     """The RK4 step loops over ``width`` lanes (a compile-time constant: the loops vectorise
     with no scalar remainder when ``width`` is a multiple of the vector width): state only
     (`steps_plain`), with one tangent vector (`steps_t1`), with two and the divergence
     (`steps_t2`). Each advances N steps from the phase table ``ctab``.
 
+    With ``estimate`` False (a compile-time constant too) the loops keep the run's max|x| and
+    max|v| but neither the error estimate nor the last stage: ``ap`` and ``ex`` are left as they
+    were. Those are the loops of a run that the rate bound alone can accept
+    (:func:`.step_control.flag_pieces`); the state they compute is the same, bit for bit.
+
     DESIGN CHOICE: a factory, so the adaptive runner can step a set narrowed to its active
-    lanes (:mod:`.adaptive_runner`) with the very code of the full-width loops.
+    lanes (:mod:`.adaptive_runner`) with the very code of the full-width loops, and the loops
+    without the estimate are the same code with its two lines left out (issue 20: the estimate
+    and its stores cost an easy trajectory about a fifth of its steps/s).
     """
 
     @njit(inline="always", fastmath=FASTMATH)
@@ -109,8 +118,9 @@ def make_steps(width):
                 av = abs(vn)
                 mx[l] = _raise_to(ax, mx[l])
                 mv[l] = _raise_to(av, mv[l])
-                ex[l] = _excess(h, K, xa, va, ax, av, a1, ap[l], v4, vn, ex[l])
-                ap[l] = a4
+                if estimate:
+                    ex[l] = _excess(h, K, xa, va, ax, av, a1, ap[l], v4, vn, ex[l])
+                    ap[l] = a4
 
 
     @njit(inline="always", fastmath=FASTMATH)
@@ -167,8 +177,9 @@ def make_steps(width):
                 av = abs(vn)
                 mx[l] = _raise_to(ax, mx[l])
                 mv[l] = _raise_to(av, mv[l])
-                ex[l] = _excess(h, K, xa, va, ax, av, a1, ap[l], v4, vn, ex[l])
-                ap[l] = a4
+                if estimate:
+                    ex[l] = _excess(h, K, xa, va, ax, av, a1, ap[l], v4, vn, ex[l])
+                    ap[l] = a4
 
 
     @njit(inline="always", fastmath=FASTMATH)
@@ -249,8 +260,9 @@ def make_steps(width):
                 av = abs(vn)
                 mx[l] = _raise_to(ax, mx[l])
                 mv[l] = _raise_to(av, mv[l])
-                ex[l] = _excess(h, K, xa, va, ax, av, a1, ap[l], v4, vn, ex[l])
-                ap[l] = a4
+                if estimate:
+                    ex[l] = _excess(h, K, xa, va, ax, av, a1, ap[l], v4, vn, ex[l])
+                    ap[l] = a4
 
     return steps_plain, steps_t1, steps_t2
 

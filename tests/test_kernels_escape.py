@@ -87,3 +87,20 @@ def test_excursions_that_return_are_followed_not_cut(control):
     assert r["regime"] == rk.Regime.ESCAPED
     assert int(r["refinement"]) > 8
     assert abs(r["escape_time"] - truth.t[-1]) < 0.02 * truth.t[-1]
+
+
+@pytest.mark.parametrize("tangents", [0, 1, 2])
+def test_an_easy_orbit_gets_the_same_values_beside_a_hard_one(tangents):
+    # A set whose lanes all passed their last run by the rate bound alone takes the step loops
+    # without the error estimate; one hard lane gives the whole set the loops with it. The easy
+    # orbit's runs pass by the bound either way, so its values must not depend on its neighbour.
+    fig9 = {"alpha": 0.3, "beta": 0.5, "k1": 0.5, "k2": 0.5, "mu": 1e-4, "lambda": 1.0, "gamma": 1.0, "Omega": 3.0}
+    opts = {"transient_periods": 20, "periods": 30, "samples": 5, "check": "none", "duration": "fixed"}
+    easy = dict(fig9, F=0.05, x0=0.1, v0=0.0)
+    alone = rk.simulate(easy, opts, tangents=tangents)
+    assert alone["refinement"] == 1 and alone["regime"] != rk.Regime.ESCAPED
+    pair = rk.simulate(dict(fig9, F=np.array([0.05, 10.0]), x0=np.array([0.1, 2.9]), v0=np.array([0.0, 2.9])), opts,
+                       tangents=tangents)
+    assert pair["refinement"][1] > 1  # the neighbour's runs failed the bound: its set computed estimates
+    for key in ("x", "v", "lle", "lle2", "div_mean", "regime", "refinement"):
+        np.testing.assert_array_equal(pair[key][0], alone[key], err_msg=key)
