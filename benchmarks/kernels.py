@@ -69,6 +69,23 @@ periods) gives 115 Msteps/s as it is, 169 without the per-step error estimate, 2
 estimate and the run's max|x|, max|v| (C: about 230 here); runs of up to 128 steps between
 checks (every lane's numbers unchanged) gained nothing measurable, so the cost is the per-step
 work in the loop, not the checks between runs.
+
+Issue 20, runs without the estimate (a run whose rate bound passes needs none; a set takes the
+loops without it where its run the period before had at most 8 lanes the bound did not pass,
+as one run over the easy runs that follow): A/B through this file's ``run_rayduff``, the C
+reference alternating, best of 4 rounds, against the commit before (b8c5ea7), ratios to C,
+before / after: plain 0.732 / 0.965 relaxed, 0.675 / 0.947 default; lle 0.823 / 0.954 relaxed,
+0.809 / 0.869 default; adaptive plain 0.540 / 0.695, adaptive lle 0.922 / 1.059. Earlier runs
+of the same A/B on the way (5 rounds each) read 1.032 / 0.907 / 1.044 / 0.952 and 0.955 / 0.923
+/ 1.000 / 0.969 (plain relaxed, default, lle relaxed, default): the run-to-run spread here is
+about 5 %. The issue's >= 1.0 is met at relaxed accuracy in some runs, not in all, and not at
+the default. ``--only fig15 --repeat 3 --fig15-points 1000 --fig15-ref 100``, the same minutes:
+2.362 against 2.408 ms per bounded point (period 13.2 / 13.6 ms: 5.6x both), strobe errors
+identical (median 2.91e-5, p90 2.47e-4). A first version that decided each run from the run
+just before made Fig. 15's step control 1.36x dearer (3.35 ms): its sets' easy and hard runs
+alternate within the period. Outputs bit-identical to the commit before (54 arrays at fixed
+duration, 54 at every default). Empty-cache compile of every warm-up stage
+(worker.warmup.warm_all): 60.2 s before, 64.8 s after.
 """
 
 from __future__ import annotations

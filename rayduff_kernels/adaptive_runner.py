@@ -34,7 +34,8 @@ from numba import njit
 
 from ._numba_setup import FASTMATH  # (also the vector width; must run before the first compile)
 from .lanes import (
-    LANES, N_LANE_ROWS, R_DSUM, R_EM, R_H, R_H6, R_HH, R_T, R_TIN, R_U1, R_U2, R_V, R_W1, R_W2, R_X, park, reset_tangents,
+    LANES, N_LANE_ROWS, R_DSUM, R_EM, R_H, R_H6, R_HH, R_RUNS, R_T, R_TIN, R_U1, R_U2, R_V, R_W1, R_W2, R_X, park,
+    reset_tangents,
 )
 from .period_runner import NARROW, run_period
 from .step_control import FINE, PIECE, REDO_SPLIT, accuracy_constant
@@ -89,7 +90,8 @@ def _live(live, traj_row, idx):
 def _move(src, dst, lane, ints, flts, rings):
     """Move lane ``src``'s whole state to the free lane ``dst`` (numbers are copied, not changed)."""
     for r in range(lane.shape[0]):
-        lane[r, dst] = lane[r, src]
+        if r != R_RUNS:  # the set's own row, not the lane's
+            lane[r, dst] = lane[r, src]
     for r in range(ints.shape[0]):
         ints[r, dst] = ints[r, src]
     for r in range(flts.shape[0]):
@@ -729,6 +731,7 @@ def _run_adaptive_group(
     qs = np.zeros(5, dtype=np.int64)  # their heads and lengths, the next new trajectory (Q_*)
     # the transient set
     tl = np.zeros((N_LANE_ROWS, LANES))
+    tl[R_RUNS] = 1.0  # the first period's runs with the error estimate (step_control.needs_estimate)
     ti = np.zeros((_TI_ROWS, LANES), dtype=np.int64)
     tf = np.zeros((1, LANES))
     ti[TI_TRAJ, :] = -1
@@ -737,6 +740,7 @@ def _run_adaptive_group(
     t_rings = (t_rx, t_rv)
     # the averaging set
     al = np.zeros((N_LANE_ROWS, LANES))
+    al[R_RUNS] = 1.0
     ai = np.zeros((_AI_ROWS, LANES), dtype=np.int64)
     af = np.zeros((_AF_ROWS, LANES))
     ai[AI_TRAJ, :] = -1

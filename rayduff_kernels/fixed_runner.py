@@ -22,7 +22,7 @@ import numpy as np
 from numba import njit
 
 from ._numba_setup import FASTMATH
-from .lanes import LANES, N_LANE_ROWS, R_AP, R_EST, R_TIN
+from .lanes import LANES, N_LANE_ROWS, R_AP, R_EST, R_RUNS, R_TIN
 from .period_runner import run_period
 from .step_control import FINE, PIECE, REDO_SPLIT, accuracy_constant
 
@@ -69,13 +69,14 @@ def _run_block(
     Tv = lane[20]
     log1 = lane[21]
     log2 = lane[22]
-    # rows 7-8, 23-33 and 36: each run's extrema, start state, flag, excess and estimate decision (run_period)
+    # rows 7-8, 23-33, 36-37: each run's extrema, start state, flag, excess and estimate decisions (run_period)
     ap = lane[R_AP]
     tin = lane[R_TIN]
     g1 = lane[34]
     g2 = lane[35]
     ap[:] = 0.0
-    lane[R_EST] = 0.0  # the first run without the error estimate (step_control.needs_estimate)
+    lane[R_EST] = 0.0
+    lane[R_RUNS] = 1.0  # the first period's runs with the error estimate (step_control.needs_estimate)
     dsum[:] = 0.0
     log1[:] = 0.0
     log2[:] = 0.0

@@ -22,13 +22,14 @@ from numba import njit
 
 __all__ = ["LANES", "N_LANE_ROWS", "R_X", "R_V", "R_U1", "R_W1", "R_U2", "R_W2", "R_DSUM", "R_MX", "R_MV", "R_EM",
            "R_EB", "R_EK1", "R_EK2", "R_G", "R_AL", "R_LAM", "R_F", "R_H", "R_HH", "R_H6", "R_T", "R_SX", "R_SV",
-           "R_SU1", "R_SW1", "R_SU2", "R_SW2", "R_SDS", "R_FLAG", "R_AP", "R_EX", "R_TIN", "R_EST", "park",
+           "R_SU1", "R_SW1", "R_SU2", "R_SW2", "R_SDS", "R_FLAG", "R_AP", "R_EX", "R_TIN", "R_EST", "R_RUNS",
+           "park",
            "reset_tangents"]
 
 #: Trajectories per lockstep lane set.
 LANES = 64
 #: Rows of a lane set (rows 21, 22, 34, 35 are the runners' own: log sums, Gram-Schmidt scratch).
-N_LANE_ROWS = 37
+N_LANE_ROWS = 38
 
 # Rows of a lane set (both runners share the layout of rows 0-33).
 R_X, R_V, R_U1, R_W1, R_U2, R_W2, R_DSUM, R_MX, R_MV = 0, 1, 2, 3, 4, 5, 6, 7, 8
@@ -38,9 +39,10 @@ R_SX, R_SV, R_SU1, R_SW1, R_SU2, R_SW2, R_SDS, R_FLAG = 23, 24, 25, 26, 27, 28, 
 # the last step's a4 (first same as last), the run's largest excess (:func:`.step_loops._excess`), the
 # time into the period of an escape in this period (NaN: none)
 R_AP, R_EX, R_TIN = 31, 32, 33
-# 1 where the lane's last run was not accepted by its rate bound alone, so the set's next run
-# computes the error estimate (:func:`.step_control.needs_estimate`); 0 where it was
-R_EST = 36
+# 1 where the lane's last run was not accepted by its rate bound alone, 0 where it was; and per
+# run of the period (entry j // PIECE, the first LANES runs), 1 where the set's run there last
+# period needed the error estimate (:func:`.step_control.needs_estimate`), 0 where it did not
+R_EST, R_RUNS = 36, 37
 
 
 @njit

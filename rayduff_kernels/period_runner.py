@@ -14,7 +14,7 @@ from .lanes import (
     LANES, N_LANE_ROWS, R_AL, R_AP, R_DSUM, R_EB, R_EK1, R_EK2, R_EM, R_EX, R_F, R_G, R_H, R_H6, R_HH, R_LAM, R_MV,
     R_MX, R_TIN, R_U1, R_U2, R_V, R_W1, R_W2, R_X,
 )
-from .step_control import PIECE, bound_rate, end_piece, needs_estimate, start_piece
+from .step_control import bound_rate, end_piece, needs_estimate, note_run, run_end, start_piece
 from .step_loops import make_steps
 
 __all__ = ["NARROW", "run_period"]
@@ -22,23 +22,6 @@ __all__ = ["NARROW", "run_period"]
 _steps_plain, _steps_t1, _steps_t2 = make_steps(LANES)
 # the same loops without the error estimate, for the runs of a set its rate bound passes (step_control)
 _bound_plain, _bound_t1, _bound_t2 = make_steps(LANES, estimate=False)
-
-
-@njit
-def _piece_end(j, N, dense_stride, per_step, estimated):
-    """Where the run of steps starting at step ``j`` ends: after :data:`PIECE` steps (control
-    ``step`` with the error estimate; control ``period`` and a run without the estimate: the
-    whole period), at the period's end, or at the next dense output point (``dense_stride`` > 0).
-
-    DESIGN CHOICE: a run without the estimate is as long as it can be, since the flag pass and
-    the saved start state after each run of 16 steps cost an easy trajectory a tenth of its
-    steps/s (issue 20). A lane that the long run's bound does not pass is recomputed in runs of
-    :data:`PIECE` steps (:func:`.step_control.end_piece`), so its result is the same as if the
-    period had run in those from the start."""
-    end = min(N, (j // PIECE + 1) * PIECE) if per_step and estimated else N
-    if dense_stride > 0:
-        end = min(end, (j // dense_stride + 1) * dense_stride)
-    return end
 
 
 #: Lockstep width of a set with few active lanes (:mod:`.adaptive_runner` steps only its first NARROW).
@@ -102,8 +85,8 @@ def run_period(lane_set, live, mode, narrow, N, ctab, per_step, accuracy, K, max
         # DESIGN CHOICE: the narrow set (few lanes, the adaptive runner's tail) always takes the
         # loops with the estimate: two more inlined loops would cost compile time for a set that
         # is a small part of the work
-        estimated = (not per_step) or narrow or needs_estimate(lane, live)
-        end = _piece_end(j, N, dense_stride, per_step, estimated)
+        estimated = (not per_step) or narrow or needs_estimate(lane, j)
+        end = run_end(lane, j, N, dense_stride, per_step, estimated)
         start_piece(lane, mode != 0)
         n = end - j
         sub = ctab[2 * j: 2 * end + 1]
@@ -130,6 +113,8 @@ def run_period(lane_set, live, mode, narrow, N, ctab, per_step, accuracy, K, max
                       hhv, h6v)
         end_piece(lane, live, ctab[2 * end], N, j, end, mode, per_step, estimated, accuracy, K, rate, max_refine,
                   radius, fine_tab, fine_ready, saved, co, out_refine, out_limited, flagged, ptab)
+        if per_step:
+            note_run(lane, live, j, end)
         if dense_stride > 0 and end % dense_stride == 0:
             row = dense_row + end // dense_stride - 1
             for l in range(count):

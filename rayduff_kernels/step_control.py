@@ -56,13 +56,13 @@ from ._numba_setup import FASTMATH
 from .lanes import (
     LANES, N_LANE_ROWS, R_AP, R_EM, R_EX, R_F, R_FLAG, R_H, R_H6, R_HH, R_MV, R_MX, R_SDS, R_SU1, R_SU2, R_SV,
     R_SW1, R_SW2, R_SX, R_TIN, R_U1, R_U2, R_V, R_W1, R_W2, R_X, R_DSUM, R_EB, R_EK1, R_EK2, R_G, R_AL, R_LAM, R_EST,
-    park,
+    R_RUNS, park,
 )
 from .rhs import acc, dadv, dadx, stiffness
 from .step_loops import make_steps
 
 __all__ = ["FINE", "PIECE", "GUARD", "REDO_WIDTH", "REDO_SPLIT", "STEP_TEST_FACTOR", "accuracy_constant",
-           "bound_rate", "start_piece", "needs_estimate", "end_piece"]
+           "bound_rate", "start_piece", "needs_estimate", "run_end", "note_run", "end_piece"]
 
 #: Finest step split whose forcing phases come from a table (see `_refine_period`).
 FINE = 8
@@ -372,24 +372,60 @@ def bound_rate(accuracy):
 
 
 @njit(inline="always")
-def needs_estimate(lane, live):
-    """Whether the set's next run computes the error estimate: more than :data:`REDO_WIDTH` lanes
-    with a trajectory (``live[l]`` >= 0) were not accepted by their rate bound alone in their
-    last run (row R_EST).
+def needs_estimate(lane, j):
+    """Whether the set's run of steps from step ``j`` of the period computes the error estimate:
+    where the set's run there last period had more than :data:`REDO_WIDTH` lanes that their rate
+    bound alone did not pass (row R_RUNS, :func:`note_run`), and past the runs it records.
 
-    DESIGN CHOICE: one decision for the set, from the run before, since the lanes step in
-    lockstep. The few lanes of a set that need the estimate are cheaper recomputed with it
-    (:func:`_recompute_pieces`: one narrow group of REDO_WIDTH lanes, an eighth of the set's
-    work) than every lane's steps made dearer by it (about a sixth); many, as in a basin's fast
-    excursions, are not. Either way each lane's result is the same (:func:`_make_flag`): the
-    decision costs time, not bits."""
-    est = lane[R_EST]
+    DESIGN CHOICE: one decision for the set, since its lanes step in lockstep, and one per phase
+    of the period, from the period before: the lanes of a set are driven by the same forcing, so
+    a basin's fast excursions come at the same runs of every period (Fig. 15: a set's easy and
+    hard runs alternate within each period; deciding from the run just before made the step
+    control 1.36x dearer there). The few lanes of a set that need the estimate are cheaper
+    recomputed with it (:func:`_recompute_pieces`: one narrow group of REDO_WIDTH lanes, an
+    eighth of the set's work) than every lane's steps made dearer by it (about a sixth); many
+    are not. Either way each lane's result is the same (:func:`_make_flag`): the decision costs
+    time, not bits."""
+    r = j // PIECE
+    return r >= LANES or lane[R_RUNS, r] != 0.0
+
+
+@njit(inline="always")
+def run_end(lane, j, N, dense_stride, per_step, estimated):
+    """Where the run of steps starting at step ``j`` of the period ends: after :data:`PIECE` steps
+    (control ``step`` with the error estimate), after the following runs that needed no estimate
+    last period either (without it: :func:`needs_estimate`), after the whole period (control
+    ``period``), and at the latest at the next dense output point (``dense_stride`` > 0).
+
+    DESIGN CHOICE: a run without the estimate is as long as the period before allows, since the
+    flag pass and the saved start state after each run of 16 steps cost an easy trajectory a
+    tenth of its steps/s (issue 20). A lane that the long run's bound does not pass is
+    recomputed in runs of PIECE steps (:func:`end_piece`), so its result is the same as if the
+    set had taken those from the start."""
+    if not per_step:
+        end = N
+    else:
+        end = min(N, (j // PIECE + 1) * PIECE)
+        if not estimated:
+            while end < N and not needs_estimate(lane, end):
+                end = min(N, end + PIECE)
+    if dense_stride > 0:
+        end = min(end, (j // dense_stride + 1) * dense_stride)
+    return end
+
+
+@njit(inline="always")
+def note_run(lane, live, j0, j1):
+    """After the run ``j0 .. j1 - 1`` (control ``step``): record in row R_RUNS, for each run of
+    PIECE steps it covers, whether more than REDO_WIDTH lanes with a trajectory (``live[l]`` >= 0)
+    needed the estimate (row R_EST, from :func:`_make_flag`'s pass): :func:`needs_estimate`."""
     n = 0
     for l in range(LANES):
-        if live[l] >= 0 and est[l] != 0.0:
+        if live[l] >= 0 and lane[R_EST, l] != 0.0:
             n += 1
-    return n > REDO_WIDTH
-
+    hard = 1.0 if n > REDO_WIDTH else 0.0
+    for r in range(j0 // PIECE, min(LANES, (j1 - 1) // PIECE + 1)):
+        lane[R_RUNS, r] = hard
 
 
 @njit(inline="always", fastmath=FASTMATH)
