@@ -19,9 +19,10 @@ Two kinds, one loop (:func:`.period_runner.run_period`, shared by both runners, 
   control is as accurate as the ``period`` control on the Fig. 15 workload
   (benchmarks/kernels.py). A run whose rate bound (h times :func:`rhs.stiffness` of the run's
   max|x|, max|v|) is at most that h*rate already passes, estimate or not (:func:`_make_flag`),
-  and a set whose lanes all passed their last run so takes its next run in the step loops
-  without the estimate (:func:`needs_estimate`; issue 20): an easy trajectory pays for the
-  estimate only in the runs that need it.
+  and a set takes a run in the step loops without the estimate where, the period before, that
+  run had at most REDO_WIDTH lanes the bound did not pass (:func:`needs_estimate`,
+  :func:`run_end`; issue 20): an easy trajectory pays for the estimate only in the runs that
+  need it, and a lane the bound fails there is recomputed with it (:func:`_recompute_pieces`).
 * ``period`` (the control before issue 17, kept for comparison): during each period every lane
   records max|x| and max|v|; from them an upper bound of the local rate max(|da/dv|,
   sqrt|da/dx|) (:func:`rhs.stiffness`). A lane whose h*rate exceeded ``accuracy`` in a period,
