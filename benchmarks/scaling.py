@@ -50,6 +50,18 @@ still gave only 1.59x (a core's speed there also drops when its neighbour is bus
 counter in the guest shows).
 
     python benchmarks/scaling.py [--nf 128 --nomega 48 --periods 300 --repeat 1]
+
+Issue 20, ``--repeat 3`` at d790b27 (a chunk's kernel calls one per step count, 3b5fd73; the runs
+without the error estimate, cf03df3), twice back to back, the machine otherwise idle (load
+average about 1): best of rounds / median of rounds. Run 1: speed-up 1.718 / 1.718, ceiling
+1.672 / 1.785, of the ceiling 1.028 / 0.961, overhead 9.9 % / 9.9 % (direct 7.62 s, 1 worker
+8.38 s, 2 workers 4.88 s, pair 4.56 s). Run 2: speed-up 1.809 / 1.696, ceiling 1.662 / 1.662, of
+the ceiling 1.089 / 1.021, overhead 15.7 % / 11.2 % (7.12, 8.23, 4.55, 4.28 s). The issue's
+targets (of the ceiling >= 0.97 as the median of 3 rounds, overhead <= 10 %) each held in one of
+the two runs. Results bit-identical to the direct call in every round. What is left of the
+overhead is mostly the kernels' own: each call of the adaptive runner ends in a drain (its last
+long transients stepped in a part-empty lane set), so 8 chunks do 1.16x the lane work of the
+whole grid in one call (the runner's work counters).
 """
 
 from __future__ import annotations
