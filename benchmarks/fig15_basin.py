@@ -25,6 +25,12 @@ Measured on this project's shared 2-core machine (niced, issue 17's commit), 512
   ``--n 512 --half 3`` (issue 20's window, [-3, 3]^2), load average about 1: successful in
   300 s (360 tasks); escaped 45.91 %, periodic 54.08 %, unsettled 0.01 %; half-step check
   26272 points, 17670 agree. Issue 20's goal, 90 s, is not met.
+* Issue 20 again, the same window, back to back on an idle machine (load average 1-2): 238.5 s
+  at b8c5ea7; 219.5 s at 3b5fd73 (a chunk's kernel calls one per step count); 217.7 s at
+  d790b27 (also the runs without the error estimate, which leave Fig. 15's cost as it was). The
+  same regime fractions in all three; the half-step check: 17670 of 26272 agree at b8c5ea7 and
+  3b5fd73, 17668 at d790b27 (the rate bound accepts, rarely, a run the estimate would have
+  refined). The goal, 90 s, is not met.
 """
 
 from __future__ import annotations

@@ -84,7 +84,9 @@ the default. ``--only fig15 --repeat 3 --fig15-points 1000 --fig15-ref 100``, th
 identical (median 2.91e-5, p90 2.47e-4). A first version that decided each run from the run
 just before made Fig. 15's step control 1.36x dearer (3.35 ms): its sets' easy and hard runs
 alternate within the period. Outputs bit-identical to the commit before (54 arrays at fixed
-duration, 54 at every default). Empty-cache compile of every warm-up stage
+duration, 54 at every default). Not everywhere: the bound accepts, rarely, a run its estimate
+would have refined; benchmarks/fig15_basin.py --n 512 --half 3 gives the same regime fractions
+but 17 668 of 26 272 half-step checks agreeing against 17 670 at the commit before. Empty-cache compile of every warm-up stage
 (worker.warmup.warm_all): 60.2 s before, 64.8 s after.
 """
 
