@@ -82,7 +82,8 @@ def sub_blocks(steps: np.ndarray, most: int = SUBBLOCK_POINTS) -> list[np.ndarra
         if group.size == 0:
             continue
         pieces = -(-group.size // most)
-        size = min(most, -(-(-(-group.size // pieces)) // LANES) * LANES)
+        per_call = -(-group.size // pieces)  # ceil: points per call
+        size = min(most, -(-per_call // LANES) * LANES)  # rounded up to whole lockstep blocks
         out.extend(group[lo:lo + size] for lo in range(0, group.size, size))
     return out
 
