@@ -22,7 +22,7 @@ import numpy as np
 from numba import njit
 
 from ._numba_setup import FASTMATH
-from .lanes import LANES, N_LANE_ROWS, R_AP, R_EST, R_RUNS, R_TIN
+from .lanes import LANES, N_LANE_ROWS, R_AP, R_RUNS, R_TIN
 from .period_runner import run_period
 from .step_control import FINE, PIECE, REDO_SPLIT, accuracy_constant
 
@@ -75,7 +75,6 @@ def _run_block(
     g1 = lane[34]
     g2 = lane[35]
     ap[:] = 0.0
-    lane[R_EST] = 0.0
     lane[R_RUNS] = 1.0  # the first period's runs with the error estimate (step_control.needs_estimate)
     dsum[:] = 0.0
     log1[:] = 0.0
