@@ -34,10 +34,10 @@ from numba import njit
 
 from ._numba_setup import FASTMATH  # (also the vector width; must run before the first compile)
 from .lanes import (
-    LANES, N_LANE_ROWS, R_DSUM, R_EM, R_H, R_H6, R_HH, R_RUNS, R_T, R_TIN, R_U1, R_U2, R_V, R_W1, R_W2, R_X, park,
+    LANES, N_LANE_ROWS, STEP_WIDTHS, R_DSUM, R_EM, R_H, R_H6, R_HH, R_RUNS, R_T, R_TIN, R_U1, R_U2, R_V, R_W1, R_W2, R_X, park,
     reset_tangents,
 )
-from .period_runner import NARROW, run_period
+from .period_runner import run_period
 from .step_control import FINE, PIECE, REDO_SPLIT, accuracy_constant
 from .settle import CONTRACTION_RATIO, contracting, ks_agree, ks_critical, recurrence, ring_copy, ring_length
 from .types import Outcome
@@ -105,22 +105,24 @@ def _move(src, dst, lane, ints, flts, rings):
 
 @njit
 def _compact(lane, ints, flts, rings):
-    """Whether the set may step narrow: True when its active lanes (ints[0] >= 0) number at most
-    NARROW, after moving those above NARROW into free lanes below it."""
+    """The width the set steps at (np.int64): the smallest of :data:`.lanes.STEP_WIDTHS` that
+    holds its active lanes (ints[0] >= 0), after moving those above it into free lanes below."""
     n_act = 0
     for l in range(LANES):
         if ints[0, l] >= 0:
             n_act += 1
-    if n_act > NARROW:
-        return False
+    width = np.int64(LANES)
+    for w in STEP_WIDTHS:
+        if n_act <= w:
+            width = np.int64(w)
     free = 0
-    for l in range(NARROW, LANES):
+    for l in range(width, LANES):
         if ints[0, l] < 0:
             continue
         while ints[0, free] >= 0:
             free += 1
         _move(l, free, lane, ints, flts, rings)
-    return True
+    return width
 
 
 @njit
@@ -263,13 +265,13 @@ def _on_target(tgt, tgt_p, i, x, v, tol):
 def _step_set(lane, ints, flts, rings, live, idx, mode, work, w, N, ctab, per_step, accuracy, K, max_refine, radius,
               fine_tab, fine_ready, saved, co, out_refine, out_limited, flagged, ptab, no_dense_idx, no_dense):
     """One period of a lane set (``lane``, its integer rows ``ints``, float rows ``flts``, rings),
-    over NARROW lanes where its active lanes fit (:func:`_compact`), counted in ``work[w]`` (all
-    lanes) or ``work[w + 1]`` (narrow); ``live`` is filled with each lane's output row first."""
-    narrow = _compact(lane, ints, flts, rings)
-    work[w + 1 if narrow else w] += 1
+    over as few lanes as hold its active ones (:func:`_compact`), counted in ``work[w]`` (all
+    lanes) or ``work[w + 1]`` (narrowed); ``live`` is filled with each lane's output row first."""
+    width = _compact(lane, ints, flts, rings)
+    work[w + 1 if width < LANES else w] += 1
     _live(live, ints[0], idx)
     zero = np.int64(0)  # no dense output; np.int64, not a literal 0 (step_control.end_piece)
-    run_period(lane, live, mode, narrow, N, ctab, per_step, accuracy, K, max_refine, radius, fine_tab, fine_ready,
+    run_period(lane, live, mode, width, N, ctab, per_step, accuracy, K, max_refine, radius, fine_tab, fine_ready,
                saved, co, out_refine, out_limited, flagged, ptab, zero, no_dense_idx, zero, no_dense)
 
 

@@ -23,11 +23,15 @@ from numba import njit
 __all__ = ["LANES", "N_LANE_ROWS", "R_X", "R_V", "R_U1", "R_W1", "R_U2", "R_W2", "R_DSUM", "R_MX", "R_MV", "R_EM",
            "R_EB", "R_EK1", "R_EK2", "R_G", "R_AL", "R_LAM", "R_F", "R_H", "R_HH", "R_H6", "R_T", "R_SX", "R_SV",
            "R_SU1", "R_SW1", "R_SU2", "R_SW2", "R_SDS", "R_FLAG", "R_AP", "R_EX", "R_TIN", "R_EST", "R_RUNS",
-           "park",
-           "reset_tangents"]
+           "STEP_WIDTHS", "park", "reset_tangents"]
 
 #: Trajectories per lockstep lane set.
 LANES = 64
+#: The widths at which a set steps: all its LANES lanes, or, for a set whose few active lanes are
+#: gathered first (the adaptive runner's tail, :func:`.adaptive_runner._compact`), the smallest
+#: of these that holds them, so it never steps more than twice its active lanes down to 4 (one
+#: AVX2 vector). Each is a compile-time constant of its step loops (:mod:`.period_runner`).
+STEP_WIDTHS = (LANES, 32, 16, 8, 4)
 #: Rows of a lane set (rows 21, 22, 34, 35 are the runners' own: log sums, Gram-Schmidt scratch).
 N_LANE_ROWS = 38
 

@@ -11,31 +11,56 @@ from numba import njit
 
 from ._numba_setup import FASTMATH
 from .lanes import (
-    LANES, N_LANE_ROWS, R_AL, R_AP, R_DSUM, R_EB, R_EK1, R_EK2, R_EM, R_EX, R_F, R_G, R_H, R_H6, R_HH, R_LAM, R_MV,
-    R_MX, R_TIN, R_U1, R_U2, R_V, R_W1, R_W2, R_X,
+    LANES, N_LANE_ROWS, STEP_WIDTHS, R_AL, R_AP, R_DSUM, R_EB, R_EK1, R_EK2, R_EM, R_EX, R_F, R_G, R_H, R_H6, R_HH, R_LAM, R_MV,
+    R_MX, R_RUNS, R_TIN, R_U1, R_U2, R_V, R_W1, R_W2, R_X,
 )
 from .step_control import bound_rate, end_piece, needs_estimate, note_run, run_end, start_piece
 from .step_loops import make_steps
 
-__all__ = ["NARROW", "run_period"]
+__all__ = ["run_period"]
 
 _steps_plain, _steps_t1, _steps_t2 = make_steps(LANES)
 # the same loops without the error estimate, for the runs of a set its rate bound passes (step_control)
 _bound_plain, _bound_t1, _bound_t2 = make_steps(LANES, estimate=False)
+# a narrowed set's loops (lanes.STEP_WIDTHS below LANES; modes 0 and 2, with the estimate)
+_plain_32, _, _t2_32 = make_steps(32)
+_plain_16, _, _t2_16 = make_steps(16)
+_plain_8, _, _t2_8 = make_steps(8)
+_plain_4, _, _t2_4 = make_steps(4)
+assert STEP_WIDTHS == (LANES, 32, 16, 8, 4), "run_period's loops are those of lanes.STEP_WIDTHS"
 
 
-#: Lockstep width of a set with few active lanes (:mod:`.adaptive_runner` steps only its first NARROW).
-NARROW = 8
-_narrow_plain, _, _narrow_t2 = make_steps(NARROW)
+@njit(inline="always", fastmath=FASTMATH)
+def _narrow_steps(width, mode, n, sub, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F,
+                  hv, hhv, h6v):
+    """``n`` steps of the first ``width`` lanes (a width of STEP_WIDTHS below LANES), mode 0 or 2."""
+    if mode == 0:
+        if width == 32:
+            _plain_32(n, sub, x, v, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
+        elif width == 16:
+            _plain_16(n, sub, x, v, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
+        elif width == 8:
+            _plain_8(n, sub, x, v, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
+        else:
+            _plain_4(n, sub, x, v, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
+    elif width == 32:
+        _t2_32(n, sub, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
+    elif width == 16:
+        _t2_16(n, sub, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
+    elif width == 8:
+        _t2_8(n, sub, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
+    else:
+        _t2_4(n, sub, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def run_period(lane_set, live, mode, narrow, N, ctab, per_step, accuracy, K, max_refine, radius, fine_tab, fine_ready,
+def run_period(lane_set, live, mode, width, N, ctab, per_step, accuracy, K, max_refine, radius, fine_tab, fine_ready,
                saved, co, out_refine, out_limited, flagged, ptab, dense_stride, dense_idx, dense_row, out_dense):
     """One forcing period of a lane set (``lane_set``, (N_LANE_ROWS, LANES)), in runs of steps,
     each followed by the accuracy control (:func:`end_piece`; ``live[l]`` the output row of
     lane l's trajectory, -1 none). ``mode`` 0: state only, 1: one tangent vector, 2: two and
-    the divergence; ``narrow``: step only the first :data:`NARROW` lanes (modes 0 and 2).
+    the divergence; ``width``: the lanes stepped, LANES or (modes 0 and 2, a set whose active
+    lanes are its first) a smaller one of :data:`.lanes.STEP_WIDTHS`.
     Afterwards row R_TIN holds the time into the period of each lane's escape (NaN: none).
 
     Dense output (``dense_stride`` > 0): after every ``dense_stride`` steps, x and v of the
@@ -49,10 +74,17 @@ def run_period(lane_set, live, mode, narrow, N, ctab, per_step, accuracy, K, max
     set is copied into a local buffer first (2368 numbers, <1 % of a period's work), because a
     local allocation with constant shape is what lets LLVM prove the lane rows apart and
     vectorise the step loops without runtime overlap checks."""
+    # DESIGN CHOICE: a narrowed set copies, starts and checks its first ``width`` lanes only (the
+    # others are parked, with no trajectory): run for run, the 64-lane passes cost a lone
+    # trajectory's long tail (unsettled, or confirming chaos, up to 5000 periods) more than its
+    # steps. Row R_RUNS is copied whole (it is per run of the period, not per lane), and the
+    # parked lanes' R_TIN is NaN (no escape), as the runners read it for every lane.
     lane = np.empty((N_LANE_ROWS, LANES))
     for r in range(N_LANE_ROWS):
-        for l in range(LANES):
+        for l in range(width):
             lane[r, l] = lane_set[r, l]
+    for l in range(width, LANES):
+        lane[R_RUNS, l] = lane_set[R_RUNS, l]
     x = lane[R_X]
     v = lane[R_V]
     u1 = lane[R_U1]
@@ -82,12 +114,12 @@ def run_period(lane_set, live, mode, narrow, N, ctab, per_step, accuracy, K, max
     count = dense_idx.shape[0]
     j = np.int64(0)  # not a literal 0: see _end_piece
     while j < N:
-        # DESIGN CHOICE: the narrow set (few lanes, the adaptive runner's tail) always takes the
-        # loops with the estimate: two more inlined loops would cost compile time for a set that
+        # DESIGN CHOICE: a narrowed set (few lanes, the adaptive runner's tail) always takes the
+        # loops with the estimate: more inlined loops would cost compile time for a set that
         # is a small part of the work
-        estimated = (not per_step) or narrow or needs_estimate(lane, j)
+        estimated = (not per_step) or width < LANES or needs_estimate(lane, j)
         end = run_end(lane, j, N, dense_stride, per_step, estimated)
-        start_piece(lane, mode != 0)
+        start_piece(lane, mode != 0, width)
         n = end - j
         sub = ctab[2 * j: 2 * end + 1]
         if not estimated:
@@ -98,23 +130,20 @@ def run_period(lane_set, live, mode, narrow, N, ctab, per_step, accuracy, K, max
             else:
                 _bound_t2(n, sub, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv,
                           hhv, h6v)
+        elif width < LANES:
+            _narrow_steps(width, mode, n, sub, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al,
+                          lam, F, hv, hhv, h6v)
         elif mode == 0:
-            if narrow:
-                _narrow_plain(n, sub, x, v, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
-            else:
-                _steps_plain(n, sub, x, v, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
+            _steps_plain(n, sub, x, v, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
         elif mode == 1:
             _steps_t1(n, sub, x, v, u1, w1, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
-        elif narrow:
-            _narrow_t2(n, sub, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv,
-                       hhv, h6v)
         else:
             _steps_t2(n, sub, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv,
                       hhv, h6v)
         end_piece(lane, live, ctab[2 * end], N, j, end, mode, per_step, estimated, accuracy, K, rate, max_refine,
-                  radius, fine_tab, fine_ready, saved, co, out_refine, out_limited, flagged, ptab)
+                  radius, fine_tab, fine_ready, saved, co, out_refine, out_limited, flagged, ptab, width)
         if per_step:
-            note_run(lane, live, j, end)
+            note_run(lane, live, j, end, width)
         if dense_stride > 0 and end % dense_stride == 0:
             row = dense_row + end // dense_stride - 1
             for l in range(count):
@@ -122,6 +151,9 @@ def run_period(lane_set, live, mode, narrow, N, ctab, per_step, accuracy, K, max
                 out_dense[dense_idx[l], row, 1] = v[l] if live[l] >= 0 else np.nan
         j = end
     for r in range(N_LANE_ROWS):
-        for l in range(LANES):
+        for l in range(width):
             lane_set[r, l] = lane[r, l]
+    for l in range(width, LANES):
+        lane_set[R_RUNS, l] = lane[R_RUNS, l]
+        lane_set[R_TIN, l] = np.nan
 

@@ -18,7 +18,7 @@ Two kinds, one loop (:func:`.period_runner.run_period`, shared by both runners, 
   most ``accuracy``/8^(1/4); the factor is calibrated so that at the default ``accuracy`` this
   control is as accurate as the ``period`` control on the Fig. 15 workload
   (benchmarks/kernels.py). A run whose rate bound (h times :func:`rhs.stiffness` of the run's
-  max|x|, max|v|) is at most that h*rate already passes, estimate or not (:func:`_make_flag`),
+  max|x|, max|v|) is at most that h*rate already passes, estimate or not (:func:`_flag_pieces`),
   and a set takes a run in the step loops without the estimate where, the period before, that
   run had at most REDO_WIDTH lanes the bound did not pass (:func:`needs_estimate`,
   :func:`run_end`; issue 20): an easy trajectory pays for the estimate only in the runs that
@@ -368,7 +368,7 @@ _RATE_PER_ACCURACY = STEP_TEST_FACTOR ** -0.25
 @njit(inline="always")
 def bound_rate(accuracy):
     """The h*rate the step test allows, accuracy / STEP_TEST_FACTOR^(1/4) (:func:`accuracy_constant`):
-    a run whose rate bound is at most this passes without its error estimate (:func:`_make_flag`)."""
+    a run whose rate bound is at most this passes without its error estimate (:func:`_flag_pieces`)."""
     return accuracy * _RATE_PER_ACCURACY
 
 
@@ -385,7 +385,7 @@ def needs_estimate(lane, j):
     control 1.36x dearer there). The few lanes of a set that need the estimate are cheaper
     recomputed with it (:func:`_recompute_pieces`: one narrow group of REDO_WIDTH lanes, an
     eighth of the set's work) than every lane's steps made dearer by it (about a sixth); many
-    are not. Either way each lane's result is the same (:func:`_make_flag`): the decision costs
+    are not. Either way each lane's result is the same (:func:`_flag_pieces`): the decision costs
     time, not bits."""
     r = j // PIECE
     return r >= LANES or lane[R_RUNS, r] != 0.0
@@ -416,12 +416,13 @@ def run_end(lane, j, N, dense_stride, per_step, estimated):
 
 
 @njit(inline="always")
-def note_run(lane, live, j0, j1):
+def note_run(lane, live, j0, j1, width):
     """After the run ``j0 .. j1 - 1`` (control ``step``): record in row R_RUNS, for each run of
-    PIECE steps it covers, whether more than REDO_WIDTH lanes with a trajectory (``live[l]`` >= 0)
-    needed the estimate (row R_EST, from :func:`_make_flag`'s pass): :func:`needs_estimate`."""
+    PIECE steps it covers, whether more than REDO_WIDTH lanes with a trajectory (``live[l]`` >= 0,
+    in the first ``width`` lanes) needed the estimate (row R_EST, from :func:`_flag_pieces`'s
+    pass): :func:`needs_estimate`."""
     n = 0
-    for l in range(LANES):
+    for l in range(width):
         if live[l] >= 0 and lane[R_EST, l] != 0.0:
             n += 1
     hard = 1.0 if n > REDO_WIDTH else 0.0
@@ -430,10 +431,11 @@ def note_run(lane, live, j0, j1):
 
 
 @njit(inline="always", fastmath=FASTMATH)
-def start_piece(lane, tan):
-    """Keep every lane's state at the start of a run (rows R_SX..R_SDS; the tangent rows only
-    when ``tan``) and start its extrema, its excess and its previous step's last stage (none)."""
-    for l in range(LANES):
+def start_piece(lane, tan, width):
+    """Keep the state of each of the first ``width`` lanes at the start of a run (rows
+    R_SX..R_SDS; the tangent rows only when ``tan``) and start its extrema, its excess and its
+    previous step's last stage (none)."""
+    for l in range(width):
         lane[R_MX, l] = abs(lane[R_X, l])
         lane[R_MV, l] = abs(lane[R_V, l])
         lane[R_EX, l] = -np.inf
@@ -441,7 +443,7 @@ def start_piece(lane, tan):
         lane[R_SX, l] = lane[R_X, l]
         lane[R_SV, l] = lane[R_V, l]
     if tan:
-        for l in range(LANES):
+        for l in range(width):
             lane[R_SU1, l] = lane[R_U1, l]
             lane[R_SW1, l] = lane[R_W1, l]
             lane[R_SU2, l] = lane[R_U2, l]
@@ -458,68 +460,61 @@ def _control_rows(lane):
             lane[R_EM], lane[R_EB], lane[R_EK1], lane[R_EK2], lane[R_G], lane[R_AL], lane[R_LAM])
 
 
-def _make_flag(width):
-    """The step-control flag over ``width`` lanes (a compile-time constant, as the step loops)."""
+@njit(inline="always", fastmath=FASTMATH)
+def _flag_pieces(lane, c_end, K, rate, radius, width):
+    """Accuracy control, step 1: flag (row R_FLAG = 1) each of the first ``width`` lanes (of
+    the set, or of the recomputation's narrow buffer) whose last run of steps failed the test,
+    the stability guard (h * :func:`rhs.stiffness` of the run's max|x|, max|v| above
+    :data:`GUARD`), left the escape radius or became non-finite.
 
-    @njit(inline="always", fastmath=FASTMATH)
-    def flag_pieces(lane, c_end, K, rate, radius):
-        """Accuracy control, step 1: flag (row R_FLAG = 1) every lane whose last run of steps failed
-        the test, the stability guard (h * :func:`rhs.stiffness` of the run's max|x|, max|v| above
-        :data:`GUARD`), left the escape radius or became non-finite.
+    The test passes where the run's rate bound h * :func:`rhs.stiffness` (max|x|, max|v|) is
+    at most ``rate`` (:func:`bound_rate`: the h*rate the step test allows), or else where every
+    step passed the step test (its largest excess, and the v part of its last step, whose a5
+    is evaluated here at the run's end phase ``c_end``). Row R_EST says which lanes needed the
+    second (1) and which the first sufficed for (0): :func:`needs_estimate`.
 
-        The test passes where the run's rate bound h * :func:`rhs.stiffness` (max|x|, max|v|) is
-        at most ``rate`` (:func:`bound_rate`: the h*rate the step test allows), or else where every
-        step passed the step test (its largest excess, and the v part of its last step, whose a5
-        is evaluated here at the run's end phase ``c_end``). Row R_EST says which lanes needed the
-        second (1) and which the first sufficed for (0): :func:`needs_estimate`.
+    DESIGN CHOICE: the bound first. The step test compares the step's h*rate, as its estimate
+    measures it, with ``rate``, and the bound is an upper bound of h*rate over the whole run:
+    where even the bound passes, so does the estimate, to leading order (Fig. 7's and Fig.
+    15's workloads, issue 20: of 31360 runs with the bound at most 1.2 ``rate``, none failed
+    the estimate). So a run that the bound passes needs no estimate, and an easy trajectory's
+    runs take the step loops without it (:func:`.step_loops.make_steps`); a run without its
+    estimate (``ap`` NaN from :func:`start_piece`, so the second test fails) passes by the
+    bound or is recomputed with it.
 
-        DESIGN CHOICE: the bound first. The step test compares the step's h*rate, as its estimate
-        measures it, with ``rate``, and the bound is an upper bound of h*rate over the whole run:
-        where even the bound passes, so does the estimate, to leading order (Fig. 7's and Fig.
-        15's workloads, issue 20: of 31360 runs with the bound at most 1.2 ``rate``, none failed
-        the estimate). So a run that the bound passes needs no estimate, and an easy trajectory's
-        runs take the step loops without it (:func:`.step_loops.make_steps`); a run without its
-        estimate (``ap`` NaN from :func:`start_piece`, so the second test fails) passes by the
-        bound or is recomputed with it.
-
-        A branch-free pass over all lanes (vectorised); parked and padding lanes pass.
-        DESIGN CHOICE: the accuracy control is this function and :func:`end_piece`, shared by the
-        fixed and the adaptive runners, so a change of it is made once."""
-        x, v, mx, mv, hv, em, eb, ek1, ek2, g, al, lam = _control_rows(lane)
-        F = lane[R_F]
-        ap = lane[R_AP]
-        ex = lane[R_EX]
-        flag = lane[R_FLAG]
-        for l in range(width):
-            xl = x[l]
-            vl = v[l]
-            a5 = acc(xl, vl, c_end, em[l], eb[l], ek1[l], ek2[l], g[l], al[l], lam[l], F[l])
-            dv = hv[l] * abs(a5 - ap[l]) - K * max(abs(xl), abs(vl))
-            sig = hv[l] * stiffness(mx[l], mv[l], em[l], eb[l], ek1[l], ek2[l], g[l], al[l], lam[l])
-            by_bound = sig <= rate
-            # NaN fails every comparison; x - x is NaN for an infinite x too
-            ok = ((by_bound | ((ex[l] <= 0.0) & (dv <= 0.0))) & (sig <= GUARD) & (mx[l] <= radius)
-                  & (mv[l] <= radius) & (xl - xl == 0.0) & (vl - vl == 0.0))
-            flag[l] = 0.0 if ok else 1.0
-            lane[R_EST, l] = 0.0 if by_bound else 1.0
-
-    return flag_pieces
-
-
-_flag_pieces = _make_flag(LANES)
-_flag_redo = _make_flag(REDO_WIDTH)
+    A branch-free pass (vectorised); parked and padding lanes pass.
+    DESIGN CHOICE: the accuracy control is this function and :func:`end_piece`, shared by the
+    fixed and the adaptive runners, so a change of it is made once."""
+    x, v, mx, mv, hv, em, eb, ek1, ek2, g, al, lam = _control_rows(lane)
+    F = lane[R_F]
+    ap = lane[R_AP]
+    ex = lane[R_EX]
+    flag = lane[R_FLAG]
+    for l in range(width):
+        xl = x[l]
+        vl = v[l]
+        a5 = acc(xl, vl, c_end, em[l], eb[l], ek1[l], ek2[l], g[l], al[l], lam[l], F[l])
+        dv = hv[l] * abs(a5 - ap[l]) - K * max(abs(xl), abs(vl))
+        sig = hv[l] * stiffness(mx[l], mv[l], em[l], eb[l], ek1[l], ek2[l], g[l], al[l], lam[l])
+        by_bound = sig <= rate
+        # NaN fails every comparison; x - x is NaN for an infinite x too
+        ok = ((by_bound | ((ex[l] <= 0.0) & (dv <= 0.0))) & (sig <= GUARD) & (mx[l] <= radius)
+              & (mv[l] <= radius) & (xl - xl == 0.0) & (vl - vl == 0.0))
+        flag[l] = 0.0 if ok else 1.0
+        lane[R_EST, l] = 0.0 if by_bound else 1.0
 
 
 @njit(inline="always", fastmath=FASTMATH)
-def _flag_bound(lane, accuracy, radius):
-    """Control ``period``, step 1: flag (row R_FLAG = 1) every lane whose last run broke the
-    accuracy bound h*rate <= ``accuracy``, left the escape radius or became non-finite.
+def _flag_bound(lane, accuracy, radius, width):
+    """Control ``period``, step 1: flag (row R_FLAG = 1) each of the first ``width`` lanes whose
+    last run broke the accuracy bound h*rate <= ``accuracy``, left the escape radius or became
+    non-finite.
 
-    A branch-free pass over all LANES lanes (vectorised); parked and padding lanes pass.
+    A branch-free pass (vectorised); parked and padding lanes pass.
     """
     x, v, mx, mv, hv, em, eb, ek1, ek2, g, al, lam = _control_rows(lane)
     flag = lane[R_FLAG]
-    for l in range(LANES):
+    for l in range(width):
         sig = hv[l] * stiffness(mx[l], mv[l], em[l], eb[l], ek1[l], ek2[l], g[l], al[l], lam[l])
         # NaN fails every comparison; x - x is NaN for an infinite x too
         ok = (sig <= accuracy) & (mx[l] <= radius) & (mv[l] <= radius) & (x[l] - x[l] == 0.0) & (v[l] - v[l] == 0.0)
@@ -534,7 +529,7 @@ def _make_redo(lane_tan):
         """Control ``step``: recompute the run of steps ``j0 .. j1 - 1`` of the ``n_f`` flagged lanes
         ``flagged[:n_f]`` at the uniform split ``m`` (1, 2 or 4), REDO_WIDTH lanes at a time in the
         narrow lockstep loops, from each lane's saved start state. A lane whose run passes every
-        step test (:func:`_flag_redo`, at h/m) takes the result; the others stay flagged, in order,
+        step test (:func:`_flag_pieces`, at h/m) takes the result; the others stay flagged, in order,
         in ``flagged``. Returns how many. At m = 1 the run is the set's own run again, with the
         error estimate (a run taken without it that its rate bound did not pass).
 
@@ -594,7 +589,7 @@ def _make_redo(lane_tan):
             else:
                 _redo_t2(n, ptab, x, v, nb[R_U1], nb[R_W1], nb[R_U2], nb[R_W2], nb[R_DSUM], mx, mv, ap, ex, K, em, eb, ek1,
                          ek2, g, al, lam, F, hv, hhv, h6v)
-            _flag_redo(nb, c_end, K, rate, radius)
+            _flag_pieces(nb, c_end, K, rate, radius, REDO_WIDTH)
             for sl in range(min(REDO_WIDTH, n_f - g0)):
                 l = flagged[g0 + sl]
                 if nb[R_FLAG, sl] == 0.0:
@@ -616,27 +611,31 @@ _redo_plain_lockstep, _redo_t1_lockstep, _redo_t2_lockstep = _make_redo(0), _mak
 
 @njit(inline="always", fastmath=FASTMATH)
 def end_piece(lane, live, c_end, N, j0, j1, lane_tan, per_step, estimated, accuracy, K, rate, max_refine, radius,
-              fine_tab, fine_ready, saved, co, out_refine, out_limited, flagged, ptab):
+              fine_tab, fine_ready, saved, co, out_refine, out_limited, flagged, ptab, width):
     """Accuracy control: after the lockstep run of steps ``j0 .. j1 - 1`` of a period, flag the
     lanes whose run failed (control ``step``, ``per_step``: by its rate bound against ``rate`` or
     its error estimate, :func:`_flag_pieces`, the estimate computed when ``estimated``; control
     ``period``: by the rate bound ``accuracy``, :func:`_flag_bound`), and have every flagged lane
-    with a trajectory (``live[l]`` >= 0, its output row) recomputed by :func:`_recompute_flagged`. ``flagged``, ``ptab``, ``saved``,
-    ``co`` are work buffers ((LANES,) int64, (2*REDO_SPLIT*PIECE + 1,), (7,), (8,)).
+    with a trajectory (``live[l]`` >= 0, its output row) recomputed by :func:`_recompute_flagged`.
+    Only the first ``width`` lanes are looked at (the lanes the set stepped; the others have no
+    trajectory). ``flagged``, ``ptab``, ``saved``, ``co`` are work buffers ((LANES,) int64,
+    (2*REDO_SPLIT*PIECE + 1,), (7,), (8,)).
 
     DESIGN CHOICE: only the flag pass and the count are inlined into the runners (the pass runs
     after every run of steps and vectorises over the runner's own lane buffer); the recomputation,
     rare on most trajectories, is one compiled function shared by every runner. Inlined, its
     three narrow step loops were copied into each runner at each call site, and numba's IR
     inlining made those copies most of the runners' compile time (issue 20)."""
-    if per_step:
-        _flag_pieces(lane, c_end, K, rate, radius)
+    if not per_step:
+        _flag_bound(lane, accuracy, radius, width)
+    elif width == LANES:  # the full set's pass with a constant trip count: no scalar remainder
+        _flag_pieces(lane, c_end, K, rate, radius, LANES)
     else:
-        _flag_bound(lane, accuracy, radius)
+        _flag_pieces(lane, c_end, K, rate, radius, width)
     # DESIGN CHOICE: np.int64(0), not 0: a literal 0 would make numba compile the callee below
     # twice, once for the literal's type (Literal[int](0)) and once for int64 (issue 20)
     n_f = np.int64(0)
-    for l in range(LANES):
+    for l in range(width):
         if live[l] >= 0 and lane[R_FLAG, l] != 0.0:
             flagged[n_f] = l
             n_f += 1

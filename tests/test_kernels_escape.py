@@ -104,3 +104,22 @@ def test_an_easy_orbit_gets_the_same_values_beside_a_hard_one(tangents):
     assert pair["refinement"][1] > 1  # the neighbour's runs failed the bound: its set computed estimates
     for key in ("x", "v", "lle", "lle2", "div_mean", "regime", "refinement"):
         np.testing.assert_array_equal(pair[key][0], alone[key], err_msg=key)
+
+
+def test_a_long_orbit_gets_the_same_values_at_every_step_width():
+    # Adaptive duration: as the short orbits of a group finish, its set steps at narrower widths
+    # (lanes.STEP_WIDTHS: 64, 32, 16, 8, 4), copying and checking only those lanes; an orbit's
+    # values must be those it gets alone (a set of one lane, width 4 throughout).
+    fig7 = {"eps": 1.0, "mu": 1e-4, "beta": 0.05, "k1": 0.05, "k2": 0.05, "gamma": 1.0, "alpha": 0.3, "lambda": 1.0,
+            "Omega": 1.2340425531914894, "x0": 0.5, "v0": 0.0}
+    F = np.linspace(0.0, 3.0, 128)
+    opts = {"periods": 300, "samples": 3, "check": "none", "max_transient_periods": 1500}
+    batch = rk.simulate(dict(fig7, F=F), opts)
+    runs = batch["periods_run"]
+    longest = np.argsort(runs)[-3:]
+    assert runs[longest].min() > 4 * np.median(runs)  # the set's other lanes were long done
+    for i in (*longest, int(np.argsort(runs)[64])):
+        alone = rk.simulate(dict(fig7, F=F[i]), opts)
+        for key in ("x", "v", "lle", "lle2", "div_mean", "lle_stderr", "regime", "period", "periods_run",
+                    "transient_periods", "window_periods", "refinement", "escape_time"):
+            np.testing.assert_array_equal(alone[key], batch[key][i], err_msg=f"{key} of F={F[i]}")
