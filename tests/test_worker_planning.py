@@ -61,7 +61,7 @@ def test_check_parts_pool_the_checked_points_by_step_count():
     assert sorted(flat.tolist()) == np.flatnonzero(sel.reshape(-1)).tolist()
     steps = rk.steps_per_period(Om.reshape(-1), s.scan_options)
     for part in p.checks:
-        assert len(np.unique(steps[part])) == 1 and 0 < part.size <= 64  # a quarter chunk, whole lockstep blocks
+        assert len(np.unique(steps[part])) == 1 and 0 < part.size <= 128  # at most a chunk, whole lockstep blocks
     assert p.n_tasks == p.n_chunks + len(p.checks)
     # chunk -> its check tasks, against a direct walk over the points
     chunk_of = (np.arange(40)[:, None] // p.chunks[0]) * p.grid[1] + (np.arange(30)[None, :] // p.chunks[1])

@@ -42,15 +42,19 @@ def pooled(spec) -> bool:
 
 def check_parts(spec, shape: tuple[int, ...], part_points: int) -> tuple[np.ndarray, ...]:
     """The job's check points (flat indices), grouped by steps per period and cut into parts of at
-    most a quarter of ``part_points`` (the chunk size; rounded down to whole lockstep blocks, at
+    most ``part_points`` (the chunk size; rounded down to whole lockstep blocks, at
     least one).
 
     The grid is walked in slabs of ~10^5 points, so a 10^7-point job never holds its whole
     parameter table at once (a 10^6-point grid takes ~0.2 s)."""
     options = spec.scan_options
-    # DESIGN CHOICE: a check point costs twice a chunk point (half the step), and every chunk
-    # waits for the check tasks of its points: parts of a quarter chunk keep that wait short
-    size = max(LANES, (part_points // 4 // LANES) * LANES)
+    # DESIGN CHOICE: parts of up to a chunk's points, not fewer: each part's kernel call ends in
+    # a drain (its last long orbits stepping in a part-empty lane set), paid once per part. At
+    # benchmarks/scaling.py's map, 5 parts of at most a quarter chunk (192 points) took 1.29 s
+    # in one process against 1.16 s as 4 parts (its 4 step counts), and the service's overhead
+    # over the direct call fell from 22 % to 6 % (issue 20). A chunk waits for the check tasks
+    # of its points, so the first chunks start later; the check tasks run first either way.
+    size = max(LANES, (part_points // LANES) * LANES)
     found_idx, found_steps = [], []
     for _, block in slabs(spec, shape):
         idx, params = point_params(spec, block, shape)
