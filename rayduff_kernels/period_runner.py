@@ -30,29 +30,6 @@ _plain_4, _, _t2_4 = make_steps(4)
 assert STEP_WIDTHS == (LANES, 32, 16, 8, 4), "run_period's loops are those of lanes.STEP_WIDTHS"
 
 
-@njit(inline="always", fastmath=FASTMATH)
-def _narrow_steps(width, mode, n, sub, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F,
-                  hv, hhv, h6v):
-    """``n`` steps of the first ``width`` lanes (a width of STEP_WIDTHS below LANES), mode 0 or 2."""
-    if mode == 0:
-        if width == 32:
-            _plain_32(n, sub, x, v, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
-        elif width == 16:
-            _plain_16(n, sub, x, v, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
-        elif width == 8:
-            _plain_8(n, sub, x, v, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
-        else:
-            _plain_4(n, sub, x, v, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
-    elif width == 32:
-        _t2_32(n, sub, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
-    elif width == 16:
-        _t2_16(n, sub, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
-    elif width == 8:
-        _t2_8(n, sub, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
-    else:
-        _t2_4(n, sub, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
-
-
 @njit(cache=True, fastmath=FASTMATH)
 def run_period(lane_set, live, mode, width, N, ctab, per_step, accuracy, K, max_refine, radius, fine_tab, fine_ready,
                saved, co, out_refine, out_limited, flagged, ptab, dense_stride, dense_idx, dense_row, out_dense):
@@ -130,16 +107,30 @@ def run_period(lane_set, live, mode, width, N, ctab, per_step, accuracy, K, max_
             else:
                 _bound_t2(n, sub, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv,
                           hhv, h6v)
-        elif width < LANES:
-            _narrow_steps(width, mode, n, sub, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al,
-                          lam, F, hv, hhv, h6v)
         elif mode == 0:
-            _steps_plain(n, sub, x, v, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
+            if width == LANES:
+                _steps_plain(n, sub, x, v, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
+            elif width == 32:
+                _plain_32(n, sub, x, v, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
+            elif width == 16:
+                _plain_16(n, sub, x, v, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
+            elif width == 8:
+                _plain_8(n, sub, x, v, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
+            else:
+                _plain_4(n, sub, x, v, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
         elif mode == 1:
             _steps_t1(n, sub, x, v, u1, w1, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
-        else:
+        elif width == LANES:
             _steps_t2(n, sub, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv,
                       hhv, h6v)
+        elif width == 32:
+            _t2_32(n, sub, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
+        elif width == 16:
+            _t2_16(n, sub, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
+        elif width == 8:
+            _t2_8(n, sub, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
+        else:
+            _t2_4(n, sub, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
         end_piece(lane, live, ctab[2 * end], N, j, end, mode, per_step, estimated, accuracy, K, rate, max_refine,
                   radius, fine_tab, fine_ready, saved, co, out_refine, out_limited, flagged, ptab, width)
         if per_step:

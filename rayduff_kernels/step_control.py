@@ -628,8 +628,6 @@ def end_piece(lane, live, c_end, N, j0, j1, lane_tan, per_step, estimated, accur
     inlining made those copies most of the runners' compile time (issue 20)."""
     if not per_step:
         _flag_bound(lane, accuracy, radius, width)
-    elif width == LANES:  # the full set's pass with a constant trip count: no scalar remainder
-        _flag_pieces(lane, c_end, K, rate, radius, LANES)
     else:
         _flag_pieces(lane, c_end, K, rate, radius, width)
     # DESIGN CHOICE: np.int64(0), not 0: a literal 0 would make numba compile the callee below
