@@ -29,9 +29,11 @@ __all__ = ["LANES", "N_LANE_ROWS", "R_X", "R_V", "R_U1", "R_W1", "R_U2", "R_W2",
 LANES = 64
 #: The widths at which a set steps: all its LANES lanes, or, for a set whose few active lanes are
 #: gathered first (the adaptive runner's tail, :func:`.adaptive_runner._compact`), the smallest
-#: of these that holds them, so it never steps more than twice its active lanes down to 4 (one
-#: AVX2 vector). Each is a compile-time constant of its step loops (:mod:`.period_runner`).
-STEP_WIDTHS = (LANES, 32, 16, 8, 4)
+#: of these that holds them: each a quarter of the one before, down to 4 (one AVX2 vector).
+#: Each is a compile-time constant of its step loops (:mod:`.period_runner`).
+#: DESIGN CHOICE: quarters, not halves (64, 32, 16, 8, 4): each width is two more inlined step
+#: loops, ~2 s of a fresh compile each, and halves gave the tail's lane work only ~10 % less.
+STEP_WIDTHS = (LANES, 16, 4)
 #: Rows of a lane set (rows 21, 22, 34, 35 are the runners' own: log sums, Gram-Schmidt scratch).
 N_LANE_ROWS = 38
 

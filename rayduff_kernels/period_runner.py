@@ -23,11 +23,9 @@ _steps_plain, _steps_t1, _steps_t2 = make_steps(LANES)
 # the same loops without the error estimate, for the runs of a set its rate bound passes (step_control)
 _bound_plain, _bound_t1, _bound_t2 = make_steps(LANES, estimate=False)
 # a narrowed set's loops (lanes.STEP_WIDTHS below LANES; modes 0 and 2, with the estimate)
-_plain_32, _, _t2_32 = make_steps(32)
 _plain_16, _, _t2_16 = make_steps(16)
-_plain_8, _, _t2_8 = make_steps(8)
 _plain_4, _, _t2_4 = make_steps(4)
-assert STEP_WIDTHS == (LANES, 32, 16, 8, 4), "run_period's loops are those of lanes.STEP_WIDTHS"
+assert STEP_WIDTHS == (LANES, 16, 4), "run_period's loops are those of lanes.STEP_WIDTHS"
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -110,12 +108,8 @@ def run_period(lane_set, live, mode, width, N, ctab, per_step, accuracy, K, max_
         elif mode == 0:
             if width == LANES:
                 _steps_plain(n, sub, x, v, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
-            elif width == 32:
-                _plain_32(n, sub, x, v, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
             elif width == 16:
                 _plain_16(n, sub, x, v, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
-            elif width == 8:
-                _plain_8(n, sub, x, v, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
             else:
                 _plain_4(n, sub, x, v, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
         elif mode == 1:
@@ -123,12 +117,8 @@ def run_period(lane_set, live, mode, width, N, ctab, per_step, accuracy, K, max_
         elif width == LANES:
             _steps_t2(n, sub, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv,
                       hhv, h6v)
-        elif width == 32:
-            _t2_32(n, sub, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
         elif width == 16:
             _t2_16(n, sub, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
-        elif width == 8:
-            _t2_8(n, sub, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
         else:
             _t2_4(n, sub, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
         end_piece(lane, live, ctab[2 * end], N, j, end, mode, per_step, estimated, accuracy, K, rate, max_refine,

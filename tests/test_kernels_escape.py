@@ -108,7 +108,7 @@ def test_an_easy_orbit_gets_the_same_values_beside_a_hard_one(tangents):
 
 def test_a_long_orbit_gets_the_same_values_at_every_step_width():
     # Adaptive duration: as the short orbits of a group finish, its set steps at narrower widths
-    # (lanes.STEP_WIDTHS: 64, 32, 16, 8, 4), copying and checking only those lanes; an orbit's
+    # (lanes.STEP_WIDTHS: 64, 16, 4), copying and checking only those lanes; an orbit's
     # values must be those it gets alone (a set of one lane, width 4 throughout).
     fig7 = {"eps": 1.0, "mu": 1e-4, "beta": 0.05, "k1": 0.05, "k2": 0.05, "gamma": 1.0, "alpha": 0.3, "lambda": 1.0,
             "Omega": 1.2340425531914894, "x0": 0.5, "v0": 0.0}
