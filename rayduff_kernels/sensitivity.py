@@ -36,6 +36,7 @@ import math
 from typing import Mapping
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from .attractors import identify
 from .model import resolve_fields
@@ -44,7 +45,7 @@ from .rhs import ROW
 from .scan import (_PUBLIC, CHECK_KEYS, TANGENTS, _agreement, _check_selection, _half_step_table, _run, as_options,
                    simulate, tail_length)
 from .settle import SETTLE_DISTANCE_FACTOR
-from .types import SENSITIVE_FLAGS, Regime
+from .types import SENSITIVE_FLAGS, Outcome, Regime
 
 #: The settle stop's distance in units of the settle test's own (SETTLE_DISTANCE_FACTOR tolerances).
 SETTLE_STOP = 1.0
@@ -83,14 +84,18 @@ def simulate_twins(params: Mapping[str, object] | None = None, options: ScanOpti
     sensitive; ``periods_run`` is its own. Such a twin also settles by recurrence only (no
     stationarity test, like a point whose window found a focus): a twin that never reaches a
     cycle is unsettled after ``max_transient_periods`` instead of aperiodic; either way it
-    differs from its periodic point (flagged). Twins of other points (escaped, aperiodic,
-    unsettled) run as before. ``stop=False``: every twin runs in full (the earlier behaviour)."""
+    differs from its periodic point (flagged). The twin of a point that did not reach a cycle
+    (escaped or unsettled) takes as its target the cycle of the nearest periodic point (in x0,
+    v0) whose other parameters are its own (a basin's points), where no point of those
+    parameters is aperiodic: a twin that stops there has that point's outcome, so it is
+    flagged, as a full twin that settled on that attractor would be. ``stop=False``: every twin
+    runs in full (the earlier behaviour)."""
     tangents = TANGENTS.check(tangents)
     opts = as_options(options)
     shape, table = resolve_fields(params)
     n = table.shape[1]
     pts = _run(table, opts, tangents, factor=1)
-    targets = _targets(pts, opts) if stop else None
+    targets = _targets(pts, opts, table) if stop else None
     twins = []
     for kind in twin_kinds(opts.twin):
         if kind == "offset":
@@ -100,7 +105,7 @@ def simulate_twins(params: Mapping[str, object] | None = None, options: ScanOpti
             tw = _run(np.ascontiguousarray(off), opts, tangents, factor=1, targets=targets)
         else:
             tw = _run(table, opts, tangents, factor=2, targets=targets)
-        twins.append(_take_point_outcome(tw, pts))
+        twins.append(_take_target_outcome(tw, pts, targets))
     resolved = np.full(n, -1, dtype=np.int8)
     sel = _check_selection(table, opts)
     if sel.any():
@@ -121,10 +126,13 @@ POINT_OUTCOME_KEYS = ("x", "v", "tail", "cycle", "lle", "lle2", "lle_stderr", "d
                       "escape_time", "outcome")
 
 
-def _targets(pts: Mapping[str, np.ndarray], opts: ScanOptions) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
+def _targets(pts: Mapping[str, np.ndarray], opts: ScanOptions,
+             table: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, np.ndarray, np.ndarray]:
     """The twins' targets (:func:`rayduff_kernels.adaptive.integrate_adaptive`): each periodic
     point's cycle (the points identify puts in a cycle's cells: regime periodic, 0 < period <=
-    K, finite cycle points), within ``cycle_tol``, and its settle distance; none for the others."""
+    K, finite cycle points), within ``cycle_tol``, and its settle distance; for a point with
+    none, a borrowed one (:func:`_borrowed`). The fifth array is each twin's *source*, the point
+    whose cycle it targets (its outcome is the twin's where it stops), -1 for none."""
     K = tail_length(opts)
     cyc = np.ascontiguousarray(pts["cycle"], dtype=np.float64)
     per = np.asarray(pts["period"]).astype(np.int64)
@@ -133,18 +141,53 @@ def _targets(pts: Mapping[str, np.ndarray], opts: ScanOptions) -> tuple[np.ndarr
     ok &= (np.isfinite(cyc).all(axis=-1) | ~own).all(axis=1)
     own &= ok[:, None]
     size = np.abs(np.where(own[..., None], cyc, 0.0)).max(axis=(1, 2), initial=0.0)
-    far = np.where(ok, SETTLE_STOP * SETTLE_DISTANCE_FACTOR * opts.periodic_tol * (1.0 + size), 0.0)
-    return cyc, np.where(ok, per, 0), float(opts.cycle_tol), far
+    source = np.where(ok, np.arange(ok.size), _borrowed(table, ok, pts["outcome"]))
+    has = source >= 0
+    take = np.where(has, source, 0)
+    far = np.where(has, SETTLE_STOP * SETTLE_DISTANCE_FACTOR * opts.periodic_tol * (1.0 + size[take]), 0.0)
+    cycle = np.ascontiguousarray(np.where(has[:, None, None], cyc[take], np.nan))
+    return cycle, np.where(has, per[take], 0), float(opts.cycle_tol), far, source
 
 
-def _take_point_outcome(tw: dict, pts: Mapping[str, np.ndarray]) -> dict:
-    """A twin run's outputs, where it stopped at its point's cycle given the point's outcome
-    (:data:`POINT_OUTCOME_KEYS`)."""
+def _borrowed(table: np.ndarray, ok: np.ndarray, outcome: np.ndarray) -> np.ndarray:
+    """For each point without a cycle of its own (``ok`` False), the nearest point in (x0, v0)
+    with one among the points whose other inputs (every field of ``table`` but x0 and v0) are
+    its own, where none of those points is aperiodic; -1 elsewhere.
+
+    DESIGN CHOICE: a twin with a target settles by recurrence only, so one that reached an
+    aperiodic attractor would read unsettled, not aperiodic: no target where the points of
+    those inputs found an aperiodic attractor. Nearest, because the twin of a point at a basin
+    boundary goes, if it does not escape, most likely where its neighbours went; on Fig. 15's
+    basin (one attractor) the twins of escaped points that do not escape (a quarter of the
+    escaped points) ran 2.3x their points' periods before."""
+    out = np.full(ok.shape, -1, dtype=np.int64)
+    if ok.all() or not ok.any():
+        return out
+    rest = np.delete(table, [ROW["x0"], ROW["v0"]], axis=0)
+    _, group = np.unique(rest.T, axis=0, return_inverse=True)
+    group = group.ravel()
+    n_groups = int(group.max()) + 1
+    with_cycle = np.bincount(group, weights=ok, minlength=n_groups) > 0
+    aperiodic = np.bincount(group, weights=outcome == int(Outcome.APERIODIC), minlength=n_groups) > 0
+    xy = table[[ROW["x0"], ROW["v0"]]].T
+    for g in np.flatnonzero(with_cycle & ~aperiodic & (np.bincount(group, weights=~ok, minlength=n_groups) > 0)):
+        members = group == g
+        donors = np.flatnonzero(members & ok)
+        takers = np.flatnonzero(members & ~ok)
+        _, nearest = cKDTree(xy[donors]).query(xy[takers])
+        out[takers] = donors[nearest]
+    return out
+
+
+def _take_target_outcome(tw: dict, pts: Mapping[str, np.ndarray], targets) -> dict:
+    """A twin run's outputs, where it stopped at its target's cycle given the outcome of the
+    point whose cycle that is (:data:`POINT_OUTCOME_KEYS`; its own point's, or a borrowed one's)."""
     hit = tw["stopped"] > 0
     if hit.any():
+        src = targets[4][hit]
         for k in POINT_OUTCOME_KEYS:
             tw[k] = tw[k].copy()
-            tw[k][hit] = pts[k][hit]
+            tw[k][hit] = pts[k][src]
         tw["transient_periods"] = tw["transient_periods"].copy()
         tw["transient_periods"][hit] = tw["periods_run"][hit]
         tw["window_periods"] = tw["window_periods"].copy()
