@@ -31,6 +31,9 @@ Measured on this project's shared 2-core machine (niced, issue 17's commit), 512
   same regime fractions in all three; the half-step check: 17670 of 26272 agree at b8c5ea7 and
   3b5fd73, 17668 at d790b27 (the rate bound accepts, rarely, a run the estimate would have
   refined). The goal, 90 s, is not met.
+* Issue 20, d6fe151 (narrowed step widths, check tasks of up to a chunk's points: 283 tasks, not
+  360; twins of escaped points stopped at a neighbour's cycle), the same window, idle machine:
+  226.8 s; the same regime fractions and check counts (17 668 agree).
 """
 
 from __future__ import annotations

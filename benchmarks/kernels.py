@@ -70,12 +70,13 @@ estimate and the run's max|x|, max|v| (C: about 230 here); runs of up to 128 ste
 checks (every lane's numbers unchanged) gained nothing measurable, so the cost is the per-step
 work in the loop, not the checks between runs.
 
-Issue 20, narrowed step widths (9452aa6: a set with few active lanes steps at the narrowest of
-64, 32, 16, 8, 4 lanes that holds them, and copies and checks only those): the same A/B, best
-of 3 rounds, against ca6ab08, before / after: adaptive plain 0.647 / 0.710, adaptive lle 1.182 /
-1.202; the fixed-duration runs unchanged within the spread (plain 0.959 / 0.970 relaxed, 0.868 /
-0.939 default; lle 1.015 / 0.967, 0.968 / 0.985). Compile time (empty cache) 59-63 s before,
-77.5 s after: 8 more inlined loops.
+Issue 20, narrowed step widths (9452aa6, 8ad79d3: a set with few active lanes steps at the
+narrowest of 64, 16, 4 lanes that holds them, and copies and checks only those): the same A/B,
+best of 3 rounds, against ca6ab08, before / after: adaptive plain 0.696 / 0.710, adaptive lle
+1.142 / 1.175 (this file's single group of 1024 trajectories drains once); the fixed-duration
+runs unchanged within the spread (plain 0.969 / 0.969 relaxed, 0.920 / 0.886 default; lle
+0.976 / 0.984, 0.909 / 0.949). Compile time (empty cache) 59-63 s before, 67.0 s after (77.5 s
+with widths 64, 32, 16, 8, 4).
 
 Issue 20, runs without the estimate (a run whose rate bound passes needs none; a set takes the
 loops without it where its run the period before had at most 8 lanes the bound did not pass,

@@ -63,14 +63,17 @@ overhead is mostly the kernels' own: each call of the adaptive runner ends in a 
 long transients stepped in a part-empty lane set), so 8 chunks do 1.16x the lane work of the
 whole grid in one call (the runner's work counters).
 
-After the narrowed step widths (9452aa6: the drain steps at 32, 16, 8 or 4 lanes and checks
-only those; the kernels of the 8 chunks then take 1.02x the whole grid's, was 1.13-1.15x) and
-check tasks of up to a chunk's points (c34cba2: 4 check tasks, not 5 of at most 192 points),
-``--repeat 3`` twice back to back, best / median of rounds. Run 1: speed-up 1.866 / 1.866,
-ceiling 1.894 / 1.894, of the ceiling 0.921 / 0.944, overhead 6.1 % / 6.1 % (direct 6.25 s, 1
-worker 6.64 s, 2 workers 3.81 s, pair 3.30 s). Run 2: speed-up 1.790 / 1.750, ceiling 1.368 /
-1.359 (the pair slow: 4.47-5.09 s), of the ceiling 1.308 / 1.279, overhead 13.6 % / 11.6 %
-(6.12, 6.95, 3.89, 4.47 s). Each target again held in one run of two; the direct call itself
+After the narrowed step widths (the drain steps at fewer lanes and checks only those) and check
+tasks of up to a chunk's points (c34cba2: 4 check tasks, not 5 of at most 192 points),
+``--repeat 3``, best / median of rounds. With widths 64, 32, 16, 8, 4 (9452aa6; the kernels of
+the 8 chunks then take 1.02-1.06x the whole grid's, was 1.13-1.15x), twice back to back: run 1
+speed-up 1.866 / 1.866, ceiling 1.894 / 1.894, of the ceiling 0.921 / 0.944, overhead 6.1 % /
+6.1 % (direct 6.25 s, 1 worker 6.64 s, 2 workers 3.81 s, pair 3.30 s); run 2 speed-up 1.790 /
+1.750, ceiling 1.368 / 1.359 (the pair slow: 4.47-5.09 s), of the ceiling 1.308 / 1.279,
+overhead 13.6 % / 11.6 % (6.12, 6.95, 3.89, 4.47 s). With widths 64, 16, 4 (8ad79d3, kept:
+10 s less of a fresh compile; chunks 1.09-1.11x the whole grid's kernels): speed-up 1.817 /
+1.819, ceiling 1.782 / 1.728, of the ceiling 1.020 / 1.073, overhead 12.0 % / 12.2 % (6.05,
+6.78, 3.73, 3.40 s). The ceiling target held, the overhead target not; the direct call itself
 is 16-20 % faster than before (7.1-7.6 s), the service's absolute overhead 0.4-0.8 s.
 """
 

@@ -8,6 +8,10 @@ Measured back to back on the shared 2-core machine (niced, load ~2), CPU seconds
 full twins (696d5fd) 25.03, stopped twins (this branch) 19.14, fixed without twins 19.47,
 adaptive points alone 11.98: (a)/(c) 1.29, (b)/(c) 0.98 (target 0.8 not reached). Sensitive
 share 0.2247 (SE 0.0042) both; flags, attractor ids and every point output identical.
+At d6fe151 (twins of escaped points stop at the nearest periodic point's cycle; the kernels'
+narrowed widths), idle machine, alternating: fixed 17.15 / 14.73 / 15.95 s, twins 16.53 / 15.51
+/ 17.34 s (0.96x, 1.05x, 1.09x), adaptive points alone 10.79 s; twin periods 1 871 680 ->
+1 624 438 against the commit before, ids and flags identical (share 0.2246, SE 0.0042).
 """
 import sys, time
 import numpy as np
