@@ -34,8 +34,8 @@ from numba import njit
 
 from ._numba_setup import FASTMATH  # (also the vector width; must run before the first compile)
 from .lanes import (
-    LANES, N_LANE_ROWS, STEP_WIDTHS, R_DSUM, R_EM, R_H, R_H6, R_HH, R_RUNS, R_T, R_TIN, R_U1, R_U2, R_V, R_W1, R_W2, R_X, park,
-    reset_tangents,
+    LANES, N_LANE_ROWS, STEP_WIDTHS, R_DSUM, R_EM, R_H, R_H6, R_HH, R_RUNS, R_T, R_TIN, R_U1, R_U2, R_V, R_W1, R_W2,
+    R_X, park, reset_tangents,
 )
 from .period_runner import run_period
 from .step_control import FINE, PIECE, REDO_SPLIT, accuracy_constant

@@ -11,8 +11,8 @@ from numba import njit
 
 from ._numba_setup import FASTMATH
 from .lanes import (
-    LANES, N_LANE_ROWS, STEP_WIDTHS, R_AL, R_AP, R_DSUM, R_EB, R_EK1, R_EK2, R_EM, R_EX, R_F, R_G, R_H, R_H6, R_HH, R_LAM, R_MV,
-    R_MX, R_RUNS, R_TIN, R_U1, R_U2, R_V, R_W1, R_W2, R_X,
+    LANES, N_LANE_ROWS, STEP_WIDTHS, R_AL, R_AP, R_DSUM, R_EB, R_EK1, R_EK2, R_EM, R_EX, R_F, R_G, R_H, R_H6, R_HH,
+    R_LAM, R_MV, R_MX, R_RUNS, R_TIN, R_U1, R_U2, R_V, R_W1, R_W2, R_X,
 )
 from .step_control import bound_rate, end_piece, needs_estimate, note_run, run_end, start_piece
 from .step_loops import make_steps
