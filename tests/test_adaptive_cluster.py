@@ -47,8 +47,9 @@ def test_adaptive_local_cluster_grows_to_the_maximum_with_a_job_and_back_to_the_
     assert len({r[0]["worker"] for r in records.values()}) == 2  # both computed chunks
 
 
-#: Eight times the fault tests' points, in 128 chunks: ~20 s for one worker here, longer than its lifetime.
-N_LONG = 8 * N
+#: 24 times the fault tests' points, in 384 chunks: ~38 s for one worker here, three times its lifetime
+#: (8 times took 8.8 s once a 16-point chunk's lane set stepped 16 lanes wide, not 64: issue 20).
+N_LONG = 24 * N
 LONG = {**INPUTS, "axes": {"F": {"start": 0.0, "stop": F_STOP, "num": N_LONG}}}
 
 
