@@ -23,7 +23,7 @@ from .rhs import acc, dadv, dadx
 __all__ = ["make_steps"]
 
 
-@njit(fastmath=FASTMATH)
+@njit(fastmath=FASTMATH | {"nnan"})
 def _raise_to(a, m):
     """max(a, m) as the step loops keep a running maximum m (loaded from its row) and store it back.
 
@@ -34,8 +34,16 @@ def _raise_to(a, m):
     alone). With the sum the store is unconditional. It changes no value the control reads: the
     running maxima are >= 0 (or -inf for the excess, or NaN), and a -0.0 turned +0.0 is only ever
     compared with 0.
+
+    DESIGN CHOICE: ``nnan`` on this function alone, so that the select is one ``vmaxpd``, not a
+    compare, a blend and the sum (LLVM keeps the select's exact NaN order otherwise; issue 20,
+    micro-benchmark: 217-221 -> 240-249 Msteps/s for the plain loop without the estimate). It
+    changes no value the control reads either: where ``a`` or ``m`` is NaN the lane's state is
+    NaN (NaN stays NaN through every later RK4 step), and :func:`.step_control._flag_pieces`
+    flags a non-finite state whatever the maxima hold.
     """
-    return a if a > m else m + 0.0
+    m = m + 0.0
+    return a if a > m else m
 
 
 @njit(fastmath=FASTMATH)
