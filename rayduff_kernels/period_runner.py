@@ -11,8 +11,8 @@ from numba import njit
 
 from ._numba_setup import FASTMATH
 from .lanes import (
-    LANES, N_LANE_ROWS, STEP_WIDTHS, R_AL, R_AP, R_DSUM, R_EB, R_EK1, R_EK2, R_EM, R_EX, R_F, R_G, R_H, R_H6, R_HH,
-    R_LAM, R_MV, R_MX, R_RUNS, R_TIN, R_U1, R_U2, R_V, R_W1, R_W2, R_X,
+    LANES, N_LANE_ROWS, N_STEP_ROWS, STEP_WIDTHS, R_AP, R_DSUM, R_EX, R_H, R_H6, R_HH, R_MV, R_MX, R_RUNS, R_TIN,
+    R_U1, R_U2, R_V, R_W1, R_W2, R_X, copy_stage_rows,
 )
 from .step_control import bound_rate, end_piece, needs_estimate, note_run, run_end, start_piece
 from .step_loops import make_steps
@@ -48,16 +48,21 @@ def run_period(lane_set, live, mode, width, N, ctab, per_step, accuracy, K, max_
     was most of the runners' compile time (issue 20: a fresh checkout compiled for minutes). The
     set is copied into a local buffer first (2368 numbers, <1 % of a period's work), because a
     local allocation with constant shape is what lets LLVM prove the lane rows apart and
-    vectorise the step loops without runtime overlap checks."""
+    vectorise the step loops without runtime overlap checks; the buffer has the RK4 stages'
+    copies of the coefficients too (:data:`.lanes.R_STAGES`), filled after the copy and never
+    copied back."""
     # DESIGN CHOICE: a narrowed set copies, starts and checks its first ``width`` lanes only (the
     # others are parked, with no trajectory): run for run, the 64-lane passes cost a lone
     # trajectory's long tail (unsettled, or confirming chaos, up to 5000 periods) more than its
     # steps. Row R_RUNS is copied whole (it is per run of the period, not per lane), and the
     # parked lanes' R_TIN is NaN (no escape), as the runners read it for every lane.
-    lane = np.empty((N_LANE_ROWS, LANES))
+    lane = np.empty((N_STEP_ROWS, LANES))
     for r in range(N_LANE_ROWS):
         for l in range(width):
             lane[r, l] = lane_set[r, l]
+    if mode == 0:  # the tangent loops read stage 1's rows only (step_loops.make_steps)
+        for l in range(width):
+            copy_stage_rows(lane, l)
     for l in range(width, LANES):
         lane[R_RUNS, l] = lane_set[R_RUNS, l]
     x = lane[R_X]
@@ -71,14 +76,6 @@ def run_period(lane_set, live, mode, width, N, ctab, per_step, accuracy, K, max_
     mv = lane[R_MV]
     ap = lane[R_AP]
     ex = lane[R_EX]
-    em = lane[R_EM]
-    eb = lane[R_EB]
-    ek1 = lane[R_EK1]
-    ek2 = lane[R_EK2]
-    g = lane[R_G]
-    al = lane[R_AL]
-    lam = lane[R_LAM]
-    F = lane[R_F]
     hv = lane[R_H]
     hhv = lane[R_HH]
     h6v = lane[R_H6]
@@ -99,28 +96,26 @@ def run_period(lane_set, live, mode, width, N, ctab, per_step, accuracy, K, max_
         sub = ctab[2 * j: 2 * end + 1]
         if not estimated:
             if mode == 0:
-                _bound_plain(n, sub, x, v, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
+                _bound_plain(n, sub, lane, x, v, mx, mv, ap, ex, K, hv, hhv, h6v)
             elif mode == 1:
-                _bound_t1(n, sub, x, v, u1, w1, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
+                _bound_t1(n, sub, lane, x, v, u1, w1, mx, mv, ap, ex, K, hv, hhv, h6v)
             else:
-                _bound_t2(n, sub, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv,
-                          hhv, h6v)
+                _bound_t2(n, sub, lane, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, hv, hhv, h6v)
         elif mode == 0:
             if width == LANES:
-                _steps_plain(n, sub, x, v, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
+                _steps_plain(n, sub, lane, x, v, mx, mv, ap, ex, K, hv, hhv, h6v)
             elif width == 16:
-                _plain_16(n, sub, x, v, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
+                _plain_16(n, sub, lane, x, v, mx, mv, ap, ex, K, hv, hhv, h6v)
             else:
-                _plain_4(n, sub, x, v, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
+                _plain_4(n, sub, lane, x, v, mx, mv, ap, ex, K, hv, hhv, h6v)
         elif mode == 1:
-            _steps_t1(n, sub, x, v, u1, w1, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
+            _steps_t1(n, sub, lane, x, v, u1, w1, mx, mv, ap, ex, K, hv, hhv, h6v)
         elif width == LANES:
-            _steps_t2(n, sub, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv,
-                      hhv, h6v)
+            _steps_t2(n, sub, lane, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, hv, hhv, h6v)
         elif width == 16:
-            _t2_16(n, sub, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
+            _t2_16(n, sub, lane, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, hv, hhv, h6v)
         else:
-            _t2_4(n, sub, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
+            _t2_4(n, sub, lane, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, hv, hhv, h6v)
         end_piece(lane, live, ctab[2 * end], N, j, end, mode, per_step, estimated, accuracy, K, rate, max_refine,
                   radius, fine_tab, fine_ready, saved, co, out_refine, out_limited, flagged, ptab, width)
         if per_step:

@@ -57,7 +57,7 @@ from ._numba_setup import FASTMATH
 from .lanes import (
     LANES, N_LANE_ROWS, R_AP, R_EM, R_EX, R_F, R_FLAG, R_H, R_H6, R_HH, R_MV, R_MX, R_SDS, R_SU1, R_SU2, R_SV,
     R_SW1, R_SW2, R_SX, R_TIN, R_U1, R_U2, R_V, R_W1, R_W2, R_X, R_DSUM, R_EB, R_EK1, R_EK2, R_G, R_AL, R_LAM, R_EST,
-    R_RUNS, park,
+    R_RUNS, N_STEP_ROWS, copy_stage_rows, park,
 )
 from .rhs import acc, dadv, dadx, stiffness
 from .step_loops import make_steps
@@ -541,7 +541,7 @@ def _make_redo(lane_tan):
         # DESIGN CHOICE: the narrow buffer is local (LLVM proves its rows apart, as for the wide
         # loops: see run_period), and each tangent count is its own small compiled function: one
         # function holding all three narrow loops took 18 s of a fresh compile (issue 20)
-        nb = np.zeros((N_LANE_ROWS, REDO_WIDTH))
+        nb = np.zeros((N_STEP_ROWS, REDO_WIDTH))
         n = m * (j1 - j0)
         stride = FINE // m
         base = 2 * FINE * j0
@@ -554,14 +554,6 @@ def _make_redo(lane_tan):
         mv = nb[R_MV]
         ap = nb[R_AP]
         ex = nb[R_EX]
-        em = nb[R_EM]
-        eb = nb[R_EB]
-        ek1 = nb[R_EK1]
-        ek2 = nb[R_EK2]
-        g = nb[R_G]
-        al = nb[R_AL]
-        lam = nb[R_LAM]
-        F = nb[R_F]
         hv = nb[R_H]
         hhv = nb[R_HH]
         h6v = nb[R_H6]
@@ -573,6 +565,8 @@ def _make_redo(lane_tan):
                     nb[R_X + k, sl] = lane[R_SX + k, l]
                 for k in range(8):
                     nb[R_EM + k, sl] = lane[R_EM + k, l]
+                if lane_tan == 0:  # the tangent loops read stage 1's rows only (step_loops.make_steps)
+                    copy_stage_rows(nb, sl)
                 hs = lane[R_H, l] / m
                 hv[sl] = hs
                 hhv[sl] = 0.5 * hs
@@ -582,13 +576,12 @@ def _make_redo(lane_tan):
                 ex[sl] = -np.inf
                 ap[sl] = np.nan  # no previous step in this run: see _excess
             if lane_tan == 0:
-                _redo_plain(n, ptab, x, v, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v)
+                _redo_plain(n, ptab, nb, x, v, mx, mv, ap, ex, K, hv, hhv, h6v)
             elif lane_tan == 1:
-                _redo_t1(n, ptab, x, v, nb[R_U1], nb[R_W1], mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv,
-                         h6v)
+                _redo_t1(n, ptab, nb, x, v, nb[R_U1], nb[R_W1], mx, mv, ap, ex, K, hv, hhv, h6v)
             else:
-                _redo_t2(n, ptab, x, v, nb[R_U1], nb[R_W1], nb[R_U2], nb[R_W2], nb[R_DSUM], mx, mv, ap, ex, K, em, eb, ek1,
-                         ek2, g, al, lam, F, hv, hhv, h6v)
+                _redo_t2(n, ptab, nb, x, v, nb[R_U1], nb[R_W1], nb[R_U2], nb[R_W2], nb[R_DSUM], mx, mv, ap, ex, K, hv,
+                         hhv, h6v)
             _flag_pieces(nb, c_end, K, rate, radius, REDO_WIDTH)
             for sl in range(min(REDO_WIDTH, n_f - g0)):
                 l = flagged[g0 + sl]
@@ -729,6 +722,7 @@ def _recompute_flagged(lane, live, flagged, n_f, N, j0, j1, lane_tan, per_step, 
             lane[R_TIN, l] = t_in
             live[l] = -1
             park(lane, l)
+            copy_stage_rows(lane, l)  # the stages' copies too: a parked lane stays exactly 0
         else:
             for k in range(7 if lane_tan > 0 else 2):  # without tangents only x, v were saved and changed
                 lane[R_X + k, l] = saved[k]

@@ -10,7 +10,8 @@ Each step keeps what the accuracy control reads after the run: the run's max|x| 
 (the stability guard and the rate bound), the step's embedded error estimate as its excess over
 the test (:func:`_excess`), and its last stage (first same as last: the next step's test). The
 loops of a run that the rate bound alone decides keep only the first (``estimate`` False in
-:func:`make_steps`).
+:func:`make_steps`). Each RK4 stage reads the model's coefficients from its own rows of the
+buffer (:data:`.lanes.R_STAGES`).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from __future__ import annotations
 from numba import njit
 
 from ._numba_setup import FASTMATH
+from .lanes import R_STAGES
 from .rhs import acc, dadv, dadx
 
 __all__ = ["make_steps"]
@@ -76,11 +78,43 @@ def _excess(h, K, xa, va, ax, av, a1, a4_prev, v4, vn, e_max):
     return _raise_to(d, e_max)
 
 
+S1, S2, S3, S4 = R_STAGES
+
+
+@njit(fastmath=FASTMATH)
+def _acc_at(buf, r, l, x, v, c):
+    """:func:`.rhs.acc` with lane l's coefficients read from rows r .. r + 7 of ``buf``."""
+    return acc(x, v, c, buf[r, l], buf[r + 1, l], buf[r + 2, l], buf[r + 3, l], buf[r + 4, l], buf[r + 5, l],
+               buf[r + 6, l], buf[r + 7, l])
+
+
+@njit(fastmath=FASTMATH)
+def _dadx_at(buf, r, l, x, v, c):
+    """:func:`.rhs.dadx` with lane l's coefficients read from rows r .. r + 7 of ``buf``."""
+    return dadx(x, v, c, buf[r, l], buf[r + 1, l], buf[r + 2, l], buf[r + 3, l], buf[r + 4, l], buf[r + 5, l],
+                buf[r + 6, l])
+
+
+@njit(fastmath=FASTMATH)
+def _dadv_at(buf, r, l, x, v):
+    """:func:`.rhs.dadv` with lane l's coefficients read from rows r .. r + 3 of ``buf``."""
+    return dadv(x, v, buf[r, l], buf[r + 1, l], buf[r + 2, l], buf[r + 3, l])
+
+
 def make_steps(width, estimate=True):
     """The RK4 step loops over ``width`` lanes (a compile-time constant: the loops vectorise
     with no scalar remainder when ``width`` is a multiple of the vector width): state only
     (`steps_plain`), with one tangent vector (`steps_t1`), with two and the divergence
-    (`steps_t2`). Each advances N steps from the phase table ``ctab``.
+    (`steps_t2`). Each advances N steps from the phase table ``ctab``. ``buf`` is the buffer
+    the rows are views of, shape (:data:`.lanes.N_STEP_ROWS`, ``width``): stage s of a step
+    reads the coefficients from its rows ``R_STAGES[s]`` .. + 7 (:func:`.lanes.copy_stage_rows`).
+
+    DESIGN CHOICE: the state-only loop reads each stage's own rows (no register spills, see
+    :data:`.lanes.R_STAGES`); the tangent loops read stage 1's rows at every stage. With each
+    stage's rows they ran slower (micro-benchmark, one tangent vector: 136-137 against 142-145
+    Msteps/s: their acc, dadx and dadv then load the coefficients three times per stage), and
+    their tangent vectors differed in the last bit (LLVM fused other multiply-adds once the
+    stages' coefficients were distinct values).
 
     With ``estimate`` False (a compile-time constant too) the loops keep the run's max|x| and
     max|v| but neither the error estimate nor the last stage: ``ap`` and ``ex`` are left as they
@@ -94,7 +128,7 @@ def make_steps(width, estimate=True):
     """
 
     @njit(inline="always", fastmath=FASTMATH)
-    def steps_plain(N, ctab, x, v, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v):
+    def steps_plain(N, ctab, buf, x, v, mx, mv, ap, ex, K, hv, hhv, h6v):
         # UNROLLED RK4: the four stages spelled out for the state and each tangent vector, not a
         # loop over stages or vectors: LLVM vectorises this body across the lanes only as
         # straight-line code with every temporary a scalar
@@ -108,16 +142,16 @@ def make_steps(width, estimate=True):
                 h = hv[l]
                 hh = hhv[l]
                 h6 = h6v[l]
-                a1 = acc(xa, va, c0, em[l], eb[l], ek1[l], ek2[l], g[l], al[l], lam[l], F[l])
+                a1 = _acc_at(buf, S1, l, xa, va, c0)
                 x2 = xa + hh * va
                 v2 = va + hh * a1
-                a2 = acc(x2, v2, c1, em[l], eb[l], ek1[l], ek2[l], g[l], al[l], lam[l], F[l])
+                a2 = _acc_at(buf, S2, l, x2, v2, c1)
                 x3 = xa + hh * v2
                 v3 = va + hh * a2
-                a3 = acc(x3, v3, c1, em[l], eb[l], ek1[l], ek2[l], g[l], al[l], lam[l], F[l])
+                a3 = _acc_at(buf, S3, l, x3, v3, c1)
                 x4 = xa + h * v3
                 v4 = va + h * a3
-                a4 = acc(x4, v4, c2, em[l], eb[l], ek1[l], ek2[l], g[l], al[l], lam[l], F[l])
+                a4 = _acc_at(buf, S4, l, x4, v4, c2)
                 xn = xa + h6 * (va + 2.0 * v2 + 2.0 * v3 + v4)
                 vn = va + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
                 x[l] = xn
@@ -132,7 +166,7 @@ def make_steps(width, estimate=True):
 
 
     @njit(inline="always", fastmath=FASTMATH)
-    def steps_t1(N, ctab, x, v, u, w, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv, h6v):
+    def steps_t1(N, ctab, buf, x, v, u, w, mx, mv, ap, ex, K, hv, hhv, h6v):
         # UNROLLED RK4: the four stages spelled out for the state and each tangent vector, not a
         # loop over stages or vectors: LLVM vectorises this body across the lanes only as
         # straight-line code with every temporary a scalar
@@ -148,33 +182,30 @@ def make_steps(width, estimate=True):
                 h = hv[l]
                 hh = hhv[l]
                 h6 = h6v[l]
-                e_m = em[l]
-                e_b = eb[l]
-                e_1 = ek1[l]
-                e_2 = ek2[l]
-                gl = g[l]
-                all_ = al[l]
-                lm = lam[l]
-                a1 = acc(xa, va, c0, e_m, e_b, e_1, e_2, gl, all_, lm, F[l])
-                b1 = dadx(xa, va, c0, e_m, e_b, e_1, e_2, gl, all_, lm) * ua + dadv(xa, va, e_m, e_b, e_1, e_2) * wa
+                a1 = _acc_at(buf, S1, l, xa, va, c0)
+                b1 = (_dadx_at(buf, S1, l, xa, va, c0) * ua
+                      + _dadv_at(buf, S1, l, xa, va) * wa)
                 x2 = xa + hh * va
                 v2 = va + hh * a1
                 u2 = ua + hh * wa
                 w2 = wa + hh * b1
-                a2 = acc(x2, v2, c1, e_m, e_b, e_1, e_2, gl, all_, lm, F[l])
-                b2 = dadx(x2, v2, c1, e_m, e_b, e_1, e_2, gl, all_, lm) * u2 + dadv(x2, v2, e_m, e_b, e_1, e_2) * w2
+                a2 = _acc_at(buf, S1, l, x2, v2, c1)
+                b2 = (_dadx_at(buf, S1, l, x2, v2, c1) * u2
+                      + _dadv_at(buf, S1, l, x2, v2) * w2)
                 x3 = xa + hh * v2
                 v3 = va + hh * a2
                 u3 = ua + hh * w2
                 w3 = wa + hh * b2
-                a3 = acc(x3, v3, c1, e_m, e_b, e_1, e_2, gl, all_, lm, F[l])
-                b3 = dadx(x3, v3, c1, e_m, e_b, e_1, e_2, gl, all_, lm) * u3 + dadv(x3, v3, e_m, e_b, e_1, e_2) * w3
+                a3 = _acc_at(buf, S1, l, x3, v3, c1)
+                b3 = (_dadx_at(buf, S1, l, x3, v3, c1) * u3
+                      + _dadv_at(buf, S1, l, x3, v3) * w3)
                 x4 = xa + h * v3
                 v4 = va + h * a3
                 u4 = ua + h * w3
                 w4 = wa + h * b3
-                a4 = acc(x4, v4, c2, e_m, e_b, e_1, e_2, gl, all_, lm, F[l])
-                b4 = dadx(x4, v4, c2, e_m, e_b, e_1, e_2, gl, all_, lm) * u4 + dadv(x4, v4, e_m, e_b, e_1, e_2) * w4
+                a4 = _acc_at(buf, S1, l, x4, v4, c2)
+                b4 = (_dadx_at(buf, S1, l, x4, v4, c2) * u4
+                      + _dadv_at(buf, S1, l, x4, v4) * w4)
                 xn = xa + h6 * (va + 2.0 * v2 + 2.0 * v3 + v4)
                 vn = va + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
                 x[l] = xn
@@ -191,8 +222,7 @@ def make_steps(width, estimate=True):
 
 
     @njit(inline="always", fastmath=FASTMATH)
-    def steps_t2(N, ctab, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, em, eb, ek1, ek2, g, al, lam, F, hv, hhv,
-                 h6v):
+    def steps_t2(N, ctab, buf, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, hv, hhv, h6v):
         # UNROLLED RK4: the four stages spelled out for the state and each tangent vector, not a
         # loop over stages or vectors: LLVM vectorises this body across the lanes only as
         # straight-line code with every temporary a scalar
@@ -210,16 +240,9 @@ def make_steps(width, estimate=True):
                 h = hv[l]
                 hh = hhv[l]
                 h6 = h6v[l]
-                e_m = em[l]
-                e_b = eb[l]
-                e_1 = ek1[l]
-                e_2 = ek2[l]
-                gl = g[l]
-                all_ = al[l]
-                lm = lam[l]
-                a1 = acc(xa, va, c0, e_m, e_b, e_1, e_2, gl, all_, lm, F[l])
-                jx = dadx(xa, va, c0, e_m, e_b, e_1, e_2, gl, all_, lm)
-                d1 = dadv(xa, va, e_m, e_b, e_1, e_2)
+                a1 = _acc_at(buf, S1, l, xa, va, c0)
+                jx = _dadx_at(buf, S1, l, xa, va, c0)
+                d1 = _dadv_at(buf, S1, l, xa, va)
                 q1 = jx * pa + d1 * qa
                 s1 = jx * ra + d1 * sa
                 x2 = xa + hh * va
@@ -228,9 +251,9 @@ def make_steps(width, estimate=True):
                 q2_ = qa + hh * q1
                 r2 = ra + hh * sa
                 s2_ = sa + hh * s1
-                a2 = acc(x2, v2, c1, e_m, e_b, e_1, e_2, gl, all_, lm, F[l])
-                jx = dadx(x2, v2, c1, e_m, e_b, e_1, e_2, gl, all_, lm)
-                d2 = dadv(x2, v2, e_m, e_b, e_1, e_2)
+                a2 = _acc_at(buf, S1, l, x2, v2, c1)
+                jx = _dadx_at(buf, S1, l, x2, v2, c1)
+                d2 = _dadv_at(buf, S1, l, x2, v2)
                 q2 = jx * p2 + d2 * q2_
                 s2 = jx * r2 + d2 * s2_
                 x3 = xa + hh * v2
@@ -239,9 +262,9 @@ def make_steps(width, estimate=True):
                 q3_ = qa + hh * q2
                 r3 = ra + hh * s2_
                 s3_ = sa + hh * s2
-                a3 = acc(x3, v3, c1, e_m, e_b, e_1, e_2, gl, all_, lm, F[l])
-                jx = dadx(x3, v3, c1, e_m, e_b, e_1, e_2, gl, all_, lm)
-                d3 = dadv(x3, v3, e_m, e_b, e_1, e_2)
+                a3 = _acc_at(buf, S1, l, x3, v3, c1)
+                jx = _dadx_at(buf, S1, l, x3, v3, c1)
+                d3 = _dadv_at(buf, S1, l, x3, v3)
                 q3 = jx * p3 + d3 * q3_
                 s3 = jx * r3 + d3 * s3_
                 x4 = xa + h * v3
@@ -250,9 +273,9 @@ def make_steps(width, estimate=True):
                 q4_ = qa + h * q3
                 r4 = ra + h * s3_
                 s4_ = sa + h * s3
-                a4 = acc(x4, v4, c2, e_m, e_b, e_1, e_2, gl, all_, lm, F[l])
-                jx = dadx(x4, v4, c2, e_m, e_b, e_1, e_2, gl, all_, lm)
-                d4 = dadv(x4, v4, e_m, e_b, e_1, e_2)
+                a4 = _acc_at(buf, S1, l, x4, v4, c2)
+                jx = _dadx_at(buf, S1, l, x4, v4, c2)
+                d4 = _dadv_at(buf, S1, l, x4, v4)
                 q4 = jx * p4 + d4 * q4_
                 s4 = jx * r4 + d4 * s4_
                 xn = xa + h6 * (va + 2.0 * v2 + 2.0 * v3 + v4)
@@ -273,5 +296,3 @@ def make_steps(width, estimate=True):
                     ap[l] = a4
 
     return steps_plain, steps_t1, steps_t2
-
-
