@@ -88,9 +88,17 @@ def run_period(lane_set, live, mode, width, N, ctab, per_step, accuracy, K, max_
     while j < N:
         # DESIGN CHOICE: a narrowed set (few lanes, the adaptive runner's tail) always takes the
         # loops with the estimate: more inlined loops would cost compile time for a set that
-        # is a small part of the work
-        estimated = (not per_step) or width < LANES or needs_estimate(lane, j)
-        end = run_end(lane, j, N, dense_stride, per_step, estimated)
+        # is a small part of the work. Its runs are long all the same where the period before
+        # allows (a long run, :func:`.step_control.run_end`): its steps are bound by the latency
+        # of one lane's RK4 chain, so the estimate costs them nothing, but each run's flag pass
+        # and start state cost a lone lane a fifth of its period in runs of 16 steps (issue 20).
+        if width < LANES:
+            estimated = True
+            long_run = per_step and not needs_estimate(lane, j)
+        else:
+            estimated = (not per_step) or needs_estimate(lane, j)
+            long_run = per_step and not estimated
+        end = run_end(lane, j, N, dense_stride, per_step, long_run)
         start_piece(lane, mode != 0, width)
         n = end - j
         sub = ctab[2 * j: 2 * end + 1]
@@ -116,8 +124,8 @@ def run_period(lane_set, live, mode, width, N, ctab, per_step, accuracy, K, max_
             _t2_16(n, sub, lane, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, hv, hhv, h6v)
         else:
             _t2_4(n, sub, lane, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, hv, hhv, h6v)
-        end_piece(lane, live, ctab[2 * end], N, j, end, mode, per_step, estimated, accuracy, K, rate, max_refine,
-                  radius, fine_tab, fine_ready, saved, co, out_refine, out_limited, flagged, ptab, width)
+        end_piece(lane, live, ctab[2 * end], N, j, end, mode, per_step, estimated, long_run, accuracy, K, rate,
+                  max_refine, radius, fine_tab, fine_ready, saved, co, out_refine, out_limited, flagged, ptab, width)
         if per_step:
             note_run(lane, live, j, end, width)
         if dense_stride > 0 and end % dense_stride == 0:

@@ -392,11 +392,12 @@ def needs_estimate(lane, j):
 
 
 @njit(inline="always")
-def run_end(lane, j, N, dense_stride, per_step, estimated):
+def run_end(lane, j, N, dense_stride, per_step, long_run):
     """Where the run of steps starting at step ``j`` of the period ends: after :data:`PIECE` steps
-    (control ``step`` with the error estimate), after the following runs that needed no estimate
-    last period either (without it: :func:`needs_estimate`), after the whole period (control
-    ``period``), and at the latest at the next dense output point (``dense_stride`` > 0).
+    (control ``step``), after the following runs that needed no estimate last period either (a
+    ``long_run``: a set's run without the estimate, or a narrowed set's run that needed none
+    last period, :func:`needs_estimate`), after the whole period (control ``period``), and at the
+    latest at the next dense output point (``dense_stride`` > 0).
 
     DESIGN CHOICE: a run without the estimate is as long as the period before allows, since the
     flag pass and the saved start state after each run of 16 steps cost an easy trajectory a
@@ -407,7 +408,7 @@ def run_end(lane, j, N, dense_stride, per_step, estimated):
         end = N
     else:
         end = min(N, (j // PIECE + 1) * PIECE)
-        if not estimated:
+        if long_run:
             while end < N and not needs_estimate(lane, end):
                 end = min(N, end + PIECE)
     if dense_stride > 0:
@@ -420,12 +421,19 @@ def note_run(lane, live, j0, j1, width):
     """After the run ``j0 .. j1 - 1`` (control ``step``): record in row R_RUNS, for each run of
     PIECE steps it covers, whether more than REDO_WIDTH lanes with a trajectory (``live[l]`` >= 0,
     in the first ``width`` lanes) needed the estimate (row R_EST, from :func:`_flag_pieces`'s
-    pass): :func:`needs_estimate`."""
+    pass); in a narrowed set (``width`` < LANES), whether any lane's run failed (row R_FLAG):
+    :func:`needs_estimate`.
+
+    DESIGN CHOICE: a narrowed set computes the estimate in every run (:mod:`.period_runner`), so
+    the record decides only its runs' length: where a lane failed last period the run stays
+    PIECE steps long, so that a failure is recomputed from that run's start, not from a long
+    run's (:func:`_recompute_pieces` takes every run of it again)."""
+    row = R_EST if width == LANES else R_FLAG
     n = 0
     for l in range(width):
-        if live[l] >= 0 and lane[R_EST, l] != 0.0:
+        if live[l] >= 0 and lane[row, l] != 0.0:
             n += 1
-    hard = 1.0 if n > REDO_WIDTH else 0.0
+    hard = 1.0 if n > (REDO_WIDTH if width == LANES else 0) else 0.0
     for r in range(j0 // PIECE, min(LANES, (j1 - 1) // PIECE + 1)):
         lane[R_RUNS, r] = hard
 
@@ -603,13 +611,19 @@ _redo_plain_lockstep, _redo_t1_lockstep, _redo_t2_lockstep = _make_redo(0), _mak
 
 
 @njit(inline="always", fastmath=FASTMATH)
-def end_piece(lane, live, c_end, N, j0, j1, lane_tan, per_step, estimated, accuracy, K, rate, max_refine, radius,
-              fine_tab, fine_ready, saved, co, out_refine, out_limited, flagged, ptab, width):
+def end_piece(lane, live, c_end, N, j0, j1, lane_tan, per_step, estimated, long_run, accuracy, K, rate, max_refine,
+              radius, fine_tab, fine_ready, saved, co, out_refine, out_limited, flagged, ptab, width):
     """Accuracy control: after the lockstep run of steps ``j0 .. j1 - 1`` of a period, flag the
     lanes whose run failed (control ``step``, ``per_step``: by its rate bound against ``rate`` or
     its error estimate, :func:`_flag_pieces`, the estimate computed when ``estimated``; control
     ``period``: by the rate bound ``accuracy``, :func:`_flag_bound`), and have every flagged lane
-    with a trajectory (``live[l]`` >= 0, its output row) recomputed by :func:`_recompute_flagged`.
+    with a trajectory (``live[l]`` >= 0, its output row) recomputed: by :func:`_recompute_pieces`
+    after a ``long_run`` (:func:`run_end`), else by :func:`_recompute_flagged`.
+
+    A long run's result is that of its runs of :data:`PIECE` steps taken one by one, bit for bit:
+    a lane it does not flag passed the guard, the escape radius and, over the whole run, the rate
+    bound (so each of its runs passes them, their extrema being at most the whole run's) or
+    every step's test; a lane it flags is recomputed in those runs from its saved start.
     Only the first ``width`` lanes are looked at (the lanes the set stepped; the others have no
     trajectory). ``flagged``, ``ptab``, ``saved``, ``co`` are work buffers ((LANES,) int64,
     (2*REDO_SPLIT*PIECE + 1,), (7,), (8,)).
@@ -631,7 +645,7 @@ def end_piece(lane, live, c_end, N, j0, j1, lane_tan, per_step, estimated, accur
             flagged[n_f] = l
             n_f += 1
     if n_f > 0:
-        if per_step and not estimated:
+        if per_step and long_run:
             _recompute_pieces(lane, live, flagged, n_f, N, j0, j1, lane_tan, K, rate, max_refine, radius, fine_tab,
                               fine_ready, saved, co, out_refine, out_limited, ptab)
         else:
@@ -642,8 +656,8 @@ def end_piece(lane, live, c_end, N, j0, j1, lane_tan, per_step, estimated, accur
 @njit(cache=True, fastmath=FASTMATH)
 def _recompute_pieces(lane, live, flagged, n_f, N, j0, j1, lane_tan, K, rate, max_refine, radius, fine_tab,
                       fine_ready, saved, co, out_refine, out_limited, ptab):
-    """Control ``step``, a run ``j0 .. j1 - 1`` taken without the error estimate (any length up
-    to the period): recompute its ``n_f`` flagged lanes ``flagged[:n_f]`` from their saved start
+    """Control ``step``, a long run ``j0 .. j1 - 1`` (:func:`run_end`: without the error estimate,
+    or a narrowed set's; any length up to the period): recompute its ``n_f`` flagged lanes ``flagged[:n_f]`` from their saved start
     states in runs of :data:`PIECE` steps (the runs of a set with the estimate), each as
     :func:`_recompute_flagged` does from split 1 (with the estimate), each starting where the one
     before ended. A lane that escapes is left out of the runs after."""
