@@ -96,6 +96,22 @@ duration, 54 at every default). Not everywhere: the bound accepts, rarely, a run
 would have refined; benchmarks/fig15_basin.py --n 512 --half 3 gives the same regime fractions
 but 17 668 of 26 272 half-step checks agreeing against 17 670 at the commit before. Empty-cache compile of every warm-up stage
 (worker.warmup.warm_all): 60.2 s before, 64.8 s after.
+
+Issue 20, the step loops' registers (78b4535: the running maxima one vmaxpd each; 7e46f93: each
+RK4 stage of the state-only loop reads the coefficients from rows of its own, so the loop body
+spills nothing to the stack; 329eb36: a narrowed set's runs long where no lane failed the
+period before). The same A/B against 57ee615, best of 3 rounds, before / after: plain 0.991 /
+1.066 relaxed, 0.927 / 1.007 default; lle 0.985 / 0.987 relaxed, 0.951 / 0.963 default;
+adaptive plain 0.703 / 0.754, adaptive lle 1.176 / 1.261. This file's own run at 329eb36
+(``--repeat 3``, minutes apart): plain 0.991 / 0.940, lle 0.988 / 0.956, adaptive 0.693 /
+1.181, so plain is at or just above C and lle just below, within the ~5 % spread between runs.
+The tangent loops keep one copy of the coefficients: with a copy per stage they were ~5 %
+slower and their tangents differed in the last bit. Fig. 15, ``--only fig15 --repeat 3`` (500
+points), the two checkouts alternating twice: 4.48x and 4.84x at 57ee615, 4.79x and 4.74x
+after (step 2.77-3.05 ms, period 13.2-13.7 ms per bounded point; strobe error median 3.29e-5
+under step, 5.0e-5 under period, both unchanged): no change, and below the 6x target at both
+commits with this sample. Outputs bit-identical to 57ee615 (54 arrays at fixed duration, 54 at
+every default); empty-cache compile 59.6 / 61.9 s against 64.0 / 61.2 s before 7e46f93.
 """
 
 from __future__ import annotations

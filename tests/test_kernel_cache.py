@@ -1,0 +1,58 @@
+"""The kernels' numba cache is keyed by their sources: an edit of any kernel file moves it.
+
+numba checks a cached function against its own file only, while the function holds the code of
+every function it calls; these tests show that a change of another file (the period loop that
+the runners call) gives every kernel a new, empty cache directory (rayduff_kernels._numba_setup).
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import rayduff_kernels
+
+PACKAGE = Path(rayduff_kernels.__file__).resolve().parent
+
+_PROBE = ("import rayduff_kernels.adaptive_runner as a; from numba.core import config; "
+          "print(config.CACHE_DIR); print(a._run_adaptive_group._cache._cache_path)")
+
+
+def _cache_paths(root: Path, env_dir: str | None) -> tuple[str, str]:
+    env = {"PATH": "/usr/bin:/bin", "PYTHONPATH": str(root), "HOME": str(root)}
+    if env_dir:
+        env["NUMBA_CACHE_DIR"] = env_dir
+    out = subprocess.run([sys.executable, "-c", _PROBE], env=env, capture_output=True, text=True, check=True,
+                         cwd=root)
+    config_dir, function_dir = out.stdout.split()
+    return config_dir, function_dir
+
+
+def test_an_edit_of_the_period_loop_moves_the_runners_cache(tmp_path):
+    copy = tmp_path / "src"
+    shutil.copytree(PACKAGE, copy / "rayduff_kernels", ignore=shutil.ignore_patterns("__pycache__"))
+    parent = str(tmp_path / "numba")
+    before_dir, before_fn = _cache_paths(copy, parent)
+    assert Path(before_dir).parent == Path(parent)
+    assert before_fn.startswith(before_dir)  # the runner's entries are under the keyed directory
+
+    loop = copy / "rayduff_kernels" / "period_runner.py"
+    original = loop.read_text()
+    loop.write_text(original + "\n# an edit that changes no code\n")
+    edited_dir, edited_fn = _cache_paths(copy, parent)
+    assert edited_dir != before_dir and edited_fn != before_fn
+    assert Path(edited_dir).parent == Path(parent)
+
+    loop.write_text(original)
+    assert _cache_paths(copy, parent) == (before_dir, before_fn)  # the same sources find their cache again
+
+
+def test_without_numba_cache_dir_the_cache_is_beside_the_sources(tmp_path):
+    copy = tmp_path / "src"
+    shutil.copytree(PACKAGE, copy / "rayduff_kernels", ignore=shutil.ignore_patterns("__pycache__"))
+    config_dir, function_dir = _cache_paths(copy, None)
+    assert Path(config_dir).parent == copy / "rayduff_kernels" / "__pycache__"
+    assert Path(config_dir).name.startswith("rayduff-kernels-")
+    assert function_dir.startswith(config_dir)
