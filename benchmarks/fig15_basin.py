@@ -34,6 +34,11 @@ Measured on this project's shared 2-core machine (niced, issue 17's commit), 512
 * Issue 20, d6fe151 (narrowed step widths, check tasks of up to a chunk's points: 283 tasks, not
   360; twins of escaped points stopped at a neighbour's cycle), the same window, idle machine:
   226.8 s; the same regime fractions and check counts (17 668 agree).
+* Issue 20, b2bd1e3 (the step loops without register spills, a narrowed set's long runs, the
+  numba cache keyed by the kernels' sources), the same window, idle machine: 180.1 s, 283 tasks;
+  the same regime fractions and check counts. Not run beside d6fe151 (226.8 s, a session
+  earlier). A run 25 minutes before, whose workers loaded the previous session's kernels from a
+  stale cache (see b2bd1e3), took 205.6 s. The goal, 90 s, is not met.
 """
 
 from __future__ import annotations

@@ -102,16 +102,27 @@ RK4 stage of the state-only loop reads the coefficients from rows of its own, so
 spills nothing to the stack; 329eb36: a narrowed set's runs long where no lane failed the
 period before). The same A/B against 57ee615, best of 3 rounds, before / after: plain 0.991 /
 1.066 relaxed, 0.927 / 1.007 default; lle 0.985 / 0.987 relaxed, 0.951 / 0.963 default;
-adaptive plain 0.703 / 0.754, adaptive lle 1.176 / 1.261. This file's own run at 329eb36
-(``--repeat 3``, minutes apart): plain 0.991 / 0.940, lle 0.988 / 0.956, adaptive 0.693 /
-1.181, so plain is at or just above C and lle just below, within the ~5 % spread between runs.
+adaptive plain 0.703 / 0.754, adaptive lle 1.176 / 1.261. This file at b2bd1e3, ``--only rk4
+--repeat 3``, twice: plain 1.066 / 1.016 and 1.093 / 1.036 (relaxed / default), lle 0.959 /
+0.947 and 1.013 / 0.973, adaptive 0.755 / 1.266 and 0.752 / 1.271: plain above C at both
+accuracies, lle within the ~5 % spread of it, below at the default. One full run (``--repeat
+3``) read lle 0.787 / 0.761: the same code read 1.30-1.41e8 steps/s in separate processes
+minutes later, against 1.36e8 for C, so that section met a slow spell of the shared machine.
 The tangent loops keep one copy of the coefficients: with a copy per stage they were ~5 %
 slower and their tangents differed in the last bit. Fig. 15, ``--only fig15 --repeat 3`` (500
-points), the two checkouts alternating twice: 4.48x and 4.84x at 57ee615, 4.79x and 4.74x
-after (step 2.77-3.05 ms, period 13.2-13.7 ms per bounded point; strobe error median 3.29e-5
-under step, 5.0e-5 under period, both unchanged): no change, and below the 6x target at both
-commits with this sample. Outputs bit-identical to 57ee615 (54 arrays at fixed duration, 54 at
-every default); empty-cache compile 59.6 / 61.9 s against 64.0 / 61.2 s before 7e46f93.
+points), the two checkouts alternating twice: 4.73x and 4.18x at 57ee615, 4.96x and 5.09x
+after (step 2.56-2.66 ms against 2.78-3.16 ms per bounded point, period 13.0-13.2 ms both;
+strobe error median 3.29e-5 under step, 5.0e-5 under period, both unchanged): below the 6x
+target at both commits with this sample (the 5.6x of the earlier runs above had 1000 points).
+Outputs bit-identical to 57ee615 (54 arrays at fixed duration, 54 at every default);
+empty-cache compile 59.6 / 60.4 s at 57ee615, 57.6 / 58.0 s after, alternating.
+
+CAUTION (b2bd1e3): numba checked a cached function against its own file only, while it holds
+the code of what it calls, so until b2bd1e3 a run from a checkout whose cache beside the
+sources predated an edit of another kernel file timed the old kernels (this happened to this
+paragraph's first draft). The cache now lives in a folder named for a digest of the sources
+(rayduff_kernels/_numba_setup.py); the A/B figures above ran with an empty NUMBA_CACHE_DIR per
+checkout and are unaffected.
 """
 
 from __future__ import annotations

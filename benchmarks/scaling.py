@@ -75,6 +75,17 @@ overhead 13.6 % / 11.6 % (6.12, 6.95, 3.89, 4.47 s). With widths 64, 16, 4 (8ad7
 1.819, ceiling 1.782 / 1.728, of the ceiling 1.020 / 1.073, overhead 12.0 % / 12.2 % (6.05,
 6.78, 3.73, 3.40 s). The ceiling target held, the overhead target not; the direct call itself
 is 16-20 % faster than before (7.1-7.6 s), the service's absolute overhead 0.4-0.8 s.
+
+At b2bd1e3 (step loops without register spills, a narrowed set's runs long, the numba cache
+keyed by the kernels' sources), ``--repeat 3``: speed-up 1.787 / 1.784, ceiling 1.825 /
+1.829, of the ceiling 0.979 / 0.975, overhead 13.5 % / 13.5 % (direct 5.47 s, 1 worker 6.21 s,
+2 workers 3.47 s, pair 3.00 s). The ceiling target holds, the overhead target not. Two runs
+before b2bd1e3 read overhead 17-21 %, direct 6.0 s: the service's workers and the direct call
+loaded the previous session's runners from the cache beside the sources (numba did not see
+that period_runner.py had changed), so they are void. The same 12 tasks run in one process
+(/tmp driver, empty cache): direct 5.44 s, tasks 6.06-6.16 s plus the template 0.08-0.17 s;
+of the tasks, the 8 chunks 5.0 s against about 4.5 s for the grid in one call (each chunk's
+step-count groups drain: 11 groups against 4), the 4 check tasks 1.07 s against about 0.9 s.
 """
 
 from __future__ import annotations

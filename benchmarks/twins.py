@@ -12,6 +12,8 @@ At d6fe151 (twins of escaped points stop at the nearest periodic point's cycle; 
 narrowed widths), idle machine, alternating: fixed 17.15 / 14.73 / 15.95 s, twins 16.53 / 15.51
 / 17.34 s (0.96x, 1.05x, 1.09x), adaptive points alone 10.79 s; twin periods 1 871 680 ->
 1 624 438 against the commit before, ids and flags identical (share 0.2246, SE 0.0042).
+At b2bd1e3 (step loops without register spills, a narrowed set's long runs), alternating: fixed
+13.87 / 13.12 s, twins 13.93 / 13.72 s (1.00x, 1.05x; target 0.8x); share 0.2246, SE 0.0042.
 """
 import sys, time
 import numpy as np
