@@ -55,7 +55,7 @@ from numba import njit
 
 from ._numba_setup import FASTMATH
 from .lanes import (
-    LANES, N_LANE_ROWS, R_AP, R_EM, R_EX, R_F, R_FLAG, R_H, R_H6, R_HH, R_MV, R_MX, R_SDS, R_SU1, R_SU2, R_SV,
+    LANES, R_AP, R_EM, R_EX, R_F, R_FLAG, R_H, R_H6, R_HH, R_MV, R_MX, R_SDS, R_SU1, R_SU2, R_SV,
     R_SW1, R_SW2, R_SX, R_TIN, R_U1, R_U2, R_V, R_W1, R_W2, R_X, R_DSUM, R_EB, R_EK1, R_EK2, R_G, R_AL, R_LAM, R_EST,
     R_RUNS, N_STEP_ROWS, copy_stage_rows, park,
 )
@@ -428,12 +428,13 @@ def note_run(lane, live, j0, j1, width):
     the record decides only its runs' length: where a lane failed last period the run stays
     PIECE steps long, so that a failure is recomputed from that run's start, not from a long
     run's (:func:`_recompute_pieces` takes every run of it again)."""
-    row = R_EST if width == LANES else R_FLAG
+    wide = width == LANES
+    row = R_EST if wide else R_FLAG
     n = 0
     for l in range(width):
         if live[l] >= 0 and lane[row, l] != 0.0:
             n += 1
-    hard = 1.0 if n > (REDO_WIDTH if width == LANES else 0) else 0.0
+    hard = 1.0 if n > (REDO_WIDTH if wide else 0) else 0.0
     for r in range(j0 // PIECE, min(LANES, (j1 - 1) // PIECE + 1)):
         lane[R_RUNS, r] = hard
 
