@@ -23,7 +23,7 @@ from numba import njit
 __all__ = ["LANES", "N_LANE_ROWS", "R_X", "R_V", "R_U1", "R_W1", "R_U2", "R_W2", "R_DSUM", "R_MX", "R_MV", "R_EM",
            "R_EB", "R_EK1", "R_EK2", "R_G", "R_AL", "R_LAM", "R_F", "R_H", "R_HH", "R_H6", "R_T", "R_SX", "R_SV",
            "R_SU1", "R_SW1", "R_SU2", "R_SW2", "R_SDS", "R_FLAG", "R_AP", "R_EX", "R_TIN", "R_EST", "R_RUNS",
-           "STEP_WIDTHS", "N_STEP_ROWS", "R_STAGES", "park", "reset_tangents", "copy_stage_rows"]
+           "STEP_WIDTHS", "N_STEP_ROWS", "R_STAGES", "R_JAC", "park", "reset_tangents", "fill_step_rows"]
 
 #: Trajectories per lockstep lane set.
 LANES = 64
@@ -53,7 +53,8 @@ R_EST, R_RUNS = 36, 37
 #: Rows of a buffer that the step loops run in (:mod:`.period_runner`, the recomputation's narrow
 #: buffer in :mod:`.step_control`): a lane set's rows, then three more copies of the model's
 #: coefficients (rows R_EM .. R_F), so that each RK4 stage reads its own copy: stage s (0..3)
-#: reads rows ``R_STAGES[s] .. R_STAGES[s] + 7`` (:func:`.step_loops.make_steps`).
+#: reads rows ``R_STAGES[s] .. R_STAGES[s] + 7`` (:func:`.step_loops.make_steps`); then the
+#: Jacobian's coefficients (:data:`R_JAC`).
 #: DESIGN CHOICE: 8 coefficients, x, v, the three step sizes and the stage phases are more
 #: values than AVX2's 16 vector registers hold, so LLVM kept each coefficient in a register
 #: across the step and spilled the rest to the stack (5 stores and ~17 reloads per 4 lanes of
@@ -61,11 +62,16 @@ R_EST, R_RUNS = 36, 37
 #: memory operand of the multiply-add that uses it, loaded where it is needed, and the loop
 #: body spills nothing (issue 20, micro-benchmark of the plain loop: 85 instructions per 4
 #: lanes instead of 109; 241-257 -> 255-262 Msteps/s without the estimate, 179-196 -> 206-219
-#: with it). The copies live only in those buffers (filled by :func:`copy_stage_rows`, for the
-#: state-only loops: the tangent loops read stage 1's rows at every stage), never in a runner's
-#: lane set.
+#: with it). The copies live only in those buffers (filled by :func:`fill_step_rows`; the
+#: tangent loops read stage 1's rows at every stage), never in a runner's lane set.
 R_STAGES = (R_EM, N_LANE_ROWS, N_LANE_ROWS + 8, N_LANE_ROWS + 16)
-N_STEP_ROWS = N_LANE_ROWS + 24
+#: Rows of the Jacobian's own coefficients in those buffers: 3 eps*mu, 2 eps*beta, 2 eps*k2 and
+#: 3 lambda (:func:`.rhs.jac_x`, :func:`.rhs.jac_v`), filled by :func:`fill_step_rows`.
+#: DESIGN CHOICE: products of two coefficients, so computed once per lane, not at each stage of
+#: each step (issue 20: with the Jacobian factored, 20 -> 13 floating-point operations per stage
+#: of a tangent vector).
+R_JAC = N_LANE_ROWS + 24
+N_STEP_ROWS = N_LANE_ROWS + 28
 
 
 @njit
@@ -89,9 +95,14 @@ def reset_tangents(lane, l):
 
 
 @njit
-def copy_stage_rows(buf, l):
-    """Lane l's coefficients (rows R_EM .. R_F of ``buf``, shape (N_STEP_ROWS, width)) copied to
-    the rows of RK4 stages 2-4 (:data:`R_STAGES`)."""
+def fill_step_rows(buf, l):
+    """The step loops' own rows of lane l from its coefficients (rows R_EM .. R_F of ``buf``,
+    shape (N_STEP_ROWS, width)): their copies for RK4 stages 2-4 (:data:`R_STAGES`) and the
+    Jacobian's coefficients (:data:`R_JAC`)."""
     for s in range(1, 4):
         for k in range(R_F + 1 - R_EM):
             buf[R_STAGES[s] + k, l] = buf[R_EM + k, l]
+    buf[R_JAC, l] = 3.0 * buf[R_EM, l]
+    buf[R_JAC + 1, l] = 2.0 * buf[R_EB, l]
+    buf[R_JAC + 2, l] = 2.0 * buf[R_EK2, l]
+    buf[R_JAC + 3, l] = 3.0 * buf[R_LAM, l]

@@ -12,7 +12,7 @@ from numba import njit
 from ._numba_setup import FASTMATH
 from .lanes import (
     LANES, N_LANE_ROWS, N_STEP_ROWS, STEP_WIDTHS, R_AP, R_DSUM, R_EX, R_H, R_H6, R_HH, R_MV, R_MX, R_RUNS, R_TIN,
-    R_U1, R_U2, R_V, R_W1, R_W2, R_X, copy_stage_rows,
+    R_U1, R_U2, R_V, R_W1, R_W2, R_X, fill_step_rows,
 )
 from .step_control import bound_rate, end_piece, needs_estimate, note_run, run_end, start_piece
 from .step_loops import make_steps
@@ -48,9 +48,9 @@ def run_period(lane_set, live, mode, width, N, ctab, per_step, accuracy, K, max_
     was most of the runners' compile time (issue 20: a fresh checkout compiled for minutes). The
     set is copied into a local buffer first (2368 numbers, <1 % of a period's work), because a
     local allocation with constant shape is what lets LLVM prove the lane rows apart and
-    vectorise the step loops without runtime overlap checks; the buffer has the RK4 stages'
-    copies of the coefficients too (:data:`.lanes.R_STAGES`), filled after the copy and never
-    copied back."""
+    vectorise the step loops without runtime overlap checks; the buffer has the step loops' own
+    rows too (the RK4 stages' copies of the coefficients, :data:`.lanes.R_STAGES`, and the
+    Jacobian's, :data:`.lanes.R_JAC`), filled after the copy and never copied back."""
     # DESIGN CHOICE: a narrowed set copies, starts and checks its first ``width`` lanes only (the
     # others are parked, with no trajectory): run for run, the 64-lane passes cost a lone
     # trajectory's long tail (unsettled, or confirming chaos, up to 5000 periods) more than its
@@ -60,9 +60,8 @@ def run_period(lane_set, live, mode, width, N, ctab, per_step, accuracy, K, max_
     for r in range(N_LANE_ROWS):
         for l in range(width):
             lane[r, l] = lane_set[r, l]
-    if mode == 0:  # the tangent loops read stage 1's rows only (step_loops.make_steps)
-        for l in range(width):
-            copy_stage_rows(lane, l)
+    for l in range(width):
+        fill_step_rows(lane, l)
     for l in range(width, LANES):
         lane[R_RUNS, l] = lane_set[R_RUNS, l]
     x = lane[R_X]

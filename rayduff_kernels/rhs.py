@@ -17,7 +17,7 @@ from numba import njit
 
 from .model import FIELD_NAMES
 
-__all__ = ["acc", "dadx", "dadv", "stiffness", "coefficient_rows", "N_COEFFS", "ROW"]
+__all__ = ["acc", "dadx", "dadv", "jac_x", "jac_v", "stiffness", "coefficient_rows", "N_COEFFS", "ROW"]
 
 #: Row of each field in the table built by :func:`rayduff_kernels.model.resolve_fields`.
 ROW = {name: i for i, name in enumerate(FIELD_NAMES)}
@@ -34,13 +34,32 @@ def acc(x, v, c, em, eb, ek1, ek2, g, al, lam, F):
 @njit
 def dadx(x, v, c, em, eb, ek1, ek2, g, al, lam):
     """∂a/∂x."""
-    return -(ek1 * v + ek2 * v * v + g + al * c + 3.0 * lam * x * x)
+    return jac_x(x, v, c, ek1, ek2, g, al, 3.0 * lam)
 
 
 @njit
 def dadv(x, v, em, eb, ek1, ek2):
     """∂a/∂v, which is also the divergence of the flow (x, v) -> (v, a)."""
-    return -(em * (1.0 - 3.0 * v * v) + 2.0 * eb * v + ek1 * x + 2.0 * ek2 * v * x)
+    return jac_v(x, v, em, 3.0 * em, 2.0 * eb, ek1, 2.0 * ek2)
+
+
+@njit
+def jac_x(x, v, c, ek1, ek2, g, al, lam3):
+    """∂a/∂x with ``lam3`` = 3 lambda.
+
+    DESIGN CHOICE: factored (Horner in v) and with the products of two coefficients taken as
+    inputs, so the tangent loops compute it in 5 operations, :func:`jac_v` in 4, not 7 and 9
+    (issue 20: one tangent vector costs the lockstep loop 20 -> 13 floating-point operations per
+    RK4 stage; micro-benchmark, 64 lanes with the error estimate, 113-117 -> 131-136 Msteps/s).
+    Every caller takes these two (:func:`dadx`, :func:`dadv` call them), so every tangent in the
+    package is the same function of the state."""
+    return -(g + al * c + v * (ek1 + ek2 * v) + lam3 * x * x)
+
+
+@njit
+def jac_v(x, v, em, em3, eb2, ek1, ek2_2):
+    """∂a/∂v with ``em3`` = 3 eps mu, ``eb2`` = 2 eps beta, ``ek2_2`` = 2 eps k2."""
+    return -(em + v * (eb2 - em3 * v) + x * (ek1 + ek2_2 * v))
 
 
 @njit

@@ -57,7 +57,7 @@ from ._numba_setup import FASTMATH
 from .lanes import (
     LANES, R_AP, R_EM, R_EX, R_F, R_FLAG, R_H, R_H6, R_HH, R_MV, R_MX, R_SDS, R_SU1, R_SU2, R_SV,
     R_SW1, R_SW2, R_SX, R_TIN, R_U1, R_U2, R_V, R_W1, R_W2, R_X, R_DSUM, R_EB, R_EK1, R_EK2, R_G, R_AL, R_LAM, R_EST,
-    R_RUNS, N_STEP_ROWS, copy_stage_rows, park,
+    R_RUNS, N_STEP_ROWS, fill_step_rows, park,
 )
 from .rhs import acc, dadv, dadx, stiffness
 from .step_loops import make_steps
@@ -574,8 +574,7 @@ def _make_redo(lane_tan):
                     nb[R_X + k, sl] = lane[R_SX + k, l]
                 for k in range(8):
                     nb[R_EM + k, sl] = lane[R_EM + k, l]
-                if lane_tan == 0:  # the tangent loops read stage 1's rows only (step_loops.make_steps)
-                    copy_stage_rows(nb, sl)
+                fill_step_rows(nb, sl)
                 hs = lane[R_H, l] / m
                 hv[sl] = hs
                 hhv[sl] = 0.5 * hs
@@ -737,7 +736,7 @@ def _recompute_flagged(lane, live, flagged, n_f, N, j0, j1, lane_tan, per_step, 
             lane[R_TIN, l] = t_in
             live[l] = -1
             park(lane, l)
-            copy_stage_rows(lane, l)  # the stages' copies too: a parked lane stays exactly 0
+            fill_step_rows(lane, l)  # the step loops' rows too: a parked lane stays exactly 0
         else:
             for k in range(7 if lane_tan > 0 else 2):  # without tangents only x, v were saved and changed
                 lane[R_X + k, l] = saved[k]

@@ -19,8 +19,8 @@ from __future__ import annotations
 from numba import njit
 
 from ._numba_setup import FASTMATH
-from .lanes import R_STAGES
-from .rhs import acc, dadv, dadx
+from .lanes import R_JAC, R_STAGES
+from .rhs import acc, jac_v, jac_x
 
 __all__ = ["make_steps"]
 
@@ -90,15 +90,16 @@ def _acc_at(buf, r, l, x, v, c):
 
 @njit(fastmath=FASTMATH)
 def _dadx_at(buf, r, l, x, v, c):
-    """:func:`.rhs.dadx` with lane l's coefficients read from rows r .. r + 7 of ``buf``."""
-    return dadx(x, v, c, buf[r, l], buf[r + 1, l], buf[r + 2, l], buf[r + 3, l], buf[r + 4, l], buf[r + 5, l],
-                buf[r + 6, l])
+    """:func:`.rhs.dadx` with lane l's coefficients read from rows r .. r + 7 of ``buf`` and 3 lambda
+    from its Jacobian row (:data:`.lanes.R_JAC`): the same value, bit for bit."""
+    return jac_x(x, v, c, buf[r + 2, l], buf[r + 3, l], buf[r + 4, l], buf[r + 5, l], buf[R_JAC + 3, l])
 
 
 @njit(fastmath=FASTMATH)
 def _dadv_at(buf, r, l, x, v):
-    """:func:`.rhs.dadv` with lane l's coefficients read from rows r .. r + 3 of ``buf``."""
-    return dadv(x, v, buf[r, l], buf[r + 1, l], buf[r + 2, l], buf[r + 3, l])
+    """:func:`.rhs.dadv` with lane l's coefficients read from rows r .. r + 3 of ``buf`` and the
+    products 3 eps*mu, 2 eps*beta, 2 eps*k2 from its Jacobian rows: the same value, bit for bit."""
+    return jac_v(x, v, buf[r, l], buf[R_JAC, l], buf[R_JAC + 1, l], buf[r + 2, l], buf[R_JAC + 2, l])
 
 
 def make_steps(width, estimate=True):
@@ -107,7 +108,7 @@ def make_steps(width, estimate=True):
     (`steps_plain`), with one tangent vector (`steps_t1`), with two and the divergence
     (`steps_t2`). Each advances N steps from the phase table ``ctab``. ``buf`` is the buffer
     the rows are views of, shape (:data:`.lanes.N_STEP_ROWS`, ``width``): stage s of a step
-    reads the coefficients from its rows ``R_STAGES[s]`` .. + 7 (:func:`.lanes.copy_stage_rows`).
+    reads the coefficients from its rows ``R_STAGES[s]`` .. + 7 (:func:`.lanes.fill_step_rows`).
 
     DESIGN CHOICE: the state-only loop reads each stage's own rows (no register spills, see
     :data:`.lanes.R_STAGES`); the tangent loops read stage 1's rows at every stage. With each

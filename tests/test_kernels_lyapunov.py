@@ -69,3 +69,26 @@ def test_stderr_is_reported_and_small_for_a_periodic_orbit():
     p = dict(FIG1, x0=0.0, v0=0.0)
     r = rk.simulate(p, {"transient_periods": 300, "periods": 500, "samples": 10, "check": "none"})
     assert 0 <= r["lle_stderr"] < 1e-3
+
+
+def test_state_is_the_same_bit_for_bit_whatever_tangent_vectors_run_beside_it():
+    # The tangent vectors never feed back into the state, so a Lyapunov map and a bifurcation
+    # diagram of the same points must integrate the same trajectories. The model's defaults
+    # (the paper's Fig. 7 set) over F in [0, 3] hold chaotic points, which amplify a last-bit
+    # difference to a visible one within these periods; Fig. 15's points take the accuracy
+    # control's recomputation and escape paths.
+    fig15 = {"eps": 1.0, "mu": 1e-4, "beta": 0.5, "k1": 0.5, "k2": 0.5, "gamma": 1.0, "alpha": 0.3,
+             "lambda": 1.0, "Omega": 3.0, "F": 10.0}
+    rng = np.random.default_rng(3)
+    cases = [
+        ({"F": np.linspace(0.0, 3.0, 100), "x0": 1.0, "v0": 1.0}, {}),
+        (dict(FIG1, gamma=-1.0, F=np.linspace(0.44, 0.5, 70), x0=1.0, v0=0.0), {}),
+        (dict(fig15, x0=rng.uniform(-3, 3, 70), v0=rng.uniform(-3, 3, 70)), {"step_control": "step"}),
+    ]
+    for params, extra in cases:
+        opts = dict({"duration": "fixed", "transient_periods": 60, "periods": 40, "samples": 8, "check": "none"},
+                    **extra)
+        runs = [rk.simulate(params, opts, tangents=t) for t in (0, 1, 2)]
+        for r in runs[1:]:
+            for key in ("x", "v", "tail", "escape_time", "refinement"):
+                np.testing.assert_array_equal(r[key], runs[0][key], err_msg=key)
