@@ -25,11 +25,14 @@ from __future__ import annotations
 
 import hashlib
 import os
+import re
+import shutil
+import time
 from pathlib import Path
 
 from numba.core import config
 
-__all__ = ["FASTMATH", "sources_digest", "cache_dir"]
+__all__ = ["FASTMATH", "sources_digest", "cache_dir", "prune_stale_caches", "STALE_CACHE_DAYS"]
 
 #: The fast-math flags of every kernel.
 #: DESIGN CHOICE: ``{"contract"}`` lets LLVM fuse multiply-adds (as gcc -O3 does for the C
@@ -61,10 +64,49 @@ def cache_dir(parent: str | None = None) -> str:
     return os.path.join(parent, "rayduff-kernels-" + sources_digest())
 
 
+#: A cache folder of other sources (:func:`cache_dir`) unchanged for this many days is removed.
+STALE_CACHE_DAYS = 7
+_DIGEST_DIR = re.compile(r"rayduff-kernels-[0-9a-f]{16}")
+
+
+def prune_stale_caches(current: str, max_age_days: float = STALE_CACHE_DAYS) -> list[str]:
+    """Remove the other ``rayduff-kernels-<digest>`` folders beside ``current`` (the cache of these
+    sources, kept) in which numba wrote nothing for ``max_age_days``; returns the removed paths.
+
+    DESIGN CHOICE: every edit or upgrade of the kernels starts a new folder (about 20 MB of
+    compiled code) and leaves the old one, so a developer's checkout grew by one per edit. Not
+    every other folder goes at once: a process of another version may still be running, and it
+    reads its folder whenever a kernel is first called. Numba writes a folder's files when it
+    compiles into it, which sets the folder's time; a process of those sources that only reads
+    it does not, so after a week unused it is removed, and such a process, were it still
+    running, would compile that kernel again (slower, not wrong). Names of any other form, and
+    folders that cannot be removed, are left alone."""
+    parent = Path(current).parent
+    keep = Path(current).name
+    horizon = time.time() - max_age_days * 86400.0
+    removed = []
+    try:
+        entries = list(parent.iterdir())
+    except OSError:  # no cache folder yet, or not readable: nothing to prune
+        return removed
+    for path in entries:
+        if path.name == keep or not _DIGEST_DIR.fullmatch(path.name) or not path.is_dir():
+            continue
+        try:
+            if path.stat().st_mtime >= horizon:
+                continue
+            shutil.rmtree(path)
+        except OSError:
+            continue
+        removed.append(str(path))
+    return removed
+
+
 def _configure_cache() -> None:
     # numba reads config.CACHE_DIR when each cached function is decorated: this module is
     # imported by every kernel module before its first decorator runs
     config.CACHE_DIR = cache_dir(os.environ.get("NUMBA_CACHE_DIR") or None)
+    prune_stale_caches(config.CACHE_DIR)
 
 
 def _configure() -> None:

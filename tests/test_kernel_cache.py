@@ -1,4 +1,5 @@
-"""The kernels' numba cache is keyed by their sources: an edit of any kernel file moves it.
+"""The kernels' numba cache is keyed by their sources: an edit of any kernel file moves it, and
+the folders of other sources unused for a week are removed.
 
 numba checks a cached function against its own file only, while the function holds the code of
 every function it calls; these tests show that a change of another file (the period loop that
@@ -7,12 +8,15 @@ the runners call) gives every kernel a new, empty cache directory (rayduff_kerne
 
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import rayduff_kernels
+from rayduff_kernels._numba_setup import prune_stale_caches
 
 PACKAGE = Path(rayduff_kernels.__file__).resolve().parent
 
@@ -56,3 +60,22 @@ def test_without_numba_cache_dir_the_cache_is_beside_the_sources(tmp_path):
     assert Path(config_dir).parent == copy / "rayduff_kernels" / "__pycache__"
     assert Path(config_dir).name.startswith("rayduff-kernels-")
     assert function_dir.startswith(config_dir)
+
+
+def test_cache_folders_of_other_sources_unused_for_a_week_are_removed(tmp_path):
+    current = tmp_path / "rayduff-kernels-0123456789abcdef"
+    current.mkdir()
+    old = tmp_path / "rayduff-kernels-fedcba9876543210"
+    recent = tmp_path / "rayduff-kernels-00000000000000ff"
+    other = tmp_path / "rayduff-kernels-not-a-digest"
+    for path in (old, recent, other):
+        path.mkdir()
+        (path / "entry.nbi").write_bytes(b"x")
+    week_and_a_day = time.time() - 8 * 86400
+    for path in (old, other, current):
+        os.utime(path, (week_and_a_day, week_and_a_day))
+    removed = prune_stale_caches(str(current))
+    assert removed == [str(old)]
+    assert not old.exists()
+    assert current.is_dir() and recent.is_dir() and other.is_dir()  # its own, a recent one, a foreign name
+    assert prune_stale_caches(str(tmp_path / "absent" / "rayduff-kernels-0123456789abcdef")) == []
