@@ -123,6 +123,21 @@ sources predated an edit of another kernel file timed the old kernels (this happ
 paragraph's first draft). The cache now lives in a folder named for a digest of the sources
 (rayduff_kernels/_numba_setup.py); the A/B figures above ran with an empty NUMBA_CACHE_DIR per
 checkout and are unaffected.
+
+Issue 20, the Jacobian factored (414ad42: da/dx and da/dv in 5 and 4 operations, the products
+of two coefficients read from rows of the step buffer; one tangent vector 20 -> 13
+floating-point operations per RK4 stage). A/B against 02884e2, the C reference alternating, best
+of 3 rounds, before / after, twice: lle 1.016 / 1.089 and 1.002 / 1.116 relaxed, 0.924 / 1.026
+and 1.007 / 1.125 default; plain (code unchanged) 1.194 / 0.983 and 1.107 / 1.122 relaxed,
+1.030 / 1.047 and 1.039 / 1.045 default. This file, ``--only rk4 --repeat 3``, twice: plain
+1.060 / 1.085 and 1.117 / 1.100 (relaxed / default), lle 1.100 / 1.066 and 1.034 / 1.042: both
+above C at both accuracies. Fig. 15 (``--repeat 3``, 500 points, the checkouts alternating
+twice, a noisy hour: C itself read 1.68-2.03e8 plain steps/s against the usual 2.3e8): 4.87x
+and 4.52x before, 4.30x and 4.97x after, step 3.0-3.3 ms against period 13.6-15.4 ms per bounded
+point; strobe error medians unchanged (3.29e-5 step, 5.0e-5 period). Still below 6x.
+The state integrated beside tangent vectors is now the state alone, bit for bit (the old dadx
+shared eps*k1*v with acc, which kept LLVM from fusing that product in the tangent loops:
+tests/test_kernels_lyapunov.py).
 """
 
 from __future__ import annotations
