@@ -20,6 +20,8 @@ from __future__ import annotations
 
 from numba import njit
 
+from .rhs import jac_coefficients
+
 __all__ = ["LANES", "N_LANE_ROWS", "R_X", "R_V", "R_U1", "R_W1", "R_U2", "R_W2", "R_DSUM", "R_MX", "R_MV", "R_EM",
            "R_EB", "R_EK1", "R_EK2", "R_G", "R_AL", "R_LAM", "R_F", "R_H", "R_HH", "R_H6", "R_T", "R_SX", "R_SV",
            "R_SU1", "R_SW1", "R_SU2", "R_SW2", "R_SDS", "R_FLAG", "R_AP", "R_EX", "R_TIN", "R_EST", "R_RUNS",
@@ -102,7 +104,8 @@ def fill_step_rows(buf, l):
     for s in range(1, 4):
         for k in range(R_F + 1 - R_EM):
             buf[R_STAGES[s] + k, l] = buf[R_EM + k, l]
-    buf[R_JAC, l] = 3.0 * buf[R_EM, l]
-    buf[R_JAC + 1, l] = 2.0 * buf[R_EB, l]
-    buf[R_JAC + 2, l] = 2.0 * buf[R_EK2, l]
-    buf[R_JAC + 3, l] = 3.0 * buf[R_LAM, l]
+    em3, eb2, ek2_2, lam3 = jac_coefficients(buf[R_EM, l], buf[R_EB, l], buf[R_EK2, l], buf[R_LAM, l])
+    buf[R_JAC, l] = em3
+    buf[R_JAC + 1, l] = eb2
+    buf[R_JAC + 2, l] = ek2_2
+    buf[R_JAC + 3, l] = lam3

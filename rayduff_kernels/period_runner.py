@@ -46,7 +46,7 @@ def run_period(lane_set, live, mode, width, N, ctab, per_step, accuracy, K, max_
     and both sets of the adaptive one), not an inline function: the step loops are then
     compiled once, not copied into each call site of each runner by numba's IR inlining, which
     was most of the runners' compile time (issue 20: a fresh checkout compiled for minutes). The
-    set is copied into a local buffer first (2368 numbers, <1 % of a period's work), because a
+    set is copied into a local buffer first (2432 numbers, <1 % of a period's work), because a
     local allocation with constant shape is what lets LLVM prove the lane rows apart and
     vectorise the step loops without runtime overlap checks; the buffer has the step loops' own
     rows too (the RK4 stages' copies of the coefficients, :data:`.lanes.R_STAGES`, and the

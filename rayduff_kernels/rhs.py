@@ -17,7 +17,7 @@ from numba import njit
 
 from .model import FIELD_NAMES
 
-__all__ = ["acc", "dadx", "dadv", "jac_x", "jac_v", "stiffness", "coefficient_rows", "N_COEFFS", "ROW"]
+__all__ = ["acc", "dadx", "dadv", "jac_coefficients", "jac_x", "jac_v", "stiffness", "coefficient_rows", "N_COEFFS", "ROW"]
 
 #: Row of each field in the table built by :func:`rayduff_kernels.model.resolve_fields`.
 ROW = {name: i for i, name in enumerate(FIELD_NAMES)}
@@ -34,13 +34,22 @@ def acc(x, v, c, em, eb, ek1, ek2, g, al, lam, F):
 @njit
 def dadx(x, v, c, em, eb, ek1, ek2, g, al, lam):
     """∂a/∂x."""
-    return jac_x(x, v, c, ek1, ek2, g, al, 3.0 * lam)
+    return jac_x(x, v, c, ek1, ek2, g, al, jac_coefficients(em, eb, ek2, lam)[3])
 
 
 @njit
 def dadv(x, v, em, eb, ek1, ek2):
     """∂a/∂v, which is also the divergence of the flow (x, v) -> (v, a)."""
-    return jac_v(x, v, em, 3.0 * em, 2.0 * eb, ek1, 2.0 * ek2)
+    em3, eb2, ek2_2, _ = jac_coefficients(em, eb, ek2, 0.0)  # lambda does not enter ∂a/∂v
+    return jac_v(x, v, em, em3, eb2, ek1, ek2_2)
+
+
+@njit
+def jac_coefficients(em, eb, ek2, lam):
+    """The products of two coefficients that :func:`jac_x` and :func:`jac_v` take: (3 eps*mu,
+    2 eps*beta, 2 eps*k2, 3 lambda). The one spelling of them for :func:`dadx`, :func:`dadv` and
+    the step loops' Jacobian rows (:func:`.lanes.fill_step_rows`), which must agree bit for bit."""
+    return 3.0 * em, 2.0 * eb, 2.0 * ek2, 3.0 * lam
 
 
 @njit

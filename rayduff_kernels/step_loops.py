@@ -90,7 +90,7 @@ def _acc_at(buf, r, l, x, v, c):
 
 @njit(fastmath=FASTMATH)
 def _dadx_at(buf, r, l, x, v, c):
-    """:func:`.rhs.dadx` with lane l's coefficients read from rows r .. r + 7 of ``buf`` and 3 lambda
+    """:func:`.rhs.dadx` with lane l's coefficients read from rows r + 2 .. r + 5 of ``buf`` and 3 lambda
     from its Jacobian row (:data:`.lanes.R_JAC`): the same value, bit for bit."""
     return jac_x(x, v, c, buf[r + 2, l], buf[r + 3, l], buf[r + 4, l], buf[r + 5, l], buf[R_JAC + 3, l])
 
