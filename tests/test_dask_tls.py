@@ -12,6 +12,7 @@ certificate, naming the setting and the missing variables.
 from __future__ import annotations
 
 import datetime
+import gc
 import os
 import signal
 import stat
@@ -21,6 +22,7 @@ import sys
 import dask.config
 import pytest
 from cryptography import x509
+from distributed import Client
 
 from conftest import REPO, free_port, wait_http
 from rayduff.cli import main
@@ -111,9 +113,18 @@ def test_dask_cli_with_the_variables_admits_the_pair_and_refuses_strangers(pair,
             (worker,) = client.scheduler_info()["workers"]
             assert worker.startswith("tls://127.0.0.1:")
             assert client.submit(pow, 3, 4).result(timeout=30) == 81
-        refusals = assert_refuses_strangers("127.0.0.1", port, cert)
+        # with the garbage collector off only the helper's own collection can finalise a refused
+        # client: none may be left for a later, automatic one (tls_checks._refused says why)
+        gc.disable()
+        try:
+            before = {id(o) for o in gc.get_objects() if isinstance(o, Client)}
+            refusals = assert_refuses_strangers("127.0.0.1", port, cert)
+            left = [o.status for o in gc.get_objects() if isinstance(o, Client) and id(o) not in before]
+        finally:
+            gc.enable()
         print(refusals)
         assert set(refusals) == {"tcp", "tls, no certificate", "tls, another CA", "raw tls, CA only"}
+        assert left == [], f"refused clients left for the garbage collector, by status: {left}"
     finally:
         for p in reversed(procs):
             p.send_signal(signal.SIGTERM)

@@ -9,6 +9,7 @@ client certificate (so the refusal is the scheduler's, in its handshake, not our
 
 from __future__ import annotations
 
+import gc
 import socket
 import ssl
 import warnings
@@ -37,13 +38,26 @@ def tls_client(address: str, cert: str, key: str, timeout: str = "30s") -> Clien
 
 
 def _refused(address: str, security: Security) -> str:
-    """Why a client with ``security`` did not connect to ``address`` (AssertionError if it did)."""
+    """Why a client with ``security`` did not connect to ``address`` (AssertionError if it did).
+
+    The refused client is finalised here, before this returns (:func:`gc.collect`).
+    DESIGN CHOICE: a ``Client`` whose constructor raised stays alive in a reference cycle (its
+    exception's traceback) until the cyclic garbage collector runs its ``__del__``, which closes
+    it and then takes distributed's ``LoopRunner._lock``, one non-reentrant lock for the
+    whole process. ``LoopRunner.start`` allocates while holding that lock, so a collection
+    that starts there (the next ``Client``, e.g. :func:`tls_client` right after the refusals)
+    deadlocks the thread on itself. That happened in tests/test_objectstore_stack.py: it hung
+    until pytest-timeout's alarm at 600 s, and the alarm's exception, raised inside
+    ``__del__``, was swallowed, so the test passed, 10 minutes late (two CI runs)."""
     try:
         client = Client(address, security=security, timeout=REFUSE_TIMEOUT, set_as_default=False)
     except Exception as exc:  # noqa: BLE001  (each refusal has its own exception type in distributed)
-        return f"{type(exc).__name__}: {exc}"
-    client.close()
-    raise AssertionError(f"a client connected to {address} with {security!r}")
+        reason = f"{type(exc).__name__}: {exc}"
+    else:
+        client.close()
+        raise AssertionError(f"a client connected to {address} with {security!r}")
+    gc.collect()  # the refused client's cycle, outside the except block (which holds its traceback)
+    return reason
 
 
 def assert_refuses_strangers(host: str, port: int, cert: str) -> dict[str, str]:
