@@ -13,6 +13,7 @@ from __future__ import annotations
 import dask
 import dask_jobqueue  # noqa: F401  (imported first: it adds its defaults to dask's config, which a config.set would undo)
 import dask_kubernetes.operator  # noqa: F401  (the same)
+import psutil
 import pytest
 import yaml
 
@@ -22,6 +23,12 @@ from service.config import Settings
 
 EXAMPLES = REPO / "docs" / "clusters"
 LIFETIME = {"worker_lifetime": "55m", "worker_lifetime_stagger": "4m"}
+
+
+def listening_here() -> set[tuple[str, int]]:
+    """The (address, port) pairs this process listens on (TCP)."""
+    return {(c.laddr.ip, c.laddr.port) for c in psutil.Process().net_connections(kind="tcp")
+            if c.status == psutil.CONN_LISTEN}
 
 
 def example(name: str, section: str, **extra) -> dict:
@@ -41,13 +48,22 @@ def example(name: str, section: str, **extra) -> dict:
              "#PBS -l walltime=01:00:00"]),
 ])
 def test_the_job_script_of_the_example_config(kind, directives):
-    # every server a test starts listens on loopback only: the scheduler too
-    with dask.config.set(example(kind, f"jobqueue.{kind}", **{"scheduler-options": {"host": "127.0.0.1"}})):
+    config = example(kind, f"jobqueue.{kind}")
+    options = config[f"jobqueue.{kind}.scheduler-options"]
+    # the example's dashboard is on loopback (dask's default is every interface, with no login)
+    assert options == {"dashboard_address": "127.0.0.1:8787"}
+    # every server a test starts listens on loopback only: the scheduler too (on a login node
+    # its workers must reach it, so the example leaves its host to dask)
+    config[f"jobqueue.{kind}.scheduler-options"] = {**options, "host": "127.0.0.1"}
+    before = listening_here()
+    with dask.config.set(config):
         cluster = jobqueue_cluster(kind, Settings(cluster=kind, **LIFETIME))
         try:
+            opened = listening_here() - before
             script = cluster.job_script()
         finally:
             cluster.close()
+    assert len(opened) == 2 and {ip for ip, _ in opened} == {"127.0.0.1"}, opened  # the scheduler, its dashboard
     lines = script.splitlines()
     for directive in directives:
         assert directive in lines, f"{directive!r} not in:\n{script}"
