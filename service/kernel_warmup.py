@@ -26,6 +26,8 @@ KernelsState = Literal["ready", "warming", "failed", "unknown"]
 SNAPSHOT_TTL_S = 1.0
 #: Seconds between two looks while following the warm-up.
 FOLLOW_EVERY_S = 0.5
+#: Seconds a worker's last answer stands while the workers do not answer (:meth:`WarmupWatch.snapshot`).
+SILENT_HOLD_S = 60.0
 
 
 def overall(per_worker: dict[str, dict]) -> KernelsState:
@@ -49,22 +51,36 @@ class WarmupWatch:
         self.client = client
         self._lock = threading.Lock()
         self._cached: tuple[float, dict[str, dict]] = (0.0, {})
+        self._answered: tuple[float, dict[str, dict]] = (0.0, {})  # the last answer, and when
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
 
     def snapshot(self) -> dict[str, dict]:
         """Worker address → its warm-up (:func:`service.worker_plugins.warmup_state`), at most
-        :data:`SNAPSHOT_TTL_S` old; {} when no worker answered within 3 s."""
+        :data:`SNAPSHOT_TTL_S` old. When the workers do not answer within 3 s, their last answer
+        stands for :data:`SILENT_HOLD_S` after it came; {} when there is none that recent.
+
+        DESIGN CHOICE: a worker compiling a kernel may not answer within 3 s: numba's compiler
+        holds the GIL for seconds at a time, and ``Client.run`` waits for every worker. Without
+        the hold, ``/health`` said ``kernels: unknown`` in the middle of a warm-up, and a test
+        waiting for ``ready`` took that for the warm-up's end."""
         with self._lock:
             at, cached = self._cached
-            if time.monotonic() - at < SNAPSHOT_TTL_S:
+            now = time.monotonic()
+            if now - at < SNAPSHOT_TTL_S:
                 return cached
             try:
                 fresh = self.client.run(warmup_state, on_error="return", callback_timeout=3)
                 fresh = {w: s for w, s in fresh.items() if isinstance(s, dict)}
             except Exception:  # noqa: BLE001  (a cluster that does not answer: /health says so elsewhere)
                 fresh = {}
-            self._cached = (time.monotonic(), fresh)
+            now = time.monotonic()
+            if fresh:
+                self._answered = (now, fresh)
+            else:
+                answered_at, last = self._answered
+                fresh = last if now - answered_at < SILENT_HOLD_S else {}
+            self._cached = (now, fresh)
             return fresh
 
     def follow(self) -> None:

@@ -171,7 +171,8 @@ class Health(BaseModel):
     jobs_active: int
     kernels: Literal["ready", "warming", "failed", "unknown"] = Field(
         "unknown", description="the workers' compiled kernels: warming while a worker compiles (or loads) them; "
-        "a job submitted meanwhile is accepted and runs once its kernels are there")
+        "a job submitted meanwhile is accepted and runs once its kernels are there; unknown when no worker has "
+        "answered for a minute")
     warmup: dict[str, dict] = Field(
         default_factory=dict, description="per worker address: state, the stage under way (stage, done of total), "
         "each finished stage's seconds and whether it was compiled or loaded from numba's cache")

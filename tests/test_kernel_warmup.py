@@ -11,6 +11,8 @@ import httpx
 import pytest
 
 from conftest import submit, wait_job
+from service import kernel_warmup
+from service.kernel_warmup import SILENT_HOLD_S, WarmupWatch, overall
 from worker.warmup import STAGES, Warmup
 
 
@@ -53,6 +55,34 @@ def test_the_stages_seen_while_one_runs():
     assert (s["state"], s["stage"], s["done"]) == ("compiling", "slow", 1)
     release.append(True)
     assert w.wait(10) and w.state == "ready"
+
+
+def test_workers_busy_compiling_keep_their_last_answer_for_a_while(monkeypatch):
+    """A worker in numba's compiler (which holds the GIL) may miss Client.run's 3 s: /health keeps
+    saying "warming" from its last answer, and says "unknown" only once that is SILENT_HOLD_S old."""
+    clock = [100.0]
+    monkeypatch.setattr(kernel_warmup.time, "monotonic", lambda: clock[0])
+    compiling = {"state": "compiling", "stage": STAGES[0][0], "done": 0, "total": len(STAGES), "finished": [],
+                 "error": None}
+
+    class Silent:  # answers once, then times out as a busy worker does
+        calls = 0
+
+        def run(self, fn, **kwargs):
+            self.calls += 1
+            if self.calls == 1:
+                return {"tcp://127.0.0.1:1": compiling, "tcp://127.0.0.1:2": dict(compiling)}
+            raise TimeoutError("the workers did not answer within 3 s")
+
+    client = Silent()
+    watch = WarmupWatch(client)
+    assert overall(watch.snapshot()) == "warming" and client.calls == 1
+    clock[0] += 2.0
+    assert overall(watch.snapshot()) == "warming" and client.calls == 2  # asked again, no answer
+    clock[0] += SILENT_HOLD_S - 3.0  # just under the hold since the answer
+    assert overall(watch.snapshot()) == "warming" and client.calls == 3
+    clock[0] += 2.0  # past it
+    assert watch.snapshot() == {} and overall({}) == "unknown" and client.calls == 4
 
 
 def test_real_stages_load_from_the_cache_the_session_filled():
