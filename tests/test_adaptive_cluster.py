@@ -6,7 +6,7 @@ scheduler; the local worker is restarted by its nanny) loses nothing: the job su
 numbers of the kernels called directly, chunks computed before and after the restart.
 
 dask's own config sets how eagerly the cluster adapts (``distributed.adaptive.*``, given here
-as ``DASK_*`` variables): a target duration of 1 s asks for both workers for this job's 17 tasks.
+as ``DASK_*`` variables): a target duration of 1 s asks for both workers for this job's 65 tasks.
 """
 
 from __future__ import annotations
@@ -30,12 +30,18 @@ def workers(url: str) -> int:
     return httpx.get(f"{url}/health", timeout=30).json()["workers"]
 
 
+#: 4 times the fault tests' points, in 64 chunks: about 6 s for one worker. The fault tests' own
+#: 256 points (about 1.6 s) were done by the first worker ready before the second had loaded its
+#: kernels, in one CI run of six, and the test failed its "both computed chunks".
+GROW = {**INPUTS, "axes": {"F": {"start": 0.0, "stop": F_STOP, "num": 4 * N}}}
+
+
 def test_adaptive_local_cluster_grows_to_the_maximum_with_a_job_and_back_to_the_minimum(server_factory, tmp_path):
     server = server_factory(tmp_path / "data", args=["--cluster", "local", "--adapt-minimum", "0", "--adapt-maximum", "2"],
                             env=ADAPT_QUICKLY)
     health = httpx.get(f"{server.url}/health").json()
     assert health["status"] == "ok" and health["workers"] == 0, health  # idle by design: not degraded
-    job_id = submit(server.url, "lyapunov", INPUTS)
+    job_id = submit(server.url, "lyapunov", GROW)
     seen = []
     while (info := httpx.get(f"{server.url}/jobs/{job_id}").json())["status"] not in ("successful", "failed"):
         seen.append(workers(server.url))
