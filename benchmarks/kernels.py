@@ -138,6 +138,23 @@ point; strobe error medians unchanged (3.29e-5 step, 5.0e-5 period). Still below
 The state integrated beside tangent vectors is now the state alone, bit for bit (the old dadx
 shared eps*k1*v with acc, which kept LLVM from fusing that product in the tangent loops:
 tests/test_kernels_lyapunov.py).
+
+Issue 20, a failed run skips the uniform split that its own error estimate says it would fail
+too (rayduff_kernels/step_control.py, ``_next_split``, SKIP_RATIO 1.25: a run whose largest
+excess ratio is above 1.25 x 16 goes to split 4 at once). Labels, exponents and refinement
+counts bit for bit those of 47d77bd (6 cases, 108 arrays). On this session's machine (AMD EPYC
+Zen 5, AVX-512; C reads 5.3-5.5e8 plain steps/s against 2.3e8 on the machine of the figures
+above), ``--only fig15 --repeat 3``, checkouts alternating 47d77bd, this, this, 47d77bd: 6.40x
+and 6.25x before (step 1.49 / 1.61 ms against period 9.55 / 10.07 ms per bounded point), 6.94x
+and 6.66x after (1.41 / 1.42 ms against 9.79 / 9.48); strobe error medians 3.29e-5 step, 5.0e-5
+period in all four; refinement {4: 187, 8: 93} and labels_equal 0.762 unchanged. ``--only rk4
+--repeat 3``, same order: plain 0.939 / 0.859 and 0.910 / 0.794 before (relaxed / default),
+0.986 / 0.892 and 0.975 / 0.899 after; lle 1.064 / 1.007 and 1.069 / 1.026 before, 1.052 /
+1.018 and 1.087 / 1.034 after (the easy workload's runs pass: the change is noise there). On
+this machine plain is below C by 1-11 %: gcc's -march=native is znver3 here (256-bit AVX2),
+numba's LLVM targets znver5; with NUMBA_CPU_NAME=znver3 rayduff plain fell to 0.86 / 0.81.
+Compile time with an empty NUMBA_CACHE_DIR (worker.warmup.warm_all), alternating: 59.9 / 55.0 s
+after, 55.9 / 59.9 s before.
 """
 
 from __future__ import annotations

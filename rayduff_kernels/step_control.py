@@ -62,7 +62,7 @@ from .lanes import (
 from .rhs import acc, dadv, dadx, stiffness
 from .step_loops import make_steps
 
-__all__ = ["FINE", "PIECE", "GUARD", "REDO_WIDTH", "REDO_SPLIT", "STEP_TEST_FACTOR", "accuracy_constant",
+__all__ = ["FINE", "PIECE", "GUARD", "REDO_WIDTH", "REDO_SPLIT", "SKIP_RATIO", "STEP_TEST_FACTOR", "accuracy_constant",
            "bound_rate", "start_piece", "needs_estimate", "run_end", "note_run", "end_piece"]
 
 #: Finest step split whose forcing phases come from a table (see `_refine_period`).
@@ -480,7 +480,9 @@ def _flag_pieces(lane, c_end, K, rate, radius, width):
     at most ``rate`` (:func:`bound_rate`: the h*rate the step test allows), or else where every
     step passed the step test (its largest excess, and the v part of its last step, whose a5
     is evaluated here at the run's end phase ``c_end``). Row R_EST says which lanes needed the
-    second (1) and which the first sufficed for (0): :func:`needs_estimate`.
+    second (1) and which the first sufficed for (0): :func:`needs_estimate`. Row R_EX is left
+    holding the run's largest excess over the test, its last step's v part included
+    (:func:`_next_split`).
 
     DESIGN CHOICE: the bound first. The step test compares the step's h*rate, as its estimate
     measures it, with ``rate``, and the bound is an upper bound of h*rate over the whole run:
@@ -511,6 +513,8 @@ def _flag_pieces(lane, c_end, K, rate, radius, width):
               & (mv[l] <= radius) & (xl - xl == 0.0) & (vl - vl == 0.0))
         flag[l] = 0.0 if ok else 1.0
         lane[R_EST, l] = 0.0 if by_bound else 1.0
+        e = ex[l]
+        ex[l] = dv if dv > e else e  # the run's largest excess, its last step's v part too: _next_split
 
 
 @njit(inline="always", fastmath=FASTMATH)
@@ -530,6 +534,44 @@ def _flag_bound(lane, accuracy, radius, width):
         flag[l] = 0.0 if ok else 1.0
 
 
+#: A failed run skips a uniform split that its own error estimate says it would fail too
+#: (:func:`_next_split`): where its largest excess ratio, estimate over test, is above
+#: SKIP_RATIO times the 16-fold drop a halved step gives the estimate.
+#: DESIGN CHOICE: measured on the Fig. 15 workload (62 bounded points, 300 periods, 42971
+#: flagged runs, a scalar emulation of the control's decisions; issue 20): every run that
+#: passed at split 2 had its ratio bound below 1.1 x 16 (17.6), and 18080 runs failed at
+#: split 2 and passed at 4, of which 1.25 x 16 = 20 sends 13938 (77 %) to split 4 at once and
+#: none that split 2 would have passed. A skipped split costs a run's steps twice over at half
+#: the step; a split tried in vain, its steps once over.
+SKIP_RATIO = 1.25
+
+
+@njit(inline="always", fastmath=FASTMATH)
+def _next_split(buf, l, m, K):
+    """The uniform split to recompute lane ``l``'s failed run at, after its run at split ``m`` (1,
+    2, 4): 2m, or 4m, 8m ... where the splits between would fail too by the run's own numbers,
+    read from ``buf`` (the set's lane buffer at m = 1, the recomputation's narrow one after):
+    its largest excess over the test (row R_EX, :func:`_flag_pieces`), its extrema and its
+    step h/m (row R_H).
+
+    The excess is est - K*s at the worst step, with its scale s = max(|x|, |v|) at most the
+    run's max(max|x|, max|v|), so 1 + excess / (K * that) is a lower bound of that step's ratio
+    est / (K*s); the estimate drops 16-fold per halved step (fourth order), so a split whose
+    predicted ratio is above :data:`SKIP_RATIO` is skipped. So is one whose step the run's rate
+    bound puts above the guard (h/m * :func:`rhs.stiffness` of its extrema above :data:`GUARD`).
+    NaN (a run without its estimate, a non-finite state) skips nothing. A result beyond
+    REDO_SPLIT sends the run to :func:`_refine_piece`."""
+    mx = buf[R_MX, l]
+    mv = buf[R_MV, l]
+    lb = 1.0 + buf[R_EX, l] / (K * max(mx, mv))
+    sig = buf[R_H, l] * stiffness(mx, mv, buf[R_EM, l], buf[R_EB, l], buf[R_EK1, l], buf[R_EK2, l], buf[R_G, l],
+                                  buf[R_AL, l], buf[R_LAM, l])
+    f = 2.0
+    while f * m < 2 * REDO_SPLIT and (lb > SKIP_RATIO * f ** 4 or sig > GUARD * f):
+        f *= 2.0
+    return f * m
+
+
 def _make_redo(lane_tan):
     """:func:`_redo_lockstep` for one tangent count ``lane_tan`` (0, 1, 2; a compile-time constant)."""
 
@@ -537,9 +579,11 @@ def _make_redo(lane_tan):
     def redo_lockstep(lane, flagged, n_f, ptab, fine_tab, m, j0, j1, K, rate, radius, live, out_refine):
         """Control ``step``: recompute the run of steps ``j0 .. j1 - 1`` of the ``n_f`` flagged lanes
         ``flagged[:n_f]`` at the uniform split ``m`` (1, 2 or 4), REDO_WIDTH lanes at a time in the
-        narrow lockstep loops, from each lane's saved start state. A lane whose run passes every
-        step test (:func:`_flag_pieces`, at h/m) takes the result; the others stay flagged, in order,
-        in ``flagged``. Returns how many. At m = 1 the run is the set's own run again, with the
+        narrow lockstep loops, from each lane's saved start state; a lane whose next split (row
+        R_FLAG of ``lane``) is above m waits, untouched. A lane whose run passes every step test
+        (:func:`_flag_pieces`, at h/m) takes the result; the others stay flagged in ``flagged``,
+        the waiting ones first, each failed one with its next split (:func:`_next_split`).
+        Returns how many. At m = 1 the run is the set's own run again, with the
         error estimate (a run taken without it that its rate bound did not pass).
 
         DESIGN CHOICE: flagged lanes tend to come together (the orbits of a basin cross the same
@@ -566,10 +610,21 @@ def _make_redo(lane_tan):
         hv = nb[R_H]
         hhv = nb[R_HH]
         h6v = nb[R_H6]
+        # lanes whose next split (row R_FLAG, :func:`_next_split`) is above m wait, first in the list
+        now = np.empty(n_f, dtype=np.int64)
+        n_now = 0
         n_next = 0
-        for g0 in range(0, n_f, REDO_WIDTH):
+        for f in range(n_f):
+            l = flagged[f]
+            if lane[R_FLAG, l] > m:
+                flagged[n_next] = l  # n_next <= f: no entry still to be read is overwritten
+                n_next += 1
+            else:
+                now[n_now] = l
+                n_now += 1
+        for g0 in range(0, n_now, REDO_WIDTH):
             for sl in range(REDO_WIDTH):
-                l = flagged[min(g0 + sl, n_f - 1)]
+                l = now[min(g0 + sl, n_now - 1)]
                 for k in range(7):  # the tangent rows are stale without tangents, and then unused
                     nb[R_X + k, sl] = lane[R_SX + k, l]
                 for k in range(8):
@@ -591,8 +646,8 @@ def _make_redo(lane_tan):
                 _redo_t2(n, ptab, nb, x, v, nb[R_U1], nb[R_W1], nb[R_U2], nb[R_W2], nb[R_DSUM], mx, mv, ap, ex, K, hv,
                          hhv, h6v)
             _flag_pieces(nb, c_end, K, rate, radius, REDO_WIDTH)
-            for sl in range(min(REDO_WIDTH, n_f - g0)):
-                l = flagged[g0 + sl]
+            for sl in range(min(REDO_WIDTH, n_now - g0)):
+                l = now[g0 + sl]
                 if nb[R_FLAG, sl] == 0.0:
                     for k in range(7 if lane_tan > 0 else 2):
                         lane[R_X + k, l] = nb[R_X + k, sl]
@@ -600,7 +655,8 @@ def _make_redo(lane_tan):
                     if m > out_refine[i]:
                         out_refine[i] = m
                 else:
-                    flagged[n_next] = l  # n_next <= g0 + sl: no entry still to be read is overwritten
+                    lane[R_FLAG, l] = _next_split(nb, sl, m, K)
+                    flagged[n_next] = l
                     n_next += 1
         return n_next
 
@@ -704,6 +760,10 @@ def _recompute_flagged(lane, live, flagged, n_f, N, j0, j1, lane_tan, per_step, 
         fine_ready[0] = True
     if per_step:
         m = 2 if estimated else 1
+        for f in range(n_f):  # the first split of each: its own run's numbers ask for it, or the run again (1)
+            l = flagged[f]
+            # not the flag pass's 1.0 alone: _recompute_pieces's runs after the first hold the last one's
+            lane[R_FLAG, l] = _next_split(lane, l, 1, K) if estimated else 1.0
         while n_f > 0 and m <= REDO_SPLIT and m <= max_refine:
             if lane_tan == 0:
                 n_f = _redo_plain_lockstep(lane, flagged, n_f, ptab, fine_tab, m, j0, j1, K, rate, radius, live,
