@@ -39,6 +39,11 @@ Measured on this project's shared 2-core machine (niced, issue 17's commit), 512
   the same regime fractions and check counts. Not run beside d6fe151 (226.8 s, a session
   earlier). A run 25 minutes before, whose workers loaded the previous session's kernels from a
   stale cache (see b2bd1e3), took 205.6 s. The goal, 90 s, is not met.
+* Issue 20, a4390d3 (a failed run skips the split its own estimate says it would fail), the same
+  window, on a faster machine than the figures above (AMD EPYC Zen 5; its C reference kernel
+  reads 5.4e8 plain steps/s against 2.3e8), back to back: 130.1 s at a4390d3, 138.6 s at
+  47d77bd; 283 tasks, the same regime fractions (escaped 45.91 %, periodic 54.08 %, unsettled
+  0.01 %) and check counts (17 668 of 26 272 agree) in both. The goal, 90 s, is not met.
 """
 
 from __future__ import annotations

@@ -86,6 +86,13 @@ that period_runner.py had changed), so they are void. The same 12 tasks run in o
 (/tmp driver, empty cache): direct 5.44 s, tasks 6.06-6.16 s plus the template 0.08-0.17 s;
 of the tasks, the 8 chunks 5.0 s against about 4.5 s for the grid in one call (each chunk's
 step-count groups drain: 11 groups against 4), the 4 check tasks 1.07 s against about 0.9 s.
+
+At a4390d3, a faster machine (AMD EPYC Zen 5), ``--repeat 3``, best / median of rounds:
+speed-up 1.727 / 1.695, ceiling 1.791 / 1.548, of the ceiling 0.964 / 1.147, overhead 18.8 % /
+18.4 % (direct 3.70 s, 1 worker 4.39 s, 2 workers 2.55 s, pair 2.07 s); results equal to the
+direct call. The ceiling target holds as the median; the overhead target not: the service's
+absolute overhead (0.7 s) stayed while the direct call fell from 5.47 s (b2bd1e3, the
+slower machine) to 3.70 s.
 """
 
 from __future__ import annotations

@@ -14,6 +14,9 @@ narrowed widths), idle machine, alternating: fixed 17.15 / 14.73 / 15.95 s, twin
 1 624 438 against the commit before, ids and flags identical (share 0.2246, SE 0.0042).
 At b2bd1e3 (step loops without register spills, a narrowed set's long runs), alternating: fixed
 13.87 / 13.12 s, twins 13.93 / 13.72 s (1.00x, 1.05x; target 0.8x); share 0.2246, SE 0.0042.
+At a4390d3 (a failed run skips the split its own estimate says it would fail), a faster machine
+(AMD EPYC Zen 5), alternating: fixed 7.55 / 7.50 s, twins 9.44 / 9.60 s (1.25x, 1.28x; target
+0.8x); share 0.2246, SE 0.0042.
 """
 import sys, time
 import numpy as np
