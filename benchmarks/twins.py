@@ -16,7 +16,12 @@ At b2bd1e3 (step loops without register spills, a narrowed set's long runs), alt
 13.87 / 13.12 s, twins 13.93 / 13.72 s (1.00x, 1.05x; target 0.8x); share 0.2246, SE 0.0042.
 At a4390d3 (a failed run skips the split its own estimate says it would fail), a faster machine
 (AMD EPYC Zen 5), alternating: fixed 7.55 / 7.50 s, twins 9.44 / 9.60 s (1.25x, 1.28x; target
-0.8x); share 0.2246, SE 0.0042.
+0.8x); share 0.2246, SE 0.0042. Points alone 5.61 / 5.87 s beside fixed 7.17 s (0.78x, 0.82x):
+0.8x leaves the twins next to nothing. Twins only where a first pass shows mixed outcomes
+nearby would not give it: of this grid's points 19.1 % have a 3 x 3 neighbourhood of one
+attractor id, their twins take 7.5 % of the twin periods (121 763 of 1 624 438: twins that
+agree stop early already, at ``cycle_tol``), and 4.2 % of them are sensitive, so leaving them
+unchecked would move the share by 0.008, twice its standard error.
 """
 import sys, time
 import numpy as np
