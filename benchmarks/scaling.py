@@ -93,6 +93,12 @@ speed-up 1.727 / 1.695, ceiling 1.791 / 1.548, of the ceiling 0.964 / 1.147, ove
 direct call. The ceiling target holds as the median; the overhead target not: the service's
 absolute overhead (0.7 s) stayed while the direct call fell from 5.47 s (b2bd1e3, the
 slower machine) to 3.70 s.
+
+At 63403cd (the kernels of a4390d3), the same machine, ``--repeat 3``: speed-up 1.726 / 1.689,
+ceiling 1.677 / 1.682, of the ceiling 1.030 / 1.020, overhead 12.5 % / 17.2 % (direct 3.47 s, 1
+worker 3.91 s, 2 workers 2.26 s, pair 2.07 s). benchmarks/task_overhead.py takes the overhead
+apart in one process: the chunks' kernels alone are 1.09-1.11x the whole grid's there (their
+drains), most of the 10 % the target allows.
 """
 
 from __future__ import annotations

@@ -35,6 +35,10 @@ LANES = 64
 #: Each is a compile-time constant of its step loops (:mod:`.period_runner`).
 #: DESIGN CHOICE: quarters, not halves (64, 32, 16, 8, 4): each width is two more inlined step
 #: loops, ~2 s of a fresh compile each, and halves gave the tail's lane work only ~10 % less.
+#: With run_period compiled once, halves cost about 1 s of a fresh compile (74.9 s against 73.7 s,
+#: one run each) and saved no time either:
+#: benchmarks/scaling.py's map in its 8 chunks took 1.05-1.12x the whole grid's kernels with both
+#: (issue 20, alternating runs, benchmarks/task_overhead.py).
 STEP_WIDTHS = (LANES, 16, 4)
 #: Rows of a lane set (rows 21, 22, 34, 35 are the runners' own: log sums, Gram-Schmidt scratch).
 N_LANE_ROWS = 38

@@ -84,9 +84,14 @@ PIECE = 16
 GUARD = 1.7
 
 #: Lockstep width of the recomputation of flagged runs (:func:`_redo_lockstep`).
+#: DESIGN CHOICE: 8, one AVX-512 vector. 16 gave the same bits and no time on the Fig. 15 basin's
+#: points (issue 20, 100 x 100 at defaults, alternating on a Zen 5: 5.67-5.70 s against 5.42-5.79 s).
 REDO_WIDTH = 8
 #: Largest uniform split at which flagged runs are recomputed in lockstep before a lane's run is
 #: recomputed alone (:func:`_refine_piece`).
+#: DESIGN CHOICE: 4. At 8 the same points took 5.93-5.95 s against 5.93-6.11 s, and settling moved
+#: (2 771 832 periods against 2 784 634): split 8 in lockstep runs every step of the run at h/8,
+#: where the lone refinement splits only the steps that need it.
 REDO_SPLIT = 4
 _redo_plain, _redo_t1, _redo_t2 = make_steps(REDO_WIDTH)
 
