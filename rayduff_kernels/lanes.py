@@ -25,7 +25,8 @@ from .rhs import jac_coefficients
 __all__ = ["LANES", "N_LANE_ROWS", "R_X", "R_V", "R_U1", "R_W1", "R_U2", "R_W2", "R_DSUM", "R_MX", "R_MV", "R_EM",
            "R_EB", "R_EK1", "R_EK2", "R_G", "R_AL", "R_LAM", "R_F", "R_H", "R_HH", "R_H6", "R_T", "R_SX", "R_SV",
            "R_SU1", "R_SW1", "R_SU2", "R_SW2", "R_SDS", "R_FLAG", "R_AP", "R_EX", "R_TIN", "R_EST", "R_RUNS",
-           "STEP_WIDTHS", "N_STEP_ROWS", "R_STAGES", "R_JAC", "park", "reset_tangents", "fill_step_rows"]
+           "STEP_WIDTHS", "N_STEP_ROWS", "R_STAGES", "R_JAC", "park", "reset_tangents", "fill_step_rows",
+           "fill_step_rows_of"]
 
 #: Trajectories per lockstep lane set.
 LANES = 64
@@ -113,3 +114,24 @@ def fill_step_rows(buf, l):
     buf[R_JAC + 1, l] = eb2
     buf[R_JAC + 2, l] = ek2_2
     buf[R_JAC + 3, l] = lam3
+
+
+@njit(inline="always")
+def fill_step_rows_of(buf, width):
+    """:func:`fill_step_rows` of the first ``width`` lanes of ``buf``, the same values bit for bit.
+
+    DESIGN CHOICE: row by row, not lane by lane: each row's copy runs along the lanes, where
+    the buffer is contiguous, and vectorises; a call of :func:`fill_step_rows` per lane did 24
+    strided copies each, after every copy of a set into its period's buffer (issue 20: 2 % of
+    the plain benchmark's kernel time, perf)."""
+    for k in range(R_F + 1 - R_EM):
+        for s in range(1, 4):
+            dst = R_STAGES[s] + k
+            for l in range(width):
+                buf[dst, l] = buf[R_EM + k, l]
+    for l in range(width):
+        em3, eb2, ek2_2, lam3 = jac_coefficients(buf[R_EM, l], buf[R_EB, l], buf[R_EK2, l], buf[R_LAM, l])
+        buf[R_JAC, l] = em3
+        buf[R_JAC + 1, l] = eb2
+        buf[R_JAC + 2, l] = ek2_2
+        buf[R_JAC + 3, l] = lam3

@@ -11,10 +11,9 @@ from numba import njit
 
 from ._numba_setup import FASTMATH
 from .lanes import (
-    LANES, N_LANE_ROWS, N_STEP_ROWS, STEP_WIDTHS, R_AP, R_DSUM, R_EX, R_H, R_H6, R_HH, R_MV, R_MX, R_RUNS, R_TIN,
-    R_U1, R_U2, R_V, R_W1, R_W2, R_X, fill_step_rows,
+    LANES, N_LANE_ROWS, N_STEP_ROWS, STEP_WIDTHS, R_RUNS, R_TIN, R_V, R_X, fill_step_rows_of,
 )
-from .step_control import bound_rate, end_piece, needs_estimate, note_run, run_end, start_piece
+from .step_control import bound_rate, end_piece, needs_estimate, note_run, recompute_run, run_end, start_piece
 from .step_loops import make_steps
 
 __all__ = ["run_period"]
@@ -60,27 +59,11 @@ def run_period(lane_set, live, mode, width, N, ctab, per_step, accuracy, K, max_
     for r in range(N_LANE_ROWS):
         for l in range(width):
             lane[r, l] = lane_set[r, l]
-    for l in range(width):
-        fill_step_rows(lane, l)
+    fill_step_rows_of(lane, width)
     for l in range(width, LANES):
         lane[R_RUNS, l] = lane_set[R_RUNS, l]
-    x = lane[R_X]
-    v = lane[R_V]
-    u1 = lane[R_U1]
-    w1 = lane[R_W1]
-    u2 = lane[R_U2]
-    w2 = lane[R_W2]
-    dsum = lane[R_DSUM]
-    mx = lane[R_MX]
-    mv = lane[R_MV]
-    ap = lane[R_AP]
-    ex = lane[R_EX]
-    hv = lane[R_H]
-    hhv = lane[R_HH]
-    h6v = lane[R_H6]
-    tin = lane[R_TIN]
     for l in range(LANES):
-        tin[l] = np.nan
+        lane[R_TIN, l] = np.nan
     rate = bound_rate(accuracy)
     count = dense_idx.shape[0]
     j = np.int64(0)  # not a literal 0: see _end_piece
@@ -100,38 +83,39 @@ def run_period(lane_set, live, mode, width, N, ctab, per_step, accuracy, K, max_
         end = run_end(lane, j, N, dense_stride, per_step, long_run)
         start_piece(lane, mode != 0, width)
         n = end - j
-        sub = ctab[2 * j: 2 * end + 1]
+        off = 2 * j
         if not estimated:
             if mode == 0:
-                _bound_plain(n, sub, lane, x, v, mx, mv, ap, ex, K, hv, hhv, h6v)
+                _bound_plain(n, ctab, off, lane, K)
             elif mode == 1:
-                _bound_t1(n, sub, lane, x, v, u1, w1, mx, mv, ap, ex, K, hv, hhv, h6v)
+                _bound_t1(n, ctab, off, lane, K)
             else:
-                _bound_t2(n, sub, lane, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, hv, hhv, h6v)
+                _bound_t2(n, ctab, off, lane, K)
         elif mode == 0:
             if width == LANES:
-                _steps_plain(n, sub, lane, x, v, mx, mv, ap, ex, K, hv, hhv, h6v)
+                _steps_plain(n, ctab, off, lane, K)
             elif width == 16:
-                _plain_16(n, sub, lane, x, v, mx, mv, ap, ex, K, hv, hhv, h6v)
+                _plain_16(n, ctab, off, lane, K)
             else:
-                _plain_4(n, sub, lane, x, v, mx, mv, ap, ex, K, hv, hhv, h6v)
+                _plain_4(n, ctab, off, lane, K)
         elif mode == 1:
-            _steps_t1(n, sub, lane, x, v, u1, w1, mx, mv, ap, ex, K, hv, hhv, h6v)
+            _steps_t1(n, ctab, off, lane, K)
         elif width == LANES:
-            _steps_t2(n, sub, lane, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, hv, hhv, h6v)
+            _steps_t2(n, ctab, off, lane, K)
         elif width == 16:
-            _t2_16(n, sub, lane, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, hv, hhv, h6v)
+            _t2_16(n, ctab, off, lane, K)
         else:
-            _t2_4(n, sub, lane, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, hv, hhv, h6v)
-        end_piece(lane, live, ctab[2 * end], N, j, end, mode, per_step, estimated, long_run, accuracy, K, rate,
-                  max_refine, radius, fine_tab, fine_ready, saved, co, out_refine, out_limited, flagged, ptab, width)
+            _t2_4(n, ctab, off, lane, K)
+        if end_piece(lane, live, ctab[2 * end], per_step, accuracy, K, rate, radius, width) > 0:
+            recompute_run(lane, live, N, j, end, mode, per_step, estimated, long_run, accuracy, K, rate, max_refine,
+                          radius, fine_tab, fine_ready, saved, co, out_refine, out_limited, flagged, ptab, width)
         if per_step:
             note_run(lane, live, j, end, width)
         if dense_stride > 0 and end % dense_stride == 0:
             row = dense_row + end // dense_stride - 1
             for l in range(count):
-                out_dense[dense_idx[l], row, 0] = x[l] if live[l] >= 0 else np.nan
-                out_dense[dense_idx[l], row, 1] = v[l] if live[l] >= 0 else np.nan
+                out_dense[dense_idx[l], row, 0] = lane[R_X, l] if live[l] >= 0 else np.nan
+                out_dense[dense_idx[l], row, 1] = lane[R_V, l] if live[l] >= 0 else np.nan
         j = end
     for r in range(N_LANE_ROWS):
         for l in range(width):

@@ -57,13 +57,13 @@ from ._numba_setup import FASTMATH
 from .lanes import (
     LANES, R_AP, R_EM, R_EX, R_F, R_FLAG, R_H, R_H6, R_HH, R_MV, R_MX, R_SDS, R_SU1, R_SU2, R_SV,
     R_SW1, R_SW2, R_SX, R_TIN, R_U1, R_U2, R_V, R_W1, R_W2, R_X, R_DSUM, R_EB, R_EK1, R_EK2, R_G, R_AL, R_LAM, R_EST,
-    R_RUNS, N_STEP_ROWS, fill_step_rows, park,
+    R_RUNS, N_STEP_ROWS, fill_step_rows, fill_step_rows_of, park,
 )
 from .rhs import acc, dadv, dadx, stiffness
 from .step_loops import make_steps
 
 __all__ = ["FINE", "PIECE", "GUARD", "REDO_WIDTH", "REDO_SPLIT", "SKIP_RATIO", "STEP_TEST_FACTOR", "accuracy_constant",
-           "bound_rate", "start_piece", "needs_estimate", "run_end", "note_run", "end_piece"]
+           "bound_rate", "start_piece", "needs_estimate", "run_end", "note_run", "end_piece", "recompute_run"]
 
 #: Finest step split whose forcing phases come from a table (see `_refine_period`).
 FINE = 8
@@ -465,15 +465,6 @@ def start_piece(lane, tan, width):
             lane[R_SDS, l] = lane[R_DSUM, l]
 
 
-@njit(inline="always")
-def _control_rows(lane):
-    """The rows of a lane set that both accuracy controls read (views, each of shape (LANES,)):
-    x, v, the run's max|x| and max|v|, the step h, then the model's coefficients eps*mu,
-    eps*beta, eps*k1, eps*k2, gamma, alpha, lambda in the order :func:`rhs.stiffness` takes them."""
-    return (lane[R_X], lane[R_V], lane[R_MX], lane[R_MV], lane[R_H],
-            lane[R_EM], lane[R_EB], lane[R_EK1], lane[R_EK2], lane[R_G], lane[R_AL], lane[R_LAM])
-
-
 @njit(inline="always", fastmath=FASTMATH)
 def _flag_pieces(lane, c_end, K, rate, radius, width):
     """Accuracy control, step 1: flag (row R_FLAG = 1) each of the first ``width`` lanes (of
@@ -501,25 +492,33 @@ def _flag_pieces(lane, c_end, K, rate, radius, width):
     A branch-free pass (vectorised); parked and padding lanes pass.
     DESIGN CHOICE: the accuracy control is this function and :func:`end_piece`, shared by the
     fixed and the adaptive runners, so a change of it is made once."""
-    x, v, mx, mv, hv, em, eb, ek1, ek2, g, al, lam = _control_rows(lane)
-    F = lane[R_F]
-    ap = lane[R_AP]
-    ex = lane[R_EX]
-    flag = lane[R_FLAG]
+    # DESIGN CHOICE: the rows indexed in place, not taken as views: each view of a row is a
+    # reference-counted array, and this pass runs after every run of steps (issue 20: numba's
+    # NRT_incref and NRT_decref were 5 % of the plain benchmark's kernel time, 10 % of Fig. 15's)
     for l in range(width):
-        xl = x[l]
-        vl = v[l]
-        a5 = acc(xl, vl, c_end, em[l], eb[l], ek1[l], ek2[l], g[l], al[l], lam[l], F[l])
-        dv = hv[l] * abs(a5 - ap[l]) - K * max(abs(xl), abs(vl))
-        sig = hv[l] * stiffness(mx[l], mv[l], em[l], eb[l], ek1[l], ek2[l], g[l], al[l], lam[l])
+        xl = lane[R_X, l]
+        vl = lane[R_V, l]
+        mx = lane[R_MX, l]
+        mv = lane[R_MV, l]
+        h = lane[R_H, l]
+        em = lane[R_EM, l]
+        eb = lane[R_EB, l]
+        ek1 = lane[R_EK1, l]
+        ek2 = lane[R_EK2, l]
+        g = lane[R_G, l]
+        al = lane[R_AL, l]
+        lam = lane[R_LAM, l]
+        a5 = acc(xl, vl, c_end, em, eb, ek1, ek2, g, al, lam, lane[R_F, l])
+        dv = h * abs(a5 - lane[R_AP, l]) - K * max(abs(xl), abs(vl))
+        sig = h * stiffness(mx, mv, em, eb, ek1, ek2, g, al, lam)
         by_bound = sig <= rate
+        e = lane[R_EX, l]
         # NaN fails every comparison; x - x is NaN for an infinite x too
-        ok = ((by_bound | ((ex[l] <= 0.0) & (dv <= 0.0))) & (sig <= GUARD) & (mx[l] <= radius)
-              & (mv[l] <= radius) & (xl - xl == 0.0) & (vl - vl == 0.0))
-        flag[l] = 0.0 if ok else 1.0
+        ok = ((by_bound | ((e <= 0.0) & (dv <= 0.0))) & (sig <= GUARD) & (mx <= radius)
+              & (mv <= radius) & (xl - xl == 0.0) & (vl - vl == 0.0))
+        lane[R_FLAG, l] = 0.0 if ok else 1.0
         lane[R_EST, l] = 0.0 if by_bound else 1.0
-        e = ex[l]
-        ex[l] = dv if dv > e else e  # the run's largest excess, its last step's v part too: _next_split
+        lane[R_EX, l] = dv if dv > e else e  # the run's largest excess, its last step's v part too: _next_split
 
 
 @njit(inline="always", fastmath=FASTMATH)
@@ -530,13 +529,16 @@ def _flag_bound(lane, accuracy, radius, width):
 
     A branch-free pass (vectorised); parked and padding lanes pass.
     """
-    x, v, mx, mv, hv, em, eb, ek1, ek2, g, al, lam = _control_rows(lane)
-    flag = lane[R_FLAG]
-    for l in range(width):
-        sig = hv[l] * stiffness(mx[l], mv[l], em[l], eb[l], ek1[l], ek2[l], g[l], al[l], lam[l])
+    for l in range(width):  # rows indexed in place, as in _flag_pieces
+        xl = lane[R_X, l]
+        vl = lane[R_V, l]
+        mx = lane[R_MX, l]
+        mv = lane[R_MV, l]
+        sig = lane[R_H, l] * stiffness(mx, mv, lane[R_EM, l], lane[R_EB, l], lane[R_EK1, l], lane[R_EK2, l],
+                                       lane[R_G, l], lane[R_AL, l], lane[R_LAM, l])
         # NaN fails every comparison; x - x is NaN for an infinite x too
-        ok = (sig <= accuracy) & (mx[l] <= radius) & (mv[l] <= radius) & (x[l] - x[l] == 0.0) & (v[l] - v[l] == 0.0)
-        flag[l] = 0.0 if ok else 1.0
+        ok = (sig <= accuracy) & (mx <= radius) & (mv <= radius) & (xl - xl == 0.0) & (vl - vl == 0.0)
+        lane[R_FLAG, l] = 0.0 if ok else 1.0
 
 
 #: A failed run skips a uniform split that its own error estimate says it would fail too
@@ -606,15 +608,6 @@ def _make_redo(lane_tan):
         for q in range(2 * n + 1):
             ptab[q] = fine_tab[base + q * stride]
         c_end = ptab[2 * n]
-        x = nb[R_X]
-        v = nb[R_V]
-        mx = nb[R_MX]
-        mv = nb[R_MV]
-        ap = nb[R_AP]
-        ex = nb[R_EX]
-        hv = nb[R_H]
-        hhv = nb[R_HH]
-        h6v = nb[R_H6]
         # lanes whose next split (row R_FLAG, :func:`_next_split`) is above m wait, first in the list
         now = np.empty(n_f, dtype=np.int64)
         n_now = 0
@@ -634,22 +627,21 @@ def _make_redo(lane_tan):
                     nb[R_X + k, sl] = lane[R_SX + k, l]
                 for k in range(8):
                     nb[R_EM + k, sl] = lane[R_EM + k, l]
-                fill_step_rows(nb, sl)
                 hs = lane[R_H, l] / m
-                hv[sl] = hs
-                hhv[sl] = 0.5 * hs
-                h6v[sl] = hs / 6.0
-                mx[sl] = abs(x[sl])
-                mv[sl] = abs(v[sl])
-                ex[sl] = -np.inf
-                ap[sl] = np.nan  # no previous step in this run: see _excess
+                nb[R_H, sl] = hs
+                nb[R_HH, sl] = 0.5 * hs
+                nb[R_H6, sl] = hs / 6.0
+                nb[R_MX, sl] = abs(nb[R_X, sl])
+                nb[R_MV, sl] = abs(nb[R_V, sl])
+                nb[R_EX, sl] = -np.inf
+                nb[R_AP, sl] = np.nan  # no previous step in this run: see _excess
+            fill_step_rows_of(nb, REDO_WIDTH)
             if lane_tan == 0:
-                _redo_plain(n, ptab, nb, x, v, mx, mv, ap, ex, K, hv, hhv, h6v)
+                _redo_plain(n, ptab, 0, nb, K)
             elif lane_tan == 1:
-                _redo_t1(n, ptab, nb, x, v, nb[R_U1], nb[R_W1], mx, mv, ap, ex, K, hv, hhv, h6v)
+                _redo_t1(n, ptab, 0, nb, K)
             else:
-                _redo_t2(n, ptab, nb, x, v, nb[R_U1], nb[R_W1], nb[R_U2], nb[R_W2], nb[R_DSUM], mx, mv, ap, ex, K, hv,
-                         hhv, h6v)
+                _redo_t2(n, ptab, 0, nb, K)
             _flag_pieces(nb, c_end, K, rate, radius, REDO_WIDTH)
             for sl in range(min(REDO_WIDTH, n_now - g0)):
                 l = now[g0 + sl]
@@ -672,32 +664,48 @@ _redo_plain_lockstep, _redo_t1_lockstep, _redo_t2_lockstep = _make_redo(0), _mak
 
 
 @njit(inline="always", fastmath=FASTMATH)
-def end_piece(lane, live, c_end, N, j0, j1, lane_tan, per_step, estimated, long_run, accuracy, K, rate, max_refine,
-              radius, fine_tab, fine_ready, saved, co, out_refine, out_limited, flagged, ptab, width):
-    """Accuracy control: after the lockstep run of steps ``j0 .. j1 - 1`` of a period, flag the
-    lanes whose run failed (control ``step``, ``per_step``: by its rate bound against ``rate`` or
-    its error estimate, :func:`_flag_pieces`, the estimate computed when ``estimated``; control
-    ``period``: by the rate bound ``accuracy``, :func:`_flag_bound`), and have every flagged lane
-    with a trajectory (``live[l]`` >= 0, its output row) recomputed: by :func:`_recompute_pieces`
-    after a ``long_run`` (:func:`run_end`), else by :func:`_recompute_flagged`.
-
-    A long run's result is that of its runs of :data:`PIECE` steps taken one by one, bit for bit:
-    a lane it does not flag passed the guard, the escape radius and, over the whole run, the rate
-    bound (so each of its runs passes them, their extrema being at most the whole run's) or
-    every step's test; a lane it flags is recomputed in those runs from its saved start.
-    Only the first ``width`` lanes are looked at (the lanes the set stepped; the others have no
-    trajectory). ``flagged``, ``ptab``, ``saved``, ``co`` are work buffers ((LANES,) int64,
-    (2*REDO_SPLIT*PIECE + 1,), (7,), (8,)).
+def end_piece(lane, live, c_end, per_step, accuracy, K, rate, radius, width):
+    """Accuracy control, after the lockstep run of steps of a period: flag the lanes whose run
+    failed (control ``step``, ``per_step``: by its rate bound against ``rate`` or its error
+    estimate, :func:`_flag_pieces`; control ``period``: by the rate bound ``accuracy``,
+    :func:`_flag_bound`); returns how many flagged lanes have a trajectory (``live[l]`` >= 0, its
+    output row), which :func:`recompute_run` then recomputes. Only the first ``width`` lanes are
+    looked at (the lanes the set stepped; the others have no trajectory).
 
     DESIGN CHOICE: only the flag pass and the count are inlined into the runners (the pass runs
     after every run of steps and vectorises over the runner's own lane buffer); the recomputation,
     rare on most trajectories, is one compiled function shared by every runner. Inlined, its
     three narrow step loops were copied into each runner at each call site, and numba's IR
-    inlining made those copies most of the runners' compile time (issue 20)."""
+    inlining made those copies most of the runners' compile time (issue 20).
+
+    DESIGN CHOICE: the work buffers are :func:`recompute_run`'s arguments, not this function's:
+    numba's IR inlining gives each array argument of an inlined call a reference count taken and
+    dropped, twice an atomic operation per run of steps (issue 20: with them here, NRT_incref and
+    NRT_decref were 3 % of the plain benchmark's kernel time, perf). The count is branch-free, so
+    it vectorises; the flagged lanes are listed only where there are any."""
     if not per_step:
         _flag_bound(lane, accuracy, radius, width)
     else:
         _flag_pieces(lane, c_end, K, rate, radius, width)
+    hit = 0
+    for l in range(width):
+        hit += (live[l] >= 0) & (lane[R_FLAG, l] != 0.0)
+    return hit
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def recompute_run(lane, live, N, j0, j1, lane_tan, per_step, estimated, long_run, accuracy, K, rate, max_refine,
+                  radius, fine_tab, fine_ready, saved, co, out_refine, out_limited, flagged, ptab, width):
+    """Recompute the run ``j0 .. j1 - 1`` of every lane :func:`end_piece` flagged that has a
+    trajectory: by :func:`_recompute_pieces` after a ``long_run`` (:func:`run_end`), else by
+    :func:`_recompute_flagged`.
+
+    A long run's result is that of its runs of :data:`PIECE` steps taken one by one, bit for bit:
+    a lane it does not flag passed the guard, the escape radius and, over the whole run, the rate
+    bound (so each of its runs passes them, their extrema being at most the whole run's) or
+    every step's test; a lane it flags is recomputed in those runs from its saved start.
+    ``flagged``, ``ptab``, ``saved``, ``co`` are work buffers ((LANES,) int64,
+    (2*REDO_SPLIT*PIECE + 1,), (7,), (8,))."""
     # DESIGN CHOICE: np.int64(0), not 0: a literal 0 would make numba compile the callee below
     # twice, once for the literal's type (Literal[int](0)) and once for int64 (issue 20)
     n_f = np.int64(0)
@@ -705,13 +713,14 @@ def end_piece(lane, live, c_end, N, j0, j1, lane_tan, per_step, estimated, long_
         if live[l] >= 0 and lane[R_FLAG, l] != 0.0:
             flagged[n_f] = l
             n_f += 1
-    if n_f > 0:
-        if per_step and long_run:
-            _recompute_pieces(lane, live, flagged, n_f, N, j0, j1, lane_tan, K, rate, max_refine, radius, fine_tab,
-                              fine_ready, saved, co, out_refine, out_limited, ptab)
-        else:
-            _recompute_flagged(lane, live, flagged, n_f, N, j0, j1, lane_tan, per_step, estimated, accuracy, K, rate,
-                               max_refine, radius, fine_tab, fine_ready, saved, co, out_refine, out_limited, ptab)
+    if n_f == 0:
+        return
+    if per_step and long_run:
+        _recompute_pieces(lane, live, flagged, n_f, N, j0, j1, lane_tan, K, rate, max_refine, radius, fine_tab,
+                          fine_ready, saved, co, out_refine, out_limited, ptab)
+    else:
+        _recompute_flagged(lane, live, flagged, n_f, N, j0, j1, lane_tan, per_step, estimated, accuracy, K, rate,
+                           max_refine, radius, fine_tab, fine_ready, saved, co, out_refine, out_limited, ptab)
 
 
 @njit(cache=True, fastmath=FASTMATH)

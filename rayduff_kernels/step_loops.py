@@ -19,7 +19,7 @@ from __future__ import annotations
 from numba import njit
 
 from ._numba_setup import FASTMATH
-from .lanes import R_JAC, R_STAGES
+from .lanes import R_AP, R_DSUM, R_EX, R_H, R_H6, R_HH, R_JAC, R_MV, R_MX, R_STAGES, R_U1, R_U2, R_V, R_W1, R_W2, R_X
 from .rhs import acc, jac_v, jac_x
 
 __all__ = ["make_steps"]
@@ -106,9 +106,19 @@ def make_steps(width, estimate=True):
     """The RK4 step loops over ``width`` lanes (a compile-time constant: the loops vectorise
     with no scalar remainder when ``width`` is a multiple of the vector width): state only
     (`steps_plain`), with one tangent vector (`steps_t1`), with two and the divergence
-    (`steps_t2`). Each advances N steps from the phase table ``ctab``. ``buf`` is the buffer
-    the rows are views of, shape (:data:`.lanes.N_STEP_ROWS`, ``width``): stage s of a step
-    reads the coefficients from its rows ``R_STAGES[s]`` .. + 7 (:func:`.lanes.fill_step_rows`).
+    (`steps_t2`). Each advances N steps from entry ``c_off`` of the phase table ``ctab``, every
+    lane's state, step sizes, extrema, excess and last stage read from and written to its rows of
+    ``buf``, shape (:data:`.lanes.N_STEP_ROWS`, ``width``) (:mod:`.lanes`: R_X, R_V, the tangent
+    rows, R_H, R_HH, R_H6, R_MX, R_MV, R_EX, R_AP); stage s of a step reads the coefficients from
+    its rows ``R_STAGES[s]`` .. + 7 (:func:`.lanes.fill_step_rows`).
+
+    DESIGN CHOICE: the buffer and an index into the phase table, not a view per row and a slice
+    of the table: each view or slice is a reference-counted array, and numba's IR inlining takes
+    and drops a reference for each array argument of an inlined call, two atomic operations per
+    array per run of steps, one run per 16 steps of an estimated set (issue 20: with 11 arrays a
+    call, NRT_incref and NRT_decref were 5 % of the plain benchmark's kernel time, perf). The
+    rows are indexed the same way in the buffer either way, so the loops vectorise as before and
+    compute the same bits.
 
     DESIGN CHOICE: the state-only loop reads each stage's own rows (no register spills, see
     :data:`.lanes.R_STAGES`); the tangent loops read stage 1's rows at every stage. With each
@@ -129,20 +139,20 @@ def make_steps(width, estimate=True):
     """
 
     @njit(inline="always", fastmath=FASTMATH)
-    def steps_plain(N, ctab, buf, x, v, mx, mv, ap, ex, K, hv, hhv, h6v):
+    def steps_plain(N, ctab, c_off, buf, K):
         # UNROLLED RK4: the four stages spelled out for the state and each tangent vector, not a
         # loop over stages or vectors: LLVM vectorises this body across the lanes only as
         # straight-line code with every temporary a scalar
         for k in range(N):
-            c0 = ctab[2 * k]
-            c1 = ctab[2 * k + 1]
-            c2 = ctab[2 * k + 2]
+            c0 = ctab[c_off + 2 * k]
+            c1 = ctab[c_off + 2 * k + 1]
+            c2 = ctab[c_off + 2 * k + 2]
             for l in range(width):
-                xa = x[l]
-                va = v[l]
-                h = hv[l]
-                hh = hhv[l]
-                h6 = h6v[l]
+                xa = buf[R_X, l]
+                va = buf[R_V, l]
+                h = buf[R_H, l]
+                hh = buf[R_HH, l]
+                h6 = buf[R_H6, l]
                 a1 = _acc_at(buf, S1, l, xa, va, c0)
                 x2 = xa + hh * va
                 v2 = va + hh * a1
@@ -155,34 +165,34 @@ def make_steps(width, estimate=True):
                 a4 = _acc_at(buf, S4, l, x4, v4, c2)
                 xn = xa + h6 * (va + 2.0 * v2 + 2.0 * v3 + v4)
                 vn = va + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-                x[l] = xn
-                v[l] = vn
+                buf[R_X, l] = xn
+                buf[R_V, l] = vn
                 ax = abs(xn)
                 av = abs(vn)
-                mx[l] = _raise_to(ax, mx[l])
-                mv[l] = _raise_to(av, mv[l])
+                buf[R_MX, l] = _raise_to(ax, buf[R_MX, l])
+                buf[R_MV, l] = _raise_to(av, buf[R_MV, l])
                 if estimate:
-                    ex[l] = _excess(h, K, xa, va, ax, av, a1, ap[l], v4, vn, ex[l])
-                    ap[l] = a4
+                    buf[R_EX, l] = _excess(h, K, xa, va, ax, av, a1, buf[R_AP, l], v4, vn, buf[R_EX, l])
+                    buf[R_AP, l] = a4
 
 
     @njit(inline="always", fastmath=FASTMATH)
-    def steps_t1(N, ctab, buf, x, v, u, w, mx, mv, ap, ex, K, hv, hhv, h6v):
+    def steps_t1(N, ctab, c_off, buf, K):
         # UNROLLED RK4: the four stages spelled out for the state and each tangent vector, not a
         # loop over stages or vectors: LLVM vectorises this body across the lanes only as
         # straight-line code with every temporary a scalar
         for k in range(N):
-            c0 = ctab[2 * k]
-            c1 = ctab[2 * k + 1]
-            c2 = ctab[2 * k + 2]
+            c0 = ctab[c_off + 2 * k]
+            c1 = ctab[c_off + 2 * k + 1]
+            c2 = ctab[c_off + 2 * k + 2]
             for l in range(width):
-                xa = x[l]
-                va = v[l]
-                ua = u[l]
-                wa = w[l]
-                h = hv[l]
-                hh = hhv[l]
-                h6 = h6v[l]
+                xa = buf[R_X, l]
+                va = buf[R_V, l]
+                ua = buf[R_U1, l]
+                wa = buf[R_W1, l]
+                h = buf[R_H, l]
+                hh = buf[R_HH, l]
+                h6 = buf[R_H6, l]
                 a1 = _acc_at(buf, S1, l, xa, va, c0)
                 b1 = (_dadx_at(buf, S1, l, xa, va, c0) * ua
                       + _dadv_at(buf, S1, l, xa, va) * wa)
@@ -209,38 +219,38 @@ def make_steps(width, estimate=True):
                       + _dadv_at(buf, S1, l, x4, v4) * w4)
                 xn = xa + h6 * (va + 2.0 * v2 + 2.0 * v3 + v4)
                 vn = va + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-                x[l] = xn
-                v[l] = vn
-                u[l] = ua + h6 * (wa + 2.0 * w2 + 2.0 * w3 + w4)
-                w[l] = wa + h6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+                buf[R_X, l] = xn
+                buf[R_V, l] = vn
+                buf[R_U1, l] = ua + h6 * (wa + 2.0 * w2 + 2.0 * w3 + w4)
+                buf[R_W1, l] = wa + h6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
                 ax = abs(xn)
                 av = abs(vn)
-                mx[l] = _raise_to(ax, mx[l])
-                mv[l] = _raise_to(av, mv[l])
+                buf[R_MX, l] = _raise_to(ax, buf[R_MX, l])
+                buf[R_MV, l] = _raise_to(av, buf[R_MV, l])
                 if estimate:
-                    ex[l] = _excess(h, K, xa, va, ax, av, a1, ap[l], v4, vn, ex[l])
-                    ap[l] = a4
+                    buf[R_EX, l] = _excess(h, K, xa, va, ax, av, a1, buf[R_AP, l], v4, vn, buf[R_EX, l])
+                    buf[R_AP, l] = a4
 
 
     @njit(inline="always", fastmath=FASTMATH)
-    def steps_t2(N, ctab, buf, x, v, u1, w1, u2, w2, dsum, mx, mv, ap, ex, K, hv, hhv, h6v):
+    def steps_t2(N, ctab, c_off, buf, K):
         # UNROLLED RK4: the four stages spelled out for the state and each tangent vector, not a
         # loop over stages or vectors: LLVM vectorises this body across the lanes only as
         # straight-line code with every temporary a scalar
         for k in range(N):
-            c0 = ctab[2 * k]
-            c1 = ctab[2 * k + 1]
-            c2 = ctab[2 * k + 2]
+            c0 = ctab[c_off + 2 * k]
+            c1 = ctab[c_off + 2 * k + 1]
+            c2 = ctab[c_off + 2 * k + 2]
             for l in range(width):
-                xa = x[l]
-                va = v[l]
-                pa = u1[l]
-                qa = w1[l]
-                ra = u2[l]
-                sa = w2[l]
-                h = hv[l]
-                hh = hhv[l]
-                h6 = h6v[l]
+                xa = buf[R_X, l]
+                va = buf[R_V, l]
+                pa = buf[R_U1, l]
+                qa = buf[R_W1, l]
+                ra = buf[R_U2, l]
+                sa = buf[R_W2, l]
+                h = buf[R_H, l]
+                hh = buf[R_HH, l]
+                h6 = buf[R_H6, l]
                 a1 = _acc_at(buf, S1, l, xa, va, c0)
                 jx = _dadx_at(buf, S1, l, xa, va, c0)
                 d1 = _dadv_at(buf, S1, l, xa, va)
@@ -281,19 +291,19 @@ def make_steps(width, estimate=True):
                 s4 = jx * r4 + d4 * s4_
                 xn = xa + h6 * (va + 2.0 * v2 + 2.0 * v3 + v4)
                 vn = va + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-                x[l] = xn
-                v[l] = vn
-                u1[l] = pa + h6 * (qa + 2.0 * q2_ + 2.0 * q3_ + q4_)
-                w1[l] = qa + h6 * (q1 + 2.0 * q2 + 2.0 * q3 + q4)
-                u2[l] = ra + h6 * (sa + 2.0 * s2_ + 2.0 * s3_ + s4_)
-                w2[l] = sa + h6 * (s1 + 2.0 * s2 + 2.0 * s3 + s4)
-                dsum[l] += h6 * (d1 + 2.0 * d2 + 2.0 * d3 + d4)
+                buf[R_X, l] = xn
+                buf[R_V, l] = vn
+                buf[R_U1, l] = pa + h6 * (qa + 2.0 * q2_ + 2.0 * q3_ + q4_)
+                buf[R_W1, l] = qa + h6 * (q1 + 2.0 * q2 + 2.0 * q3 + q4)
+                buf[R_U2, l] = ra + h6 * (sa + 2.0 * s2_ + 2.0 * s3_ + s4_)
+                buf[R_W2, l] = sa + h6 * (s1 + 2.0 * s2 + 2.0 * s3 + s4)
+                buf[R_DSUM, l] += h6 * (d1 + 2.0 * d2 + 2.0 * d3 + d4)
                 ax = abs(xn)
                 av = abs(vn)
-                mx[l] = _raise_to(ax, mx[l])
-                mv[l] = _raise_to(av, mv[l])
+                buf[R_MX, l] = _raise_to(ax, buf[R_MX, l])
+                buf[R_MV, l] = _raise_to(av, buf[R_MV, l])
                 if estimate:
-                    ex[l] = _excess(h, K, xa, va, ax, av, a1, ap[l], v4, vn, ex[l])
-                    ap[l] = a4
+                    buf[R_EX, l] = _excess(h, K, xa, va, ax, av, a1, buf[R_AP, l], v4, vn, buf[R_EX, l])
+                    buf[R_AP, l] = a4
 
     return steps_plain, steps_t1, steps_t2
