@@ -155,6 +155,14 @@ this machine plain is below C by 1-11 %: gcc's -march=native is znver3 here (256
 numba's LLVM targets znver5; with NUMBA_CPU_NAME=znver3 rayduff plain fell to 0.86 / 0.81.
 Compile time with an empty NUMBA_CACHE_DIR (worker.warmup.warm_all), alternating: 59.9 / 55.0 s
 after, 55.9 / 59.9 s before.
+
+At 0055bd5 (the step loops index the buffer's rows and the phase table in place, fewer
+reference-counted arrays per run of steps; the same bits), the same machine, the whole benchmark
+``--repeat 3``, checkouts alternating 971f741, this, this, 971f741: Fig. 15 6.65x, 6.66x, 7.23x,
+6.52x (step 1.30, 1.30, 1.29, 1.35 ms per bounded point), strobe errors, refinements and labels
+as above in all four; plain 0.971 / 0.864, 0.865 / 0.802, 0.958 / 0.903, 0.962 / 0.882 (relaxed /
+default); lle 1.078 / 1.007, 1.070 / 0.998, 1.094 / 1.023, 1.085 / 1.028. No change beyond the
+noise, and plain still below C here; empty-cache compile 63.6 / 60.1 s after, 62.0 / 52.3 s before.
 """
 
 from __future__ import annotations
