@@ -496,18 +496,11 @@ def _flag_pieces(lane, c_end, K, rate, radius, width):
     # reference-counted array, and this pass runs after every run of steps (issue 20: numba's
     # NRT_incref and NRT_decref were 5 % of the plain benchmark's kernel time, 10 % of Fig. 15's)
     for l in range(width):
-        xl = lane[R_X, l]
-        vl = lane[R_V, l]
-        mx = lane[R_MX, l]
-        mv = lane[R_MV, l]
+        xl, vl = lane[R_X, l], lane[R_V, l]
+        mx, mv = lane[R_MX, l], lane[R_MV, l]
+        em, eb, ek1, ek2 = lane[R_EM, l], lane[R_EB, l], lane[R_EK1, l], lane[R_EK2, l]
+        g, al, lam = lane[R_G, l], lane[R_AL, l], lane[R_LAM, l]
         h = lane[R_H, l]
-        em = lane[R_EM, l]
-        eb = lane[R_EB, l]
-        ek1 = lane[R_EK1, l]
-        ek2 = lane[R_EK2, l]
-        g = lane[R_G, l]
-        al = lane[R_AL, l]
-        lam = lane[R_LAM, l]
         a5 = acc(xl, vl, c_end, em, eb, ek1, ek2, g, al, lam, lane[R_F, l])
         dv = h * abs(a5 - lane[R_AP, l]) - K * max(abs(xl), abs(vl))
         sig = h * stiffness(mx, mv, em, eb, ek1, ek2, g, al, lam)
@@ -530,10 +523,8 @@ def _flag_bound(lane, accuracy, radius, width):
     A branch-free pass (vectorised); parked and padding lanes pass.
     """
     for l in range(width):  # rows indexed in place, as in _flag_pieces
-        xl = lane[R_X, l]
-        vl = lane[R_V, l]
-        mx = lane[R_MX, l]
-        mv = lane[R_MV, l]
+        xl, vl = lane[R_X, l], lane[R_V, l]
+        mx, mv = lane[R_MX, l], lane[R_MV, l]
         sig = lane[R_H, l] * stiffness(mx, mv, lane[R_EM, l], lane[R_EB, l], lane[R_EK1, l], lane[R_EK2, l],
                                        lane[R_G, l], lane[R_AL, l], lane[R_LAM, l])
         # NaN fails every comparison; x - x is NaN for an infinite x too
