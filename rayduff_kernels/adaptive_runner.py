@@ -15,8 +15,9 @@ a full averaging set steps first; otherwise the transient set steps while it has
 the averaging set drains last. Only the order of work depends on the schedule, never a result:
 every lane runs the same vector code on its own coefficients, a trajectory enters a lane at a
 period boundary (where every forcing phase restarts at 0), its tests read only its own samples,
-and the accuracy control (:func:`.step_control.end_piece` after each run of steps, either
-``step_control``, shared with the fixed-window runner) treats each lane alone. So a trajectory's result is the
+and the accuracy control (:func:`.step_control.end_piece` and :func:`.step_control.recompute_run`
+after each run of steps, either ``step_control``, shared with the fixed-window runner) treats each
+lane alone. So a trajectory's result is the
 same, bit for bit, whatever its lane, its batch or its neighbours.
 
 DESIGN CHOICE: two sets instead of one whose lanes switch tangents on and off. A lockstep loop
@@ -270,7 +271,7 @@ def _step_set(lane, ints, flts, rings, live, idx, mode, work, w, N, ctab, per_st
     width = _compact(lane, ints, flts, rings)
     work[w + 1 if width < LANES else w] += 1
     _live(live, ints[0], idx)
-    zero = np.int64(0)  # no dense output; np.int64, not a literal 0 (step_control.end_piece)
+    zero = np.int64(0)  # no dense output; np.int64, not a literal 0 (step_control.recompute_run)
     run_period(lane, live, mode, width, N, ctab, per_step, accuracy, K, max_refine, radius, fine_tab, fine_ready,
                saved, co, out_refine, out_limited, flagged, ptab, zero, no_dense_idx, zero, no_dense)
 
@@ -706,7 +707,7 @@ def _run_adaptive_group(
     saved = np.empty(7)
     co = np.empty(8)
     flagged = np.empty(LANES, dtype=np.int64)
-    ptab = np.empty(2 * REDO_SPLIT * PIECE + 1)  # work buffers of the accuracy control (step_control.end_piece)
+    ptab = np.empty(2 * REDO_SPLIT * PIECE + 1)  # work buffers of the accuracy control (step_control.recompute_run)
     live = np.full(LANES, -1, dtype=np.int64)
     no_dense_idx = np.empty(0, dtype=np.int64)  # run_period's dense output, unused here
     no_dense = np.empty((0, 0, 2))

@@ -112,7 +112,7 @@ def _run_block(
     first_sample = n_periods - n_samples
     dense_on = out_dense.shape[0] > 0
     dpp = N // dense_stride if dense_on else 0  # dense points per period
-    wide = np.int64(LANES)  # run_period's width; not the literal: see step_control.end_piece
+    wide = np.int64(LANES)  # run_period's width; not the literal: see step_control.recompute_run
 
     for p in range(n_total):
         tan_on = ntan > 0 and p >= p_tan

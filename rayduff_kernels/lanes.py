@@ -109,11 +109,7 @@ def fill_step_rows(buf, l):
     for s in range(1, 4):
         for k in range(R_F + 1 - R_EM):
             buf[R_STAGES[s] + k, l] = buf[R_EM + k, l]
-    em3, eb2, ek2_2, lam3 = jac_coefficients(buf[R_EM, l], buf[R_EB, l], buf[R_EK2, l], buf[R_LAM, l])
-    buf[R_JAC, l] = em3
-    buf[R_JAC + 1, l] = eb2
-    buf[R_JAC + 2, l] = ek2_2
-    buf[R_JAC + 3, l] = lam3
+    _fill_jac_rows(buf, l)
 
 
 @njit(inline="always")
@@ -130,8 +126,14 @@ def fill_step_rows_of(buf, width):
             for l in range(width):
                 buf[dst, l] = buf[R_EM + k, l]
     for l in range(width):
-        em3, eb2, ek2_2, lam3 = jac_coefficients(buf[R_EM, l], buf[R_EB, l], buf[R_EK2, l], buf[R_LAM, l])
-        buf[R_JAC, l] = em3
-        buf[R_JAC + 1, l] = eb2
-        buf[R_JAC + 2, l] = ek2_2
-        buf[R_JAC + 3, l] = lam3
+        _fill_jac_rows(buf, l)
+
+
+@njit(inline="always")
+def _fill_jac_rows(buf, l):
+    """Lane l's Jacobian rows (:data:`R_JAC`) from its coefficients: :func:`.rhs.jac_coefficients`."""
+    em3, eb2, ek2_2, lam3 = jac_coefficients(buf[R_EM, l], buf[R_EB, l], buf[R_EK2, l], buf[R_LAM, l])
+    buf[R_JAC, l] = em3
+    buf[R_JAC + 1, l] = eb2
+    buf[R_JAC + 2, l] = ek2_2
+    buf[R_JAC + 3, l] = lam3

@@ -66,7 +66,7 @@ def run_period(lane_set, live, mode, width, N, ctab, per_step, accuracy, K, max_
         lane[R_TIN, l] = np.nan
     rate = bound_rate(accuracy)
     count = dense_idx.shape[0]
-    j = np.int64(0)  # not a literal 0: see _end_piece
+    j = np.int64(0)  # not a literal 0: see step_control.recompute_run
     while j < N:
         # DESIGN CHOICE: a narrowed set (few lanes, the adaptive runner's tail) always takes the
         # loops with the estimate: more inlined loops would cost compile time for a set that

@@ -726,7 +726,7 @@ def _recompute_pieces(lane, live, flagged, n_f, N, j0, j1, lane_tan, K, rate, ma
     j = j0
     while j < j1:
         end = min(j1, (j // PIECE + 1) * PIECE)
-        n = np.int64(0)  # not a literal 0: see end_piece
+        n = np.int64(0)  # not a literal 0: see recompute_run
         for f in range(n_f):
             l = flagged[f]
             if live[l] >= 0:
@@ -734,8 +734,8 @@ def _recompute_pieces(lane, live, flagged, n_f, N, j0, j1, lane_tan, K, rate, ma
                 n += 1
         if n == 0:
             return
-        # np.bool_, not the literals True and False, and the same types as end_piece's call: one
-        # compiled _recompute_flagged (see end_piece); `accuracy` is control period's only
+        # np.bool_, not the literals True and False, and the same types as recompute_run's call: one
+        # compiled _recompute_flagged (see recompute_run); `accuracy` is control period's only
         _recompute_flagged(lane, live, todo, n, N, j, end, lane_tan, np.bool_(True), np.bool_(False), 0.0, K, rate,
                            max_refine, radius, fine_tab, fine_ready, saved, co, out_refine, out_limited, ptab)
         for f in range(n_f):
